@@ -1,0 +1,18 @@
+# Constellation orbits (gw_dynamics.orbits.OrbitConfig): the one source of truth for the
+# heliocentric orbits of spacecraft A, B, C, their ephemeris and the light times.
+# Every node that needs orbits reads these keys (orbit.*); floats are written as floats.
+/**:
+  ros__parameters:
+    orbit:
+      # Scenario epoch t = 0 = 2034-03-21T00:00:00 TDB (erfa.cal2jd(2034, 3, 21) = 2400000.5 +
+      # 64042.0). Why: near the March equinox, so the Earth sits at heliocentric ecliptic
+      # longitude ~180.0 deg (Sun->Earth along -x) and the geometry is easy to read; within
+      # Taiji's planned science phase (launch ~2033, Hu & Wu 2017, Natl Sci Rev 4, 685) and
+      # inside the validity range of erfa.plan94 / erfa.epv00 (1900-2050 at full accuracy).
+      epoch_tdb_jd: 2464042.5
+      arm_m: 3.0e+9             # Taiji arm length 3e6 km (reference paper sec. 1, refs [3-4]); "e+9": PyYAML reads 3.0e9 as a string
+      lead_angle_deg: 20.0      # centre ahead of the Earth's true longitude at the epoch (Taiji leads the Earth by ~20 deg, Hu & Wu 2017)
+      inclination_deg: 60.0     # constellation plane to the ecliptic: the equal-arm design (Dhurandhar et al. 2005, CQG 22, 481)
+      phase_deg: 0.0            # mean anomaly of A at t = 0 (0: A at perihelion, the sunward/ecliptic-south vertex); a free choice
+      planets: true             # Sun + eight planets (reference paper sec. 3.2 PAA simulation and Table 1); false = Sun only (Keplerian)
+      sample_s: 600.0           # ephemeris sample spacing; quintic Hermite error stays at round-off (~1e-4 m) (gw_dynamics.orbits docstring)

@@ -1,0 +1,9 @@
+# The reference paper's closed loop (Table 1): three spacecraft, 4000 s at 0.1 s.
+/**:
+  ros__parameters:
+    scenario:
+      name: paper
+      description: three-spacecraft closed loop of the reference paper, links established
+      spacecraft: [a, b, c]
+    sim:
+      duration_s: 4000.0

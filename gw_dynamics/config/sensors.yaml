@@ -1,0 +1,23 @@
+/**:
+  ros__parameters:
+    sensors:
+      star_tracker:
+        mean_abs_error_rad: 5.0e-6     # per-axis mean |error| of reference paper Table 2 (e_m);
+                                       # sigma = 5.0e-6 * sqrt(pi/2) = 6.27 urad (Table 1: 15 urad ~ 2.4 sigma)
+        fov_deg: [17.5, 13.5]          # Table 1
+        boresight_b: [0.0, 0.0, -1.0]  # on the anti-Sun face (the Sun is ~30 deg from +z_b)
+        sun_exclusion_deg: 30.0        # typical star tracker Sun exclusion half angle
+        body_exclusion_deg: 15.0       # bright planets / Earth-Moon exclusion half angle
+      grs:
+        position_asd_m: [1.8e-9, 1.8e-9, 1.8e-9]     # capacitive readout, LISA Pathfinder class (~nm/rtHz)
+        angle_asd_rad: [1.0e-7, 1.0e-7, 1.0e-7]      # ~100 nrad/rtHz (reference paper Fig. 3 level)
+      mosa_angle:
+        asd_rad: 1.0e-7                # MOSA2 angle sensor noise [rad/rtHz] (assumed)
+      ccd:
+        fov_half_rad: 1.0e-3           # acquisition sensor field of view, +-1 mrad (assumed)
+        noise_rad: 5.0e-7              # 1-sigma per axis per sample
+        threshold_w: 1.0e-12
+      qpd:
+        fov_half_rad: 5.0e-5           # QPD/DWS linear range, +-50 urad of sky (assumed)
+        noise_rad: 1.0e-8              # DWS, 10 nrad per sample
+        threshold_w: 1.0e-11

@@ -1,0 +1,12 @@
+# Run-wide settings every node reads. The simulation step is defined here and nowhere else.
+/**:
+  ros__parameters:
+    sim:
+      step_ns: 100000000        # 0.1 s (reference paper Table 1)
+      duration_s: 4000.0        # default run length (reference paper Table 1); scenarios override
+      seed: 1                   # run seed; every random stream derives from it (gw_dynamics.seeds)
+    run:
+      watchdog_timeout_s: 10.0  # wall seconds a node may wait for an input before it stops the run
+      startup_timeout_s: 120.0  # wall seconds for every node to connect and pass the start gate
+      realtime: false           # pace simulated time to wall time (plants)
+      record: true              # each node records what it publishes (needs run.dir)

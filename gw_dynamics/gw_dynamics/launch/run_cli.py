@@ -1,0 +1,205 @@
+"""``gw_run``: the command behind ``scripts/run.sh``."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from ..params import ConfigError, get_float, get_int, load_node_params
+from ..simtime import StepClock
+from . import spec as S
+from .supervisor import Supervisor, acquire_domain_id, cleanup_shards, finalize_bag, own_usage
+
+EPILOG = """\
+Output (DIR):
+  bag/            rosbag2 directory (metadata.yaml + bag_0.mcap) with every topic of the run
+  summary.json    machine-readable results: sim_s, wall_s, real_time_factor, seed, layout,
+                  nodes, per-topic published/recorded counts, metrics, errors
+  logs/           one log per process
+Exit status: 0 success, 1 run failed (the error names the node and the topic), 2 bad usage or
+configuration, 130 interrupted (the bag written so far is still finalised).
+"""
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog='scripts/run.sh', description='Run a gw-pointing scenario: the three-spacecraft '
+        'closed loop (plant, sensors, navigation, DFACS per spacecraft, link delay, recorder), '
+        'recorded to an MCAP bag.', epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--scenario', default='paper',
+                    help='scenario name (gw_dynamics/config/scenarios/NAME.yaml) or a params '
+                    'file; default: paper (the reference paper\'s closed loop, 4000 s)')
+    ap.add_argument('--duration', type=float, metavar='S', help='simulated seconds (default: the scenario\'s)')
+    ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
+    ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/SCENARIO_TIME_sSEED)')
+    ap.add_argument('--layout', choices=('distributed', 'composed'), default='distributed',
+                    help='distributed: one process per node (default); composed: every node in '
+                    'one process on one executor')
+    ap.add_argument('--realtime', action='store_true',
+                    help='pace simulated time to wall time (hardware-in-the-loop style)')
+    ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
+    ap.add_argument('--timeout', type=float, metavar='S',
+                    help='wall-clock seconds a node may wait for an input before the run stops '
+                    '(default: run.watchdog_timeout_s of sim.yaml)')
+    ap.add_argument('--params-file', action='append', default=[], type=Path, metavar='FILE',
+                    help='extra params file(s), loaded after the scenario (may repeat)')
+    ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                    help='override one parameter on every node, ROS syntax (may repeat)')
+    ap.add_argument('--spacecraft', default=None, help='subset of spacecraft, e.g. a,b (default: the scenario\'s)')
+    ap.add_argument('--no-report', action='store_true', help='skip the report at the end')
+    ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
+    ap.add_argument('--quiet', action='store_true', help='no progress lines')
+    return ap.parse_args(argv)
+
+
+def _parse_override(s: str):
+    if ':=' not in s:
+        raise ConfigError(f'-p expects NAME:=VALUE, got {s!r}')
+    k, v = s.split(':=', 1)
+    import yaml
+    return k.strip(), yaml.safe_load(v)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        scen = S.scenario_file(args.scenario)
+        files = S.config_files() + [scen] + [p.resolve() for p in args.params_file]
+        for f in files:
+            if not Path(f).is_file():
+                raise ConfigError(f'params file {f} does not exist')
+        overrides: dict[str, object] = dict(_parse_override(s) for s in args.param)
+        overrides['sim.seed'] = args.seed
+        if args.duration is not None:
+            overrides['sim.duration_s'] = float(args.duration)
+        if args.timeout is not None:
+            overrides['run.watchdog_timeout_s'] = float(args.timeout)
+        if args.realtime:
+            overrides['run.realtime'] = True
+        settings = S.scenario_settings(files)
+        sc = args.spacecraft.split(',') if args.spacecraft else settings['spacecraft']
+        for s in sc:
+            if s not in S.SPACECRAFT_ALL:
+                raise ConfigError(f'unknown spacecraft {s!r}; expected a, b or c')
+        base = load_node_params(files, '/sc_a/plant', overrides)
+        clock = StepClock.from_duration(get_int(base, 'sim.step_ns', min=1),
+                                        get_float(base, 'sim.duration_s', positive=True))
+        watchdog = get_float(base, 'run.watchdog_timeout_s', 10.0, positive=True)
+    except (ConfigError, ValueError) as exc:
+        print(f'gw_run: configuration error: {exc}', file=sys.stderr)
+        return 2
+
+    name = settings['name']
+    run_dir = args.out or (Path(os.environ.get('GW_REPO', '.')) / 'runs' /
+                           f'{name}_{time.strftime("%Y%m%d-%H%M%S")}_s{args.seed}')
+    run_dir = run_dir.resolve()
+    if run_dir.exists() and any(run_dir.iterdir()):
+        print(f'gw_run: output directory {run_dir} exists and is not empty', file=sys.stderr)
+        return 2
+    run_dir.mkdir(parents=True, exist_ok=True)
+    overrides['run.dir'] = str(run_dir)
+    overrides['scenario.spacecraft'] = list(sc)
+    specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
+
+    domain_id, lock_fd = acquire_domain_id(args.domain_id)
+    sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
+                     n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
+                     quiet=args.quiet)
+
+    def on_signal(signum, frame):
+        sup.request_stop(signal.Signals(signum).name)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
+          f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
+          file=sys.stderr, flush=True)
+    sup.start()
+    outcome = sup.wait()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # finalising must not be cut short
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+    custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
+              'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
+    try:
+        bag = finalize_bag(run_dir, custom)
+        if not args.keep_shards and not bag['truncated_shards']:
+            cleanup_shards(run_dir)
+    except Exception as exc:  # noqa: BLE001 - a bag problem must not hide the run's outcome
+        bag = {'error': f'{type(exc).__name__}: {exc}'}
+        outcome.errors.append(f'bag not finalised: {exc}')
+        if outcome.status == 'ok':
+            outcome.status = 'failed'
+    if bag.get('lost'):
+        outcome.errors.append(f'messages missing from the bag: {bag["lost"]}')
+        if outcome.status == 'ok':
+            outcome.status = 'failed'
+
+    k_done, t_first, t_last = sup.loop_times()
+    sim_s = k_done * clock.step_ns / 1e9
+    t_loop = (t_last - t_first) if (t_first and t_last) else outcome.wall_s
+    cpu_self, rss_self = own_usage()
+    summary = {
+        'status': outcome.status,
+        'errors': outcome.errors,
+        'scenario': name,
+        'scenario_file': str(scen),
+        'seed': args.seed,
+        'layout': args.layout,
+        'realtime': bool(args.realtime),
+        'step_ns': clock.step_ns,
+        'n_steps': clock.n_steps,
+        'steps_done': k_done,
+        'sim_s': sim_s,
+        'wall_s': round(outcome.wall_s, 3),
+        'loop_wall_s': round(t_loop, 3),
+        'real_time_factor': round(sim_s / outcome.wall_s, 3) if outcome.wall_s > 0 else None,
+        'loop_real_time_factor': round(sim_s / t_loop, 3) if t_loop > 0 else None,
+        'cpu_s': round(outcome.cpu_s + cpu_self, 3),
+        'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
+        'domain_id': domain_id,
+        'spacecraft': sc,
+        'nodes': [{'node': s.fqn, 'role': s.role, 'spacecraft': s.sc,
+                   'process': next(c.label for c in sup.children if s.fqn in c.fqns),
+                   'pid': next(c.proc.pid for c in sup.children if s.fqn in c.fqns)}
+                  for s in specs],
+        'processes': [{'process': c.label, 'pid': c.proc.pid, 'exit_code': c.exit_code,
+                       'signal': c.signal, 'cpu_s': round(c.cpu_s, 3), 'max_rss_kb': c.maxrss_kb,
+                       'log': str(c.log.relative_to(run_dir))} for c in sup.children],
+        'bag': bag,
+        'metrics': {},
+    }
+    if outcome.status == 'ok' and not args.no_report:
+        summary['metrics'] = _metrics(run_dir, summary)
+    (run_dir / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
+    if lock_fd is not None:
+        os.close(lock_fd)
+
+    if outcome.status == 'ok':
+        print(f'gw_run: done: {sim_s:.1f} s simulated in {outcome.wall_s:.1f} s '
+              f'(real-time factor {summary["real_time_factor"]}x, loop '
+              f'{summary["loop_real_time_factor"]}x); {bag.get("message_count", 0)} messages '
+              f'in {run_dir / "bag"}', file=sys.stderr)
+        return 0
+    print(f'gw_run: run {outcome.status}:', file=sys.stderr)
+    for e in outcome.errors:
+        print(f'  - {e}', file=sys.stderr)
+    print(f'gw_run: bag (readable) in {run_dir / "bag"}; logs in {run_dir / "logs"}', file=sys.stderr)
+    return 130 if outcome.status == 'interrupted' else 1
+
+
+def _metrics(run_dir: Path, summary: dict) -> dict:
+    """Metrics computed from the recorded bag (filled in by the analysis modules)."""
+    try:
+        from .. import analysis
+    except ImportError:
+        return {}
+    return analysis.run_metrics(run_dir, summary)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

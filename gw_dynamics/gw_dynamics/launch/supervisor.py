@@ -1,0 +1,353 @@
+"""The launcher behind ``scripts/run.sh``: starts a run's processes, watches them, ends them,
+merges the bag and writes ``summary.json``.
+
+It is a plain Python program (no rclpy): children are ROS 2 processes; it talks to them
+through their exit codes, signals and small files in ``RUN/.run/`` (progress and fault
+reports written by :mod:`gw_dynamics.nodes.lockstep`).
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..bag import merge_shards
+from ..params import ConfigError
+from ..simtime import s_to_ns
+from .spec import NodeSpec, write_spec
+
+GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
+GRACE_TERM_S = 5.0        # SIGTERM -> SIGKILL
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'gw_pointing_domains'
+DOMAIN_RANGE = range(1, 101)
+
+
+@dataclass
+class Child:
+    label: str
+    fqns: list[str]
+    cmd: list[str]
+    log: Path
+    proc: subprocess.Popen | None = None
+    exit_code: int | None = None
+    signal: int | None = None
+    cpu_s: float = 0.0
+    maxrss_kb: int = 0
+    t_end: float = 0.0
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.exit_code is None and self.signal is None
+
+
+@dataclass
+class Outcome:
+    status: str                       # ok | failed | interrupted
+    errors: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    peak_rss_kb: int = 0
+
+
+def acquire_domain_id(requested: int | None):
+    """A ROS domain id no other gw-pointing run on this machine uses (held by a lock)."""
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    ids = [requested] if requested is not None else list(DOMAIN_RANGE)
+    for i in ids:
+        fd = os.open(DOMAIN_LOCK_DIR / f'{i}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return i, fd
+        except BlockingIOError:
+            os.close(fd)
+            if requested is not None:     # an explicit id may be shared on purpose
+                return i, None
+    raise RuntimeError(f'no free ROS domain id in {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1}')
+
+
+class Supervisor:
+    def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
+                 n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False):
+        self.run_dir = run_dir
+        self.specs = specs
+        self.layout = layout
+        self.domain_id = domain_id
+        self.n_steps = n_steps
+        self.step_ns = step_ns
+        self.watchdog_s = watchdog_s
+        self.quiet = quiet
+        self.children: list[Child] = []
+        self._stop_requested: str | None = None
+        self.t0 = 0.0
+
+    # --------------------------------------------------------------------- start
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(self.domain_id)
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        env['ROS_LOG_DIR'] = str(self.run_dir / 'logs' / 'ros')
+        env['PYTHONUNBUFFERED'] = '1'
+        env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+        return env
+
+    def start(self) -> None:
+        logs = self.run_dir / 'logs'
+        logs.mkdir(parents=True, exist_ok=True)
+        if self.layout == 'composed':
+            spec_path = self.run_dir / '.run' / 'launch.json'
+            spec_path.parent.mkdir(parents=True, exist_ok=True)
+            write_spec(spec_path, self.specs)
+            self.children = [Child('composed', [s.fqn for s in self.specs],
+                                   ['gw_composed', '--spec', str(spec_path)],
+                                   logs / 'composed.log')]
+        else:
+            self.children = [Child(s.label, [s.fqn], s.command(),
+                                   logs / f'{s.label.replace("[", "_").rstrip("]")}.log')
+                             for s in self.specs]
+        env = self._env()
+        self.t0 = time.monotonic()
+        for c in self.children:
+            fh = open(c.log, 'wb')
+            c.proc = subprocess.Popen(c.cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
+            fh.close()
+
+    # --------------------------------------------------------------------- watch
+    def _reap(self) -> None:
+        for c in self.children:
+            if not c.alive:
+                continue
+            try:
+                pid, status, ru = os.wait4(c.proc.pid, os.WNOHANG)
+            except ChildProcessError:
+                pid, status, ru = c.proc.pid, 0, None
+            if pid == 0:
+                continue
+            c.proc.returncode = 0
+            if os.WIFSIGNALED(status):
+                c.signal = os.WTERMSIG(status)
+            else:
+                c.exit_code = os.WEXITSTATUS(status)
+            if ru is not None:
+                c.cpu_s = ru.ru_utime + ru.ru_stime
+                c.maxrss_kb = ru.ru_maxrss
+            c.t_end = time.monotonic()
+
+    def faults(self) -> dict[str, dict]:
+        d = self.run_dir / '.run' / 'faults'
+        out = {}
+        for p in sorted(d.glob('*.json')) if d.is_dir() else []:
+            try:
+                f = json.loads(p.read_text())
+                out[f['node']] = f
+            except (OSError, ValueError, KeyError):
+                continue
+        return out
+
+    def progress(self) -> dict[str, dict]:
+        d = self.run_dir / '.run' / 'progress'
+        out = {}
+        for p in d.glob('*.json') if d.is_dir() else []:
+            try:
+                f = json.loads(p.read_text())
+                out[f['node']] = f
+            except (OSError, ValueError, KeyError):
+                continue
+        return out
+
+    def request_stop(self, why: str) -> None:
+        self._stop_requested = why
+
+    def loop_times(self) -> tuple[int, float | None, float | None]:
+        """(steps every plant completed, wall time the first plant started, wall time the
+        last plant finished or None) from the plants' progress files."""
+        plants = [v for k, v in self.progress().items() if k.endswith('/plant')]
+        steps = [v['next_step'] for v in plants]
+        starts = [v['wall_started'] for v in plants if v.get('wall_started')]
+        dones = [v['wall_done'] for v in plants if v.get('wall_done')]
+        t0 = min(starts) if starts else None
+        t1 = max(dones) if plants and len(dones) == len(plants) else None
+        return (min(steps) if steps else 0), t0, t1
+
+    def _print_progress(self, final: bool = False) -> None:
+        if self.quiet and not final:
+            return
+        k, t0, t1 = self.loop_times()
+        sim_s = k * self.step_ns / 1e9
+        t_run = ((t1 or time.time()) - t0) if t0 else 0.0
+        rtf = sim_s / t_run if t_run > 0 else 0.0
+        wall = time.monotonic() - self.t0
+        total = self.n_steps * self.step_ns / 1e9
+        print(f'[gw_run {wall:7.1f} s] t_sim {sim_s:9.1f} / {total:.1f} s '
+              f'({100.0 * k / self.n_steps:5.1f} %)  real-time factor {rtf:6.1f}x',
+              file=sys.stderr, flush=True)
+
+    def wait(self) -> Outcome:
+        """Watch until every child ended by itself, or stop them on a fault or a signal."""
+        errors: list[str] = []
+        last_print = 0.0
+        first_failure: float | None = None
+        died_by_signal = False
+        status = 'ok'
+        while True:
+            self._reap()
+            now = time.monotonic()
+            if not any(c.alive for c in self.children):
+                break
+            failed = [c for c in self.children if not c.alive and
+                      (c.signal is not None or c.exit_code not in (0, None))]
+            faults = self.faults()
+            if (failed or faults) and first_failure is None:
+                first_failure = now
+                died_by_signal = any(c.signal is not None for c in failed)
+            if first_failure is not None:
+                # Let the other nodes' watchdogs name what they wait on, then stop everyone.
+                grace = (self.watchdog_s + 3.0) if died_by_signal else 1.0
+                if now - first_failure > grace or not self._waiting_may_report():
+                    status = 'failed'
+                    break
+            if self._stop_requested:
+                status = 'interrupted'
+                errors.append(f'run interrupted ({self._stop_requested})')
+                break
+            if now - last_print > 2.0:
+                self._print_progress()
+                last_print = now
+            time.sleep(0.05)
+        self._stop_all()
+        self._print_progress(final=True)
+        if status == 'ok':
+            bad = [c for c in self.children if c.signal is not None or c.exit_code != 0]
+            if bad or self.faults():
+                status = 'failed'
+        if status == 'failed':
+            errors = self.diagnose() + errors
+        out = Outcome(status, errors)
+        out.wall_s = time.monotonic() - self.t0
+        out.cpu_s = sum(c.cpu_s for c in self.children)
+        out.peak_rss_kb = max((c.maxrss_kb for c in self.children), default=0)
+        return out
+
+    def _waiting_may_report(self) -> bool:
+        return any(c.alive for c in self.children)
+
+    def _stop_all(self) -> None:
+        def send(sig):
+            for c in self.children:
+                if c.alive:
+                    try:
+                        os.kill(c.proc.pid, sig)
+                    except ProcessLookupError:
+                        pass
+        for sig, grace in ((signal.SIGINT, GRACE_INT_S), (signal.SIGTERM, GRACE_TERM_S),
+                           (signal.SIGKILL, 5.0)):
+            if not any(c.alive for c in self.children):
+                break
+            send(sig)
+            t_end = time.monotonic() + grace
+            while time.monotonic() < t_end and any(c.alive for c in self.children):
+                self._reap()
+                time.sleep(0.05)
+        self._reap()
+
+    # --------------------------------------------------------------------- diagnosis
+    def diagnose(self) -> list[str]:
+        """Human-readable causes, root cause first."""
+        faults = self.faults()
+        owner = {f: c for c in self.children for f in c.fqns}
+        dead = {}
+        for c in self.children:
+            if c.signal is not None and c.signal != signal.SIGINT and not self._stop_requested:
+                dead.update({f: f'killed by {signal.Signals(c.signal).name}' for f in c.fqns})
+            elif c.exit_code not in (0, None, 3, 130) and c.signal is None:
+                dead.update({f: f'exited with code {c.exit_code}' for f in c.fqns})
+        lines = []
+        roots = []
+        for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
+            pub = publisher_of(f.get('topic', ''))
+            chain = [node]
+            seen = {node}
+            while pub and pub in faults and pub not in seen and publisher_of(faults[pub].get('topic', '')):
+                seen.add(pub)
+                chain.append(pub)
+                pub = publisher_of(faults[pub].get('topic', ''))
+            if pub and pub not in faults:
+                state = dead.get(pub)
+                if state is None:
+                    c = owner.get(pub)
+                    state = 'still running but not answering' if c and c.t_end == 0.0 and \
+                        c.signal in (None, signal.SIGINT, signal.SIGTERM, signal.SIGKILL) \
+                        else 'not answering'
+                roots.append(f'{pub} stopped answering ({state})')
+        for node, why in dead.items():
+            if not any(r.startswith(node + ' ') for r in roots):
+                roots.insert(0, f'{node} {why}')
+        for r in dict.fromkeys(roots):
+            lines.append(r)
+        for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
+            lines.append(f'{node}: {f["message"]}')
+        if not lines:
+            for c in self.children:
+                if c.signal is not None or c.exit_code not in (0, None):
+                    lines.append(f'{c.label} ended with '
+                                 f'{"signal " + signal.Signals(c.signal).name if c.signal else "code " + str(c.exit_code)}'
+                                 f' (log: {c.log})')
+        return lines
+
+
+def publisher_of(topic: str) -> str | None:
+    """The node that publishes a run topic (topic naming of docs/architecture.md)."""
+    parts = topic.strip('/').split('/')
+    if not topic:
+        return None
+    if topic == '/clock' or (len(parts) >= 2 and parts[1] == 'link'):
+        return '/link_delay'
+    if len(parts) >= 3 and parts[0].startswith('sc_'):
+        return f'/{parts[0]}/{parts[1]}'
+    return None
+
+
+def finalize_bag(run_dir: Path, custom: dict[str, str]) -> dict:
+    """Merge the shards of a run into RUN/bag (also used by scripts/bag_recover.sh)."""
+    shards = sorted((run_dir / '.shards').glob('*.mcap'))
+    bag_dir = run_dir / 'bag'
+    if bag_dir.exists():
+        raise FileExistsError(f'{bag_dir} exists already')
+    res = merge_shards(shards, bag_dir, custom_data=custom)
+    lost = {t: i['published'] - i['recorded'] for t, i in res.topics.items()
+            if i['published_complete'] and i['published'] != i['recorded']}
+    return {
+        'bag': str(bag_dir.relative_to(run_dir)),
+        'message_count': res.message_count,
+        'topics': {t: {'type': i['type'], 'published': i['published'] if i['published_complete'] else None,
+                       'recorded': i['recorded']} for t, i in sorted(res.topics.items())},
+        'lost': lost,
+        'truncated_shards': [str(Path(p).relative_to(run_dir)) for p in res.truncated],
+        'shards': len(shards),
+    }
+
+
+def cleanup_shards(run_dir: Path) -> None:
+    for p in (run_dir / '.shards').glob('*.mcap'):
+        p.unlink()
+    try:
+        (run_dir / '.shards').rmdir()
+    except OSError:
+        pass
+
+
+def own_usage() -> tuple[float, int]:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime, ru.ru_maxrss
+
+
+__all__ = ['Supervisor', 'acquire_domain_id', 'finalize_bag', 'cleanup_shards', 'publisher_of',
+           'ConfigError', 's_to_ns']

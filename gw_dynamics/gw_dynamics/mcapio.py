@@ -1,0 +1,339 @@
+"""Fast MCAP writing and tolerant reading for gw-pointing bags (no rclpy).
+
+The official ``mcap`` Python writer builds every record field by field (~40 us a message),
+which at the run's ~10^4 messages/s would cost a core by itself. This module writes the hot
+records (Message, Chunk, Message Index) with one ``struct.pack`` each and uses the ``mcap``
+library's record classes for everything written once (Header, Schema, Channel, Metadata,
+Statistics, indexes, Footer), so the files follow the MCAP specification exactly; tests read
+them back with ``mcap``'s indexed reader and with ``rosbags``.
+
+- :class:`McapWriter`: chunked (zstd), with message indexes, chunk indexes, statistics and
+  summary offsets, i.e. what ``ros2 bag info``, Foxglove and seeking readers expect. With
+  ``chunked=False`` it writes messages straight into the data section (the per-node shards:
+  fastest, and a killed writer leaves every flushed message readable).
+- :func:`iter_records`: every Schema, Channel, Message and Metadata record of a file in file
+  order, decompressing chunks; a file cut short or damaged ends the iteration (the reason is
+  reported) instead of raising.
+"""
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+import zlib
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex,
+                          Schema, Statistics, SummaryOffset)
+
+MAGIC = b'\x89MCAP0\r\n'
+_MSG = struct.Struct('<BQHIQQ')        # opcode, record length, channel, sequence, log, publish
+_REC = struct.Struct('<BQ')
+_CHUNK_HEAD = struct.Struct('<QQQI')   # start, end, uncompressed size, uncompressed crc
+_U16 = struct.Struct('<H')
+_U32 = struct.Struct('<I')
+_U64 = struct.Struct('<Q')
+_IDX = struct.Struct('<QQ')
+
+
+def _build(record) -> bytes:
+    b = RecordBuilder()
+    record.write(b)
+    return bytes(b.end())
+
+
+class McapWriter:
+    def __init__(self, path: str | Path, *, chunked: bool = True, chunk_size: int = 4 << 20,
+                 compression: str = 'zstd', flush_bytes: int = 64 << 10,
+                 profile: str = 'ros2', library: str = 'gw-pointing'):
+        self.path = Path(path)
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._pos = 0
+        self._buf = bytearray()
+        self.chunked = chunked
+        self.chunk_size = chunk_size
+        self.flush_bytes = flush_bytes
+        if compression not in ('zstd', ''):
+            raise ValueError(f'unsupported compression {compression!r}')
+        self.compression = compression if chunked else ''
+        self._zstd = None
+        if self.compression == 'zstd':
+            import zstandard
+            self._zstd = zstandard.ZstdCompressor(level=3)
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk = bytearray()
+        self._chunk_index: dict[int, list] = defaultdict(list)
+        self._chunk_t0 = None
+        self._chunk_t1 = 0
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self.counts: dict[int, int] = defaultdict(int)
+        self.message_count = 0
+        self.t_start = None
+        self.t_end = 0
+        self.metadata_count = 0
+        self._closed = False
+        self._raw(MAGIC + _build(Header(profile=profile, library=library)))
+
+    # ---------------------------------------------------------------- low level
+    def _raw(self, data) -> None:
+        self._buf += data
+        if len(self._buf) >= self.flush_bytes:
+            self._flush()
+
+    def _flush(self) -> None:
+        mv = memoryview(self._buf)
+        while mv:
+            n = os.write(self._fd, mv)
+            mv = mv[n:]
+        self._pos += len(self._buf)
+        self._buf = bytearray()
+
+    @property
+    def _tell(self) -> int:
+        return self._pos + len(self._buf)
+
+    # ---------------------------------------------------------------- API
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        s = Schema(id=sid, name=name, encoding=encoding, data=data)
+        self._schemas.append(s)
+        self._write_definition(_build(s))
+        return sid
+
+    def add_channel(self, topic: str, message_encoding: str, schema_id: int,
+                    metadata: dict[str, str] | None = None) -> int:
+        cid = len(self._channels)
+        c = Channel(id=cid, topic=topic, message_encoding=message_encoding, schema_id=schema_id,
+                    metadata=dict(metadata or {}))
+        self._channels.append(c)
+        self._write_definition(_build(c))
+        return cid
+
+    def _write_definition(self, rec: bytes) -> None:
+        # schema/channel records go into the current chunk (so a chunked reader finds them
+        # before the chunk's messages) or straight into the data section
+        if self.chunked:
+            self._chunk += rec
+        else:
+            self._raw(rec)
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        rec_head = _MSG.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, log_time,
+                             publish_time)
+        self.counts[channel_id] += 1
+        self.message_count += 1
+        if self.t_start is None or log_time < self.t_start:
+            self.t_start = log_time
+        if log_time > self.t_end:
+            self.t_end = log_time
+        if not self.chunked:
+            self._raw(rec_head)
+            self._raw(data)
+            return
+        if self._chunk_t0 is None or log_time < self._chunk_t0:
+            self._chunk_t0 = log_time
+        if log_time > self._chunk_t1:
+            self._chunk_t1 = log_time
+        self._chunk_index[channel_id].append((log_time, len(self._chunk)))
+        self._chunk += rec_head
+        self._chunk += data
+        if len(self._chunk) >= self.chunk_size:
+            self._finish_chunk()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        if self.chunked:
+            self._finish_chunk()
+        rec = _build(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=self._tell, length=len(rec), name=name))
+        self._raw(rec)
+        self.metadata_count += 1
+
+    def flush(self) -> None:
+        self._flush()
+
+    def _finish_chunk(self) -> None:
+        if not self._chunk:
+            return
+        raw = bytes(self._chunk)
+        if self._zstd is not None:
+            comp = self._zstd.compress(raw)
+        else:
+            comp = raw
+        cname = self.compression.encode()
+        t0 = self._chunk_t0 if self._chunk_t0 is not None else 0
+        body = _CHUNK_HEAD.pack(t0, self._chunk_t1, len(raw), zlib.crc32(raw)) + \
+            _U32.pack(len(cname)) + cname + _U64.pack(len(comp)) + comp
+        start = self._tell
+        self._raw(_REC.pack(Opcode.CHUNK, len(body)) + body)
+        chunk_len = self._tell - start
+        idx_start = self._tell
+        offsets = {}
+        for cid in sorted(self._chunk_index):
+            entries = self._chunk_index[cid]
+            arr = b''.join(_IDX.pack(t, o) for t, o in entries)
+            content = _U16.pack(cid) + _U32.pack(len(arr)) + arr
+            offsets[cid] = self._tell
+            self._raw(_REC.pack(Opcode.MESSAGE_INDEX, len(content)) + content)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=t0, message_end_time=self._chunk_t1, chunk_start_offset=start,
+            chunk_length=chunk_len, message_index_offsets=offsets,
+            message_index_length=self._tell - idx_start, compression=self.compression,
+            compressed_size=len(comp), uncompressed_size=len(raw)))
+        self._chunk = bytearray()
+        self._chunk_index = defaultdict(list)
+        self._chunk_t0 = None
+        self._chunk_t1 = 0
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        if self.chunked:
+            self._finish_chunk()
+        self._raw(_build(DataEnd(data_section_crc=0)))
+        summary_start = self._tell
+        offsets = []
+
+        def group(opcode, records):
+            if not records:
+                return
+            g0 = self._tell
+            for r in records:
+                self._raw(_build(r))
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=g0,
+                                         group_length=self._tell - g0))
+        group(Opcode.SCHEMA, self._schemas)
+        group(Opcode.CHANNEL, self._channels)
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=self.message_count, schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=0,
+            metadata_count=self.metadata_count, chunk_count=len(self._chunk_indexes),
+            message_start_time=self.t_start or 0, message_end_time=self.t_end,
+            channel_message_counts=dict(self.counts))])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offset_start = self._tell
+        for o in offsets:
+            self._raw(_build(o))
+        # Footer with the summary CRC over summary start .. the footer's summary_crc field
+        self._flush()
+        footer_head = _REC.pack(Opcode.FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(offset_start)
+        with open(self.path, 'rb') as f:
+            f.seek(summary_start)
+            crc = zlib.crc32(f.read() + footer_head)
+        self._raw(footer_head + _U32.pack(crc) + MAGIC)
+        self._flush()
+        os.close(self._fd)
+        self._closed = True
+
+    def abandon(self) -> None:
+        """Close without flushing the buffer or writing a summary, as a killed process leaves
+        the file (crash-recovery tests)."""
+        os.close(self._fd)
+        self._closed = True
+
+
+# ------------------------------------------------------------------------------ reading
+@dataclass
+class ReadReport:
+    truncated: bool = False
+    error: str = ''
+    metadata: dict = field(default_factory=dict)
+
+
+@dataclass
+class Msg:
+    channel_id: int
+    sequence: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+def _parse_records(mv: memoryview, start: int, end: int, rep: ReadReport, *, top: bool):
+    """Yield (opcode, content memoryview) of the records in mv[start:end]."""
+    o = start
+    while o < end:
+        if o + 9 > end:
+            raise EOFError(f'record header cut at byte {o}')
+        op, ln = _REC.unpack_from(mv, o)
+        if o + 9 + ln > end:
+            raise EOFError(f'record (opcode 0x{op:02x}, {ln} bytes) cut at byte {o}')
+        yield op, mv[o + 9:o + 9 + ln]
+        o += 9 + ln
+        if top and op == Opcode.FOOTER:
+            return
+
+
+def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator:
+    """Schema, Channel, Metadata and :class:`Msg` records of an MCAP file, in file order."""
+    rep = report if report is not None else ReadReport()
+    with open(path, 'rb') as f:
+        size = os.fstat(f.fileno()).st_size
+        if size < len(MAGIC):
+            rep.truncated, rep.error = True, 'file shorter than the MCAP magic'
+            return
+        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        mv = memoryview(mm)
+        try:
+            if bytes(mv[:8]) != MAGIC:
+                rep.truncated, rep.error = True, 'not an MCAP file (bad magic)'
+                return
+            ended = yield from _iter(mv, 8, size, rep, top=True)
+            if not ended:
+                rep.truncated = True
+                rep.error = 'the file ends without its Data End record (the writer did not finish)'
+
+        except (EOFError, ValueError, struct.error, zlib.error) as exc:
+            rep.truncated = True
+            rep.error = str(exc)
+        except Exception as exc:  # noqa: BLE001 - e.g. zstd errors on a damaged chunk
+            rep.truncated = True
+            rep.error = f'{type(exc).__name__}: {exc}'
+        finally:
+            mv.release()
+            mm.close()
+
+
+def _iter(mv, start, end, rep, top):
+    from mcap.data_stream import ReadDataStream
+    import io
+    for op, c in _parse_records(mv, start, end, rep, top=top):
+        if op == Opcode.MESSAGE:
+            ch, seq, lt, pt = struct.unpack_from('<HIQQ', c, 0)
+            yield Msg(ch, seq, lt, pt, bytes(c[22:]))
+        elif op == Opcode.CHUNK:
+            t0, t1, usize, crc = _CHUNK_HEAD.unpack_from(c, 0)
+            (nlen,) = _U32.unpack_from(c, 28)
+            comp = bytes(c[32:32 + nlen]).decode()
+            (clen,) = _U64.unpack_from(c, 32 + nlen)
+            data = c[40 + nlen:40 + nlen + clen]
+            if len(data) != clen:
+                raise EOFError('chunk data cut')
+            if comp == 'zstd':
+                import zstandard
+                raw = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=usize)
+            elif comp == 'lz4':
+                import lz4.frame
+                raw = lz4.frame.decompress(bytes(data))
+            elif comp == '':
+                raw = bytes(data)
+            else:
+                raise ValueError(f'unsupported chunk compression {comp!r}')
+            if crc and zlib.crc32(raw) != crc:
+                raise ValueError('chunk CRC mismatch')
+            yield from _iter(memoryview(raw), 0, len(raw), rep, top=False)
+        elif op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
+            stream = ReadDataStream(io.BytesIO(bytes(c)))
+            rec = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}[op]
+            yield rec.read(stream)
+        elif op == Opcode.DATA_END and top:
+            return True
+    return False

@@ -1,0 +1,29 @@
+"""``gw_composed``: every node of a run in one process, on one executor (layout
+``composed``). The node list and each node's ROS arguments come from the launcher's spec
+file, so the nodes load exactly the parameters they load as separate processes."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ..launch.spec import read_spec
+from .lockstep import run_nodes
+
+
+def load_class(entry: str):
+    module, _, name = entry.partition(':')
+    return getattr(importlib.import_module(module), name)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(prog='gw_composed', description=__doc__)
+    ap.add_argument('--spec', required=True, help='launch spec JSON written by gw_run')
+    args, _ = ap.parse_known_args()
+    specs = read_spec(args.spec)
+    factories = [lambda s=s: load_class(s.entry)(cli_args=s.ros_args) for s in specs]
+    sys.exit(run_nodes(factories, args=[sys.argv[0]]))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,176 @@
+"""Sensor models (no middleware): star tracker (eqs 4-5), GRS readout (eq 6), MOSA2 angle
+(eq 7), CCD and QPD/DWS angle of arrival (eq 15).
+
+Each model is built from the nested parameters and seeded at ``reset`` from
+(run seed, spacecraft, sensor) through :mod:`gw_dynamics.seeds`; ``measure`` maps the truth
+of one step to one measurement. White noise of amplitude spectral density ``asd`` sampled
+at ``fs`` has a per-sample standard deviation ``asd * sqrt(fs / 2)``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import geometry as G
+from . import quaternion as Q
+from .params import ConfigError, get_bool, get_float, get_vector
+from .seeds import stream
+
+
+def white_sigma(asd: float, fs_hz: float) -> float:
+    """Per-sample standard deviation of white noise of one-sided ASD ``asd`` sampled at fs."""
+    return asd * math.sqrt(fs_hz / 2.0)
+
+
+# ---------------------------------------------------------------------------- star tracker
+@dataclass
+class StarTrackerParams:
+    mean_abs_error_rad: float      # per-axis mean |error| (reference paper Table 2: 5.0e-6)
+    boresight_b: np.ndarray
+    sun_exclusion_rad: float
+    body_exclusion_rad: float
+    fov_half_rad: tuple[float, float]
+
+    @property
+    def sigma_rad(self) -> float:
+        # mean |N(0, s)| = s sqrt(2/pi)
+        return self.mean_abs_error_rad * math.sqrt(math.pi / 2.0)
+
+    @classmethod
+    def from_params(cls, p) -> 'StarTrackerParams':
+        b = np.array(get_vector(p, 'sensors.star_tracker.boresight_b', 3))
+        if not np.linalg.norm(b) > 0:
+            raise ConfigError('sensors.star_tracker.boresight_b must be non-zero')
+        fov = get_vector(p, 'sensors.star_tracker.fov_deg', 2)
+        return cls(
+            mean_abs_error_rad=get_float(p, 'sensors.star_tracker.mean_abs_error_rad', positive=True),
+            boresight_b=b / np.linalg.norm(b),
+            sun_exclusion_rad=math.radians(get_float(p, 'sensors.star_tracker.sun_exclusion_deg', min=0.0, max=180.0)),
+            body_exclusion_rad=math.radians(get_float(p, 'sensors.star_tracker.body_exclusion_deg', min=0.0, max=180.0)),
+            fov_half_rad=(math.radians(fov[0]) / 2, math.radians(fov[1]) / 2),
+        )
+
+
+class StarTracker:
+    STATUS_OK, STATUS_SUN, STATUS_BODY = 0, 1, 2
+
+    def __init__(self, params: StarTrackerParams):
+        self.p = params
+
+    def reset(self, seed: int, sc: int) -> None:
+        self.rng = stream(seed, sc, 'star_tracker')
+
+    def measure(self, q_bi: np.ndarray, sun_dir_i: np.ndarray | None = None,
+                bright_dirs_i: list[np.ndarray] = ()) -> tuple[np.ndarray, bool, int]:
+        """(q_bi_meas, valid, status). ``sun_dir_i``: unit vector SC -> Sun (inertial)."""
+        noise = self.rng.normal(0.0, self.p.sigma_rad, 3)      # drawn every step: the stream
+        r_ib = Q.dcm(q_bi)                                      # does not depend on validity
+        bore_i = r_ib @ self.p.boresight_b
+        if sun_dir_i is not None and math.acos(max(-1.0, min(1.0, float(bore_i @ sun_dir_i)))) \
+                < self.p.sun_exclusion_rad:
+            return Q.IDENTITY.copy(), False, self.STATUS_SUN
+        for d in bright_dirs_i:
+            if math.acos(max(-1.0, min(1.0, float(bore_i @ d)))) < self.p.body_exclusion_rad:
+                return Q.IDENTITY.copy(), False, self.STATUS_BODY
+        return Q.mul(q_bi, Q.from_rotvec(noise)), True, self.STATUS_OK
+
+
+# ---------------------------------------------------------------------------- GRS readout
+@dataclass
+class GrsParams:
+    pos_asd_m: np.ndarray          # per axis [m/sqrt(Hz)]
+    ang_asd_rad: np.ndarray        # per axis [rad/sqrt(Hz)]
+
+    @classmethod
+    def from_params(cls, p) -> 'GrsParams':
+        pos = np.array(get_vector(p, 'sensors.grs.position_asd_m', 3))
+        ang = np.array(get_vector(p, 'sensors.grs.angle_asd_rad', 3))
+        if np.any(pos <= 0) or np.any(ang <= 0):
+            raise ConfigError('sensors.grs noise levels must be positive')
+        return cls(pos, ang)
+
+
+class GrsReadout:
+    def __init__(self, params: GrsParams, fs_hz: float):
+        self.p = params
+        self.sig = np.concatenate([white_sigma(1.0, fs_hz) * params.pos_asd_m,
+                                   white_sigma(1.0, fs_hz) * params.ang_asd_rad])
+
+    def reset(self, seed: int, sc: int) -> None:
+        self.rng = stream(seed, sc, 'grs_readout')
+
+    def measure(self, tm_pose: np.ndarray) -> np.ndarray:
+        """tm_pose: (2, 6) [r_h_m, phi_h_rad] of TM1, TM2 -> measured (2, 6)."""
+        return tm_pose + self.rng.normal(0.0, 1.0, (2, 6)) * self.sig
+
+
+# ---------------------------------------------------------------------------- MOSA angle
+class MosaAngleSensor:
+    def __init__(self, asd_rad: float, fs_hz: float):
+        if not asd_rad > 0:
+            raise ConfigError('sensors.mosa_angle.asd_rad must be > 0')
+        self.sigma = white_sigma(asd_rad, fs_hz)
+
+    def reset(self, seed: int, sc: int) -> None:
+        self.rng = stream(seed, sc, 'mosa_angle')
+
+    def measure(self, alpha_rad: float) -> float:
+        return float(alpha_rad + self.rng.normal(0.0, self.sigma))
+
+
+# ---------------------------------------------------------------------------- angle of arrival
+@dataclass
+class AoaParams:
+    fov_half_rad: float            # half width of the square field of view (each axis)
+    noise_rad: float               # 1-sigma per axis per sample
+    threshold_w: float             # minimum received power for a detection
+    aperture_m2: float             # receiving telescope area
+
+    @classmethod
+    def from_params(cls, p, which: str) -> 'AoaParams':
+        d = get_float(p, 'payload.telescope_diameter_m', positive=True)
+        return cls(
+            fov_half_rad=get_float(p, f'sensors.{which}.fov_half_rad', positive=True),
+            noise_rad=get_float(p, f'sensors.{which}.noise_rad', min=0.0),
+            threshold_w=get_float(p, f'sensors.{which}.threshold_w', min=0.0),
+            aperture_m2=math.pi * d * d / 4.0)
+
+
+class AoaSensor:
+    """CCD or QPD: measures [lambda, eta] of the beam arriving at each bench."""
+
+    def __init__(self, params: AoaParams, name: str):
+        self.p = params
+        self.name = name
+
+    def reset(self, seed: int, sc: int) -> None:
+        self.rng = stream(seed, sc, self.name)
+
+    def measure(self, q_bi, alpha_mosa2_rad, beams) -> tuple[list[bool], np.ndarray, np.ndarray, np.ndarray]:
+        """beams: per bench (present, k_from_i, intensity_w_m2) -> (detected[2], lambda[2],
+        eta[2], power_w[2])."""
+        noise = self.rng.normal(0.0, self.p.noise_rad, (2, 2))
+        det = [False, False]
+        lam = np.zeros(2)
+        eta = np.zeros(2)
+        pw = np.zeros(2)
+        for i, (present, k_from_i, intensity) in enumerate(beams):
+            if not present:
+                continue
+            power = float(intensity) * self.p.aperture_m2
+            l_, e_, v_t = G.aoa_of_direction(np.asarray(k_from_i), q_bi, i + 1, alpha_mosa2_rad)
+            if v_t[0] <= 0 or abs(l_) > self.p.fov_half_rad or abs(e_) > self.p.fov_half_rad:
+                continue
+            pw[i] = power
+            if power < self.p.threshold_w:
+                continue
+            det[i] = True
+            lam[i] = l_ + noise[i, 0]
+            eta[i] = e_ + noise[i, 1]
+        return det, lam, eta, pw
+
+
+__all__ = ['StarTracker', 'StarTrackerParams', 'GrsReadout', 'GrsParams', 'MosaAngleSensor',
+           'AoaSensor', 'AoaParams', 'white_sigma', 'get_bool']

@@ -1,0 +1,117 @@
+"""Shards, merge into a rosbag2 bag, truncation recovery; readable by rosbags and mcap."""
+import os
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+from gw_dynamics.bag import ShardWriter, merge_shards, read_bag
+from gw_dynamics.codec import codec_for
+
+TYPE = 'gw_msgs/msg/MosaAngle'
+
+
+def msg(k, value):
+    c = codec_for(TYPE)
+    arr = c.template()
+    arr[0]['step'] = k
+    arr[0]['alpha_mosa2_rad'] = value
+    arr[0]['valid'] = True
+    return c.encode(k * 100_000_000, arr)
+
+
+def make_shards(d, n=200):
+    a = ShardWriter(d / 'sc_a__sensors.mcap', '/sc_a/sensors', flush_bytes=4096)
+    b = ShardWriter(d / 'link_delay.mcap', '/link_delay', flush_bytes=4096)
+    a.add_topic('/sc_a/sensors/mosa_angle', TYPE)
+    b.add_topic('/sc_a/link/x', TYPE)
+    b.add_topic('/sc_b/link/x', TYPE)
+    for k in range(n):
+        a.write('/sc_a/sensors/mosa_angle', k * 100_000_000, msg(k, k * 1.0))
+        a.advance(k * 100_000_000)
+        # b writes two topics out of order (one 5 steps ahead): the shard reorders
+        b.write('/sc_a/link/x', (k + 5) * 100_000_000, msg(k + 5, -k))
+        b.write('/sc_b/link/x', k * 100_000_000, msg(k, 2.0 * k))
+        b.advance(k * 100_000_000)
+    return a, b
+
+
+def test_merge_is_ordered_complete_and_readable(tmp_path):
+    a, b = make_shards(tmp_path)
+    a.close()
+    b.close()
+    res = merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag')
+    assert res.message_count == 600 and not res.truncated
+    assert res.topics['/sc_a/sensors/mosa_angle'] == {'type': TYPE, 'recorded': 200,
+                                                      'published': 200, 'published_complete': True}
+    times = [t for _, t, _ in read_bag(tmp_path / 'bag')]
+    assert times == sorted(times)
+    meta = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == 600 and meta['storage_identifier'] == 'mcap'
+    # the official mcap reader: summary, statistics, schemas
+    with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as f:
+        r = make_reader(f)
+        s = r.get_summary()
+        assert s.statistics.message_count == 600
+        assert {sc.name for sc in s.schemas.values()} == {TYPE}
+        assert all(sc.encoding == 'ros2msg' for sc in s.schemas.values())
+        assert 'MSG: std_msgs/Header' in next(iter(s.schemas.values())).data.decode()
+        assert all('topic_type_hash' in ch.metadata for ch in s.channels.values())
+        assert any(m.name == 'rosbag2' for m in r.iter_metadata())
+    # rosbags: opens the directory, decodes with the stored definitions
+    from rosbags.highlevel import AnyReader
+    with AnyReader([tmp_path / 'bag']) as rd:
+        vals = [rd.deserialize(raw, c.msgtype).alpha_mosa2_rad
+                for c, _, raw in rd.messages() if c.topic == '/sc_b/link/x']
+    assert vals == [2.0 * k for k in range(200)]
+
+
+def test_same_input_gives_identical_bag_bytes(tmp_path):
+    for d in ('x', 'y'):
+        (tmp_path / d).mkdir()
+        a, b = make_shards(tmp_path / d)
+        a.close()
+        b.close()
+        merge_shards(sorted((tmp_path / d).glob('*.mcap')), tmp_path / d / 'bag')
+    assert (tmp_path / 'x/bag/bag_0.mcap').read_bytes() == (tmp_path / 'y/bag/bag_0.mcap').read_bytes()
+
+
+def test_killed_writer_leaves_a_recoverable_prefix(tmp_path):
+    a, b = make_shards(tmp_path, n=400)
+    a.close()
+    # b is never closed (its process was SIGKILLed): only complete chunks reached the file
+    b.abandon()
+    res = merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag')
+    assert res.truncated == [str(tmp_path / 'link_delay.mcap')]
+    t = res.topics['/sc_b/link/x']
+    assert 0 < t['recorded'] < 400 and t['published_complete'] is False
+    assert res.topics['/sc_a/sensors/mosa_angle']['recorded'] == 400
+    # the recovered messages are an exact prefix
+    vals = [codec_for(TYPE).decode(d)[2]['alpha_mosa2_rad'] for tp, _, d in read_bag(tmp_path / 'bag')
+            if tp == '/sc_b/link/x']
+    assert vals == [2.0 * k for k in range(len(vals))]
+
+
+def test_truncated_bag_reads_its_prefix(tmp_path):
+    a, b = make_shards(tmp_path, n=2000)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=8192)
+    data = (tmp_path / 'bag' / 'bag_0.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[: len(data) // 2])
+    from gw_dynamics.bag import ShardContents
+    rep = ShardContents(cut)
+    n = sum(1 for _ in read_bag(cut, report=rep))
+    assert rep.truncated and 0 < n < 6000
+
+
+def test_watermark_violation_is_an_error(tmp_path):
+    w = ShardWriter(tmp_path / 's.mcap', '/n')
+    w.add_topic('/t', TYPE)
+    w.write('/t', 500, msg(0, 0.0))
+    w.advance(1000)
+    with pytest.raises(ValueError, match='earlier than the declared watermark'):
+        w.write('/t', 900, msg(0, 0.0))

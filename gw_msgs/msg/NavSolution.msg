@@ -1,0 +1,36 @@
+# Navigation and guidance output of one spacecraft for step `step`: attitude estimate,
+# pointing error fed to DFACS, point-ahead angles and payload commands.
+std_msgs/Header header
+uint64 step
+
+uint8 ESTIMATOR_MEKF = 0          # multiplicative EKF fused with GRS and MOSA sensors (paper 3.4)
+uint8 ESTIMATOR_STAR_TRACKER = 1  # raw star tracker, no filter
+uint8 ESTIMATOR_ST_KF = 2         # Kalman filter on the star tracker only
+uint8 ESTIMATOR_SMALL_ANGLE = 3   # small-angle pseudo-linear filter (paper ref. [12])
+uint8 ESTIMATOR_PASSTHROUGH = 4   # first-order smoothing of the measurements (backbone)
+
+uint8 POINTING_FROM_ATTITUDE = 0  # eqs 12-14 from the desired optical axes and the attitude
+uint8 POINTING_FROM_AOA = 1       # eq 18 from CCD/QPD angles of arrival on both benches
+
+uint8 estimator
+geometry_msgs/Quaternion q_bi_est     # estimated SC attitude (b relative to i)
+float64[3] omega_b_radps_est          # estimated SC rate in b [rad/s]
+float64 alpha_mosa2_rad_est           # estimated MOSA2 angle [rad]
+float64 omega_mosa2_radps_est         # estimated MOSA2 rate [rad/s]
+TestMassPose[2] tm_est                # estimated TM poses, housing frames
+float64[9] p_att_rad2                 # covariance of the attitude error vector (row-major 3x3) [rad^2]
+float64[32] p_diag                    # diagonal of the error-state covariance (units of each state squared)
+bool valid                            # false until the estimator is initialised
+
+uint8 pointing_source
+geometry_msgs/Quaternion q_bi_ref     # desired SC attitude
+float64[3] att_err_rad                # SC attitude pointing error (theta, phi, psi about x_b, y_b, z_b) [rad]
+float64 alpha_mosa2_err_rad           # MOSA2 pointing error [rad]
+float64 alpha_mosa2_ref_rad           # desired MOSA2 angle [rad]
+
+float64[2] paa_rad                    # point-ahead angle of bench 1, bench 2 (eq 9) [rad]
+float64[2] paa_inplane_rad            # in-plane component (eq 10), signed [rad]
+float64[2] paa_outplane_rad           # out-of-plane component (eq 11), signed [rad]
+float64[4] paam_cmd_rad               # PAAM command [b1 in, b1 out, b2 in, b2 out] [rad]
+bool[2] laser_cmd                     # laser on/off request per bench
+uint8[2] link_state                   # acquisition state of the link at bench 1 / 2 (AcquisitionStatus.STATE_*)

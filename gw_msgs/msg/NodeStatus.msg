@@ -1,0 +1,12 @@
+# Run-control status of a node, on /gw/status (reliable, transient local).
+std_msgs/Header header        # stamp = simulated time of the node's last completed step
+
+uint8 STATE_READY = 1         # all publishers matched, waiting for the start gate
+uint8 STATE_DONE = 2          # processed the final step
+uint8 STATE_FAULT = 3         # stopped: see topic and message
+
+string node                   # fully qualified node name, e.g. /sc_a/navigation
+uint8 state
+uint64 step
+string topic                  # topic the node was waiting on (FAULT)
+string message

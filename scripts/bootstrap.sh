@@ -1,0 +1,155 @@
+#!/usr/bin/env bash
+# gw-pointing environment bootstrap: one shared, idempotent set-up used by every script.
+#
+#   scripts/bootstrap.sh            set up (or check) everything, quietly when nothing changed
+#   scripts/bootstrap.sh --force    redo every step
+#
+# Steps, each skipped when its inputs have not changed since the last success:
+#   1. system tools (Python 3.11 with venv and headers, cmake, a C/C++ compiler, make):
+#      installed with apt-get when running as root, otherwise named in an error;
+#   2. a virtual environment in .venv/ (git-ignored) with the pinned wheels of
+#      scripts/requirements.txt + scripts/constraints.txt;
+#   3. the CMake path fix for the ROS wheels (their exported CMake files carry the wheel build
+#      machine's include paths);
+#   4. `colcon build` of ros_ws/ (its src/ links to the top-level packages).
+# Stamps live in .venv/.gw_stamps/. A lock serialises concurrent calls.
+set -euo pipefail
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$REPO/.venv"
+STAMPS="$VENV/.gw_stamps"
+FORCE=0
+[ "${1:-}" = "--force" ] && FORCE=1
+
+log() { printf '[bootstrap] %s\n' "$*" >&2; }
+die() { printf '[bootstrap] ERROR: %s\n' "$*" >&2; exit 1; }
+
+hash_files() {  # stable hash of the named files' paths and contents
+  (cd "$REPO" && for f in "$@"; do printf '%s\n' "$f"; cat "$f"; done) | sha256sum | cut -d' ' -f1
+}
+
+mkdir -p "$REPO/.cache"
+exec 9>"$REPO/.cache/bootstrap.lock"
+flock 9
+
+# ---------------------------------------------------------------- 1. system tools
+find_python() {
+  for py in python3.11 python3; do
+    if command -v "$py" >/dev/null 2>&1 &&
+       "$py" -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else 1)' 2>/dev/null; then
+      command -v "$py"; return 0
+    fi
+  done
+  return 1
+}
+
+missing_tools() {
+  local miss=()
+  local py
+  py="$(find_python || true)"
+  if [ -z "$py" ]; then
+    miss+=("python3.11")
+  else
+    "$py" -c 'import venv, ensurepip' 2>/dev/null || miss+=("python3-venv")
+    local inc
+    inc="$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+    [ -f "$inc/Python.h" ] || miss+=("python3-dev")
+  fi
+  command -v cmake >/dev/null 2>&1 || miss+=("cmake")
+  command -v g++ >/dev/null 2>&1 || miss+=("g++")
+  command -v gcc >/dev/null 2>&1 || miss+=("gcc")
+  command -v make >/dev/null 2>&1 || miss+=("make")
+  command -v flock >/dev/null 2>&1 || miss+=("util-linux")
+  printf '%s\n' "${miss[@]:-}"
+}
+
+MISSING="$(missing_tools | tr '\n' ' ' | xargs || true)"
+if [ -n "$MISSING" ]; then
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+    log "installing system packages: $MISSING"
+    pkgs=()
+    for m in $MISSING; do
+      case "$m" in
+        python3.11) pkgs+=(python3 python3-venv python3-dev) ;;
+        *) pkgs+=("$m") ;;
+      esac
+    done
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${pkgs[@]}" >/dev/null
+    MISSING="$(missing_tools | tr '\n' ' ' | xargs || true)"
+    [ -z "$MISSING" ] || die "still missing after apt-get: $MISSING"
+  else
+    die "missing system tools: $MISSING. Install them (Debian: apt-get install python3 python3-venv python3-dev cmake g++ make) or run this script as root."
+  fi
+fi
+PYTHON="$(find_python)"
+
+# ---------------------------------------------------------------- 2. virtual environment
+if [ ! -x "$VENV/bin/python" ]; then
+  log "creating virtual environment .venv with $PYTHON"
+  "$PYTHON" -m venv "$VENV"
+fi
+mkdir -p "$STAMPS"
+PIP_HASH="$(hash_files scripts/requirements.txt scripts/constraints.txt)"
+if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/pip" 2>/dev/null || true)" != "$PIP_HASH" ]; then
+  log "installing pinned wheels (first time: ~1-2 min)"
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+      -r "$REPO/scripts/requirements.txt" -c "$REPO/scripts/constraints.txt" 2>&1 |
+    grep -v "is ignored: it is neither a file nor a directory" >&2 || true
+  "$VENV/bin/python" -c "import rclpy, numpy, scipy, mcap, control, slycot, erfa, rosbags, yaml" ||
+    die "the virtual environment is incomplete after pip install (see messages above)"
+  rm -f "$STAMPS/cmake" "$STAMPS/colcon"
+  echo "$PIP_HASH" > "$STAMPS/pip"
+fi
+
+# ---------------------------------------------------------------- 3. CMake path fix
+if [ $FORCE = 1 ] || [ ! -f "$STAMPS/cmake" ]; then
+  PYINC="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+  NPINC="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
+  n=0
+  for f in $(grep -l "/opt/python/cp311-cp311" "$VENV"/share/*/cmake/*.cmake 2>/dev/null || true); do
+    sed -i -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$NPINC#g" \
+           -e "s#/opt/python/cp311-cp311/include/python3.11#$PYINC#g" "$f"
+    n=$((n + 1))
+  done
+  log "CMake path fix applied to $n files"
+  touch "$STAMPS/cmake"
+fi
+
+# ---------------------------------------------------------------- 4. colcon build
+# Rebuild when anything colcon installs (not only Python sources, which are symlinked) changes:
+# package manifests, setup files, message definitions, config files.
+PKG_DIRS=$(cd "$REPO" && for p in gw_msgs gw_dynamics gw_navigation gw_dfacs; do if [ -d "$p" ]; then echo "$p"; fi; done)
+# shellcheck disable=SC2086
+BUILD_INPUTS=$(cd "$REPO" && find $PKG_DIRS \
+    \( -name __pycache__ -o -name test -o -name '*.egg-info' \) -prune -o -type f \
+    \( -name package.xml -o -name setup.py -o -name setup.cfg -o -name CMakeLists.txt \
+       -o -name '*.msg' -o -path '*/resource/*' -o -path '*/config/*' \) -print | LC_ALL=C sort)
+# shellcheck disable=SC2086
+COLCON_HASH="$( (echo "$REPO"; hash_files $BUILD_INPUTS; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1)"
+if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/colcon" 2>/dev/null || true)" != "$COLCON_HASH" ] ||
+   [ ! -f "$REPO/ros_ws/install/setup.bash" ]; then
+  log "colcon build of ros_ws (first time: ~1 min)"
+  mkdir -p "$REPO/ros_ws/src"
+  # A removed or renamed message or console script would survive in the install space:
+  # when the set of such files changes, rebuild those packages from scratch.
+  MSG_SET="$(cd "$REPO" && ls gw_msgs/msg; grep -h "=.*:main" gw_*/setup.py 2>/dev/null)"
+  if [ "$(cat "$STAMPS/msgset" 2>/dev/null || true)" != "$MSG_SET" ]; then
+    rm -rf "$REPO/ros_ws/build" "$REPO/ros_ws/install"
+  fi
+  for p in gw_msgs gw_dynamics gw_navigation gw_dfacs; do
+    if [ -d "$REPO/$p" ]; then ln -sfn "../../$p" "$REPO/ros_ws/src/$p"; fi
+  done
+  (
+    cd "$REPO/ros_ws"
+    export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
+    export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
+    export COLCON_LOG_PATH="$REPO/ros_ws/log"
+    unset PYTHONPATH
+    "$VENV/bin/colcon" build --symlink-install --event-handlers console_direct- \
+        --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
+        > "$REPO/.cache/colcon_build.log" 2>&1
+  ) || { tail -n 40 "$REPO/.cache/colcon_build.log" >&2; die "colcon build failed (full log: .cache/colcon_build.log)"; }
+  echo "$COLCON_HASH" > "$STAMPS/colcon"
+  printf '%s' "$MSG_SET" > "$STAMPS/msgset"
+fi

@@ -1,0 +1,23 @@
+# Source this file (bash) to use the gw-pointing environment in a shell:
+#   . scripts/env.sh
+# It runs the idempotent bootstrap (a few seconds when nothing changed), activates the venv
+# and the colcon workspace, and sets the ROS environment the scripts and tests rely on.
+_gw_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+if [ -z "${GW_SKIP_BOOTSTRAP:-}" ]; then
+  "$_gw_repo/scripts/bootstrap.sh" || return 1 2>/dev/null || exit 1
+fi
+export GW_REPO="$_gw_repo"
+export VIRTUAL_ENV="$_gw_repo/.venv"
+export PATH="$VIRTUAL_ENV/bin:$PATH"
+# setup.bash keeps the venv out of AMENT_PREFIX_PATH unless it is there before sourcing.
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+export CMAKE_PREFIX_PATH="$VIRTUAL_ENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
+_gw_u=0; case $- in *u*) _gw_u=1; set +u;; esac
+# shellcheck disable=SC1091
+. "$_gw_repo/ros_ws/install/setup.bash"
+[ $_gw_u = 1 ] && set -u
+unset _gw_u
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$_gw_repo/.cache/ros_log}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+unset _gw_repo

@@ -1,0 +1,67 @@
+"""Start runs through the user-facing scripts."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@dataclass
+class Run:
+    """A finished (or killed) run: its directory, exit code, console output, summary."""
+    dir: Path
+    returncode: int
+    stdout: str
+    stderr: str
+    wall_s: float
+
+    @property
+    def summary(self) -> dict:
+        return json.loads((self.dir / 'summary.json').read_text())
+
+    @property
+    def bag_dir(self) -> Path:
+        return self.dir / 'bag'
+
+    def bag(self):
+        from .bagview import Bag
+        return Bag(self.bag_dir)
+
+    def check_ok(self) -> 'Run':
+        if self.returncode != 0:
+            raise AssertionError(f'run failed (rc={self.returncode}):\n{self.stderr[-4000:]}')
+        return self
+
+
+def _env():
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return env
+
+
+def start(out: Path, *args: str, script: str = 'run.sh') -> subprocess.Popen:
+    """Start ``scripts/<script> --out OUT ARGS`` without waiting."""
+    cmd = [str(REPO / 'scripts' / script), '--out', str(out), '--quiet', *args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(), start_new_session=True)
+
+
+def finish(proc: subprocess.Popen, out: Path, t0: float, timeout: float = 600) -> Run:
+    try:
+        so, se = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        so, se = proc.communicate()
+        raise AssertionError(f'run did not end within {timeout} s:\n{se[-4000:]}')
+    return Run(Path(out), proc.returncode, so, se, time.monotonic() - t0)
+
+
+def run(out: Path, *args: str, timeout: float = 600, script: str = 'run.sh') -> Run:
+    """Run ``scripts/run.sh --out OUT ARGS`` to completion."""
+    t0 = time.monotonic()
+    return finish(start(out, *args, script=script), out, t0, timeout)

@@ -1,0 +1,130 @@
+"""The ROS 2 backbone end to end: real processes started through scripts/run.sh.
+
+Asserts on the recorded bags: every per-step topic holds every step in order with simulated
+stamps; distributed and composed layouts give identical payloads; the same seed repeats and
+another seed differs; a killed navigation process ends the run non-zero with the node and
+the topic named and a readable bag; two runs at once do not cross-talk.
+"""
+import json
+import os
+import signal
+import time
+
+import pytest
+
+from gwtest import Bag, run, start
+from gwtest.checks import PER_STEP_TOPICS, assert_every_step, per_step_topics
+from gwtest.runner import finish
+
+DURATION = '30'
+N_STEPS = 300
+STEP_NS = 100_000_000
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory):
+    """Four runs of the smoke scenario: distributed seed 1, composed seed 1, distributed
+    seed 2, and two distributed seed-1 runs started at the same time."""
+    base = tmp_path_factory.mktemp('backbone')
+    out = {}
+    common = ('--scenario', 'smoke', '--duration', DURATION, '--no-report')
+    out['dist'] = run(base / 'dist', *common, '--seed', '1').check_ok()
+    out['composed'] = run(base / 'composed', *common, '--seed', '1', '--layout', 'composed').check_ok()
+    out['seed2'] = run(base / 'seed2', *common, '--seed', '2').check_ok()
+    t0 = time.monotonic()
+    p1 = start(base / 'twin1', *common, '--seed', '1')
+    p2 = start(base / 'twin2', *common, '--seed', '1')
+    out['twin1'] = finish(p1, base / 'twin1', t0).check_ok()
+    out['twin2'] = finish(p2, base / 'twin2', t0).check_ok()
+    return out
+
+
+def test_every_step_topic_holds_every_step_in_order(runs):
+    r = runs['dist']
+    bag = r.bag()
+    topics = per_step_topics('abc')
+    assert set(topics) <= set(bag.topics()), set(topics) - set(bag.topics())
+    for topic in topics:
+        assert_every_step(bag.history(topic), N_STEPS, STEP_NS)
+
+
+def test_summary_accounts_for_every_message(runs):
+    s = runs['dist'].summary
+    assert s['status'] == 'ok' and s['errors'] == []
+    assert s['seed'] == 1 and s['layout'] == 'distributed' and s['n_steps'] == N_STEPS
+    assert s['sim_s'] == pytest.approx(N_STEPS * 0.1)
+    assert s['wall_s'] > 0 and s['real_time_factor'] > 0
+    roles = sorted({n['role'] for n in s['nodes']})
+    assert roles == ['dfacs', 'link_delay', 'navigation', 'plant', 'recorder', 'sensors']
+    assert len(s['nodes']) == 14 and len({n['pid'] for n in s['nodes']}) == 14
+    topics = s['bag']['topics']
+    for t in per_step_topics('abc'):
+        assert topics[t]['published'] == topics[t]['recorded'] == N_STEPS, (t, topics[t])
+    assert s['bag']['lost'] == {} and s['bag']['truncated_shards'] == []
+    assert sum(t['recorded'] for t in topics.values()) == s['bag']['message_count']
+    meta = (runs['dist'].bag_dir / 'metadata.yaml').read_text()
+    assert 'storage_identifier: mcap' in meta
+
+
+def test_layouts_give_identical_payloads(runs):
+    a = runs['dist'].bag().payloads()
+    b = runs['composed'].bag().payloads()
+    assert set(a) == set(b)
+    for topic in a:
+        assert a[topic] == b[topic], f'{topic} differs between distributed and composed'
+    assert runs['composed'].summary['layout'] == 'composed'
+    assert len({n['pid'] for n in runs['composed'].summary['nodes']}) == 1
+
+
+def test_same_seed_repeats_other_seed_differs(runs):
+    a = runs['dist'].bag().payloads()
+    c = runs['seed2'].bag().payloads()
+    for topic in a:
+        if topic.endswith('/sensors/frame'):
+            assert a[topic] != c[topic], f'{topic} identical with another seed'
+    # noise-free topics do not depend on the seed before the loop closes on the noise
+    assert a['/clock'] == c['/clock']
+
+
+def test_concurrent_runs_do_not_cross_talk(runs):
+    a = runs['dist'].bag().payloads()
+    for k in ('twin1', 'twin2'):
+        b = runs[k].bag().payloads()
+        assert set(a) == set(b)
+        for topic in a:
+            assert a[topic] == b[topic], f'{topic} of {k} differs from the solo run'
+    assert runs['twin1'].summary['domain_id'] != runs['twin2'].summary['domain_id']
+
+
+def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
+    out = tmp_path / 'killed'
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report',
+                 '--timeout', '4')
+    prog = out / '.run' / 'progress' / 'sc_a__navigation.json'
+    deadline = time.monotonic() + 180
+    pid = None
+    while time.monotonic() < deadline:
+        try:
+            p = json.loads(prog.read_text())
+            if p['started'] and p['next_step'] > 50:
+                pid = p['pid']
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.2)
+    assert pid, 'navigation never made progress'
+    os.kill(pid, signal.SIGKILL)
+    r = finish(proc, out, t0, timeout=180)
+    assert r.returncode == 1, r.stderr[-3000:]
+    assert '/sc_a/navigation' in r.stderr and 'SIGKILL' in r.stderr
+    assert '/sc_a/navigation/solution' in r.stderr           # the topic /sc_a/dfacs waited on
+    s = r.summary
+    assert s['status'] == 'failed'
+    assert any('/sc_a/dfacs' in e and '/sc_a/navigation/solution' in e for e in s['errors'])
+    # the bag is closed and readable; the killed node's shard is recovered up to its last chunk
+    bag = Bag(r.bag_dir)
+    h = bag.history('/sc_a/plant/truth')
+    assert len(h) > 50 and h.steps == list(range(len(h)))
+    assert s['bag']['truncated_shards'] == ['.shards/sc_a__navigation.mcap']
+    assert 0 < len(bag.history('/sc_a/navigation/solution')) <= len(h)
