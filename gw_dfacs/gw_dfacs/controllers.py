@@ -1,8 +1,17 @@
 """Control laws (no middleware).
 
-Backbone version: a PD attitude law per body axis and a PD MOSA2 law. The H-infinity
-mixed-sensitivity design, the test-mass loops and the thruster allocation replace it
-(docs/architecture.md, "DFACS").
+Every loop is a discrete PID on an estimated error and its estimated rate, with gains set by
+a bandwidth (natural frequency w_n, damping zeta, integral corner w_n / 10):
+u = -J (w_n^2 e + 2 zeta w_n de + (w_n^3 / 10) int e). Loops of the drag-free and attitude
+control system (DFACS):
+
+- SC attitude (3 axes) -> thruster torque;
+- MOSA2 angle -> MOSA2 drive torque;
+- drag-free: TM1's position in its housing -> thruster force (the SC follows TM1);
+- suspension: TM2's position -> GRS forces on TM2; TM1/TM2 attitude -> GRS torques.
+
+The attitude and MOSA2 loops are replaced by the H-infinity design (hinf.py) when
+``dfacs.attitude.law`` is ``hinf``.
 """
 from __future__ import annotations
 
@@ -15,34 +24,64 @@ from gw_dynamics.params import get_float, get_vector
 
 
 @dataclass
-class PdParams:
-    inertia_b_kgm2: np.ndarray
-    mosa2_inertia_kgm2: float
-    att_bandwidth_hz: float
-    mosa_bandwidth_hz: float
+class PidGains:
+    kp: float
+    kd: float
+    ki: float
+
+    @classmethod
+    def from_bandwidth(cls, f_hz: float, zeta: float, integral: bool = True) -> 'PidGains':
+        wn = 2 * math.pi * f_hz
+        return cls(wn * wn, 2 * zeta * wn, wn ** 3 / 10.0 if integral else 0.0)
+
+
+class Pid:
+    """u = -inertia * (kp e + kd de + ki int e), per component."""
+
+    def __init__(self, gains: PidGains, inertia, dt_s: float, n: int):
+        self.g = gains
+        self.inertia = np.asarray(inertia, dtype=float) * np.ones(n)
+        self.dt = dt_s
+        self.integral = np.zeros(n)
+
+    def __call__(self, e, de) -> np.ndarray:
+        e = np.asarray(e, dtype=float)
+        self.integral += e * self.dt
+        return -self.inertia * (self.g.kp * e + self.g.kd * np.asarray(de) + self.g.ki * self.integral)
+
+
+@dataclass
+class LoopConfig:
+    attitude_hz: float
+    mosa_hz: float
+    dragfree_hz: float
+    suspension_hz: float
+    tm_attitude_hz: float
     damping: float
 
     @classmethod
-    def from_params(cls, p) -> 'PdParams':
-        return cls(np.array(get_vector(p, 'spacecraft.inertia_diag_kgm2', 3)),
-                   get_float(p, 'spacecraft.mosa.inertia_zz_kgm2', positive=True),
-                   get_float(p, 'dfacs.pd.attitude_bandwidth_hz', positive=True),
-                   get_float(p, 'dfacs.pd.mosa_bandwidth_hz', positive=True),
-                   get_float(p, 'dfacs.pd.damping', positive=True))
+    def from_params(cls, p) -> 'LoopConfig':
+        g = lambda n: get_float(p, f'dfacs.bandwidth_hz.{n}', positive=True, max=1.0)  # noqa: E731
+        return cls(g('attitude'), g('mosa2'), g('dragfree'), g('suspension'), g('tm_attitude'),
+                   get_float(p, 'dfacs.damping', positive=True))
 
 
-class PdController:
-    def __init__(self, params: PdParams):
-        self.p = params
-        wn = 2 * math.pi * params.att_bandwidth_hz
-        self.kp, self.kd = wn * wn, 2 * params.damping * wn
-        wm = 2 * math.pi * params.mosa_bandwidth_hz
-        self.kpm, self.kdm = wm * wm, 2 * params.damping * wm
+class Dfacs:
+    """All DFACS loops of one spacecraft."""
 
-    def torque(self, att_err_rad, rate_err_radps) -> np.ndarray:
-        return -self.p.inertia_b_kgm2 * (self.kp * np.asarray(att_err_rad) +
-                                         self.kd * np.asarray(rate_err_radps))
-
-    def mosa_torque(self, alpha_err_rad, omega_alpha_radps) -> float:
-        return float(-self.p.mosa2_inertia_kgm2 * (self.kpm * alpha_err_rad +
-                                                   self.kdm * omega_alpha_radps))
+    def __init__(self, cfg: LoopConfig, p, dt_s: float):
+        inertia = np.array(get_vector(p, 'spacecraft.inertia_diag_kgm2', 3))
+        j_m = get_vector(p, 'spacecraft.mosa2.inertia_diag_kgm2', 3)[2]
+        c = get_vector(p, 'spacecraft.mosa2.com_from_pivot_t2_m', 3)
+        m_m = get_float(p, 'spacecraft.mosa2.mass_kg', positive=True)
+        m_t = get_float(p, 'spacecraft.tm.mass_kg', positive=True)
+        j_t = get_float(p, 'spacecraft.tm.inertia_kgm2', positive=True)
+        m_sys = get_float(p, 'spacecraft.mass_kg', positive=True) + m_m + 2 * m_t
+        j_pivot = j_m + m_m * (c[0] ** 2 + c[1] ** 2)
+        z = cfg.damping
+        self.att = Pid(PidGains.from_bandwidth(cfg.attitude_hz, z), inertia, dt_s, 3)
+        self.mosa = Pid(PidGains.from_bandwidth(cfg.mosa_hz, z), j_pivot, dt_s, 1)
+        self.dragfree = Pid(PidGains.from_bandwidth(cfg.dragfree_hz, z), m_sys, dt_s, 3)
+        self.susp = Pid(PidGains.from_bandwidth(cfg.suspension_hz, z), m_t, dt_s, 3)
+        self.tm_att = Pid(PidGains.from_bandwidth(cfg.tm_attitude_hz, z, integral=False), j_t, dt_s, 6)
+        self.m_t, self.j_t = m_t, j_t

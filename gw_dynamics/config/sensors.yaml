@@ -5,7 +5,7 @@
         mean_abs_error_rad: 5.0e-6     # per-axis mean |error| of reference paper Table 2 (e_m);
                                        # sigma = 5.0e-6 * sqrt(pi/2) = 6.27 urad (Table 1: 15 urad ~ 2.4 sigma)
         fov_deg: [17.5, 13.5]          # Table 1
-        boresight_b: [0.0, 0.0, -1.0]  # on the anti-Sun face (the Sun is ~30 deg from +z_b)
+        boresight_b: [0.0, 0.0, 1.0]   # on the anti-Sun face: z_b (eq 12 orientation) points ~150 deg from the Sun
         sun_exclusion_deg: 30.0        # typical star tracker Sun exclusion half angle
         body_exclusion_deg: 15.0       # bright planets / Earth-Moon exclusion half angle
       grs:

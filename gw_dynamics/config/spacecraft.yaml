@@ -1,16 +1,58 @@
-# Physical parameters of the spacecraft, shared by the plant (truth) and by the navigation
-# and DFACS models. Sources: reference paper Table 1 unless noted.
+# Physical parameters of the spacecraft: one source of truth for the plant (truth) and for the
+# models inside navigation and DFACS. Sources: the reference paper's Table 1 unless noted;
+# what the paper leaves out comes from public LISA / LISA Pathfinder (LPF) values or is an
+# engineering assumption, said so on each line.
 /**:
   ros__parameters:
     spacecraft:
-      mass_kg: 700.0                              # Table 1
-      inertia_diag_kgm2: [450.0, 450.0, 450.0]    # Table 1
-      mosa:
-        inertia_zz_kgm2: 2.0                      # MOSA2 about its pivot (z_b); assumed: ~50 kg
-                                                  # assembly, ~0.2 m radius of gyration (LISA MOSA class)
+      mass_kg: 700.0                               # platform (with MOSA1), Table 1
+      inertia_diag_kgm2: [450.0, 450.0, 450.0]     # platform about its CoM, frame b, Table 1
+      mosa2:
+        mass_kg: 20.0                              # assumed: telescope + optical bench + GRS of one MOSA
+        inertia_diag_kgm2: [0.3, 0.8, 0.8]         # about its CoM, frame T2 (elongated along the optical axis); assumed
+        pivot_b_m: [0.0433, -0.025, 0.0]           # pivot 5 cm from the SC centre along T2's nominal axis; assumed
+        com_from_pivot_t2_m: [0.3, 0.0, 0.0]       # MOSA2 CoM 0.3 m forward of the pivot (its rotation moves the system CoM)
+        torque_max_nm: 1.0e-3                      # drive torque authority; assumed (piezo drive with gear)
+        torque_noise_asd_nm: 1.0e-9                # drive torque noise [N m/rtHz]; assumed
+      tm:
+        mass_kg: 1.96                              # Table 1 (LISA/LPF Au-Pt cube)
+        inertia_kgm2: 6.9e-4                       # Table 1 (isotropic cube)
+        stiffness_position_s2: [-1.0e-6, -1.0e-6, -1.0e-6]   # TM-SC coupling omega^2 (F = -m k r); LPF measured
+                                                   # about -1.3e-6 s^-2 (Armano et al. 2016, PRL 116, 231101): negative = unstable
+        stiffness_angle_s2: [-1.0e-6, -1.0e-6, -1.0e-6]      # rotational counterpart (T = -J k phi); LPF order of magnitude
+      grs:
+        housing1_t1_m: [0.35, 0.0, 0.0]            # TM1 housing centre along MOSA1's axis from the SC centre; assumed
+        housing2_from_pivot_t2_m: [0.30, 0.0, 0.0] # TM2 housing centre along MOSA2's axis from its pivot; assumed
+        force_noise_asd_n: 1.0e-14                 # GRS actuation force noise, Table 1
+        torque_noise_asd_nm: 1.0e-16               # actuation torque noise: force noise x ~1 cm electrode arm; assumed
+        force_max_n: 1.0e-6                        # actuation authority (wide-range mode); assumed
+        torque_max_nm: 1.0e-9                      # assumed
+      thrusters:
+        # 12 micro-thrusters in 4 clusters of 3 on the side wall (radius 1 m, azimuth 45/135/225/315 deg,
+        # z = +-0.3 m). Force directions on the SC (unit). Equal thrust on all 12 gives zero net force and
+        # torque, so every wrench is produced around a common bias (allocation in gw_dfacs). Assumed layout.
+        positions_b_m: [0.7071, 0.7071, 0.3, 0.7071, 0.7071, 0.3, 0.7071, 0.7071, 0.3,
+                        -0.7071, 0.7071, -0.3, -0.7071, 0.7071, -0.3, -0.7071, 0.7071, -0.3,
+                        -0.7071, -0.7071, 0.3, -0.7071, -0.7071, 0.3, -0.7071, -0.7071, 0.3,
+                        0.7071, -0.7071, -0.3, 0.7071, -0.7071, -0.3, 0.7071, -0.7071, -0.3]
+        directions_b: [-0.9939, -0.1104, 0.0, -0.1104, -0.9939, 0.0, -0.2032, -0.2032, -0.9578,
+                       0.1104, -0.9939, 0.0, 0.9939, -0.1104, 0.0, 0.2032, -0.2032, 0.9578,
+                       0.9939, 0.1104, 0.0, 0.1104, 0.9939, 0.0, 0.2032, 0.2032, -0.9578,
+                       -0.1104, 0.9939, 0.0, -0.9939, 0.1104, 0.0, -0.2032, 0.2032, 0.9578]
+        min_n: 1.0e-6                              # Table 1: range 1-100 uN
+        max_n: 1.0e-4
+        resolution_n: 1.0e-7                       # Table 1: 0.1 uN
+        noise_asd_n: 1.0e-7                        # Table 1: 0.1 uN/rtHz per thruster
+      srp:
+        area_m2: 3.0                               # sunlit deck (~2 m diameter); assumed
+        reflectivity: 0.3                          # assumed
+        cop_offset_b_m: [0.01, -0.01, 0.02]        # centre of pressure offset from the platform CoM; assumed
+        intensity_noise_asd_rel: 1.0e-3            # solar irradiance fluctuation dS/S [1/rtHz], white; LISA models
+                                                   # ~1.3e-3 (f/1 mHz)^(-1/3) (LISA Science Requirements), flat here
     payload:
       laser_power_w: 2.0           # emitted power (LISA/Taiji class 1-2 W)
       wavelength_m: 1.064e-6       # Nd:YAG
-      telescope_diameter_m: 0.4    # Taiji telescope aperture (Taiji-2 design, 0.4 m)
+      telescope_diameter_m: 0.4    # Taiji telescope aperture (0.4 m class)
       beam_waist_m: 0.17           # waist at the telescope: divergence lambda/(pi w0) = 2.0 urad,
                                    # the reference paper's "about 2 urad"
+      paam_range_rad: 5.0e-5       # PAAM angle range (PAA is a few urad); assumed

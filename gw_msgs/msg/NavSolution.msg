@@ -17,13 +17,14 @@ geometry_msgs/Quaternion q_bi_est     # estimated SC attitude (b relative to i)
 float64[3] omega_b_radps_est          # estimated SC rate in b [rad/s]
 float64 alpha_mosa2_rad_est           # estimated MOSA2 angle [rad]
 float64 omega_mosa2_radps_est         # estimated MOSA2 rate [rad/s]
-TestMassPose[2] tm_est                # estimated TM poses, housing frames
+TestMassState[2] tm_est               # estimated TM poses and rates, housing frames
 float64[9] p_att_rad2                 # covariance of the attitude error vector (row-major 3x3) [rad^2]
 float64[32] p_diag                    # diagonal of the error-state covariance (units of each state squared)
 bool valid                            # false until the estimator is initialised
 
 uint8 pointing_source
 geometry_msgs/Quaternion q_bi_ref     # desired SC attitude
+float64[3] omega_b_radps_ref          # rate of the desired attitude, frame b [rad/s]
 float64[3] att_err_rad                # SC attitude pointing error (theta, phi, psi about x_b, y_b, z_b) [rad]
 float64 alpha_mosa2_err_rad           # MOSA2 pointing error [rad]
 float64 alpha_mosa2_ref_rad           # desired MOSA2 angle [rad]

@@ -57,3 +57,22 @@ class AlphaBetaEstimator:
 
     def state(self):
         return self.q.copy(), self.w.copy(), self.a, self.wa
+
+
+class AlphaBetaVector:
+    """The same tracker on a vector of linear quantities (TM poses)."""
+
+    def __init__(self, params: AlphaBetaParams, dt_s: float, n: int):
+        self.p, self.dt = params, dt_s
+        self.x = None
+        self.v = np.zeros(n)
+
+    def update(self, z: np.ndarray):
+        if self.x is None:
+            self.x = np.array(z, dtype=float)
+            return self.x.copy(), self.v.copy()
+        pred = self.x + self.v * self.dt
+        r = z - pred
+        self.x = pred + self.p.alpha * r
+        self.v = self.v + self.p.beta * r / self.dt
+        return self.x.copy(), self.v.copy()

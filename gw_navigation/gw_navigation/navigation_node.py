@@ -15,7 +15,7 @@ from gw_dynamics.nodes.common import check_quat, ephemeris_for, set_quat, spacec
 from gw_dynamics.nodes.lockstep import NodeFault, StepNode, main_for
 from gw_dynamics.params import ConfigError
 
-from .estimators import AlphaBetaEstimator, AlphaBetaParams
+from .estimators import AlphaBetaEstimator, AlphaBetaParams, AlphaBetaVector
 from .guidance import Guidance
 
 
@@ -27,8 +27,9 @@ class NavigationNode(StepNode):
         try:
             self.sc = spacecraft_of(self)
             self.eph = ephemeris_for(self.params, self.ctx.clock)
-            self.est = AlphaBetaEstimator(AlphaBetaParams.from_params(self.params),
-                                          self.ctx.clock.dt_s)
+            abp = AlphaBetaParams.from_params(self.params)
+            self.est = AlphaBetaEstimator(abp, self.ctx.clock.dt_s)
+            self.tm_est = AlphaBetaVector(abp, self.ctx.clock.dt_s, 12)
         except (ConfigError, ValueError) as exc:
             raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
         self.guid = Guidance(self.sc, self.eph)
@@ -52,13 +53,24 @@ class NavigationNode(StepNode):
         a_meas = float(mosa['alpha_mosa2_rad']) if mosa['valid'] and np.isfinite(
             mosa['alpha_mosa2_rad']) else None
         state = self.est.update(q_meas, a_meas)
+        grs = frame['grs']
+        tm_x, tm_v = self.tm_est.update(np.concatenate(
+            [grs['tm'][0]['r_h_m'], grs['tm'][0]['phi_h_rad'], grs['tm'][1]['r_h_m'],
+             grs['tm'][1]['phi_h_rad']]))
         t_s = k * self.ctx.clock.dt_s
         q_ref, a_ref = self.guid.reference(t_s)
+        q_ref1, _ = self.guid.reference(t_s + 1.0)
+        w_ref = Q.to_rotvec(Q.mul(Q.conj(q_ref), q_ref1))
         arr = self.out.new()
         m = arr[0]
         m['step'] = k
         m['estimator'] = 4
         set_quat(m['q_bi_ref'], q_ref)
+        m['omega_b_radps_ref'] = w_ref
+        for i in range(2):
+            t = m['tm_est'][i]
+            t['r_h_m'], t['phi_h_rad'] = tm_x[6 * i:6 * i + 3], tm_x[6 * i + 3:6 * i + 6]
+            t['v_h_mps'], t['omega_h_radps'] = tm_v[6 * i:6 * i + 3], tm_v[6 * i + 3:6 * i + 6]
         m['alpha_mosa2_ref_rad'] = a_ref
         if state is not None:
             q, w, a, wa = state

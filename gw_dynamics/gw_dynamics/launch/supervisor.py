@@ -86,6 +86,8 @@ class Supervisor:
         self.quiet = quiet
         self.children: list[Child] = []
         self._stop_requested: str | None = None
+        self._alive_at_failure: dict[str, bool] = {}
+        self._our_signals: set[int] = set()
         self.t0 = 0.0
 
     # --------------------------------------------------------------------- start
@@ -208,6 +210,9 @@ class Supervisor:
             if (failed or faults) and first_failure is None:
                 first_failure = now
                 died_by_signal = any(c.signal is not None for c in failed)
+            if first_failure is not None and not self._alive_at_failure:
+                # who was alive when the failure showed (the others report faults or die)
+                self._alive_at_failure = {f: c.alive for c in self.children for f in c.fqns}
             if first_failure is not None:
                 # Let the other nodes' watchdogs name what they wait on, then stop everyone.
                 grace = (self.watchdog_s + 3.0) if died_by_signal else 1.0
@@ -251,6 +256,7 @@ class Supervisor:
                            (signal.SIGKILL, 5.0)):
             if not any(c.alive for c in self.children):
                 break
+            self._our_signals.add(sig)
             send(sig)
             t_end = time.monotonic() + grace
             while time.monotonic() < t_end and any(c.alive for c in self.children):
@@ -260,38 +266,39 @@ class Supervisor:
 
     # --------------------------------------------------------------------- diagnosis
     def diagnose(self) -> list[str]:
-        """Human-readable causes, root cause first."""
+        """Human-readable causes, root causes first: for every node that reported a fault,
+        the chain of nodes it waited on is followed to one that did not report (it died, or
+        it is alive but silent); then every fault report."""
         faults = self.faults()
-        owner = {f: c for c in self.children for f in c.fqns}
-        dead = {}
+        state: dict[str, str] = {}
         for c in self.children:
-            if c.signal is not None and c.signal != signal.SIGINT and not self._stop_requested:
-                dead.update({f: f'killed by {signal.Signals(c.signal).name}' for f in c.fqns})
-            elif c.exit_code not in (0, None, 3, 130) and c.signal is None:
-                dead.update({f: f'exited with code {c.exit_code}' for f in c.fqns})
-        lines = []
-        roots = []
+            if c.signal is not None and c.signal not in self._our_signals:
+                why = f'was killed by {signal.Signals(c.signal).name}'
+            elif c.signal is not None:
+                why = None
+            elif c.exit_code not in (0, None, 130):
+                why = f'exited with code {c.exit_code}'
+            else:
+                why = None
+            for f in c.fqns:
+                if why:
+                    state[f] = why
+                elif self._alive_at_failure.get(f):
+                    state[f] = 'was still running but not answering'
+        roots: list[str] = []
         for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
-            pub = publisher_of(f.get('topic', ''))
-            chain = [node]
             seen = {node}
-            while pub and pub in faults and pub not in seen and publisher_of(faults[pub].get('topic', '')):
+            pub = publisher_of(f.get('topic', ''))
+            while pub and pub in faults and pub not in seen:
                 seen.add(pub)
-                chain.append(pub)
                 pub = publisher_of(faults[pub].get('topic', ''))
             if pub and pub not in faults:
-                state = dead.get(pub)
-                if state is None:
-                    c = owner.get(pub)
-                    state = 'still running but not answering' if c and c.t_end == 0.0 and \
-                        c.signal in (None, signal.SIGINT, signal.SIGTERM, signal.SIGKILL) \
-                        else 'not answering'
-                roots.append(f'{pub} stopped answering ({state})')
-        for node, why in dead.items():
-            if not any(r.startswith(node + ' ') for r in roots):
-                roots.insert(0, f'{node} {why}')
-        for r in dict.fromkeys(roots):
-            lines.append(r)
+                roots.append(f'{pub} {state.get(pub, "did not answer")}')
+        for node, why in state.items():
+            if node not in faults and not why.startswith('was still running') and \
+                    not any(r.startswith(node + ' ') for r in roots):
+                roots.append(f'{node} {why}')
+        lines = list(dict.fromkeys(roots))
         for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
             lines.append(f'{node}: {f["message"]}')
         if not lines:

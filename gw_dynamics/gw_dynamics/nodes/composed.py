@@ -8,7 +8,7 @@ import importlib
 import sys
 
 from ..launch.spec import read_spec
-from .lockstep import run_nodes
+from .lockstep import NodeFault, run_nodes
 
 
 def load_class(entry: str):
@@ -21,7 +21,15 @@ def main() -> None:
     ap.add_argument('--spec', required=True, help='launch spec JSON written by gw_run')
     args, _ = ap.parse_known_args()
     specs = read_spec(args.spec)
-    factories = [lambda s=s: load_class(s.entry)(cli_args=s.ros_args) for s in specs]
+    def factory(s):
+        def make():
+            try:
+                return load_class(s.entry)(cli_args=s.ros_args)
+            except NodeFault as exc:
+                exc.argv = s.ros_args          # where its params (and run.dir) come from
+                raise
+        return make
+    factories = [factory(s) for s in specs]
     sys.exit(run_nodes(factories, args=[sys.argv[0]]))
 
 

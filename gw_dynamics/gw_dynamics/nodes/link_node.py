@@ -49,7 +49,7 @@ class LinkDelayNode(StepNode):
                                          callback=self._make_cb(s), name=f'beams_{name}')
             self.out[s] = self.add_output(f'/sc_{name}/link/beams_in', 'gw_msgs/ArrivingBeams',
                                           frame_id='J2000')
-        self.o_clock = self.add_output('/clock', 'rosgraph_msgs/Clock')
+        self.o_clock = self.add_output('/clock', 'rosgraph_msgs/Clock', required=False)
         self.dt = self.ctx.clock.dt_s
 
     def _make_cb(self, s):

@@ -89,8 +89,9 @@ class Output:
     """A per-step (or event) topic published as fast-encoded CDR and recorded in-process."""
 
     def __init__(self, node: 'StepNode', topic: str, typename: str, *, frame_id: str = '',
-                 event: bool = False):
+                 event: bool = False, required: bool = True):
         self.node = node
+        self.required = required and not event   # READY waits for a subscriber
         self.codec = codec_for(typename)
         if not self.codec.fast:
             raise TypeError(f'{typename} is not fast-encodable ({self.codec.why_not_fast}); use EventOutput')
@@ -325,12 +326,12 @@ class StepNode(Node):
             self._gate_seen[msg.node] = 1
 
     def _matched(self) -> bool:
-        return all(o.pub.get_subscription_count() > 0 for o in self.outputs if not o.event) \
+        return all(o.pub.get_subscription_count() > 0 for o in self.outputs if o.required) \
             and all(i.sub.get_publisher_count() > 0 for i in self.inputs)
 
     def _unmatched(self) -> list[str]:
         out = [f'{o.topic} (no subscriber)' for o in self.outputs
-               if not o.event and o.pub.get_subscription_count() == 0]
+               if o.required and o.pub.get_subscription_count() == 0]
         out += [f'{i.topic} (no publisher)' for i in self.inputs if i.sub.get_publisher_count() == 0]
         return out
 
@@ -361,7 +362,11 @@ class StepNode(Node):
                     self.ctx.startup_s, '; '.join(self._unmatched())))
             return
         self._write_progress()
-        if now - self._t_progress > self.ctx.watchdog_s and not self._paced():
+        # until the run's first step has reached this node, the wait is the start-up (other
+        # nodes still connecting, the start gate): the start-up timeout applies
+        first = self.next_step == 0 and not any(i.received for i in self.inputs)
+        limit = self.ctx.startup_s if first else self.ctx.watchdog_s
+        if now - self._t_progress > limit and not self._paced():
             waits = self.waiting_for()
             if waits:
                 topic, k = waits[0]
@@ -427,13 +432,15 @@ def write_fault(run_dir: Path | None, node: str, message: str, topic: str = '',
     os.replace(tmp, d / f'{_file_name(node)}.json')
 
 
-def _run_dir_from_args(argv: list[str]) -> Path | None:
-    """run.dir from '-p run.dir:=...' on a command line (for faults raised before the node's
-    parameters could be read)."""
-    for a in argv:
-        if a.startswith('run.dir:='):
-            return Path(a.split(':=', 1)[1])
-    return None
+def _run_dir_from_args(argv: list[str], fqn: str) -> Path | None:
+    """run.dir from the --params-file files of a command line (for faults raised while a
+    node was being built)."""
+    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
+    try:
+        d = P.get_str(P.load_node_params(files, fqn), 'run.dir', '')
+    except (P.ConfigError, OSError):
+        return None
+    return Path(d) if d else None
 
 
 def _profiler():
@@ -488,8 +495,8 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
         code, reason = EXIT_FAULT, str(exc)
         print(f'FAULT {exc.node}: {exc}', file=sys.stderr, flush=True)
         if not any(getattr(n, 'fault', None) is exc for n in nodes):   # raised in a constructor
-            write_fault(_run_dir_from_args(args if args is not None else sys.argv), exc.node,
-                        str(exc), exc.topic, exc.step)
+            argv = getattr(exc, 'argv', None) or (args if args is not None else sys.argv)
+            write_fault(_run_dir_from_args(argv, exc.node), exc.node, str(exc), exc.topic, exc.step)
     except (KeyboardInterrupt, ExternalShutdownException):
         code, reason = EXIT_INTERRUPTED, 'interrupted'
     finally:

@@ -10,6 +10,8 @@ every node of the start gate has reported DONE on ``/gw/status``.
 """
 from __future__ import annotations
 
+import struct
+
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
 
 from gw_msgs.msg import NodeStatus
@@ -34,15 +36,7 @@ class RecorderNode(StepNode):
         self.sim_ns = 0
         self.foreign_count = 0
         self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status_msg, QOS_STATUS)
-        self._clock_codec = codec_for('rosgraph_msgs/Clock')
-        self.create_subscription(msg_class('rosgraph_msgs/Clock'), '/clock', self._on_clock,
-                                 QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                                            reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self._scan = self.create_timer(1.0, self._discover)
-
-    def _on_clock(self, data) -> None:
-        _, _, rec = self._clock_codec.decode(data)
-        self.sim_ns = int(rec['clock']['sec']) * 1_000_000_000 + int(rec['clock']['nanosec'])
 
     def _on_status_msg(self, msg: NodeStatus) -> None:
         if msg.state == NodeStatus.STATE_DONE:
@@ -59,9 +53,11 @@ class RecorderNode(StepNode):
             pubs = self.get_publishers_info_by_topic(topic)
             if not pubs:
                 continue
+            if any('_UNKNOWN_' in p.node_name or '_UNKNOWN_' in p.node_namespace for p in pubs):
+                continue                         # discovery incomplete: look again later
             names = {(p.node_namespace.rstrip('/') + '/' + p.node_name) for p in pubs}
-            if names <= self.run_nodes:
-                continue                         # recorded in-process by its publisher
+            if names & self.run_nodes:
+                continue                         # recorded in-process by its run publisher
             typ = types[0]
             try:
                 cls = msg_class(typ)
@@ -74,12 +70,16 @@ class RecorderNode(StepNode):
                              if all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
                              else ReliabilityPolicy.BEST_EFFORT,
                              durability=DurabilityPolicy.VOLATILE)
+            stamped = codec_for(typ).has_header
             self.subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic: self._write(t, data), qos, raw=True)
+                cls, topic, lambda data, t=topic, h=stamped: self._write(t, data, h), qos, raw=True)
             self.get_logger().info(f'recording foreign topic {topic} ({full_type(typ)})')
 
-    def _write(self, topic: str, data: bytes) -> None:
+    def _write(self, topic: str, data: bytes, stamped: bool) -> None:
         if self.shard is not None and not self.done:
+            if stamped and len(data) >= 12:
+                sec, nsec = struct.unpack_from('<iI', data, 4)
+                self.sim_ns = max(self.sim_ns, sec * 1_000_000_000 + nsec)
             self.shard.write(topic, self.sim_ns, data)
             self.shard.advance(self.sim_ns)
             self.foreign_count += 1

@@ -1,0 +1,214 @@
+"""The 19-DoF plant (eqs 1-3) against invariants and independent predictions."""
+import math
+
+import numpy as np
+import pytest
+
+from gw_dynamics import quaternion as Q
+from gw_dynamics.params import ConfigError
+from gw_dynamics.plant import ALPHA, Command, CommandError, Plant, PlantParams
+from plantkit import StillOrbit, make, params, plant_params, quiet_params
+
+
+def total_energy(pl):
+    return pl.kinetic_energy() + pl.potential_energy()
+
+
+def test_fast_rhs_equals_reference():
+    pl = make(plant_params())
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        x1 = pl.x1.copy()
+        x2 = rng.normal(size=19) * 1e-3
+        x1[:12] = rng.normal(size=12) * 1e-6
+        x1[ALPHA] = rng.normal() * 0.01
+        ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
+               't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
+        a, b = pl._rhs_reference(x1, x2, ext), pl._rhs(x1, x2, ext)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15 * np.abs(a).max())
+
+
+def test_mass_matrix_is_symmetric_positive_and_matches_total_mass():
+    pl = make(plant_params())
+    m = pl.mass_matrix(pl.x1)
+    np.testing.assert_allclose(m, m.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(m) > 0)
+    p = pl.p
+    assert m[12, 12] == pytest.approx(p.m_platform_kg + p.m_mosa2_kg + 2 * p.m_tm_kg)
+
+
+def test_energy_and_momenta_conserved_over_4000_s():
+    """Tumbling platform, drifting test masses, no inputs, no noise: 40 000 steps."""
+    pl = make(quiet_params(stiffness_pos_s2=np.array([1e-6, 2e-6, 3e-6]),
+                           stiffness_ang_s2=np.array([2e-6, 1e-6, 1e-6])))
+    pl.x2[15:18] = [2e-5, -3e-5, 4e-5]
+    pl.x1[0:3] = [1e-8, -2e-8, 5e-9]
+    pl.x2[9:12] = [1e-9, 0.0, -2e-9]
+    e0, (l0, h0) = total_energy(pl), pl.momenta()
+    for _ in range(40_000):
+        pl.step(Command())
+    e1, (l1, h1) = total_energy(pl), pl.momenta()
+    assert abs(e1 - e0) / e0 < 1e-11
+    assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-11
+    assert np.linalg.norm(l1 - l0) / np.linalg.norm(l0) < 1e-10
+
+
+def test_conservation_with_mosa2_turning_and_fast_test_masses():
+    pl = make(quiet_params())
+    pl.x2[15:18] = [1e-4, -2e-4, 3e-4]
+    pl.x2[18] = 1e-4
+    pl.x2[0:3] = [1e-6, 2e-6, -1e-6]
+    pl.x2[9:12] = [1e-5, 0.0, 0.0]
+    e0, (l0, h0) = pl.kinetic_energy(), pl.momenta()
+    for _ in range(2000):
+        pl.step(Command())
+    e1, (l1, h1) = pl.kinetic_energy(), pl.momenta()
+    assert abs(e1 - e0) / e0 < 1e-12
+    assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-12
+    assert np.linalg.norm(l1 - l0) / np.linalg.norm(l0) < 1e-12
+
+
+def test_stiffness_gives_the_predicted_oscillation_frequency():
+    k = 1e-3                                   # s^-2 on TM1 x only: ~199 s period
+    pl = make(quiet_params(stiffness_pos_s2=np.array([k, 0.0, 0.0])))
+    pl.x1[0] = 1e-6
+    minv = np.linalg.inv(pl.mass_matrix(pl.x1))
+    # the coordinate r1x is driven by the spring force -m k r1x through the inverse inertia
+    omega_pred = math.sqrt(k * pl.p.m_tm_kg * minv[0, 0])
+    xs, ts = [], []
+    for i in range(12_000):
+        pl.step(Command())
+        xs.append(pl.x1[0])
+        ts.append((i + 1) * 0.1)
+    xs = np.array(xs)
+    ts = np.array(ts)
+    up = np.where((xs[:-1] < 0) & (xs[1:] >= 0))[0]
+    tc = ts[up] - xs[up] * 0.1 / (xs[up + 1] - xs[up])      # interpolated upward crossings
+    omega_meas = 2 * math.pi / np.mean(np.diff(tc))
+    assert len(tc) >= 4
+    assert omega_meas == pytest.approx(omega_pred, rel=1e-5)
+    assert omega_pred == pytest.approx(math.sqrt(k), rel=0.02)   # the platform barely recoils
+
+
+def test_negative_stiffness_diverges_at_its_rate():
+    k = -1e-4
+    pl = make(quiet_params(stiffness_pos_s2=np.array([0.0, k, 0.0])))
+    pl.x1[1] = 1e-9
+    minv = np.linalg.inv(pl.mass_matrix(pl.x1))
+    lam = math.sqrt(-k * pl.p.m_tm_kg * minv[1, 1])
+    for _ in range(3000):
+        pl.step(Command())
+    assert pl.x1[1] == pytest.approx(1e-9 * math.cosh(lam * 300.0), rel=1e-4)
+
+
+def test_mosa2_rotation_reaction_conserves_momentum():
+    """Driving MOSA2 turns the platform the other way and moves it so that the system's
+    centre of mass stays put and its angular momentum stays zero."""
+    pl = make(quiet_params())
+
+    def system_com(pl):
+        p = pl.p
+        r2m, s_m, e2, s1, s2 = pl._bodies(pl.x1, pl.x2)
+        r = Q.dcm(pl.q_bi)
+        m = np.array([p.m_platform_kg, p.m_mosa2_kg, p.m_tm_kg, p.m_tm_kg])
+        pts = np.array([np.zeros(3), s_m, s1, s2])
+        return pl.x1[12:15] + r @ (m @ pts) / m.sum()
+
+    c0 = system_com(pl)
+    for t_m in (2e-5, -2e-5):
+        for _ in range(1000):
+            pl.step(Command(t_mosa2_nm=t_m))
+    lin, ang = pl.momenta()
+    assert pl.alpha == pytest.approx(2e-5 / 2.6 * 100.0 ** 2, rel=0.05)    # ~J_pivot 2.6 kg m^2
+    assert np.linalg.norm(ang) < 1e-18 and np.linalg.norm(lin) < 1e-18
+    np.testing.assert_allclose(system_com(pl), c0, atol=1e-14)
+    # the platform counter-rotated: its yaw is of opposite sign to alpha, scaled by inertias
+    yaw = Q.to_rotvec(pl.q_bi)[2]
+    assert yaw < 0 and abs(yaw) == pytest.approx(pl.alpha * 2.6 / 457.0, rel=0.1)
+    assert abs(np.linalg.norm(pl.x1[12:15])) > 1e-6                 # the platform moved
+
+
+def test_step_agrees_with_a_ten_times_finer_step():
+    def run(dt):
+        pl = make(quiet_params(stiffness_pos_s2=np.array([-1e-6] * 3),
+                               stiffness_ang_s2=np.array([-1e-6] * 3)), dt=dt)
+        pl.x1[0:3] = [1e-8, 2e-8, -1e-8]
+        bias = 5e-5
+        thrust = np.full(12, bias)
+        thrust[0] += 2e-6
+        cmd = Command(thrust_n=thrust, f_tm_n=np.array([[1e-12, 0, 0], [0, -1e-12, 0]]),
+                      t_mosa2_nm=1e-7)
+        for _ in range(int(round(200.0 / dt))):
+            pl.step(cmd)
+        return pl.x1.copy(), pl.x2.copy()
+    (a1, a2), (b1, b2) = run(0.1), run(0.01)
+    att = Q.angle_between(a1[15:19], b1[15:19])
+    assert att < 1e-12                                     # the attitude (it moved ~1e-3 rad)
+    np.testing.assert_allclose(a1[:12], b1[:12], rtol=1e-8, atol=1e-18)
+    np.testing.assert_allclose(a2, b2, rtol=1e-8, atol=1e-16)
+
+
+def test_thrusters_are_quantised_and_balanced():
+    pl = make(quiet_params())
+    t = np.full(12, 5.004e-5)
+    f, tq = pl._thrust(Command(thrust_n=t))
+    assert np.linalg.norm(f) < 1e-18 and np.linalg.norm(tq) < 1e-18      # balanced bias
+    t[3] = 5.0049e-5
+    f, _ = pl._thrust(Command(thrust_n=t))
+    d = pl.p.thr_dir_b[3]
+    np.testing.assert_allclose(f, 1e-7 * d, atol=1e-18)                    # 0.1 uN steps
+
+
+def test_srp_at_one_au():
+    pl = make(plant_params(noise=False))
+    f, t = pl._srp(np.array([1.495978707e11, 0.0, 0.0]))
+    assert np.linalg.norm(f) == pytest.approx(1361 / 299792458 * 3.0 * 1.3, rel=1e-9)
+    assert f[0] > 0                                                          # away from the Sun
+    np.testing.assert_allclose(t, np.cross(pl.p.srp_cop_b_m, f))
+
+
+@pytest.mark.parametrize('cmd,match', [
+    (Command(t_mosa2_nm=float('nan')), 'not finite'),
+    (Command(thrust_n=np.full(12, 2e-4)), 'outside'),
+    (Command(thrust_n=np.full(12, 0.5e-6)), 'outside'),
+    (Command(thrust_n=np.full(11, 5e-5)), '12 elements'),
+    (Command(f_tm_n=np.array([[2e-6, 0, 0], [0, 0, 0]])), 'GRS force'),
+    (Command(t_mosa2_nm=1.0), 'MOSA2 torque'),
+    (Command(paam_rad=np.array([1e-3, 0, 0, 0])), 'PAAM'),
+])
+def test_bad_commands_are_rejected_before_they_touch_the_state(cmd, match):
+    pl = make(plant_params())
+    x1 = pl.x1.copy()
+    with pytest.raises(CommandError, match=match):
+        pl.check_command(cmd)
+    np.testing.assert_array_equal(pl.x1, x1)
+
+
+def test_noise_streams_follow_the_seed():
+    def run(seed):
+        pl = Plant(plant_params(), 0, StillOrbit(), seed, 0.1)
+        pl.reset(0.0, Q.IDENTITY.copy())
+        for _ in range(50):
+            pl.step(Command(thrust_n=np.full(12, 5e-5)))
+        return pl.x2.copy()
+    np.testing.assert_array_equal(run(3), run(3))
+    assert not np.allclose(run(3), run(4))
+
+
+@pytest.mark.parametrize('name,value,match', [
+    ('spacecraft.mass_kg', -700.0, 'must be > 0'),
+    ('spacecraft.tm.mass_kg', 0.0, 'must be > 0'),
+    ('spacecraft.thrusters.max_n', 0.5e-6, 'must exceed min_n'),
+    ('spacecraft.inertia_diag_kgm2', [450.0, -1.0, 450.0], 'positive'),
+])
+def test_non_physical_parameters_stop_with_a_clear_error(name, value, match):
+    p = params({name: value})
+    with pytest.raises(ConfigError, match=match):
+        PlantParams.from_params(p)
+
+
+def test_missing_parameter_is_named():
+    p = params()
+    del p['spacecraft']['tm']['inertia_kgm2']
+    with pytest.raises(ConfigError, match='spacecraft.tm.inertia_kgm2'):
+        PlantParams.from_params(p)

@@ -1,0 +1,91 @@
+"""scripts/paa_year.sh end to end: a 3-day run, hourly, through the user-facing wrapper.
+
+Asserts on the CSV (exact header, 6 benches x samples rows, plausible values), the figure
+and the statistics files; --help and a bad option.
+"""
+import csv
+import json
+import math
+import os
+import subprocess
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / 'scripts' / 'paa_year.sh'
+HEADER = ['t_s', 'bench', 'remote', 'paa_rad', 'paa_inplane_rad', 'paa_outplane_rad',
+          'light_time_s', 'arm_m']
+REMOTE = {'A1': 'B', 'A2': 'C', 'B1': 'C', 'B2': 'A', 'C1': 'A', 'C2': 'B'}
+N_SAMPLES = 3 * 24 + 1          # 0 .. 3 d every hour, both ends
+
+
+def _run(*args, timeout=300):
+    return subprocess.run([str(SCRIPT), *args], capture_output=True, text=True,
+                          timeout=timeout, env=dict(os.environ))
+
+
+@pytest.fixture(scope='module')
+def out(tmp_path_factory):
+    d = tmp_path_factory.mktemp('paa_year') / 'out'
+    r = _run('--out', str(d), '--days', '3', '--step-s', '3600')
+    assert r.returncode == 0, r.stderr[-4000:]
+    assert 'wall time' in r.stdout and 'A1' in r.stdout and 'C2' in r.stdout
+    return d
+
+
+def test_csv_header_rows_and_values(out):
+    with open(out / 'paa.csv', newline='') as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == HEADER
+    data = rows[1:]
+    assert len(data) == 6 * N_SAMPLES
+    assert Counter(r[1] for r in data) == {b: N_SAMPLES for b in REMOTE}
+    times = sorted({float(r[0]) for r in data})
+    assert len(times) == N_SAMPLES and times[0] == 0.0 and times[-1] == 3 * 86400.0
+    assert all(b - a == pytest.approx(3600.0) for a, b in zip(times, times[1:]))
+    for r in data:
+        t, bench, remote = float(r[0]), r[1], r[2]
+        paa, ip, op, lt, arm = map(float, r[3:])
+        assert REMOTE[bench] == remote
+        assert 9.9 < lt < 10.1
+        assert 2.95e9 < arm < 3.05e9
+        assert lt * 299_792_458.0 == pytest.approx(arm, rel=2e-3)
+        assert 1e-7 < paa < 1e-5                     # of order urad
+        assert abs(ip) < 1e-5 and abs(op) < 1e-5
+        # components recombine: cos PAA = cos ip cos op
+        assert math.sin(paa) ** 2 == pytest.approx(
+            math.sin(ip) ** 2 + math.sin(op) ** 2 - (math.sin(ip) * math.sin(op)) ** 2, rel=1e-6)
+    # the two ends of each link at the same time: in-plane equal, out-of-plane opposite
+    by = {(float(r[0]), r[1]): (float(r[4]), float(r[5])) for r in data}
+    for a, b in (('A1', 'B2'), ('B1', 'C2'), ('C1', 'A2')):
+        for t in times:
+            assert by[(t, a)][0] == pytest.approx(by[(t, b)][0], abs=1e-12)
+            assert by[(t, a)][1] == pytest.approx(-by[(t, b)][1], abs=1e-12)
+
+
+def test_figure_and_stats(out):
+    png = (out / 'paa.png').read_bytes()
+    assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10_000
+    st = json.loads((out / 'paa_stats.json').read_text())
+    assert st['frame'] == 'sc' and st['n_samples'] == N_SAMPLES and st['columns'] == HEADER
+    assert set(st['benches']) == set(REMOTE)
+    for name, s in st['benches'].items():
+        assert s['remote'] == REMOTE[name]
+        for key in ('paa_rad', 'paa_inplane_rad', 'paa_outplane_rad'):
+            v = s[key]
+            assert v['min'] <= v['mean'] <= v['max']
+            assert v['pp'] == pytest.approx(v['max'] - v['min'], rel=1e-9, abs=1e-20)
+        assert 1.9e-6 < s['paa_inplane_rad']['mean'] < 2.1e-6
+    assert [k['link'] for k in st['links']] == ['A-B', 'B-C', 'C-A']
+    assert st['other_frame']['frame'] == 'inertial'
+    md = (out / 'paa_stats.md').read_text()
+    assert '## Comparison with the reference paper' in md and '| A1 | B |' in md
+
+
+def test_help_and_bad_usage(tmp_path):
+    r = _run('--help', timeout=120)
+    assert r.returncode == 0 and '--out' in r.stdout and '--step-s' in r.stdout
+    r = _run('--out', str(tmp_path / 'x'), '--days', '-1', timeout=120)
+    assert r.returncode == 2 and '--days must be positive' in r.stderr
