@@ -128,3 +128,25 @@ def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     assert len(h) > 50 and h.steps == list(range(len(h)))
     assert s['bag']['truncated_shards'] == ['.shards/sc_a__navigation.mcap']
     assert 0 < len(bag.history('/sc_a/navigation/solution')) <= len(h)
+
+
+def test_kernel_without_middleware_gives_the_same_bytes(runs):
+    """The numeric kernel (every module in one loop, no ROS) reproduces the recorded
+    per-step messages bit for bit: the nodes add transport, not behaviour."""
+    from gw_dynamics.codec import codec_for
+    from gw_dynamics.kernel import Kernel
+    from gw_dynamics.launch.spec import config_files, scenario_file
+    k = Kernel(config_files() + [scenario_file('smoke')],
+               {'sim.duration_s': float(DURATION), 'sim.seed': 1})
+    got: dict[str, list[bytes]] = {}
+    frames = {}
+
+    def record(topic, t_ns, arr, typ):
+        fid = 'J2000' if typ.endswith(('SpacecraftTruth', 'SensorFrame', 'NavSolution',
+                                       'ArrivingBeams')) else ''
+        frames[topic] = fid
+        got.setdefault(topic, []).append(codec_for(typ).encode(t_ns, arr, fid))
+    k.run_loop(record=record)
+    bag = runs['dist'].bag().payloads()
+    for topic in per_step_topics('abc'):
+        assert got[topic] == bag[topic], f'{topic}: kernel and nodes differ'

@@ -2,5 +2,5 @@
   ros__parameters:
     navigation:
       alpha_beta:
-        alpha: 0.05      # attitude residual gain per step
-        beta: 0.0005     # rate residual gain per step
+        alpha: 0.2       # residual gain per step (critically damped alpha-beta: beta = alpha^2/(2-alpha))
+        beta: 0.02       # rate residual gain per step

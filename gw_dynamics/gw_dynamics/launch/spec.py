@@ -30,6 +30,20 @@ ROLES = {
     'recorder': ('gw_dynamics', 'gw_recorder', 'gw_dynamics.nodes.recorder_node:RecorderNode'),
 }
 SC_ROLES = ('plant', 'sensors', 'navigation', 'dfacs')
+# role -> the module (no middleware) the role's node runs; the kernel runs the same
+MODULES = {
+    'plant': 'gw_dynamics.plant_module:PlantModule',
+    'sensors': 'gw_dynamics.sensors_module:SensorsModule',
+    'navigation': 'gw_navigation.navigation_module:NavigationModule',
+    'dfacs': 'gw_dfacs.dfacs_module:DfacsModule',
+    'link_delay': 'gw_dynamics.link_module:LinkModule',
+}
+
+
+def load_entry(entry: str):
+    import importlib
+    module, _, name = entry.partition(':')
+    return getattr(importlib.import_module(module), name)
 
 # Parameter files, in load order (later files override earlier ones), per package.
 CONFIG_FILES = {

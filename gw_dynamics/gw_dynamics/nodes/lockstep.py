@@ -37,8 +37,9 @@ from gw_msgs.msg import NodeStatus
 from .. import params as P
 from ..bag import ShardWriter, qos_profile
 from ..codec import codec_for
+from ..module import Module, RunInfo
 from ..msgdefs import full_type
-from ..simtime import StepClock, ns_to_s, ns_to_stamp
+from ..simtime import ns_to_s, ns_to_stamp
 
 QOS_STEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -69,20 +70,7 @@ def msg_class(typename: str):
     return getattr(importlib.import_module(f'{pkg}.msg'), t)
 
 
-class RunContext:
-    """Run-wide parameters every node reads (``sim.*`` and ``run.*``)."""
-
-    def __init__(self, p: dict[str, Any]):
-        step_ns = P.get_int(p, 'sim.step_ns', min=1)
-        duration_s = P.get_float(p, 'sim.duration_s', positive=True)
-        self.clock = StepClock.from_duration(step_ns, duration_s)
-        self.seed = P.get_int(p, 'sim.seed', 0, min=0)
-        self.run_dir = Path(P.get_str(p, 'run.dir', '')) if P.get_str(p, 'run.dir', '') else None
-        self.record = P.get_bool(p, 'run.record', self.run_dir is not None)
-        self.watchdog_s = P.get_float(p, 'run.watchdog_timeout_s', 10.0, positive=True)
-        self.startup_s = P.get_float(p, 'run.startup_timeout_s', 120.0, positive=True)
-        self.realtime = P.get_bool(p, 'run.realtime', False)
-        self.start_gate = [g for g in P.get_str_list(p, 'run.start_gate', ['']) if g]
+RunContext = RunInfo           # the run-wide parameters (gw_dynamics.module.RunInfo)
 
 
 class Output:
@@ -213,7 +201,7 @@ class StepNode(Node):
         try:
             self.params = P.unflatten({name: prm.value for name, prm in self._parameters.items()
                                        if name != 'use_sim_time'})
-            self.ctx = RunContext(self.params)
+            self.ctx = RunInfo(self.params)
         except (P.ConfigError, ValueError) as exc:
             raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
         self.shard = None
@@ -414,6 +402,50 @@ class StepNode(Node):
                 extra['stopped'] = reason
             self.shard.close(extra)
             self.shard = None
+
+
+class ModuleNode(StepNode):
+    """A node that runs one :class:`gw_dynamics.module.Module`: its ports become the node's
+    inputs and outputs; each output record is published stamped with its step's time."""
+
+    MODULE: type[Module]
+    NEEDS_SPACECRAFT = True
+
+    def __init__(self, *, cli_args=None):
+        self.TIME_MASTER = self.MODULE.TIME_MASTER
+        super().__init__(self.MODULE.ROLE, cli_args=cli_args)
+        from .common import spacecraft_of
+        try:
+            sc = spacecraft_of(self) if self.NEEDS_SPACECRAFT else None
+            self.module = self.MODULE(self.params, sc, self.ctx)
+        except (P.ConfigError, ValueError, KeyError) as exc:
+            raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
+        for port in self.MODULE.INPUTS:
+            self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
+        self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id)
+                     for port in self.MODULE.OUTPUTS}
+        self._t_wall0 = None
+
+    def begin(self) -> None:
+        self._t_wall0 = time.monotonic()
+        self._emit(self.module.begin())
+
+    def step(self, k: int, msgs: dict) -> None:
+        self._emit(self.module.step(k, msgs))
+
+    def _emit(self, outs: dict) -> None:
+        log = self.module.log
+        if log:
+            for line in log:
+                self.get_logger().error(line)
+            log.clear()
+        for name, arr in outs.items():
+            k = int(arr[0]['step'])
+            if self.ctx.realtime and self.TIME_MASTER and self._t_wall0 is not None:
+                wait = self._t_wall0 + k * self.ctx.clock.dt_s - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)          # pacing only: the data do not depend on it
+            self.outs[name].publish(self.ctx.clock.t_ns(k), arr)
 
 
 def _file_name(fqn: str) -> str:

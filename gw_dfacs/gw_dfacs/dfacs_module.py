@@ -1,0 +1,76 @@
+"""DFACS module of one spacecraft: step k needs the navigation solution of step k and
+returns the actuator command of step k (applied by the plant over [t_k, t_k+1)).
+
+Loops (gw_dfacs.controllers): SC attitude and MOSA2 pointing, drag-free on TM1 (thrusters),
+suspension of TM2 and of both TMs' attitude (GRS); the thruster wrench goes through the
+allocation (gw_dfacs.allocation) to 12 thrust commands within range and resolution. The PAAM
+angles and laser switches requested by navigation and guidance are forwarded.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gw_dynamics import geometry as G
+from gw_dynamics.module import Module, Port
+from gw_dynamics.params import get_float
+
+from .allocation import ThrusterAllocator
+from .controllers import Dfacs, LoopConfig
+
+
+class DfacsModule(Module):
+    ROLE = 'dfacs'
+    INPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution'),)
+    OUTPUTS = (Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand'),)
+
+    def __init__(self, params, sc, run):
+        super().__init__(params, sc, run)
+        self.loops = Dfacs(LoopConfig.from_params(params), params, self.dt)
+        self.alloc = ThrusterAllocator.from_params(params)
+        self.r_t1 = G.r_b_t(1)
+        # actuator authority: commands are saturated here, never sent out of range
+        self.f_grs_max = get_float(params, 'spacecraft.grs.force_max_n', positive=True)
+        self.t_grs_max = get_float(params, 'spacecraft.grs.torque_max_nm', positive=True)
+        self.t_mosa_max = get_float(params, 'spacecraft.mosa2.torque_max_nm', positive=True)
+        self.paam_max = get_float(params, 'payload.paam_range_rad', positive=True)
+
+    def step(self, k: int, inputs: dict) -> dict:
+        nav = inputs['nav']
+        arr = self.new('cmd')
+        m = arr[0]
+        m['step'] = k
+        L = self.loops
+        force_b = np.zeros(3)
+        torque_b = np.zeros(3)
+        if nav['valid']:
+            rate_err = np.asarray(nav['omega_b_radps_est']) - np.asarray(nav['omega_b_radps_ref'])
+            torque_b = L.att(nav['att_err_rad'], rate_err)
+            m['t_mosa2_nm'] = self._sat('mosa2', float(L.mosa(
+                [nav['alpha_mosa2_err_rad']], [nav['omega_mosa2_radps_est']])[0]), self.t_mosa_max)
+            tm1, tm2 = nav['tm_est'][0], nav['tm_est'][1]
+            # drag-free: the SC follows TM1 (a TM displaced +x in its housing asks for +x force)
+            force_b = -(self.r_t1 @ L.dragfree(tm1['r_h_m'], tm1['v_h_mps']))
+            m['f_tm2_n'] = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']),
+                                     self.f_grs_max)
+            t = L.tm_att(np.concatenate([tm1['phi_h_rad'], tm2['phi_h_rad']]),
+                         np.concatenate([tm1['omega_h_radps'], tm2['omega_h_radps']]))
+            t = self._sat('grs_torque', t, self.t_grs_max)
+            m['t_tm1_nm'] = t[:3]
+            m['t_tm2_nm'] = t[3:]
+        a = self.alloc.allocate(force_b, torque_b)
+        if a.scale < 1.0:
+            self.counters['saturated_thrusters'] = self.counters.get('saturated_thrusters', 0) + 1
+        m['thrust_n'] = a.thrust_n
+        m['f_thr_b_n'] = a.wrench[:3]
+        m['t_thr_b_nm'] = a.wrench[3:]
+        m['paam_rad'] = self._sat('paam', np.asarray(nav['paam_cmd_rad']), self.paam_max)
+        m['laser_on'] = nav['laser_cmd']
+        return {'cmd': arr}
+
+    def _sat(self, name, u, limit):
+        """Clip to the actuator's authority, counting saturated steps."""
+        u = np.asarray(u, dtype=float)
+        if np.any(np.abs(u) > limit):
+            self.counters[f'saturated_{name}'] = self.counters.get(f'saturated_{name}', 0) + 1
+            u = np.clip(u, -limit, limit)
+        return u if u.ndim else float(u)

@@ -1,0 +1,124 @@
+"""The numeric kernel of a run without middleware: every module of the constellation
+(plant, sensors, navigation, DFACS per spacecraft, and the link delay) stepped in one Python
+loop, exchanging the same message records the nodes exchange.
+
+It is what ``scripts/bench.sh`` compares the ROS 2 layouts with, and what tests use to run
+closed loops of the numeric cores quickly. Given the same parameters it produces the same
+records, bit for bit, as the nodes do (a test checks it against a recorded bag).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .codec import codec_for
+from .launch import spec as S
+from .module import RunInfo, ephemeris_for
+from .params import load_node_params
+from .seeds import SPACECRAFT, sc_index
+
+
+@dataclass
+class KernelResult:
+    n_steps: int
+    wall_s: float
+    cpu_s: float
+    counters: dict = field(default_factory=dict)
+
+
+class Kernel:
+    def __init__(self, param_files: list[Path], overrides: dict | None = None,
+                 spacecraft: list[str] | None = None):
+        overrides = dict(overrides or {})
+        self.spacecraft = spacecraft or list(SPACECRAFT)
+        overrides.setdefault('scenario.spacecraft', list(self.spacecraft))
+        self.files = [Path(f) for f in param_files]
+        base = load_node_params(self.files, '/link_delay', overrides)
+        self.run = RunInfo(base)
+        self.eph = ephemeris_for(base, self.run.clock)
+        self.mods: dict[int, dict] = {}
+        for name in self.spacecraft:
+            sc = sc_index(name)
+            self.mods[sc] = {}
+            for role in S.SC_ROLES:
+                p = load_node_params(self.files, f'/sc_{name}/{role}', overrides)
+                cls = S.load_entry(S.MODULES[role])
+                kw = {'ephemeris': self.eph} if role in ('plant', 'navigation') else {}
+                self.mods[sc][role] = cls(p, sc, RunInfo(p), **kw)
+        link_cls = S.load_entry(S.MODULES['link_delay'])
+        self.link = link_cls(base, None, self.run, ephemeris=self.eph)
+
+    def _start(self) -> None:
+        clock = self.run.clock
+        self.k = 0
+        self.truth = {}
+        self.beams: dict[int, dict[int, object]] = {sc: {} for sc in self.mods}
+        self.cmd_prev = {sc: None for sc in self.mods}
+        self.topic = {}
+        for sc in sorted(self.mods):
+            ns = f'/sc_{SPACECRAFT[sc]}'
+            for role, mod in self.mods[sc].items():
+                for port in mod.OUTPUTS:
+                    self.topic[(sc, port.name)] = (f'{ns}/{port.topic}', port.type, port.frame_id)
+            self.truth[sc] = self.mods[sc]['plant'].begin()['truth']
+        self.link_topics = {p.name: (p.topic, p.type, p.frame_id) for p in self.link.OUTPUTS}
+        self._clock = clock
+
+    def run_loop(self, n_steps: int | None = None,
+                 record: Callable[[str, int, object, str], None] | None = None) -> KernelResult:
+        """Run ``n_steps`` more steps (default: to the end of the run).
+        ``record(topic, t_ns, arr, type)`` sees every record the nodes would publish."""
+        if not hasattr(self, 'k'):
+            self._start()
+        clock = self._clock
+        end = clock.n_steps if n_steps is None else min(clock.n_steps, self.k + n_steps)
+        t0, c0 = time.perf_counter(), time.process_time()
+        scs = sorted(self.mods)
+        truth, beams, cmd_prev, topic = self.truth, self.beams, self.cmd_prev, self.topic
+
+        def rec(key, arr, t_ns):
+            if record is not None:
+                record(key[0], t_ns, arr, key[1])
+
+        for k in range(self.k, end):
+            t_ns = clock.t_ns(k)
+            for sc in scs:
+                rec(topic[(sc, 'truth')], truth[sc], t_ns)
+                self.link.add_emission(sc, k, truth[sc][0])
+            for name, arr in self.link.produce():
+                if name == 'clock':
+                    rec(self.link_topics['clock'], arr, clock.t_ns(self.link.clock_next - 1))
+                else:
+                    sc = sc_index(name[-1])
+                    step = int(arr[0]['step'])
+                    beams[sc][step] = arr
+                    rec(self.link_topics[name], arr, clock.t_ns(step))
+            for sc in scs:
+                m = self.mods[sc]
+                frame = m['sensors'].step(k, {'truth': truth[sc][0],
+                                             'beams': beams[sc].pop(k)[0]})['frame']
+                rec(topic[(sc, 'frame')], frame, t_ns)
+                prev = cmd_prev[sc][0] if cmd_prev[sc] is not None else None
+                nav = m['navigation'].step(k, {'sensors': frame[0], 'cmd': prev})['nav']
+                rec(topic[(sc, 'nav')], nav, t_ns)
+                cmd = m['dfacs'].step(k, {'nav': nav[0]})['cmd']
+                rec(topic[(sc, 'cmd')], cmd, t_ns)
+                cmd_prev[sc] = cmd
+                out = m['plant'].step(k, {'cmd': cmd[0]})
+                if 'truth' in out:
+                    truth[sc] = out['truth']
+        n = end - self.k
+        self.k = end
+        counters = {}
+        for sc in scs:
+            for role, mod in self.mods[sc].items():
+                for c, v in mod.counters.items():
+                    counters[f'/sc_{SPACECRAFT[sc]}/{role}.{c}'] = v
+        return KernelResult(n, time.perf_counter() - t0, time.process_time() - c0, counters)
+
+
+def encode(arr, typename: str, t_ns: int, frame_id: str = '') -> bytes:
+    """CDR bytes of a kernel record, as the node would publish it."""
+    return codec_for(typename).encode(t_ns, arr, frame_id)

@@ -1,0 +1,109 @@
+"""Flight-software and simulation modules (no middleware): the unit both the ROS 2 nodes and
+the middleware-free kernel run.
+
+A module is Basilisk's pattern: built from the nested parameters, seeded at construction
+from (run seed, spacecraft, stream), and stepped: ``step(k, inputs) -> outputs``. Inputs and
+outputs are message *records* (numpy structured records of the gw_msgs layouts, see
+:mod:`gw_dynamics.codec`) keyed by port name, so a module speaks the message contract
+without any middleware: the node (``gw_dynamics.nodes.lockstep.ModuleNode``) decodes what
+arrives and publishes what the module returns; the kernel (:mod:`gw_dynamics.kernel`) hands
+records from one module to the next. Every output record carries its ``step``; it is
+stamped with that step's simulated time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from . import params as P
+from .codec import codec_for
+from .simtime import StepClock
+
+
+@dataclass(frozen=True)
+class Port:
+    name: str            # key in the step() dictionaries
+    topic: str           # ROS topic, relative to the spacecraft namespace unless absolute
+    type: str            # 'gw_msgs/SpacecraftTruth'
+    offset: int = 0      # inputs: step k needs the message of step k + offset (none if < 0)
+    frame_id: str = ''   # outputs: header frame
+
+
+class RunInfo:
+    """Run-wide parameters every module and node reads (``sim.*`` and ``run.*``)."""
+
+    def __init__(self, p: dict[str, Any]):
+        step_ns = P.get_int(p, 'sim.step_ns', min=1)
+        duration_s = P.get_float(p, 'sim.duration_s', positive=True)
+        self.clock = StepClock.from_duration(step_ns, duration_s)
+        self.seed = P.get_int(p, 'sim.seed', 0, min=0)
+        d = P.get_str(p, 'run.dir', '')
+        self.run_dir = Path(d) if d else None
+        self.record = P.get_bool(p, 'run.record', self.run_dir is not None)
+        self.watchdog_s = P.get_float(p, 'run.watchdog_timeout_s', 10.0, positive=True)
+        self.startup_s = P.get_float(p, 'run.startup_timeout_s', 120.0, positive=True)
+        self.realtime = P.get_bool(p, 'run.realtime', False)
+        self.start_gate = [g for g in P.get_str_list(p, 'run.start_gate', ['']) if g]
+
+
+class Module:
+    """Base class: subclasses set ROLE, INPUTS, OUTPUTS and implement :meth:`step`."""
+
+    ROLE = 'module'
+    TIME_MASTER = False
+    INPUTS: tuple[Port, ...] = ()
+    OUTPUTS: tuple[Port, ...] = ()
+
+    def __init__(self, params: dict, sc: int | None, run: RunInfo):
+        self.params = params
+        self.sc = sc
+        self.run = run
+        self.clock = run.clock
+        self.dt = run.clock.dt_s
+        self._codecs = {o.name: codec_for(o.type) for o in self.OUTPUTS}
+        self._frames = {o.name: o.frame_id for o in self.OUTPUTS}
+        self.log: list[str] = []          # human-readable events (rejections...) for the node
+        self.counters: dict[str, int] = {}
+
+    def new(self, name: str):
+        """A fresh record array (1,) for output ``name``; fill ``arr[0][field]``."""
+        return self._codecs[name].template(self._frames[name])
+
+    def note(self, counter: str, message: str) -> None:
+        """Record an event (a rejected input, a saturation...): counted, and logged by nodes."""
+        self.counters[counter] = self.counters.get(counter, 0) + 1
+        self.log.append(message)
+
+    def begin(self) -> dict:
+        """Time masters: the outputs that open step 0."""
+        return {}
+
+    def step(self, k: int, inputs: dict) -> dict:
+        raise NotImplementedError
+
+
+def quat(rec):
+    """geometry_msgs/Quaternion record -> [w, x, y, z]."""
+    import numpy as np
+    return np.array([rec['w'], rec['x'], rec['y'], rec['z']], dtype=float)
+
+
+def set_quat(rec, q) -> None:
+    rec['x'], rec['y'], rec['z'], rec['w'] = float(q[1]), float(q[2]), float(q[3]), float(q[0])
+
+
+def set_stamp(header_rec, t_ns: int) -> None:
+    header_rec['stamp'] = divmod(int(t_ns), 1_000_000_000)
+
+
+def ephemeris_for(params, clock):
+    """The run's ephemeris (computed once per configuration, cached on disk)."""
+    import os
+    from .orbits import Ephemeris, OrbitConfig
+    cfg = OrbitConfig.from_params(params)
+    d = P.get_str(params, 'run.cache_dir', '')
+    if not d:
+        repo = os.environ.get('GW_REPO')
+        d = str(Path(repo) / '.cache' / 'orbits') if repo else None
+    return Ephemeris.load_or_compute(cfg, -60.0, clock.duration_ns / 1e9 + 60.0, d)

@@ -1,0 +1,106 @@
+"""Plant module: the spacecraft's truth dynamics (gw_dynamics.plant) and the time master of
+its spacecraft.
+
+Step k: ``begin`` returns the truth of step 0; ``step(k, {'cmd': command of step k})``
+applies the command over [t_k, t_k+1) and returns the truth of step k+1 (nothing after the
+last step). The truth carries the beams both benches emit. A command with a non-finite or
+out-of-range value (thrusters outside 1-100 uN, GRS, MOSA2 or PAAM beyond their authority)
+is rejected whole with a logged reason and the last valid command is held instead (before
+the first valid one: thrusters on their balanced bias, everything else idle); the state is
+never touched by it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import geometry as G
+from . import quaternion as Q
+from .module import Module, Port, ephemeris_for, set_quat
+from .plant import Command, CommandError, Plant, PlantParams
+
+
+class PlantModule(Module):
+    ROLE = 'plant'
+    TIME_MASTER = True
+    INPUTS = (Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand'),)
+    OUTPUTS = (Port('truth', 'plant/truth', 'gw_msgs/SpacecraftTruth', frame_id='J2000'),)
+
+    def __init__(self, params, sc, run, ephemeris=None):
+        super().__init__(params, sc, run)
+        self.pp = PlantParams.from_params(params)
+        self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
+        self.plant = Plant(self.pp, sc, self.eph, run.seed, self.dt)
+        bias = 0.5 * (self.pp.thr_min_n + self.pp.thr_max_n)
+        self.last_cmd = Command(thrust_n=np.full(len(self.pp.thr_dir_b), bias))
+
+    def _nominal(self, t_s):
+        r = [self.eph.pos(i, t_s) for i in range(3)]
+        return G.desired_attitude(r[G.remote_of(self.sc, 1)] - r[self.sc],
+                                  r[G.remote_of(self.sc, 2)] - r[self.sc])
+
+    def begin(self) -> dict:
+        # start on the nominal pointing attitude (plus the configured error), turning with it
+        q0, a0 = self._nominal(0.0)
+        q1, a1 = self._nominal(1.0)
+        self.plant.reset(0.0, q0)
+        self.plant.x2[15:18] += Q.to_rotvec(Q.mul(Q.conj(q0), q1))
+        self.plant.x1[19] += a0                  # configured offset from the nominal angle
+        self.plant.x2[18] += a1 - a0
+        return {'truth': self._truth(0)}
+
+    def step(self, k: int, inputs: dict) -> dict:
+        cmd = self._command(k, inputs['cmd'])
+        self.plant.step(cmd)
+        if k + 1 >= self.clock.n_steps:
+            return {}
+        return {'truth': self._truth(k + 1)}
+
+    def _command(self, k, rec) -> Command:
+        try:
+            cmd = Command(
+                f_tm_n=np.array([rec['f_tm1_n'], rec['f_tm2_n']], dtype=float),
+                t_tm_nm=np.array([rec['t_tm1_nm'], rec['t_tm2_nm']], dtype=float),
+                thrust_n=np.array(rec['thrust_n'], dtype=float),
+                f_thr_b_n=np.array(rec['f_thr_b_n'], dtype=float),
+                t_thr_b_nm=np.array(rec['t_thr_b_nm'], dtype=float),
+                t_mosa2_nm=float(rec['t_mosa2_nm']),
+                paam_rad=np.array(rec['paam_rad'], dtype=float),
+                laser_on=(bool(rec['laser_on'][0]), bool(rec['laser_on'][1])))
+            self.plant.check_command(cmd)
+        except CommandError as exc:
+            self.note('rejected_commands', f'step {k}: rejected actuator command ({exc}); '
+                      'holding the last valid command')
+            return self.last_cmd
+        self.last_cmd = cmd
+        return cmd
+
+    def _truth(self, k: int):
+        p = self.plant
+        r_i, v_i = p.position()
+        arr = self.new('truth')
+        m = arr[0]
+        m['step'] = k
+        m['r_i_m'] = r_i
+        m['v_i_mps'] = v_i
+        set_quat(m['q_bi'], p.q_bi)
+        m['omega_b_radps'] = p.omega_b
+        m['alpha_mosa2_rad'] = p.alpha
+        m['omega_mosa2_radps'] = p.omega_alpha
+        for i in range(2):
+            r, phi, v, w = p.tm_state(i)
+            tm = m['tm'][i]
+            tm['r_h_m'], tm['phi_h_rad'], tm['v_h_mps'], tm['omega_h_radps'] = r, phi, v, w
+        for name, value in p.last.items():
+            m[name] = value
+        m['paam_rad'] = p.paam
+        m['laser_on'] = p.laser_on
+        for b, (on, k_i, power) in enumerate(p.emissions()):
+            e = m['bench_out'][b]
+            e['sc'] = self.sc
+            e['bench'] = b + 1
+            e['laser_on'] = on
+            e['r_i_m'] = r_i
+            e['v_i_mps'] = v_i
+            e['k_i'] = k_i
+            e['power_w'] = power
+        return arr
