@@ -187,6 +187,18 @@ class PlantParams:
         return np.vstack([f, t])
 
 
+def srp_force(p: PlantParams, q_bi: np.ndarray, r_i: np.ndarray, scale: float = 1.0):
+    """Mean solar radiation pressure force and torque (frame b) on a flat sun-facing area
+    with reflectivity rho: F = S/c A (1 + rho) along Sun -> SC, times ``scale``."""
+    if p.srp_area_m2 <= 0:
+        return np.zeros(3), np.zeros(3)
+    d = Q.norm3(r_i)
+    flux = SOLAR_FLUX_1AU_W_M2 * (AU_M / d) ** 2 * scale
+    u_b = Q.dcm(q_bi).T @ (r_i / d)
+    f = flux / C_MPS * p.srp_area_m2 * (1.0 + p.srp_reflectivity) * u_b
+    return f, Q.cross3(p.srp_cop_b_m, f)
+
+
 class CommandError(ValueError):
     """An actuator command outside the actuators' range or not finite."""
 
@@ -561,18 +573,12 @@ class Plant:
         return w[:3], w[3:]
 
     def _srp(self, r_i: np.ndarray):
-        """Solar radiation pressure force/torque on the SC (frame b) at heliocentric r_i."""
-        p = self.p
-        if p.srp_area_m2 <= 0:
-            return np.zeros(3), np.zeros(3)
-        d = Q.norm3(r_i)
-        u_i = r_i / d                                            # Sun -> SC
-        flux = SOLAR_FLUX_1AU_W_M2 * (AU_M / d) ** 2
-        if p.noise and self._sig_srp > 0:
-            flux *= 1.0 + self.rng_srp.normal(0.0, self._sig_srp)
-        u_b = Q.dcm(self.q_bi).T @ u_i
-        f = flux / C_MPS * p.srp_area_m2 * (1.0 + p.srp_reflectivity) * u_b
-        return f, Q.cross3(p.srp_cop_b_m, f)
+        """Solar radiation pressure force/torque on the SC (frame b) at heliocentric r_i,
+        with the fluctuating solar intensity."""
+        scale = 1.0
+        if self.p.noise and self._sig_srp > 0:
+            scale += self.rng_srp.normal(0.0, self._sig_srp)
+        return srp_force(self.p, self.q_bi, r_i, scale)
 
     # ------------------------------------------------------------------ step
     def step(self, cmd: Command, dt_s: float | None = None) -> None:
@@ -677,4 +683,4 @@ class Plant:
         return lin, ang
 
 
-__all__ = ['Plant', 'PlantParams', 'Command', 'CommandError', 'N_POS', 'N_VEL']
+__all__ = ['Plant', 'PlantParams', 'Command', 'CommandError', 'N_POS', 'N_VEL', 'srp_force']

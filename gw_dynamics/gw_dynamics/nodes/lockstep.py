@@ -30,7 +30,6 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-from rclpy.serialization import serialize_message
 
 from gw_msgs.msg import NodeStatus
 
@@ -106,21 +105,24 @@ class Output:
 
 
 class EventOutput:
-    """A topic of a variable-length type (strings), published through rclpy's serialiser."""
+    """A topic published now and then (status, events): fast-encoded like :class:`Output`
+    (zeroed padding: the same bytes every run), strings given per message."""
 
     def __init__(self, node: 'StepNode', topic: str, typename: str, qos=QOS_EVENT,
                  qos_rec=QOS_EVENT_REC):
         self.node = node
-        self.cls = msg_class(typename)
-        self.pub = node.create_publisher(self.cls, topic, qos)
+        self.codec = codec_for(typename)
+        self.pub = node.create_publisher(msg_class(typename), topic, qos)
         self.topic = self.pub.topic_name
         self.count = 0
         if node.shard:
             node.shard.add_topic(self.topic, typename, qos_rec)
 
-    def publish(self, stamp_ns: int, msg) -> None:
-        msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(stamp_ns)
-        data = serialize_message(msg)
+    def publish(self, stamp_ns: int, strings: dict, values: dict, frame_id: str = '') -> None:
+        arr = self.codec.template(frame_id, strings)
+        for k, v in values.items():
+            arr[0][k] = v
+        data = self.codec.encode(stamp_ns, arr, frame_id)
         self.pub.publish(data)
         if self.node.shard:
             self.node.shard.write(self.topic, stamp_ns, data)
@@ -297,17 +299,12 @@ class StepNode(Node):
         self._write_progress(force=True)
 
     def _send_status(self, state: int, message: str = '', topic: str = '') -> None:
-        m = NodeStatus()
-        m.node = self.fqn
-        m.state = state
-        m.step = self.next_step
-        m.topic = topic
-        m.message = message
         k_last = max(min(self.next_step, self.ctx.clock.n_steps) - 1, 0)
         stamp = self.ctx.clock.t_ns(k_last)
         if self.shard:
             stamp = max(stamp, self.shard.watermark_ns)
-        self._status.publish(stamp, m)
+        self._status.publish(stamp, {'node': self.fqn, 'topic': topic, 'message': message},
+                             {'state': state, 'step': self.next_step})
 
     def _on_status(self, msg: NodeStatus) -> None:
         if msg.state == NodeStatus.STATE_READY:

@@ -1,0 +1,300 @@
+"""Multiplicative extended Kalman filter fused with the inertial sensors (reference paper
+section 3.4, eqs 19-43). No middleware.
+
+Error state (32, the paper's order)::
+
+    dX1 = [dx_im (12: TM1 r, phi, TM2 r, phi), dq_v (3), d_alpha (1)]
+    dX2 = [dv_im (12), d_omega_b (3), d_omega_mosa2 (1)]
+
+with the attitude error as the vector part of the error quaternion, q = q_hat (x) [1, dq_v]
+(eq 24): three unconstrained parameters, small whatever the attitude, so the filter is global
+(no small-angle assumption on the attitude itself, large slews included).
+
+- Model: the estimator's model of the spacecraft is the plant's own equations of motion
+  (gw_dynamics.plant, the same parameter file: one source of truth) evaluated on the
+  estimate with the *commanded* inputs (thrusters, GRS, MOSA2 drive) and the modelled mean
+  solar radiation pressure, without noise. The platform translation (r_b, v_b) is not
+  estimated (unobservable, eq 19's reduction): the inertia matrix is solved with it and its
+  acceleration discarded, which is the exact elimination of those rows and columns.
+- Prediction (eq 37): one model evaluation per step, integrated as a constant acceleration
+  over the step (second order; the inputs are held over the step), the quaternion by
+  q (x) exp(omega_mid dt / 2).
+- Covariance (eq 38): P = F_step P F_step' + G_step Q_k G_step' with F_step = E + F dt,
+  G_step = G dt + F G dt^2 / 2, F of eq 29 (kinematics, -[omega x] on dq_v, and the
+  stiffness Omega mapped through the inverse inertia), G the inverse inertia applied to the
+  disturbance sources (thruster noise through the thruster geometry, solar intensity
+  fluctuation, GRS actuation noise, MOSA2 drive noise); Q_k the per-step variances of those
+  zero-order-held noises.
+- Update (eqs 39-41): z - H X with H = [E16, 0] (eq 36): GRS poses, star tracker
+  (dq_v^m = vec(q_hat^-1 (x) q_m), eq 35), MOSA2 angle; any subset (a missing or rejected
+  sensor drops its rows). Joseph form (eq 40). Innovations beyond a chi-square gate are
+  rejected and reported.
+- Reset (eqs 42-43): additive for every state but the attitude, q_hat <- q_hat (x) [1, dq_v].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gw_dynamics import quaternion as Q
+from gw_dynamics.params import get_float
+from gw_dynamics.plant import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2, V1, V2,
+                               VB, W1, W2, WA, WB, Command, Plant, PlantParams,
+                               srp_force)
+from gw_dynamics.sensors import white_sigma
+
+N_ERR = 32
+I_XIM, I_QV, I_ALPHA = slice(0, 12), slice(12, 15), 15
+I_VIM, I_W, I_WA = slice(16, 28), slice(28, 31), 31
+SPEEDS16 = np.r_[0:12, 15:19]          # x2 indices kept (V_b removed)
+MEAS_TM, MEAS_QV, MEAS_ALPHA = slice(0, 12), slice(12, 15), 15
+
+
+@dataclass
+class MekfConfig:
+    sigma_grs_pos_m: np.ndarray        # per-sample GRS noise, per axis (3)
+    sigma_grs_ang_rad: np.ndarray
+    sigma_st_rad: float                # per-axis star tracker error angle, per sample
+    sigma_mosa_rad: float
+    gate_chi2: float                   # innovation rejection threshold (normalised, per sensor)
+    init_att_rad: float
+    init_rate_radps: float
+    init_tm_vel_mps: float
+    kinematic_noise: float             # optional extra noise on dX1 (rad or m per sqrt(s)), 0 = paper
+
+    @classmethod
+    def from_params(cls, p, dt_s: float) -> 'MekfConfig':
+        fs = 1.0 / dt_s
+        from gw_dynamics.sensors import StarTrackerParams, GrsParams
+        st = StarTrackerParams.from_params(p)
+        grs = GrsParams.from_params(p)
+        return cls(
+            sigma_grs_pos_m=grs.pos_asd_m * math.sqrt(fs / 2.0),
+            sigma_grs_ang_rad=grs.ang_asd_rad * math.sqrt(fs / 2.0),
+            sigma_st_rad=st.sigma_rad,
+            sigma_mosa_rad=white_sigma(get_float(p, 'sensors.mosa_angle.asd_rad', positive=True), fs),
+            gate_chi2=get_float(p, 'navigation.mekf.gate_chi2', positive=True),
+            init_att_rad=get_float(p, 'navigation.mekf.initial_sigma.attitude_rad', positive=True),
+            init_rate_radps=get_float(p, 'navigation.mekf.initial_sigma.rate_radps', positive=True),
+            init_tm_vel_mps=get_float(p, 'navigation.mekf.initial_sigma.tm_velocity_mps', positive=True),
+            kinematic_noise=get_float(p, 'navigation.mekf.kinematic_noise', min=0.0),
+        )
+
+
+class _NoOrbit:
+    """The model needs no heliocentric position except for the solar pressure: given by the
+    caller each step."""
+
+    def state(self, sc, t):
+        return self.r, np.zeros(3)
+
+    def pos(self, sc, t):
+        return self.r
+
+
+class SpacecraftModel:
+    """The estimator's model: plant equations on the estimate, commanded inputs, no noise."""
+
+    def __init__(self, plant_params: PlantParams, dt_s: float):
+        pp = PlantParams(**{**plant_params.__dict__, 'noise': False})
+        self.orbit = _NoOrbit()
+        self.orbit.r = np.array([1.495978707e11, 0.0, 0.0])
+        self.plant = Plant(pp, 0, self.orbit, 0, dt_s)
+        self.plant.reset(0.0, Q.IDENTITY.copy())
+        self.pp = pp
+        # noise sources -> generalised forces (19 x 19: platform force, torque, MOSA2, TM f/t)
+        self.bthr = pp.thruster_matrix
+
+    def minv(self, x1):
+        self.plant.x1 = x1
+        return self.plant._minv()
+
+    def accel(self, x1, x2, ext, minv):
+        """Accelerations of the 16 estimated speeds."""
+        _, acc = self.plant._deriv(x1, x2, minv, ext)
+        return acc[SPEEDS16]
+
+    def srp(self, q_bi, r_i):
+        return srp_force(self.pp, q_bi, r_i)
+
+    def noise_psd(self, q_bi, r_i):
+        """One-sided PSD matrix (19 x 19, generalised forces) of the disturbance sources."""
+        pp = self.pp
+        s = np.zeros((N_VEL, N_VEL))
+        wrench = pp.thr_noise_asd_n ** 2 * (self.bthr @ self.bthr.T)      # 6 x 6
+        f_srp, t_srp = self.srp(q_bi, r_i)
+        v = np.concatenate([f_srp, t_srp])
+        wrench += pp.srp_noise_asd_rel ** 2 * np.outer(v, v)
+        idx = np.r_[12:15, 15:18]
+        s[np.ix_(idx, idx)] = wrench
+        s[WA, WA] = pp.mosa_torque_noise_asd_nm ** 2
+        for sl in (V1, V2):
+            s[sl, sl] = np.eye(3) * pp.grs_force_noise_asd_n ** 2
+        for sl in (W1, W2):
+            s[sl, sl] = np.eye(3) * pp.grs_torque_noise_asd_nm ** 2
+        return s
+
+
+class Mekf:
+    def __init__(self, model: SpacecraftModel, cfg: MekfConfig, dt_s: float):
+        self.model = model
+        self.cfg = cfg
+        self.dt = dt_s
+        self.initialised = False
+        pp = model.pp
+        # stiffness Jacobian d(generalised force)/d(x_im): (19 x 12)
+        k = np.zeros((N_VEL, 12))
+        k[V1, 0:3] = -pp.m_tm_kg * np.diag(pp.stiffness_pos_s2)
+        k[W1, 3:6] = -pp.j_tm_kgm2 * np.diag(pp.stiffness_ang_s2)
+        k[V2, 6:9] = -pp.m_tm_kg * np.diag(pp.stiffness_pos_s2)
+        k[W2, 9:12] = -pp.j_tm_kgm2 * np.diag(pp.stiffness_ang_s2)
+        self._kx = k
+        r = np.concatenate([cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
+                            cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
+                            np.full(3, cfg.sigma_st_rad / 2.0), [cfg.sigma_mosa_rad]])
+        self.r_diag = r ** 2
+        self.rejected = {'star_tracker': 0, 'grs': 0, 'mosa_angle': 0}
+
+    # ------------------------------------------------------------------ state
+    def initialise(self, q_meas, tm_pose, alpha_meas, omega_b=None) -> None:
+        cfg = self.cfg
+        self.x1 = np.zeros(N_POS)
+        self.x2 = np.zeros(N_VEL)
+        self.x1[:12] = tm_pose
+        self.x1[QUAT] = Q.normalize(q_meas)
+        self.x1[ALPHA] = alpha_meas
+        if omega_b is not None:
+            self.x2[WB] = omega_b
+        p = np.zeros(N_ERR)
+        p[0:3] = p[6:9] = cfg.sigma_grs_pos_m ** 2
+        p[3:6] = p[9:12] = cfg.sigma_grs_ang_rad ** 2
+        p[I_QV] = (cfg.init_att_rad / 2.0) ** 2
+        p[I_ALPHA] = cfg.sigma_mosa_rad ** 2
+        p[I_VIM] = cfg.init_tm_vel_mps ** 2
+        p[I_W] = cfg.init_rate_radps ** 2
+        p[I_WA] = cfg.init_rate_radps ** 2
+        self.P = np.diag(p)
+        self.initialised = True
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x1[QUAT]
+
+    # ------------------------------------------------------------------ matrices
+    def matrices(self, minv, omega):
+        """F (32 x 32) and G (32 x 19) of eq 29 at the current estimate."""
+        F = np.zeros((N_ERR, N_ERR))
+        F[I_XIM, I_VIM] = np.eye(12)
+        F[I_QV, I_QV] = -Q.skew(omega)
+        F[I_QV, I_W] = 0.5 * np.eye(3)
+        F[I_ALPHA, I_WA] = 1.0
+        mi = minv[SPEEDS16]
+        F[16:32, 0:12] = mi @ self._kx
+        G = np.zeros((N_ERR, N_VEL))
+        G[16:32] = mi
+        return F, G
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, cmd: Command | None, r_i: np.ndarray) -> None:
+        dt = self.dt
+        x1, x2 = self.x1, self.x2
+        x2[VB] = 0.0
+        x1[DELTA] = 0.0
+        minv = self.model.minv(x1.copy())
+        if cmd is None:
+            cmd = Command()
+        f_srp, t_srp = self.model.srp(x1[QUAT], r_i)
+        ext = {'f_b': np.asarray(cmd.f_thr_b_n) + f_srp, 't_b': np.asarray(cmd.t_thr_b_nm) + t_srp,
+               'f_tm': np.asarray(cmd.f_tm_n), 't_tm': np.asarray(cmd.t_tm_nm),
+               't_mosa2': float(cmd.t_mosa2_nm)}
+        acc = self.model.accel(x1, x2, ext, minv)             # 16
+        F, G = self.matrices(minv, x2[WB])
+        # nominal state: constant acceleration over the step
+        v0 = x2[SPEEDS16].copy()
+        v1 = v0 + acc * dt
+        x1[:12] += v0[:12] * dt + 0.5 * acc[:12] * dt * dt
+        x1[ALPHA] += v0[15] * dt + 0.5 * acc[15] * dt * dt
+        w_mid = 0.5 * (v0[12:15] + v1[12:15])
+        x1[QUAT] = Q.normalize(Q.mul(x1[QUAT], Q.from_rotvec(w_mid * dt)))
+        x2[SPEEDS16] = v1
+        # covariance (eq 38)
+        S = self.model.noise_psd(x1[QUAT], r_i)
+        Qk = S / (2.0 * dt)                                     # per-step variance of the ZOH noise
+        Fs = np.eye(N_ERR) + F * dt
+        Gs = G * dt + 0.5 * (F @ G) * dt * dt
+        P = Fs @ self.P @ Fs.T + Gs @ Qk @ Gs.T
+        if self.cfg.kinematic_noise > 0:
+            P[0:16, 0:16] += np.eye(16) * self.cfg.kinematic_noise ** 2 * dt
+        self.P = 0.5 * (P + P.T)
+
+    # ------------------------------------------------------------------ update
+    def update(self, tm_pose=None, q_meas=None, alpha_meas=None) -> dict:
+        """Fuse whichever measurements are given; returns what was rejected and why."""
+        rows, innov = [], []
+        rejected = {}
+        if tm_pose is not None:
+            rows.append(np.arange(0, 12))
+            innov.append(np.asarray(tm_pose, float) - self.x1[:12])
+        if q_meas is not None:
+            dq = Q.mul(Q.conj(self.x1[QUAT]), q_meas)
+            if dq[0] < 0:
+                dq = -dq
+            rows.append(np.arange(12, 15))
+            innov.append(dq[1:])
+        if alpha_meas is not None:
+            rows.append(np.array([15]))
+            innov.append(np.array([alpha_meas - self.x1[ALPHA]]))
+        if not rows:
+            return rejected
+        # gate each sensor on its own normalised innovation
+        keep_rows, keep_innov = [], []
+        names = []
+        if tm_pose is not None:
+            names.append('grs')
+        if q_meas is not None:
+            names.append('star_tracker')
+        if alpha_meas is not None:
+            names.append('mosa_angle')
+        for name, r, e in zip(names, rows, innov):
+            s = self.P[np.ix_(r, r)] + np.diag(self.r_diag[r])
+            d2 = float(e @ np.linalg.solve(s, e))
+            if d2 > self.cfg.gate_chi2 * len(r):
+                self.rejected[name] += 1
+                rejected[name] = f'innovation {math.sqrt(d2 / len(r)):.1f} sigma beyond the gate'
+                continue
+            keep_rows.append(r)
+            keep_innov.append(e)
+        if not keep_rows:
+            return rejected
+        idx = np.concatenate(keep_rows)
+        z = np.concatenate(keep_innov)
+        P = self.P
+        S = P[np.ix_(idx, idx)] + np.diag(self.r_diag[idx])
+        PHt = P[:, idx]
+        K = np.linalg.solve(S, PHt.T).T                        # P H' S^-1 (eq 39)
+        dx = K @ z                                             # eq 41
+        IKH = np.eye(N_ERR)
+        IKH[:, idx] -= K
+        P = IKH @ P @ IKH.T + (K * self.r_diag[idx]) @ K.T     # Joseph form (eq 40)
+        self.P = 0.5 * (P + P.T)
+        # reset (eqs 42-43)
+        self.x1[:12] += dx[0:12]
+        self.x1[ALPHA] += dx[15]
+        self.x2[SPEEDS16] += dx[16:32]
+        dq = np.array([1.0, dx[12], dx[13], dx[14]])
+        self.x1[QUAT] = Q.normalize(Q.mul(self.x1[QUAT], dq))
+        return rejected
+
+    # ------------------------------------------------------------------ outputs
+    def attitude_cov_rad2(self) -> np.ndarray:
+        """Covariance of the attitude error angle (2 dq_v) [rad^2], 3 x 3."""
+        return 4.0 * self.P[I_QV, I_QV]
+
+    def state_ok(self) -> bool:
+        return bool(np.all(np.isfinite(self.x1)) and np.all(np.isfinite(self.x2)) and
+                    np.all(np.isfinite(self.P)))
+
+
+__all__ = ['Mekf', 'MekfConfig', 'SpacecraftModel', 'N_ERR', 'R1', 'R2', 'PHI1', 'PHI2']
