@@ -84,6 +84,18 @@ class Command:
     paam_rad: np.ndarray = field(default_factory=lambda: np.zeros(4))
     laser_on: tuple = (True, True)
 
+    @classmethod
+    def from_record(cls, rec) -> 'Command':
+        """From a gw_msgs/ActuatorCommand record (values copied, not validated)."""
+        return cls(f_tm_n=np.array([rec['f_tm1_n'], rec['f_tm2_n']], dtype=float),
+                   t_tm_nm=np.array([rec['t_tm1_nm'], rec['t_tm2_nm']], dtype=float),
+                   thrust_n=np.array(rec['thrust_n'], dtype=float),
+                   f_thr_b_n=np.array(rec['f_thr_b_n'], dtype=float),
+                   t_thr_b_nm=np.array(rec['t_thr_b_nm'], dtype=float),
+                   t_mosa2_nm=float(rec['t_mosa2_nm']),
+                   paam_rad=np.array(rec['paam_rad'], dtype=float),
+                   laser_on=(bool(rec['laser_on'][0]), bool(rec['laser_on'][1])))
+
 
 @dataclass
 class PlantParams:

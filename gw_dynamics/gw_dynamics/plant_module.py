@@ -57,15 +57,7 @@ class PlantModule(Module):
 
     def _command(self, k, rec) -> Command:
         try:
-            cmd = Command(
-                f_tm_n=np.array([rec['f_tm1_n'], rec['f_tm2_n']], dtype=float),
-                t_tm_nm=np.array([rec['t_tm1_nm'], rec['t_tm2_nm']], dtype=float),
-                thrust_n=np.array(rec['thrust_n'], dtype=float),
-                f_thr_b_n=np.array(rec['f_thr_b_n'], dtype=float),
-                t_thr_b_nm=np.array(rec['t_thr_b_nm'], dtype=float),
-                t_mosa2_nm=float(rec['t_mosa2_nm']),
-                paam_rad=np.array(rec['paam_rad'], dtype=float),
-                laser_on=(bool(rec['laser_on'][0]), bool(rec['laser_on'][1])))
+            cmd = Command.from_record(rec)
             self.plant.check_command(cmd)
         except CommandError as exc:
             self.note('rejected_commands', f'step {k}: rejected actuator command ({exc}); '

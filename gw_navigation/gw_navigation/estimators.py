@@ -1,78 +1,311 @@
-"""Attitude estimators (no middleware).
+"""Attitude estimators of the navigation module (no middleware), one interface:
+``step(k, frame, cmd_prev, r_i_m) -> Estimate``.
 
-Backbone version: an alpha-beta tracker on the measured attitude and MOSA2 angle (first
-order in the attitude and rate residuals). The MEKF of the reference paper and its
-baselines replace it (docs/architecture.md, "Navigation").
+- ``mekf``: the MEKF fused with GRS + star tracker + MOSA angle (mekf.py, paper 3.4);
+- ``st_kf``: the same multiplicative filter with the same dynamics model but only the star
+  tracker (attitude and body rate; TMs and MOSA2 tracked separately): what the inertial
+  sensors add;
+- ``small_angle``: the pseudo-linear filter of the paper's ref. [12]: a linear Kalman filter on
+  small attitude angles about the nominal pointing attitude at its start (the guidance
+  reference), the measured quaternion mapped to angles as 2 vec(q0* (x) q_m); valid near
+  that reference only;
+- ``star_tracker``: no filter (the measured quaternion, its differentiated rate low-passed).
+
+Every estimator validates the star tracker sample (finite, unit, flagged valid) and reports
+what it rejected; the state is never built from a rejected sample.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gw_dynamics import quaternion as Q
-from gw_dynamics.params import get_float
+from gw_dynamics.module import quat
+from gw_dynamics.params import ConfigError, get_float, get_str
+from gw_dynamics.plant import QUAT, WB, Command, PlantParams, srp_force
+
+from .mekf import Mekf, MekfConfig, SpacecraftModel
+
+ESTIMATORS = {'mekf': 0, 'star_tracker': 1, 'st_kf': 2, 'small_angle': 3}
 
 
 @dataclass
-class AlphaBetaParams:
-    alpha: float      # position gain (0..1]
-    beta: float       # rate gain
-
-    @classmethod
-    def from_params(cls, p) -> 'AlphaBetaParams':
-        return cls(get_float(p, 'navigation.alpha_beta.alpha', min=1e-6, max=1.0),
-                   get_float(p, 'navigation.alpha_beta.beta', min=0.0, max=2.0))
-
-
-class AlphaBetaEstimator:
-    def __init__(self, params: AlphaBetaParams, dt_s: float):
-        self.p = params
-        self.dt = dt_s
-        self.q = None
-        self.w = np.zeros(3)
-        self.a = 0.0
-        self.wa = 0.0
-
-    def update(self, q_meas: np.ndarray | None, alpha_meas: float | None):
-        dt = self.dt
-        if self.q is None:
-            if q_meas is None:
-                return None
-            self.q = q_meas.copy()
-            self.a = alpha_meas if alpha_meas is not None else 0.0
-            return self.state()
-        q_pred = Q.normalize(Q.propagate(self.q, self.w, dt))
-        a_pred = self.a + self.wa * dt
-        if q_meas is not None:
-            r = Q.to_rotvec(Q.mul(Q.conj(q_pred), q_meas))
-            q_pred = Q.normalize(Q.mul(q_pred, Q.from_rotvec(self.p.alpha * r)))
-            self.w = self.w + self.p.beta * r / dt
-        if alpha_meas is not None:
-            ra = alpha_meas - a_pred
-            a_pred += self.p.alpha * ra
-            self.wa += self.p.beta * ra / dt
-        self.q, self.a = q_pred, a_pred
-        return self.state()
-
-    def state(self):
-        return self.q.copy(), self.w.copy(), self.a, self.wa
+class Estimate:
+    q: np.ndarray
+    omega: np.ndarray
+    alpha: float
+    omega_alpha: float
+    tm_x: np.ndarray                 # (12) TM1 r, phi, TM2 r, phi
+    tm_v: np.ndarray                 # (12)
+    p_att: np.ndarray                # (3, 3) attitude angle covariance [rad^2]
+    p_diag: np.ndarray = field(default_factory=lambda: np.zeros(32))
 
 
-class AlphaBetaVector:
-    """The same tracker on a vector of linear quantities (TM poses)."""
+def measurements(frame):
+    """(q_meas or None, tm_pose or None, alpha or None, rejection reasons) of a sensor frame."""
+    reasons = {}
+    st = frame['star_tracker']
+    q_meas = None
+    if st['valid']:
+        try:
+            q_meas = Q.normalize(Q.check_unit(quat(st['q_bi_meas']), what='star tracker quaternion'))
+        except Q.QuaternionError as exc:
+            reasons['star_tracker'] = str(exc)
+    g = frame['grs']
+    tm = None
+    if g['valid']:
+        tm = np.concatenate([g['tm'][0]['r_h_m'], g['tm'][0]['phi_h_rad'], g['tm'][1]['r_h_m'],
+                             g['tm'][1]['phi_h_rad']]).astype(float)
+        if not np.all(np.isfinite(tm)):
+            reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
+            tm = None
+    mo = frame['mosa_angle']
+    alpha = None
+    if mo['valid']:
+        a = float(mo['alpha_mosa2_rad'])
+        if math.isfinite(a):
+            alpha = a
+        else:
+            reasons['mosa_angle'] = f'MOSA2 angle not finite: {a}'
+    return q_meas, tm, alpha, reasons
 
-    def __init__(self, params: AlphaBetaParams, dt_s: float, n: int):
-        self.p, self.dt = params, dt_s
+
+class Tracker:
+    """Alpha-beta tracker of a vector (TM poses, MOSA2 angle for the baselines)."""
+
+    def __init__(self, alpha: float, beta: float, dt: float, n: int):
+        self.a, self.b, self.dt = alpha, beta, dt
         self.x = None
         self.v = np.zeros(n)
 
-    def update(self, z: np.ndarray):
+    def update(self, z):
+        if z is None:
+            if self.x is not None:
+                self.x = self.x + self.v * self.dt
+            return
+        z = np.asarray(z, dtype=float)
         if self.x is None:
-            self.x = np.array(z, dtype=float)
-            return self.x.copy(), self.v.copy()
+            self.x = z.copy()
+            return
         pred = self.x + self.v * self.dt
         r = z - pred
-        self.x = pred + self.p.alpha * r
-        self.v = self.v + self.p.beta * r / self.dt
-        return self.x.copy(), self.v.copy()
+        self.x = pred + self.a * r
+        self.v = self.v + self.b * r / self.dt
+
+
+class _Base:
+    code = 0
+
+    def __init__(self, params, dt):
+        self.dt = dt
+        a = get_float(params, 'navigation.tracker.alpha', min=1e-6, max=1.0)
+        b = get_float(params, 'navigation.tracker.beta', min=0.0, max=2.0)
+        self.tm = Tracker(a, b, dt, 12)
+        self.mosa = Tracker(a, b, dt, 1)
+        self.rejected: dict[str, int] = {}
+
+    def _reject(self, reasons, log):
+        for name, why in reasons.items():
+            self.rejected[name] = self.rejected.get(name, 0) + 1
+            log.append(f'rejected {name} sample: {why}')
+
+    def _aux(self, tm, alpha):
+        self.tm.update(tm)
+        self.mosa.update(None if alpha is None else [alpha])
+
+
+class MekfEstimator(_Base):
+    code = ESTIMATORS['mekf']
+
+    def __init__(self, params, dt):
+        super().__init__(params, dt)
+        pp = PlantParams.from_params(params)
+        self.f = Mekf(SpacecraftModel(pp, dt), MekfConfig.from_params(params, dt), dt)
+
+    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
+        q_m, tm, alpha, reasons = measurements(frame)
+        self._reject(reasons, log)
+        f = self.f
+        if not f.initialised:
+            if q_m is None or tm is None or alpha is None:
+                return None
+            f.initialise(q_m, tm, alpha)
+        else:
+            f.predict(Command.from_record(cmd_rec) if cmd_rec is not None else None, r_i)
+            gated = f.update(tm, q_m, alpha)
+            self._reject(gated, log)
+        if not f.state_ok():
+            raise FloatingPointError('MEKF state became non-finite')
+        x1, x2 = f.x1, f.x2
+        return Estimate(q=x1[QUAT].copy(), omega=x2[WB].copy(), alpha=float(x1[19]),
+                        omega_alpha=float(x2[18]), tm_x=x1[:12].copy(), tm_v=x2[:12].copy(),
+                        p_att=f.attitude_cov_rad2(), p_diag=np.diag(f.P).copy())
+
+
+class StarTrackerOnly(_Base):
+    """No filter: the last valid measurement; the rate differentiated and low-passed."""
+    code = ESTIMATORS['star_tracker']
+
+    def __init__(self, params, dt):
+        super().__init__(params, dt)
+        self.tau = get_float(params, 'navigation.star_tracker.rate_filter_s', positive=True)
+        self.q = None
+        self.w = np.zeros(3)
+        self.sigma = None
+
+    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
+        q_m, tm, alpha, reasons = measurements(frame)
+        self._reject(reasons, log)
+        self._aux(tm, alpha)
+        self.sigma = float(frame['star_tracker']['sigma_rad'])
+        if q_m is not None:
+            if self.q is not None:
+                raw = Q.to_rotvec(Q.mul(Q.conj(self.q), q_m)) / self.dt
+                g = self.dt / (self.tau + self.dt)
+                self.w = self.w + g * (raw - self.w)
+            self.q = q_m
+        if self.q is None or self.tm.x is None or self.mosa.x is None:
+            return None
+        return Estimate(q=self.q.copy(), omega=self.w.copy(), alpha=float(self.mosa.x[0]),
+                        omega_alpha=float(self.mosa.v[0]), tm_x=self.tm.x.copy(),
+                        tm_v=self.tm.v.copy(), p_att=np.eye(3) * self.sigma ** 2)
+
+
+class StKf(_Base):
+    """Multiplicative Kalman filter on attitude and rate with the star tracker only: rigid
+    body with the whole spacecraft's inertia, commanded torque and modelled mean SRP, the
+    same torque noise the MEKF assumes."""
+    code = ESTIMATORS['st_kf']
+
+    def __init__(self, params, dt):
+        super().__init__(params, dt)
+        pp = PlantParams.from_params(params)
+        self.pp = pp
+        model = SpacecraftModel(pp, dt)
+        m = model.plant.mass_matrix(model.plant.x1)
+        # rotational inertia seen by body torques, all other speeds eliminated
+        minv = np.linalg.inv(m)
+        self.jinv = minv[15:18, 15:18]
+        self.j = np.linalg.inv(self.jinv)
+        s = model.noise_psd(Q.IDENTITY, np.array([1.495978707e11, 0, 0]))
+        self.s_torque = self.jinv @ (minv[15:18] @ s @ minv[15:18].T) @ self.jinv.T  # via jinv
+        self.s_acc = minv[15:18] @ s @ minv[15:18].T                               # rad^2/s^4/Hz
+        self.sig_q = MekfConfig.from_params(params, dt).sigma_st_rad / 2.0
+        self.init_att = get_float(params, 'navigation.mekf.initial_sigma.attitude_rad', positive=True)
+        self.init_rate = get_float(params, 'navigation.mekf.initial_sigma.rate_radps', positive=True)
+        self.gate = get_float(params, 'navigation.mekf.gate_chi2', positive=True)
+        self.q = None
+        self.w = np.zeros(3)
+        self.P = None
+
+    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
+        q_m, tm, alpha, reasons = measurements(frame)
+        self._reject(reasons, log)
+        self._aux(tm, alpha)
+        dt = self.dt
+        if self.q is None:
+            if q_m is None:
+                return None
+            self.q = q_m
+            self.P = np.diag([(self.init_att / 2) ** 2] * 3 + [self.init_rate ** 2] * 3)
+        else:
+            t = np.zeros(3) if cmd_rec is None else np.asarray(cmd_rec['t_thr_b_nm'], float)
+            _, t_srp = srp_force(self.pp, self.q, r_i)
+            wdot = self.jinv @ (t + t_srp - Q.cross3(self.w, self.j @ self.w))
+            w1 = self.w + wdot * dt
+            self.q = Q.normalize(Q.mul(self.q, Q.from_rotvec(0.5 * (self.w + w1) * dt)))
+            self.w = w1
+            F = np.zeros((6, 6))
+            F[0:3, 0:3] = -Q.skew(self.w)
+            F[0:3, 3:6] = 0.5 * np.eye(3)
+            G = np.zeros((6, 3))
+            G[3:6] = np.eye(3)
+            Fs = np.eye(6) + F * dt
+            Gs = G * dt + 0.5 * F @ G * dt * dt
+            self.P = Fs @ self.P @ Fs.T + Gs @ (self.s_acc / (2 * dt)) @ Gs.T
+            if q_m is not None:
+                dq = Q.mul(Q.conj(self.q), q_m)
+                e = (dq if dq[0] >= 0 else -dq)[1:]
+                S = self.P[0:3, 0:3] + np.eye(3) * self.sig_q ** 2
+                if float(e @ np.linalg.solve(S, e)) > self.gate * 3:
+                    self._reject({'star_tracker': 'innovation beyond the gate'}, log)
+                else:
+                    K = np.linalg.solve(S, self.P[:, 0:3].T).T
+                    dx = K @ e
+                    IKH = np.eye(6)
+                    IKH[:, 0:3] -= K
+                    self.P = IKH @ self.P @ IKH.T + K @ K.T * self.sig_q ** 2
+                    self.q = Q.normalize(Q.mul(self.q, np.array([1.0, *dx[0:3]])))
+                    self.w = self.w + dx[3:6]
+        if self.tm.x is None or self.mosa.x is None:
+            return None
+        pd = np.zeros(32)
+        pd[12:15] = np.diag(self.P)[0:3]
+        pd[28:31] = np.diag(self.P)[3:6]
+        return Estimate(q=self.q.copy(), omega=self.w.copy(), alpha=float(self.mosa.x[0]),
+                        omega_alpha=float(self.mosa.v[0]), tm_x=self.tm.x.copy(),
+                        tm_v=self.tm.v.copy(), p_att=4.0 * self.P[0:3, 0:3], p_diag=pd)
+
+
+class SmallAngle(_Base):
+    """Ref. [12]: linear KF on small angles theta about a fixed reference q0 (the first
+    measurement): theta'' = J^-1 T, measurement 2 vec(q0* (x) q_m) ~ theta; the estimate is
+    q0 (x) [1, theta/2]. Exact only near q0."""
+    code = ESTIMATORS['small_angle']
+
+    def __init__(self, params, dt):
+        super().__init__(params, dt)
+        self.kf = StKf(params, dt)             # reuse its inertia, noise and settings
+        self.q0 = None
+        self.x = np.zeros(6)
+        self.P = None
+
+    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
+        q_m, tm, alpha, reasons = measurements(frame)
+        self._reject(reasons, log)
+        self._aux(tm, alpha)
+        kf, dt = self.kf, self.dt
+        if self.q0 is None:
+            if q_m is None:
+                return None
+            # linearisation point: the nominal attitude (what the mission points at)
+            self.q0 = q_ref if q_ref is not None else q_m
+            z = Q.mul(Q.conj(self.q0), q_m)
+            self.x[0:3] = 2.0 * (z if z[0] >= 0 else -z)[1:]
+            self.P = np.diag([kf.init_att ** 2] * 3 + [kf.init_rate ** 2] * 3)
+        else:
+            t = np.zeros(3) if cmd_rec is None else np.asarray(cmd_rec['t_thr_b_nm'], float)
+            acc = kf.jinv @ t
+            A = np.eye(6)
+            A[0:3, 3:6] = np.eye(3) * dt
+            B = np.vstack([np.eye(3) * 0.5 * dt * dt, np.eye(3) * dt])
+            self.x = A @ self.x + B @ acc
+            self.P = A @ self.P @ A.T + B @ (kf.s_acc / (2 * dt)) @ B.T
+            if q_m is not None:
+                z = 2.0 * Q.mul(Q.conj(self.q0), q_m)[1:] * (1 if Q.mul(Q.conj(self.q0), q_m)[0] >= 0 else -1)
+                S = self.P[0:3, 0:3] + np.eye(3) * (2 * kf.sig_q) ** 2
+                K = np.linalg.solve(S, self.P[:, 0:3].T).T
+                self.x = self.x + K @ (z - self.x[0:3])
+                IKH = np.eye(6)
+                IKH[:, 0:3] -= K
+                self.P = IKH @ self.P @ IKH.T + K @ K.T * (2 * kf.sig_q) ** 2
+        th = self.x[0:3]
+        q = Q.normalize(Q.mul(self.q0, np.array([1.0, *(0.5 * th)])))
+        if self.tm.x is None or self.mosa.x is None:
+            return None
+        pd = np.zeros(32)
+        pd[12:15] = np.diag(self.P)[0:3] / 4.0
+        return Estimate(q=q, omega=self.x[3:6].copy(), alpha=float(self.mosa.x[0]),
+                        omega_alpha=float(self.mosa.v[0]), tm_x=self.tm.x.copy(),
+                        tm_v=self.tm.v.copy(), p_att=self.P[0:3, 0:3].copy(), p_diag=pd)
+
+
+def make_estimator(params, dt, name: str | None = None):
+    name = name or get_str(params, 'navigation.estimator', choices=tuple(ESTIMATORS))
+    cls = {'mekf': MekfEstimator, 'star_tracker': StarTrackerOnly, 'st_kf': StKf,
+           'small_angle': SmallAngle}.get(name)
+    if cls is None:
+        raise ConfigError(f'unknown estimator {name!r}; known: {sorted(ESTIMATORS)}')
+    return cls(params, dt)

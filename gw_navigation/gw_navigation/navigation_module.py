@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from gw_dynamics import quaternion as Q
-from gw_dynamics.module import Module, Port, ephemeris_for, quat, set_quat
+from gw_dynamics.module import Module, Port, ephemeris_for, set_quat
 
-from .estimators import AlphaBetaEstimator, AlphaBetaParams, AlphaBetaVector
+from .estimators import make_estimator
 from .guidance import Guidance
 
 
@@ -26,32 +26,17 @@ class NavigationModule(Module):
     def __init__(self, params, sc, run, ephemeris=None):
         super().__init__(params, sc, run)
         self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
-        abp = AlphaBetaParams.from_params(params)
-        self.est = AlphaBetaEstimator(abp, self.dt)
-        self.tm_est = AlphaBetaVector(abp, self.dt, 12)
+        self.est = make_estimator(params, self.dt)
         self.guid = Guidance(sc, self.eph)
         self._q_ref_prev = None
 
     def step(self, k: int, inputs: dict) -> dict:
-        frame = inputs['sensors']
-        st = frame['star_tracker']
-        q_meas = None
-        if st['valid']:
-            try:
-                q_meas = Q.normalize(Q.check_unit(quat(st['q_bi_meas']),
-                                                  what='star tracker quaternion'))
-            except Q.QuaternionError as exc:
-                self.note('rejected_star_tracker', f'step {k}: rejected star tracker sample: {exc}')
-        mosa = frame['mosa_angle']
-        a_meas = float(mosa['alpha_mosa2_rad']) if mosa['valid'] and np.isfinite(
-            mosa['alpha_mosa2_rad']) else None
-        state = self.est.update(q_meas, a_meas)
-        grs = frame['grs']
-        tm_x, tm_v = self.tm_est.update(np.concatenate(
-            [grs['tm'][0]['r_h_m'], grs['tm'][0]['phi_h_rad'], grs['tm'][1]['r_h_m'],
-             grs['tm'][1]['phi_h_rad']]))
         t_s = k * self.dt
+        r_i = self.eph.pos(self.sc, t_s)
         q_ref, a_ref = self.guid.reference(t_s)
+        e = self.est.step(k, inputs['sensors'], inputs['cmd'], r_i, self.log, q_ref)
+        for name, n in self.est.rejected.items():
+            self.counters[f'rejected_{name}'] = n
         # rate of the reference: its change over the last step (over the next one at k = 0)
         if self._q_ref_prev is None:
             w_ref = Q.to_rotvec(Q.mul(Q.conj(q_ref), self.guid.reference(t_s + self.dt)[0])) / self.dt
@@ -61,22 +46,23 @@ class NavigationModule(Module):
         arr = self.new('nav')
         m = arr[0]
         m['step'] = k
-        m['estimator'] = 4
+        m['estimator'] = self.est.code
         set_quat(m['q_bi_ref'], q_ref)
         m['omega_b_radps_ref'] = w_ref
         m['alpha_mosa2_ref_rad'] = a_ref
-        for i in range(2):
-            t = m['tm_est'][i]
-            t['r_h_m'], t['phi_h_rad'] = tm_x[6 * i:6 * i + 3], tm_x[6 * i + 3:6 * i + 6]
-            t['v_h_mps'], t['omega_h_radps'] = tm_v[6 * i:6 * i + 3], tm_v[6 * i + 3:6 * i + 6]
-        if state is not None:
-            q, w, a, wa = state
-            set_quat(m['q_bi_est'], q)
-            m['omega_b_radps_est'] = w
-            m['alpha_mosa2_rad_est'] = a
-            m['omega_mosa2_radps_est'] = wa
+        if e is not None:
+            set_quat(m['q_bi_est'], e.q)
+            m['omega_b_radps_est'] = e.omega
+            m['alpha_mosa2_rad_est'] = e.alpha
+            m['omega_mosa2_radps_est'] = e.omega_alpha
+            for i in range(2):
+                t = m['tm_est'][i]
+                t['r_h_m'], t['phi_h_rad'] = e.tm_x[6 * i:6 * i + 3], e.tm_x[6 * i + 3:6 * i + 6]
+                t['v_h_mps'], t['omega_h_radps'] = e.tm_v[6 * i:6 * i + 3], e.tm_v[6 * i + 3:6 * i + 6]
+            m['p_att_rad2'] = e.p_att.ravel()
+            m['p_diag'] = e.p_diag
             m['valid'] = True
-            err, a_err = self.guid.pointing_error(q_ref, a_ref, q, a)
+            err, a_err = self.guid.pointing_error(q_ref, a_ref, e.q, e.alpha)
             m['att_err_rad'] = err
             m['alpha_mosa2_err_rad'] = a_err
         m['laser_cmd'] = [True, True]

@@ -193,12 +193,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _metrics(run_dir: Path, summary: dict) -> dict:
-    """Metrics computed from the recorded bag (filled in by the analysis modules)."""
+    """Metrics computed from the recorded bag (gw_navigation.analysis); a failure there is
+    reported in the summary, it does not fail the run."""
     try:
-        from .. import analysis
-    except ImportError:
-        return {}
-    return analysis.run_metrics(run_dir, summary)
+        return S.load_entry('gw_navigation.analysis:run_metrics')(run_dir, summary)
+    except Exception as exc:  # noqa: BLE001
+        import traceback
+        traceback.print_exc()
+        return {'error': f'{type(exc).__name__}: {exc}'}
 
 
 if __name__ == '__main__':

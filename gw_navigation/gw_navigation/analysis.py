@@ -1,0 +1,185 @@
+"""Navigation and pointing metrics of a run, computed from its bag (no middleware).
+
+- ``e_m`` / ``e_e``: mean absolute measurement / estimation error per body axis (the rotation
+  vector of q_true* (x) q, i.e. small error angles about x_b, y_b, z_b), after a settling
+  time; ``err`` = (e_m - e_e) / e_m (eq 44), for the estimator that ran in the loop and for
+  every baseline, re-run offline on the recorded sensor frames and commands (the estimators
+  are deterministic cores: the same inputs give what they would have given live);
+- attitude NEES of the running estimator against its published covariance, with the 95 %
+  chi-square band for the effective number of independent samples;
+- control error: the true pointing error rotvec(q_ref* (x) q_true) per axis (mean |.|, rms,
+  its PSD for the figures) and the MOSA2 angle error.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import signal, stats
+
+from gw_dynamics import quaternion as Q
+from gw_dynamics.bag import bag_types, read_bag
+from gw_dynamics.codec import codec_for
+
+AXES = ('x', 'y', 'z')
+
+
+def _q(rec):
+    return np.array([rec['w'], rec['x'], rec['y'], rec['z']], dtype=float)
+
+
+def load_topics(bag: Path, topics: list[str]) -> dict[str, list]:
+    """topic -> list of decoded records (bag order), for fast-encodable types."""
+    types = bag_types(bag)
+    want = {t for t in topics if t in types}
+    codecs = {t: codec_for(types[t]) for t in want}
+    out = {t: [] for t in want}
+    for topic, _, data in read_bag(bag, want):
+        out[topic].append(codecs[topic].decode(data)[2].copy())
+    return out
+
+
+def rotvec_errors(q_true: np.ndarray, q_other: np.ndarray) -> np.ndarray:
+    """(n, 3) rotation vectors of q_true* (x) q_other, rows of (n, 4) quaternions."""
+    w1, v1 = q_true[:, 0], q_true[:, 1:]
+    w2, v2 = q_other[:, 0], q_other[:, 1:]
+    w = w1 * w2 + np.einsum('ij,ij->i', v1, v2)
+    v = w1[:, None] * v2 - w2[:, None] * v1 - np.cross(v1, v2)
+    s = np.sign(w)
+    s[s == 0] = 1
+    w, v = w * s, v * s[:, None]
+    n = np.linalg.norm(v, axis=1)
+    ang = 2.0 * np.arctan2(n, w)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        f = np.where(n > 1e-300, ang / n, 2.0)
+    return v * f[:, None]
+
+
+@dataclass
+class Series:
+    t_s: np.ndarray
+    q_true: np.ndarray
+    q_meas: np.ndarray
+    st_valid: np.ndarray
+    q_est: np.ndarray
+    est_valid: np.ndarray
+    q_ref: np.ndarray
+    p_att: np.ndarray
+    alpha_true: np.ndarray
+    alpha_ref: np.ndarray
+    estimator: int
+
+
+def spacecraft_series(bag: Path, sc: str, step_s: float) -> Series | None:
+    ns = f'/sc_{sc}'
+    topics = [f'{ns}/plant/truth', f'{ns}/sensors/frame', f'{ns}/navigation/solution']
+    d = load_topics(bag, topics)
+    if any(len(d.get(t, [])) == 0 for t in topics):
+        return None
+    n = min(len(d[t]) for t in topics)
+    tr, fr, nv = (d[t][:n] for t in topics)
+    return Series(
+        t_s=np.array([int(r['step']) for r in tr]) * step_s,
+        q_true=np.array([_q(r['q_bi']) for r in tr]),
+        q_meas=np.array([_q(r['star_tracker']['q_bi_meas']) for r in fr]),
+        st_valid=np.array([bool(r['star_tracker']['valid']) for r in fr]),
+        q_est=np.array([_q(r['q_bi_est']) for r in nv]),
+        est_valid=np.array([bool(r['valid']) for r in nv]),
+        q_ref=np.array([_q(r['q_bi_ref']) for r in nv]),
+        p_att=np.array([np.asarray(r['p_att_rad2']).reshape(3, 3) for r in nv]),
+        alpha_true=np.array([float(r['alpha_mosa2_rad']) for r in tr]),
+        alpha_ref=np.array([float(r['alpha_mosa2_ref_rad']) for r in nv]),
+        estimator=int(nv[-1]['estimator']),
+    )
+
+
+def mean_abs(err: np.ndarray, mask: np.ndarray) -> list[float]:
+    if not mask.any():
+        return [float('nan')] * 3
+    return [float(x) for x in np.abs(err[mask]).mean(axis=0)]
+
+
+def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray) -> dict:
+    """Time-averaged attitude NEES and its 95 % band for the effective sample count (the
+    series is autocorrelated: N_eff = N / (2 tau_int), tau_int from its autocorrelation)."""
+    e, pp = err[mask], p[mask]
+    ok = np.array([np.all(np.isfinite(x)) and np.linalg.det(x) > 0 for x in pp])
+    e, pp = e[ok], pp[ok]
+    if len(e) < 10:
+        return {}
+    nees = np.einsum('ij,ij->i', e, np.linalg.solve(pp, e[:, :, None])[:, :, 0])
+    x = nees - nees.mean()
+    ac = np.correlate(x, x, mode='full')[len(x) - 1:]
+    ac = ac / ac[0] if ac[0] > 0 else ac
+    cut = np.argmax(ac < 0.05) if np.any(ac < 0.05) else len(ac)
+    tau = 0.5 + float(ac[1:cut].sum())
+    n_eff = max(1.0, len(nees) / (2.0 * tau))
+    lo = stats.chi2.ppf(0.025, 3 * n_eff) / n_eff
+    hi = stats.chi2.ppf(0.975, 3 * n_eff) / n_eff
+    m = float(nees.mean())
+    return {'mean': m, 'dof': 3, 'n_samples': int(len(nees)), 'n_effective': round(n_eff, 1),
+            'band_95': [float(lo), float(hi)], 'within_band': bool(lo <= m <= hi)}
+
+
+def control_stats(err: np.ndarray, mask: np.ndarray) -> dict:
+    e = err[mask]
+    if not len(e):
+        return {}
+    return {'mean_abs_rad': [float(x) for x in np.abs(e).mean(axis=0)],
+            'rms_rad': [float(x) for x in np.sqrt((e ** 2).mean(axis=0))],
+            'max_abs_rad': [float(x) for x in np.abs(e).max(axis=0)]}
+
+
+def psd(x: np.ndarray, fs: float):
+    f, p = signal.welch(x, fs=fs, nperseg=min(len(x), 4096), axis=0)
+    return f, np.sqrt(p)
+
+
+def err_table(e_m, e_e) -> list[float]:
+    return [float((m - e) / m) if m > 0 else float('nan') for m, e in zip(e_m, e_e)]
+
+
+def spacecraft_metrics(s: Series, settle_s: float) -> dict:
+    mask = (s.t_s >= settle_s)
+    e_meas = rotvec_errors(s.q_true, s.q_meas)
+    e_est = rotvec_errors(s.q_true, s.q_est)
+    ctrl = rotvec_errors(s.q_ref, s.q_true)
+    m_meas = mask & s.st_valid
+    m_est = mask & s.est_valid
+    e_m = mean_abs(e_meas, m_meas)
+    e_e = mean_abs(e_est, m_est)
+    return {
+        'estimator': s.estimator,
+        'settle_s': settle_s,
+        'e_m_rad': e_m,
+        'e_e_rad': e_e,
+        'err': err_table(e_m, e_e),
+        'nees_attitude': nees_stats(e_est, s.p_att, m_est),
+        'control_error': control_stats(ctrl, m_est),
+        'mosa2_control_error': control_stats(
+            np.stack([s.alpha_true - s.alpha_ref] * 3, axis=1)[:, :1], m_est) if len(s.alpha_true) else {},
+    }
+
+
+def run_metrics(run_dir: Path, summary: dict) -> dict:
+    """Metrics of a finished run (called by gw_run at the end, from the bag)."""
+    bag = Path(run_dir) / 'bag'
+    step_s = summary['step_ns'] / 1e9
+    settle = min(100.0, 0.1 * summary['sim_s'])
+    out = {'settle_s': settle, 'spacecraft': {}}
+    for sc in summary.get('spacecraft', []):
+        s = spacecraft_series(bag, sc, step_s)
+        if s is None:
+            continue
+        out['spacecraft'][sc] = spacecraft_metrics(s, settle)
+    return out
+
+
+def axis_dict(values) -> dict:
+    return {a: v for a, v in zip(AXES, values)}
+
+
+__all__ = ['run_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
+           'load_topics', 'math']
