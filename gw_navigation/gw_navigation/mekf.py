@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gw_dynamics import geometry as G_
 from gw_dynamics import quaternion as Q
 from gw_dynamics.params import get_float
 from gw_dynamics.plant import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2, V1, V2,
@@ -81,6 +82,10 @@ class MekfConfig:
             init_tm_vel_mps=get_float(p, 'navigation.mekf.initial_sigma.tm_velocity_mps', positive=True),
             kinematic_noise=get_float(p, 'navigation.mekf.kinematic_noise', min=0.0),
         )
+
+
+def rz_t2(alpha: float) -> np.ndarray:
+    return G_.r_b_t(2, float(alpha))
 
 
 class _NoOrbit:
@@ -151,6 +156,12 @@ class Mekf:
         k[V2, 6:9] = -pp.m_tm_kg * np.diag(pp.stiffness_pos_s2)
         k[W2, 9:12] = -pp.j_tm_kgm2 * np.diag(pp.stiffness_ang_s2)
         self._kx = k
+        self._r1 = G_.r_b_t(1)
+        self._r2 = G_.r_b_t(2)
+        self._pp = pp
+        self._vel_jac = None
+        self._n_pred = 0
+        self.vel_jacobian_every = 50
         r = np.concatenate([cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
                             cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
                             np.full(3, cfg.sigma_st_rad / 2.0), [cfg.sigma_mosa_rad]])
@@ -183,8 +194,17 @@ class Mekf:
         return self.x1[QUAT]
 
     # ------------------------------------------------------------------ matrices
-    def matrices(self, minv, omega):
-        """F (32 x 32) and G (32 x 19) of eq 29 at the current estimate."""
+    def matrices(self, minv, omega, omega_dot=None, alpha_dot=0.0, alpha_ddot=0.0,
+                 vel_jac=None):
+        """F (32 x 32) and G (32 x 19) of eq 29 at the current estimate.
+
+        Beyond the paper's blocks (kinematics, -[omega x] on dq_v, the stiffness Omega through
+        the inverse inertia) the TM rows get the rotating-housing terms that depend on the
+        TM's own offset and rate: -R'([W_dot x] + [W x]^2) R on its position and the
+        Coriolis -2 R'[W x] R on its velocity, -R'[W x] R on its angular rate (R: housing to
+        body; W the housing's angular
+        velocity: omega for TM1, omega + alpha_dot z for TM2 in the turning MOSA2). They are
+        ~1e-9 and ~1e-7 1/s in science mode, but they are the Jacobian (tests compare)."""
         F = np.zeros((N_ERR, N_ERR))
         F[I_XIM, I_VIM] = np.eye(12)
         F[I_QV, I_QV] = -Q.skew(omega)
@@ -192,9 +212,32 @@ class Mekf:
         F[I_ALPHA, I_WA] = 1.0
         mi = minv[SPEEDS16]
         F[16:32, 0:12] = mi @ self._kx
+        wd = np.zeros(3) if omega_dot is None else np.asarray(omega_dot)
+        ez = np.array([0.0, 0.0, 1.0])
+        w2 = omega + alpha_dot * ez
+        w2d = wd + alpha_ddot * ez + alpha_dot * Q.cross3(omega, ez)
+        for r, rows, w, wdot in ((self._r1, slice(16, 19), omega, wd),
+                                 (self._r2, slice(22, 25), w2, w2d)):
+            pos = slice(rows.start - 16, rows.stop - 16)
+            wx = Q.skew(w)
+            F[rows, pos] += -r.T @ (Q.skew(wdot) + wx @ wx) @ r
+        if vel_jac is not None:
+            F[16:32, 16:32] = vel_jac
         G = np.zeros((N_ERR, N_VEL))
         G[16:32] = mi
         return F, G
+
+    def velocity_jacobian(self, x1, x2, ext, minv, acc0) -> np.ndarray:
+        """d(accelerations)/d(speeds) of the model (16 x 16), central differences with steps
+        far below the rates (the centripetal terms are quadratic in them)."""
+        J = np.zeros((16, 16))
+        for j, i in enumerate(SPEEDS16):
+            h = 1e-12 if i < 12 else 1e-10
+            yp, ym = x2.copy(), x2.copy()
+            yp[i] += h
+            ym[i] -= h
+            J[:, j] = (self.model.accel(x1, yp, ext, minv) - self.model.accel(x1, ym, ext, minv)) / (2 * h)
+        return J
 
     # ------------------------------------------------------------------ prediction
     def predict(self, cmd: Command | None, r_i: np.ndarray) -> None:
@@ -210,7 +253,11 @@ class Mekf:
                'f_tm': np.asarray(cmd.f_tm_n), 't_tm': np.asarray(cmd.t_tm_nm),
                't_mosa2': float(cmd.t_mosa2_nm)}
         acc = self.model.accel(x1, x2, ext, minv)             # 16
-        F, G = self.matrices(minv, x2[WB])
+        self._r2 = rz_t2(x1[ALPHA])
+        if self._vel_jac is None or self._n_pred % self.vel_jacobian_every == 0:
+            self._vel_jac = self.velocity_jacobian(x1, x2, ext, minv, acc)
+        self._n_pred += 1
+        F, G = self.matrices(minv, x2[WB], acc[12:15], x2[WA], acc[15], self._vel_jac)
         # nominal state: constant acceleration over the step
         v0 = x2[SPEEDS16].copy()
         v1 = v0 + acc * dt

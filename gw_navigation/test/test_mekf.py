@@ -1,0 +1,313 @@
+"""The MEKF (eqs 19-43) and its baselines against independent computations."""
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.stats import chi2
+
+from gw_dynamics import quaternion as Q
+from gw_dynamics.launch.spec import config_files
+from gw_dynamics.params import load_node_params
+from gw_dynamics.plant import QUAT, Command, Plant, PlantParams
+from gw_dynamics.sensors import GrsParams, GrsReadout, StarTracker, StarTrackerParams
+from gw_navigation.estimators import SmallAngle, make_estimator
+from gw_navigation.mekf import N_ERR, SPEEDS16, Mekf, MekfConfig, SpacecraftModel
+
+DT = 0.1
+R_I = np.array([1.495978707e11, 0.0, 0.0])
+
+
+class StillOrbit:
+    def state(self, sc, t):
+        return R_I, np.zeros(3)
+
+    def pos(self, sc, t):
+        return R_I
+
+
+def params(**over):
+    return load_node_params(config_files(), '/sc_a/navigation', over)
+
+
+def make_filter(p=None):
+    p = p or params()
+    pp = PlantParams.from_params(p)
+    return Mekf(SpacecraftModel(pp, DT), MekfConfig.from_params(p, DT), DT), pp
+
+
+def oplus(x1, x2, d):
+    """True state = estimate (+) error-state d (the filter's error definition)."""
+    y1, y2 = x1.copy(), x2.copy()
+    y1[:12] += d[0:12]
+    y1[19] += d[15]
+    y1[QUAT] = Q.normalize(Q.mul(x1[QUAT], np.array([1.0, *d[12:15]])))
+    y2[SPEEDS16] += d[16:32]
+    return y1, y2
+
+
+def ominus(y1, y2, x1, x2):
+    d = np.zeros(N_ERR)
+    d[0:12] = y1[:12] - x1[:12]
+    d[15] = y1[19] - x1[19]
+    dq = Q.mul(Q.conj(x1[QUAT]), y1[QUAT])
+    d[12:15] = (dq if dq[0] >= 0 else -dq)[1:]
+    d[16:32] = y2[SPEEDS16] - x2[SPEEDS16]
+    return d
+
+
+def continuous(model, x1, x2, ext):
+    """(dx1, dx2) of the estimator model with V_b pinned (as the filter propagates)."""
+    minv = np.linalg.inv(model.plant.mass_matrix(x1))
+    d1, acc = model.plant._deriv(x1, x2, minv, ext)
+    d2 = np.zeros_like(x2)
+    d2[SPEEDS16] = acc[SPEEDS16]
+    d1[12:15] = 0.0
+    return d1, d2
+
+
+def nominal_state(f, omega=(1e-6, -2e-6, 5e-7)):
+    x1 = np.zeros(20)
+    x2 = np.zeros(19)
+    x1[:12] = np.random.default_rng(1).normal(size=12) * 1e-8
+    x1[QUAT] = Q.normalize(np.array([0.9, 0.2, -0.3, 0.1]))
+    x1[19] = 0.004
+    x2[15:18] = omega
+    x2[:12] = np.random.default_rng(2).normal(size=12) * 1e-10
+    return x1, x2
+
+
+def test_F_and_G_match_numerical_jacobians_of_the_model():
+    f, pp = make_filter()
+    x1, x2 = nominal_state(f)
+    ext = {'f_b': np.zeros(3), 't_b': np.array([1e-6, -2e-6, 3e-6]), 'f_tm': np.zeros((2, 3)),
+           't_tm': np.zeros((2, 3)), 't_mosa2': 1e-7}
+    minv = np.linalg.inv(f.model.plant.mass_matrix(x1))
+    acc = continuous(f.model, x1, x2, ext)[1]
+    f._r2 = __import__('gw_navigation.mekf', fromlist=['rz_t2']).rz_t2(x1[19])
+    vj = f.velocity_jacobian(x1, x2, ext, minv, acc[SPEEDS16])
+    F, G = f.matrices(minv, x2[15:18], acc[15:18], x2[18], acc[18], vj)
+    h = 1e-3                                          # s, for d/dt of the error state
+    scale = np.r_[np.full(12, 1e-9), np.full(3, 1e-7), 1e-7, np.full(12, 1e-11), np.full(3, 1e-9), 1e-9]
+
+    def err_rate(d):
+        y1, y2 = oplus(x1, x2, d)
+        dy1, dy2 = continuous(f.model, y1, y2, ext)
+        dx1, dx2 = continuous(f.model, x1, x2, ext)
+        return (ominus(y1 + h * dy1, y2 + h * dy2, x1 + h * dx1, x2 + h * dx2) - d) / h
+
+    base = err_rate(np.zeros(N_ERR))
+    J = np.zeros((N_ERR, N_ERR))
+    for j in range(N_ERR):
+        d = np.zeros(N_ERR)
+        d[j] = scale[j]
+        J[:, j] = (err_rate(d) - base) / scale[j]
+    # kinematic rows (x_im, dq_v, alpha): exact, including -[omega x]
+    np.testing.assert_allclose(J[0:16], F[0:16], atol=2e-3 * np.abs(F[0:16]).max(), rtol=1e-3)
+    # dynamic rows on the positions: stiffness through the inverse inertia + rotating housing
+    np.testing.assert_allclose(J[16:32, 0:12], F[16:32, 0:12], rtol=1e-3,
+                               atol=1e-3 * np.abs(F[16:32, 0:12]).max())
+    # on the speeds: Coriolis, centripetal, gyroscopic terms (the paper neglects them: ~|omega|)
+    np.testing.assert_allclose(J[16:32, 16:32], F[16:32, 16:32], rtol=1e-2,
+                               atol=1e-3 * np.abs(J[16:32, 16:32]).max())
+    # G: accelerations per unit generalised force equal the inverse-inertia rows
+    for j in (12, 15, 18, 0, 3):
+        e = dict(ext)
+        gen = np.zeros(19)
+        gen[j] = 1e-9
+        e['f_b'] = ext['f_b'] + gen[12:15]
+        e['t_b'] = ext['t_b'] + gen[15:18]
+        e['t_mosa2'] = ext['t_mosa2'] + gen[18]
+        e['f_tm'] = ext['f_tm'] + np.array([gen[0:3], gen[6:9]])
+        e['t_tm'] = ext['t_tm'] + np.array([gen[3:6], gen[9:12]])
+        a1 = continuous(f.model, x1, x2, e)[1][SPEEDS16]
+        a0 = continuous(f.model, x1, x2, ext)[1][SPEEDS16]
+        np.testing.assert_allclose((a1 - a0) / 1e-9, G[16:32, j], rtol=1e-5,
+                                   atol=1e-9 * np.abs(G[16:32, j]).max())
+
+
+def test_H_is_the_measurement_jacobian():
+    f, _ = make_filter()
+    x1, x2 = nominal_state(f)
+
+    def h(y1):
+        dq = Q.mul(Q.conj(x1[QUAT]), y1[QUAT])
+        return np.r_[y1[:12], (dq if dq[0] >= 0 else -dq)[1:], y1[19]]
+
+    z0 = h(x1)
+    H = np.zeros((16, N_ERR))
+    for j in range(N_ERR):
+        d = np.zeros(N_ERR)
+        d[j] = 1e-8
+        H[:, j] = (h(oplus(x1, x2, d)[0]) - z0) / 1e-8
+    np.testing.assert_allclose(H, np.hstack([np.eye(16), np.zeros((16, 16))]), atol=1e-6)
+
+
+def test_discrete_covariance_matches_the_exact_discretisation():
+    """eq 38 (first order) against van Loan's exact discretisation of the same F, G and the
+    zero-order-held noise, over one step and over 1000 steps."""
+    f, _ = make_filter()
+    x1, x2 = nominal_state(f, omega=(1e-4, -2e-4, 3e-4))
+    f.initialise(x1[QUAT], x1[:12], x1[19])
+    f.x1, f.x2 = x1.copy(), x2.copy()
+    minv = f.model.minv(x1.copy())
+    F, G = f.matrices(minv, x2[15:18])
+    S = f.model.noise_psd(x1[QUAT], R_I)
+    Qk = S / (2 * DT)
+    phi = expm(F * DT)
+    # Gamma = int_0^dt expm(F s) ds G (ZOH noise held over the step)
+    blk = np.zeros((2 * N_ERR, 2 * N_ERR))
+    blk[:N_ERR, :N_ERR] = F
+    blk[:N_ERR, N_ERR:] = np.eye(N_ERR)
+    gam = expm(blk * DT)[:N_ERR, N_ERR:] @ G
+    fs = np.eye(N_ERR) + F * DT
+    gs = G * DT + 0.5 * F @ G * DT * DT
+    P_exact = P_approx = f.P.copy()
+    for n in range(1000):
+        P_exact = phi @ P_exact @ phi.T + gam @ Qk @ gam.T
+        P_approx = fs @ P_approx @ fs.T + gs @ Qk @ gs.T
+        if n == 0:
+            one = np.abs(P_approx - P_exact) / np.sqrt(np.outer(np.diag(P_exact), np.diag(P_exact)))
+            assert one.max() < 1e-4
+    rel = np.abs(np.diag(P_approx) - np.diag(P_exact)) / np.diag(P_exact)
+    assert rel.max() < 1e-3
+
+
+def simulate(seed, n_steps, estimator='mekf', slew=None, p=None):
+    """Core-only loop: plant (no control, thrusters on their bias, noise on), star tracker,
+    GRS, MOSA angle, the estimator fed with the commands."""
+    p = p or params(**{'sim.seed': seed})
+    pp = PlantParams.from_params(p)
+    plant = Plant(pp, 0, StillOrbit(), seed, DT)
+    q0 = Q.normalize(np.array([0.7, 0.1, 0.5, -0.2]))
+    plant.reset(0.0, q0)
+    st = StarTracker(StarTrackerParams.from_params(p))
+    st.reset(seed, 0)
+    grs = GrsReadout(GrsParams.from_params(p), 1 / DT)
+    grs.reset(seed, 0)
+    rng = np.random.default_rng(1000 + seed)
+    est = make_estimator(p, DT, estimator)
+    thrust = np.full(12, 5e-5)
+    out = []
+    cmd = None
+    for k in range(n_steps):
+        t_torque = np.zeros(3) if slew is None else slew(k * DT)
+        q_m, valid, status = st.measure(plant.q_bi, None)
+        meas = grs.measure(np.array([np.r_[plant.x1[0:3], plant.x1[3:6]], np.r_[plant.x1[6:9], plant.x1[9:12]]]))
+        frame = make_frame(k, q_m, valid, meas, plant.alpha + rng.normal(0, 2.2e-7))
+        e = est.step(k, frame, cmd, R_I, [], q0)
+        out.append((plant.q_bi.copy(), None if e is None else e))
+        c = Command(thrust_n=None if slew is not None else thrust, t_thr_b_nm=t_torque,
+                    f_thr_b_n=np.zeros(3))
+        cmd = command_record(c, pp)
+        plant.step(c)
+    return out, est
+
+
+def make_frame(k, q_m, valid, grs_meas, alpha):
+    from gw_dynamics.codec import codec_for
+    arr = codec_for('gw_msgs/SensorFrame').template('J2000')
+    m = arr[0]
+    m['step'] = k
+    st = m['star_tracker']
+    st['q_bi_meas'] = (q_m[1], q_m[2], q_m[3], q_m[0])
+    st['valid'] = valid
+    st['sigma_rad'] = 6.27e-6
+    for i in range(2):
+        m['grs']['tm'][i]['r_h_m'] = grs_meas[i, :3]
+        m['grs']['tm'][i]['phi_h_rad'] = grs_meas[i, 3:]
+    m['grs']['valid'] = True
+    m['mosa_angle']['alpha_mosa2_rad'] = alpha
+    m['mosa_angle']['valid'] = True
+    return m
+
+
+def command_record(c, pp):
+    from gw_dynamics.codec import codec_for
+    arr = codec_for('gw_msgs/ActuatorCommand').template()
+    m = arr[0]
+    if c.thrust_n is not None:
+        m['thrust_n'] = c.thrust_n
+        w = pp.thruster_matrix @ c.thrust_n
+        m['f_thr_b_n'], m['t_thr_b_nm'] = w[:3], w[3:]
+    else:
+        m['f_thr_b_n'], m['t_thr_b_nm'] = c.f_thr_b_n, c.t_thr_b_nm
+    return m
+
+
+def errors(out):
+    return np.array([Q.to_rotvec(Q.mul(Q.conj(qt), e.q)) for qt, e in out if e is not None]), \
+        [e.p_att for _, e in out if e is not None]
+
+
+def test_nees_of_an_ensemble_lies_in_its_chi_square_band():
+    """Ensemble NEES over 12 seeds at 5 instants (independent runs): 60 samples x 3 dof."""
+    seeds, times = range(1, 13), (200, 400, 600, 800, 999)
+    vals = []
+    for s in seeds:
+        out, _ = simulate(s, 1000)
+        e, p = errors(out)
+        vals += [e[i] @ np.linalg.solve(p[i], e[i]) for i in times]
+    n = len(vals)
+    mean = float(np.mean(vals))
+    lo, hi = chi2.ppf(0.025, 3 * n) / n, chi2.ppf(0.975, 3 * n) / n
+    assert lo <= mean <= hi, (mean, lo, hi)
+
+
+def test_mekf_fuses_the_inertial_sensors():
+    """Same data, same dynamics model: the GRS fusion beats the star-tracker-only filter."""
+    out_m, _ = simulate(3, 3000, 'mekf')
+    out_s, _ = simulate(3, 3000, 'st_kf')
+    em, _ = errors(out_m)
+    es, _ = errors(out_s)
+    a, b = np.abs(em[1000:]).mean(0), np.abs(es[1000:]).mean(0)
+    assert np.all(a < b) and a.mean() < 0.6 * b.mean(), (a, b)
+    assert np.all(a < 2.5e-7)
+
+
+@pytest.mark.parametrize('bad', ['nan', 'nonunit', 'invalid', 'outlier'])
+def test_bad_star_tracker_samples_are_rejected_and_the_estimate_stays_sane(bad):
+    p = params()
+    est = make_estimator(p, DT, 'mekf')
+    out, est = simulate(5, 300, 'mekf', p=p)
+    q_true = out[-1][0]
+    frame = make_frame(300, q_true, True, np.zeros((2, 6)), 0.0)
+    frame['grs']['valid'] = False           # only the star tracker speaks in this step
+    frame['mosa_angle']['valid'] = False
+    qm = {'nan': (np.nan, 0, 0, 1), 'nonunit': (0.1, 0.2, 0.3, 1.4), 'invalid': None,
+          'outlier': tuple(np.r_[Q.mul(q_true, Q.from_rotvec([0.01, 0, 0]))[1:],
+                                 Q.mul(q_true, Q.from_rotvec([0.01, 0, 0]))[0]])}[bad]
+    if qm is None:
+        frame['star_tracker']['valid'] = False
+    else:
+        frame['star_tracker']['q_bi_meas'] = qm
+    log = []
+    before = dict(est.rejected)
+    e = est.step(300, frame, None, R_I, log, None)
+    assert np.all(np.isfinite(e.q)) and abs(np.linalg.norm(e.q) - 1) < 1e-12
+    assert Q.angle_between(e.q, q_true) < 1e-5
+    if bad != 'invalid':
+        assert est.rejected.get('star_tracker', 0) == before.get('star_tracker', 0) + 1
+        assert any('star_tracker' in line for line in log)
+
+
+def test_large_slew_mekf_follows_small_angle_filter_does_not():
+    """A 90 deg slew about z in 600 s (bang-bang torque): the MEKF is global, the small-angle
+    pseudo-linear filter of ref. [12] is only valid near its linearisation attitude."""
+    jz = 450.0
+    a = 4 * (math.pi / 2) / 600.0 ** 2
+
+    def slew(t):
+        if t < 300:
+            return np.array([0.0, 0.0, jz * a])
+        if t < 600:
+            return np.array([0.0, 0.0, -jz * a])
+        return np.zeros(3)
+    out_m, _ = simulate(7, 7000, 'mekf', slew=slew)
+    out_s, _ = simulate(7, 7000, 'small_angle', slew=slew)
+    em, _ = errors(out_m)
+    es, _ = errors(out_s)
+    total = Q.angle_between(out_m[0][0], out_m[-1][0])
+    assert total == pytest.approx(math.pi / 2, rel=0.02)
+    assert np.abs(em[100:]).max() < 1e-5              # the MEKF tracks through the slew
+    assert np.abs(es[-1000:]).max() > 1e-2            # the small-angle filter is far off
