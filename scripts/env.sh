@@ -18,6 +18,8 @@ _gw_u=0; case $- in *u*) _gw_u=1; set +u;; esac
 [ $_gw_u = 1 ] && set -u
 unset _gw_u
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$_gw_repo/.cache/ros_log}"
+# compiled numeric kernels (numba) are cached here; scripts/bootstrap.sh warms the cache
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$_gw_repo/.cache/numba}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 unset _gw_repo

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import geometry as G
+from . import plant_jit
 from . import quaternion as Q
 from .params import ConfigError, get_float, get_vector
 from .seeds import stream
@@ -251,6 +252,8 @@ class Plant:
                 np.count_nonzero(params.j_mosa2_t2 - np.diag(np.diag(params.j_mosa2_t2))):
             raise ConfigError('the plant takes diagonal inertias (principal axes along b / T2)')
         self._m_cache = None
+        self._cp = plant_jit.pack_constants(params, G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD)
+        self._eye19 = np.eye(N_VEL)
         # constant parts of the stacked partial velocities (see mass_matrix)
         pv = np.zeros((12, N_VEL))
         pw = np.zeros((12, N_VEL))
@@ -329,6 +332,10 @@ class Plant:
         return r2m, s_m, e2, s1, s2
 
     def mass_matrix(self, x1) -> np.ndarray:
+        """M(x1) (compiled form of :meth:`mass_matrix_reference`)."""
+        return plant_jit.mass_matrix(np.ascontiguousarray(x1, dtype=float), self._cp)
+
+    def mass_matrix_reference(self, x1) -> np.ndarray:
         """M(x1) = sum_k m_k Pv_k' Pv_k + Pw_k' J_k Pw_k over platform, MOSA2, TM1, TM2, with
         the partial velocities stacked as (12 x 19) matrices."""
         p = self.p
@@ -524,8 +531,25 @@ class Plant:
         return np.array(f)
 
     def _deriv(self, x1, x2, minv, ext):
-        if minv is None:                      # configuration moving fast: M at this stage
+        """(dx1, dx2) at (x1, x2): the compiled form (:mod:`plant_jit`)."""
+        if minv is None:
             minv = np.linalg.inv(self.mass_matrix(x1))
+        return plant_jit.deriv(np.ascontiguousarray(x1, dtype=float),
+                               np.ascontiguousarray(x2, dtype=float), minv, self._ext(ext), self._cp)
+
+    def _ext(self, ext) -> np.ndarray:
+        e = np.empty(19)
+        e[0:3] = ext['f_b']
+        e[3:6] = ext['t_b']
+        e[6:12] = np.asarray(ext['f_tm']).ravel()
+        e[12:18] = np.asarray(ext['t_tm']).ravel()
+        e[18] = ext['t_mosa2']
+        return e
+
+    def _deriv_python(self, x1, x2, minv, ext):
+        """The Python form of :meth:`_deriv` (reference for tests)."""
+        if minv is None:                      # configuration moving fast: M at this stage
+            minv = np.linalg.inv(self.mass_matrix_reference(x1))
         acc = minv @ self._rhs(x1, x2, ext)
         d1 = np.empty(N_POS)
         d1[:12] = x2[:12]
@@ -617,15 +641,8 @@ class Plant:
         # else evaluated at every RK4 stage so that the step stays exact to RK4 order
         moving = abs(x2[WA]) * dt > 1e-8 or \
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
-        minv = None if moving else self._minv()
-        k1 = self._deriv(x1, x2, minv, ext)
-        k2 = self._deriv(x1 + 0.5 * dt * k1[0], x2 + 0.5 * dt * k1[1], minv, ext)
-        k3 = self._deriv(x1 + 0.5 * dt * k2[0], x2 + 0.5 * dt * k2[1], minv, ext)
-        k4 = self._deriv(x1 + dt * k3[0], x2 + dt * k3[1], minv, ext)
-        s = dt / 6.0
-        x1 = x1 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        x2 = x2 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        x1[QUAT] = Q.normalize(x1[QUAT])
+        minv = self._eye19 if moving else self._minv()
+        x1, x2 = plant_jit.rk4(x1, x2, self._ext(ext), self._cp, dt, minv, moving)
         if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(x2))):
             raise FloatingPointError(f'plant state became non-finite at t={self.t_s + dt:.1f} s')
         self.x1, self.x2 = x1, x2

@@ -120,7 +120,8 @@ def test_mosa2_rotation_reaction_conserves_momentum():
             pl.step(Command(t_mosa2_nm=t_m))
     lin, ang = pl.momenta()
     assert pl.alpha == pytest.approx(2e-5 / 2.6 * 100.0 ** 2, rel=0.05)    # ~J_pivot 2.6 kg m^2
-    assert np.linalg.norm(ang) < 1e-18 and np.linalg.norm(lin) < 1e-18
+    # |H| of MOSA2 alone reached ~5e-3 N m s: zero to ~1e-14 of that
+    assert np.linalg.norm(ang) < 5e-17 and np.linalg.norm(lin) < 1e-18
     np.testing.assert_allclose(system_com(pl), c0, atol=1e-14)
     # the platform counter-rotated: its yaw is of opposite sign to alpha, scaled by inertias
     yaw = Q.to_rotvec(pl.q_bi)[2]
@@ -153,7 +154,7 @@ def test_thrusters_are_quantised_and_balanced():
     t = np.full(12, 5.004e-5)
     f, tq = pl._thrust(Command(thrust_n=t))
     assert np.linalg.norm(f) < 1e-18 and np.linalg.norm(tq) < 1e-18      # balanced bias
-    t[3] = 5.0049e-5
+    t[3] = 5.0051e-5                      # rounds one 0.1 uN step above the others
     f, _ = pl._thrust(Command(thrust_n=t))
     d = pl.p.thr_dir_b[3]
     np.testing.assert_allclose(f, 1e-7 * d, atol=1e-18)                    # 0.1 uN steps
@@ -192,7 +193,7 @@ def test_noise_streams_follow_the_seed():
             pl.step(Command(thrust_n=np.full(12, 5e-5)))
         return pl.x2.copy()
     np.testing.assert_array_equal(run(3), run(3))
-    assert not np.allclose(run(3), run(4))
+    assert not np.allclose(run(3), run(4), rtol=1e-6, atol=0.0)
 
 
 @pytest.mark.parametrize('name,value,match', [

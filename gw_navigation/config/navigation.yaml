@@ -2,6 +2,11 @@
   ros__parameters:
     navigation:
       estimator: mekf              # mekf | st_kf | small_angle | star_tracker (see gw_navigation.estimators)
+      guidance:
+        anchor_s: 10.0             # desired axes and PAA evaluated every anchor_s, interpolated between
+      pointing:
+        use_aoa: true              # pointing error from CCD/QPD angles of arrival when the beams are seen (eqs 15-18)
+        compensate_paa: true       # PAAM command = the point-ahead angles (eqs 9-11)
       mekf:
         gate_chi2: 100.0           # reject a sensor sample whose normalised innovation^2 per dof exceeds this
         kinematic_noise: 0.0       # extra noise on the kinematic rows of eq 29 (the paper's eta_q); 0: none

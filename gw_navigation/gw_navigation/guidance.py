@@ -1,36 +1,118 @@
-"""Guidance core: desired optical axes from the ephemeris and the pointing error (eqs 12-14).
+"""Guidance core (no middleware): desired pointing, point-ahead angles, pointing errors.
 
-The desired direction of bench b is where the remote spacecraft appears to be: the
-direction of the beam that arrives now (emitted one light time ago). The point-ahead
-correction of the *emitted* beam is the PAAM's job (issue "Laser links").
+- Desired optical axes (eqs 12-14): the direction each bench's incident beam comes from, in
+  the spacecraft's rest frame (light time and aberration included, ``paa.beam_directions``),
+  from the ephemeris ("ground navigation"). The desired attitude puts MOSA1's axis on bench
+  1's beam and the bench plane normal along V_S2 x V_S1; the desired MOSA2 angle puts its
+  axis on bench 2's beam (eq 14).
+- Point-ahead angles (eqs 9-11) of both benches and the PAAM command that compensates them
+  (the in-plane / out-of-plane PAA themselves, ``paa.paam_angles``).
+- These move slowly (~2e-7 rad/s): they are evaluated on a fixed grid of anchor times
+  (``navigation.guidance.anchor_s``) and interpolated in between (slerp / linear), which is
+  exact to ~1e-15 rad and makes them cheap per step; the grid is the same in every process
+  layout.
+- Pointing error from the attitude (eqs 12-14): rotation vector of q_ref* (x) q_est and
+  alpha_est - alpha_ref. From angles of arrival on both benches (eqs 15-18): the same
+  construction with the measured incident directions in the body frame (exact; eq 18 is its
+  small-angle linearisation). With one bench only (the paper's note): that bench's measured
+  direction, taken to inertial with the attitude estimate, replaces its ephemeris direction.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from gw_dynamics import geometry as G
+from gw_dynamics import quaternion as Q
+
+from . import paa as PAA
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, f: float) -> np.ndarray:
+    d = Q.mul(Q.conj(q0), q1)
+    if d[0] < 0:
+        d = -d
+    return Q.normalize(Q.mul(q0, Q.from_rotvec(f * Q.to_rotvec(d))))
 
 
 class Guidance:
-    def __init__(self, sc: int, ephemeris):
+    def __init__(self, sc: int, ephemeris, anchor_s: float = 10.0):
         self.sc = sc
         self.eph = ephemeris
+        self.anchor = float(anchor_s)
+        self._cache: dict[int, dict] = {}
 
-    def desired_directions(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        r = self.eph.pos(self.sc, t_s)
-        v = []
-        for b in (1, 2):
-            rr = self.eph.pos(G.remote_of(self.sc, b), t_s)
-            d = rr - r
-            v.append(d / np.linalg.norm(d))
-        return v[0], v[1]
+    # ------------------------------------------------------------------ anchors
+    def _at(self, t_s: float) -> dict:
+        """Everything guidance knows at exactly ``t_s``."""
+        d1 = PAA.beam_directions(self.eph, self.sc, 1, t_s)
+        d2 = PAA.beam_directions(self.eph, self.sc, 2, t_s)
+        v1, v2 = np.asarray(d1['n_lr']), np.asarray(d2['n_lr'])
+        q_ref, a_ref = G.desired_attitude(v1, v2)
+        e_z = PAA.plane_normal(v1, v2)
+        paa = []
+        for d in (d1, d2):
+            total, ip, op = PAA.decompose(np.asarray(d['n_lr']), np.asarray(d['n_ls']), e_z)
+            paa.append((float(total), float(ip), float(op)))
+        return {'q': q_ref, 'alpha': a_ref, 'v': (v1, v2), 'paa': paa,
+                'light_time_s': (float(d1['light_time_lr_s']), float(d2['light_time_lr_s']))}
 
-    def reference(self, t_s: float) -> tuple[np.ndarray, float]:
-        """(q_bi_ref, alpha_mosa2_ref)."""
-        v1, v2 = self.desired_directions(t_s)
-        return G.desired_attitude(v1, v2)
+    def _anchor(self, i: int) -> dict:
+        a = self._cache.get(i)
+        if a is None:
+            if len(self._cache) > 8:
+                for key in sorted(self._cache)[:-4]:
+                    del self._cache[key]
+            a = self._cache[i] = self._at(i * self.anchor)
+        return a
+
+    def reference(self, t_s: float) -> dict:
+        """Desired attitude, its rate, MOSA2 angle, desired directions and PAA at ``t_s``."""
+        i = int(math.floor(t_s / self.anchor))
+        f = t_s / self.anchor - i
+        a, b = self._anchor(i), self._anchor(i + 1)
+        q = slerp(a['q'], b['q'], f)
+        d = Q.mul(Q.conj(a['q']), b['q'])
+        w = Q.to_rotvec(d if d[0] >= 0 else -d) / self.anchor
+        lerp = lambda x, y: (1.0 - f) * x + f * y      # noqa: E731
+        v = tuple(lerp(a['v'][k], b['v'][k]) for k in range(2))
+        v = tuple(x / np.linalg.norm(x) for x in v)
+        paa = [tuple(lerp(a['paa'][k][j], b['paa'][k][j]) for j in range(3)) for k in range(2)]
+        return {'q': q, 'omega_b': w, 'alpha': lerp(a['alpha'], b['alpha']), 'v': v, 'paa': paa,
+                'paam': np.array([paa[0][1], paa[0][2], paa[1][1], paa[1][2]])}
+
+    # ------------------------------------------------------------------ errors
+    @staticmethod
+    def error_from_attitude(ref: dict, q_est, alpha_est) -> tuple[np.ndarray, float]:
+        """Attitude error about the body axes and MOSA2 angle error (eqs 12-14)."""
+        return G.attitude_error(ref['q'], q_est), float(alpha_est - ref['alpha'])
 
     @staticmethod
-    def pointing_error(q_ref, alpha_ref, q_est, alpha_est) -> tuple[np.ndarray, float]:
-        """(attitude error about the body axes, MOSA2 angle error)."""
-        return G.attitude_error(q_ref, q_est), float(alpha_est - alpha_ref)
+    def error_from_aoa(lam, eta, alpha_meas) -> tuple[np.ndarray, float]:
+        """Pointing error from the angles of arrival of both benches (eqs 15-18, exact): the
+        desired attitude built from the measured incident directions in the body frame."""
+        l1 = G.r_b_t(1) @ np.array([1.0, -lam[0], eta[0]])
+        l2 = G.r_b_t(2, alpha_meas) @ np.array([1.0, -lam[1], eta[1]])
+        q_des, a_des = G.desired_attitude(l1 / np.linalg.norm(l1), l2 / np.linalg.norm(l2))
+        # the current body relative to the desired one
+        return Q.to_rotvec(Q.conj(q_des)), float(alpha_meas - a_des)
+
+    @staticmethod
+    def error_one_bench(ref: dict, bench: int, lam, eta, q_est, alpha_est) -> tuple[np.ndarray, float]:
+        """One bench sees its beam: its measured direction (to inertial with the estimate)
+        replaces its ephemeris direction in eqs 12-14."""
+        r_t = G.r_b_t(bench, alpha_est if bench == 2 else 0.0)
+        l_b = r_t @ np.array([1.0, -lam, eta])
+        l_i = Q.dcm(q_est) @ (l_b / np.linalg.norm(l_b))
+        v = list(ref['v'])
+        v[bench - 1] = l_i
+        q_ref, a_ref = G.desired_attitude(v[0], v[1])
+        return G.attitude_error(q_ref, q_est), float(alpha_est - a_ref)
+
+
+def eq18(lam1, eta1, lam2, eta2) -> np.ndarray:
+    """The paper's small-angle eq 18 (for comparison in tests): [theta, phi, psi, d_alpha]."""
+    m = np.array([[0, 1, 0, -1], [0, -1 / math.sqrt(3), 0, -1 / math.sqrt(3)], [-1, 0, 0, 0],
+                  [1, 0, -1, 0]], dtype=float)
+    return m @ np.array([lam1, eta1, lam2, eta2])

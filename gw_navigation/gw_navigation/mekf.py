@@ -162,6 +162,8 @@ class Mekf:
         self._vel_jac = None
         self._n_pred = 0
         self.vel_jacobian_every = 50
+        self.noise_every = 100
+        self._qk = None
         r = np.concatenate([cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
                             cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
                             np.full(3, cfg.sigma_st_rad / 2.0), [cfg.sigma_mosa_rad]])
@@ -266,9 +268,11 @@ class Mekf:
         w_mid = 0.5 * (v0[12:15] + v1[12:15])
         x1[QUAT] = Q.normalize(Q.mul(x1[QUAT], Q.from_rotvec(w_mid * dt)))
         x2[SPEEDS16] = v1
-        # covariance (eq 38)
-        S = self.model.noise_psd(x1[QUAT], r_i)
-        Qk = S / (2.0 * dt)                                     # per-step variance of the ZOH noise
+        # covariance (eq 38); the noise sources depend on the attitude only through the solar
+        # pressure direction: refreshed every noise_every steps
+        if self._qk is None or (self._n_pred - 1) % self.noise_every == 0:
+            self._qk = self.model.noise_psd(x1[QUAT], r_i) / (2.0 * dt)   # per-step variance (ZOH)
+        Qk = self._qk
         Fs = np.eye(N_ERR) + F * dt
         Gs = G * dt + 0.5 * (F @ G) * dt * dt
         P = Fs @ self.P @ Fs.T + Gs @ Qk @ Gs.T
@@ -279,59 +283,49 @@ class Mekf:
     # ------------------------------------------------------------------ update
     def update(self, tm_pose=None, q_meas=None, alpha_meas=None) -> dict:
         """Fuse whichever measurements are given; returns what was rejected and why."""
-        rows, innov = [], []
-        rejected = {}
-        if tm_pose is not None:
-            rows.append(np.arange(0, 12))
-            innov.append(np.asarray(tm_pose, float) - self.x1[:12])
-        if q_meas is not None:
-            dq = Q.mul(Q.conj(self.x1[QUAT]), q_meas)
-            if dq[0] < 0:
-                dq = -dq
-            rows.append(np.arange(12, 15))
-            innov.append(dq[1:])
-        if alpha_meas is not None:
-            rows.append(np.array([15]))
-            innov.append(np.array([alpha_meas - self.x1[ALPHA]]))
-        if not rows:
-            return rejected
-        # gate each sensor on its own normalised innovation
-        keep_rows, keep_innov = [], []
-        names = []
-        if tm_pose is not None:
-            names.append('grs')
-        if q_meas is not None:
-            names.append('star_tracker')
-        if alpha_meas is not None:
-            names.append('mosa_angle')
-        for name, r, e in zip(names, rows, innov):
-            s = self.P[np.ix_(r, r)] + np.diag(self.r_diag[r])
-            d2 = float(e @ np.linalg.solve(s, e))
-            if d2 > self.cfg.gate_chi2 * len(r):
-                self.rejected[name] += 1
-                rejected[name] = f'innovation {math.sqrt(d2 / len(r)):.1f} sigma beyond the gate'
-                continue
-            keep_rows.append(r)
-            keep_innov.append(e)
-        if not keep_rows:
-            return rejected
-        idx = np.concatenate(keep_rows)
-        z = np.concatenate(keep_innov)
+        x1 = self.x1
         P = self.P
-        S = P[np.ix_(idx, idx)] + np.diag(self.r_diag[idx])
+        sensors = []                                   # (name, rows slice, innovation)
+        if tm_pose is not None:
+            sensors.append(('grs', MEAS_TM, np.asarray(tm_pose, float) - x1[:12]))
+        if q_meas is not None:
+            dq = Q.mul(Q.conj(x1[QUAT]), q_meas)
+            sensors.append(('star_tracker', MEAS_QV, (dq if dq[0] >= 0 else -dq)[1:]))
+        if alpha_meas is not None:
+            sensors.append(('mosa_angle', slice(15, 16), np.array([alpha_meas - x1[ALPHA]])))
+        rejected = {}
+        kept = []
+        for name, r, e in sensors:                     # gate each sensor on its own innovation
+            s_blk = P[r, r] + np.diag(self.r_diag[r])
+            d2 = float(e @ np.linalg.solve(s_blk, e))
+            n = r.stop - r.start
+            if d2 > self.cfg.gate_chi2 * n:
+                self.rejected[name] += 1
+                rejected[name] = f'innovation {math.sqrt(d2 / n):.1f} sigma beyond the gate'
+            else:
+                kept.append((r, e))
+        if not kept:
+            return rejected
+        if len(kept) == 3:                             # the usual case: H = [E16, 0]
+            idx = slice(0, 16)
+            z = np.concatenate([e for _, e in kept])
+        else:
+            idx = np.concatenate([np.arange(r.start, r.stop) for r, _ in kept])
+            z = np.concatenate([e for _, e in kept])
+        r_m = self.r_diag[idx]
+        S = P[idx][:, idx] + np.diag(r_m) if not isinstance(idx, slice) else P[idx, idx] + np.diag(r_m)
         PHt = P[:, idx]
         K = np.linalg.solve(S, PHt.T).T                        # P H' S^-1 (eq 39)
         dx = K @ z                                             # eq 41
         IKH = np.eye(N_ERR)
         IKH[:, idx] -= K
-        P = IKH @ P @ IKH.T + (K * self.r_diag[idx]) @ K.T     # Joseph form (eq 40)
+        P = IKH @ P @ IKH.T + (K * r_m) @ K.T                  # Joseph form (eq 40)
         self.P = 0.5 * (P + P.T)
         # reset (eqs 42-43)
-        self.x1[:12] += dx[0:12]
-        self.x1[ALPHA] += dx[15]
+        x1[:12] += dx[0:12]
+        x1[ALPHA] += dx[15]
         self.x2[SPEEDS16] += dx[16:32]
-        dq = np.array([1.0, dx[12], dx[13], dx[14]])
-        self.x1[QUAT] = Q.normalize(Q.mul(self.x1[QUAT], dq))
+        x1[QUAT] = Q.normalize(Q.mul(x1[QUAT], np.array([1.0, dx[12], dx[13], dx[14]])))
         return rejected
 
     # ------------------------------------------------------------------ outputs

@@ -12,9 +12,13 @@ import numpy as np
 
 from gw_dynamics import quaternion as Q
 from gw_dynamics.module import Module, Port, ephemeris_for, set_quat
+from gw_dynamics.params import get_bool, get_float
 
 from .estimators import make_estimator
 from .guidance import Guidance
+
+
+POINT_ATTITUDE, POINT_AOA = 0, 1
 
 
 class NavigationModule(Module):
@@ -27,29 +31,31 @@ class NavigationModule(Module):
         super().__init__(params, sc, run)
         self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
         self.est = make_estimator(params, self.dt)
-        self.guid = Guidance(sc, self.eph)
-        self._q_ref_prev = None
+        self.guid = Guidance(sc, self.eph, get_float(params, 'navigation.guidance.anchor_s', positive=True))
+        self.use_aoa = get_bool(params, 'navigation.pointing.use_aoa')
+        self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
 
     def step(self, k: int, inputs: dict) -> dict:
         t_s = k * self.dt
+        frame = inputs['sensors']
         r_i = self.eph.pos(self.sc, t_s)
-        q_ref, a_ref = self.guid.reference(t_s)
-        e = self.est.step(k, inputs['sensors'], inputs['cmd'], r_i, self.log, q_ref)
+        ref = self.guid.reference(t_s)
+        e = self.est.step(k, frame, inputs['cmd'], r_i, self.log, ref['q'])
         for name, n in self.est.rejected.items():
             self.counters[f'rejected_{name}'] = n
-        # rate of the reference: its change over the last step (over the next one at k = 0)
-        if self._q_ref_prev is None:
-            w_ref = Q.to_rotvec(Q.mul(Q.conj(q_ref), self.guid.reference(t_s + self.dt)[0])) / self.dt
-        else:
-            w_ref = Q.to_rotvec(Q.mul(Q.conj(self._q_ref_prev), q_ref)) / self.dt
-        self._q_ref_prev = q_ref
         arr = self.new('nav')
         m = arr[0]
         m['step'] = k
         m['estimator'] = self.est.code
-        set_quat(m['q_bi_ref'], q_ref)
-        m['omega_b_radps_ref'] = w_ref
-        m['alpha_mosa2_ref_rad'] = a_ref
+        set_quat(m['q_bi_ref'], ref['q'])
+        m['omega_b_radps_ref'] = ref['omega_b']
+        m['alpha_mosa2_ref_rad'] = ref['alpha']
+        m['paa_rad'] = [ref['paa'][0][0], ref['paa'][1][0]]
+        m['paa_inplane_rad'] = [ref['paa'][0][1], ref['paa'][1][1]]
+        m['paa_outplane_rad'] = [ref['paa'][0][2], ref['paa'][1][2]]
+        if self.paam_on:
+            m['paam_cmd_rad'] = ref['paam']
+        m['laser_cmd'] = [True, True]
         if e is not None:
             set_quat(m['q_bi_est'], e.q)
             m['omega_b_radps_est'] = e.omega
@@ -62,8 +68,27 @@ class NavigationModule(Module):
             m['p_att_rad2'] = e.p_att.ravel()
             m['p_diag'] = e.p_diag
             m['valid'] = True
-            err, a_err = self.guid.pointing_error(q_ref, a_ref, e.q, e.alpha)
+            err, a_err, source = self.pointing_error(frame, ref, e)
             m['att_err_rad'] = err
             m['alpha_mosa2_err_rad'] = a_err
-        m['laser_cmd'] = [True, True]
+            m['pointing_source'] = source
         return {'nav': arr}
+
+    def pointing_error(self, frame, ref, e):
+        """(attitude error, MOSA2 error, source): from the angles of arrival when enabled and
+        seen (QPD before CCD; both benches: eq 18, one bench: the paper's note), else from the
+        attitude estimate and the desired axes (eqs 12-14)."""
+        if self.use_aoa:
+            for part in ('qpd', 'ccd'):
+                a = frame[part]
+                det = [bool(a['detected'][0]), bool(a['detected'][1])]
+                lam, eta = np.asarray(a['lambda_rad']), np.asarray(a['eta_rad'])
+                if all(det):
+                    err, a_err = self.guid.error_from_aoa(lam, eta, e.alpha)
+                    return err, a_err, POINT_AOA
+                if any(det):
+                    b = 1 if det[0] else 2
+                    err, a_err = self.guid.error_one_bench(ref, b, lam[b - 1], eta[b - 1], e.q, e.alpha)
+                    return err, a_err, POINT_AOA
+        err, a_err = self.guid.error_from_attitude(ref, e.q, e.alpha)
+        return err, a_err, POINT_ATTITUDE

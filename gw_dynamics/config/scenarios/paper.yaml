@@ -7,3 +7,6 @@
       spacecraft: [a, b, c]
     sim:
       duration_s: 4000.0
+    navigation:
+      pointing:
+        use_aoa: false   # the paper's Figs 9-11 and Table 2: pointing from the attitude estimate

@@ -7,3 +7,6 @@
       spacecraft: [a, b, c]
     sim:
       duration_s: 30.0
+    navigation:
+      pointing:
+        use_aoa: false
