@@ -388,7 +388,9 @@ def minimal_balanced(As, Bs, Cs):
     drops states with Hankel SV < HSV_REL_TOL * largest; canonical signs (B > 0)."""
     import slycot
     n = As.shape[0]
-    _, _, _, _, hsv = slycot.ab09ad('C', 'B', 'N', n, 1, 1, As.copy(), Bs.copy(), Cs.copy(), nr=n)
+    with warnings.catch_warnings():      # "order > minimal order": expected, that is the point
+        warnings.simplefilter('ignore')
+        _, _, _, _, hsv = slycot.ab09ad('C', 'B', 'N', n, 1, 1, As.copy(), Bs.copy(), Cs.copy(), nr=n)
     nr = int(np.sum(hsv > HSV_REL_TOL * hsv[0]))
     if nr < n and hsv[nr - 1] < 1e3 * hsv[nr]:
         raise RuntimeError(f'no clear gap in the Hankel singular values {hsv}')
@@ -881,10 +883,14 @@ def main(argv=None) -> int:
         committed = None
         if args.check:
             committed = read_committed(args.out)
-            gammas = {k: v['design']['gamma'] for k, v in committed['dfacs']['hinf'].items()
-                      if isinstance(v, dict) and 'design' in v}
+            try:
+                gammas = {k: float(v['design']['gamma']) for k, v in committed['dfacs']['hinf'].items()
+                          if isinstance(v, dict)}
+            except (KeyError, TypeError, ValueError):
+                print(f'{args.out}: no dfacs.hinf.<loop>.design.gamma to check against', file=sys.stderr)
+                return 1
         d = synthesize(gammas=gammas)
-    except (ConfigError, RuntimeError, KeyError) as exc:
+    except (ConfigError, RuntimeError) as exc:
         print(f'synthesis failed: {exc}', file=sys.stderr)
         return 1
     if not args.quiet:

@@ -23,7 +23,7 @@ def main() -> None:
     x1[15] = 1.0
     x2 = np.zeros(19)
     ext = np.zeros(19)
-    m = np.linalg.inv(pj.mass_matrix(x1, cp))
+    m = pj.inverse(pj.mass_matrix(x1, cp))
     pj.rhs(x1, x2, ext, cp)
     pj.deriv(x1, x2, m, ext, cp)
     pj.rk4(x1, x2, ext, cp, 0.1, m, False)

@@ -253,6 +253,8 @@ class Plant:
             raise ConfigError('the plant takes diagonal inertias (principal axes along b / T2)')
         self._m_cache = None
         self._cp = plant_jit.pack_constants(params, G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD)
+        self._j_pivot = params.j_mosa2_t2[2, 2] + params.m_mosa2_kg * float(
+            params.mosa2_com_t2_m[0] ** 2 + params.mosa2_com_t2_m[1] ** 2)
         self._eye19 = np.eye(N_VEL)
         # constant parts of the stacked partial velocities (see mass_matrix)
         pv = np.zeros((12, N_VEL))
@@ -533,7 +535,7 @@ class Plant:
     def _deriv(self, x1, x2, minv, ext):
         """(dx1, dx2) at (x1, x2): the compiled form (:mod:`plant_jit`)."""
         if minv is None:
-            minv = np.linalg.inv(self.mass_matrix(x1))
+            minv = plant_jit.inverse(self.mass_matrix(x1))
         return plant_jit.deriv(np.ascontiguousarray(x1, dtype=float),
                                np.ascontiguousarray(x2, dtype=float), minv, self._ext(ext), self._cp)
 
@@ -639,7 +641,8 @@ class Plant:
         x1, x2 = self.x1, self.x2
         # M is held over the step when the configuration barely moves in it (the usual case),
         # else evaluated at every RK4 stage so that the step stays exact to RK4 order
-        moving = abs(x2[WA]) * dt > 1e-8 or \
+        # (alpha moves by |alpha_dot| dt + |t_mosa2| dt^2 / J, about, within the step)
+        moving = abs(x2[WA]) * dt + abs(t_m) * dt * dt / self._j_pivot > 1e-8 or \
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
         minv = self._eye19 if moving else self._minv()
         x1, x2 = plant_jit.rk4(x1, x2, self._ext(ext), self._cp, dt, minv, moving)
@@ -659,7 +662,7 @@ class Plant:
         r = self.x1[[0, 1, 2, 6, 7, 8]]
         c = self._m_cache
         if c is None or abs(a - c[0]) > 1e-8 or np.max(np.abs(r - c[1])) > 1e-7:
-            self._m_cache = c = (a, r.copy(), np.linalg.inv(self.mass_matrix(self.x1)))
+            self._m_cache = c = (a, r.copy(), plant_jit.inverse(self.mass_matrix(self.x1)))
         return c[2]
 
     # ------------------------------------------------------------------ outputs

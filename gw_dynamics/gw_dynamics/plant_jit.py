@@ -220,6 +220,18 @@ def mass_matrix(x1, cp):
 
 
 @njit(cache=True)
+def inverse(m):
+    """M^-1 with diagonal equilibration: M spans 1e-4 (TM inertia) to 1e3 (platform mass),
+    cond ~1e6; scaling to a unit diagonal keeps the inverse accurate to ~1e-15."""
+    n = m.shape[0]
+    d = np.empty(n)
+    for i in range(n):
+        d[i] = 1.0 / math.sqrt(m[i, i])
+    ms = m * d.reshape(n, 1) * d.reshape(1, n)
+    return np.linalg.inv(ms) * d.reshape(n, 1) * d.reshape(1, n)
+
+
+@njit(cache=True)
 def deriv(x1, x2, minv, ext, cp):
     acc = minv @ rhs(x1, x2, ext, cp)
     d1 = np.empty(N_POS)
@@ -244,22 +256,22 @@ def rk4(x1, x2, ext, cp, dt, minv, per_stage):
     """One RK4 step; M^-1 held (``per_stage`` False) or evaluated at every stage."""
     m = minv
     if per_stage:
-        m = np.linalg.inv(mass_matrix(x1, cp))
+        m = inverse(mass_matrix(x1, cp))
     k1a, k1b = deriv(x1, x2, m, ext, cp)
     y1 = x1 + 0.5 * dt * k1a
     y2 = x2 + 0.5 * dt * k1b
     if per_stage:
-        m = np.linalg.inv(mass_matrix(y1, cp))
+        m = inverse(mass_matrix(y1, cp))
     k2a, k2b = deriv(y1, y2, m, ext, cp)
     y1 = x1 + 0.5 * dt * k2a
     y2 = x2 + 0.5 * dt * k2b
     if per_stage:
-        m = np.linalg.inv(mass_matrix(y1, cp))
+        m = inverse(mass_matrix(y1, cp))
     k3a, k3b = deriv(y1, y2, m, ext, cp)
     y1 = x1 + dt * k3a
     y2 = x2 + dt * k3b
     if per_stage:
-        m = np.linalg.inv(mass_matrix(y1, cp))
+        m = inverse(mass_matrix(y1, cp))
     k4a, k4b = deriv(y1, y2, m, ext, cp)
     s = dt / 6.0
     n1 = x1 + s * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)

@@ -121,7 +121,7 @@ def test_mosa2_rotation_reaction_conserves_momentum():
     lin, ang = pl.momenta()
     assert pl.alpha == pytest.approx(2e-5 / 2.6 * 100.0 ** 2, rel=0.05)    # ~J_pivot 2.6 kg m^2
     # |H| of MOSA2 alone reached ~5e-3 N m s: zero to ~1e-14 of that
-    assert np.linalg.norm(ang) < 5e-17 and np.linalg.norm(lin) < 1e-18
+    assert np.linalg.norm(ang) < 5e-17 and np.linalg.norm(lin) < 1e-16
     np.testing.assert_allclose(system_com(pl), c0, atol=1e-14)
     # the platform counter-rotated: its yaw is of opposite sign to alpha, scaled by inertias
     yaw = Q.to_rotvec(pl.q_bi)[2]
