@@ -123,9 +123,13 @@ def test_mosa2_rotation_reaction_conserves_momentum():
     # |H| of MOSA2 alone reached ~5e-3 N m s: zero to ~1e-14 of that
     assert np.linalg.norm(ang) < 5e-17 and np.linalg.norm(lin) < 1e-16
     np.testing.assert_allclose(system_com(pl), c0, atol=1e-14)
-    # the platform counter-rotated: its yaw is of opposite sign to alpha, scaled by inertias
+    # the platform counter-rotated as zero momentum in every other coordinate predicts:
+    # u_rest = -M_rr^-1 M_ra alpha_dot (M at rest; it barely changes over 0.04 rad)
+    m = pl.mass_matrix(np.r_[np.zeros(15), 1.0, 0.0, 0.0, 0.0, 0.0])
+    rest = [i for i in range(19) if i != 18]
+    ratio = -np.linalg.solve(m[np.ix_(rest, rest)], m[rest, 18])[17]     # omega_z per alpha_dot
     yaw = Q.to_rotvec(pl.q_bi)[2]
-    assert yaw < 0 and abs(yaw) == pytest.approx(pl.alpha * 2.6 / 457.0, rel=0.1)
+    assert yaw < 0 and yaw == pytest.approx(ratio * pl.alpha, rel=0.01)
     assert abs(np.linalg.norm(pl.x1[12:15])) > 1e-6                 # the platform moved
 
 
