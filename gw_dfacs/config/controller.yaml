@@ -12,7 +12,7 @@
 # reference ramps), minimal balanced realisation.
 # Weights, per loop (values under design.weights):
 #   W1 = (s/M1 + w_B)/(s + A1 w_B)  performance, |S| <= gamma/|W1|: disturbance rejection below
-#        w_B, |S| <= 2 (M1 = 2: GM >= 6 dB, PM >= 29 deg), A1 = 1e-4 (integral action).
+#        w_B, |S| <= 2 at high frequency (M1 = 2: modulus margin 0.5), A1 = 1e-4 (integral action).
 #   W2 = e_ref/u_ref on the command before F = w_r^2/(s^2 + 2 zeta_r w_r s + w_r^2), w_r = 5 w_B:
 #        effort; the weight on the torque, W2/F, rises 40 dB/dec above w_r -> roll-off.
 #        attitude: 1e-5 rad may cost 1e-5 N m (thruster attitude authority);
@@ -20,8 +20,14 @@
 #   W3 = (s + w_T/M3)/(A3 s + w_T), w_T = 4 w_B  robustness / noise: |T| <= 2, rolling off to 0.1.
 #   Wd = d_ref/e_ref  torque disturbance at the plant input (SRP 2e-7 N m for the attitude;
 #        1e-8 N m for MOSA2): makes the integral action effective (torque steps settle).
-# Achieved (discrete loop, exact ZOH plant): attitude gamma 1.922, PM 45.9 deg, GM +9.5/-16.2 dB, bandwidth 10.2 mHz;
-#   mosa2 gamma 1.583, PM 49.0 deg, GM +9.3/-17.5 dB, bandwidth 35.7 mHz.
+#   w_B: attitude 0.035 rad/s (bandwidth ~0.01 Hz: J = 450 kg m^2 ties bandwidth to torque, and a
+#        1e-5 rad error must stay within 1e-5 N m); MOSA2 0.1 rad/s (J_p = 2.6 kg m^2).
+#   gamma = 1.1 gamma_opt (central suboptimal controller); gamma_opt > 1 because the weights are
+#        set at the physical scales and jointly ask slightly more than the plant allows; the
+#        requirements (margins, bandwidth, effort, settling) are verified on the final loop.
+# Achieved on the discrete loop with the exact ZOH plant:
+#   attitude: gamma 1.894, PM 46.3 deg, GM +9.8/-16.3 dB, bandwidth 10.2 mHz, 5 states.
+#   mosa2: gamma 1.583, PM 49.0 deg, GM +9.3/-17.5 dB, bandwidth 35.7 mHz, 5 states.
 /**:
   ros__parameters:
     dfacs:
@@ -31,33 +37,33 @@
         attitude:
           n_states: 5
           a: [1.0, 0.0, 0.0, 0.0, 0.0,
-              0.0, 0.9969839639681186, 0.012916332660381748, 0.008187632788189144, -0.003657206423592198,
-              0.0, -0.01291633266038175, 0.9981627475872005, -0.004014365460093377, 0.003814587394317881,
-              0.0, -0.008187632788189151, -0.004014365460093388, 0.9888861718972809, 0.016796586636690446,
-              0.0, -0.003657206423592198, -0.0038145873943178843, -0.016796586636690442, 0.9666120617135794]
-          b: [0.0019082115568384386, 0.02166995051773538, 0.013901968355686464, 0.021939528771150192, 0.014214475434070093]
-          c: [-0.019082115568384385, -0.21669950517735365, 0.13901968355686461, 0.21939528771150169, -0.14214475434070067]
-          d: [-1.1286386389075459e-06]
+              0.0, 0.9968338318237293, 0.013274714171438306, 0.008606767245799377, -0.003799924934264493,
+              0.0, -0.0132747141714383, 0.9981337538055453, -0.004156842012864978, 0.0038866951944012897,
+              0.0, -0.008606767245799372, -0.0041568420128649764, 0.9882562592090847, 0.017395860410375583,
+              0.0, -0.0037999249342644905, -0.0038866951944012905, -0.0173958604103756, 0.964171665932895]
+          b: [0.0019222698236065203, 0.022446011777407553, 0.01413798216363867, 0.02277791132773194, 0.01455985207773212]
+          c: [-0.019222698236065202, -0.22446011777407576, 0.1413798216363872, 0.2277791132773197, -0.1455985207773213]
+          d: [-1.3316414874270335e-06]
           integrator_state: 0
           torque_max_nm: 1e-05
           plant_inertia_kgm2: 450.0
           design:
-            gamma: 1.95
+            gamma: 1.9131301914138292
             gamma_opt: 1.7392092649216628
-            gamma_achieved: 1.9223691868350616
-            phase_margin_deg: 45.860660638600734
-            gain_margin_upper_db: 9.52809663563826
-            gain_margin_lower_db: -16.192100316940646
-            delay_margin_s: 28.61312807169561
-            modulus_margin: 0.5859859125167531
-            crossover_hz: 0.0044521774647256875
-            bandwidth_s_hz: 0.002308746682771329
-            bandwidth_t_hz: 0.010195358308266702
-            ks_peak_nm_per_rad: 1.4434486246904774
-            step_effort_peak_nm: 7.202856178343322e-06
-            closed_loop_spectral_radius: 0.999542868458362
+            gamma_achieved: 1.8943569161778218
+            phase_margin_deg: 46.30290629214289
+            gain_margin_upper_db: 9.796564428168544
+            gain_margin_lower_db: -16.30762975458975
+            delay_margin_s: 28.606042350959836
+            modulus_margin: 0.5934393079017871
+            crossover_hz: 0.004496224348927658
+            bandwidth_s_hz: 0.0023462476824690883
+            bandwidth_t_hz: 0.010171917758164298
+            ks_peak_nm_per_rad: 1.4631470562655422
+            step_effort_peak_nm: 7.4138790386021894e-06
+            closed_loop_spectral_radius: 0.9995433702599921
             order_full: 8
-            near_integrator_pole_radps: -3.849999999999989e-05
+            near_integrator_pole_radps: -3.8499999999999906e-05
             method: 'mixed-sensitivity Hinf (SB10FD), w-plane of the ZOH plant, Tustin'
             weights:
               w_b_radps: 0.035
@@ -77,31 +83,31 @@
         mosa2:
           n_states: 5
           a: [1.0, 0.0, 0.0, 0.0, 0.0,
-              0.0, 0.9895514994021886, 0.04335022950415639, 0.02529722381516947, -0.010490252310857475,
-              0.0, -0.04335022950415635, 0.9936818878545672, -0.013004187237964836, 0.011081465453078759,
-              0.0, -0.025297223815169415, -0.013004187237964924, 0.9627668786848628, 0.05171347846954697,
-              0.0, -0.01049025231085742, -0.011081465453078797, -0.05171347846954694, 0.8890543161417123]
-          b: [0.0007947325385657581, 0.010667882228210445, 0.006523801975807006, 0.01050370953336556, 0.006328590746889691]
-          c: [-0.00794732538565758, -0.10667882228210461, 0.06523801975806999, 0.10503709533365556, -0.06328590746889694]
-          d: [-2.7383547163077626e-06]
+              0.0, 0.989550619892603, 0.04335166198546002, 0.025299448408781695, -0.010490808094828127,
+              0.0, -0.04335166198546004, 0.9936818486823307, -0.013004864650113884, 0.011081553779384173,
+              0.0, -0.025299448408781726, -0.013004864650113947, 0.9627629733353048, 0.05171636125552788,
+              0.0, -0.010490808094828129, -0.011081553779384197, -0.0517163612555279, 0.8890414881727786]
+          b: [0.0007947411881918231, 0.010668465449540069, 0.0065238426283770546, 0.010504340946068889, 0.00632872881143347]
+          c: [-0.00794741188191823, -0.10668465449540059, 0.06523842628377054, 0.1050434094606889, -0.06328728811433475]
+          d: [-2.73906523330603e-06]
           integrator_state: 0
           torque_max_nm: 0.001
           plant_inertia_kgm2: 2.5999999999999996
           design:
-            gamma: 1.6
+            gamma: 1.599955142682191
             gamma_opt: 1.454504675165628
-            gamma_achieved: 1.5832007510138515
-            phase_margin_deg: 49.02451769777292
-            gain_margin_upper_db: 9.320709088292707
-            gain_margin_lower_db: -17.48521967439768
-            delay_margin_s: 8.995215320903508
-            modulus_margin: 0.5983547794943025
-            crossover_hz: 0.015139072381145483
-            bandwidth_s_hz: 0.008221194476965692
+            gamma_achieved: 1.5831662904886532
+            phase_margin_deg: 49.025167294891446
+            gain_margin_upper_db: 9.321047794100801
+            gain_margin_lower_db: -17.485410389892113
+            delay_margin_s: 8.995182928136604
+            modulus_margin: 0.5983650011493273
+            crossover_hz: 0.015139327499123792
+            bandwidth_s_hz: 0.008225926697001415
             bandwidth_t_hz: 0.03570373457034033
-            ks_peak_nm_per_rad: 0.1083088927944011
-            step_effort_peak_nm: 4.993836041998888e-07
-            closed_loop_spectral_radius: 0.9986736247024676
+            ks_peak_nm_per_rad: 0.10831120863365686
+            step_effort_peak_nm: 4.994040033860217e-07
+            closed_loop_spectral_radius: 0.9986736277196846
             order_full: 8
             near_integrator_pole_radps: -0.00011
             method: 'mixed-sensitivity Hinf (SB10FD), w-plane of the ZOH plant, Tustin'

@@ -136,11 +136,15 @@ def _matrix(p: Mapping, base: str, key: str, n_expected: int) -> np.ndarray:
     return np.array(v, dtype=float)
 
 
-def load_controller(p: Mapping, loop: str, n_channels: int) -> DiscreteController:
-    base = f'dfacs.hinf.{loop}'
+def _require_group(p: Mapping, base: str) -> None:
     if not isinstance(get(p, base, None), Mapping):
         raise ConfigError(f'missing parameter group {base} (generate it with '
                           'scripts/synthesize_hinf.sh)')
+
+
+def load_controller(p: Mapping, loop: str, n_channels: int) -> DiscreteController:
+    base = f'dfacs.hinf.{loop}'
+    _require_group(p, base)
     n = get_int(p, f'{base}.n_states', min=1, max=100)
     a = _matrix(p, base, 'a', n * n).reshape(n, n)
     b = _matrix(p, base, 'b', n)
@@ -155,6 +159,8 @@ def load_controller(p: Mapping, loop: str, n_channels: int) -> DiscreteControlle
 
 def _check_consistency(p: Mapping) -> None:
     """The stored design must match the step and the inertias of the current parameters."""
+    for loop in LOOPS:
+        _require_group(p, f'dfacs.hinf.{loop}')
     dt = get_float(p, 'dfacs.hinf.dt_s', positive=True)
     step_ns = get(p, 'sim.step_ns', None)
     if step_ns is not None and abs(step_ns * 1e-9 - dt) > 1e-9 * dt:

@@ -31,31 +31,38 @@ Discrete design, exactly (w-plane)
     discretisation, and the discrete loop has the margins of the w-plane loop.
 
 Poles on the imaginary axis (pole shift)
-    The H-infinity Riccati solvers (slycot SB10AD/SB10FD behind python-control's
-    ``mixsyn``/``hinfsyn``) need a generalized plant without imaginary-axis poles, and the
+    The H-infinity Riccati solvers (slycot SB10AD behind python-control's ``mixsyn`` /
+    ``hinfsyn``, and SB10FD used here) need a generalized plant without imaginary-axis
+    poles (python-control's mixsyn refuses the bare double integrator), and the
     double integrator has two at the origin. The plant (and the roll-off filter) is designed
     in the shifted variable w~ = w + eps, i.e. for G~(w~) = G(w~ - eps), whose poles sit at
     +eps in the open right half plane -- an unstable plant, which H-infinity handles. The
     controller K~(w~) is mapped back as K(w) = K~(w + eps) (A_K - eps I): the true loop is
     then exactly the shifted loop evaluated on the line Re(w~) = eps, so every closed-loop
-    pole has Re(w) < -eps (guaranteed stable, not just "close to" the shifted design).
+    pole has Re(w) < -eps (guaranteed stable, not just "close to" the shifted design; the
+    small changes made afterwards -- integrator, minimal realisation -- are verified on the
+    final discrete loop).
     eps = 1e-3 w_B, three decades below every weight corner: the weights and the loop shape
     are unaffected, the Riccati equations stay well conditioned (rcond ~ 1e-4).
 
 Integral action
     Weights must be stable, so W1's "integrator" is a pole at -A1 w_B; the controller
-    inherits it as a real pole near the origin (at -(A1 w_B + eps), about 4e-5 rad/s). That
-    pole is moved exactly to the origin (modal split, then z = 1 after Tustin), which
-    changes K only three decades below the crossover where |L| > 1e5, and gives exactly zero
+    inherits it as a real pole near the origin (at -(A1 w_B + eps): 3.9e-5 rad/s attitude,
+    1.1e-4 rad/s MOSA2). That pole is moved exactly to the origin (modal split, then z = 1
+    after Tustin), which changes K only three decades below the crossover where
+    |L| > 1e5, and gives exactly zero
     steady-state error to a constant disturbance torque and (double-integrator plant + one
     integrator = type 3 loop) to a reference turning at a constant rate. The plain S/KS/T
     problem makes that integral action very slow for an integrating plant (the closed loop
     keeps a pole near the integrator: ~7000 s decay of a torque-step error); it is made
     effective by a second exogenous input, a torque disturbance Wd * w_d at the plant input
-    (the standard fix for integrating plants, Skogestad & Postlethwaite sec. 9.3), which puts
+    (the usual remedy for integrating plants, cf. Skogestad & Postlethwaite, Multivariable
+    Feedback Control: S/KS designs respond poorly to input disturbances), which puts
     W1 S G Wd, W2 K S G Wd, W3 S G Wd into the H-infinity objective.
 
-Generalized plant (augw structure plus the disturbance input)::
+Generalized plant (augw's structure plus the disturbance input; built with
+python-control ``interconnect``, solved with slycot SB10FD at a chosen gamma because
+python-control's ``hinfsyn`` only offers the optimal, ill-conditioned SB10AD solution)::
 
     y  = G (F u + Wd w_d)          F: roll-off filter absorbed into the design plant
     v  = w_r - y                   measured error (reference / noise channel w_r)
@@ -65,7 +72,8 @@ Weights (w_B etc. per loop below; the reasoning is repeated in controller.yaml)
     W1(s) = (s / M1 + w_B) / (s + A1 w_B) -- performance: |S| <= gamma / |W1|. Errors below
         w_B are attenuated (slope +20 dB/dec down to A1 = 1e-4, i.e. 80 dB, effectively an
         integrator, made exact as above); M1 = 2 caps |S| at 6 dB (modulus margin 0.5 ->
-        gain margin >= 6 dB and phase margin >= 29 deg at gamma = 1).
+        upper gain margin >= 6 dB, lower <= -3.5 dB, phase margin >= 29 deg at gamma = 1;
+        achieved: |S| peak 4.5 dB).
     W2 = e_ref / u_ref (constant, on the pre-filter command u) -- control effort: an error of
         e_ref may cost at most u_ref of torque (|K S| <= gamma u_ref / e_ref). Attitude:
         e_ref = 1e-5 rad (the initial attitude errors, plant.yaml) for u_ref = 1e-5 N m (the
@@ -85,20 +93,29 @@ Weights (w_B etc. per loop below; the reasoning is repeated in controller.yaml)
         d_ref = 2e-7 N m (the solar radiation pressure torque), 0.02 N m/rad. MOSA2:
         d_ref = 1e-8 N m (drive/harness torques and the platform's control torques seen
         through the inertia ratio), 1e-3 N m/rad.
-    w_B: attitude 0.035 rad/s: the largest for which the effort requirement (a 1e-5 rad
-        error step costs < 1e-5 N m) still holds, giving a closed-loop (T, -3 dB) bandwidth
-        of ~0.01 Hz: well below 0.1 Hz (the estimator noise is not fed to the thrusters), fast
-        enough for the SRP torque (rejected with integral action, ~10 min) and the slowly
-        turning reference (tracked with zero steady-state error). With J = 450 kg m^2 the
-        bandwidth and the effort are tied (u ~ J w_c^2 e): 0.05 Hz would need ~25x the
-        torque for the same error. The loop is also near the noise optimum: the thruster
-        noise (1e-7 N m/rtHz) gives an attitude error of ~1e-8 rad rms, below the estimator
-        error that any loop passes inside its bandwidth.
+    w_B: attitude 0.035 rad/s, giving a closed-loop (T, -3 dB) bandwidth of ~0.01 Hz
+        (crossover 4.5 mHz) while a 1e-5 rad error step costs 0.74e-5 N m (25 % margin on
+        the 1e-5 N m budget): well below 0.1 Hz (the estimator noise is not fed to the
+        thrusters: |K S| at 0.1 Hz is 35x below its peak), fast enough for the SRP torque
+        (rejected with integral action, within 1 % in ~20 min) and the slowly turning
+        reference (zero steady-state error). With J = 450 kg m^2 bandwidth and effort are
+        tied (u ~ J w_c^2 e): 0.05 Hz would need ~25x the torque for the same error, so the
+        design sits at the low end of 0.01-0.05 Hz. The thruster torque noise (1.4-1.8e-7
+        N m/rtHz per axis for this layout) leaves ~1e-7 rad rms of attitude error, the size
+        of the estimator error; a stiffer loop buys little (Wd x 5: 7e-8 rad, PM 34 deg).
         MOSA2 0.1 rad/s (closed-loop bandwidth ~0.035 Hz): with J_p = 2.6 kg m^2 the
-        effort bound 0.1 N m/rad allows ~3x the attitude bandwidth; faster would not pay,
-        the MOSA2 sensor noise passes through T inside the bandwidth.
-    gamma: the central suboptimal controller at gamma = 1.1 gamma_opt (rounded up to 0.05)
-        is used rather than the optimal one, which is ill-conditioned (a pole near -1e6).
+        effort bound 0.1 N m/rad allows ~3x the attitude bandwidth. This is also about the
+        noise optimum: the angle error from the drive torque noise (1.6e-8 rad rms, falls
+        with bandwidth) and from the angle-sensor noise passed through T (2.2e-8 rad rms,
+        grows with it) are balanced.
+    gamma: the central suboptimal controller at gamma = 1.1 gamma_opt (gamma_opt by
+        bisection to 1e-3) is used rather than the optimal one, which is ill-conditioned (a
+        pole near -1e6). gamma_opt is ~1.7 (attitude) / ~1.45 (MOSA2), i.e. > 1: the weights
+        are set at the physical scales (bandwidth w_B, effort e_ref/u_ref, SRP torque d_ref)
+        and jointly ask for somewhat more than a double integrator allows -- the W1 S, W2 K S
+        and W1 S G Wd blocks all sit near gamma (the H-infinity optimum equalises them).
+        gamma is the factor by which that combined wish is missed; the requirements that
+        matter are checked directly on the final loop (below) and are met.
 
 Post-processing
     K(w) = F(w) K~(w + eps) (8 states) -> integrator moved to 0 and split off -> minimal
@@ -120,16 +137,18 @@ Verification (on the stored discrete matrices and the exact ZOH plant, both loop
     platform-z / MOSA2 loop with both controllers. Requirements that fail make the program
     exit non-zero: stability, GM >= 6 dB (both sides), PM >= 30 deg, bandwidth in range,
     integrator present and the torque-step error settled to 1 % of its peak within
-    ``settle_max_s``, the effort limits, |T(0.1 Hz)| <= -20 dB (attitude), roll-off of K,
+    ``settle_max_s``, the effort limits, |T(0.1 Hz)| <= -20 dB, roll-off of K,
     coupled loop stable.
 
 Reproducibility (``--check``)
     The synthesis is deterministic; the file stores floats as their shortest round-trip
     repr, so on one machine a re-run is bit-identical. ``--check`` re-synthesises with the
-    committed gamma and compares every matrix entry: |delta| <= 1e-6 * max|M| (per matrix).
+    committed gamma (gamma_opt from a bisection could differ in its last step on another
+    machine) and compares every matrix entry: |delta| <= 1e-6 * max|M| (per matrix).
     Different BLAS/LAPACK builds change results by rounding (1e-16) amplified by the
     Riccati conditioning (rcond >= 1e-5 checked): < 1e-10; a design-relevant change (0.1 %
-    in an inertia or a weight) moves entries by >= 1e-4. gamma_opt is compared to 1e-2.
+    in an inertia or a weight) moves A by >= 1e-5 and B, C by >= 2e-4 (relative).
+    gamma_opt is compared to 1e-2.
 """
 from __future__ import annotations
 
@@ -267,7 +286,7 @@ def loop_specs(ph: Physics) -> dict[str, LoopSpec]:
         name='mosa2', inertia=ph.j_pivot, torque_max=ph.mosa_torque_max,
         e_ref=1e-5, u_ref=1e-6, d_ref=1e-8, w_b=0.1,
         f_bw_range_hz=(0.01, 0.1), step_effort_max=1e-6,
-        ks_max=0.15, t_01hz_max_db=-6.0, settle_max_s=600.0, ramp_rate=1e-8,
+        ks_max=0.15, t_01hz_max_db=-20.0, settle_max_s=600.0, ramp_rate=1e-8,
         inertias=(ph.j_pivot,))
     return {'attitude': att, 'mosa2': mosa}
 
@@ -353,7 +372,7 @@ def gamma_optimal(P, lo: float = 0.05, hi: float = 50.0, rtol: float = 1e-3) -> 
 
 
 def design_gamma(gamma_opt: float, backoff: float) -> float:
-    return math.ceil(round(gamma_opt * backoff * 20, 6)) / 20
+    return gamma_opt * backoff
 
 
 def split_integrator(A, B, C, D, w_b: float):
@@ -616,18 +635,23 @@ def verify_loop(res: LoopResult, ph: Physics) -> None:
                 sig_s = ph.mosa_sensor_asd / math.sqrt(2 * T)
                 m['rms_angle_from_drive_noise_rad'] = sig_m * h2_rms(Acl, Bcl[:, 1], Ccl[2])
                 m['rms_angle_from_sensor_noise_rad'] = sig_s * h2_rms(Acl, Bcl[:, 0], Ccl[2])
-                m['rms_torque_from_sensor_noise_nm'] = sig_s * h2_rms(Acl, Bcl[:, 0], Ccl[1], Dcl[1, 0])
-    m['axes'] = {f'{J:g}': {'spectral_radius': r, 'pm_deg': g['pm_deg'], 'gm_up_db': g['gm_up_db'],
-                            'gm_lo_db': g['gm_lo_db']} for J, (r, g) in worst.items()}
+                m['rms_torque_from_sensor_noise_nm'] = sig_s * h2_rms(
+                    Acl, Bcl[:, 0], Ccl[1], Dcl[1, 0])
+    m['axes'] = {f'{J:g}': {'spectral_radius': r, 'pm_deg': g['pm_deg'],
+                            'gm_up_db': g['gm_up_db'], 'gm_lo_db': g['gm_lo_db']}
+                 for J, (r, g) in worst.items()}
 
     def req(ok, text):
         if not ok:
             fails.append(f'{sp.name}: {text}')
     for J, (rho, mg) in worst.items():
         req(rho < 1.0, f'closed loop unstable for J = {J} (|z| = {rho})')
-        req(mg['pm_deg'] >= sp.pm_min_deg, f'phase margin {mg["pm_deg"]:.1f} deg < {sp.pm_min_deg} (J = {J})')
-        req(mg['gm_up_db'] >= sp.gm_min_db, f'upper gain margin {mg["gm_up_db"]:.1f} dB < {sp.gm_min_db} (J = {J})')
-        req(mg['gm_lo_db'] <= -sp.gm_min_db, f'lower gain margin {mg["gm_lo_db"]:.1f} dB > -{sp.gm_min_db} (J = {J})')
+        req(mg['pm_deg'] >= sp.pm_min_deg,
+            f'phase margin {mg["pm_deg"]:.1f} deg < {sp.pm_min_deg} (J = {J})')
+        req(mg['gm_up_db'] >= sp.gm_min_db,
+            f'upper gain margin {mg["gm_up_db"]:.1f} dB < {sp.gm_min_db} (J = {J})')
+        req(mg['gm_lo_db'] <= -sp.gm_min_db,
+            f'lower gain margin {mg["gm_lo_db"]:.1f} dB > -{sp.gm_min_db} (J = {J})')
     lo, hi = sp.f_bw_range_hz
     req(lo <= m['f_bw_t_hz'] <= hi, f'bandwidth {m["f_bw_t_hz"]:.4f} Hz outside [{lo}, {hi}] Hz')
     req(A[0, 0] == 1.0 and not np.any(A[0, 1:]), 'no integrator')
@@ -635,15 +659,19 @@ def verify_loop(res: LoopResult, ph: Physics) -> None:
         f'torque-step error not within 1 % of its peak after {sp.settle_max_s} s '
         f'({m["dist_step_settle_1pct_s"]:.0f} s)')
     req(m['step_effort_peak_nm'] <= sp.step_effort_max,
-        f'a {sp.e_ref} rad error step costs {m["step_effort_peak_nm"]:.3g} N m > {sp.step_effort_max}')
-    req(m['ks_peak_nm_per_rad'] <= sp.ks_max, f'||K S|| = {m["ks_peak_nm_per_rad"]:.3g} > {sp.ks_max}')
+        f'a {sp.e_ref} rad error step costs {m["step_effort_peak_nm"]:.3g} N m > '
+        f'{sp.step_effort_max}')
+    req(m['ks_peak_nm_per_rad'] <= sp.ks_max,
+        f'||K S|| = {m["ks_peak_nm_per_rad"]:.3g} > {sp.ks_max}')
     req(m['at_hz']['0.1']['t_db'] <= sp.t_01hz_max_db,
         f'|T(0.1 Hz)| = {m["at_hz"]["0.1"]["t_db"]:.1f} dB > {sp.t_01hz_max_db} dB')
-    req(m['k_1hz_rel'] <= 0.1, f'controller does not roll off (|K(1 Hz)| / max |K| = {m["k_1hz_rel"]:.2f})')
+    req(m['k_1hz_rel'] <= 0.1,
+        f'controller does not roll off (|K(1 Hz)| / max |K| = {m["k_1hz_rel"]:.2f})')
     if sp.ramp_rate > 0:
         req(m['ramp_final_error_rad'] <= 1e-3 * m['ramp_peak_error_rad'] + 1e-12,
             'steady-state error to a reference ramp')
-    req(m['gamma_achieved'] <= 1.1 * res.gamma, f'gamma achieved {m["gamma_achieved"]:.3f} >> design {res.gamma}')
+    req(m['gamma_achieved'] <= 1.1 * res.gamma,
+        f'gamma achieved {m["gamma_achieved"]:.3f} >> design {res.gamma}')
     res.metrics, res.failures = m, fails
 
 
@@ -732,7 +760,7 @@ HEADER = """\
 # reference ramps), minimal balanced realisation.
 # Weights, per loop (values under design.weights):
 #   W1 = (s/M1 + w_B)/(s + A1 w_B)  performance, |S| <= gamma/|W1|: disturbance rejection below
-#        w_B, |S| <= 2 (M1 = 2: GM >= 6 dB, PM >= 29 deg), A1 = 1e-4 (integral action).
+#        w_B, |S| <= 2 at high frequency (M1 = 2: modulus margin 0.5), A1 = 1e-4 (integral action).
 #   W2 = e_ref/u_ref on the command before F = w_r^2/(s^2 + 2 zeta_r w_r s + w_r^2), w_r = 5 w_B:
 #        effort; the weight on the torque, W2/F, rises 40 dB/dec above w_r -> roll-off.
 #        attitude: 1e-5 rad may cost 1e-5 N m (thruster attitude authority);
@@ -740,6 +768,11 @@ HEADER = """\
 #   W3 = (s + w_T/M3)/(A3 s + w_T), w_T = 4 w_B  robustness / noise: |T| <= 2, rolling off to 0.1.
 #   Wd = d_ref/e_ref  torque disturbance at the plant input (SRP 2e-7 N m for the attitude;
 #        1e-8 N m for MOSA2): makes the integral action effective (torque steps settle).
+#   w_B: attitude 0.035 rad/s (bandwidth ~0.01 Hz: J = 450 kg m^2 ties bandwidth to torque, and a
+#        1e-5 rad error must stay within 1e-5 N m); MOSA2 0.1 rad/s (J_p = 2.6 kg m^2).
+#   gamma = 1.1 gamma_opt (central suboptimal controller); gamma_opt > 1 because the weights are
+#        set at the physical scales and jointly ask slightly more than the plant allows; the
+#        requirements (margins, bandwidth, effort, settling) are verified on the final loop.
 """
 
 
@@ -759,7 +792,8 @@ def _loop_yaml(r: LoopResult, ind: str) -> list[str]:
            f'{i2}design:']
     i3 = i2 + '  '
     i4 = i3 + '  '
-    vals = [('gamma', r.gamma), ('gamma_opt', r.gamma_opt), ('gamma_achieved', m['gamma_achieved']),
+    vals = [('gamma', r.gamma), ('gamma_opt', r.gamma_opt),
+            ('gamma_achieved', m['gamma_achieved']),
             ('phase_margin_deg', m['pm_deg']), ('gain_margin_upper_db', m['gm_up_db']),
             ('gain_margin_lower_db', m['gm_lo_db']), ('delay_margin_s', m['delay_margin_s']),
             ('modulus_margin', m['modulus_margin']), ('crossover_hz', m['f_c_hz'][0]),
@@ -768,7 +802,8 @@ def _loop_yaml(r: LoopResult, ind: str) -> list[str]:
             ('step_effort_peak_nm', m['step_effort_peak_nm']),
             ('closed_loop_spectral_radius', m['closed_loop_spectral_radius'])]
     out += [f'{i3}{k}: {_f(v)}' for k, v in vals]
-    out += [f'{i3}order_full: {r.n_full}', f'{i3}near_integrator_pole_radps: {_f(r.near_integrator_pole)}',
+    out += [f'{i3}order_full: {r.n_full}',
+            f'{i3}near_integrator_pole_radps: {_f(r.near_integrator_pole)}',
             f"{i3}method: 'mixed-sensitivity Hinf (SB10FD), w-plane of the ZOH plant, Tustin'",
             f'{i3}weights:']
     wts = [('w_b_radps', sp.w_b), ('m1', sp.m1), ('a1', sp.a1), ('e_ref_rad', sp.e_ref),
@@ -782,15 +817,16 @@ def _loop_yaml(r: LoopResult, ind: str) -> list[str]:
 def to_yaml(d: Design) -> str:
     att, mosa = d.loops['attitude'], d.loops['mosa2']
     lines = [HEADER.rstrip('\n'),
-             f'# Achieved (discrete loop, exact ZOH plant): attitude gamma {att.metrics["gamma_achieved"]:.3f}, '
-             f'PM {att.metrics["pm_deg"]:.1f} deg, GM +{att.metrics["gm_up_db"]:.1f}/{att.metrics["gm_lo_db"]:.1f} dB, '
-             f'bandwidth {att.metrics["f_bw_t_hz"] * 1e3:.1f} mHz;',
-             f'#   mosa2 gamma {mosa.metrics["gamma_achieved"]:.3f}, PM {mosa.metrics["pm_deg"]:.1f} deg, '
-             f'GM +{mosa.metrics["gm_up_db"]:.1f}/{mosa.metrics["gm_lo_db"]:.1f} dB, '
-             f'bandwidth {mosa.metrics["f_bw_t_hz"] * 1e3:.1f} mHz.',
-             '/**:', '  ros__parameters:', '    dfacs:', '      hinf:',
-             f'        dt_s: {_f(d.physics.dt)}',
-             '        inertia_tolerance_rel: 0.1   # load_controllers refuses a design this far off the spacecraft inertias']
+             '# Achieved on the discrete loop with the exact ZOH plant:']
+    for r in (att, mosa):
+        m = r.metrics
+        lines.append(f'#   {r.spec.name}: gamma {m["gamma_achieved"]:.3f}, PM {m["pm_deg"]:.1f} deg, '
+                     f'GM +{m["gm_up_db"]:.1f}/{m["gm_lo_db"]:.1f} dB, '
+                     f'bandwidth {m["f_bw_t_hz"] * 1e3:.1f} mHz, {r.a.shape[0]} states.')
+    lines += ['/**:', '  ros__parameters:', '    dfacs:', '      hinf:',
+              f'        dt_s: {_f(d.physics.dt)}',
+              '        inertia_tolerance_rel: 0.1   # load_controllers refuses a design this far '
+              'off the spacecraft inertias']
     for r in (att, mosa):
         lines += _loop_yaml(r, '        ')
     return '\n'.join(lines) + '\n'
@@ -826,7 +862,8 @@ def compare(d: Design, committed: dict) -> list[str]:
             dev = float(np.max(np.abs(old - new)))
             scale = float(np.max(np.abs(new)))
             if dev > CHECK_RTOL * scale:
-                diffs.append(f'{name}.{key}: max deviation {dev:.3g} > {CHECK_RTOL:g} x {scale:.3g}')
+                diffs.append(f'{name}.{key}: max deviation {dev:.3g} > '
+                             f'{CHECK_RTOL:g} x {scale:.3g}')
         g_old = c.get('design', {}).get('gamma_opt')
         if g_old is None or abs(g_old / r.gamma_opt - 1) > GAMMA_OPT_RTOL:
             diffs.append(f'{name}: gamma_opt {g_old} != {r.gamma_opt:.4f}')
@@ -835,36 +872,41 @@ def compare(d: Design, committed: dict) -> list[str]:
 
 def report(d: Design) -> str:
     ph = d.physics
-    lines = [f'step {ph.dt} s; attitude inertias {ph.j_axes} kg m^2; MOSA2 pivot inertia {ph.j_pivot:.4g} kg m^2',
-             f'thruster torque noise per axis {[f"{x:.3g}" for x in ph.thruster_torque_asd]} N m/rtHz; '
-             f'allocation pure-torque capacity {ph.alloc_torque_capacity:.3g} N m (attitude budget 1e-5 N m)']
+    arr = np.array2string
+    out = [f'step {ph.dt} s; attitude inertias {ph.j_axes} kg m^2; '
+           f'MOSA2 pivot inertia {ph.j_pivot:.4g} kg m^2',
+           f'thruster torque noise per axis {[f"{x:.3g}" for x in ph.thruster_torque_asd]} N m/rtHz; '
+           f'allocation pure-torque capacity {ph.alloc_torque_capacity:.3g} N m '
+           '(attitude budget 1e-5 N m)']
     for name, r in d.loops.items():
-        m = r.metrics
-        lines.append(f'--- {name}: order {r.a.shape[0]} (full {r.n_full}, Hankel SVs {np.array2string(np.array(r.hsv), precision=3)})')
-        lines.append(f'    gamma_opt {r.gamma_opt:.4f}, design gamma {r.gamma}, achieved (discrete) {m["gamma_achieved"]:.4f}; '
-                     f'rcond {np.array2string(np.array(r.rcond), precision=2)}; near-integrator {r.near_integrator_pole:.3g} rad/s -> 0')
-        lines.append(f'    closed loop |z|max {m["closed_loop_spectral_radius"]:.6f}; PM {m["pm_deg"]:.1f} deg; '
-                     f'GM +{m["gm_up_db"]:.1f} / {m["gm_lo_db"]:.1f} dB; delay margin {m["delay_margin_s"]:.1f} s; '
-                     f'modulus margin {m["modulus_margin"]:.2f} (|S| peak {m["s_peak_db"]:.1f} dB, |T| peak {m["t_peak_db"]:.1f} dB)')
-        lines.append(f'    crossover {m["f_c_hz"][0] * 1e3:.2f} mHz; bandwidth S {m["f_bw_s_hz"] * 1e3:.2f} mHz, '
-                     f'T {m["f_bw_t_hz"] * 1e3:.2f} mHz; ||KS|| {m["ks_peak_nm_per_rad"]:.3g} N m/rad; '
-                     f'{r.spec.e_ref:g} rad step -> peak torque {m["step_effort_peak_nm"]:.3g} N m')
-        lines.append(f'    torque step {r.spec.d_ref:g} N m: peak error {m["dist_step_peak_rad"]:.3g} rad, within 1 % after '
-                     f'{m["dist_step_settle_1pct_s"]:.0f} s, at 4000 s {m["dist_step_final_rad"]:.2g} rad')
+        m, sp = r.metrics, r.spec
+        out += [
+            f'--- {name}: order {r.a.shape[0]} (full {r.n_full}, '
+            f'Hankel SVs {arr(np.array(r.hsv), precision=3)})',
+            f'    gamma_opt {r.gamma_opt:.4f}, design gamma {r.gamma:.4f}, '
+            f'achieved (discrete) {m["gamma_achieved"]:.4f}; rcond {arr(np.array(r.rcond), precision=2)}; '
+            f'near-integrator {r.near_integrator_pole:.3g} rad/s -> 0',
+            f'    closed loop |z|max {m["closed_loop_spectral_radius"]:.6f}; PM {m["pm_deg"]:.1f} deg; '
+            f'GM +{m["gm_up_db"]:.1f} / {m["gm_lo_db"]:.1f} dB; delay margin {m["delay_margin_s"]:.1f} s',
+            f'    modulus margin {m["modulus_margin"]:.2f} (|S| peak {m["s_peak_db"]:.1f} dB, '
+            f'|T| peak {m["t_peak_db"]:.1f} dB); crossover {m["f_c_hz"][0] * 1e3:.2f} mHz; '
+            f'bandwidth S {m["f_bw_s_hz"] * 1e3:.2f} mHz, T {m["f_bw_t_hz"] * 1e3:.2f} mHz',
+            f'    ||KS|| {m["ks_peak_nm_per_rad"]:.3g} N m/rad; {sp.e_ref:g} rad step -> peak torque '
+            f'{m["step_effort_peak_nm"]:.3g} N m',
+            f'    torque step {sp.d_ref:g} N m: peak error {m["dist_step_peak_rad"]:.3g} rad, within 1 % '
+            f'after {m["dist_step_settle_1pct_s"]:.0f} s, at 4000 s {m["dist_step_final_rad"]:.2g} rad']
         if 'ramp_final_error_rad' in m:
-            lines.append(f'    reference ramp {r.spec.ramp_rate:g} rad/s: peak error {m["ramp_peak_error_rad"]:.3g} rad, '
-                         f'at 4000 s {m["ramp_final_error_rad"]:.2g} rad')
+            out.append(f'    reference ramp {sp.ramp_rate:g} rad/s: peak error '
+                       f'{m["ramp_peak_error_rad"]:.3g} rad, at 4000 s {m["ramp_final_error_rad"]:.2g} rad')
         for f, v in m['at_hz'].items():
-            lines.append(f'    f = {f:>6} Hz: |S| {v["s_db"]:7.1f} dB  |T| {v["t_db"]:7.1f} dB  |KS| {v["ks_nm_per_rad"]:.3g} N m/rad  '
-                         f'|SG| {v["sg_rad_per_nm"]:.3g} rad/N m')
-        for k, v in m.items():
-            if k.startswith('rms_'):
-                lines.append(f'    {k}: {v:.3g}')
+            out.append(f'    f = {f:>6} Hz: |S| {v["s_db"]:7.1f} dB  |T| {v["t_db"]:7.1f} dB  '
+                       f'|KS| {v["ks_nm_per_rad"]:.3g} N m/rad  |SG| {v["sg_rad_per_nm"]:.3g} rad/N m')
+        out += [f'    {k}: {v:.3g}' for k, v in m.items() if k.startswith('rms_')]
         if len(m['axes']) > 1:
-            lines.append(f'    per-inertia: {m["axes"]}')
-    lines.append(f'--- coupled platform-z / MOSA2 loop: |z|max {d.coupled["spectral_radius"]:.6f}')
-    lines.append(f'synthesis + verification wall time {d.wall_s:.1f} s')
-    return '\n'.join(lines)
+            out.append(f'    per-inertia: {m["axes"]}')
+    out.append(f'--- coupled platform-z / MOSA2 loop: |z|max {d.coupled["spectral_radius"]:.6f}')
+    out.append(f'synthesis + verification wall time {d.wall_s:.1f} s')
+    return '\n'.join(out)
 
 
 def main(argv=None) -> int:
@@ -872,7 +914,8 @@ def main(argv=None) -> int:
         prog='python -m gw_dfacs.synthesis',
         description='Mixed-sensitivity H-infinity design of the DFACS attitude and MOSA2 loops; '
                     'writes gw_dfacs/config/controller.yaml (exit status 1 if a requirement fails).')
-    ap.add_argument('--out', type=Path, default=DEFAULT_OUT, help=f'output file (default {DEFAULT_OUT})')
+    ap.add_argument('--out', type=Path, default=DEFAULT_OUT,
+                    help=f'output file (default {DEFAULT_OUT})')
     ap.add_argument('--check', action='store_true',
                     help='re-run the synthesis with the gamma of the existing file and compare the '
                          f'matrices (|delta| <= {CHECK_RTOL:g} x max|M|) instead of writing it')
@@ -884,10 +927,11 @@ def main(argv=None) -> int:
         if args.check:
             committed = read_committed(args.out)
             try:
-                gammas = {k: float(v['design']['gamma']) for k, v in committed['dfacs']['hinf'].items()
-                          if isinstance(v, dict)}
+                gammas = {k: float(v['design']['gamma'])
+                          for k, v in committed['dfacs']['hinf'].items() if isinstance(v, dict)}
             except (KeyError, TypeError, ValueError):
-                print(f'{args.out}: no dfacs.hinf.<loop>.design.gamma to check against', file=sys.stderr)
+                print(f'{args.out}: no dfacs.hinf.<loop>.design.gamma to check against',
+                      file=sys.stderr)
                 return 1
         d = synthesize(gammas=gammas)
     except (ConfigError, RuntimeError) as exc:

@@ -101,8 +101,11 @@ class Kernel:
                                              'beams': beams[sc].pop(k)[0]})['frame']
                 rec(topic[(sc, 'frame')], frame, t_ns)
                 prev = cmd_prev[sc][0] if cmd_prev[sc] is not None else None
-                nav = m['navigation'].step(k, {'sensors': frame[0], 'cmd': prev})['nav']
+                nout = m['navigation'].step(k, {'sensors': frame[0], 'cmd': prev})
+                nav = nout['nav']
                 rec(topic[(sc, 'nav')], nav, t_ns)
+                for ev in nout.get('acq', []):
+                    rec(topic[(sc, 'acq')], ev, t_ns)
                 cmd = m['dfacs'].step(k, {'nav': nav[0]})['cmd']
                 rec(topic[(sc, 'cmd')], cmd, t_ns)
                 cmd_prev[sc] = cmd

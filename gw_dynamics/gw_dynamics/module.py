@@ -28,6 +28,7 @@ class Port:
     type: str            # 'gw_msgs/SpacecraftTruth'
     offset: int = 0      # inputs: step k needs the message of step k + offset (none if < 0)
     frame_id: str = ''   # outputs: header frame
+    event: bool = False  # outputs: published on events only (transient local, no subscriber needed)
 
 
 class RunInfo:
@@ -66,9 +67,10 @@ class Module:
         self.log: list[str] = []          # human-readable events (rejections...) for the node
         self.counters: dict[str, int] = {}
 
-    def new(self, name: str):
-        """A fresh record array (1,) for output ``name``; fill ``arr[0][field]``."""
-        return self._codecs[name].template(self._frames[name])
+    def new(self, name: str, strings: dict | None = None):
+        """A fresh record array (1,) for output ``name`` (with the given string fields);
+        fill ``arr[0][field]``."""
+        return self._codecs[name].template(self._frames[name], strings)
 
     def note(self, counter: str, message: str) -> None:
         """Record an event (a rejected input, a saturation...): counted, and logged by nodes."""
@@ -80,6 +82,7 @@ class Module:
         return {}
 
     def step(self, k: int, inputs: dict) -> dict:
+        """Outputs of step k: port name -> record array, or a list of them (events)."""
         raise NotImplementedError
 
 

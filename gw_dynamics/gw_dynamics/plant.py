@@ -69,6 +69,13 @@ def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
+def _bools(p, name, n):
+    v = p.get('plant', {}).get('initial', {}).get('laser_on', [True] * n) if name.endswith('laser_on') else None
+    if not isinstance(v, (list, tuple)) or len(v) != n or not all(isinstance(x, bool) for x in v):
+        raise ConfigError(f'parameter {name} must be a list of {n} booleans, got {v!r}')
+    return tuple(v)
+
+
 def _vec(p, name, n=3):
     return np.array(get_vector(p, name, n))
 
@@ -135,6 +142,7 @@ class PlantParams:
     init_alpha_mosa2_rad: float
     init_tm_offset_m: np.ndarray        # (2, 3)
     init_tm_angle_rad: np.ndarray       # (2, 3)
+    init_laser_on: tuple = (True, True)
     noise: bool = True
 
     @classmethod
@@ -189,6 +197,7 @@ class PlantParams:
             init_alpha_mosa2_rad=get_float(p, 'plant.initial.alpha_mosa2_rad', min=-0.05, max=0.05),
             init_tm_offset_m=np.array(get_vector(p, 'plant.initial.tm_offset_m', 6)).reshape(2, 3),
             init_tm_angle_rad=np.array(get_vector(p, 'plant.initial.tm_angle_rad', 6)).reshape(2, 3),
+            init_laser_on=_bools(p, 'plant.initial.laser_on', 2),
             noise=bool(p.get('plant', {}).get('noise', True)),
         )
 
@@ -290,7 +299,7 @@ class Plant:
         x2[WB] = p.init_rate_b_radps
         self.x1, self.x2 = x1, x2
         self.paam = np.zeros(4)
-        self.laser_on = [True, True]
+        self.laser_on = list(p.init_laser_on)
         self.rng_srp = stream(self.seed, self.sc, 'srp')
         self.rng_thr = stream(self.seed, self.sc, 'thrusters')
         self.rng_grs = stream(self.seed, self.sc, 'grs_actuation')

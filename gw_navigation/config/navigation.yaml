@@ -19,3 +19,24 @@
         beta: 0.022
       star_tracker:
         rate_filter_s: 20.0        # first-order low-pass of the differentiated star tracker rate
+      acquisition:                 # laser link acquisition (section 3.1, gw_navigation.acquisition)
+        enabled: false             # the acquisition scenario turns it on
+        sequence: [A-B, B-C, C-A]  # arms in order; the first spacecraft of an arm transmits (scans)
+        cone_rad: 1.0e-5           # uncertainty cone half-angle covered by the spiral
+        pitch_divergences: 1.0     # spiral pitch = this x the beam divergence half-angle (no gaps > divergence)
+        dwell_divergences: 1.0     # the spiral advances one divergence every dwell_s ...
+        dwell_s: 10.0              # ... so a point of the cone stays lit for ~2 x 10 s, the round trip
+        ground_nav_position_m: 3000.0     # 1-sigma orbit determination error of the remote (ground)
+        ground_nav_attitude_rad: 1.0e-6   # 1-sigma pointing knowledge error at pre-pointing
+        settle_rad: 2.0e-6         # pre-pointing done when the attitude error stays below this ...
+        settle_s: 20.0             # ... for this long
+        answer_rad: 1.0e-6         # the receiver turns its laser on when it points this close to the beam it saw
+        align_rad: 3.0e-7          # CCD alignment done when the CCD error stays below this ...
+        align_s: 15.0              # ... for this long
+        qpd_wait_s: 25.0           # after alignment, wait this long for the QPD (> the round trip)
+        rough_period_s: 50.0       # laser on/off period in rough correction
+        fine_rad: 1.0e-7           # tracking when the QPD error stays below this (99.5 % of the far-field peak) ...
+        fine_s: 20.0               # ... for this long
+        stare_timeout_s: 3000.0    # a receiver gives up staring after this
+        max_attempts: 3            # tries per link end
+        cone_growth: 1.5           # a retry scans a cone this much wider

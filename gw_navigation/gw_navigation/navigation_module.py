@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from gw_dynamics import geometry as G
 from gw_dynamics import quaternion as Q
 from gw_dynamics.module import Module, Port, ephemeris_for, set_quat
 from gw_dynamics.params import get_bool, get_float
 
+from . import acquisition as ACQ
 from .estimators import make_estimator
 from .guidance import Guidance
 
@@ -25,7 +27,8 @@ class NavigationModule(Module):
     ROLE = 'navigation'
     INPUTS = (Port('sensors', 'sensors/frame', 'gw_msgs/SensorFrame'),
               Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand', offset=-1))
-    OUTPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution', frame_id='J2000'),)
+    OUTPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution', frame_id='J2000'),
+               Port('acq', 'navigation/acquisition', 'gw_msgs/AcquisitionStatus', event=True))
 
     def __init__(self, params, sc, run, ephemeris=None):
         super().__init__(params, sc, run)
@@ -34,12 +37,19 @@ class NavigationModule(Module):
         self.guid = Guidance(sc, self.eph, get_float(params, 'navigation.guidance.anchor_s', positive=True))
         self.use_aoa = get_bool(params, 'navigation.pointing.use_aoa')
         self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
+        self.acq = None
+        if get_bool(params, 'navigation.acquisition.enabled'):
+            ap = ACQ.AcqParams.from_params(params)
+            self.acq = [ACQ.LinkEnd(ap, sc, b, run.seed) for b in (1, 2)]
+            self._acq_reported = [None, None]
 
     def step(self, k: int, inputs: dict) -> dict:
         t_s = k * self.dt
         frame = inputs['sensors']
         r_i = self.eph.pos(self.sc, t_s)
         ref = self.guid.reference(t_s)
+        if self.acq is not None:
+            ref = self._acquisition_reference(t_s, ref)
         e = self.est.step(k, frame, inputs['cmd'], r_i, self.log, ref['q'])
         for name, n in self.est.rejected.items():
             self.counters[f'rejected_{name}'] = n
@@ -56,6 +66,9 @@ class NavigationModule(Module):
         if self.paam_on:
             m['paam_cmd_rad'] = ref['paam']
         m['laser_cmd'] = [True, True]
+        events = []
+        if self.acq is not None and e is not None:
+            events = self._acquisition_step(k, t_s, frame, ref, e, m)
         if e is not None:
             set_quat(m['q_bi_est'], e.q)
             m['omega_b_radps_est'] = e.omega
@@ -72,12 +85,90 @@ class NavigationModule(Module):
             m['att_err_rad'] = err
             m['alpha_mosa2_err_rad'] = a_err
             m['pointing_source'] = source
-        return {'nav': arr}
+        out = {'nav': arr}
+        if events:
+            out['acq'] = events
+        return out
+
+    # ------------------------------------------------------------------ acquisition
+    def _acquisition_reference(self, t_s, ref):
+        """The desired axes during acquisition: the ground-navigation direction of each
+        bench (with its error), plus the spiral offset of a scanning bench."""
+        v = []
+        e_z = np.cross(ref['v'][1], ref['v'][0])
+        e_z /= np.linalg.norm(e_z)
+        self._basis = []
+        for end, v_nom in zip(self.acq, ref['v']):
+            u, w = ACQ.tangent_basis(v_nom, e_z)
+            self._basis.append((v_nom, u, w))
+            du, dw = end.desired_offset(t_s)
+            d = v_nom + du * u + dw * w
+            v.append(d / np.linalg.norm(d))
+        q, a = G.desired_attitude(v[0], v[1])
+        return dict(ref, q=q, alpha=a, v=tuple(v))
+
+    def _acquisition_step(self, k, t_s, frame, ref, e, m):
+        """Advance both benches' state machines; lasers; returns the status events."""
+        ccd, qpd = frame['ccd'], frame['qpd']
+        att_err, _ = self.guid.error_from_attitude(ref, e.q, e.alpha)
+        errn = float(np.linalg.norm(att_err))
+        states = {}
+        r_ib = Q.dcm(e.q)
+        for i, end in enumerate(self.acq):
+            other = self.acq[1 - i]
+            prev_ok = other.order is None or end.order is None or other.order > end.order \
+                or other.tracking()
+            det = bool(ccd['detected'][i])
+            lam, eta = float(ccd['lambda_rad'][i]), float(ccd['eta_rad'][i])
+            offset = None
+            if det:
+                l_b = G.r_b_t(i + 1, e.alpha if i == 1 else 0.0) @ np.array([1.0, -lam, eta])
+                d_i = r_ib @ (l_b / np.linalg.norm(l_b))
+                v_nom, u, w = self._basis[i]
+                offset = (float((d_i - v_nom) @ u), float((d_i - v_nom) @ w))
+            # the attitude error of this bench's desired axis (the stage's own target)
+            end_err = errn
+            end.step(t_s, prev_ok, end_err, (det, lam, eta),
+                     (bool(qpd['detected'][i]), float(qpd['lambda_rad'][i]), float(qpd['eta_rad'][i])),
+                     offset)
+            states[i] = end.state
+        m['laser_cmd'] = [self.acq[0].laser_on(t_s), self.acq[1].laser_on(t_s)]
+        m['link_state'] = [self.acq[0].state, self.acq[1].state]
+        events = []
+        for i, end in enumerate(self.acq):
+            key = (end.state, end.attempt)
+            if self._acq_reported[i] != key:
+                self._acq_reported[i] = key
+                arr = self.new('acq', {'link': end.arm, 'state_name': end.name, 'reason': end.reason})
+                a = arr[0]
+                a['step'] = k
+                a['bench'] = i + 1
+                a['role'] = end.role
+                a['state'] = end.state
+                a['attempt'] = end.attempt
+                events.append(arr)
+        return events
 
     def pointing_error(self, frame, ref, e):
         """(attitude error, MOSA2 error, source): from the angles of arrival when enabled and
         seen (QPD before CCD; both benches: eq 18, one bench: the paper's note), else from the
         attitude estimate and the desired axes (eqs 12-14)."""
+        if self.acq is not None:
+            meas = []
+            for i, end in enumerate(self.acq):
+                part = 'qpd' if end.uses_qpd() else 'ccd' if end.uses_ccd() else None
+                if part is not None and bool(frame[part]['detected'][i]):
+                    meas.append((i, float(frame[part]['lambda_rad'][i]), float(frame[part]['eta_rad'][i])))
+            if len(meas) == 2:
+                err, a_err = self.guid.error_from_aoa([meas[0][1], meas[1][1]],
+                                                      [meas[0][2], meas[1][2]], e.alpha)
+                return err, a_err, POINT_AOA
+            if len(meas) == 1:
+                i, lam, eta = meas[0]
+                err, a_err = self.guid.error_one_bench(ref, i + 1, lam, eta, e.q, e.alpha)
+                return err, a_err, POINT_AOA
+            err, a_err = self.guid.error_from_attitude(ref, e.q, e.alpha)
+            return err, a_err, POINT_ATTITUDE
         if self.use_aoa:
             for part in ('qpd', 'ccd'):
                 a = frame[part]

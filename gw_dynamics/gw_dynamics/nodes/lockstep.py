@@ -81,7 +81,7 @@ class Output:
         self.required = required and not event   # READY waits for a subscriber
         self.codec = codec_for(typename)
         if not self.codec.fast:
-            raise TypeError(f'{typename} is not fast-encodable ({self.codec.why_not_fast}); use EventOutput')
+            raise TypeError(f'{typename} is not fast-encodable ({self.codec.why_not_fast})')
         qos = QOS_EVENT if event else QOS_STEP
         self.pub = node.create_publisher(msg_class(typename), topic, qos)
         self.topic = self.pub.topic_name
@@ -419,7 +419,8 @@ class ModuleNode(StepNode):
             raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
         for port in self.MODULE.INPUTS:
             self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
-        self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id)
+        self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
+                                                event=port.event)
                      for port in self.MODULE.OUTPUTS}
         self._t_wall0 = None
 
@@ -436,13 +437,14 @@ class ModuleNode(StepNode):
             for line in log:
                 self.get_logger().error(line)
             log.clear()
-        for name, arr in outs.items():
-            k = int(arr[0]['step'])
-            if self.ctx.realtime and self.TIME_MASTER and self._t_wall0 is not None:
-                wait = self._t_wall0 + k * self.ctx.clock.dt_s - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)          # pacing only: the data do not depend on it
-            self.outs[name].publish(self.ctx.clock.t_ns(k), arr)
+        for name, value in outs.items():
+            for arr in (value if isinstance(value, list) else (value,)):
+                k = int(arr[0]['step'])
+                if self.ctx.realtime and self.TIME_MASTER and self._t_wall0 is not None:
+                    wait = self._t_wall0 + k * self.ctx.clock.dt_s - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)          # pacing only: the data do not depend on it
+                self.outs[name].publish(self.ctx.clock.t_ns(k), arr)
 
 
 def _file_name(fqn: str) -> str:

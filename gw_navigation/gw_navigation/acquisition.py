@@ -1,0 +1,297 @@
+"""Laser link acquisition (reference paper section 3.1), no middleware.
+
+One :class:`LinkEnd` per bench of a spacecraft: the end of one arm (A-B joins A1 and B2, B-C
+joins B1 and C2, C-A joins C1 and A2). Arms are acquired in sequence (A-B, then B-C, then
+C-A by default); the transmitter of an arm (the spacecraft shared with the previous arm: A,
+then B, then C) starts when its previous arm is tracking, which it knows locally; receivers
+stare from the start. Every decision is taken from what the spacecraft itself sees (its CCD
+and QPD, its estimate) and the simulated clock, never from the other spacecraft's state:
+the only coupling is the light.
+
+Stages (gw_msgs/AcquisitionStatus):
+
+- PRE_POINTING: point the bench at the remote spacecraft from "ground navigation" (the
+  ephemeris plus a ground-navigation error) until the attitude has settled;
+- SCANNING (transmitter): laser on, the bench axis swept along an Archimedean spiral
+  around the ground direction covering the uncertainty cone, pitch from the beam divergence,
+  speed such that every point of the cone stays lit for the round trip; ends when the CCD
+  sees the receiver's answer (or, at the end of the spiral, in FAILED and a retry);
+- STARING (receiver): laser off, waiting for the CCD to see the transmitter's beam (timeout:
+  FAILED and retry);
+- CCD_ALIGN: the axis aligned on the incoming beam seen by the CCD. The receiver keeps the
+  direction it measured (the transmitter's spiral moves on), points at it with its
+  attitude, then turns its laser on: its beam, point-ahead compensated, goes back along the
+  incoming one. The transmitter, seeing that answer, ends its scan, turns its laser off and
+  aligns on the receiver's beam, then turns its laser back on;
+- ROUGH: if the QPD does not see the remote beam after alignment, lasers on and off in turn
+  while the CCD keeps aligning, until the QPD sees it;
+- FINE: pointing on the QPD/DWS angles of arrival, lasers on;
+- TRACKING: the QPD error below threshold for the hold time: the link is established and
+  kept (its bench keeps pointing on the QPD while the next arm is acquired).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gw_dynamics import geometry as G
+from gw_dynamics.params import ConfigError, get_float, get_int, get_str_list
+from gw_dynamics.seeds import stream
+
+IDLE, PRE_POINTING, SCANNING, STARING, CCD_ALIGN, ROUGH, FINE, TRACKING, FAILED = range(9)
+NAMES = ('IDLE', 'PRE_POINTING', 'SCANNING', 'STARING', 'CCD_ALIGN', 'ROUGH', 'FINE',
+         'TRACKING', 'FAILED')
+TRANSMITTER, RECEIVER = 0, 1
+
+
+@dataclass
+class AcqParams:
+    sequence: list[str]            # e.g. ['A-B', 'B-C', 'C-A']; the first letter transmits
+    cone_rad: float                # uncertainty cone half-angle the spiral covers
+    pitch_rad: float               # spiral pitch (from the beam divergence)
+    speed_radps: float             # speed along the spiral
+    ground_nav_position_m: float   # 1-sigma ground-navigation position error of the remote
+    ground_nav_attitude_rad: float  # 1-sigma of the pointing knowledge at pre-pointing
+    settle_rad: float              # pre-pointing: attitude error below this ...
+    settle_s: float                # ... for this long
+    answer_rad: float              # the receiver answers when it points this close to the beam
+    align_rad: float               # CCD_ALIGN done when the CCD error is below this ...
+    align_s: float                 # ... for this long
+    qpd_wait_s: float              # after alignment, wait this long for the QPD
+    rough_period_s: float          # laser on/off period in ROUGH
+    fine_rad: float                # TRACKING when the QPD error is below this ...
+    fine_s: float                  # ... for this long
+    stare_timeout_s: float         # receiver gives up after this
+    max_attempts: int
+    cone_growth: float             # the cone of a retry, relative to the previous one
+
+    @classmethod
+    def from_params(cls, p) -> 'AcqParams':
+        g = lambda n, **kw: get_float(p, f'navigation.acquisition.{n}', **kw)  # noqa: E731
+        div = get_float(p, 'payload.wavelength_m', positive=True) / (
+            math.pi * get_float(p, 'payload.beam_waist_m', positive=True))
+        seq = get_str_list(p, 'navigation.acquisition.sequence')
+        for arm in seq:
+            a, _, b = arm.partition('-')
+            if a not in G.SC_NAMES or b not in G.SC_NAMES or a == b:
+                raise ConfigError(f'navigation.acquisition.sequence: bad arm {arm!r}')
+        pitch = g('pitch_divergences', positive=True) * div
+        return cls(
+            sequence=seq, cone_rad=g('cone_rad', positive=True), pitch_rad=pitch,
+            speed_radps=g('dwell_divergences', positive=True) * div / g('dwell_s', positive=True),
+            ground_nav_position_m=g('ground_nav_position_m', min=0.0),
+            ground_nav_attitude_rad=g('ground_nav_attitude_rad', min=0.0),
+            settle_rad=g('settle_rad', positive=True), settle_s=g('settle_s', min=0.0),
+            answer_rad=g('answer_rad', positive=True),
+            align_rad=g('align_rad', positive=True), align_s=g('align_s', min=0.0),
+            qpd_wait_s=g('qpd_wait_s', positive=True), rough_period_s=g('rough_period_s', positive=True),
+            fine_rad=g('fine_rad', positive=True), fine_s=g('fine_s', min=0.0),
+            stare_timeout_s=g('stare_timeout_s', positive=True),
+            max_attempts=get_int(p, 'navigation.acquisition.max_attempts', min=1),
+            cone_growth=g('cone_growth', min=1.0))
+
+    def scan_duration(self, cone: float) -> float:
+        return spiral_length(cone, self.pitch_rad) / self.speed_radps
+
+
+def spiral_length(r_max: float, pitch: float) -> float:
+    """Arc length of the Archimedean spiral r = pitch phi / 2 pi from 0 to r_max."""
+    b = pitch / (2 * math.pi)
+    phi = r_max / b
+    return 0.5 * b * (phi * math.sqrt(1 + phi * phi) + math.asinh(phi))
+
+
+def spiral_point(s: float, pitch: float) -> tuple[float, float]:
+    """(radius, angle) at arc length s along r = pitch phi / 2 pi (inverse of the length,
+    a few Newton steps)."""
+    b = pitch / (2 * math.pi)
+    if s <= 0:
+        return 0.0, 0.0
+    phi = math.sqrt(2 * s / b)                          # large-phi approximation as start
+    for _ in range(8):
+        f = 0.5 * b * (phi * math.sqrt(1 + phi * phi) + math.asinh(phi)) - s
+        phi -= f / (b * math.sqrt(1 + phi * phi))
+    return b * phi, phi
+
+
+def tangent_basis(v: np.ndarray, e_z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors across a pointing direction: u in the bench plane, w out of it."""
+    w = e_z - float(e_z @ v) * v
+    w = w / np.linalg.norm(w)
+    u = np.cross(w, v)
+    return u, w
+
+
+class LinkEnd:
+    """The state machine of one bench's link."""
+
+    def __init__(self, p: AcqParams, sc: int, bench: int, seed: int):
+        self.p = p
+        self.sc, self.bench = sc, bench
+        self.remote = G.remote_of(sc, bench)
+        a, b = sorted((sc, self.remote))
+        self.arm = None
+        for i, arm in enumerate(p.sequence):
+            x, _, y = arm.partition('-')
+            ends = {G.SC_NAMES.index(x), G.SC_NAMES.index(y)}
+            if ends == {sc, self.remote}:
+                self.arm, self.order = arm, i
+                self.role = TRANSMITTER if G.SC_NAMES.index(x) == sc else RECEIVER
+        if self.arm is None:
+            self.arm, self.order, self.role = G.link_name(a, b), None, RECEIVER
+        self.state = IDLE
+        self.attempt = 1
+        self.cone = p.cone_rad
+        self.t_state = 0.0
+        self.t_ok = None
+        self.reason = 'start'
+        self.history: list[tuple[float, int, str]] = []
+        rng = stream(seed, sc, 'ground_navigation')
+        # ground navigation error of this bench's direction (fixed for the run): the remote's
+        # position error across the line of sight, plus the pointing knowledge error
+        self.ground_err = rng.normal(0.0, 1.0, 2) * math.hypot(
+            p.ground_nav_attitude_rad, p.ground_nav_position_m / 3e9)
+        self.laser = False
+        self.seen = None               # incoming beam seen by the CCD: its offset from the
+        self.t_seen = None             # ephemeris direction (in-plane, out-of-plane) [rad]
+
+    @property
+    def name(self) -> str:
+        return NAMES[self.state]
+
+    def _go(self, t: float, state: int, reason: str) -> None:
+        self.answering = False
+        self.state = state
+        self.t_state = t
+        self.t_ok = None
+        self.reason = reason
+        self.history.append((t, state, reason))
+
+    def _held(self, t: float, ok: bool, dur: float) -> bool:
+        if not ok:
+            self.t_ok = None
+            return False
+        if self.t_ok is None:
+            self.t_ok = t
+        return t - self.t_ok >= dur
+
+    # ------------------------------------------------------------------ per step
+    def step(self, t: float, previous_tracking: bool, att_err_norm: float, ccd, qpd,
+             ccd_offset=None) -> None:
+        """Advance on the local observations: ``ccd``/``qpd`` (detected, lambda, eta) of this
+        bench, the attitude pointing error norm (from the desired axes of this stage), the
+        offset of the incoming direction the CCD measures from the ephemeris direction
+        (in-plane, out-of-plane; None when nothing is seen: the directions turn with the
+        constellation, ~2e-7 rad/s, so what is kept is the offset, not an inertial direction),
+        and whether this spacecraft's previous arm in the sequence is tracking."""
+        p = self.p
+        s = self.state
+        dt_state = t - self.t_state
+        ccd_err = math.hypot(ccd[1], ccd[2]) if ccd[0] else None
+        qpd_err = math.hypot(qpd[1], qpd[2]) if qpd[0] else None
+        if ccd_offset is not None:
+            # what the CCD sees, averaged over ~2 s (its noise: ~0.5 urad a sample)
+            if self.seen is None or self.t_seen is None or t - self.t_seen > 30.0:
+                self.seen = np.array(ccd_offset, dtype=float)
+            else:
+                self.seen = 0.95 * self.seen + 0.05 * np.asarray(ccd_offset)
+            self.t_seen = t
+        if s == IDLE:
+            if self.order is None:
+                return
+            if self.role == RECEIVER or previous_tracking:
+                self._go(t, PRE_POINTING, 'arm scheduled')
+        elif s == PRE_POINTING:
+            if self._held(t, att_err_norm < p.settle_rad, p.settle_s):
+                if self.role == TRANSMITTER:
+                    self._go(t, SCANNING, 'pointed at the ground-navigation direction')
+                else:
+                    self._go(t, STARING, 'pointed; laser off, CCD watching')
+        elif s == SCANNING:
+            if ccd[0]:
+                self._go(t, CCD_ALIGN, 'CCD sees the receiver\'s beam')
+            elif dt_state > p.scan_duration(self.cone) + 40.0:
+                self._fail(t, f'spiral of {self.cone * 1e6:.1f} urad finished without an answer')
+        elif s == STARING:
+            if ccd[0]:
+                self._go(t, CCD_ALIGN, 'CCD sees the transmitter\'s beam')
+            elif dt_state > p.stare_timeout_s:
+                self._fail(t, f'no beam within {p.stare_timeout_s:.0f} s')
+        elif s == CCD_ALIGN:
+            if self.role == RECEIVER and not self.answering and att_err_norm < p.answer_rad:
+                self.answering = True
+            # aligned: on the CCD error while the beam is seen, else on the attitude error to
+            # the direction the CCD measured
+            ok = ccd_err < p.align_rad if ccd[0] else att_err_norm < p.align_rad
+            if self._held(t, ok, p.align_s):
+                self._go(t, FINE if qpd_err is not None else ROUGH,
+                         'aligned on the incoming beam' + ('; QPD sees it' if qpd_err is not None else ''))
+            elif dt_state > p.stare_timeout_s:
+                self._fail(t, 'could not align on the incoming beam')
+        elif s == ROUGH:
+            if qpd_err is not None:
+                self._go(t, FINE, 'QPD sees the beam')
+            elif dt_state > p.qpd_wait_s + 10 * p.rough_period_s:
+                self._fail(t, 'the QPD never saw the beam')
+        elif s == FINE:
+            if qpd_err is None:
+                if dt_state > p.qpd_wait_s:
+                    self._go(t, ROUGH, 'QPD lost the beam')
+                return
+            if self._held(t, qpd_err < p.fine_rad, p.fine_s):
+                self._go(t, TRACKING, f'QPD error {qpd_err * 1e9:.0f} nrad: link established')
+        elif s == TRACKING:
+            if qpd_err is None and dt_state > p.qpd_wait_s:
+                self._go(t, FINE, 'QPD lost the beam')
+        elif s == FAILED:
+            if self.attempt < p.max_attempts and dt_state > 20.0:
+                self.attempt += 1
+                self.cone *= p.cone_growth
+                self._go(t, PRE_POINTING, f'retry {self.attempt} (cone {self.cone * 1e6:.1f} urad)')
+
+    def _fail(self, t: float, why: str) -> None:
+        self._go(t, FAILED, why + (f'; retry {self.attempt + 1} of {self.p.max_attempts} follows'
+                                   if self.attempt < self.p.max_attempts else '; no retry left'))
+
+    # ------------------------------------------------------------------ outputs
+    def laser_on(self, t: float) -> bool:
+        s = self.state
+        if s == SCANNING or s == FINE or s == TRACKING:
+            return True
+        if s == CCD_ALIGN:
+            # the receiver answers as soon as it points within answer_rad of the beam it saw
+            # (its answer must reach the transmitter while the spiral is near); the
+            # transmitter aligns dark on that answer
+            return self.role == RECEIVER and self.answering
+        if s == ROUGH:
+            k = int((t - self.t_state) / (self.p.rough_period_s / 2))
+            return (k % 2 == 0) == (self.role == RECEIVER)
+        return False
+
+    def scan_offset(self, t: float) -> tuple[float, float]:
+        """(in-plane, out-of-plane) offset of the desired axis while scanning [rad]."""
+        if self.state != SCANNING:
+            return 0.0, 0.0
+        r, phi = spiral_point(self.p.speed_radps * (t - self.t_state), self.p.pitch_rad)
+        r = min(r, self.cone)
+        return r * math.cos(phi), r * math.sin(phi)
+
+    def desired_offset(self, t: float) -> tuple[float, float]:
+        """Offset of this stage's desired axis from the ephemeris direction (in-plane,
+        out-of-plane): the incoming beam's once seen, else the ground-navigation one plus
+        the spiral while scanning."""
+        if self.state in (CCD_ALIGN, ROUGH, FINE, TRACKING) and self.seen is not None:
+            return float(self.seen[0]), float(self.seen[1])
+        du, dw = self.scan_offset(t)
+        return float(self.ground_err[0] + du), float(self.ground_err[1] + dw)
+
+    def uses_ccd(self) -> bool:
+        return self.state in (CCD_ALIGN, ROUGH)
+
+    def uses_qpd(self) -> bool:
+        return self.state in (FINE, TRACKING)
+
+    def tracking(self) -> bool:
+        return self.state == TRACKING
