@@ -347,9 +347,10 @@ class StepNode(Node):
                     self.ctx.startup_s, '; '.join(self._unmatched())))
             return
         self._write_progress()
-        # until the run's first step has reached this node, the wait is the start-up (other
-        # nodes still connecting, the start gate): the start-up timeout applies
-        first = self.next_step == 0 and not any(i.received for i in self.inputs)
+        # until this node has done the run's first step, the wait is the start-up (the other
+        # nodes open their start gates at slightly different times and may still be loading
+        # their compiled kernels): the start-up timeout applies
+        first = self.next_step == 0
         limit = self.ctx.startup_s if first else self.ctx.watchdog_s
         if now - self._t_progress > limit and not self._paced():
             waits = self.waiting_for()
