@@ -1,8 +1,10 @@
 /**:
   ros__parameters:
     dfacs:
+      pointing_law: hinf         # SC attitude + MOSA2: hinf (config/controller.yaml) or pid
       damping: 0.7
-      bandwidth_hz:              # loop natural frequencies (PID, integral corner a decade below)
+      bandwidth_hz:              # PID natural frequencies, integral corner a decade below
+                                 # (attitude and mosa2 are used only with pointing_law pid)
         attitude: 0.01
         mosa2: 0.02
         dragfree: 0.05

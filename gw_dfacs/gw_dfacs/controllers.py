@@ -10,8 +10,9 @@ control system (DFACS):
 - drag-free: TM1's position in its housing -> thruster force (the SC follows TM1);
 - suspension: TM2's position -> GRS forces on TM2; TM1/TM2 attitude -> GRS torques.
 
-The attitude and MOSA2 loops are replaced by the H-infinity design (hinf.py) when
-``dfacs.attitude.law`` is ``hinf``.
+The SC attitude and MOSA2 pointing loops use the mixed-sensitivity H-infinity design
+(hinf.py, matrices in config/controller.yaml) when ``dfacs.pointing_law`` is ``hinf`` (the
+default) and the PID law above when it is ``pid``; the test-mass loops are always PID.
 """
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.params import get_float, get_vector
+from gw_dynamics.params import ConfigError, get, get_float, get_vector
+
+POINTING_LAWS = ('hinf', 'pid')
 
 
 @dataclass
@@ -58,12 +61,17 @@ class LoopConfig:
     suspension_hz: float
     tm_attitude_hz: float
     damping: float
+    pointing_law: str = 'hinf'
 
     @classmethod
     def from_params(cls, p) -> 'LoopConfig':
         g = lambda n: get_float(p, f'dfacs.bandwidth_hz.{n}', positive=True, max=1.0)  # noqa: E731
+        law = get(p, 'dfacs.pointing_law', 'hinf')
+        if law not in POINTING_LAWS:
+            raise ConfigError(f'parameter dfacs.pointing_law must be one of {POINTING_LAWS}, '
+                              f'got {law!r}')
         return cls(g('attitude'), g('mosa2'), g('dragfree'), g('suspension'), g('tm_attitude'),
-                   get_float(p, 'dfacs.damping', positive=True))
+                   get_float(p, 'dfacs.damping', positive=True), law)
 
 
 class Dfacs:
@@ -79,8 +87,14 @@ class Dfacs:
         m_sys = get_float(p, 'spacecraft.mass_kg', positive=True) + m_m + 2 * m_t
         j_pivot = j_m + m_m * (c[0] ** 2 + c[1] ** 2)
         z = cfg.damping
-        self.att = Pid(PidGains.from_bandwidth(cfg.attitude_hz, z), inertia, dt_s, 3)
-        self.mosa = Pid(PidGains.from_bandwidth(cfg.mosa_hz, z), j_pivot, dt_s, 1)
+        self.law = cfg.pointing_law
+        if self.law == 'hinf':
+            from .hinf import load_controllers
+            hinf = load_controllers(p)
+            self.att, self.mosa = hinf['attitude'], hinf['mosa2']
+        else:
+            self.att = Pid(PidGains.from_bandwidth(cfg.attitude_hz, z), inertia, dt_s, 3)
+            self.mosa = Pid(PidGains.from_bandwidth(cfg.mosa_hz, z), j_pivot, dt_s, 1)
         self.dragfree = Pid(PidGains.from_bandwidth(cfg.dragfree_hz, z), m_sys, dt_s, 3)
         self.susp = Pid(PidGains.from_bandwidth(cfg.suspension_hz, z), m_t, dt_s, 3)
         self.tm_att = Pid(PidGains.from_bandwidth(cfg.tm_attitude_hz, z, integral=False), j_t, dt_s, 6)

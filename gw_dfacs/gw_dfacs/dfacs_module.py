@@ -45,6 +45,9 @@ class DfacsModule(Module):
         if nav['valid']:
             rate_err = np.asarray(nav['omega_b_radps_est']) - np.asarray(nav['omega_b_radps_ref'])
             torque_b = L.att(nav['att_err_rad'], rate_err)
+            if L.law == 'hinf' and L.att.saturated.any():
+                self.counters['saturated_attitude_law'] = \
+                    self.counters.get('saturated_attitude_law', 0) + 1
             m['t_mosa2_nm'] = self._sat('mosa2', float(L.mosa(
                 [nav['alpha_mosa2_err_rad']], [nav['omega_mosa2_radps_est']])[0]), self.t_mosa_max)
             tm1, tm2 = nav['tm_est'][0], nav['tm_est'][1]

@@ -23,6 +23,8 @@ from gw_dynamics import quaternion as Q
 from gw_dynamics.bag import bag_types, read_bag
 from gw_dynamics.codec import codec_for
 
+from .estimators import ESTIMATORS, make_estimator
+
 AXES = ('x', 'y', 'z')
 
 
@@ -163,17 +165,135 @@ def spacecraft_metrics(s: Series, settle_s: float) -> dict:
     }
 
 
-def run_metrics(run_dir: Path, summary: dict) -> dict:
-    """Metrics of a finished run (called by gw_run at the end, from the bag)."""
+ESTIMATOR_NAMES = {v: k for k, v in ESTIMATORS.items()}
+BASELINES = ('mekf', 'st_kf', 'small_angle', 'star_tracker')
+
+
+def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None) -> dict:
+    """Re-run estimator cores offline on the recorded sensor frames and commands of one
+    spacecraft: ``name -> (n, 4) q_est`` (identity rows where not yet valid) and ``name ->
+    valid mask``. The estimators are deterministic functions of those inputs, so the one that
+    ran in the loop is reproduced bit for bit (a check of the replay itself)."""
+    ns = f'/sc_{sc}'
+    d = load_topics(bag, [f'{ns}/sensors/frame', f'{ns}/dfacs/cmd', f'{ns}/navigation/solution'])
+    frames, cmds, navs = (d.get(f'{ns}/{t}', []) for t in
+                          ('sensors/frame', 'dfacs/cmd', 'navigation/solution'))
+    n = min(len(frames), len(navs))
+    step_ns = int(params['sim']['step_ns'])
+    dt = step_ns * 1e-9
+    if eph is None:
+        from gw_dynamics.module import RunInfo, ephemeris_for
+        eph = ephemeris_for(params, RunInfo(params).clock)
+    isc = 'abc'.index(sc)
+    out = {}
+    for name in names:
+        est = make_estimator(params, dt, name)
+        q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        ok = np.zeros(n, dtype=bool)
+        log: list[str] = []
+        for k in range(n):
+            cmd = cmds[k - 1] if 0 < k <= len(cmds) else None
+            e = est.step(k, frames[k], cmd, eph.pos(isc, k * dt), log,
+                         _q(navs[k]['q_bi_ref']))
+            log.clear()
+            if e is not None:
+                q[k], ok[k] = e.q, True
+        out[name] = (q, ok)
+    return out
+
+
+def baseline_metrics(s: Series, replays: dict, settle_s: float) -> dict:
+    mask = s.t_s >= settle_s
+    e_m = mean_abs(rotvec_errors(s.q_true, s.q_meas), mask & s.st_valid)
+    res = {}
+    for name, (q, ok) in replays.items():
+        n = min(len(q), len(s.q_true))
+        e = rotvec_errors(s.q_true[:n], q[:n])
+        m = mask[:n] & ok[:n]
+        e_e = mean_abs(e, m)
+        res[name] = {'e_e_rad': e_e, 'err': err_table(e_m, e_e),
+                     'max_abs_rad': [float(x) for x in np.abs(e[m]).max(axis=0)] if m.any() else []}
+    return res
+
+
+def companion_loop(files: list[Path], estimator: str, spacecraft: list[str], settle_s: float,
+                   out_npz: Path | None = None) -> dict:
+    """The same closed loop (same parameters and seed) with another estimator feeding DFACS,
+    run by the numeric kernel (no middleware; it gives the nodes' data bit for bit): per
+    spacecraft the control error statistics. ``estimator='star_tracker'`` is the
+    measurement-fed loop of the paper's Fig. 11. The series go to ``out_npz`` for the report."""
+    from gw_dynamics.kernel import Kernel
+    k = Kernel(files, {'run.dir': '', 'run.record': False, 'navigation.estimator': estimator},
+               list(spacecraft))
+    q_t = {sc: [] for sc in spacecraft}
+    q_r = {sc: [] for sc in spacecraft}
+    a_e = {sc: [] for sc in spacecraft}
+    a_t = {sc: [] for sc in spacecraft}
+
+    def rec(topic, t_ns, arr, typ):
+        parts = topic.split('/')
+        if len(parts) < 3 or not parts[1].startswith('sc_'):
+            return
+        sc = parts[1][3:]
+        if topic.endswith('/plant/truth'):
+            q_t[sc].append(_q(arr[0]['q_bi']))
+            a_t[sc].append(float(arr[0]['alpha_mosa2_rad']))
+        elif topic.endswith('/navigation/solution'):
+            q_r[sc].append(_q(arr[0]['q_bi_ref']))
+            a_e[sc].append(float(arr[0]['alpha_mosa2_ref_rad']))
+    res = k.run_loop(None, rec)
+    dt = k.run.clock.dt_s
+    out = {'estimator': estimator, 'settle_s': settle_s, 'wall_s': round(res.wall_s, 3),
+           'spacecraft': {}}
+    arrays = {}
+    for sc in spacecraft:
+        n = min(len(q_t[sc]), len(q_r[sc]))
+        t = np.arange(n) * dt
+        ctrl = rotvec_errors(np.array(q_r[sc][:n]), np.array(q_t[sc][:n]))
+        mosa = (np.array(a_t[sc][:n]) - np.array(a_e[sc][:n]))[:, None]
+        mask = t >= settle_s
+        out['spacecraft'][sc] = {'control_error': control_stats(ctrl, mask),
+                                 'mosa2_control_error': control_stats(mosa, mask)}
+        arrays[f'{sc}_control_error_rad'] = ctrl
+        arrays[f'{sc}_mosa2_control_error_rad'] = mosa[:, 0]
+        arrays['t_s'] = t
+    if out_npz is not None:
+        np.savez_compressed(out_npz, **arrays)
+    return out
+
+
+def run_metrics(run_dir: Path, summary: dict, baselines: bool = True) -> dict:
+    """Metrics of a finished run (called by gw_run at the end, from the bag): per spacecraft
+    the running estimator's e_m / e_e / ERR, NEES and control error, and (``baselines``) every
+    other estimator replayed offline on the same recorded inputs."""
+    from gw_dynamics.params import load_node_params
     bag = Path(run_dir) / 'bag'
     step_s = summary['step_ns'] / 1e9
-    settle = min(100.0, 0.1 * summary['sim_s'])
+    settle = float(summary.get('settle_s', min(100.0, 0.1 * summary['sim_s'])))
     out = {'settle_s': settle, 'spacecraft': {}}
+    files = [Path(f) for f in summary.get('param_files', [])]
+    eph = None
     for sc in summary.get('spacecraft', []):
         s = spacecraft_series(bag, sc, step_s)
         if s is None:
             continue
-        out['spacecraft'][sc] = spacecraft_metrics(s, settle)
+        m = spacecraft_metrics(s, settle)
+        m['estimator_name'] = ESTIMATOR_NAMES.get(s.estimator, str(s.estimator))
+        if baselines and files:
+            p = load_node_params(files, f'/sc_{sc}/navigation', {})
+            if eph is None:
+                from gw_dynamics.module import RunInfo, ephemeris_for
+                eph = ephemeris_for(p, RunInfo(p).clock)
+            names = [b for b in BASELINES if b != m['estimator_name']]
+            m['baselines'] = baseline_metrics(s, replay_estimators(bag, sc, p, names, eph), settle)
+        out['spacecraft'][sc] = m
+    if files:
+        from gw_dynamics.params import get_str_list
+        lp = load_node_params(files, '/launcher', {})
+        for est in get_str_list(lp, 'scenario.compare_loops', []):
+            out.setdefault('loops', {})[est] = companion_loop(
+                files, est, summary.get('spacecraft', []), settle,
+                Path(run_dir) / f'loop_{est}.npz')
     return out
 
 
@@ -181,5 +301,5 @@ def axis_dict(values) -> dict:
     return {a: v for a, v in zip(AXES, values)}
 
 
-__all__ = ['run_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
+__all__ = ['run_metrics', 'replay_estimators', 'baseline_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
            'load_topics', 'math']

@@ -5,6 +5,9 @@
       name: paper
       description: three-spacecraft closed loop of the reference paper, links established
       spacecraft: [a, b, c]
+      # closed loops run again at the end (numeric kernel, same seed) with another estimator
+      # feeding DFACS, for the comparison of the paper's Fig. 11: the measurement-fed loop
+      compare_loops: [star_tracker]
     sim:
       duration_s: 4000.0
     navigation:

@@ -148,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         'errors': outcome.errors,
         'scenario': name,
         'scenario_file': str(scen),
+        'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')],
         'seed': args.seed,
         'layout': args.layout,
         'realtime': bool(args.realtime),

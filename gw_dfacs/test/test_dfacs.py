@@ -1,0 +1,174 @@
+"""DFACS cores: thruster allocation, PID loops, the pointing-law switch, the DFACS module."""
+import numpy as np
+import pytest
+
+from gw_dynamics import geometry as G
+from gw_dynamics.codec import codec_for
+from gw_dynamics.launch.spec import config_files
+from gw_dynamics.module import RunInfo
+from gw_dynamics.params import ConfigError, load_node_params
+
+from gw_dfacs.allocation import ThrusterAllocator
+from gw_dfacs.controllers import Dfacs, LoopConfig, Pid, PidGains
+from gw_dfacs.dfacs_module import DfacsModule
+from gw_dfacs.hinf import DiscreteController
+
+
+def params(over=None):
+    o = {'sim.duration_s': 100.0}
+    o.update(over or {})
+    return load_node_params(config_files(), '/sc_a/dfacs', o)
+
+
+@pytest.fixture(scope='module')
+def alloc():
+    return ThrusterAllocator.from_params(params())
+
+
+# ---------------------------------------------------------------- allocation
+def test_allocation_reproduces_feasible_wrench(alloc):
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        w = np.concatenate([rng.normal(0, 2e-5, 3), rng.normal(0, 1e-5, 3)])
+        a = alloc.allocate(w[:3], w[3:])
+        assert a.scale == 1.0
+        assert np.all(a.thrust_n >= alloc.f_min) and np.all(a.thrust_n <= alloc.f_max)
+        # quantisation to 0.1 uN: every thrust is a multiple of the resolution
+        assert np.allclose(np.round(a.thrust_n / alloc.res) * alloc.res, a.thrust_n, atol=1e-15)
+        # the produced wrench equals the request up to the rounding of 12 thrusts
+        bound = np.abs(alloc.B).sum(axis=1) * alloc.res / 2
+        assert np.all(np.abs(a.wrench - w) <= bound + 1e-15)
+        assert np.allclose(a.wrench, alloc.B @ a.thrust_n)
+
+
+def test_allocation_scales_infeasible_wrench_keeping_direction(alloc):
+    w = np.array([1e-3, -2e-3, 5e-4, 1e-3, 0.0, -1e-3])      # far beyond 12 x 100 uN
+    a = alloc.allocate(w[:3], w[3:])
+    assert 0 < a.scale < 1
+    assert np.all(a.thrust_n >= alloc.f_min - 1e-15) and np.all(a.thrust_n <= alloc.f_max + 1e-15)
+    assert np.min(a.thrust_n) <= alloc.f_min + alloc.res or np.max(a.thrust_n) >= alloc.f_max - alloc.res
+    cos = a.wrench @ w / np.linalg.norm(a.wrench) / np.linalg.norm(w)
+    assert cos > 0.999
+
+
+def test_allocation_zero_request_is_the_bias(alloc):
+    a = alloc.allocate(np.zeros(3), np.zeros(3))
+    assert np.allclose(a.thrust_n, alloc.bias)
+    assert np.allclose(a.wrench, 0.0, atol=1e-12)
+
+
+def test_allocation_rejects_bad_layouts():
+    pos = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    d = np.array([[0, 1.0, 0], [0, 1.0, 0]])
+    with pytest.raises(ConfigError, match='rank'):
+        ThrusterAllocator(pos, d, 1e-6, 1e-4, 1e-7, 5e-5)
+    p = params()
+    al = ThrusterAllocator.from_params(p)
+    dirs = al.B[:3].T.copy()
+    pos = np.array(p['spacecraft']['thrusters']['positions_b_m']).reshape(-1, 3)
+    dirs[0] *= -1.0
+    with pytest.raises(ConfigError, match='not balanced'):
+        ThrusterAllocator(pos, dirs, 1e-6, 1e-4, 1e-7, 5e-5)
+    with pytest.raises(ConfigError, match='bias'):
+        ThrusterAllocator(pos, al.B[:3].T, 1e-6, 1e-4, 1e-7, 2e-4)
+
+
+# ---------------------------------------------------------------- PID
+def test_pid_closes_a_double_integrator_and_rejects_a_constant_torque():
+    """Discrete double integrator J x'' = u + d with the PID at 0.01 Hz: the error settles to
+    zero despite the constant torque (integral action)."""
+    j, dt, d = 450.0, 0.1, 2e-7
+    pid = Pid(PidGains.from_bandwidth(0.01, 0.7), j, dt, 1)
+    x, v = np.array([1e-5]), np.zeros(1)
+    hist = []
+    for _ in range(int(3000 / dt)):
+        u = pid(x, v)
+        a = (u + d) / j
+        x = x + v * dt + 0.5 * a * dt * dt
+        v = v + a * dt
+        hist.append(x[0])
+    hist = np.array(hist)
+    assert abs(hist[-1]) < 1e-9
+    assert np.max(np.abs(hist[-1000:])) < 1e-9
+    # the response is damped: the overshoot stays well below the initial error
+    assert np.min(hist) > -0.6e-5
+
+
+# ---------------------------------------------------------------- law switch
+def test_pointing_law_switch():
+    hinf = Dfacs(LoopConfig.from_params(params()), params(), 0.1)
+    assert hinf.law == 'hinf'
+    assert isinstance(hinf.att, DiscreteController) and hinf.att.n_channels == 3
+    assert isinstance(hinf.mosa, DiscreteController) and hinf.mosa.n_channels == 1
+    p = params({'dfacs.pointing_law': 'pid'})
+    pid = Dfacs(LoopConfig.from_params(p), p, 0.1)
+    assert isinstance(pid.att, Pid) and isinstance(pid.mosa, Pid)
+    with pytest.raises(ConfigError, match='dfacs.pointing_law'):
+        LoopConfig.from_params(params({'dfacs.pointing_law': 'lqr'}))
+
+
+# ---------------------------------------------------------------- module
+def nav_record(valid=True):
+    arr = codec_for('gw_msgs/NavSolution').template('')
+    m = arr[0]
+    m['valid'] = valid
+    m['q_bi_est']['w'] = 1.0
+    m['q_bi_ref']['w'] = 1.0
+    return arr
+
+
+def module(over=None):
+    p = params(over)
+    return DfacsModule(p, 0, RunInfo(p))
+
+
+@pytest.mark.parametrize('law', ['hinf', 'pid'])
+def test_module_signs(law):
+    """A positive attitude error gives a restoring torque; a TM1 displaced along +x of its
+    housing asks the SC to move that way (drag-free); a displaced TM2 is pushed back."""
+    mod = module({'dfacs.pointing_law': law})
+    nav = nav_record()
+    nav[0]['att_err_rad'] = [2e-6, -1e-6, 3e-6]
+    nav[0]['alpha_mosa2_err_rad'] = 1e-6
+    # well above the force / torque resolution of the thrusters (0.1 uN)
+    nav[0]['tm_est'][0]['r_h_m'] = [1e-7, 0.0, 0.0]
+    nav[0]['tm_est'][1]['r_h_m'] = [0.0, 2e-9, 0.0]
+    for k in range(100):                     # 10 s of a constant error
+        cmd = mod.step(k, {'nav': nav[0]})['cmd'][0]
+    t = np.array(cmd['t_thr_b_nm'])
+    assert np.all(np.sign(t) == -np.sign(nav[0]['att_err_rad']))
+    assert cmd['t_mosa2_nm'] < 0
+    f = np.array(cmd['f_thr_b_n'])
+    assert f @ (G.r_b_t(1) @ np.array([1.0, 0.0, 0.0])) > 0
+    assert cmd['f_tm2_n'][1] < 0 and cmd['f_tm2_n'][0] == 0.0
+
+
+def test_module_invalid_navigation_commands_nothing_but_forwards_payload():
+    mod = module()
+    nav = nav_record(valid=False)
+    nav[0]['att_err_rad'] = [1e-3, 1e-3, 1e-3]
+    nav[0]['paam_cmd_rad'] = [1e-6, -2e-6, 1.0, 0.0]            # third one beyond the range
+    nav[0]['laser_cmd'] = [True, False]
+    cmd = mod.step(0, {'nav': nav[0]})['cmd'][0]
+    assert np.allclose(cmd['f_thr_b_n'], 0, atol=1e-12)
+    assert np.allclose(cmd['t_thr_b_nm'], 0, atol=1e-12)
+    assert cmd['t_mosa2_nm'] == 0.0
+    paam_max = mod.paam_max
+    assert list(cmd['paam_rad']) == [1e-6, -2e-6, paam_max, 0.0]
+    assert mod.counters['saturated_paam'] == 1
+    assert list(cmd['laser_on']) == [True, False]
+
+
+def test_module_saturates_within_authority():
+    mod = module()
+    nav = nav_record()
+    nav[0]['att_err_rad'] = [1e-2, 0.0, 0.0]                     # a 10 mrad error
+    nav[0]['tm_est'][1]['r_h_m'] = [1e-3, 0.0, 0.0]
+    for k in range(50):
+        cmd = mod.step(k, {'nav': nav[0]})['cmd'][0]
+    assert abs(cmd['t_thr_b_nm'][0]) <= mod.loops.att.u_max * (1 + 1e-6) + 1e-9
+    assert np.all(np.abs(cmd['f_tm2_n']) <= mod.f_grs_max)
+    assert mod.counters['saturated_attitude_law'] > 0
+    assert mod.counters['saturated_grs_force'] == 50
+    th = np.array(cmd['thrust_n'])
+    assert np.all(th >= mod.alloc.f_min) and np.all(th <= mod.alloc.f_max)
