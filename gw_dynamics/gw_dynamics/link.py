@@ -90,7 +90,8 @@ class LinkDelay:
         dist = norm3(ray)
         n = ray / dist
         axis = emitted_axis_inertial(k_emit_i / norm3(k_emit_i), v_e)
-        offset = math.acos(max(-1.0, min(1.0, float(axis @ n))))
+        # atan2, not acos: acos(1 - theta^2/2) loses every digit below ~1e-8 rad
+        offset = math.atan2(norm3(np.cross(axis, n)), float(axis @ n))
         theta = self.p.divergence_rad
         intensity = 2.0 * power_w / (math.pi * (theta * dist) ** 2) * math.exp(-2.0 * (offset / theta) ** 2)
         present = bool(laser_on) and offset < self.p.max_offset_div * theta

@@ -132,9 +132,9 @@ class LinkModule(Module):
             a['present'] = res['present']
             a['from_sc'] = e
             a['from_bench'] = eb
-            t_e_ns = int(round(t_e * 1e9))
-            if t_e_ns >= 0:
-                a['t_emit']['sec'], a['t_emit']['nanosec'] = divmod(t_e_ns, 1_000_000_000)
+            # before the run's start the emission time is negative (the beam left the emitter
+            # on its initial state): builtin_interfaces/Time holds it as sec < 0, 0 <= nanosec
+            a['t_emit']['sec'], a['t_emit']['nanosec'] = divmod(int(round(t_e * 1e9)), 1_000_000_000)
             a['light_time_s'] = res['light_time_s']
             a['k_from_i'] = res['k_from_i']
             a['offset_rad'] = res['offset_rad']

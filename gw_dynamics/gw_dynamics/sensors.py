@@ -44,13 +44,30 @@ class StarTrackerParams:
         if not np.linalg.norm(b) > 0:
             raise ConfigError('sensors.star_tracker.boresight_b must be non-zero')
         fov = get_vector(p, 'sensors.star_tracker.fov_deg', 2)
-        return cls(
+        if not all(0 < f < 90 for f in fov):
+            raise ConfigError(f'sensors.star_tracker.fov_deg must be two angles in (0, 90) deg, got {fov}')
+        out = cls(
             mean_abs_error_rad=get_float(p, 'sensors.star_tracker.mean_abs_error_rad', positive=True),
             boresight_b=b / np.linalg.norm(b),
             sun_exclusion_rad=math.radians(get_float(p, 'sensors.star_tracker.sun_exclusion_deg', min=0.0, max=180.0)),
             body_exclusion_rad=math.radians(get_float(p, 'sensors.star_tracker.body_exclusion_deg', min=0.0, max=180.0)),
             fov_half_rad=(math.radians(fov[0]) / 2, math.radians(fov[1]) / 2),
         )
+        # a bright body anywhere in the field of view blinds the tracker: the exclusion cones
+        # (about the boresight) must contain the whole rectangular field
+        diag = out.fov_half_diagonal_rad
+        for name, ang in (('sun', out.sun_exclusion_rad), ('body', out.body_exclusion_rad)):
+            if ang < diag:
+                raise ConfigError(
+                    f'sensors.star_tracker.{name}_exclusion_deg = {math.degrees(ang):.2f} deg is '
+                    f'smaller than the half-diagonal of the field of view {fov} deg '
+                    f'({math.degrees(diag):.2f} deg): a body inside the field would not blind it')
+        return out
+
+    @property
+    def fov_half_diagonal_rad(self) -> float:
+        tx, ty = (math.tan(a) for a in self.fov_half_rad)
+        return math.atan(math.hypot(tx, ty))
 
 
 class StarTracker:
@@ -64,7 +81,10 @@ class StarTracker:
 
     def measure(self, q_bi: np.ndarray, sun_dir_i: np.ndarray | None = None,
                 bright_dirs_i: list[np.ndarray] = ()) -> tuple[np.ndarray, bool, int]:
-        """(q_bi_meas, valid, status). ``sun_dir_i``: unit vector SC -> Sun (inertial)."""
+        """(q_bi_meas, valid, status). ``sun_dir_i``: unit vector SC -> Sun (inertial);
+        ``bright_dirs_i``: unit vectors SC -> bright bodies (the Earth-Moon system). Invalid
+        (identity quaternion) when the Sun or a body is inside its exclusion cone about the
+        boresight, which contains the field of view."""
         noise = self.rng.normal(0.0, self.p.sigma_rad, 3)      # drawn every step: the stream
         r_ib = Q.dcm(q_bi)                                      # does not depend on validity
         bore_i = r_ib @ self.p.boresight_b

@@ -33,6 +33,17 @@ class SensorsModule(Module):
         self.qpd = AoaSensor(AoaParams.from_params(params, 'qpd'), 'qpd')
         for s in (self.st, self.grs, self.mosa, self.ccd, self.qpd):
             s.reset(run.seed, sc)
+        # the Earth-Moon system as the star tracker's bright body (its direction from the SC
+        # turns by ~1e-7 rad/s: evaluated once a minute of simulated time)
+        self.epoch_jd = get_float(params, 'orbit.epoch_tdb_jd', positive=True)
+        self._earth_cache = (None, None)
+
+    def _earth_m(self, k: int) -> np.ndarray:
+        slot = int(k * self.dt // 60.0)
+        if self._earth_cache[0] != slot:
+            from .orbits import earth_state
+            self._earth_cache = (slot, np.asarray(earth_state(self.epoch_jd, slot * 60.0)[0]))
+        return self._earth_cache[1]
 
     def step(self, k: int, inputs: dict) -> dict:
         t = inputs['truth']
@@ -46,7 +57,8 @@ class SensorsModule(Module):
             m[part]['step'] = k
         q = quat(t['q_bi'])
         r_i = np.asarray(t['r_i_m'], dtype=float)
-        q_m, valid, status = self.st.measure(q, -r_i / Q.norm3(r_i))
+        to_earth = self._earth_m(k) - r_i
+        q_m, valid, status = self.st.measure(q, -r_i / Q.norm3(r_i), [to_earth / Q.norm3(to_earth)])
         st = m['star_tracker']
         set_quat(st['q_bi_meas'], q_m)
         st['valid'] = valid
