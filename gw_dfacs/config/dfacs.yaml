@@ -2,6 +2,7 @@
   ros__parameters:
     dfacs:
       pointing_law: hinf         # SC attitude + MOSA2: hinf (config/controller.yaml) or pid
+      feedforward: true          # add the torques of the desired trajectory (navigation's reference rate/acceleration)
       damping: 0.7
       bandwidth_hz:              # PID natural frequencies, integral corner a decade below
                                  # (attitude and mosa2 are used only with pointing_law pid)

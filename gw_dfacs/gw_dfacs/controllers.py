@@ -87,6 +87,7 @@ class Dfacs:
         m_sys = get_float(p, 'spacecraft.mass_kg', positive=True) + m_m + 2 * m_t
         j_pivot = j_m + m_m * (c[0] ** 2 + c[1] ** 2)
         z = cfg.damping
+        self.inertia, self.j_pivot = inertia, j_pivot
         self.law = cfg.pointing_law
         if self.law == 'hinf':
             from .hinf import load_controllers

@@ -1,6 +1,11 @@
 """DFACS module of one spacecraft: step k needs the navigation solution of step k and
 returns the actuator command of step k (applied by the plant over [t_k, t_k+1)).
 
+The SC attitude and MOSA2 commands are the feedback law's (H-infinity or PID) plus, with
+``dfacs.feedforward``, the torques that make the SC and MOSA2 follow the desired trajectory
+(J domega_ref + omega_ref x J omega_ref, and the MOSA2 pivot inertia times its angular
+acceleration, whose reaction the SC torque also carries).
+
 Loops (gw_dfacs.controllers): SC attitude and MOSA2 pointing, drag-free on TM1 (thrusters),
 suspension of TM2 and of both TMs' attitude (GRS); the thruster wrench goes through the
 allocation (gw_dfacs.allocation) to 12 thrust commands within range and resolution. The PAAM
@@ -12,7 +17,7 @@ import numpy as np
 
 from gw_dynamics import geometry as G
 from gw_dynamics.module import Module, Port
-from gw_dynamics.params import get_float
+from gw_dynamics.params import get_bool, get_float
 
 from .allocation import ThrusterAllocator
 from .controllers import Dfacs, LoopConfig
@@ -33,6 +38,8 @@ class DfacsModule(Module):
         self.t_grs_max = get_float(params, 'spacecraft.grs.torque_max_nm', positive=True)
         self.t_mosa_max = get_float(params, 'spacecraft.mosa2.torque_max_nm', positive=True)
         self.paam_max = get_float(params, 'payload.paam_range_rad', positive=True)
+        self.feedforward = get_bool(params, 'dfacs.feedforward')
+        self.j_pivot = self.loops.j_pivot
 
     def step(self, k: int, inputs: dict) -> dict:
         nav = inputs['nav']
@@ -43,13 +50,23 @@ class DfacsModule(Module):
         force_b = np.zeros(3)
         torque_b = np.zeros(3)
         if nav['valid']:
-            rate_err = np.asarray(nav['omega_b_radps_est']) - np.asarray(nav['omega_b_radps_ref'])
+            w_ref = np.asarray(nav['omega_b_radps_ref'])
+            rate_err = np.asarray(nav['omega_b_radps_est']) - w_ref
             torque_b = L.att(nav['att_err_rad'], rate_err)
             if L.law == 'hinf' and L.att.saturated.any():
                 self.counters['saturated_attitude_law'] = \
                     self.counters.get('saturated_attitude_law', 0) + 1
-            m['t_mosa2_nm'] = self._sat('mosa2', float(L.mosa(
-                [nav['alpha_mosa2_err_rad']], [nav['omega_mosa2_radps_est']])[0]), self.t_mosa_max)
+            t_mosa = float(L.mosa([nav['alpha_mosa2_err_rad']],
+                                  [nav['omega_mosa2_radps_est'] - nav['omega_mosa2_radps_ref']])[0])
+            if self.feedforward:
+                # the torques that make the SC and MOSA2 follow the desired trajectory: the
+                # loops then only correct what the model misses
+                dw = np.asarray(nav['domega_b_radps2_ref'])
+                a_mosa = self.j_pivot * (dw[2] + float(nav['domega_mosa2_radps2_ref']))
+                torque_b = torque_b + L.inertia * dw + np.cross(w_ref, L.inertia * w_ref)
+                torque_b[2] += a_mosa
+                t_mosa += a_mosa
+            m['t_mosa2_nm'] = self._sat('mosa2', t_mosa, self.t_mosa_max)
             tm1, tm2 = nav['tm_est'][0], nav['tm_est'][1]
             # drag-free: the SC follows TM1 (a TM displaced +x in its housing asks for +x force)
             force_b = -(self.r_t1 @ L.dragfree(tm1['r_h_m'], tm1['v_h_mps']))

@@ -28,6 +28,9 @@ float64[3] omega_b_radps_ref          # rate of the desired attitude, frame b [r
 float64[3] att_err_rad                # SC attitude pointing error (theta, phi, psi about x_b, y_b, z_b) [rad]
 float64 alpha_mosa2_err_rad           # MOSA2 pointing error [rad]
 float64 alpha_mosa2_ref_rad           # desired MOSA2 angle [rad]
+float64[3] domega_b_radps2_ref        # angular acceleration of the desired attitude, frame b [rad/s^2] (DFACS feedforward)
+float64 omega_mosa2_radps_ref         # rate of the desired MOSA2 angle [rad/s]
+float64 domega_mosa2_radps2_ref       # acceleration of the desired MOSA2 angle [rad/s^2] (DFACS feedforward)
 
 float64[2] paa_rad                    # point-ahead angle of bench 1, bench 2 (eq 9) [rad]
 float64[2] paa_inplane_rad            # in-plane component (eq 10), signed [rad]

@@ -37,6 +37,9 @@
         rough_period_s: 50.0       # laser on/off period in rough correction
         fine_rad: 1.0e-7           # tracking when the QPD error stays below this (99.5 % of the far-field peak) ...
         fine_s: 20.0               # ... for this long
+        shaping_radps: 0.05        # desired offsets shaped by a critically damped 2nd-order filter
+                                   # (time constant 20 s): smooth slews, with the DFACS feedforward
+                                   # the SC and MOSA2 follow them together (established links kept)
         stare_timeout_s: 3000.0    # a receiver gives up staring after this
         max_attempts: 3            # tries per link end
         cone_growth: 1.5           # a retry scans a cone this much wider

@@ -16,12 +16,20 @@
   construction with the measured incident directions in the body frame (exact; eq 18 is its
   small-angle linearisation). With one bench only (the paper's note): that bench's measured
   direction, taken to inertial with the attitude estimate, replaces its ephemeris direction.
+- Reference shaping (acquisition): a bench's desired offset from its ephemeris direction
+  jumps when a stage changes (the spiral starts, the CCD sees the beam...). ``OffsetShaper``
+  turns those jumps into smooth trajectories (critically damped second order, exact
+  discretisation), and ``reference_derivatives`` gives the rate and acceleration of the
+  resulting desired attitude and MOSA2 angle, which DFACS applies as feedforward: the SC and
+  MOSA2 loops then follow the same trajectory together, so a bench that already holds its
+  link keeps pointing while the other one moves.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from scipy.linalg import expm
 
 from gw_dynamics import geometry as G
 from gw_dynamics import quaternion as Q
@@ -116,3 +124,50 @@ def eq18(lam1, eta1, lam2, eta2) -> np.ndarray:
     m = np.array([[0, 1, 0, -1], [0, -1 / math.sqrt(3), 0, -1 / math.sqrt(3)], [-1, 0, 0, 0],
                   [1, 0, -1, 0]], dtype=float)
     return m @ np.array([lam1, eta1, lam2, eta2])
+
+
+class OffsetShaper:
+    """Critically damped second-order prefilter of a 2-vector (a bench's in-plane and
+    out-of-plane offset): x'' = w^2 (target - x) - 2 w x', discretised exactly for a target
+    held over the step. Starts at rest on the first target."""
+
+    def __init__(self, omega_radps: float, dt_s: float):
+        if not (omega_radps > 0 and dt_s > 0):
+            raise ValueError('OffsetShaper needs omega_radps > 0 and dt_s > 0')
+        w = float(omega_radps)
+        m = np.zeros((3, 3))
+        m[0, 1] = 1.0
+        m[1, 0], m[1, 1], m[1, 2] = -w * w, -2.0 * w, w * w
+        e = expm(m * dt_s)
+        self.ad, self.bd = e[:2, :2], e[:2, 2]
+        self.w = w
+        self.x = None
+        self.v = np.zeros(2)
+        self.target = np.zeros(2)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(offset, rate, acceleration) now, for the current target."""
+        a = self.w * self.w * (self.target - self.x) - 2.0 * self.w * self.v
+        return self.x.copy(), self.v.copy(), a
+
+    def set_target(self, target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Set the target for the coming step; returns ``state()``."""
+        self.target = np.asarray(target, dtype=float).copy()
+        if self.x is None:
+            self.x = self.target.copy()
+        return self.state()
+
+    def advance(self) -> None:
+        """Move to the next step (the target held)."""
+        xv = self.ad @ np.stack([self.x, self.v]) + np.outer(self.bd, self.target)
+        self.x, self.v = xv[0], xv[1]
+
+
+def reference_derivatives(q_m, q_0, q_p, a_m: float, a_0: float, a_p: float, h: float):
+    """Rate and acceleration of a desired attitude and MOSA2 angle from three samples at
+    t - h, t, t + h (central differences; rates in the frame of the desired attitude at t):
+    (omega_b [rad/s], domega_b [rad/s^2], alpha_dot [rad/s], alpha_ddot [rad/s^2])."""
+    r_p = Q.to_rotvec(Q.mul(Q.conj(q_0), q_p))
+    r_m = Q.to_rotvec(Q.mul(Q.conj(q_m), q_0))
+    return ((r_p + r_m) / (2.0 * h), (r_p - r_m) / (h * h),
+            (a_p - a_m) / (2.0 * h), (a_p - 2.0 * a_0 + a_m) / (h * h))

@@ -17,7 +17,7 @@ from gw_dynamics.params import get_bool, get_float
 
 from . import acquisition as ACQ
 from .estimators import make_estimator
-from .guidance import Guidance
+from .guidance import Guidance, OffsetShaper, reference_derivatives
 
 
 POINT_ATTITUDE, POINT_AOA = 0, 1
@@ -41,6 +41,8 @@ class NavigationModule(Module):
         if get_bool(params, 'navigation.acquisition.enabled'):
             ap = ACQ.AcqParams.from_params(params)
             self.acq = [ACQ.LinkEnd(ap, sc, b, run.seed) for b in (1, 2)]
+            w = get_float(params, 'navigation.acquisition.shaping_radps', positive=True)
+            self.shapers = [OffsetShaper(w, self.dt) for _ in self.acq]
             self._acq_reported = [None, None]
 
     def step(self, k: int, inputs: dict) -> dict:
@@ -60,6 +62,10 @@ class NavigationModule(Module):
         set_quat(m['q_bi_ref'], ref['q'])
         m['omega_b_radps_ref'] = ref['omega_b']
         m['alpha_mosa2_ref_rad'] = ref['alpha']
+        if 'domega_b' in ref:
+            m['domega_b_radps2_ref'] = ref['domega_b']
+            m['omega_mosa2_radps_ref'] = ref['alpha_dot']
+            m['domega_mosa2_radps2_ref'] = ref['alpha_ddot']
         m['paa_rad'] = [ref['paa'][0][0], ref['paa'][1][0]]
         m['paa_inplane_rad'] = [ref['paa'][0][1], ref['paa'][1][1]]
         m['paa_outplane_rad'] = [ref['paa'][0][2], ref['paa'][1][2]]
@@ -67,8 +73,11 @@ class NavigationModule(Module):
             m['paam_cmd_rad'] = ref['paam']
         m['laser_cmd'] = [True, True]
         events = []
-        if self.acq is not None and e is not None:
-            events = self._acquisition_step(k, t_s, frame, ref, e, m)
+        if self.acq is not None:
+            if e is not None:
+                events = self._acquisition_step(k, t_s, frame, ref, e, m)
+            for sh in self.shapers:
+                sh.advance()
         if e is not None:
             set_quat(m['q_bi_est'], e.q)
             m['omega_b_radps_est'] = e.omega
@@ -93,19 +102,38 @@ class NavigationModule(Module):
     # ------------------------------------------------------------------ acquisition
     def _acquisition_reference(self, t_s, ref):
         """The desired axes during acquisition: the ground-navigation direction of each
-        bench (with its error), plus the spiral offset of a scanning bench."""
-        v = []
+        bench (with its error), plus the spiral offset of a scanning bench, or the direction
+        of the beam once seen; the offsets shaped (guidance.OffsetShaper) and the rate and
+        acceleration of the resulting desired attitude and MOSA2 angle computed for the
+        DFACS feedforward."""
+        shaped = [sh.set_target(end.desired_offset(t_s)) for sh, end in zip(self.shapers, self.acq)]
+        h = self.dt
+        q0, a0, v0, basis = self._axes(ref, [x for x, _, _ in shaped])
+        self._basis = basis
+        samples = []
+        for sgn in (-1.0, 1.0):
+            off = [x + sgn * h * v + 0.5 * h * h * acc for x, v, acc in shaped]
+            q, a, _, _ = self._axes(self.guid.reference(t_s + sgn * h), off)
+            samples.append((q, a))
+        w, dw, a_dot, a_ddot = reference_derivatives(samples[0][0], q0, samples[1][0],
+                                                     samples[0][1], a0, samples[1][1], h)
+        return dict(ref, q=q0, alpha=a0, v=tuple(v0), omega_b=w, domega_b=dw,
+                    alpha_dot=a_dot, alpha_ddot=a_ddot)
+
+    @staticmethod
+    def _axes(ref, offsets):
+        """(q_ref, alpha_ref, desired axes, tangent bases) for offsets (in-plane,
+        out-of-plane) of both benches from the nominal directions of ``ref``."""
         e_z = np.cross(ref['v'][1], ref['v'][0])
         e_z /= np.linalg.norm(e_z)
-        self._basis = []
-        for end, v_nom in zip(self.acq, ref['v']):
+        v, basis = [], []
+        for off, v_nom in zip(offsets, ref['v']):
             u, w = ACQ.tangent_basis(v_nom, e_z)
-            self._basis.append((v_nom, u, w))
-            du, dw = end.desired_offset(t_s)
-            d = v_nom + du * u + dw * w
+            basis.append((v_nom, u, w))
+            d = v_nom + off[0] * u + off[1] * w
             v.append(d / np.linalg.norm(d))
         q, a = G.desired_attitude(v[0], v[1])
-        return dict(ref, q=q, alpha=a, v=tuple(v))
+        return q, a, v, basis
 
     def _acquisition_step(self, k, t_s, frame, ref, e, m):
         """Advance both benches' state machines; lasers; returns the status events."""
