@@ -262,6 +262,79 @@ def companion_loop(files: list[Path], estimator: str, spacecraft: list[str], set
     return out
 
 
+ACQ_STATES = ('IDLE', 'PRE_POINTING', 'SCANNING', 'STARING', 'CCD_ALIGN', 'ROUGH', 'FINE',
+              'TRACKING', 'FAILED')
+ARMS = ('A-B', 'B-C', 'C-A')
+
+
+def _s(x) -> str:
+    return x.decode() if isinstance(x, bytes) else str(x)
+
+
+def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float = 100.0) -> dict:
+    """Acquisition results per arm from the AcquisitionStatus events and the last
+    ``tail_s`` of the sensor frames / arriving beams: for each end (spacecraft, bench) the
+    sim time each state was first reached, the attempts, the final state; per arm
+    ``acquired`` (both ends reached TRACKING), ``held`` (both still TRACKING at the end, never
+    left it after reaching it), the time the link was established, and the residual pointing
+    error at the end: the QPD angle of arrival (measured, |[lambda, eta]|) and the true
+    pointing offset of the beam arriving at each end (emitter's error, from the link)."""
+    topics = []
+    for sc in spacecraft:
+        ns = f'/sc_{sc}'
+        topics += [f'{ns}/navigation/acquisition', f'{ns}/sensors/frame', f'{ns}/link/beams_in']
+    d = load_topics(bag, topics)
+    ends = {}
+    last_step = 0
+    for sc in spacecraft:
+        for ev in d.get(f'/sc_{sc}/navigation/acquisition', []):
+            arm = _s(ev['link'])
+            key = (arm, sc, int(ev['bench']))
+            e = ends.setdefault(key, {'spacecraft': sc, 'bench': int(ev['bench']),
+                                      'role': 'transmitter' if int(ev['role']) == 0 else 'receiver',
+                                      'stages_s': {}, 'events': []})
+            t = int(ev['step']) * step_s
+            name = _s(ev['state_name'])
+            e['stages_s'].setdefault(name, round(t, 3))
+            e['events'].append([round(t, 3), name, int(ev['attempt']), _s(ev['reason'])])
+            e['final_state'] = name
+            e['attempts'] = int(ev['attempt'])
+        fr = d.get(f'/sc_{sc}/sensors/frame', [])
+        if fr:
+            last_step = max(last_step, int(fr[-1]['step']))
+    n_tail = max(1, int(round(tail_s / step_s)))
+    out = {}
+    for arm in ARMS:
+        mine = {k: v for k, v in ends.items() if k[0] == arm}
+        if not mine:
+            continue
+        res_ends = []
+        for (_, sc, bench), e in sorted(mine.items()):
+            fr = d.get(f'/sc_{sc}/sensors/frame', [])[-n_tail:]
+            bi = d.get(f'/sc_{sc}/link/beams_in', [])[-n_tail:]
+            i = bench - 1
+            qpd = [math.hypot(float(f['qpd']['lambda_rad'][i]), float(f['qpd']['eta_rad'][i]))
+                   for f in fr if f['qpd']['detected'][i]]
+            off = [float(b['bench'][i]['offset_rad']) for b in bi if b['bench'][i]['present']]
+            ev = e.pop('events')
+            t_track = e['stages_s'].get('TRACKING')
+            left = t_track is not None and any(t >= t_track and n != 'TRACKING' for t, n, _, _ in ev)
+            e['held'] = bool(t_track is not None and not left and e.get('final_state') == 'TRACKING')
+            e['qpd_residual_rad'] = float(np.mean(qpd)) if qpd else None
+            e['qpd_detected_fraction'] = round(len(qpd) / max(1, len(fr)), 4)
+            e['arriving_offset_rad'] = float(np.mean(off)) if off else None
+            e['transitions'] = ev
+            res_ends.append(e)
+        acquired = all('TRACKING' in e['stages_s'] for e in res_ends) and len(res_ends) == 2
+        out[arm] = {
+            'acquired': acquired,
+            'held': acquired and all(e['held'] for e in res_ends),
+            'established_s': max(e['stages_s']['TRACKING'] for e in res_ends) if acquired else None,
+            'ends': res_ends,
+        }
+    return {'end_s': round(last_step * step_s, 3), 'arms': out}
+
+
 def run_metrics(run_dir: Path, summary: dict, baselines: bool = True) -> dict:
     """Metrics of a finished run (called by gw_run at the end, from the bag): per spacecraft
     the running estimator's e_m / e_e / ERR, NEES and control error, and (``baselines``) every
@@ -285,8 +358,15 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool = True) -> dict:
                 from gw_dynamics.module import RunInfo, ephemeris_for
                 eph = ephemeris_for(p, RunInfo(p).clock)
             names = [b for b in BASELINES if b != m['estimator_name']]
-            m['baselines'] = baseline_metrics(s, replay_estimators(bag, sc, p, names, eph), settle)
+            reps = replay_estimators(bag, sc, p, names, eph)
+            m['baselines'] = baseline_metrics(s, reps, settle)
+            np.savez_compressed(Path(run_dir) / f'estimators_{sc}.npz',
+                                **{f'{k}_q': v[0] for k, v in reps.items()},
+                                **{f'{k}_valid': v[1] for k, v in reps.items()})
         out['spacecraft'][sc] = m
+    if any(len(v) for v in load_topics(bag, [f'/sc_{sc}/navigation/acquisition'
+                                             for sc in summary.get('spacecraft', [])]).values()):
+        out['links'] = link_metrics(bag, summary.get('spacecraft', []), step_s)
     if files:
         from gw_dynamics.params import get_str_list
         lp = load_node_params(files, '/launcher', {})

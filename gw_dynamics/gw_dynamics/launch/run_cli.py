@@ -18,7 +18,9 @@ EPILOG = """\
 Output (DIR):
   bag/            rosbag2 directory (metadata.yaml + bag_0.mcap) with every topic of the run
   summary.json    machine-readable results: sim_s, wall_s, real_time_factor, seed, layout,
-                  nodes, per-topic published/recorded counts, metrics, errors
+                  nodes, per-topic published/recorded counts, metrics (estimators, baselines,
+                  NEES, control errors, companion loops), links (acquisition), errors
+  report/         figures (paper Figs 9-11, estimators, PAA, acquisition timeline), report.md
   logs/           one log per process
 Exit status: 0 success, 1 run failed (the error names the node and the topic), 2 bad usage or
 configuration, 130 interrupted (the bag written so far is still finalised).
@@ -50,7 +52,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                     help='override one parameter on every node, ROS syntax (may repeat)')
     ap.add_argument('--spacecraft', default=None, help='subset of spacecraft, e.g. a,b (default: the scenario\'s)')
-    ap.add_argument('--no-report', action='store_true', help='skip the report at the end')
+    ap.add_argument('--no-report', action='store_true',
+                    help='skip the metrics and the report at the end (scripts/report.sh RUN_DIR '
+                    '--recompute makes them later)')
     ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap.parse_args(argv)
@@ -176,7 +180,11 @@ def main(argv: list[str] | None = None) -> int:
     }
     if outcome.status == 'ok' and not args.no_report:
         summary['metrics'] = _metrics(run_dir, summary)
+        if 'links' in summary['metrics']:
+            summary['links'] = summary['metrics'].pop('links')
     (run_dir / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
+    if outcome.status == 'ok' and not args.no_report:
+        _report(run_dir)
     if lock_fd is not None:
         os.close(lock_fd)
 
@@ -191,6 +199,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  - {e}', file=sys.stderr)
     print(f'gw_run: bag (readable) in {run_dir / "bag"}; logs in {run_dir / "logs"}', file=sys.stderr)
     return 130 if outcome.status == 'interrupted' else 1
+
+
+def _report(run_dir: Path) -> None:
+    """Figures and report.md from the bag (gw_navigation.report); a failure is printed, it
+    does not fail the run (scripts/report.sh RUN_DIR redoes it)."""
+    try:
+        rep = S.load_entry('gw_navigation.report:make_report')(run_dir)
+        print(f'gw_run: report {rep}', file=sys.stderr)
+    except Exception as exc:  # noqa: BLE001
+        print(f'gw_run: report failed: {type(exc).__name__}: {exc} (retry: scripts/report.sh '
+              f'{run_dir})', file=sys.stderr)
 
 
 def _metrics(run_dir: Path, summary: dict) -> dict:

@@ -1,0 +1,382 @@
+"""Report of a run, from its bag and summary (no middleware): the paper's Figs 9-11 and Table 2,
+the estimator comparison, the point-ahead angles seen during the run and the acquisition
+timeline, written as PNG figures and ``report.md`` into ``RUN/report/``.
+
+    python -m gw_navigation.report RUN_DIR [--recompute] [--spacecraft a]
+
+``scripts/report.sh`` wraps this; ``scripts/run.sh`` calls it at the end of a run (unless
+``--no-report``). ``--recompute`` recomputes the metrics from the bag (baselines replayed
+offline, companion loops re-run) and rewrites them into ``summary.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import analysis as A
+
+STATE_COLOURS = {
+    'IDLE': '#dddddd', 'PRE_POINTING': '#9ecae1', 'SCANNING': '#fdae6b', 'STARING': '#c7e9c0',
+    'CCD_ALIGN': '#74c476', 'ROUGH': '#fd8d3c', 'FINE': '#6baed6', 'TRACKING': '#31a354',
+    'FAILED': '#de2d26',
+}
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _zoom_window(t: np.ndarray, width_s: float) -> np.ndarray:
+    """A window of ``width_s`` in the middle of the second half of the run."""
+    if len(t) == 0:
+        return np.zeros(0, dtype=bool)
+    c = t[0] + 0.75 * (t[-1] - t[0])
+    return (t >= c - width_s / 2) & (t <= c + width_s / 2)
+
+
+def fig_attitude(s: A.Series, sc: str, path: Path) -> None:
+    """Fig. 9: measured, true and estimated attitude angles (relative to the desired attitude,
+    so that the slow turn of the constellation does not hide the micro-radians) with an
+    enlarged view."""
+    plt = _plt()
+    true = A.rotvec_errors(s.q_ref, s.q_true)
+    meas = A.rotvec_errors(s.q_ref, s.q_meas)
+    est = A.rotvec_errors(s.q_ref, s.q_est)
+    z = _zoom_window(s.t_s, 30.0)
+    fig, ax = plt.subplots(3, 2, figsize=(11, 7.5), sharex='col',
+                           gridspec_kw={'width_ratios': [2.2, 1]})
+    for i, name in enumerate(('theta (x)', 'phi (y)', 'psi (z)')):
+        for col, m in ((0, np.ones_like(z)), (1, z)):
+            a = ax[i, col]
+            ok = m & s.st_valid
+            a.plot(s.t_s[ok], meas[ok, i] * 1e6, '.', ms=1.0 if col == 0 else 2.5, color='0.6',
+                   label='measured (star tracker)')
+            a.plot(s.t_s[m], true[m, i] * 1e6, '-', lw=0.9, color='C0', label='true')
+            e = m & s.est_valid
+            a.plot(s.t_s[e], est[e, i] * 1e6, '-', lw=0.9, color='C1', label='estimated')
+            a.grid(alpha=0.3)
+        ax[i, 0].set_ylabel(f'{name} [urad]')
+    ax[0, 0].legend(loc='upper right', fontsize=8, markerscale=6)
+    ax[0, 0].set_title(f'SC {sc.upper()}: attitude relative to the desired attitude')
+    ax[0, 1].set_title('enlarged view')
+    ax[2, 0].set_xlabel('t [s]')
+    ax[2, 1].set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig_errors(s: A.Series, sc: str, path: Path) -> None:
+    """Fig. 10: measurement and estimation errors per axis, with an enlarged view."""
+    plt = _plt()
+    em = A.rotvec_errors(s.q_true, s.q_meas)
+    ee = A.rotvec_errors(s.q_true, s.q_est)
+    z = _zoom_window(s.t_s, 60.0)
+    fig, ax = plt.subplots(3, 2, figsize=(11, 7.5), sharex='col',
+                           gridspec_kw={'width_ratios': [2.2, 1]})
+    for i, name in enumerate('xyz'):
+        for col, m in ((0, np.ones_like(z)), (1, z)):
+            a = ax[i, col]
+            ok = m & s.st_valid
+            a.plot(s.t_s[ok], em[ok, i] * 1e6, '-', lw=0.4, color='0.6', label='measurement error')
+            e = m & s.est_valid
+            a.plot(s.t_s[e], ee[e, i] * 1e6, '-', lw=0.9, color='C3', label='estimation error (MEKF)')
+            a.grid(alpha=0.3)
+        ax[i, 0].set_ylabel(f'{name} [urad]')
+    ax[0, 0].legend(loc='upper right', fontsize=8)
+    ax[0, 0].set_title(f'SC {sc.upper()}: attitude measurement and estimation errors')
+    ax[0, 1].set_title('enlarged view')
+    ax[2, 0].set_xlabel('t [s]')
+    ax[2, 1].set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig_estimators(s: A.Series, reps: dict, sc: str, settle_s: float, path: Path) -> None:
+    """Estimation error of every estimator (the running one and the baselines replayed on the
+    same recorded inputs): amplitude spectral density per axis."""
+    plt = _plt()
+    fs = 1.0 / (s.t_s[1] - s.t_s[0]) if len(s.t_s) > 1 else 10.0
+    mask = s.t_s >= settle_s
+    series = {'mekf': (s.q_est, s.est_valid)}
+    series.update({k: v for k, v in reps.items() if k != 'mekf'})
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+    for name, (q, ok) in series.items():
+        n = min(len(q), len(s.q_true))
+        m = mask[:n] & ok[:n]
+        if m.sum() < 64:
+            continue
+        e = A.rotvec_errors(s.q_true[:n][m], q[:n][m])
+        f, asd = A.psd(e, fs)
+        for i in range(3):
+            ax[i].loglog(f[1:], asd[1:, i], lw=0.9, label=name)
+    for i, a in enumerate(ax):
+        a.set_title(f'SC {sc.upper()} estimation error, {"xyz"[i]}')
+        a.set_xlabel('f [Hz]')
+        a.grid(alpha=0.3, which='both')
+    ax[0].set_ylabel('ASD [rad/sqrt(Hz)]')
+    ax[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig_control(s: A.Series, loop: dict | None, sc: str, settle_s: float, path: Path) -> None:
+    """Fig. 11: the control error (true pointing error) of the estimate-fed loop and of the
+    measurement-fed loop: (a) time domain, (b) amplitude spectral density."""
+    plt = _plt()
+    ctrl = A.rotvec_errors(s.q_ref, s.q_true)
+    fs = 1.0 / (s.t_s[1] - s.t_s[0]) if len(s.t_s) > 1 else 10.0
+    mask = s.t_s >= settle_s
+    other = None
+    if loop is not None and f'{sc}_control_error_rad' in loop:
+        other = (loop['t_s'], loop[f'{sc}_control_error_rad'])
+    fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
+    for i in range(3):
+        a = ax[0, i]
+        if other is not None:
+            a.plot(other[0], other[1][:, i] * 1e6, lw=0.5, color='0.55', label='measurement-fed')
+        a.plot(s.t_s, ctrl[:, i] * 1e6, lw=0.7, color='C2', label='estimate-fed (MEKF)')
+        a.set_title(f'(a) SC {sc.upper()} control error, {"xyz"[i]}')
+        a.set_xlabel('t [s]')
+        a.grid(alpha=0.3)
+        b = ax[1, i]
+        if other is not None:
+            mo = other[0] >= settle_s
+            if mo.sum() > 64:
+                f, asd = A.psd(other[1][mo], fs)
+                b.loglog(f[1:], asd[1:, i], lw=0.8, color='0.55', label='measurement-fed')
+        if mask.sum() > 64:
+            f, asd = A.psd(ctrl[mask], fs)
+            b.loglog(f[1:], asd[1:, i], lw=0.8, color='C2', label='estimate-fed (MEKF)')
+        b.set_title(f'(b) amplitude spectral density, {"xyz"[i]}')
+        b.set_xlabel('f [Hz]')
+        b.grid(alpha=0.3, which='both')
+    ax[0, 0].set_ylabel('urad')
+    ax[1, 0].set_ylabel('rad/sqrt(Hz)')
+    ax[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig_paa_run(bag: Path, spacecraft: list[str], step_s: float, path: Path) -> bool:
+    """Point-ahead angles of the six benches during the run (from the navigation solutions)."""
+    plt = _plt()
+    d = A.load_topics(bag, [f'/sc_{sc}/navigation/solution' for sc in spacecraft])
+    if not any(d.values()):
+        return False
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4))
+    for sc in spacecraft:
+        nv = d.get(f'/sc_{sc}/navigation/solution', [])[::10]
+        if not nv:
+            continue
+        t = np.array([int(r['step']) for r in nv]) * step_s
+        inp = np.array([r['paa_inplane_rad'] for r in nv])
+        out = np.array([r['paa_outplane_rad'] for r in nv])
+        for b in range(2):
+            ax[0].plot(t, inp[:, b] * 1e6, label=f'{sc.upper()}{b + 1}')
+            ax[1].plot(t, out[:, b] * 1e6, label=f'{sc.upper()}{b + 1}')
+    ax[0].set_title('in-plane PAA (eq 10) during the run')
+    ax[1].set_title('out-of-plane PAA (eq 11) during the run')
+    for a in ax:
+        a.set_xlabel('t [s]')
+        a.set_ylabel('urad')
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=8, ncol=3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def fig_acquisition(links: dict, path: Path) -> bool:
+    """Acquisition timeline: the state of every link end over time, the three arms."""
+    arms = links.get('arms', {})
+    if not arms:
+        return False
+    plt = _plt()
+    end_s = float(links.get('end_s', 0.0))
+    rows = []
+    for arm, a in arms.items():
+        for e in a['ends']:
+            rows.append((f'{arm}  {e["spacecraft"].upper()}{e["bench"]} ({e["role"][:2]})', e))
+    fig, ax = plt.subplots(figsize=(12, 0.55 * len(rows) + 1.4))
+    for y, (label, e) in enumerate(reversed(rows)):
+        tr = e['transitions']
+        for j, (t0, name, _attempt, _why) in enumerate(tr):
+            t1 = tr[j + 1][0] if j + 1 < len(tr) else end_s
+            ax.barh(y, max(t1 - t0, end_s * 1e-3), left=t0, height=0.7,
+                    color=STATE_COLOURS.get(name, '#999999'), edgecolor='none')
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels([r[0] for r in reversed(rows)], fontsize=8)
+    ax.set_xlabel('t [s]')
+    ax.set_xlim(0, end_s)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in STATE_COLOURS.values()]
+    ax.legend(handles, list(STATE_COLOURS), ncol=5, fontsize=7, loc='upper center',
+              bbox_to_anchor=(0.5, -0.25 if len(rows) > 3 else -0.4))
+    ax.set_title('laser link acquisition: state of each link end')
+    ax.grid(alpha=0.3, axis='x')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _fmt(x, p=3):
+    return '—' if x is None or (isinstance(x, float) and not np.isfinite(x)) else f'{x:.{p}e}'
+
+
+def _pct(x):
+    return '—' if x is None or not np.isfinite(x) else f'{100 * x:.2f} %'
+
+
+def table2(metrics: dict) -> list[str]:
+    lines = ['| SC | estimator | quantity | x | y | z |', '|---|---|---|---|---|---|']
+    for sc, m in metrics.get('spacecraft', {}).items():
+        name = m.get('estimator_name', 'mekf')
+        lines.append(f'| {sc.upper()} | star tracker | ē_m [rad] | ' +
+                     ' | '.join(_fmt(v) for v in m['e_m_rad']) + ' |')
+        lines.append(f'| {sc.upper()} | **{name}** (in the loop) | ē_e [rad] | ' +
+                     ' | '.join(_fmt(v) for v in m['e_e_rad']) + ' |')
+        lines.append(f'| {sc.upper()} | **{name}** (in the loop) | ERR | ' +
+                     ' | '.join(_pct(v) for v in m['err']) + ' |')
+        for b, bm in m.get('baselines', {}).items():
+            if b == 'star_tracker':
+                continue
+            lines.append(f'| {sc.upper()} | {b} (replayed) | ē_e [rad] | ' +
+                         ' | '.join(_fmt(v) for v in bm['e_e_rad']) + ' |')
+            lines.append(f'| {sc.upper()} | {b} (replayed) | ERR | ' +
+                         ' | '.join(_pct(v) for v in bm['err']) + ' |')
+    return lines
+
+
+def control_table(metrics: dict) -> list[str]:
+    lines = ['| SC | loop | rms x [rad] | rms y [rad] | rms z [rad] | MOSA2 rms [rad] |',
+             '|---|---|---|---|---|---|']
+    loops = metrics.get('loops', {})
+    for sc, m in metrics.get('spacecraft', {}).items():
+        c = m.get('control_error', {})
+        mo = m.get('mosa2_control_error', {})
+        if c:
+            lines.append(f'| {sc.upper()} | estimate-fed ({m.get("estimator_name", "")}) | ' +
+                         ' | '.join(_fmt(v) for v in c['rms_rad']) +
+                         f' | {_fmt((mo.get("rms_rad") or [None])[0])} |')
+        for est, lp in loops.items():
+            lc = lp['spacecraft'].get(sc, {})
+            if lc.get('control_error'):
+                lines.append(f'| {sc.upper()} | {"measurement-fed" if est == "star_tracker" else est}'
+                             f' ({est}) | ' +
+                             ' | '.join(_fmt(v) for v in lc['control_error']['rms_rad']) +
+                             f' | {_fmt((lc["mosa2_control_error"].get("rms_rad") or [None])[0])} |')
+    return lines
+
+
+def links_table(links: dict) -> list[str]:
+    lines = ['| arm | acquired | held | established [s] | end | stages reached [s] | QPD residual [rad] | arriving offset [rad] |',
+             '|---|---|---|---|---|---|---|---|']
+    for arm, a in links.get('arms', {}).items():
+        est = '—' if a['established_s'] is None else f'{a["established_s"]:.1f}'
+        for e in a['ends']:
+            st = ', '.join(f'{k} {v:.0f}' for k, v in e['stages_s'].items())
+            lines.append(f'| {arm} | {a["acquired"]} | {a["held"]} | {est} | '
+                         f'{e["spacecraft"].upper()}{e["bench"]} {e["role"]} (attempt {e.get("attempts", 1)}) | '
+                         f'{st} | {_fmt(e["qpd_residual_rad"], 2)} | {_fmt(e["arriving_offset_rad"], 2)} |')
+    return lines
+
+
+def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | None = None) -> Path:
+    run_dir = Path(run_dir)
+    summary_path = run_dir / 'summary.json'
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f'report: cannot read {summary_path}: {exc}')
+    bag = run_dir / 'bag'
+    if not (bag / 'metadata.yaml').is_file():
+        raise SystemExit(f'report: no bag in {bag} (metadata.yaml missing; scripts/bag_recover.sh '
+                         'rebuilds it from the shards)')
+    if recompute or not summary.get('metrics') or 'error' in summary.get('metrics', {}):
+        summary['metrics'] = A.run_metrics(run_dir, summary)
+        if 'links' in summary['metrics']:
+            summary['links'] = summary['metrics'].pop('links')
+        summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+    metrics = summary['metrics']
+    out = run_dir / 'report'
+    out.mkdir(exist_ok=True)
+    step_s = summary['step_ns'] / 1e9
+    settle = float(metrics.get('settle_s', 0.0))
+    scs = spacecraft or list(metrics.get('spacecraft', {}))
+    md = [f'# gw-pointing run report: {summary.get("scenario")} (seed {summary.get("seed")})', '',
+          f'- simulated {summary.get("sim_s")} s in {summary.get("wall_s")} s wall '
+          f'(real-time factor {summary.get("real_time_factor")}x), layout {summary.get("layout")}, '
+          f'status **{summary.get("status")}**',
+          f'- statistics after a settling time of {settle:g} s', '']
+    if metrics.get('spacecraft'):
+        md += ['## Estimator performance (paper Table 2, eq 44)', ''] + table2(metrics) + ['']
+        md += ['Paper (Table 2): ē_m 4.99/5.02/5.01e-6 rad, ē_e 8.96/9.57/9.17e-7 rad, '
+               'ERR 82.04/80.94/81.70 %.', '']
+        md += ['### Filter consistency (attitude NEES, 3 dof)', '',
+               '| SC | mean NEES | 95 % band | N_eff | within |', '|---|---|---|---|---|']
+        for sc, m in metrics['spacecraft'].items():
+            n = m.get('nees_attitude') or {}
+            if n:
+                md.append(f'| {sc.upper()} | {n["mean"]:.2f} | {n["band_95"][0]:.2f}–{n["band_95"][1]:.2f} '
+                          f'| {n["n_effective"]} | {n["within_band"]} |')
+        md += ['', '## Control error (paper Fig. 11)', ''] + control_table(metrics) + ['']
+    loops = {}
+    for est in metrics.get('loops', {}):
+        f = run_dir / f'loop_{est}.npz'
+        if f.is_file():
+            loops[est] = dict(np.load(f))
+    for sc in scs:
+        s = A.spacecraft_series(bag, sc, step_s)
+        if s is None:
+            continue
+        figs = []
+        fig_attitude(s, sc, out / f'fig9_attitude_{sc}.png')
+        fig_errors(s, sc, out / f'fig10_errors_{sc}.png')
+        fig_control(s, loops.get('star_tracker'), sc, settle, out / f'fig11_control_{sc}.png')
+        figs += [f'fig9_attitude_{sc}.png', f'fig10_errors_{sc}.png', f'fig11_control_{sc}.png']
+        ef = run_dir / f'estimators_{sc}.npz'
+        if ef.is_file():
+            z = np.load(ef)
+            reps = {k[:-2]: (z[k], z[k[:-2] + '_valid']) for k in z.files if k.endswith('_q')}
+            fig_estimators(s, reps, sc, settle, out / f'estimators_{sc}.png')
+            figs.append(f'estimators_{sc}.png')
+        md += [f'## Spacecraft {sc.upper()}', ''] + [f'![{f}]({f})' for f in figs] + ['']
+    if fig_paa_run(bag, summary.get('spacecraft', []), step_s, out / 'paa_run.png'):
+        md += ['## Point-ahead angles during the run', '', '![paa_run](paa_run.png)', '']
+    links = summary.get('links')
+    if links:
+        fig_acquisition(links, out / 'acquisition_timeline.png')
+        md += ['## Laser link acquisition', ''] + links_table(links) + \
+              ['', '![acquisition timeline](acquisition_timeline.png)', '']
+    rep = out / 'report.md'
+    rep.write_text('\n'.join(md) + '\n')
+    return rep
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='scripts/report.sh', description=__doc__.split('\n\n')[0])
+    ap.add_argument('run_dir', type=Path, help='a run directory (holding bag/ and summary.json)')
+    ap.add_argument('--recompute', action='store_true',
+                    help='recompute the metrics from the bag and rewrite summary.json')
+    ap.add_argument('--spacecraft', default=None, help='subset for the per-SC figures, e.g. a')
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    rep = make_report(args.run_dir, args.recompute,
+                      args.spacecraft.split(',') if args.spacecraft else None)
+    print(f'report: {rep}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
