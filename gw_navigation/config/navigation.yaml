@@ -9,6 +9,7 @@
         compensate_paa: true       # PAAM command = the point-ahead angles (eqs 9-11)
       mekf:
         gate_chi2: 100.0           # reject a sensor sample whose normalised innovation^2 per dof exceeds this
+        reinit_after_rejections: 30  # this many star tracker samples in a row beyond the gate: re-initialise the attitude from it (also st_kf)
         kinematic_noise: 0.0       # extra noise on the kinematic rows of eq 29 (the paper's eta_q); 0: none
         initial_sigma:
           attitude_rad: 3.0e-5     # about 5 star tracker sigmas

@@ -156,6 +156,7 @@ class LinkEnd:
         self.laser = False
         self.seen = None               # incoming beam seen by the CCD: its offset from the
         self.t_seen = None             # ephemeris direction (in-plane, out-of-plane) [rad]
+        self.t_qpd = None              # last time the QPD saw the beam [s]
 
     @property
     def name(self) -> str:
@@ -191,6 +192,11 @@ class LinkEnd:
         dt_state = t - self.t_state
         ccd_err = math.hypot(ccd[1], ccd[2]) if ccd[0] else None
         qpd_err = math.hypot(qpd[1], qpd[2]) if qpd[0] else None
+        if qpd_err is not None:
+            self.t_qpd = t
+        # the QPD's grace (qpd_wait_s) runs from its last detection, or from the state's entry
+        # when it has not seen the beam in this state yet
+        t_lost = t - max(self.t_state, self.t_qpd if self.t_qpd is not None else -math.inf)
         if ccd_offset is not None:
             # what the CCD sees, averaged over ~2 s (its noise: ~0.5 urad a sample)
             if self.seen is None or self.t_seen is None or t - self.t_seen > 30.0:
@@ -237,14 +243,14 @@ class LinkEnd:
                 self._fail(t, 'the QPD never saw the beam')
         elif s == FINE:
             if qpd_err is None:
-                if dt_state > p.qpd_wait_s:
-                    self._go(t, ROUGH, 'QPD lost the beam')
+                if t_lost > p.qpd_wait_s:
+                    self._go(t, ROUGH, f'QPD lost the beam for {t_lost:.1f} s')
                 return
             if self._held(t, qpd_err < p.fine_rad, p.fine_s):
                 self._go(t, TRACKING, f'QPD error {qpd_err * 1e9:.0f} nrad: link established')
         elif s == TRACKING:
-            if qpd_err is None and dt_state > p.qpd_wait_s:
-                self._go(t, FINE, 'QPD lost the beam')
+            if qpd_err is None and t_lost > p.qpd_wait_s:
+                self._go(t, FINE, f'QPD lost the beam for {t_lost:.1f} s')
         elif s == FAILED:
             if self.attempt < p.max_attempts and dt_state > 20.0:
                 self.attempt += 1
@@ -274,18 +280,34 @@ class LinkEnd:
         """(in-plane, out-of-plane) offset of the desired axis while scanning [rad]."""
         if self.state != SCANNING:
             return 0.0, 0.0
-        r, phi = spiral_point(self.p.speed_radps * (t - self.t_state), self.p.pitch_rad)
+        r, phi = spiral_point(self.p.speed_radps * max(t - self.t_state, 0.0), self.p.pitch_rad)
         r = min(r, self.cone)
         return r * math.cos(phi), r * math.sin(phi)
 
-    def desired_offset(self, t: float) -> tuple[float, float]:
+    def base_offset(self) -> tuple[float, float]:
         """Offset of this stage's desired axis from the ephemeris direction (in-plane,
-        out-of-plane): the incoming beam's once seen, else the ground-navigation one plus
-        the spiral while scanning."""
+        out-of-plane) without the spiral: the incoming beam's once seen, else the
+        ground-navigation one."""
         if self.state in (CCD_ALIGN, ROUGH, FINE, TRACKING) and self.seen is not None:
             return float(self.seen[0]), float(self.seen[1])
+        return float(self.ground_err[0]), float(self.ground_err[1])
+
+    def scan_motion(self, t: float, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The spiral's (offset, rate, acceleration) at t while scanning (zeros otherwise),
+        by central differences over h (the step): the navigation module adds it unshaped
+        to the shaped :meth:`base_offset`, so the commanded path is the spiral itself."""
+        if self.state != SCANNING:
+            z = np.zeros(2)
+            return z, z.copy(), z.copy()
+        m, c, pl = (np.array(self.scan_offset(t + d)) for d in (-h, 0.0, h))
+        return c, (pl - m) / (2.0 * h), (pl - 2.0 * c + m) / (h * h)
+
+    def desired_offset(self, t: float) -> tuple[float, float]:
+        """Offset of this stage's desired axis from the ephemeris direction (in-plane,
+        out-of-plane): :meth:`base_offset` plus the spiral while scanning."""
         du, dw = self.scan_offset(t)
-        return float(self.ground_err[0] + du), float(self.ground_err[1] + dw)
+        b = self.base_offset()
+        return b[0] + du, b[1] + dw
 
     def uses_ccd(self) -> bool:
         return self.state in (CCD_ALIGN, ROUGH)

@@ -125,13 +125,32 @@ def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray) -> dict:
             'band_95': [float(lo), float(hi)], 'within_band': bool(lo <= m <= hi)}
 
 
-def control_stats(err: np.ndarray, mask: np.ndarray) -> dict:
+BANDS_HZ = ((0.001, 0.01), (0.01, 0.1), (0.1, 1.0))
+
+
+def band_rms(x: np.ndarray, fs: float, lo: float, hi: float) -> list[float]:
+    """rms of each column of ``x`` within [lo, hi) Hz (integral of its Welch PSD)."""
+    nper = min(len(x), 4096)
+    f, p = signal.welch(x, fs=fs, nperseg=nper, axis=0)
+    m = (f >= lo) & (f < hi)
+    if m.sum() < 2:
+        return [float('nan')] * x.shape[1]
+    return [float(v) for v in np.sqrt(np.trapezoid(p[m], f[m], axis=0))]
+
+
+def control_stats(err: np.ndarray, mask: np.ndarray, fs: float = 10.0) -> dict:
+    """Statistics of a control error over ``mask``: mean |.|, rms, max, and the rms in the
+    frequency bands of ``BANDS_HZ`` (low: disturbances and transients; mid: where the
+    attitude sensor noise passes the loop; high: actuator noise)."""
     e = err[mask]
     if not len(e):
         return {}
-    return {'mean_abs_rad': [float(x) for x in np.abs(e).mean(axis=0)],
-            'rms_rad': [float(x) for x in np.sqrt((e ** 2).mean(axis=0))],
-            'max_abs_rad': [float(x) for x in np.abs(e).max(axis=0)]}
+    out = {'mean_abs_rad': [float(x) for x in np.abs(e).mean(axis=0)],
+           'rms_rad': [float(x) for x in np.sqrt((e ** 2).mean(axis=0))],
+           'max_abs_rad': [float(x) for x in np.abs(e).max(axis=0)]}
+    if len(e) >= 256:
+        out['band_rms_rad'] = {f'{lo:g}-{hi:g} Hz': band_rms(e, fs, lo, hi) for lo, hi in BANDS_HZ}
+    return out
 
 
 def psd(x: np.ndarray, fs: float):
@@ -143,8 +162,9 @@ def err_table(e_m, e_e) -> list[float]:
     return [float((m - e) / m) if m > 0 else float('nan') for m, e in zip(e_m, e_e)]
 
 
-def spacecraft_metrics(s: Series, settle_s: float) -> dict:
+def spacecraft_metrics(s: Series, settle_s: float, control_settle_s: float | None = None) -> dict:
     mask = (s.t_s >= settle_s)
+    cmask = s.t_s >= (settle_s if control_settle_s is None else control_settle_s)
     e_meas = rotvec_errors(s.q_true, s.q_meas)
     e_est = rotvec_errors(s.q_true, s.q_est)
     ctrl = rotvec_errors(s.q_ref, s.q_true)
@@ -159,9 +179,10 @@ def spacecraft_metrics(s: Series, settle_s: float) -> dict:
         'e_e_rad': e_e,
         'err': err_table(e_m, e_e),
         'nees_attitude': nees_stats(e_est, s.p_att, m_est),
-        'control_error': control_stats(ctrl, m_est),
+        'control_settle_s': settle_s if control_settle_s is None else control_settle_s,
+        'control_error': control_stats(ctrl, cmask & s.est_valid),
         'mosa2_control_error': control_stats(
-            np.stack([s.alpha_true - s.alpha_ref] * 3, axis=1)[:, :1], m_est) if len(s.alpha_true) else {},
+            (s.alpha_true - s.alpha_ref)[:, None], cmask & s.est_valid) if len(s.alpha_true) else {},
     }
 
 
@@ -335,22 +356,35 @@ def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float 
     return {'end_s': round(last_step * step_s, 3), 'arms': out}
 
 
-def run_metrics(run_dir: Path, summary: dict, baselines: bool = True) -> dict:
+def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None) -> dict:
     """Metrics of a finished run (called by gw_run at the end, from the bag): per spacecraft
-    the running estimator's e_m / e_e / ERR, NEES and control error, and (``baselines``) every
-    other estimator replayed offline on the same recorded inputs."""
-    from gw_dynamics.params import load_node_params
+    the running estimator's e_m / e_e / ERR, NEES and control error, every other estimator
+    replayed offline on the same recorded inputs (``baselines``; default: the scenario's
+    ``scenario.metrics.baselines``), the companion loops of ``scenario.compare_loops`` and the
+    acquisition results.
+
+    Statistics start after ``scenario.metrics.settle_s`` (default min(100 s, 10 % of the
+    run)); the control error after ``scenario.metrics.control_settle_s`` (default the same),
+    since the loop's own transient (the solar-pressure torque taken up by the integrator)
+    lasts longer than the estimator's."""
+    from gw_dynamics.params import get_bool, get_float, get_str_list, load_node_params
     bag = Path(run_dir) / 'bag'
     step_s = summary['step_ns'] / 1e9
-    settle = float(summary.get('settle_s', min(100.0, 0.1 * summary['sim_s'])))
-    out = {'settle_s': settle, 'spacecraft': {}}
-    files = [Path(f) for f in summary.get('param_files', [])]
+    files = [Path(f) for f in summary.get('param_files', []) if Path(f).is_file()]
+    lp = load_node_params(files, '/launcher', {}) if files else {}
+    sim_s = float(summary['sim_s'])
+    settle = get_float(lp, 'scenario.metrics.settle_s', min(100.0, 0.1 * sim_s), min=0.0)
+    settle = min(settle, 0.5 * sim_s)
+    c_settle = min(get_float(lp, 'scenario.metrics.control_settle_s', settle, min=0.0), 0.5 * sim_s)
+    if baselines is None:
+        baselines = get_bool(lp, 'scenario.metrics.baselines', True)
+    out = {'settle_s': settle, 'control_settle_s': c_settle, 'spacecraft': {}}
     eph = None
     for sc in summary.get('spacecraft', []):
         s = spacecraft_series(bag, sc, step_s)
         if s is None:
             continue
-        m = spacecraft_metrics(s, settle)
+        m = spacecraft_metrics(s, settle, c_settle)
         m['estimator_name'] = ESTIMATOR_NAMES.get(s.estimator, str(s.estimator))
         if baselines and files:
             p = load_node_params(files, f'/sc_{sc}/navigation', {})
@@ -367,13 +401,9 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool = True) -> dict:
     if any(len(v) for v in load_topics(bag, [f'/sc_{sc}/navigation/acquisition'
                                              for sc in summary.get('spacecraft', [])]).values()):
         out['links'] = link_metrics(bag, summary.get('spacecraft', []), step_s)
-    if files:
-        from gw_dynamics.params import get_str_list
-        lp = load_node_params(files, '/launcher', {})
-        for est in get_str_list(lp, 'scenario.compare_loops', []):
-            out.setdefault('loops', {})[est] = companion_loop(
-                files, est, summary.get('spacecraft', []), settle,
-                Path(run_dir) / f'loop_{est}.npz')
+    for est in get_str_list(lp, 'scenario.compare_loops', []) if files else []:
+        out.setdefault('loops', {})[est] = companion_loop(
+            files, est, summary.get('spacecraft', []), c_settle, Path(run_dir) / f'loop_{est}.npz')
     return out
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from gw_dynamics import quaternion as Q
 from gw_dynamics.module import quat
-from gw_dynamics.params import ConfigError, get_float, get_str
+from gw_dynamics.params import ConfigError, get_float, get_int, get_str
 from gw_dynamics.plant import QUAT, WB, Command, PlantParams, srp_force
 
 from .mekf import Mekf, MekfConfig, SpacecraftModel
@@ -105,11 +105,76 @@ class _Base:
         self.tm = Tracker(a, b, dt, 12)
         self.mosa = Tracker(a, b, dt, 1)
         self.rejected: dict[str, int] = {}
+        self.absent: dict[str, int] = {}        # samples the sensor itself flagged invalid
+        self._st_invalid_from = None            # step the star tracker's outage began
+        self.reinit_after = get_int(params, 'navigation.mekf.reinit_after_rejections', min=1)
+        self._st_gated = 0                      # consecutive star tracker gate rejections
+        self.reinits = 0
+        self._k_last = None
+        self._last = None
+        self._blank = False
+
+    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None) -> 'Estimate | None':
+        """The estimate of step k from its sensor frame and the command of step k-1. A frame
+        whose ``step`` is not k, or a step not after the last one processed (repeated, out
+        of order), is rejected with a logged reason and the last estimate is returned."""
+        fk = int(frame['step'])
+        if self._k_last is not None and k <= self._k_last:
+            self.rejected['frame'] = self.rejected.get('frame', 0) + 1
+            log.append(f'rejected sensor frame for step {k}: step {self._k_last} was processed '
+                       'already (repeated or out of order)')
+            return self._last
+        self._k_last = k
+        self._blank = fk != k
+        if self._blank:
+            # a frame of another step (a stuck bus): none of its samples is used, the
+            # estimator propagates over the step on the commands alone
+            self.rejected['frame'] = self.rejected.get('frame', 0) + 1
+            log.append(f'rejected sensor frame for step {k}: its step field is {fk}; '
+                       'propagating without measurements')
+            frame = frame.copy()
+            for part in ('star_tracker', 'grs', 'mosa_angle'):
+                frame[part]['valid'] = False
+        try:
+            self._last = self._step(k, frame, cmd_rec, r_i, log, q_ref)
+        finally:
+            self._blank = False
+        return self._last
 
     def _reject(self, reasons, log):
         for name, why in reasons.items():
             self.rejected[name] = self.rejected.get(name, 0) + 1
             log.append(f'rejected {name} sample: {why}')
+
+    def _flags(self, k, frame, log):
+        """A star tracker flagged invalid (bright body in a baffle, no solution) is an
+        absent sample, not bad data: counted in ``absent``, logged once when the outage
+        begins and once when it ends (not at 10 Hz)."""
+        if self._blank:
+            return
+        if not frame['star_tracker']['valid']:
+            self.absent['star_tracker'] = self.absent.get('star_tracker', 0) + 1
+            if self._st_invalid_from is None:
+                self._st_invalid_from = k
+                log.append(f'star_tracker flagged invalid from step {k}: propagating on the '
+                           'other sensors')
+        elif self._st_invalid_from is not None:
+            log.append(f'star_tracker valid again at step {k} after '
+                       f'{k - self._st_invalid_from} invalid samples')
+            self._st_invalid_from = None
+
+    def _gated(self, rejected: bool, log) -> bool:
+        """Count consecutive star tracker gate rejections; True when there were
+        ``reinit_after`` in a row: the attitude estimate has lost the star tracker (a false
+        first identification, a divergence) and must be re-initialised from it."""
+        self._st_gated = self._st_gated + 1 if rejected else 0
+        if self._st_gated >= self.reinit_after:
+            self._st_gated = 0
+            self.reinits += 1
+            log.append(f'star_tracker rejected {self.reinit_after} times in a row: attitude '
+                       're-initialised from the star tracker')
+            return True
+        return False
 
     def _aux(self, tm, alpha):
         self.tm.update(tm)
@@ -124,8 +189,9 @@ class MekfEstimator(_Base):
         pp = PlantParams.from_params(params)
         self.f = Mekf(SpacecraftModel(pp, dt), MekfConfig.from_params(params, dt), dt)
 
-    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
+    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
         q_m, tm, alpha, reasons = measurements(frame)
+        self._flags(k, frame, log)
         self._reject(reasons, log)
         f = self.f
         if not f.initialised:
@@ -136,6 +202,8 @@ class MekfEstimator(_Base):
             f.predict(Command.from_record(cmd_rec) if cmd_rec is not None else None, r_i)
             gated = f.update(tm, q_m, alpha)
             self._reject(gated, log)
+            if q_m is not None and self._gated('star_tracker' in gated, log):
+                f.reset_attitude(q_m)
         if not f.state_ok():
             raise FloatingPointError('MEKF state became non-finite')
         x1, x2 = f.x1, f.x2
@@ -155,8 +223,9 @@ class StarTrackerOnly(_Base):
         self.w = np.zeros(3)
         self.sigma = None
 
-    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
+    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
         q_m, tm, alpha, reasons = measurements(frame)
+        self._flags(k, frame, log)
         self._reject(reasons, log)
         self._aux(tm, alpha)
         self.sigma = float(frame['star_tracker']['sigma_rad'])
@@ -200,8 +269,9 @@ class StKf(_Base):
         self.w = np.zeros(3)
         self.P = None
 
-    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
+    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
         q_m, tm, alpha, reasons = measurements(frame)
+        self._flags(k, frame, log)
         self._reject(reasons, log)
         self._aux(tm, alpha)
         dt = self.dt
@@ -231,7 +301,13 @@ class StKf(_Base):
                 S = self.P[0:3, 0:3] + np.eye(3) * self.sig_q ** 2
                 if float(e @ np.linalg.solve(S, e)) > self.gate * 3:
                     self._reject({'star_tracker': 'innovation beyond the gate'}, log)
+                    if self._gated(True, log):
+                        self.q = q_m
+                        self.P[0:3, :] = self.P[:, 0:3] = 0.0
+                        self.P[0:3, 0:3] = np.eye(3) * (self.init_att / 2) ** 2
+                        self.P[3:6, 3:6] = np.eye(3) * self.init_rate ** 2
                 else:
+                    self._gated(False, log)
                     K = np.linalg.solve(S, self.P[:, 0:3].T).T
                     dx = K @ e
                     IKH = np.eye(6)
@@ -262,8 +338,9 @@ class SmallAngle(_Base):
         self.x = np.zeros(6)
         self.P = None
 
-    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
+    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
         q_m, tm, alpha, reasons = measurements(frame)
+        self._flags(k, frame, log)
         self._reject(reasons, log)
         self._aux(tm, alpha)
         kf, dt = self.kf, self.dt

@@ -157,6 +157,12 @@ class OffsetShaper:
             self.x = self.target.copy()
         return self.state()
 
+    def shift(self, dx, dv) -> None:
+        """Move the state by (dx, dv) (a motion handed over from outside the shaper, e.g.
+        the end of a spiral scan, continues from where it was)."""
+        self.x = self.x + np.asarray(dx, dtype=float)
+        self.v = self.v + np.asarray(dv, dtype=float)
+
     def advance(self) -> None:
         """Move to the next step (the target held)."""
         xv = self.ad @ np.stack([self.x, self.v]) + np.outer(self.bd, self.target)

@@ -191,6 +191,18 @@ class Mekf:
         self.P = np.diag(p)
         self.initialised = True
 
+    def reset_attitude(self, q_meas) -> None:
+        """Re-initialise the attitude from a star tracker sample: the quaternion set, the
+        attitude and rate errors given their initial covariance, uncorrelated with the rest
+        (the TM, MOSA2 states are kept)."""
+        cfg = self.cfg
+        self.x1[QUAT] = Q.normalize(q_meas)
+        for idx, var in ((I_QV, (cfg.init_att_rad / 2.0) ** 2), (I_W, cfg.init_rate_radps ** 2)):
+            self.P[idx, :] = 0.0
+            self.P[:, idx] = 0.0
+            self.P[idx, idx] = np.eye(3) * var
+        self._vel_jac = None
+
     @property
     def q(self) -> np.ndarray:
         return self.x1[QUAT]

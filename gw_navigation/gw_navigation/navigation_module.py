@@ -2,9 +2,12 @@
 
 Step k needs the sensor frame of step k and the actuator command of step k-1 (the estimator
 propagates with the commanded inputs); it returns the navigation solution of step k. A
-measured quaternion that is not finite or not unit, or a star tracker flagged invalid, is
-rejected with a logged reason: the estimator then propagates on the other sensors and never
-outputs a non-finite or non-unit estimate.
+measured quaternion that is not finite or not unit is rejected with a logged reason; a star
+tracker flagged invalid (bright body, no solution) is an absent sample, logged when the
+outage begins and ends. Either way the estimator propagates on the other sensors and never
+outputs a non-finite or non-unit estimate. After ``navigation.mekf.reinit_after_rejections``
+star tracker samples in a row beyond the innovation gate the attitude is re-initialised from
+the star tracker (logged).
 """
 from __future__ import annotations
 
@@ -43,6 +46,7 @@ class NavigationModule(Module):
             self.acq = [ACQ.LinkEnd(ap, sc, b, run.seed) for b in (1, 2)]
             w = get_float(params, 'navigation.acquisition.shaping_radps', positive=True)
             self.shapers = [OffsetShaper(w, self.dt) for _ in self.acq]
+            self._scan_prev = [None for _ in self.acq]
             self._acq_reported = [None, None]
 
     def step(self, k: int, inputs: dict) -> dict:
@@ -55,6 +59,9 @@ class NavigationModule(Module):
         e = self.est.step(k, frame, inputs['cmd'], r_i, self.log, ref['q'])
         for name, n in self.est.rejected.items():
             self.counters[f'rejected_{name}'] = n
+        for name, n in self.est.absent.items():
+            self.counters[f'absent_{name}'] = n
+        self.counters['attitude_reinits'] = self.est.reinits
         arr = self.new('nav')
         m = arr[0]
         m['step'] = k
@@ -106,8 +113,17 @@ class NavigationModule(Module):
         of the beam once seen; the offsets shaped (guidance.OffsetShaper) and the rate and
         acceleration of the resulting desired attitude and MOSA2 angle computed for the
         DFACS feedforward."""
-        shaped = [sh.set_target(end.desired_offset(t_s)) for sh, end in zip(self.shapers, self.acq)]
         h = self.dt
+        shaped = []
+        for i, (sh, end) in enumerate(zip(self.shapers, self.acq)):
+            sh.set_target(end.base_offset())
+            scan = end.scan_motion(t_s, h)
+            prev = self._scan_prev[i]
+            if prev is not None and end.state != ACQ.SCANNING:
+                sh.shift(*prev)            # the scan ended: its offset decays from where it was
+            self._scan_prev[i] = (scan[0], scan[1]) if end.state == ACQ.SCANNING else None
+            x, v, a = sh.state()
+            shaped.append((x + scan[0], v + scan[1], a + scan[2]))
         q0, a0, v0, basis = self._axes(ref, [x for x, _, _ in shaped])
         self._basis = basis
         samples = []

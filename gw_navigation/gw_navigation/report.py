@@ -259,24 +259,31 @@ def table2(metrics: dict) -> list[str]:
     return lines
 
 
+MID_BAND = '0.01-0.1 Hz'
+
+
 def control_table(metrics: dict) -> list[str]:
-    lines = ['| SC | loop | rms x [rad] | rms y [rad] | rms z [rad] | MOSA2 rms [rad] |',
-             '|---|---|---|---|---|---|']
+    lines = ['| SC | loop | rms x [rad] | rms y [rad] | rms z [rad] | '
+             f'rms {MID_BAND} x / y / z [rad] | MOSA2 rms [rad] |',
+             '|---|---|---|---|---|---|---|']
+
+    def row(sc, label, c, mo):
+        band = c.get('band_rms_rad', {}).get(MID_BAND)
+        b = ' / '.join(_fmt(v, 2) for v in band) if band else '—'
+        return (f'| {sc.upper()} | {label} | ' + ' | '.join(_fmt(v) for v in c['rms_rad']) +
+                f' | {b} | {_fmt((mo.get("rms_rad") or [None])[0])} |')
     loops = metrics.get('loops', {})
     for sc, m in metrics.get('spacecraft', {}).items():
         c = m.get('control_error', {})
-        mo = m.get('mosa2_control_error', {})
         if c:
-            lines.append(f'| {sc.upper()} | estimate-fed ({m.get("estimator_name", "")}) | ' +
-                         ' | '.join(_fmt(v) for v in c['rms_rad']) +
-                         f' | {_fmt((mo.get("rms_rad") or [None])[0])} |')
+            lines.append(row(sc, f'estimate-fed ({m.get("estimator_name", "")})', c,
+                             m.get('mosa2_control_error', {})))
         for est, lp in loops.items():
             lc = lp['spacecraft'].get(sc, {})
             if lc.get('control_error'):
-                lines.append(f'| {sc.upper()} | {"measurement-fed" if est == "star_tracker" else est}'
-                             f' ({est}) | ' +
-                             ' | '.join(_fmt(v) for v in lc['control_error']['rms_rad']) +
-                             f' | {_fmt((lc["mosa2_control_error"].get("rms_rad") or [None])[0])} |')
+                label = 'measurement-fed' if est == 'star_tracker' else 'companion'
+                lines.append(row(sc, f'{label} ({est})', lc['control_error'],
+                                 lc.get('mosa2_control_error', {})))
     return lines
 
 
@@ -314,12 +321,13 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
     out.mkdir(exist_ok=True)
     step_s = summary['step_ns'] / 1e9
     settle = float(metrics.get('settle_s', 0.0))
+    c_settle = float(metrics.get('control_settle_s', settle))
     scs = spacecraft or list(metrics.get('spacecraft', {}))
     md = [f'# gw-pointing run report: {summary.get("scenario")} (seed {summary.get("seed")})', '',
           f'- simulated {summary.get("sim_s")} s in {summary.get("wall_s")} s wall '
           f'(real-time factor {summary.get("real_time_factor")}x), layout {summary.get("layout")}, '
           f'status **{summary.get("status")}**',
-          f'- statistics after a settling time of {settle:g} s', '']
+          f'- estimator statistics after {settle:g} s, control statistics after {c_settle:g} s', '']
     if metrics.get('spacecraft'):
         md += ['## Estimator performance (paper Table 2, eq 44)', ''] + table2(metrics) + ['']
         md += ['Paper (Table 2): ē_m 4.99/5.02/5.01e-6 rad, ē_e 8.96/9.57/9.17e-7 rad, '
@@ -344,7 +352,7 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
         figs = []
         fig_attitude(s, sc, out / f'fig9_attitude_{sc}.png')
         fig_errors(s, sc, out / f'fig10_errors_{sc}.png')
-        fig_control(s, loops.get('star_tracker'), sc, settle, out / f'fig11_control_{sc}.png')
+        fig_control(s, loops.get('star_tracker'), sc, c_settle, out / f'fig11_control_{sc}.png')
         figs += [f'fig9_attitude_{sc}.png', f'fig10_errors_{sc}.png', f'fig11_control_{sc}.png']
         ef = run_dir / f'estimators_{sc}.npz'
         if ef.is_file():

@@ -1,0 +1,369 @@
+"""The navigation estimators (gw_navigation.estimators: mekf, st_kf, small_angle,
+star_tracker) on a core-only simulation: bad sensor samples, convergence, the benefit of
+the inertial sensors, large angles.
+
+The plant core (gw_dynamics.plant, uncontrolled, thrusters on a constant bias that the
+estimators are told) and the sensor cores (star tracker, GRS readout, MOSA angle) generate
+the data, recorded once per scenario and fed identically to every estimator. What
+test_mekf.py already covers (MEKF Jacobians, discretisation, NEES, one bad MEKF sample, the
+90 deg slew) is not repeated here.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from gw_dynamics import quaternion as Q
+from gw_dynamics.codec import codec_for
+from gw_dynamics.launch.spec import config_files
+from gw_dynamics.module import quat
+from gw_dynamics.params import load_node_params
+from gw_dynamics.plant import Command, Plant, PlantParams
+from gw_dynamics.sensors import (GrsParams, GrsReadout, MosaAngleSensor, StarTracker,
+                                 StarTrackerParams)
+from gw_navigation.estimators import ESTIMATORS, make_estimator
+
+DT = 0.1
+R_I = np.array([1.495978707e11, 0.0, 0.0])
+Q0 = Q.normalize(np.array([0.7, 0.1, 0.5, -0.2]))          # initial (and nominal) attitude
+NAMES = ('mekf', 'st_kf', 'small_angle', 'star_tracker')
+
+
+class StillOrbit:
+    def state(self, sc, t):
+        return R_I, np.zeros(3)
+
+    def pos(self, sc, t):
+        return R_I
+
+
+def params(**over):
+    return load_node_params(config_files(), '/sc_a/navigation', over)
+
+
+def make_frame(k, q_m, valid, grs_meas, alpha, sigma):
+    arr = codec_for('gw_msgs/SensorFrame').template('J2000')
+    m = arr[0]
+    m['step'] = k
+    st = m['star_tracker']
+    st['q_bi_meas'] = (q_m[1], q_m[2], q_m[3], q_m[0])
+    st['valid'], st['sigma_rad'] = valid, sigma
+    for i in range(2):
+        m['grs']['tm'][i]['r_h_m'] = grs_meas[i, :3]
+        m['grs']['tm'][i]['phi_h_rad'] = grs_meas[i, 3:]
+    m['grs']['valid'] = True
+    m['mosa_angle']['alpha_mosa2_rad'] = alpha
+    m['mosa_angle']['valid'] = True
+    return arr
+
+
+def command_record(thrust, pp):
+    arr = codec_for('gw_msgs/ActuatorCommand').template()
+    m = arr[0]
+    m['thrust_n'] = thrust
+    w = pp.thruster_matrix @ thrust
+    m['f_thr_b_n'], m['t_thr_b_nm'] = w[:3], w[3:]
+    return arr
+
+
+def record(seed, n_steps, q0=Q0, **over):
+    """Core-only run: (params, [(q_true, frame array, command array of the step before)])."""
+    p = params(**{'sim.seed': seed, **over})
+    pp = PlantParams.from_params(p)
+    plant = Plant(pp, 0, StillOrbit(), seed, DT)
+    plant.reset(0.0, q0)
+    stp = StarTrackerParams.from_params(p)
+    st = StarTracker(stp)
+    st.reset(seed, 0)
+    grs = GrsReadout(GrsParams.from_params(p), 1 / DT)
+    grs.reset(seed, 0)
+    mosa = MosaAngleSensor(p['sensors']['mosa_angle']['asd_rad'], 1 / DT)
+    mosa.reset(seed, 0)
+    thrust = np.full(12, 5e-5)
+    c = Command(thrust_n=thrust, t_thr_b_nm=np.zeros(3), f_thr_b_n=np.zeros(3))
+    cmd = command_record(thrust, pp)
+    out, prev = [], None
+    for k in range(n_steps):
+        q_m, valid, _ = st.measure(plant.q_bi, None)
+        meas = grs.measure(np.array([plant.x1[0:6], plant.x1[6:12]]))
+        out.append((plant.q_bi.copy(), make_frame(k, q_m, valid, meas, mosa.measure(plant.alpha),
+                                                  stp.sigma_rad), prev))
+        prev = cmd
+        plant.step(c)
+    return p, out
+
+
+def feed(p, data, name, tweak=None, q_ref=Q0):
+    """Run estimator ``name`` on recorded data; ``tweak(k, frame)`` may corrupt a copy of the
+    frame, or return a replacement frame. Returns (estimates (None before the first),
+    attitude errors (nan when none), log, estimator)."""
+    est = make_estimator(p, DT, name)
+    log, ests, errs = [], [], []
+    for k, (q_true, arr, cmd) in enumerate(data):
+        fr = arr.copy()[0]
+        if tweak is not None:
+            fr = tweak(k, fr) or fr
+        e = est.step(k, fr, None if cmd is None else cmd[0], R_I, log, q_ref)
+        ests.append(e)
+        errs.append(np.full(3, np.nan) if e is None else Q.to_rotvec(Q.mul(Q.conj(q_true), e.q)))
+    return ests, np.array(errs), log, est
+
+
+def sane(ests):
+    """Every estimate finite, unit, with a finite covariance."""
+    for e in ests:
+        if e is None:
+            continue
+        assert np.all(np.isfinite(e.q)) and abs(np.linalg.norm(e.q) - 1.0) < 1e-12
+        assert np.all(np.isfinite(e.omega)) and math.isfinite(e.alpha)
+        assert np.all(np.isfinite(e.tm_x)) and np.all(np.isfinite(e.p_att))
+
+
+@pytest.fixture(scope='module')
+def nominal():
+    """300 steps of the nominal configuration, seed 4."""
+    return record(4, 300)
+
+
+# ----------------------------------------------------------------------------- bad input
+BAD_Q = {'nan': (np.nan, 0.0, 0.0, 1.0), 'nonunit': (0.1, 0.2, 0.3, 1.4),
+         'zero': (0.0, 0.0, 0.0, 0.0), 'inf': (np.inf, 0.0, 0.0, 1.0)}
+BAD_CASES = [(n, b) for n in NAMES for b in sorted(BAD_Q)]
+WHY = {'nan': 'not finite', 'nonunit': 'not unit', 'zero': 'not unit', 'inf': 'not finite'}
+OUTAGE = range(100, 200)
+
+
+@pytest.mark.parametrize('name,bad', BAD_CASES)
+def test_bad_star_tracker_quaternions_are_rejected_and_logged(nominal, name, bad):
+    """100 consecutive corrupt star tracker quaternions (10 s): each one rejected, counted
+    and logged with its reason; the estimator keeps going on the other sensors and its
+    model, never outputs a non-finite or non-unit quaternion, stays within its attitude
+    accuracy, and converges again once the star tracker is back.
+
+    Bounds: the filters have converged to ~3e-6 at 10 s (their initial sigma is 3e-5) and
+    their rate error grows the attitude error by ~1e-6 over the outage (measured: 4.4e-6 at
+    most): 1e-5. The raw star tracker holds its last sample (one 6.3e-6 per-axis noise
+    draw, < 4 sigma norm) and cannot do better."""
+    p, data = nominal
+
+    def tweak(k, fr):
+        if k in OUTAGE:
+            fr['star_tracker']['q_bi_meas'] = BAD_Q[bad]
+    ests, err, log, est = feed(p, data, name, tweak)
+    sane(ests)
+    assert all(e is not None for e in ests)
+    assert est.rejected == {'star_tracker': len(OUTAGE)}
+    assert len(log) == len(OUTAGE)
+    assert all(line.startswith('rejected star_tracker sample') and WHY[bad] in line for line in log)
+    n = np.linalg.norm(err, axis=1)
+    if name == 'star_tracker':
+        held = [e.q for e in ests[OUTAGE.start:OUTAGE.stop]]
+        assert all(np.array_equal(q, held[0]) for q in held)          # the last valid sample
+        assert n[OUTAGE.start:OUTAGE.stop].max() < 4 * 6.3e-6 * math.sqrt(3)
+    else:
+        assert n[OUTAGE.start:OUTAGE.stop].max() < 1e-5
+        # really propagating: the attitude covariance grows without star tracker updates
+        p0 = np.trace(ests[OUTAGE.start].p_att)
+        p1 = np.trace(ests[OUTAGE.stop - 1].p_att)
+        assert p1 > 1.05 * p0, (p0, p1)
+        assert n[250:].max() < 5e-6
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_a_star_tracker_flagged_invalid_is_not_used(nominal, name):
+    """The flag is authoritative: a sample flagged invalid (here carrying a quaternion 30 deg
+    off) never enters the estimate."""
+    p, data = nominal
+    wrong = Q.from_rotvec(np.array([0.0, 0.0, math.radians(30.0)]))
+
+    def tweak(k, fr):
+        if k in OUTAGE:
+            q = Q.mul(quat(fr['star_tracker']['q_bi_meas']), wrong)
+            fr['star_tracker']['q_bi_meas'] = (q[1], q[2], q[3], q[0])
+            fr['star_tracker']['valid'] = False
+    ests, err, log, est = feed(p, data, name, tweak)
+    sane(ests)
+    n = np.linalg.norm(err, axis=1)
+    assert n[OUTAGE.start:OUTAGE.stop].max() < (1e-5 if name != 'star_tracker' else 4e-5)
+    assert est.rejected.get('star_tracker', 0) == 0     # not a rejection: an absent sample
+
+
+@pytest.mark.parametrize('name', ['mekf', 'star_tracker'])
+def test_a_star_tracker_flagged_invalid_is_counted_and_logged_once(nominal, name):
+    """An outage flagged by the sensor is an absent sample: counted, logged when it begins
+    and when it ends (not every sample), never a rejection."""
+    p, data = nominal
+
+    def tweak(k, fr):
+        if k in OUTAGE:
+            fr['star_tracker']['valid'] = False
+    _, _, log, est = feed(p, data, name, tweak)
+    assert est.absent == {'star_tracker': len(OUTAGE)}
+    assert est.rejected.get('star_tracker', 0) == 0
+    assert len(log) == 2, log
+    assert f'star_tracker flagged invalid from step {OUTAGE.start}' in log[0]
+    assert f'valid again at step {OUTAGE.stop} after {len(OUTAGE)} invalid samples' in log[1]
+
+
+@pytest.mark.parametrize('sensor', ['grs', 'mosa_angle'])
+@pytest.mark.parametrize('name', NAMES)
+def test_non_finite_grs_and_mosa_samples_are_rejected_and_logged(nominal, name, sensor):
+    """The MEKF drops those rows of its update; the baselines' alpha-beta trackers coast."""
+    p, data = nominal
+
+    def tweak(k, fr):
+        if k in OUTAGE:
+            if sensor == 'grs':
+                fr['grs']['tm'][1]['phi_h_rad'] = (0.0, np.nan, 0.0)
+            else:
+                fr['mosa_angle']['alpha_mosa2_rad'] = np.inf
+    ests, err, log, est = feed(p, data, name, tweak)
+    sane(ests)
+    assert est.rejected == {sensor: len(OUTAGE)}
+    why = 'GRS readout not finite' if sensor == 'grs' else 'MOSA2 angle not finite'
+    assert len(log) == len(OUTAGE) and all(f'rejected {sensor} sample' in s and why in s for s in log)
+    for e in ests[OUTAGE.start:OUTAGE.stop]:
+        assert np.all(np.isfinite(e.tm_x)) and math.isfinite(e.alpha)
+    # the MOSA2 angle estimate carries on (tracker or filter) within the sensor accuracy
+    # scale (per-sample sigma 2.2e-7, the angle constant here)
+    truth = data[150][1][0]['mosa_angle']['alpha_mosa2_rad']
+    assert abs(ests[150].alpha - truth) < 5e-6
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_no_estimate_is_built_before_a_valid_star_tracker_sample(nominal, name):
+    """The first 20 samples corrupt: no estimate at all (None) rather than one built from
+    them; the first valid sample starts the estimator at star-tracker accuracy."""
+    p, data = nominal
+
+    def tweak(k, fr):
+        if k < 20:
+            fr['star_tracker']['q_bi_meas'] = BAD_Q['nan'] if k % 2 else BAD_Q['nonunit']
+    ests, err, log, est = feed(p, data[:60], name, tweak)
+    assert all(e is None for e in ests[:20]) and all(e is not None for e in ests[20:])
+    assert len(log) == 20
+    sane(ests)
+    assert np.linalg.norm(err[20]) < 4 * 6.3e-6 * math.sqrt(3)
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_a_repeated_or_out_of_order_frame_is_rejected_and_logged(nominal, name):
+    p, data = nominal
+    est = make_estimator(p, DT, name)
+    log = []
+    for k in range(50):
+        cmd = data[k][2]
+        est.step(k, data[k][1].copy()[0], None if cmd is None else cmd[0], R_I, log, Q0)
+    n = len(log)
+    est.step(50, data[49][1].copy()[0], None, R_I, log, Q0)      # frame of step 49 again
+    est.step(49, data[49][1].copy()[0], None, R_I, log, Q0)      # step going backwards
+    assert len(log) == n + 2
+    assert 'its step field is 49' in log[-2] and 'processed already' in log[-1]
+    assert est.rejected['frame'] == 2
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_a_repeated_frame_does_not_break_the_estimate(nominal, name):
+    """Frames of step 99 delivered again for steps 100-109 (a stuck sensor bus): each is
+    rejected (its step field) and the estimator propagates over those steps without
+    measurements; the estimate stays sane and accurate, and every later sample is used."""
+    p, data = nominal
+
+    def tweak(k, fr):
+        if 100 <= k < 110:
+            return data[99][1].copy()[0]
+    ests, err, log, est = feed(p, data[:200], name, tweak)
+    sane(ests)
+    assert est.rejected == {'frame': 10} and len(log) == 10, log[:12]
+    lim = 1e-5 if name != 'star_tracker' else 4e-5
+    assert np.linalg.norm(err[100:200], axis=1).max() < lim
+
+
+# ----------------------------------------------------------------------------- accuracy
+def mean_abs(err, start):
+    return float(np.abs(err[start:]).mean())
+
+
+def test_the_star_tracker_only_filters_converge():
+    """Nominal configuration, 100 s: the star-tracker-only KF and the small-angle filter
+    average the star tracker down by far more than its own noise (measured ratios 0.06 and
+    0.10 on seed 41; required < 0.25) and their error keeps decreasing after the start."""
+    p, data = record(41, 1000)
+    res = {n: feed(p, data, n) for n in NAMES}
+    raw = mean_abs(res['star_tracker'][1], 0)
+    assert raw == pytest.approx(5.0e-6, rel=0.1)       # the star tracker's mean |error| per axis
+    for n in ('st_kf', 'small_angle', 'mekf'):
+        err = res[n][1]
+        sane(res[n][0])
+        assert mean_abs(err, 500) < 0.25 * raw, (n, mean_abs(err, 500) / raw)
+        assert mean_abs(err, 500) < 0.5 * float(np.abs(err[:50]).mean())
+
+
+def test_the_mekf_beats_the_star_tracker_only_filters():
+    """The inertial sensors (GRS: TM angles relative to the housing, i.e. the SC's rotation
+    relative to free-falling masses) let the MEKF track attitude motion that the
+    star-tracker-only filters can only average. Shown where that motion dominates: thruster
+    noise 1e-4 N/rtHz (1000 x nominal; every filter is told, it reads the same parameters).
+    At nominal noise the motion is predictable for ~300 s and the separation needs longer
+    runs (test_mekf.test_mekf_fuses_the_inertial_sensors, 300 s). Three seeds, 100 s each,
+    mean |error| over the second half: the MEKF below both on every seed (measured ratios
+    0.23-0.38), and < 0.5 of the better baseline on the ensemble."""
+    tot = {n: 0.0 for n in NAMES[:3]}
+    for seed in (21, 23, 25):
+        p, data = record(seed, 1000, **{'spacecraft.thrusters.noise_asd_n': 1e-4})
+        e = {n: mean_abs(feed(p, data, n)[1], 500) for n in NAMES[:3]}
+        assert e['mekf'] < e['st_kf'] and e['mekf'] < e['small_angle'], (seed, e)
+        for n in tot:
+            tot[n] += e[n]
+    assert tot['mekf'] < 0.5 * min(tot['st_kf'], tot['small_angle']), tot
+
+
+# ----------------------------------------------------------------------------- large angles
+@pytest.mark.parametrize('deg', [30.0, 60.0])
+def test_far_from_the_nominal_attitude_the_mekf_converges_the_small_angle_filter_does_not(deg):
+    """The spacecraft tens of degrees away from the nominal attitude the small-angle filter
+    linearises about (the guidance reference, e.g. before pre-pointing): the MEKF is global
+    and converges as usual; the pseudo-linear filter of ref. [12] maps the measurement to
+    angles as 2 vec(q0* q) = 2 sin(a/2) and back as 2 atan(sin(a/2)), so it settles on a
+    wrong attitude, off by exactly a - 2 atan(sin(a/2)) (0.0171 rad at 30 deg, 0.120 at
+    60 deg)."""
+    a = math.radians(deg)
+    axis = np.array([0.48, -0.6, 0.64])
+    q_true0 = Q.mul(Q0, Q.from_rotvec(a * axis))
+    p, data = record(8, 300, q0=q_true0)
+    _, em, _, _ = feed(p, data, 'mekf', q_ref=Q0)
+    _, es, _, _ = feed(p, data, 'small_angle', q_ref=Q0)
+    assert np.linalg.norm(em[200:], axis=1).max() < 3e-6
+    assert mean_abs(em, 200) < 1e-6
+    bias = a - 2 * math.atan(math.sin(a / 2))
+    ns = np.linalg.norm(es[200:], axis=1)
+    assert np.all(ns == pytest.approx(bias, rel=0.01)), (ns.min(), ns.max(), bias)
+
+
+@pytest.mark.parametrize('name', ['mekf', 'st_kf'])
+def test_the_filter_recovers_from_a_large_initial_attitude_error(nominal, name):
+    """Initial attitude estimate ~31 deg off (a false star identification on the first
+    sample): a global filter must come back to the truth within the run (30 s)."""
+    p, data = nominal
+    wrong = Q.from_rotvec(np.array([0.3, -0.4, 0.2]))
+
+    def tweak(k, fr):
+        if k == 0:
+            q = Q.mul(quat(fr['star_tracker']['q_bi_meas']), wrong)
+            fr['star_tracker']['q_bi_meas'] = (q[1], q[2], q[3], q[0])
+    ests, err, log, est = feed(p, data, name, tweak)
+    sane(ests)
+    assert np.linalg.norm(err[0]) > 0.5                # it did start 31 deg off
+    assert np.linalg.norm(err[-1]) < 1e-5, (np.linalg.norm(err[-1]), len(log))
+
+
+def test_estimator_codes_match_the_message_constants():
+    """make_estimator: every name builds its class, reports the NavSolution code, and an
+    unknown name is a configuration error."""
+    from gw_dynamics.params import ConfigError
+    msg = {'mekf': 0, 'star_tracker': 1, 'st_kf': 2, 'small_angle': 3}   # NavSolution.msg
+    p = params()
+    for n in NAMES:
+        assert make_estimator(p, DT, n).code == msg[n] == ESTIMATORS[n]
+    with pytest.raises(ConfigError):
+        make_estimator(p, DT, 'ukf')
