@@ -28,6 +28,9 @@ setup(
             'gw_recorder = gw_dynamics.nodes.recorder_node:main',
             'gw_composed = gw_dynamics.nodes.composed:main',
             'gw_run = gw_dynamics.launch.run_cli:main',
+            'gw_player = gw_dynamics.nodes.player_node:main',
+            'gw_replay = gw_dynamics.launch.replay_cli:main',
+            'gw_bag_recover = gw_dynamics.launch.recover_cli:main',
         ],
     },
 )

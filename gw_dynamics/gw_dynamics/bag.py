@@ -189,8 +189,11 @@ class MergeResult:
 
 def merge_shards(shard_paths: list[Path], bag_dir: str | Path, *,
                  custom_data: dict[str, str] | None = None,
-                 chunk_size: int = 4 * 1024 * 1024) -> MergeResult:
-    """Merge shards into the rosbag2 directory ``bag_dir`` (created; must not exist yet)."""
+                 metadata: dict[str, dict[str, str]] | None = None,
+                 chunk_size: int = 1024 * 1024) -> MergeResult:
+    """Merge shards into the rosbag2 directory ``bag_dir`` (created; must not exist yet).
+    ``metadata`` (name -> string map) is written as MCAP metadata records *before* the
+    messages, so a bag cut short still carries it (the run's parameters, for replay)."""
     bag_dir = Path(bag_dir)
     bag_dir.mkdir(parents=True, exist_ok=False)
     shard_paths = sorted(Path(p) for p in shard_paths)
@@ -207,6 +210,8 @@ def merge_shards(shard_paths: list[Path], bag_dir: str | Path, *,
     out_path = bag_dir / BAG_FILE
     w = McapWriter(out_path, chunked=True, chunk_size=chunk_size, compression='zstd',
                    flush_bytes=1 << 20)
+    for name, data in (metadata or {}).items():
+        w.add_metadata(name, data)
     schema_ids: dict[str, int] = {}
     channel_ids: dict[str, int] = {}
     topics: dict[str, dict] = {}
@@ -299,6 +304,50 @@ def read_bag(path: str | Path, topics: set[str] | None = None,
             yield ch.topic, msg.log_time, msg.data
 
 
+PARAMS_META = 'gw_pointing.params'
+
+
+def params_metadata(files: list[Path]) -> dict[str, str]:
+    """The MCAP metadata record that carries a run's parameter files (in load order)."""
+    out = {'count': str(len(files))}
+    for i, f in enumerate(files):
+        out[f'{i}.path'] = str(f)
+        out[f'{i}.text'] = Path(f).read_text()
+    return out
+
+
+def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
+    """The first MCAP metadata record called ``name`` of a bag (None if it has none)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / BAG_FILE
+    for rec in iter_records(path, ReadReport()):
+        if isinstance(rec, Metadata) and rec.name == name:
+            return dict(rec.metadata)
+    return None
+
+
+def bag_topics(path: str | Path) -> dict[str, tuple[str, list]]:
+    """topic -> ('pkg/msg/Type', offered QoS profiles) of a bag: from its metadata.yaml,
+    or (a bare ``.mcap`` file) from its MCAP channels."""
+    path = Path(path)
+    meta = path / 'metadata.yaml' if path.is_dir() else None
+    if meta and meta.exists():
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        return {t['topic_metadata']['name']: (t['topic_metadata']['type'],
+                                              t['topic_metadata'].get('offered_qos_profiles') or None)
+                for t in info['topics_with_message_count']}
+    out = {}
+    for rec in iter_records(path / BAG_FILE if path.is_dir() else path, ReadReport()):
+        if isinstance(rec, Channel) and rec.topic not in out:
+            q = rec.metadata.get('offered_qos_profiles', '')
+            out[rec.topic] = (rec.schema_id, yaml.safe_load(q) if q else None)
+        elif isinstance(rec, Schema):
+            out.setdefault('\0schemas', {})[rec.id] = rec.name
+    names = out.pop('\0schemas', {})
+    return {t: (names.get(sid, ''), q) for t, (sid, q) in out.items()}
+
+
 def bag_types(path: str | Path) -> dict[str, str]:
     """topic -> 'pkg/msg/Type' from a bag's metadata.yaml (or its MCAP channels)."""
     path = Path(path)
@@ -313,5 +362,5 @@ def bag_types(path: str | Path) -> dict[str, str]:
     return out
 
 
-__all__ = ['ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
+__all__ = ['bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
            'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents']

@@ -74,13 +74,15 @@ class Series:
     estimator: int
 
 
-def spacecraft_series(bag: Path, sc: str, step_s: float) -> Series | None:
+def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None = None) -> Series | None:
     ns = f'/sc_{sc}'
     topics = [f'{ns}/plant/truth', f'{ns}/sensors/frame', f'{ns}/navigation/solution']
     d = load_topics(bag, topics)
     if any(len(d.get(t, [])) == 0 for t in topics):
         return None
     n = min(len(d[t]) for t in topics)
+    if max_steps is not None:
+        n = min(n, max_steps)
     tr, fr, nv = (d[t][:n] for t in topics)
     return Series(
         t_s=np.array([int(r['step']) for r in tr]) * step_s,
@@ -190,7 +192,8 @@ ESTIMATOR_NAMES = {v: k for k, v in ESTIMATORS.items()}
 BASELINES = ('mekf', 'st_kf', 'small_angle', 'star_tracker')
 
 
-def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None) -> dict:
+def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None,
+                      max_steps: int | None = None) -> dict:
     """Re-run estimator cores offline on the recorded sensor frames and commands of one
     spacecraft: ``name -> (n, 4) q_est`` (identity rows where not yet valid) and ``name ->
     valid mask``. The estimators are deterministic functions of those inputs, so the one that
@@ -200,6 +203,8 @@ def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None) -> dict
     frames, cmds, navs = (d.get(f'{ns}/{t}', []) for t in
                           ('sensors/frame', 'dfacs/cmd', 'navigation/solution'))
     n = min(len(frames), len(navs))
+    if max_steps is not None:
+        n = min(n, max_steps)
     step_ns = int(params['sim']['step_ns'])
     dt = step_ns * 1e-9
     if eph is None:
@@ -356,7 +361,8 @@ def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float 
     return {'end_s': round(last_step * step_s, 3), 'arms': out}
 
 
-def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None) -> dict:
+def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loops: bool = True,
+                max_steps: int | None = None, bag: Path | None = None) -> dict:
     """Metrics of a finished run (called by gw_run at the end, from the bag): per spacecraft
     the running estimator's e_m / e_e / ERR, NEES and control error, every other estimator
     replayed offline on the same recorded inputs (``baselines``; default: the scenario's
@@ -366,9 +372,13 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None) -> 
     Statistics start after ``scenario.metrics.settle_s`` (default min(100 s, 10 % of the
     run)); the control error after ``scenario.metrics.control_settle_s`` (default the same),
     since the loop's own transient (the solar-pressure torque taken up by the integrator)
-    lasts longer than the estimator's."""
+    lasts longer than the estimator's.
+
+    ``loops`` False skips the companion loops; ``max_steps`` limits the statistics to the
+    first steps and ``bag`` reads another bag than RUN_DIR/bag (replay compares a replay
+    with the part of the original run it replayed)."""
     from gw_dynamics.params import get_bool, get_float, get_str_list, load_node_params
-    bag = Path(run_dir) / 'bag'
+    bag = Path(bag) if bag is not None else Path(run_dir) / 'bag'
     step_s = summary['step_ns'] / 1e9
     files = [Path(f) for f in summary.get('param_files', []) if Path(f).is_file()]
     lp = load_node_params(files, '/launcher', {}) if files else {}
@@ -381,7 +391,7 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None) -> 
     out = {'settle_s': settle, 'control_settle_s': c_settle, 'spacecraft': {}}
     eph = None
     for sc in summary.get('spacecraft', []):
-        s = spacecraft_series(bag, sc, step_s)
+        s = spacecraft_series(bag, sc, step_s, max_steps)
         if s is None:
             continue
         m = spacecraft_metrics(s, settle, c_settle)
@@ -392,7 +402,7 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None) -> 
                 from gw_dynamics.module import RunInfo, ephemeris_for
                 eph = ephemeris_for(p, RunInfo(p).clock)
             names = [b for b in BASELINES if b != m['estimator_name']]
-            reps = replay_estimators(bag, sc, p, names, eph)
+            reps = replay_estimators(bag, sc, p, names, eph, max_steps)
             m['baselines'] = baseline_metrics(s, reps, settle)
             np.savez_compressed(Path(run_dir) / f'estimators_{sc}.npz',
                                 **{f'{k}_q': v[0] for k, v in reps.items()},
@@ -401,7 +411,7 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None) -> 
     if any(len(v) for v in load_topics(bag, [f'/sc_{sc}/navigation/acquisition'
                                              for sc in summary.get('spacecraft', [])]).values()):
         out['links'] = link_metrics(bag, summary.get('spacecraft', []), step_s)
-    for est in get_str_list(lp, 'scenario.compare_loops', []) if files else []:
+    for est in get_str_list(lp, 'scenario.compare_loops', []) if files and loops else []:
         out.setdefault('loops', {})[est] = companion_loop(
             files, est, summary.get('spacecraft', []), c_settle, Path(run_dir) / f'loop_{est}.npz')
     return out

@@ -6,8 +6,10 @@
       name: acquisition
       description: three-arm laser link acquisition (A-B, B-C, C-A), links kept while the next is acquired
       spacecraft: [a, b, c]
+      metrics:
+        baselines: false         # the estimator comparison belongs to the paper scenario
     sim:
-      duration_s: 6000.0
+      duration_s: 3000.0
     plant:
       initial:
         laser_on: [false, false]

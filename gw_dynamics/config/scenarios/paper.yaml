@@ -8,6 +8,10 @@
       # closed loops run again at the end (numeric kernel, same seed) with another estimator
       # feeding DFACS, for the comparison of the paper's Fig. 11: the measurement-fed loop
       compare_loops: [star_tracker]
+      metrics:
+        settle_s: 100.0          # estimator statistics (Table 2) after this
+        control_settle_s: 1500.0 # control statistics after the loop's start-up transient (the
+                                 # solar-pressure torque taken up by the integrator: ~1200 s)
     sim:
       duration_s: 4000.0
     navigation:

@@ -108,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     overrides['run.dir'] = str(run_dir)
     overrides['scenario.spacecraft'] = list(sc)
     specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
+    # what scripts/bag_recover.sh needs if this process is killed before the end
+    (run_dir / '.run' / 'run.json').write_text(json.dumps({
+        'scenario': name, 'seed': args.seed, 'layout': args.layout, 'step_ns': clock.step_ns,
+        'n_steps': clock.n_steps, 'spacecraft': list(sc),
+        'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
+        indent=1))
 
     domain_id, lock_fd = acquire_domain_id(args.domain_id)
     sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
@@ -130,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
               'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
     try:
-        bag = finalize_bag(run_dir, custom)
+        bag = finalize_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'])
         if not args.keep_shards and not bag['truncated_shards']:
             cleanup_shards(run_dir)
     except Exception as exc:  # noqa: BLE001 - a bag problem must not hide the run's outcome

@@ -28,6 +28,7 @@ ROLES = {
     'dfacs': ('gw_dfacs', 'gw_dfacs', 'gw_dfacs.dfacs_node:DfacsNode'),
     'link_delay': ('gw_dynamics', 'gw_link_delay', 'gw_dynamics.nodes.link_node:LinkDelayNode'),
     'recorder': ('gw_dynamics', 'gw_recorder', 'gw_dynamics.nodes.recorder_node:RecorderNode'),
+    'player': ('gw_dynamics', 'gw_player', 'gw_dynamics.nodes.player_node:PlayerNode'),
 }
 SC_ROLES = ('plant', 'sensors', 'navigation', 'dfacs')
 # role -> the module (no middleware) the role's node runs; the kernel runs the same

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..bag import merge_shards
+from ..bag import PARAMS_META, merge_shards, params_metadata
 from ..params import ConfigError
 from ..simtime import s_to_ns
 from .spec import NodeSpec, write_spec
@@ -241,6 +241,9 @@ class Supervisor:
         out.peak_rss_kb = max((c.maxrss_kb for c in self.children), default=0)
         return out
 
+    def publisher_of(self, topic: str) -> str | None:
+        return publisher_of(topic)
+
     def _waiting_may_report(self) -> bool:
         return any(c.alive for c in self.children)
 
@@ -288,10 +291,10 @@ class Supervisor:
         roots: list[str] = []
         for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
             seen = {node}
-            pub = publisher_of(f.get('topic', ''))
+            pub = self.publisher_of(f.get('topic', ''))
             while pub and pub in faults and pub not in seen:
                 seen.add(pub)
-                pub = publisher_of(faults[pub].get('topic', ''))
+                pub = self.publisher_of(faults[pub].get('topic', ''))
             if pub and pub not in faults:
                 roots.append(f'{pub} {state.get(pub, "did not answer")}')
         for node, why in state.items():
@@ -322,13 +325,19 @@ def publisher_of(topic: str) -> str | None:
     return None
 
 
-def finalize_bag(run_dir: Path, custom: dict[str, str]) -> dict:
-    """Merge the shards of a run into RUN/bag (also used by scripts/bag_recover.sh)."""
+def finalize_bag(run_dir: Path, custom: dict[str, str],
+                 param_files: list[Path] | None = None) -> dict:
+    """Merge the shards of a run into RUN/bag (also used by scripts/bag_recover.sh); the
+    run's parameter files go into the bag (metadata ``gw_pointing.params``) so that a bag
+    alone can be replayed."""
     shards = sorted((run_dir / '.shards').glob('*.mcap'))
     bag_dir = run_dir / 'bag'
     if bag_dir.exists():
         raise FileExistsError(f'{bag_dir} exists already')
-    res = merge_shards(shards, bag_dir, custom_data=custom)
+    meta = {}
+    if param_files:
+        meta[PARAMS_META] = params_metadata([Path(f) for f in param_files if Path(f).is_file()])
+    res = merge_shards(shards, bag_dir, custom_data=custom, metadata=meta)
     lost = {t: i['published'] - i['recorded'] for t, i in res.topics.items()
             if i['published_complete'] and i['published'] != i['recorded']}
     return {

@@ -1,0 +1,97 @@
+"""Navigation and DFACS end to end, through scripts/run.sh (issue 4): a shortened paper closed
+loop with its metrics and report, and the large-angle case. The full 4000 s figures belong to
+the report / benchmark, not to CI timing: the floors here are well below the targets."""
+import json
+
+import numpy as np
+import pytest
+
+from gwtest import run
+
+DURATION = 600.0
+
+
+@pytest.fixture(scope='module')
+def paper(tmp_path_factory):
+    out = tmp_path_factory.mktemp('paper') / 'run'
+    return run(out, '--scenario', 'paper', '--duration', str(DURATION), timeout=1200).check_ok()
+
+
+def test_paper_loop_metrics_for_every_spacecraft(paper):
+    s = paper.summary
+    m = s['metrics']
+    assert sorted(m['spacecraft']) == ['a', 'b', 'c']
+    for sc, x in m['spacecraft'].items():
+        assert x['estimator_name'] == 'mekf'
+        # the star tracker's mean |error| is the paper's 5e-6 rad (Table 2) per axis
+        assert np.allclose(x['e_m_rad'], 5.0e-6, rtol=0.08), (sc, x['e_m_rad'])
+        # ERR floor well below the 98 % target (a 600 s run still holds the filter's start)
+        assert min(x['err']) > 0.90, (sc, x['err'])
+        for b in ('st_kf', 'small_angle', 'star_tracker'):
+            assert b in x['baselines'], (sc, b)
+        # the raw star tracker compresses nothing; the running MEKF is reproduced offline
+        assert np.allclose(x['baselines']['star_tracker']['err'], 0.0, atol=1e-9)
+        # the MEKF beats the small-angle filter of ref. [12] on every axis, and is not behind
+        # the star-tracker-only filter (its advantage grows with the run length)
+        for i in range(3):
+            assert x['err'][i] > x['baselines']['small_angle']['err'][i], (sc, i)
+            assert x['err'][i] > x['baselines']['st_kf']['err'][i] - 0.02, (sc, i)
+        n = x['nees_attitude']
+        assert 0.5 < n['mean'] < 10.0, (sc, n)
+        assert n['dof'] == 3 and n['n_samples'] > 1000
+
+
+def test_estimate_fed_loop_beats_measurement_fed(paper):
+    """Fig. 11: in the band where the star tracker noise passes the loop (0.01-0.1 Hz) the
+    estimate-fed control error is several times below the measurement-fed one."""
+    m = paper.summary['metrics']
+    meas = m['loops']['star_tracker']['spacecraft']
+    for sc, x in m['spacecraft'].items():
+        est_band = x['control_error']['band_rms_rad']['0.01-0.1 Hz']
+        meas_band = meas[sc]['control_error']['band_rms_rad']['0.01-0.1 Hz']
+        for i in range(3):
+            assert est_band[i] < 0.6 * meas_band[i], (sc, i, est_band, meas_band)
+        # the MOSA2 loop too
+        assert x['mosa2_control_error']['rms_rad'][0] < meas[sc]['mosa2_control_error']['rms_rad'][0]
+
+
+def test_estimator_converges_and_stays_unit(paper):
+    from gw_navigation.analysis import rotvec_errors, spacecraft_series
+    for sc in 'abc':
+        s = spacecraft_series(paper.bag_dir, sc, 0.1)
+        assert s.est_valid[10:].all()
+        assert np.allclose(np.linalg.norm(s.q_est, axis=1), 1.0, atol=1e-12)
+        e = rotvec_errors(s.q_true, s.q_est)
+        tail = (s.t_s >= DURATION - 100.0) & s.st_valid
+        last = np.abs(e[tail]).mean(axis=0)
+        meas = np.abs(rotvec_errors(s.q_true, s.q_meas)[tail]).mean(axis=0)
+        # converged: in the last 100 s the estimate is well inside the star tracker's noise
+        # (measured 4e-7 / 5e-6 on the worst axis: 600 s is short of the paper's settling)
+        assert np.all(last < 0.15 * meas), (sc, last, meas)
+
+
+def test_report_written(paper):
+    rep = paper.dir / 'report' / 'report.md'
+    text = rep.read_text()
+    assert 'Table 2' in text and 'Fig. 11' in text
+    for sc in 'abc':
+        for f in (f'fig9_attitude_{sc}.png', f'fig10_errors_{sc}.png',
+                  f'fig11_control_{sc}.png', f'estimators_{sc}.png'):
+            p = paper.dir / 'report' / f
+            assert p.stat().st_size > 10_000, f
+            assert f in text
+    # the summary keeps the parameters the run used (the replay of baselines needs them)
+    s = json.loads((paper.dir / 'summary.json').read_text())
+    assert s['param_files'][-1].endswith('.run/overrides.yaml')
+
+
+def test_large_angle_mekf_converges_small_angle_does_not(tmp_path):
+    r = run(tmp_path / 'large', '--scenario', 'large_angle', '--duration', '120',
+            '--spacecraft', 'a', timeout=600).check_ok()
+    x = r.summary['metrics']['spacecraft']['a']
+    # ~30 deg from the desired attitude: the MEKF is global and converges ...
+    assert max(x['e_e_rad']) < 1.5e-6, x['e_e_rad']
+    assert min(x['err']) > 0.7
+    # ... the small-angle filter, linearised about the desired attitude, does not
+    assert min(x['baselines']['small_angle']['e_e_rad']) > 1e-3, x['baselines']['small_angle']
+    assert x['baselines']['st_kf']['e_e_rad'][0] < 2e-6
