@@ -37,6 +37,18 @@ class History:
     def steps(self) -> list[int]:
         return [int(r['step']) for r in self.records]
 
+    @property
+    def t_s(self) -> np.ndarray:
+        """Log times (simulated) in seconds."""
+        return np.array(self.log_ns, dtype=float) / 1e9
+
+    def at_step(self, k: int):
+        """The record of step k (KeyError if the history has none)."""
+        for r in self.records:
+            if int(r['step']) == k:
+                return r
+        raise KeyError(f'{self.topic} has no message for step {k}')
+
 
 class Bag:
     def __init__(self, path: str | Path):

@@ -5,7 +5,7 @@ import json
 import os
 import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -19,6 +19,7 @@ class Run:
     stdout: str
     stderr: str
     wall_s: float
+    _bag: object = field(default=None, repr=False, compare=False)
 
     @property
     def summary(self) -> dict:
@@ -29,8 +30,21 @@ class Run:
         return self.dir / 'bag'
 
     def bag(self):
+        """The run's bag (read once, cached)."""
         from .bagview import Bag
-        return Bag(self.bag_dir)
+        if getattr(self, '_bag', None) is None:
+            self._bag = Bag(self.bag_dir)
+        return self._bag
+
+    def history(self, topic: str):
+        """Ordered, decoded history of one topic of the run's bag."""
+        return self.bag().history(topic)
+
+    def histories(self, *topics: str) -> dict:
+        """Several topics in one pass over the bag."""
+        b = self.bag()
+        b.load(list(topics))
+        return {t: b.history(t) for t in topics}
 
     def check_ok(self) -> 'Run':
         if self.returncode != 0:
@@ -65,3 +79,10 @@ def run(out: Path, *args: str, timeout: float = 600, script: str = 'run.sh') -> 
     """Run ``scripts/run.sh --out OUT ARGS`` to completion."""
     t0 = time.monotonic()
     return finish(start(out, *args, script=script), out, t0, timeout)
+
+
+def replay(out: Path, bag: Path, *args: str, timeout: float = 600) -> Run:
+    """Run ``scripts/replay.sh BAG --out OUT ARGS`` (e.g. ``'--nodes', 'navigation'``) to
+    completion; its summary has ``compare`` (per topic identical / first difference),
+    ``metrics``, ``metrics_recorded`` and ``metric_changes``."""
+    return run(out, str(bag), *args, timeout=timeout, script='replay.sh')

@@ -93,9 +93,11 @@ def locate_bag(path: Path) -> tuple[Path, Path | None]:
     raise ReplayError(f'{path} is not a run directory, a bag directory or an .mcap file')
 
 
-def recorded_param_files(bag: Path, run_dir: Path | None, into: Path) -> list[Path]:
+def recorded_param_files(bag: Path, run_dir: Path | None, into: Path,
+                         given: list[Path] = ()) -> list[Path]:
     """The recorded run's parameter files, in load order: from the bag itself (metadata
-    written by gw_run), else from the run's summary.json."""
+    written by gw_run), else from the run's summary.json, else (a bag from elsewhere) only
+    the files given on the command line."""
     meta = read_metadata(bag, PARAMS_META)
     if meta is not None:
         into.mkdir(parents=True, exist_ok=True)
@@ -112,8 +114,14 @@ def recorded_param_files(bag: Path, run_dir: Path | None, into: Path) -> list[Pa
         if missing:
             raise ReplayError(f'the bag carries no parameters and files of its summary are gone: {missing}')
         return files
-    raise ReplayError(f'{bag} carries no parameters (not written by gw_run?) and has no run '
-                      'summary next to it; give the run\'s files with --params-file')
+    if given:
+        return []
+    rep = ShardContents(bag)
+    for _ in read_bag(bag, set(), report=rep):
+        pass
+    why = f' (the bag is truncated: {rep.error})' if rep.truncated else ' (not written by gw_run?)'
+    raise ReplayError(f'{bag} carries no parameters{why} and has no run summary next to it; '
+                      'give the run\'s files with --params-file')
 
 
 def scan_steps(bag: Path, topics: list[str], step_ns: int) -> tuple[int, ShardContents]:
@@ -264,7 +272,7 @@ def main(argv=None) -> int:
             raise ReplayError(f'unknown node kind(s) {bad}; expected some of {", ".join(REPLAYABLE)}')
         bag, src_run = locate_bag(args.bag)
         out.mkdir(parents=True, exist_ok=True)
-        files = recorded_param_files(bag, src_run, out / '.run' / 'recorded_params')
+        files = recorded_param_files(bag, src_run, out / '.run' / 'recorded_params', args.params_file)
         files += [p.resolve() for p in args.params_file]
         for f in files:
             if not Path(f).is_file():
@@ -373,6 +381,8 @@ def main(argv=None) -> int:
     cpu_self, rss_self = own_usage()
     summary = {
         'status': outcome.status, 'errors': outcome.errors, 'kind': 'replay',
+        'scenario': f'replay of {lp.get("scenario", {}).get("name", "a run")} ({",".join(roles)})',
+        'seed': base.get('sim', {}).get('seed'), 'layout': 'replay',
         'source_bag': str(bag), 'source_run': str(src_run) if src_run else None,
         'source_truncated': rep.truncated, 'source_error': rep.error, 'notes': notes,
         'nodes': [s.fqn for s in specs[:-1]], 'played_topics': played,

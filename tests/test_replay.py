@@ -1,0 +1,197 @@
+"""Bags users can trust, end to end through the scripts (issue 6): replay of every node kind
+bit-identical, a changed parameter's metric difference, a truncated bag, a killed run's bag
+recovered and replayed, and the report made from a replay's bag."""
+import json
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+
+from gwtest import REPO, Bag, assert_identical_to_reference, assert_no_reorder_no_drop, replay, start
+from gwtest.runner import finish
+
+N_STEPS = 300
+STEP_NS = 100_000_000
+SMOKE = ('--scenario', 'smoke', '--duration', '30', '--no-report', '--seed', '1')
+
+
+@pytest.fixture(scope='module')
+def recorded(gw_run):
+    return gw_run(*SMOKE)
+
+
+@pytest.mark.parametrize('nodes,spacecraft,outputs', [
+    ('plant', 'a,b,c', ['/sc_a/plant/truth', '/sc_b/plant/truth', '/sc_c/plant/truth']),
+    ('sensors', 'b', ['/sc_b/sensors/frame']),
+    ('navigation', 'a', ['/sc_a/navigation/solution', '/sc_a/navigation/acquisition']),
+    ('dfacs', 'c', ['/sc_c/dfacs/cmd']),
+    ('link_delay', 'a', ['/clock', '/sc_a/link/beams_in', '/sc_b/link/beams_in',
+                         '/sc_c/link/beams_in']),
+    ('navigation,dfacs', 'a,b', ['/sc_a/navigation/solution', '/sc_a/navigation/acquisition',
+                                 '/sc_a/dfacs/cmd', '/sc_b/navigation/solution',
+                                 '/sc_b/navigation/acquisition', '/sc_b/dfacs/cmd']),
+])
+def test_replay_is_bit_identical(recorded, tmp_path, nodes, spacecraft, outputs):
+    r = replay(tmp_path / 'rp', recorded.bag_dir, '--nodes', nodes, '--spacecraft', spacecraft,
+               '--no-metrics').check_ok()
+    s = r.summary
+    assert s['kind'] == 'replay' and s['identical'] is True, s['compare']
+    assert sorted(s['compare']) == sorted(outputs)
+    for t in outputs:
+        assert s['compare'][t]['identical'], (t, s['compare'][t])
+    assert f'{outputs[0]}: identical' in r.stderr
+    assert s['n_steps'] == s['steps_done'] == N_STEPS and s['bag']['lost'] == {}
+    # the replay's bag: the regenerated outputs in order, the fed inputs exactly as recorded
+    rb, src = r.bag(), recorded.bag()
+    for t in outputs:
+        if t not in rb.types:             # an event topic with no event in 30 s
+            assert t not in src.types and s['compare'][t]['replayed'] == 0
+            continue
+        h = rb.history(t)
+        if not t.endswith('/acquisition'):
+            assert_no_reorder_no_drop(h, STEP_NS, n_steps=N_STEPS)
+        assert_identical_to_reference(h, src.history(t))
+    for t in s['played_topics']:
+        assert_identical_to_reference(rb.history(t), src.history(t))
+
+
+def test_changed_parameter_reports_the_metric_difference(recorded, tmp_path):
+    r = replay(tmp_path / 'rp', recorded.bag_dir, '--nodes', 'navigation', '--spacecraft', 'a',
+               '-p', 'navigation.estimator:=st_kf').check_ok()
+    s = r.summary
+    assert s['identical'] is False and s['overrides'] == {'navigation.estimator': 'st_kf'}
+    d = s['compare']['/sc_a/navigation/solution']
+    assert not d['identical']
+    first = d['first_difference']
+    assert first['step'] == 0 and first['field'] == 'estimator'
+    assert (first['recorded'], first['replayed']) == (0, 2)         # mekf -> st_kf
+    assert 'DIFFERENT from message 0 (step 0' in r.stderr and 'field estimator' in r.stderr
+    # the metrics before (the recording) and after (the replay), over the same 30 s
+    before = s['metrics_recorded']['spacecraft']['a']
+    after = s['metrics']['spacecraft']['a']
+    assert before['estimator_name'] == 'mekf' and after['estimator_name'] == 'st_kf'
+    assert before['e_m_rad'] == after['e_m_rad']                   # same star tracker data
+    ch = s['metric_changes']
+    for i in range(3):
+        k = f'spacecraft.a.e_e_rad[{i}]'
+        assert ch[k]['before'] == before['e_e_rad'][i] and ch[k]['after'] == after['e_e_rad'][i]
+    assert 'spacecraft.a.err[0]' in ch and 'metrics changed' in r.stderr
+    # spacecraft b and c were not replayed: their metrics did not move
+    assert not [k for k in ch if k.startswith(('spacecraft.b', 'spacecraft.c'))]
+    # the replay's bag is a full bag: the report is made from it
+    rep = subprocess.run([str(REPO / 'scripts' / 'report.sh'), str(r.dir)], capture_output=True,
+                         text=True, timeout=600)
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    text = (r.dir / 'report' / 'report.md').read_text()
+    assert (r.dir / 'report' / 'fig10_errors_a.png').stat().st_size > 10_000
+    check_report_numbers(text, json.loads((r.dir / 'summary.json').read_text()))
+
+
+def check_report_numbers(text: str, summary: dict) -> None:
+    """The Table 2 rows of report.md (the estimator in the loop: e_e and ERR per axis, and
+    the star tracker's e_m) are the summary's numbers, as printed (4 significant digits,
+    ERR in % with 2 decimals)."""
+    m = summary['metrics']['spacecraft']
+    seen = set()
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if len(cells) != 6 or cells[0].lower() not in m:
+            continue
+        x = m[cells[0].lower()]
+        vals = [float(c.replace('%', '').strip()) for c in cells[3:]]
+        if cells[2] == 'ERR' and 'in the loop' in cells[1]:
+            assert vals == [round(100 * e, 2) for e in x['err']], (line, x['err'])
+            seen.add((cells[0], 'err'))
+        elif cells[2].startswith('ē_e') and 'in the loop' in cells[1]:
+            assert vals == [float(f'{e:.3e}') for e in x['e_e_rad']], (line, x['e_e_rad'])
+            seen.add((cells[0], 'e_e'))
+        elif cells[2].startswith('ē_m'):
+            assert vals == [float(f'{e:.3e}') for e in x['e_m_rad']], (line, x['e_m_rad'])
+            seen.add((cells[0], 'e_m'))
+    assert len(seen) == 3 * len(m), f'Table 2 rows missing from report.md: {sorted(seen)}'
+
+
+def test_truncated_bag_replays_its_readable_prefix(recorded, tmp_path):
+    src = tmp_path / 'cut' / 'bag'
+    src.mkdir(parents=True)
+    data = (recorded.bag_dir / 'bag_0.mcap').read_bytes()
+    (src / 'bag_0.mcap').write_bytes(data[:int(len(data) * 0.6)])
+    (src / 'metadata.yaml').write_text((recorded.bag_dir / 'metadata.yaml').read_text())
+    r = replay(tmp_path / 'rp', src, '--nodes', 'navigation', '--spacecraft', 'a',
+               '--no-metrics').check_ok()
+    s = r.summary
+    assert s['source_truncated'] is True and s['source_error']
+    assert 'truncated' in r.stderr and 'readable prefix' in r.stderr
+    assert 50 < s['n_steps'] < N_STEPS and s['steps_done'] == s['n_steps']
+    assert s['identical'] is True
+    h = r.bag().history('/sc_a/navigation/solution')
+    assert_no_reorder_no_drop(h, STEP_NS, n_steps=s['n_steps'])
+    # nothing readable at all: a clear error, exit status 2
+    bad = tmp_path / 'empty' / 'bag'
+    bad.mkdir(parents=True)
+    (bad / 'bag_0.mcap').write_bytes(data[:100])
+    (bad / 'metadata.yaml').write_text((recorded.bag_dir / 'metadata.yaml').read_text())
+    r2 = replay(tmp_path / 'rp2', bad, '--nodes', 'navigation', '--spacecraft', 'a')
+    assert r2.returncode == 2 and 'carries no parameters (the bag is truncated' in r2.stderr
+    # with the parameters given, it is the missing steps that are reported
+    r3 = replay(tmp_path / 'rp3', bad, '--nodes', 'navigation', '--spacecraft', 'a',
+                *[a for f in recorded.summary['param_files'] for a in ('--params-file', f)])
+    assert r3.returncode == 2 and 'no complete step' in r3.stderr and 'truncated' in r3.stderr
+
+
+def test_replay_rejects_bad_usage(recorded, tmp_path):
+    r = replay(tmp_path / 'a', recorded.bag_dir, '--nodes', 'navigation,guidance')
+    assert r.returncode == 2 and "unknown node kind(s) ['guidance']" in r.stderr
+    r = replay(tmp_path / 'b', recorded.bag_dir, '--nodes', 'dfacs', '--spacecraft', 'd')
+    assert r.returncode == 2 and "spacecraft 'd' is not in the recording" in r.stderr
+    r = replay(tmp_path / 'c', tmp_path / 'nowhere', '--nodes', 'dfacs')
+    assert r.returncode == 2 and 'is not a run directory' in r.stderr
+
+
+def test_killed_run_is_recovered_and_replayable(tmp_path):
+    out = tmp_path / 'killed'
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report')
+    deadline = time.monotonic() + 180
+    progress = out / '.run' / 'progress'
+    pids = {}
+    try:
+        while time.monotonic() < deadline:
+            try:
+                ps = [json.loads(p.read_text()) for p in progress.glob('*.json')]
+            except (OSError, ValueError):
+                ps = []
+            if len(ps) == 14 and min(p['next_step'] for p in ps if p['node'].endswith('/plant')) > 150:
+                pids = {p['node']: p['pid'] for p in ps}
+                break
+            time.sleep(0.2)
+    finally:
+        pids_now = pids or {p['node']: p['pid'] for p in ps}
+        k_kill = max([p['next_step'] for p in ps if p['node'].endswith("/plant")] or [0]) + 100
+        for pid in [proc.pid, *pids_now.values()]:       # everything at once: a power cut
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert pids, 'the run never made progress'
+    try:
+        finish(proc, out, t0, timeout=60)
+    except AssertionError:
+        pass
+    assert not (out / 'bag').exists() and any((out / '.shards').glob('*.mcap'))
+    rec = subprocess.run([str(REPO / 'scripts' / 'bag_recover.sh'), str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert rec.returncode == 0, rec.stderr[-2000:]
+    assert 'complete up to step' in rec.stderr
+    s = json.loads((out / 'summary.json').read_text())
+    # each shard loses at most its unflushed last 64 kB (~100 steps of the largest topics)
+    assert s['status'] == 'recovered' and 30 < s['steps_done'] <= k_kill, (s['steps_done'], k_kill)
+    bag = Bag(out / 'bag')
+    h = bag.history('/sc_a/plant/truth')
+    assert len(h) > 30 and h.steps == list(range(len(h)))
+    # the recovered bag replays: the nodes reproduce what was recorded before the kill
+    r = replay(tmp_path / 'rp', out, '--nodes', 'navigation', '--spacecraft', 'a',
+               '--no-metrics').check_ok()
+    assert r.summary['identical'] is True and r.summary['n_steps'] >= s['steps_done']
