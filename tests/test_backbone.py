@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from gwtest import Bag, run, start
-from gwtest.checks import PER_STEP_TOPICS, assert_every_step, per_step_topics
+from gwtest import Bag, assert_identical_to_reference, assert_no_reorder_no_drop, run, start
+from gwtest.checks import per_step_topics
 from gwtest.runner import finish
 
 DURATION = '30'
@@ -22,13 +22,14 @@ STEP_NS = 100_000_000
 
 
 @pytest.fixture(scope='module')
-def runs(tmp_path_factory):
-    """Four runs of the smoke scenario: distributed seed 1, composed seed 1, distributed
-    seed 2, and two distributed seed-1 runs started at the same time."""
+def runs(tmp_path_factory, gw_run):
+    """Four runs of the smoke scenario: distributed seed 1 (the session's, shared with the
+    replay tests), composed seed 1, distributed seed 2, and two distributed seed-1 runs
+    started at the same time."""
     base = tmp_path_factory.mktemp('backbone')
     out = {}
     common = ('--scenario', 'smoke', '--duration', DURATION, '--no-report')
-    out['dist'] = run(base / 'dist', *common, '--seed', '1').check_ok()
+    out['dist'] = gw_run(*common, '--seed', '1')
     out['composed'] = run(base / 'composed', *common, '--seed', '1', '--layout', 'composed').check_ok()
     out['seed2'] = run(base / 'seed2', *common, '--seed', '2').check_ok()
     t0 = time.monotonic()
@@ -44,8 +45,9 @@ def test_every_step_topic_holds_every_step_in_order(runs):
     bag = r.bag()
     topics = per_step_topics('abc')
     assert set(topics) <= set(bag.topics()), set(topics) - set(bag.topics())
+    bag.load(topics)
     for topic in topics:
-        assert_every_step(bag.history(topic), N_STEPS, STEP_NS)
+        assert_no_reorder_no_drop(bag.history(topic), STEP_NS, n_steps=N_STEPS)
 
 
 def test_summary_accounts_for_every_message(runs):
@@ -67,11 +69,12 @@ def test_summary_accounts_for_every_message(runs):
 
 
 def test_layouts_give_identical_payloads(runs):
-    a = runs['dist'].bag().payloads()
-    b = runs['composed'].bag().payloads()
-    assert set(a) == set(b)
-    for topic in a:
-        assert a[topic] == b[topic], f'{topic} differs between distributed and composed'
+    a, b = runs['dist'].bag(), runs['composed'].bag()
+    assert a.topics() == b.topics()
+    a.load()
+    b.load()
+    for topic in a.topics():
+        assert_identical_to_reference(b.history(topic), a.history(topic))
     assert runs['composed'].summary['layout'] == 'composed'
     assert len({n['pid'] for n in runs['composed'].summary['nodes']}) == 1
 

@@ -6,15 +6,15 @@ import json
 import numpy as np
 import pytest
 
-from gwtest import run
+from gwtest import assert_no_reorder_no_drop, assert_report_matches_summary, wait_for
 
 DURATION = 600.0
+STEP_NS = 100_000_000
 
 
 @pytest.fixture(scope='module')
-def paper(tmp_path_factory):
-    out = tmp_path_factory.mktemp('paper') / 'run'
-    return run(out, '--scenario', 'paper', '--duration', str(DURATION), timeout=1200).check_ok()
+def paper(gw_run):
+    return gw_run('--scenario', 'paper', '--duration', str(DURATION), timeout=1200)
 
 
 def test_paper_loop_metrics_for_every_spacecraft(paper):
@@ -58,6 +58,10 @@ def test_estimate_fed_loop_beats_measurement_fed(paper):
 def test_estimator_converges_and_stays_unit(paper):
     from gw_navigation.analysis import rotvec_errors, spacecraft_series
     for sc in 'abc':
+        nav = paper.history(f'/sc_{sc}/navigation/solution')
+        assert_no_reorder_no_drop(nav, STEP_NS, n_steps=int(DURATION * 10))
+        # valid from the first star tracker sample on (step 0 or 1)
+        assert wait_for(nav, lambda r: bool(r['valid']), within_steps=1).step <= 1
         s = spacecraft_series(paper.bag_dir, sc, 0.1)
         assert s.est_valid[10:].all()
         assert np.allclose(np.linalg.norm(s.q_est, axis=1), 1.0, atol=1e-12)
@@ -83,11 +87,12 @@ def test_report_written(paper):
     # the summary keeps the parameters the run used (the replay of baselines needs them)
     s = json.loads((paper.dir / 'summary.json').read_text())
     assert s['param_files'][-1].endswith('.run/overrides.yaml')
+    # the report's Table 2 is the summary's
+    assert_report_matches_summary(text, s)
 
 
-def test_large_angle_mekf_converges_small_angle_does_not(tmp_path):
-    r = run(tmp_path / 'large', '--scenario', 'large_angle', '--duration', '120',
-            '--spacecraft', 'a', timeout=600).check_ok()
+def test_large_angle_mekf_converges_small_angle_does_not(gw_run):
+    r = gw_run('--scenario', 'large_angle', '--duration', '120', '--spacecraft', 'a', timeout=600)
     x = r.summary['metrics']['spacecraft']['a']
     # ~30 deg from the desired attitude: the MEKF is global and converges ...
     assert max(x['e_e_rad']) < 1.5e-6, x['e_e_rad']

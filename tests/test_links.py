@@ -4,19 +4,25 @@ summary's ``links`` block."""
 import numpy as np
 import pytest
 
-from gwtest import run
+from gwtest import assert_always, assert_no_reorder_no_drop, wait_for
 
 # the sequence A-B, B-C, C-A completes in ~2100 s with the default cone (10 urad); 2400 s
 # leaves every arm established for a while, so "held" means something
 DURATION = 2400.0
 STATE_TRACKING = 7
+STEP_NS = 100_000_000
+
+
+def text(v) -> str:
+    """A decoded string field (bytes from the fast codec, str from rclpy)."""
+    if isinstance(v, (bytes, bytearray)) or hasattr(v, 'tobytes'):
+        v = bytes(v).split(b'\0', 1)[0].decode()
+    return str(v)
 
 
 @pytest.fixture(scope='module')
-def acq(tmp_path_factory):
-    out = tmp_path_factory.mktemp('acq') / 'run'
-    return run(out, '--scenario', 'acquisition', '--duration', str(DURATION),
-               timeout=1800).check_ok()
+def acq(gw_run):
+    return gw_run('--scenario', 'acquisition', '--duration', str(DURATION), timeout=1800)
 
 
 def test_all_three_arms_acquired_in_sequence_and_held(acq):
@@ -53,12 +59,33 @@ def test_all_three_arms_acquired_in_sequence_and_held(acq):
     assert bc_tx['stages_s']['PRE_POINTING'] >= arms['A-B']['established_s'] - 0.05
 
 
+def test_each_link_end_tracks_in_time_and_never_drops(acq):
+    """On the topics: each end of each arm reports TRACKING on its acquisition status
+    topic within the arm's budget after it was scheduled (1200 s: pre-pointing, the whole
+    10 urad spiral, alignment, fine), and from then on the navigation solution shows that
+    bench TRACKING at every step to the end of the run."""
+    arms = acq.summary['links']['arms']
+    for name, a in arms.items():
+        for e in a['ends']:
+            sc = e['spacecraft'].lower()
+            ev = acq.history(f'/sc_{sc}/navigation/acquisition')
+            t0 = e['stages_s']['PRE_POINTING']
+            m = wait_for(ev, lambda r, n=name: text(r['link']) == n and int(r['state']) == STATE_TRACKING,
+                         after_step=int(round(t0 * 10)), within_steps=12000,
+                         what=f'{name} TRACKING')
+            nav = acq.history(f'/sc_{sc}/navigation/solution')
+            b = int(m.record['bench']) - 1
+            assert_always(nav, lambda r: int(r['link_state'][b]) == STATE_TRACKING,
+                          from_step=m.step + 1, what=f'{name} bench {b + 1} TRACKING')
+
+
 def test_link_states_on_the_status_topics(acq):
     bag = acq.bag()
     for sc in 'abc':
         ev = bag.history(f'/sc_{sc}/navigation/acquisition')
         assert len(ev) >= 10
         nav = bag.history(f'/sc_{sc}/navigation/solution')
+        assert_no_reorder_no_drop(nav, STEP_NS, n_steps=int(DURATION * 10))
         last = nav.records[-1]
         assert list(last['link_state']) == [STATE_TRACKING, STATE_TRACKING]
         # laser commands follow the state machine: both lasers on at the end

@@ -9,7 +9,8 @@ import time
 
 import pytest
 
-from gwtest import REPO, Bag, assert_identical_to_reference, assert_no_reorder_no_drop, replay, start
+from gwtest import (REPO, Bag, assert_identical_to_reference, assert_no_reorder_no_drop,
+                    assert_report_matches_summary, replay, start)
 from gwtest.runner import finish
 
 N_STEPS = 300
@@ -86,31 +87,7 @@ def test_changed_parameter_reports_the_metric_difference(recorded, tmp_path):
     assert rep.returncode == 0, rep.stderr[-2000:]
     text = (r.dir / 'report' / 'report.md').read_text()
     assert (r.dir / 'report' / 'fig10_errors_a.png').stat().st_size > 10_000
-    check_report_numbers(text, json.loads((r.dir / 'summary.json').read_text()))
-
-
-def check_report_numbers(text: str, summary: dict) -> None:
-    """The Table 2 rows of report.md (the estimator in the loop: e_e and ERR per axis, and
-    the star tracker's e_m) are the summary's numbers, as printed (4 significant digits,
-    ERR in % with 2 decimals)."""
-    m = summary['metrics']['spacecraft']
-    seen = set()
-    for line in text.splitlines():
-        cells = [c.strip() for c in line.strip().strip('|').split('|')]
-        if len(cells) != 6 or cells[0].lower() not in m:
-            continue
-        x = m[cells[0].lower()]
-        vals = [float(c.replace('%', '').strip()) for c in cells[3:]]
-        if cells[2] == 'ERR' and 'in the loop' in cells[1]:
-            assert vals == [round(100 * e, 2) for e in x['err']], (line, x['err'])
-            seen.add((cells[0], 'err'))
-        elif cells[2].startswith('ē_e') and 'in the loop' in cells[1]:
-            assert vals == [float(f'{e:.3e}') for e in x['e_e_rad']], (line, x['e_e_rad'])
-            seen.add((cells[0], 'e_e'))
-        elif cells[2].startswith('ē_m'):
-            assert vals == [float(f'{e:.3e}') for e in x['e_m_rad']], (line, x['e_m_rad'])
-            seen.add((cells[0], 'e_m'))
-    assert len(seen) == 3 * len(m), f'Table 2 rows missing from report.md: {sorted(seen)}'
+    assert_report_matches_summary(text, json.loads((r.dir / 'summary.json').read_text()))
 
 
 def test_truncated_bag_replays_its_readable_prefix(recorded, tmp_path):

@@ -9,7 +9,7 @@
   (the in-plane / out-of-plane PAA themselves, ``paa.paam_angles``).
 - These move slowly (~2e-7 rad/s): they are evaluated on a fixed grid of anchor times
   (``navigation.guidance.anchor_s``) and interpolated in between (slerp / linear), which is
-  exact to ~1e-15 rad and makes them cheap per step; the grid is the same in every process
+  exact to ~1e-12 rad (measured ~5e-13) and makes them cheap per step; the grid is the same in every process
   layout.
 - Pointing error from the attitude (eqs 12-14): rotation vector of q_ref* (x) q_est and
   alpha_est - alpha_ref. From angles of arrival on both benches (eqs 15-18): the same

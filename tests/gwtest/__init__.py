@@ -13,8 +13,9 @@ from .runner import REPO, Run, replay, run, start
 from .bagview import Bag, History
 from .checks import (Match, assert_always, assert_close_to_reference, assert_every_step,
                      assert_identical_to_reference, assert_never, assert_no_reorder_no_drop,
-                     wait_for)
+                     assert_report_matches_summary, wait_for)
 
 __all__ = ['REPO', 'Run', 'run', 'replay', 'start', 'Bag', 'History', 'Match', 'wait_for',
            'assert_always', 'assert_never', 'assert_no_reorder_no_drop', 'assert_every_step',
-           'assert_close_to_reference', 'assert_identical_to_reference']
+           'assert_close_to_reference', 'assert_identical_to_reference',
+           'assert_report_matches_summary']

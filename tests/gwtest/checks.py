@@ -8,7 +8,8 @@ deterministic, so "within N steps" has one answer whatever the machine's load.
 - :func:`assert_no_reorder_no_drop` — one message per step, in order, stamped with the step's
   simulated time (``assert_every_step`` additionally requires exactly ``n_steps``);
 - :func:`assert_close_to_reference` — a field within tolerance of the same topic in a
-  reference bag, step by step; :func:`assert_identical_to_reference` — bit for bit.
+  reference bag, step by step; :func:`assert_identical_to_reference` — bit for bit;
+- :func:`assert_report_matches_summary` — report.md's Table 2 rows are summary.json's numbers.
 
 A failing assertion says what it looked for, where, and what it saw instead (the closest
 value, the first offending step).
@@ -190,3 +191,27 @@ def assert_identical_to_reference(history, reference) -> None:
                                  'differs from the reference')
     if len(history) != len(reference):
         raise AssertionError(f'{history.topic}: {len(history)} messages, reference has {len(reference)}')
+
+
+def assert_report_matches_summary(text: str, summary: dict) -> None:
+    """The Table 2 rows of report.md (the estimator in the loop: e_e and ERR per axis, and
+    the star tracker's e_m) are the summary's numbers, as printed (4 significant digits,
+    ERR in % with 2 decimals)."""
+    m = summary['metrics']['spacecraft']
+    seen = set()
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if len(cells) != 6 or cells[0].lower() not in m:
+            continue
+        x = m[cells[0].lower()]
+        vals = [float(c.replace('%', '').strip()) for c in cells[3:]]
+        if cells[2] == 'ERR' and 'in the loop' in cells[1]:
+            assert vals == [round(100 * e, 2) for e in x['err']], (line, x['err'])
+            seen.add((cells[0], 'err'))
+        elif cells[2].startswith('ē_e') and 'in the loop' in cells[1]:
+            assert vals == [float(f'{e:.3e}') for e in x['e_e_rad']], (line, x['e_e_rad'])
+            seen.add((cells[0], 'e_e'))
+        elif cells[2].startswith('ē_m'):
+            assert vals == [float(f'{e:.3e}') for e in x['e_m_rad']], (line, x['e_m_rad'])
+            seen.add((cells[0], 'e_m'))
+    assert len(seen) == 3 * len(m), f'Table 2 rows missing from report.md: {sorted(seen)}'

@@ -380,7 +380,8 @@ def main(argv=None) -> int:
     k_done, t_first, t_last = sup.loop_times()
     cpu_self, rss_self = own_usage()
     summary = {
-        'status': outcome.status, 'errors': outcome.errors, 'kind': 'replay',
+        'status': outcome.status, 'errors': outcome.errors, 'warnings': outcome.warnings,
+        'kind': 'replay',
         'scenario': f'replay of {lp.get("scenario", {}).get("name", "a run")} ({",".join(roles)})',
         'seed': base.get('sim', {}).get('seed'), 'layout': 'replay',
         'source_bag': str(bag), 'source_run': str(src_run) if src_run else None,
@@ -422,6 +423,8 @@ def main(argv=None) -> int:
     if lock_fd is not None:
         import os
         os.close(lock_fd)
+    for w in outcome.warnings:
+        print(f'gw_replay: warning: {w}', file=sys.stderr)
     if outcome.status == 'ok':
         print(f'gw_replay: done: {summary["sim_s"]:.1f} s replayed in {outcome.wall_s:.1f} s; '
               f'outputs {"identical" if summary["identical"] else "DIFFERENT"}; {out / "summary.json"}',

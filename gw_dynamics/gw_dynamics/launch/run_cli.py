@@ -156,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {
         'status': outcome.status,
         'errors': outcome.errors,
+        'warnings': outcome.warnings,
         'scenario': name,
         'scenario_file': str(scen),
         'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')],
@@ -194,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     if lock_fd is not None:
         os.close(lock_fd)
 
+    for w in outcome.warnings:
+        print(f'gw_run: warning: {w}', file=sys.stderr)
     if outcome.status == 'ok':
         print(f'gw_run: done: {sim_s:.1f} s simulated in {outcome.wall_s:.1f} s '
               f'(real-time factor {summary["real_time_factor"]}x, loop '

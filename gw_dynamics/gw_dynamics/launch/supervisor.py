@@ -26,6 +26,7 @@ from .spec import NodeSpec, write_spec
 
 GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
 GRACE_TERM_S = 5.0        # SIGTERM -> SIGKILL
+EXIT_GRACE_S = 15.0       # a process whose nodes all finished must exit within this
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'gw_pointing_domains'
 DOMAIN_RANGE = range(1, 101)
 
@@ -42,6 +43,8 @@ class Child:
     cpu_s: float = 0.0
     maxrss_kb: int = 0
     t_end: float = 0.0
+    t_done: float | None = None       # when all its nodes reported done
+    hung_at_exit: bool = False        # killed by us after finishing (data complete)
 
     @property
     def alive(self) -> bool:
@@ -52,6 +55,7 @@ class Child:
 class Outcome:
     status: str                       # ok | failed | interrupted
     errors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
     wall_s: float = 0.0
     cpu_s: float = 0.0
     peak_rss_kb: int = 0
@@ -204,7 +208,7 @@ class Supervisor:
             now = time.monotonic()
             if not any(c.alive for c in self.children):
                 break
-            failed = [c for c in self.children if not c.alive and
+            failed = [c for c in self.children if not c.alive and not c.hung_at_exit and
                       (c.signal is not None or c.exit_code not in (0, None))]
             faults = self.faults()
             if (failed or faults) and first_failure is None:
@@ -226,20 +230,48 @@ class Supervisor:
             if now - last_print > 2.0:
                 self._print_progress()
                 last_print = now
+            if first_failure is None:
+                self._kill_hung_at_exit(now)
             time.sleep(0.05)
         self._stop_all()
         self._print_progress(final=True)
         if status == 'ok':
-            bad = [c for c in self.children if c.signal is not None or c.exit_code != 0]
+            bad = [c for c in self.children if not c.hung_at_exit and
+                   (c.signal is not None or c.exit_code != 0)]
             if bad or self.faults():
                 status = 'failed'
         if status == 'failed':
             errors = self.diagnose() + errors
         out = Outcome(status, errors)
+        out.warnings = [f'{c.label} did not exit within {EXIT_GRACE_S:.0f} s after its last step '
+                        '(middleware teardown); killed; its data are complete'
+                        for c in self.children if c.hung_at_exit]
         out.wall_s = time.monotonic() - self.t0
         out.cpu_s = sum(c.cpu_s for c in self.children)
         out.peak_rss_kb = max((c.maxrss_kb for c in self.children), default=0)
         return out
+
+    def _kill_hung_at_exit(self, now: float) -> None:
+        """A process whose nodes all reported done (shards closed) but that does not exit
+        (Fast DDS can spin in its participant teardown) is killed after EXIT_GRACE_S: the
+        run's data are complete, the run is not failed for it (a warning says so)."""
+        prog = None
+        for c in self.children:
+            if not c.alive:
+                continue
+            if c.t_done is None:
+                if prog is None:
+                    prog = self.progress()
+                if all(prog.get(f, {}).get('done') and prog.get(f, {}).get('closed')
+                       for f in c.fqns):
+                    c.t_done = now
+            elif now - c.t_done > EXIT_GRACE_S:
+                c.hung_at_exit = True
+                self._our_signals.add(signal.SIGKILL)
+                try:
+                    os.kill(c.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
 
     def publisher_of(self, topic: str) -> str | None:
         return publisher_of(topic)

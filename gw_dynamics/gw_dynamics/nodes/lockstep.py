@@ -216,6 +216,7 @@ class StepNode(Node):
         self.started = not self.TIME_MASTER
         self.ready_sent = False
         self.done = False
+        self.closed = False            # shard closed: everything this node has is on disk
         self.fault: NodeFault | None = None
         self._t_created = time.monotonic()
         self._t_progress = time.monotonic()
@@ -389,7 +390,8 @@ class StepNode(Node):
                                    'n_steps': self.ctx.clock.n_steps, 'done': self.done,
                                    'started': self.started, 'pid': os.getpid(),
                                    'wall_started': self.wall_started,
-                                   'wall_done': self.wall_done}))
+                                   'wall_done': self.wall_done,
+                                   'closed': self.closed}))
         os.replace(tmp, d / f'{_file_name(self.fqn)}.json')
 
     def close(self, reason: str = '') -> None:
@@ -400,6 +402,9 @@ class StepNode(Node):
                 extra['stopped'] = reason
             self.shard.close(extra)
             self.shard = None
+        self.closed = True
+        if self.done:
+            self._write_progress(force=True)
 
 
 class ModuleNode(StepNode):
