@@ -422,4 +422,4 @@ def axis_dict(values) -> dict:
 
 
 __all__ = ['run_metrics', 'replay_estimators', 'baseline_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
-           'load_topics', 'math']
+           'load_topics']

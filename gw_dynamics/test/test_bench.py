@@ -1,0 +1,79 @@
+"""The pure helpers of scripts/bench.sh (gw_dynamics.bench): results from run summaries,
+the JSON object, the table, the options."""
+import json
+
+import pytest
+
+from gw_dynamics import bench as B
+
+
+def fake_summary(layout, rtf, loop_rtf, lost=None):
+    return {
+        'status': 'ok', 'errors': [], 'layout': layout, 'sim_s': 50.0, 'n_steps': 500,
+        'steps_done': 500, 'real_time_factor': rtf, 'loop_real_time_factor': loop_rtf,
+        'wall_s': 50.0 / rtf, 'loop_wall_s': 50.0 / loop_rtf, 'cpu_s': 80.0, 'peak_rss_kb': 300_000,
+        'processes': [{'process': 'p1', 'max_rss_kb': 100_000}, {'process': 'p2', 'max_rss_kb': 300_000}],
+        'bag': {'message_count': 9000, 'lost': lost or {}},
+    }
+
+
+def test_ros_result_from_a_summary():
+    r = B.ros_result(fake_summary('distributed', 2.0, 2.5, {'/sc_a/nav': 2, '/clock': 1}), 31.23456)
+    assert r['rtf'] == 2.0 and r['loop_rtf'] == 2.5
+    assert r['wall_s'] == 25.0 and r['loop_wall_s'] == 20.0 and r['cpu_s'] == 80.0
+    assert r['peak_rss_kb'] == 300_000 and r['sum_rss_kb'] == 400_000 and r['processes'] == 2
+    assert r['lost_messages'] == 3 and r['lost_topics'] == {'/sc_a/nav': 2, '/clock': 1}
+    assert r['outer_wall_s'] == 31.235
+    r = B.ros_result({'status': 'failed', 'layout': 'composed'})        # a broken run
+    assert r['rtf'] is None and r['lost_messages'] is None and r['sum_rss_kb'] is None
+
+
+def test_kernel_result_and_split():
+    r = B.kernel_result(50.0, 500, 1.0, 4.0, 4.5, 200_000,
+                        {'plant': 2.0, 'sensors': 0.5, 'navigation': 1.0, 'dfacs': 0.3,
+                         'link_delay': 0.1})
+    assert r['rtf'] == 10.0 and r['loop_rtf'] == 12.5 and r['wall_s'] == 5.0
+    sp = r['step_split']
+    assert sp['plant'] == {'s': 2.0, 'us_per_step': 4000.0, 'fraction': 0.5}
+    assert sp['kernel_loop']['s'] == pytest.approx(0.1)
+    assert sum(v['fraction'] for v in sp.values()) == pytest.approx(1.0)
+    assert 'step_split' not in B.kernel_result(50.0, 500, 1.0, 4.0, 4.5, 1)
+
+
+def test_assemble_and_table():
+    res = {'distributed': B.ros_result(fake_summary('distributed', 1.5, 1.8, {'/x': 4})),
+           'composed': B.ros_result(fake_summary('composed', 3.0, 4.0)),
+           'kernel': B.kernel_result(50.0, 500, 1.0, 4.0, 4.5, 200_000, {'plant': 1.0})}
+    machine = {'nproc': 2, 'cpu_model': 'Test CPU', 'loadavg_at_start': [0.1, 0.2, 0.3]}
+    rep = B.assemble(res, 50.0, machine, scenario='paper', seed=3, spacecraft=['a'])
+    assert rep['distributed_rtf'] == 1.5 and rep['distributed_loop_rtf'] == 1.8
+    assert rep['composed_rtf'] == 3.0 and rep['kernel_rtf'] == 12.5 and rep['kernel_total_rtf'] == 10.0
+    assert rep['wall_s'] == {'distributed': 50 / 1.5, 'composed': 50 / 3.0, 'kernel': 5.0}
+    assert rep['cpu_s']['kernel'] == 4.5 and rep['peak_rss_kb']['kernel'] == 200_000
+    assert rep['lost_messages'] == {'distributed': 4, 'composed': 0, 'kernel': 0}
+    assert rep['duration_s'] == 50.0 and rep['machine']['nproc'] == 2
+    assert 'plant' in rep['kernel_step_split']
+    json.dumps(rep)                                                    # serialisable
+    t = B.format_table(rep)
+    lines = t.splitlines()
+    rows = {ln.split()[0]: ln.split() for ln in lines
+            if len(ln.split()) == 12 and ln.split()[0] in B.LAYOUTS}
+    assert list(rows) == ['distributed', 'composed', 'kernel']
+    assert rows['composed'][2:4] == ['3.00', '4.00'] and rows['kernel'][3] == '12.50'
+    assert rows['distributed'][-1] == '4'
+    assert 'Test CPU' in t and 'us/step' in t
+    # a subset of layouts: the others are None in the object and absent from the table
+    rep = B.assemble({'kernel': res['kernel']}, 50.0, machine)
+    assert rep['distributed_rtf'] is None and rep['composed_rtf'] is None
+    assert 'distributed' not in B.format_table(rep)
+
+
+def test_parse_options():
+    a = B.parse(['--duration', '50', '--layouts', 'kernel,composed', '--spacecraft', 'a,b'])
+    assert a.duration == 50.0 and a.layouts == ['kernel', 'composed'] and a.spacecraft == ['a', 'b']
+    a = B.parse([])
+    assert a.duration == B.DEFAULT_DURATION_S and a.layouts == list(B.LAYOUTS) and a.spacecraft is None
+    with pytest.raises(SystemExit):
+        B.parse(['--layouts', 'kernel,bogus'])
+    with pytest.raises(SystemExit):
+        B.parse(['--duration', '0'])

@@ -1,0 +1,114 @@
+"""The Monte Carlo driver (gw_navigation.monte_carlo): the statistics over seeds against
+numpy by hand, the kernel-to-Series adapter against the arrays analysis reads from a bag,
+and a short two-seed run (finite metrics, seeds differ, a repeated seed repeats exactly)."""
+import math
+
+import numpy as np
+import pytest
+
+from gw_navigation import monte_carlo as M
+from gw_navigation.analysis import AXES, spacecraft_series
+
+
+def fake_seed(seed, rng, missing=False):
+    def three():
+        return [float(x) for x in rng.normal(0.8, 0.05, 3)]
+    scs = {}
+    for sc in ('a', 'b'):
+        scs[sc] = {'err': three(), 'e_e_rad': [float(x) for x in rng.uniform(5e-7, 1e-6, 3)],
+                   'e_m_rad': [float(x) for x in rng.uniform(4e-6, 6e-6, 3)],
+                   'control_error': {'rms_rad': [float(x) for x in rng.uniform(1e-6, 2e-6, 3)]}}
+    if missing:
+        scs['a']['err'][1] = None              # a NaN turned None by jsonable
+        del scs['b']
+    return {'seed': seed, 'spacecraft': scs}
+
+
+def test_aggregate_against_numpy():
+    rng = np.random.default_rng(7)
+    runs = [fake_seed(s, rng, missing=(s == 3)) for s in range(1, 12)]
+    agg = M.aggregate(runs)
+    assert set(agg) == {'a', 'b'}
+    for sc in ('a', 'b'):
+        for q, get in (('err', lambda m: m['err']), ('e_e_rad', lambda m: m['e_e_rad']),
+                       ('e_m_rad', lambda m: m['e_m_rad']),
+                       ('control_rms_rad', lambda m: m['control_error']['rms_rad'])):
+            for i, a in enumerate(AXES):
+                vals = [get(r['spacecraft'][sc])[i] for r in runs if sc in r['spacecraft']]
+                v = np.array([x for x in vals if x is not None])
+                d = agg[sc][q][a]
+                assert d['n'] == len(v)
+                assert d['n_missing'] == len(runs) - len(v)
+                assert d['mean'] == pytest.approx(v.sum() / len(v), rel=1e-12)
+                sd = math.sqrt(((v - v.mean()) ** 2).sum() / (len(v) - 1))
+                assert d['std'] == pytest.approx(sd, rel=1e-12)
+                assert d['min'] == v.min() and d['max'] == v.max()
+                s = np.sort(v)
+                for p in M.PERCENTILES:
+                    # linear interpolation between order statistics at rank p/100 (n - 1)
+                    h = p / 100 * (len(s) - 1)
+                    lo = math.floor(h)
+                    hi = min(lo + 1, len(s) - 1)
+                    want = s[lo] + (h - lo) * (s[hi] - s[lo])
+                    assert d[f'p{p}'] == pytest.approx(want, rel=1e-12)
+    # the value missing on seed 3 (sc a, ERR y) and the absent spacecraft b of seed 3
+    assert agg['a']['err']['y']['n'] == 10 and agg['a']['err']['x']['n'] == 11
+    assert agg['b']['err']['x']['n'] == 10
+
+
+def test_describe_edge_cases():
+    one = M.describe([0.5])
+    assert one['mean'] == 0.5 and one['std'] is None and one['p5'] == one['p95'] == 0.5
+    none = M.describe([None, float('nan')])
+    assert none['n'] == 0 and none['n_missing'] == 2 and none['mean'] is None
+    assert M.jsonable({'x': [np.float64('nan'), np.int64(3), np.bool_(True)]}) == \
+        {'x': [None, 3, True]}
+
+
+def test_series_recorder_gives_the_bag_arrays(tmp_path):
+    """The adapter builds, from the kernel's records, exactly the arrays
+    analysis.spacecraft_series reads from a bag of the same records."""
+    from gw_dynamics.bag import ShardWriter, merge_shards
+    from gw_dynamics.codec import codec_for
+    from gw_dynamics.kernel import Kernel
+    k = Kernel(M.param_files('paper'), M.kernel_overrides(5, 30.0), ['a'])
+    rec = M.SeriesRecorder(['a'])
+    shard = ShardWriter(tmp_path / 'shards' / 'kernel.mcap', '/kernel')
+    want = ('/sc_a/plant/truth', '/sc_a/sensors/frame', '/sc_a/navigation/solution')
+
+    def record(topic, t_ns, arr, typ):
+        rec(topic, t_ns, arr, typ)
+        if topic in want:
+            shard.add_topic(topic, typ)
+            shard.write(topic, t_ns, codec_for(typ).encode(t_ns, arr, 'J2000'))
+    k.run_loop(None, record)
+    shard.close()
+    merge_shards([tmp_path / 'shards' / 'kernel.mcap'], tmp_path / 'bag')
+    from_bag = spacecraft_series(tmp_path / 'bag', 'a', k.run.clock.dt_s)
+    mine = rec.series('a', k.run.clock.dt_s)
+    assert len(mine.t_s) == k.run.clock.n_steps
+    for f in from_bag.__dataclass_fields__:
+        assert np.array_equal(getattr(mine, f), getattr(from_bag, f)), f
+
+
+def _metrics(r):
+    m = r['spacecraft']['a']
+    return [*m['err'], *m['e_e_rad'], *m['e_m_rad']]
+
+
+def test_short_monte_carlo_is_finite_seeded_and_deterministic():
+    res = M.run_monte_carlo([1, 2, 1], 30.0, 'paper', ['a'], jobs=2)
+    assert res['seeds'] == [1, 2, 1] and res['spacecraft'] == ['a']
+    r1, r2, r1b = res['per_seed']
+    assert [r['seed'] for r in res['per_seed']] == [1, 2, 1]
+    assert r1['n_steps'] == 300 and r1['settle_s'] == 15.0        # min(100 s, half the run)
+    for r in (r1, r2):
+        v = _metrics(r)
+        assert all(x is not None and math.isfinite(x) for x in v)
+        assert all(0.0 < x < 1.0 for x in r['spacecraft']['a']['err'])
+    assert _metrics(r1) != _metrics(r2)
+    assert all(a != b for a, b in zip(_metrics(r1), _metrics(r2)))
+    assert r1b['spacecraft'] == r1['spacecraft']                  # bit for bit
+    assert res['aggregate']['a']['err']['x']['n'] == 3
+    md = M.to_markdown(res)
+    assert '| A | ERR | x |' in md and md.count('| 1 | A | mekf |') == 2
