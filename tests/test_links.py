@@ -61,15 +61,16 @@ def test_all_three_arms_acquired_in_sequence_and_held(acq):
 
 def test_each_link_end_tracks_in_time_and_never_drops(acq):
     """On the topics: each end of each arm reports TRACKING on its acquisition status
-    topic within the arm's budget after it was scheduled (1200 s: pre-pointing, the whole
-    10 urad spiral, alignment, fine), and from then on the navigation solution shows that
-    bench TRACKING at every step to the end of the run."""
+    topic within the arm's budget after the arm was scheduled (its transmitter left IDLE;
+    1200 s: pre-pointing, the spiral, alignment, fine), and from then on the navigation
+    solution shows that bench TRACKING at every step to the end of the run."""
     arms = acq.summary['links']['arms']
     for name, a in arms.items():
+        tx = next(e for e in a['ends'] if e['role'] == 'transmitter')
+        t0 = tx['stages_s']['PRE_POINTING']
         for e in a['ends']:
             sc = e['spacecraft'].lower()
             ev = acq.history(f'/sc_{sc}/navigation/acquisition')
-            t0 = e['stages_s']['PRE_POINTING']
             m = wait_for(ev, lambda r, n=name: text(r['link']) == n and int(r['state']) == STATE_TRACKING,
                          after_step=int(round(t0 * 10)), within_steps=12000,
                          what=f'{name} TRACKING')

@@ -66,6 +66,7 @@ class AcqParams:
     stare_timeout_s: float         # receiver gives up after this
     max_attempts: int
     cone_growth: float             # the cone of a retry, relative to the previous one
+    max_turn_radps: float = math.inf   # cap of the spiral's angular rate about its centre
 
     @classmethod
     def from_params(cls, p) -> 'AcqParams':
@@ -90,10 +91,34 @@ class AcqParams:
             fine_rad=g('fine_rad', positive=True), fine_s=g('fine_s', min=0.0),
             stare_timeout_s=g('stare_timeout_s', positive=True),
             max_attempts=get_int(p, 'navigation.acquisition.max_attempts', min=1),
-            cone_growth=g('cone_growth', min=1.0))
+            cone_growth=g('cone_growth', min=1.0),
+            max_turn_radps=get_float(p, 'navigation.acquisition.max_turn_radps', math.inf,
+                                     positive=True))
+
+    @property
+    def _inner(self) -> tuple[float, float, float]:
+        """(radius, arc length, time) where the spiral's turn rate speed / r falls to
+        ``max_turn_radps``: inside it the spiral turns at that rate (slower than ``speed``,
+        so every point is lit longer), outside it runs at ``speed``."""
+        r_c = self.speed_radps / self.max_turn_radps
+        b = self.pitch_rad / (2 * math.pi)
+        return r_c, spiral_length(r_c, self.pitch_rad), (r_c / b) / self.max_turn_radps
+
+    def spiral_at(self, t: float) -> tuple[float, float]:
+        """(radius, angle) of the scan t seconds after it started."""
+        if t <= 0:
+            return 0.0, 0.0
+        r_c, s_c, t_c = self._inner
+        if t < t_c:
+            phi = self.max_turn_radps * t
+            return self.pitch_rad / (2 * math.pi) * phi, phi
+        return spiral_point(s_c + self.speed_radps * (t - t_c), self.pitch_rad)
 
     def scan_duration(self, cone: float) -> float:
-        return spiral_length(cone, self.pitch_rad) / self.speed_radps
+        r_c, s_c, t_c = self._inner
+        if cone <= r_c:
+            return (cone / (self.pitch_rad / (2 * math.pi))) / self.max_turn_radps
+        return t_c + (spiral_length(cone, self.pitch_rad) - s_c) / self.speed_radps
 
 
 def spiral_length(r_max: float, pitch: float) -> float:
@@ -280,7 +305,7 @@ class LinkEnd:
         """(in-plane, out-of-plane) offset of the desired axis while scanning [rad]."""
         if self.state != SCANNING:
             return 0.0, 0.0
-        r, phi = spiral_point(self.p.speed_radps * max(t - self.t_state, 0.0), self.p.pitch_rad)
+        r, phi = self.p.spiral_at(t - self.t_state)
         r = min(r, self.cone)
         return r * math.cos(phi), r * math.sin(phi)
 

@@ -97,7 +97,31 @@ def test_spiral_length_is_the_arc_length_and_spiral_point_inverts_it(ap):
         assert A.spiral_length(r, ap.pitch_rad) == pytest.approx(s, rel=1e-10)
     # the end of the spiral is the edge of the cone
     assert A.spiral_point(length, ap.pitch_rad)[0] == pytest.approx(ap.cone_rad, rel=1e-10)
-    assert ap.scan_duration(ap.cone_rad) == pytest.approx(length / ap.speed_radps, rel=1e-14)
+    # uncapped, the scan runs at `speed` all along; capped, the inner turns at the turn rate
+    import dataclasses
+    free = dataclasses.replace(ap, max_turn_radps=math.inf)
+    assert free.scan_duration(ap.cone_rad) == pytest.approx(length / ap.speed_radps, rel=1e-14)
+    r_c = ap.speed_radps / ap.max_turn_radps
+    assert r_c < ap.cone_rad
+    t_c = r_c / b / ap.max_turn_radps
+    assert ap.scan_duration(ap.cone_rad) == pytest.approx(
+        t_c + (length - A.spiral_length(r_c, ap.pitch_rad)) / ap.speed_radps, rel=1e-12)
+
+
+def test_the_spiral_turn_rate_is_capped_and_the_path_continuous(ap):
+    """Inside r_c = speed / max_turn the spiral turns at max_turn (not speed / r, which
+    grows without bound at the centre); outside it runs at speed; the two join without a
+    jump of position or speed."""
+    dt = 0.1
+    t = np.arange(0.0, ap.scan_duration(ap.cone_rad), dt)
+    rp = np.array([ap.spiral_at(float(x)) for x in t])
+    xy = np.c_[rp[:, 0] * np.cos(rp[:, 1]), rp[:, 0] * np.sin(rp[:, 1])]
+    turn = np.diff(rp[:, 1]) / dt
+    assert turn.max() <= ap.max_turn_radps * (1 + 1e-9)
+    v = np.hypot(*np.diff(xy, axis=0).T) / dt
+    assert v.max() <= ap.speed_radps * 1.001                     # never faster than speed
+    assert np.abs(np.diff(v)).max() < 1e-3 * ap.speed_radps       # no jump at r_c
+    assert np.all(np.diff(rp[:, 0]) >= 0)
 
 
 def test_adjacent_turns_of_the_scan_are_one_pitch_apart(ap):
@@ -137,8 +161,9 @@ def test_spiral_covers_the_whole_cone_without_gaps_larger_than_the_divergence(p,
 
 
 def test_every_point_of_the_cone_stays_lit_for_the_round_trip(p, ap):
-    """dwell: the spiral advances one divergence every dwell_s, so a point on the path stays
-    within one divergence of the axis for 2 dwell_s = 20 s (the config's "~2 x 10 s");
+    """dwell: the spiral advances one divergence every dwell_s (slower inside the radius
+    where its turn rate is capped), so a point on the path stays within one divergence of the
+    axis for 2 theta / (local speed) >= 2 dwell_s = 20 s (the config's "~2 x 10 s");
     and every point of the cone (the worst ones too, between turns and at the rim) stays in
     the part of the beam the CCD can detect for at least the round trip 2 L / c (the
     longest arm of the year, 3.014e9 m), in a single pass."""
@@ -150,8 +175,10 @@ def test_every_point_of_the_cone_stays_lit_for_the_round_trip(p, ap):
     d0 = np.hypot(*(path - path[i0]).T)
     lit = t[d0 < theta]
     lit = lit[np.abs(lit - t[i0]) < 4 * acq['dwell_s']]     # this pass only (turns are 1 pitch apart)
-    assert lit.max() - lit.min() == pytest.approx(2 * acq['dwell_s'] / acq['dwell_divergences'],
-                                                  abs=2 * DT)
+    v_local = np.hypot(*(path[i0 + 1] - path[i0 - 1])) / (2 * DT)
+    assert v_local <= ap.speed_radps * (1 + 1e-6)
+    assert lit.max() - lit.min() == pytest.approx(2 * theta / v_local, rel=0.02)
+    assert lit.max() - lit.min() >= 2 * acq['dwell_s'] / acq['dwell_divergences'] - 2 * DT
     # detection radius: received power 2 P / (pi (theta L)^2) exp(-2 (off/theta)^2) x aperture
     # above the CCD threshold, and within the link's max offset
     arm = 3.014e9
@@ -259,7 +286,7 @@ def test_transmitter_runs_the_documented_sequence_with_its_laser():
     d.run(250.0)                                 # scanning, nothing seen
     assert d.end.state == A.SCANNING and d.lasers(t_scan, d.t) == {True}
     r = math.hypot(*d.end.scan_offset(d.t - DT))
-    assert r == pytest.approx(A.spiral_point(ap.speed_radps * (d.t - DT - t_scan), ap.pitch_rad)[0])
+    assert r == pytest.approx(ap.spiral_at(d.t - DT - t_scan)[0])
     off = d.end.desired_offset(d.t - DT)         # ground-navigation direction + spiral
     du, dw = d.end.scan_offset(d.t - DT)
     np.testing.assert_allclose(off, d.end.ground_err + [du, dw], rtol=0, atol=1e-18)
@@ -524,7 +551,9 @@ def test_the_scan_the_navigation_module_commands_covers_the_cone():
     whole scan, must cover the uncertainty cone with no point further than one divergence
     from it (as the spiral it is given does, test above)."""
     path, ground = [], None
-    for t, m, nav, axes, v, _ in ideal_follower(0, int(880.0 / DT)):
+    ap0 = A.AcqParams.from_params(params())
+    # pre-pointing (~340 s) + the whole spiral + 40 s, until FAILED
+    for t, m, nav, axes, v, _ in ideal_follower(0, int((400.0 + ap0.scan_duration(ap0.cone_rad) + 80.0) / DT)):
         end = nav.acq[0]
         if end.state == A.FAILED:
             break
@@ -551,7 +580,7 @@ def test_an_established_link_stays_tracking_while_the_next_arm_is_acquired():
     (pre-pointing, then the spiral, which turns the whole spacecraft). B2 must stay
     TRACKING with its laser on and its axis on A's beam."""
     states, lasers, aoa, off1 = [], [], [], []
-    t_end = 250.0
+    t_end = 400.0
     for t, m, nav, axes, v, a in ideal_follower(1, int(t_end / DT), beam_from=(2, 30.0)):
         states.append(tuple(int(x) for x in m['link_state']))
         lasers.append(tuple(bool(x) for x in m['laser_cmd']))
