@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import heapq
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator

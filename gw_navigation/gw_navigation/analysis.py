@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 from scipy import signal, stats
 
-from gw_dynamics import quaternion as Q
 from gw_dynamics.bag import bag_types, read_bag
 from gw_dynamics.codec import codec_for
 
