@@ -172,3 +172,13 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
     r = replay(tmp_path / 'rp', out, '--nodes', 'navigation', '--spacecraft', 'a',
                '--no-metrics').check_ok()
     assert r.summary['identical'] is True and r.summary['n_steps'] >= s['steps_done']
+
+
+def test_realtime_replay_is_paced_and_identical(recorded, tmp_path):
+    """--realtime: the player waits for the wall time of each step (a lower bound on the
+    wall time, not a timing measurement); the outputs are the same bytes."""
+    r = replay(tmp_path / 'rt', recorded.bag_dir, '--nodes', 'dfacs', '--spacecraft', 'a',
+               '--duration', '3', '--realtime', '--no-metrics').check_ok()
+    s = r.summary
+    assert s['n_steps'] == s['steps_done'] == 30 and s['identical'] is True
+    assert s['wall_s'] >= 3.0
