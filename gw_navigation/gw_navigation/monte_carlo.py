@@ -219,6 +219,17 @@ def warm_ephemeris(files, duration_s: float, overrides: dict | None = None) -> N
     ephemeris_for(p, RunInfo(p).clock)
 
 
+def _die_with_parent() -> None:
+    """Worker initializer: Linux sends the worker SIGTERM when the parent dies (an
+    interrupted or killed Monte Carlo leaves no orphan seeds running)."""
+    import ctypes
+    import signal
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
 def run_monte_carlo(seeds, duration_s: float = DEFAULT_DURATION_S, scenario: str = 'paper',
                     spacecraft: list[str] | None = None, jobs: int = 2,
                     overrides: dict | None = None, params_files=(), progress=None) -> dict:
@@ -248,7 +259,8 @@ def run_monte_carlo(seeds, duration_s: float = DEFAULT_DURATION_S, scenario: str
     else:
         from gw_navigation import monte_carlo as mod  # noqa: PLW0406 - workers import it by name
         warm_ephemeris(files, duration_s, overrides)
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context('spawn')) as ex:
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context('spawn'),
+                                 initializer=mod._die_with_parent) as ex:
             futs = {ex.submit(mod._run_seed_kw, kw): i for i, kw in enumerate(kws)}
             for done, f in enumerate(as_completed(futs), 1):
                 results[futs[f]] = f.result()
