@@ -13,7 +13,6 @@ import json
 import math
 import signal
 import sys
-import time
 from pathlib import Path
 
 import yaml
@@ -180,16 +179,14 @@ def build_specs(nodes, files: list[Path], overrides_file: Path) -> list[S.NodeSp
         specs.append(S.NodeSpec(role, sc, role, f'/sc_{sc}' if sc else '/', exe, entry))
     pkg, exe, entry = S.ROLES['player']
     specs.append(S.NodeSpec('player', None, 'player', '/', exe, entry))
-    for s in specs:
-        args = ['--ros-args', '-r', f'__ns:={s.namespace}', '-r', f'__node:={s.name}']
-        for f in list(files) + [overrides_file]:
-            args += ['--params-file', str(f)]
-        s.ros_args = args
+    S.set_ros_args(specs, list(files) + [overrides_file])
     return specs
 
 
 class ReplaySupervisor(Supervisor):
     """Progress is the player's: the steps every replayed node has answered."""
+
+    LABEL = 'gw_replay'
 
     def __init__(self, *a, played: list[str], **kw):
         super().__init__(*a, **kw)
@@ -203,17 +200,6 @@ class ReplaySupervisor(Supervisor):
 
     def publisher_of(self, topic):
         return '/player' if topic in self.played else super().publisher_of(topic)
-
-    def _print_progress(self, final=False):
-        if self.quiet and not final:
-            return
-        k, t0, t1 = self.loop_times()
-        sim_s = k * self.step_ns / 1e9
-        t_run = ((t1 or time.time()) - t0) if t0 else 0.0
-        rtf = sim_s / t_run if t_run > 0 else 0.0
-        print(f'[gw_replay {time.monotonic() - self.t0:7.1f} s] t_sim {sim_s:9.1f} / '
-              f'{self.n_steps * self.step_ns / 1e9:.1f} s ({100.0 * k / self.n_steps:5.1f} %)  '
-              f'{rtf:6.1f}x real time', file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- metrics

@@ -135,12 +135,17 @@ def build_specs(param_files: list[Path], overrides: dict[str, object],
         '# Written by gw_run: the launcher options of this run, loaded after every other file.\n'
         + yaml.safe_dump({'/**': {'ros__parameters': unflatten(flat)}}, sort_keys=True))
     read_params_file(overrides_file)
+    set_ros_args(specs, list(param_files) + [overrides_file])
+    return specs
+
+
+def set_ros_args(specs: list[NodeSpec], files: list[Path]) -> None:
+    """Each spec's ``--ros-args``: its namespace and name, then every params file in order."""
     for s in specs:
         args = ['--ros-args', '-r', f'__ns:={s.namespace}', '-r', f'__node:={s.name}']
-        for f in list(param_files) + [overrides_file]:
+        for f in files:
             args += ['--params-file', str(f)]
         s.ros_args = args
-    return specs
 
 
 def _ros_value(v) -> str:

@@ -78,6 +78,8 @@ def acquire_domain_id(requested: int | None):
 
 
 class Supervisor:
+    LABEL = 'gw_run'            # progress lines start with it
+
     def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
                  n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False):
         self.run_dir = run_dir
@@ -192,7 +194,7 @@ class Supervisor:
         rtf = sim_s / t_run if t_run > 0 else 0.0
         wall = time.monotonic() - self.t0
         total = self.n_steps * self.step_ns / 1e9
-        print(f'[gw_run {wall:7.1f} s] t_sim {sim_s:9.1f} / {total:.1f} s '
+        print(f'[{self.LABEL} {wall:7.1f} s] t_sim {sim_s:9.1f} / {total:.1f} s '
               f'({100.0 * k / self.n_steps:5.1f} %)  real-time factor {rtf:6.1f}x',
               file=sys.stderr, flush=True)
 
