@@ -52,10 +52,16 @@ def test_always_and_never_name_the_first_offending_step():
         assert_never(h, lambda r: r['v'] > 5)
     with pytest.raises(AssertionError, match='no message'):
         assert_always(h, lambda r: True, from_step=10)
+    # "up to step N" needs the history to reach step N
+    assert_always(h, lambda r: True, to_step=4)
+    with pytest.raises(AssertionError, match='ends at step 4, before step 9'):
+        assert_always(h, lambda r: True, to_step=9)
 
 
 def test_no_reorder_no_drop_detects_each_defect():
     assert_no_reorder_no_drop(hist([0] * 5), STEP_NS, n_steps=5)
+    with pytest.raises(AssertionError, match='no message at all'):
+        assert_no_reorder_no_drop(hist([]), STEP_NS)
     with pytest.raises(AssertionError, match='expected 6'):
         assert_no_reorder_no_drop(hist([0] * 5), STEP_NS, n_steps=6)
     with pytest.raises(AssertionError, match='step 2 dropped'):
@@ -88,8 +94,15 @@ def test_close_to_reference_on_scalars_and_vectors():
     nan = hist([1.0, np.nan, 3.0, 4.0])
     with pytest.raises(AssertionError):
         assert_close_to_reference(nan, ref, 'v', atol=1.0)
-    with pytest.raises(AssertionError, match='no common step'):
+    with pytest.raises(AssertionError, match='4 steps of the reference are missing'):
         assert_close_to_reference(hist([1.0], steps=[9]), ref, 'v')
+    with pytest.raises(AssertionError, match='no common step'):
+        assert_close_to_reference(hist([1.0], steps=[9]), ref, 'v', partial=True)
+    # a history cut short is not "close to the reference" ...
+    with pytest.raises(AssertionError, match='first: step 2'):
+        assert_close_to_reference(hist([1.0, 2.0]), ref, 'v', atol=1.0)
+    # ... unless asked for the common steps only
+    assert assert_close_to_reference(hist([1.0, 2.0]), ref, 'v', partial=True) == 0.0
 
 
 def test_identical_to_reference():
@@ -98,10 +111,14 @@ def test_identical_to_reference():
         assert_identical_to_reference(hist([1, 5, 3]), hist([1, 2, 3]))
     with pytest.raises(AssertionError, match='reference has 3'):
         assert_identical_to_reference(hist([1, 2]), hist([1, 2, 3]))
+    late = hist([1, 2, 3])
+    late.log_ns[2] += 1
+    with pytest.raises(AssertionError, match='message 2 logged at'):
+        assert_identical_to_reference(late, hist([1, 2, 3]))
 
 
 # ----------------------------------------------------------------------------- on a real bag
-def write_bag(path: Path, n: int, tweak=None) -> Path:
+def write_bag(path: Path, n: int, tweak=None, drop=()) -> Path:
     """A bag of n steps of gw_msgs/NodeStatus-free per-step Clock and ActuatorCommand
     messages, written as the nodes write them (shard -> merge)."""
     from gw_dynamics.bag import ShardWriter, merge_shards
@@ -110,6 +127,8 @@ def write_bag(path: Path, n: int, tweak=None) -> Path:
     sw = ShardWriter(path / 'shards' / 'a.mcap', '/sc_a/dfacs')
     sw.add_topic('/sc_a/dfacs/cmd', 'gw_msgs/ActuatorCommand')
     for k in range(n):
+        if k in drop:
+            continue
         arr = c.template('')
         arr[0]['step'] = k
         arr[0]['t_thr_b_nm'] = (1e-6 * k, 0.0, 0.0)
@@ -164,3 +183,14 @@ def test_a_truncated_bag_reads_its_prefix(tmp_path):
     got = [log for _, log, _ in read_bag(cut, report=rep)]
     assert rep.truncated and rep.error
     assert 0 < len(got) < 20000 and got == [k * STEP_NS for k in range(len(got))]
+
+
+def test_replay_names_a_gap_in_a_played_topic(tmp_path):
+    """scan_steps (replay's input check): the complete steps before a gap, and the gap named."""
+    from gw_dynamics.launch.replay_cli import scan_steps
+    bag = write_bag(tmp_path / 'gap', 50, drop={20})
+    n, rep, breaks = scan_steps(bag, ['/sc_a/dfacs/cmd'], STEP_NS)
+    assert n == 20 and not rep.truncated
+    assert breaks == ['/sc_a/dfacs/cmd: step 20 missing (next message is step 21)']
+    n, _, breaks = scan_steps(write_bag(tmp_path / 'ok', 50), ['/sc_a/dfacs/cmd'], STEP_NS)
+    assert n == 50 and breaks == []

@@ -77,7 +77,8 @@ def test_each_link_end_tracks_in_time_and_never_drops(acq):
             nav = acq.history(f'/sc_{sc}/navigation/solution')
             b = int(m.record['bench']) - 1
             assert_always(nav, lambda r: int(r['link_state'][b]) == STATE_TRACKING,
-                          from_step=m.step + 1, what=f'{name} bench {b + 1} TRACKING')
+                          from_step=m.step + 1, to_step=int(DURATION * 10) - 1,
+                          what=f'{name} bench {b + 1} TRACKING')
 
 
 def test_link_states_on_the_status_topics(acq):

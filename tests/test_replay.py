@@ -161,7 +161,11 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
     rec = subprocess.run([str(REPO / 'scripts' / 'bag_recover.sh'), str(out)],
                          capture_output=True, text=True, timeout=300)
     assert rec.returncode == 0, rec.stderr[-2000:]
-    assert 'complete up to step' in rec.stderr
+    assert 'complete for steps 0..' in rec.stderr
+    # a second call does not touch the bag it made
+    again = subprocess.run([str(REPO / 'scripts' / 'bag_recover.sh'), str(out)],
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and 'is a finished bag' in again.stderr
     s = json.loads((out / 'summary.json').read_text())
     # each shard loses at most its unflushed last 64 kB (~100 steps of the largest topics)
     assert s['status'] == 'recovered' and 30 < s['steps_done'] <= k_kill, (s['steps_done'], k_kill)
@@ -181,4 +185,15 @@ def test_realtime_replay_is_paced_and_identical(recorded, tmp_path):
                '--duration', '3', '--realtime', '--no-metrics').check_ok()
     s = r.summary
     assert s['n_steps'] == s['steps_done'] == 30 and s['identical'] is True
-    assert s['wall_s'] >= 3.0
+    # step k is fed no earlier than k * 0.1 s after the start: the loop took >= 2.9 s (an
+    # unpaced replay of this node runs the 30 steps in a small fraction of that)
+    assert s['loop_wall_s'] >= 2.9, s['loop_wall_s']
+
+
+def test_link_delay_replays_a_spacecraft_subset_recording(gw_run, tmp_path):
+    """A run of spacecraft a and b only: the link-delay node's ports are those of the run."""
+    rec = gw_run('--scenario', 'smoke', '--duration', '10', '--no-report', '--spacecraft', 'a,b')
+    r = replay(tmp_path / 'rp', rec.bag_dir, '--nodes', 'link_delay', '--no-metrics').check_ok()
+    s = r.summary
+    assert sorted(s['compare']) == ['/clock', '/sc_a/link/beams_in', '/sc_b/link/beams_in']
+    assert s['identical'] is True and s['n_steps'] == 100

@@ -202,7 +202,9 @@ class MekfEstimator(_Base):
             f.predict(Command.from_record(cmd_rec) if cmd_rec is not None else None, r_i)
             gated = f.update(tm, q_m, alpha)
             self._reject(gated, log)
-            if q_m is not None and self._gated('star_tracker' in gated, log):
+            if q_m is None:
+                self._st_gated = 0             # an outage ends a run of rejections
+            elif self._gated('star_tracker' in gated, log):
                 f.reset_attitude(q_m)
         if not f.state_ok():
             raise FloatingPointError('MEKF state became non-finite')
@@ -295,7 +297,9 @@ class StKf(_Base):
             Fs = np.eye(6) + F * dt
             Gs = G * dt + 0.5 * F @ G * dt * dt
             self.P = Fs @ self.P @ Fs.T + Gs @ (self.s_acc / (2 * dt)) @ Gs.T
-            if q_m is not None:
+            if q_m is None:
+                self._st_gated = 0
+            else:
                 dq = Q.mul(Q.conj(self.q), q_m)
                 e = (dq if dq[0] >= 0 else -dq)[1:]
                 S = self.P[0:3, 0:3] + np.eye(3) * self.sig_q ** 2

@@ -83,18 +83,24 @@ def wait_for(history, predicate: Callable[[Any], bool], *, within_steps: int | N
 def assert_always(history, predicate: Callable[[Any], bool], *, from_step: int = 0,
                   to_step: int | None = None, step_ns: int = 100_000_000, what: str = '') -> None:
     """``predicate(record)`` holds for every message of steps ``from_step..to_step``; at
-    least one message must be in that span."""
+    least one message must be in that span and, with ``to_step``, the history must reach
+    it (a history cut short does not pass "until step N")."""
     n = 0
+    last = None
     for i, rec in enumerate(history.records):
         k = _step_of(history, i, step_ns)
         if k < from_step or (to_step is not None and k > to_step):
             continue
         n += 1
+        last = k
         if not predicate(rec):
             raise AssertionError(f'{history.topic}: {what or "predicate"} fails at step {k} '
                                  f'(message {i}, t={history.log_ns[i] / 1e9:.1f} s)')
     if n == 0:
         raise AssertionError(f'{history.topic}: no message in steps {from_step}..{to_step}')
+    if to_step is not None and last != to_step:
+        raise AssertionError(f'{history.topic}: the history ends at step {last}, before step '
+                             f'{to_step}: {what or "predicate"} not shown up to it')
 
 
 def assert_never(history, predicate: Callable[[Any], bool], **kw) -> None:
@@ -108,6 +114,8 @@ def assert_no_reorder_no_drop(history, step_ns: int, *, first_step: int = 0,
     order), stamped and logged at that step's simulated time; with ``n_steps``, exactly that
     many messages."""
     n = len(history)
+    if n == 0:
+        raise AssertionError(f'{history.topic}: no message at all')
     if n_steps is not None and n != n_steps:
         raise AssertionError(f'{history.topic}: {n} messages, expected {n_steps}')
     if history.type == 'rosgraph_msgs/msg/Clock':
@@ -151,13 +159,19 @@ def _field(rec, name: str):
 
 
 def assert_close_to_reference(history, reference, field: str, *, atol: float = 0.0,
-                              rtol: float = 0.0, from_step: int = 0,
+                              rtol: float = 0.0, from_step: int = 0, partial: bool = False,
                               transform: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
     """``field`` (dotted path) of each message within ``atol + rtol |ref|`` of the same
-    step's message in ``reference`` (a History of the same topic from a reference bag),
-    over the steps both have from ``from_step`` on. Returns the largest absolute
-    difference."""
+    step's message in ``reference`` (a History of the same topic from a reference bag), for
+    every reference step from ``from_step`` on: a step of the reference missing from the
+    history fails (unless ``partial``: then the steps both have). Returns the largest
+    absolute difference."""
     ref = {int(r['step']): r for r in reference.records}
+    have = {int(r['step']) for r in history.records}
+    missing = sorted(k for k in ref if k >= from_step and k not in have)
+    if missing and not partial:
+        raise AssertionError(f'{history.topic}: {len(missing)} steps of the reference are missing '
+                             f'from the history (first: step {missing[0]})')
     worst, n = 0.0, 0
     for r in history.records:
         k = int(r['step'])
@@ -183,9 +197,13 @@ def assert_close_to_reference(history, reference, field: str, *, atol: float = 0
 
 
 def assert_identical_to_reference(history, reference) -> None:
-    """The same CDR bytes, message for message, as the reference history."""
+    """The same CDR bytes at the same log times, message for message, as the reference
+    history."""
     n = min(len(history), len(reference))
     for i in range(n):
+        if history.log_ns[i] != reference.log_ns[i]:
+            raise AssertionError(f'{history.topic}: message {i} logged at {history.log_ns[i]} ns, '
+                                 f'the reference at {reference.log_ns[i]} ns')
         if history.raw[i] != reference.raw[i]:
             raise AssertionError(f'{history.topic}: message {i} (log t={history.log_ns[i] / 1e9:.1f} s) '
                                  'differs from the reference')

@@ -24,6 +24,8 @@ def parse(argv):
     ap = argparse.ArgumentParser(prog='scripts/bag_recover.sh', description=__doc__.split('\n\n')[1],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('run_dir', type=Path, help='the run directory (with .shards/)')
+    ap.add_argument('--force', action='store_true',
+                    help='rebuild the bag even if the run finished one (it is moved aside)')
     return ap.parse_args(argv)
 
 
@@ -49,6 +51,11 @@ def main(argv=None) -> int:
     info_path = run_dir / '.run' / 'run.json'
     info = json.loads(info_path.read_text()) if info_path.exists() else {}
     bag_dir = run_dir / 'bag'
+    if (bag_dir / 'metadata.yaml').exists() and not args.force:
+        print(f'gw_bag_recover: {bag_dir} is a finished bag (it has its metadata.yaml); the shards '
+              'left beside it are kept as evidence. Nothing done (--force rebuilds the bag from '
+              'them and moves this one aside)', file=sys.stderr)
+        return 0
     if bag_dir.exists():
         aside = run_dir / f'bag.unfinished-{time.strftime("%Y%m%d-%H%M%S")}'
         bag_dir.rename(aside)
@@ -69,8 +76,8 @@ def main(argv=None) -> int:
           f'shards ({len(cut)} cut short: {", ".join(Path(c).stem for c in cut) or "none"})',
           file=sys.stderr)
     if step_ns:
-        print(f'gw_bag_recover: every spacecraft topic is complete up to step {k} '
-              f'(t = {k * step_ns / 1e9:.1f} s of {info.get("n_steps", 0) * step_ns / 1e9:.1f} s)',
+        print(f'gw_bag_recover: every spacecraft topic is complete for steps 0..{k - 1} '
+              f'({k * step_ns / 1e9:.1f} s of {info.get("n_steps", 0) * step_ns / 1e9:.1f} s)',
               file=sys.stderr)
     for t, i in res['topics'].items():
         print(f'  {t}: {i["recorded"]} recorded' + ('' if i['published'] is None else

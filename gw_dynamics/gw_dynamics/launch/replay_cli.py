@@ -123,19 +123,23 @@ def recorded_param_files(bag: Path, run_dir: Path | None, into: Path,
                       'give the run\'s files with --params-file')
 
 
-def scan_steps(bag: Path, topics: list[str], step_ns: int) -> tuple[int, ShardContents]:
-    """How many complete steps (0..n-1, one message each, in order) every topic has."""
+def scan_steps(bag: Path, topics: list[str], step_ns: int) -> tuple[int, ShardContents, list[str]]:
+    """How many complete steps (0..n-1, one message each, in order) every topic has, the
+    read report, and a description of each topic whose sequence breaks before its end (a
+    gap, a repeated or out-of-order step)."""
     rep = ShardContents(bag)
     nxt = {t: 0 for t in topics}
-    broken = set()
+    broken: dict[str, str] = {}
     for topic, log_ns, _ in read_bag(bag, set(topics), report=rep):
         if topic in broken:
             continue
+        k = log_ns // step_ns
         if log_ns == nxt[topic] * step_ns:
             nxt[topic] += 1
         else:
-            broken.add(topic)
-    return (min(nxt.values()) if nxt else 0), rep
+            what = 'missing' if k > nxt[topic] else 'repeated or out of order'
+            broken[topic] = f'{topic}: step {nxt[topic]} {what} (next message is step {k})'
+    return (min(nxt.values()) if nxt else 0), rep, list(broken.values())
 
 
 # ----------------------------------------------------------------------------- the plan
@@ -148,9 +152,16 @@ def resolve(topic: str, ns: str) -> str:
     return topic if topic.startswith('/') else f'{ns.rstrip("/")}/{topic}'
 
 
-def plan(roles: list[str], spacecraft: list[str], recorded: set[str]):
+def plan(roles: list[str], spacecraft: list[str], recorded: set[str],
+         run_spacecraft: list[str] | None = None):
     """Node specs (role, sc) to start, topics to play, per-step outputs to watch, outputs to
-    compare."""
+    compare. The link-delay node's ports are those of the recorded run's spacecraft
+    (``run_spacecraft``), as the node itself declares them."""
+    run_sc = set(run_spacecraft or spacecraft)
+
+    def in_run(topic: str) -> bool:
+        head = topic.strip('/').split('/', 1)[0]
+        return not head.startswith('sc_') or head[3:] in run_sc
     nodes = []
     for role in roles:
         if role == 'link_delay':
@@ -160,6 +171,9 @@ def plan(roles: list[str], spacecraft: list[str], recorded: set[str]):
     inputs, outputs, monitor = [], [], []
     for role, sc in nodes:
         ins, outs = module_ports(role)
+        if role == 'link_delay':
+            ins = [p for p in ins if in_run(p.topic)]
+            outs = [p for p in outs if in_run(p.topic)]
         ns = f'/sc_{sc}' if sc else '/'
         inputs += [resolve(p.topic, ns) for p in ins]
         outputs += [resolve(p.topic, ns) for p in outs]
@@ -275,11 +289,11 @@ def main(argv=None) -> int:
             if s not in recorded_sc:
                 raise ReplayError(f'spacecraft {s!r} is not in the recording (it has {recorded_sc})')
         topics = bag_topics(bag)
-        nodes, played, monitor, outputs = plan(roles, sc, set(topics))
+        nodes, played, monitor, outputs = plan(roles, sc, set(topics), list(recorded_sc))
         if not played:
             raise ReplayError('the named nodes make all of their own inputs: nothing to play '
                               '(that is a run: scripts/run.sh)')
-        n_avail, rep = scan_steps(bag, played, step_ns)
+        n_avail, rep, breaks = scan_steps(bag, played, step_ns)
     except (ReplayError, ConfigError, ValueError, KeyError, OSError) as exc:
         print(f'gw_replay: {exc}', file=sys.stderr)
         return 2
@@ -291,6 +305,8 @@ def main(argv=None) -> int:
                      f'{n} complete steps ({n * step_ns / 1e9:.1f} s) of {clock0.n_steps}')
     elif n < clock0.n_steps:
         notes.append(f'the recorded inputs stop after {n} complete steps of {clock0.n_steps}')
+    for b in breaks:
+        notes.append(f'input sequence broken: {b}; replaying the steps before it')
     if args.duration is not None:
         n = min(n, StepClock.from_duration(step_ns, args.duration).n_steps)
     if n <= 1:
@@ -379,6 +395,7 @@ def main(argv=None) -> int:
         'recorded_n_steps': clock0.n_steps, 'spacecraft': list(recorded_sc),
         'replayed_spacecraft': sc,
         'wall_s': round(outcome.wall_s, 3),
+        'loop_wall_s': round(t_last - t_first, 3) if (t_first and t_last) else None,
         'real_time_factor': round(k_done * step_ns / 1e9 / outcome.wall_s, 3) if outcome.wall_s else None,
         'cpu_s': round(outcome.cpu_s + cpu_self, 3), 'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
         'bag': bag_info, 'compare': {}, 'identical': None, 'metrics': {},
@@ -423,12 +440,19 @@ def main(argv=None) -> int:
 
 
 def _recovered(bag: Path) -> bool:
-    """Whether a bag was recovered from a killed run's shards (scripts/bag_recover.sh)."""
+    """Whether a bag was recovered from a killed run's shards (scripts/bag_recover.sh):
+    from its metadata.yaml, or the ``rosbag2`` metadata record of a bare ``.mcap``; a bag
+    with neither counts as recovered (incomplete)."""
     meta = bag / 'metadata.yaml' if bag.is_dir() else None
-    if meta is None or not meta.exists():
-        return True
-    info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
-    return info.get('custom_data', {}).get('gw_pointing.recovered') == 'true'
+    if meta is not None and meta.exists():
+        text = meta.read_text()
+    else:
+        rec = read_metadata(bag, 'rosbag2')
+        if rec is None or 'serialized_metadata' not in rec:
+            return True
+        text = rec['serialized_metadata']
+    info = yaml.safe_load(text)['rosbag2_bagfile_information']
+    return (info.get('custom_data') or {}).get('gw_pointing.recovered') == 'true'
 
 
 def _metrics(src_bag: Path, out: Path, summary: dict, n: int, baselines: bool) -> dict:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import struct
 import time
+from types import SimpleNamespace
 
 from ..bag import bag_topics, read_bag
 from ..params import ConfigError, get_int, get_str, get_str_list
@@ -49,6 +50,10 @@ class PlayerNode(StepNode):
         self.pubs = {}
         for topic in topics:
             self.pubs[topic] = self.create_publisher(msg_class(info[topic][0]), topic, QOS_STEP)
+        # what run_nodes waits to be acknowledged before the process ends: the last inputs
+        # must reach the nodes even if the player is done first
+        self.outputs = [SimpleNamespace(pub=pub, required=False) for pub in self.pubs.values()]
+        self._wall_blocked = False
         self.passthrough = set(passthrough)
         if self.shard:
             for topic in topics + passthrough:
@@ -94,8 +99,11 @@ class PlayerNode(StepNode):
         clock = self.ctx.clock
         n = clock.n_steps
         limit = min(self._slowest() + self.window, n - 1)
+        wall_limit = n - 1
         if self.ctx.realtime:
-            limit = min(limit, int((time.monotonic() - self._t_wall0) / clock.dt_s))
+            wall_limit = int((time.monotonic() - self._t_wall0) / clock.dt_s)
+        limit_all = min(limit, wall_limit)
+        self._wall_blocked = False
         while True:
             nxt = self._peek()
             if nxt is None:
@@ -106,7 +114,9 @@ class PlayerNode(StepNode):
                 self._exhausted = True
                 self._next = None
                 break
-            if k > limit:
+            if k > limit_all:
+                # waiting for the wall clock (realtime pacing), not for the nodes
+                self._wall_blocked = k <= limit
                 break
             if topic in self.pubs:
                 self.pubs[topic].publish(data)
@@ -146,7 +156,8 @@ class PlayerNode(StepNode):
         return [(t, k + 1) for t, k in self.done_step.items() if k == slow]
 
     def _paced(self) -> bool:
-        return self.ctx.realtime and self._next is not None
+        # the watchdog is off only while the player itself waits for wall time
+        return self.ctx.realtime and self._wall_blocked
 
     def finished(self) -> bool:
         return self.done
