@@ -269,7 +269,6 @@ class Supervisor:
                     c.t_done = now
             elif now - c.t_done > EXIT_GRACE_S:
                 c.hung_at_exit = True
-                self._our_signals.add(signal.SIGKILL)
                 try:
                     os.kill(c.proc.pid, signal.SIGKILL)
                 except ProcessLookupError:
@@ -309,7 +308,9 @@ class Supervisor:
         faults = self.faults()
         state: dict[str, str] = {}
         for c in self.children:
-            if c.signal is not None and c.signal not in self._our_signals:
+            if c.hung_at_exit:
+                why = None                       # finished, killed by us at exit
+            elif c.signal is not None and c.signal not in self._our_signals:
                 why = f'was killed by {signal.Signals(c.signal).name}'
             elif c.signal is not None:
                 why = None
