@@ -110,7 +110,8 @@ def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     while time.monotonic() < deadline:
         try:
             p = json.loads(prog.read_text())
-            if p['started'] and p['next_step'] > 50:
+            # past 300 steps: its shard (flushed every 64 kB, ~90 solutions) has data on disk
+            if p['started'] and p['next_step'] > 300:
                 pid = p['pid']
                 break
         except (OSError, ValueError):
