@@ -136,7 +136,10 @@ class _Base:
             for part in ('star_tracker', 'grs', 'mosa_angle'):
                 frame[part]['valid'] = False
         try:
-            self._last = self._step(k, frame, cmd_rec, r_i, log, q_ref)
+            q_m, tm, alpha, reasons = measurements(frame)
+            self._flags(k, frame, log)
+            self._reject(reasons, log)
+            self._last = self._step(k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref)
         finally:
             self._blank = False
         return self._last
@@ -189,10 +192,7 @@ class MekfEstimator(_Base):
         pp = PlantParams.from_params(params)
         self.f = Mekf(SpacecraftModel(pp, dt), MekfConfig.from_params(params, dt), dt)
 
-    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
-        q_m, tm, alpha, reasons = measurements(frame)
-        self._flags(k, frame, log)
-        self._reject(reasons, log)
+    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
         f = self.f
         if not f.initialised:
             if q_m is None or tm is None or alpha is None:
@@ -225,10 +225,7 @@ class StarTrackerOnly(_Base):
         self.w = np.zeros(3)
         self.sigma = None
 
-    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
-        q_m, tm, alpha, reasons = measurements(frame)
-        self._flags(k, frame, log)
-        self._reject(reasons, log)
+    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None):
         self._aux(tm, alpha)
         self.sigma = float(frame['star_tracker']['sigma_rad'])
         if q_m is not None:
@@ -271,10 +268,7 @@ class StKf(_Base):
         self.w = np.zeros(3)
         self.P = None
 
-    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
-        q_m, tm, alpha, reasons = measurements(frame)
-        self._flags(k, frame, log)
-        self._reject(reasons, log)
+    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None):
         self._aux(tm, alpha)
         dt = self.dt
         if self.q is None:
@@ -342,10 +336,7 @@ class SmallAngle(_Base):
         self.x = np.zeros(6)
         self.P = None
 
-    def _step(self, k, frame, cmd_rec, r_i, log, q_ref=None):
-        q_m, tm, alpha, reasons = measurements(frame)
-        self._flags(k, frame, log)
-        self._reject(reasons, log)
+    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None):
         self._aux(tm, alpha)
         kf, dt = self.kf, self.dt
         if self.q0 is None:
