@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ from ..params import ConfigError, get_float, get_int, load_node_params, unflatte
 from ..simtime import StepClock
 from . import spec as S
 from .run_cli import _parse_override
-from .supervisor import Supervisor, acquire_domain_id, cleanup_shards, finalize_bag, own_usage
+from .supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
 
 REPLAYABLE = ('plant', 'sensors', 'navigation', 'dfacs', 'link_delay')
 NOT_PLAYED = {'/gw/status', '/rosout', '/parameter_events'}
@@ -354,30 +353,13 @@ def main(argv=None) -> int:
     sup = ReplaySupervisor(out, specs, layout='distributed', domain_id=domain_id, n_steps=n,
                            step_ns=step_ns, watchdog_s=watchdog, quiet=args.quiet, played=played)
 
-    def on_signal(signum, frame):
-        sup.request_stop(signal.Signals(signum).name)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
     print(f'gw_replay: {bag} -> {out}: {", ".join(s.fqn for s in specs[:-1])} live, '
           f'{len(played)} topics played, {n} steps of {step_ns / 1e9} s, ROS domain {domain_id}',
           file=sys.stderr, flush=True)
-    sup.start()
-    outcome = sup.wait()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    outcome = sup.run()
 
     custom = {'gw_pointing.replay_of': str(bag), 'gw_pointing.step_ns': step_ns}
-    try:
-        bag_info = finalize_bag(out, custom, files + [overrides_file])
-        if not args.keep_shards and not bag_info['truncated_shards']:
-            cleanup_shards(out)
-    except Exception as exc:  # noqa: BLE001
-        bag_info = {'error': f'{type(exc).__name__}: {exc}'}
-        outcome.errors.append(f'bag not finalised: {exc}')
-        outcome.status = 'failed' if outcome.status == 'ok' else outcome.status
-    if bag_info.get('lost'):
-        outcome.errors.append(f'messages missing from the bag: {bag_info["lost"]}')
-        outcome.status = 'failed' if outcome.status == 'ok' else outcome.status
+    bag_info = close_run_bag(out, custom, files + [overrides_file], outcome, args.keep_shards)
 
     k_done, t_first, t_last = sup.loop_times()
     cpu_self, rss_self = own_usage()

@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -12,7 +11,7 @@ from pathlib import Path
 from ..params import ConfigError, get_float, get_int, load_node_params
 from ..simtime import StepClock
 from . import spec as S
-from .supervisor import Supervisor, acquire_domain_id, cleanup_shards, finalize_bag, own_usage
+from .supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
 
 EPILOG = """\
 Output (DIR):
@@ -120,34 +119,15 @@ def main(argv: list[str] | None = None) -> int:
                      n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
                      quiet=args.quiet)
 
-    def on_signal(signum, frame):
-        sup.request_stop(signal.Signals(signum).name)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-
     print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
           f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
           file=sys.stderr, flush=True)
-    sup.start()
-    outcome = sup.wait()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)     # finalising must not be cut short
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    outcome = sup.run()
 
     custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
               'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
-    try:
-        bag = finalize_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'])
-        if not args.keep_shards and not bag['truncated_shards']:
-            cleanup_shards(run_dir)
-    except Exception as exc:  # noqa: BLE001 - a bag problem must not hide the run's outcome
-        bag = {'error': f'{type(exc).__name__}: {exc}'}
-        outcome.errors.append(f'bag not finalised: {exc}')
-        if outcome.status == 'ok':
-            outcome.status = 'failed'
-    if bag.get('lost'):
-        outcome.errors.append(f'messages missing from the bag: {bag["lost"]}')
-        if outcome.status == 'ok':
-            outcome.status = 'failed'
+    bag = close_run_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'], outcome,
+                        args.keep_shards)
 
     k_done, t_first, t_last = sup.loop_times()
     sim_s = k_done * clock.step_ns / 1e9

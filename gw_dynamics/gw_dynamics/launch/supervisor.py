@@ -253,6 +253,19 @@ class Supervisor:
         out.peak_rss_kb = max((c.maxrss_kb for c in self.children), default=0)
         return out
 
+    def run(self) -> Outcome:
+        """Start, watch until the end (SIGINT/SIGTERM stop the run in order), then ignore
+        those signals so that finalising the bag is not cut short."""
+        def on_signal(signum, frame):
+            self.request_stop(signal.Signals(signum).name)
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+        self.start()
+        outcome = self.wait()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        return outcome
+
     def _kill_hung_at_exit(self, now: float) -> None:
         """A process whose nodes all reported done (shards closed) but that does not exit
         (Fast DDS can spin in its participant teardown) is killed after EXIT_GRACE_S: the
@@ -386,6 +399,26 @@ def finalize_bag(run_dir: Path, custom: dict[str, str],
     }
 
 
+def close_run_bag(run_dir: Path, custom: dict, param_files: list[Path], outcome: Outcome,
+                  keep_shards: bool = False) -> dict:
+    """finalize_bag, then remove the shards (unless kept or cut short); a bag that cannot
+    be finalised or misses messages fails the outcome (its errors say why)."""
+    try:
+        bag = finalize_bag(run_dir, custom, param_files)
+        if not keep_shards and not bag['truncated_shards']:
+            cleanup_shards(run_dir)
+    except Exception as exc:  # noqa: BLE001 - a bag problem must not hide the run's outcome
+        bag = {'error': f'{type(exc).__name__}: {exc}'}
+        outcome.errors.append(f'bag not finalised: {exc}')
+        if outcome.status == 'ok':
+            outcome.status = 'failed'
+    if bag.get('lost'):
+        outcome.errors.append(f'messages missing from the bag: {bag["lost"]}')
+        if outcome.status == 'ok':
+            outcome.status = 'failed'
+    return bag
+
+
 def cleanup_shards(run_dir: Path) -> None:
     for p in (run_dir / '.shards').glob('*.mcap'):
         p.unlink()
@@ -400,5 +433,5 @@ def own_usage() -> tuple[float, int]:
     return ru.ru_utime + ru.ru_stime, ru.ru_maxrss
 
 
-__all__ = ['Supervisor', 'acquire_domain_id', 'finalize_bag', 'cleanup_shards', 'publisher_of',
+__all__ = ['Supervisor', 'acquire_domain_id', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
            'ConfigError', 's_to_ns']
