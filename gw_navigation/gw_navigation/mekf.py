@@ -46,11 +46,14 @@ from gw_dynamics.plant import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1,
                                srp_force)
 from gw_dynamics.sensors import white_sigma
 
+from . import mekf_jit as J
+
 N_ERR = 32
 I_XIM, I_QV, I_ALPHA = slice(0, 12), slice(12, 15), 15
 I_VIM, I_W, I_WA = slice(16, 28), slice(28, 31), 31
 SPEEDS16 = np.r_[0:12, 15:19]          # x2 indices kept (V_b removed)
 MEAS_TM, MEAS_QV, MEAS_ALPHA = slice(0, 12), slice(12, 15), 15
+_ROWS16 = np.arange(16)
 
 
 @dataclass
@@ -271,7 +274,10 @@ class Mekf:
         if self._vel_jac is None or self._n_pred % self.vel_jacobian_every == 0:
             self._vel_jac = self.velocity_jacobian(x1, x2, ext, minv, acc)
         self._n_pred += 1
-        F, G = self.matrices(minv, x2[WB], acc[12:15], x2[WA], acc[15], self._vel_jac)
+        # F, G of eq 29 at the estimate before it moves (the compiled form of self.matrices)
+        jac_args = (np.ascontiguousarray(minv[SPEEDS16]), self._kx, x2[WB].copy(),
+                    acc[12:15].copy(), float(x2[WA]), float(acc[15]), self._r1,
+                    np.ascontiguousarray(self._r2), self._vel_jac)
         # nominal state: constant acceleration over the step
         v0 = x2[SPEEDS16].copy()
         v1 = v0 + acc * dt
@@ -284,13 +290,7 @@ class Mekf:
         # pressure direction: refreshed every noise_every steps
         if self._qk is None or (self._n_pred - 1) % self.noise_every == 0:
             self._qk = self.model.noise_psd(x1[QUAT], r_i) / (2.0 * dt)   # per-step variance (ZOH)
-        Qk = self._qk
-        Fs = np.eye(N_ERR) + F * dt
-        Gs = G * dt + 0.5 * (F @ G) * dt * dt
-        P = Fs @ self.P @ Fs.T + Gs @ Qk @ Gs.T
-        if self.cfg.kinematic_noise > 0:
-            P[0:16, 0:16] += np.eye(16) * self.cfg.kinematic_noise ** 2 * dt
-        self.P = 0.5 * (P + P.T)
+        self.P = J.predict_cov(self.P, *jac_args, self._qk, dt, float(self.cfg.kinematic_noise))
 
     # ------------------------------------------------------------------ update
     def update(self, tm_pose=None, q_meas=None, alpha_meas=None) -> dict:
@@ -308,8 +308,7 @@ class Mekf:
         rejected = {}
         kept = []
         for name, r, e in sensors:                     # gate each sensor on its own innovation
-            s_blk = P[r, r] + np.diag(self.r_diag[r])
-            d2 = float(e @ np.linalg.solve(s_blk, e))
+            d2 = J.gate_d2(P, self.r_diag, r.start, e)
             n = r.stop - r.start
             if d2 > self.cfg.gate_chi2 * n:
                 self.rejected[name] += 1
@@ -318,21 +317,12 @@ class Mekf:
                 kept.append((r, e))
         if not kept:
             return rejected
-        if len(kept) == 3:                             # the usual case: H = [E16, 0]
-            idx = slice(0, 16)
-            z = np.concatenate([e for _, e in kept])
-        else:
-            idx = np.concatenate([np.arange(r.start, r.stop) for r, _ in kept])
-            z = np.concatenate([e for _, e in kept])
-        r_m = self.r_diag[idx]
-        S = P[idx][:, idx] + np.diag(r_m) if not isinstance(idx, slice) else P[idx, idx] + np.diag(r_m)
-        PHt = P[:, idx]
-        K = np.linalg.solve(S, PHt.T).T                        # P H' S^-1 (eq 39)
-        dx = K @ z                                             # eq 41
-        IKH = np.eye(N_ERR)
-        IKH[:, idx] -= K
-        P = IKH @ P @ IKH.T + (K * r_m) @ K.T                  # Joseph form (eq 40)
-        self.P = 0.5 * (P + P.T)
+        # H = the measured rows of [E16, 0] (eq 36); gain, state correction and Joseph-form
+        # covariance (eqs 39-41) in mekf_jit.kalman_update
+        idx = _ROWS16 if len(kept) == 3 else \
+            np.concatenate([np.arange(r.start, r.stop) for r, _ in kept])
+        z = np.concatenate([e for _, e in kept])
+        self.P, dx = J.kalman_update(P, idx, z, self.r_diag[idx])
         # reset (eqs 42-43)
         x1[:12] += dx[0:12]
         x1[ALPHA] += dx[15]
@@ -346,8 +336,8 @@ class Mekf:
         return 4.0 * self.P[I_QV, I_QV]
 
     def state_ok(self) -> bool:
-        return bool(np.all(np.isfinite(self.x1)) and np.all(np.isfinite(self.x2)) and
-                    np.all(np.isfinite(self.P)))
+        return bool(np.isfinite(self.x1).all() and np.isfinite(self.x2).all() and
+                    np.isfinite(self.P).all())
 
 
 __all__ = ['Mekf', 'MekfConfig', 'SpacecraftModel', 'N_ERR', 'R1', 'R2', 'PHI1', 'PHI2']

@@ -311,3 +311,55 @@ def test_large_slew_mekf_follows_small_angle_filter_does_not():
     assert total == pytest.approx(math.pi / 2, rel=0.02)
     assert np.abs(em[100:]).max() < 1e-5              # the MEKF tracks through the slew
     assert np.abs(es[-1000:]).max() > 1e-2            # the small-angle filter is far off
+
+
+def _spd(n, seed):
+    a = np.random.default_rng(seed).normal(size=(n, n))
+    return a @ a.T * 1e-14 + np.eye(n) * 1e-16
+
+
+def test_compiled_covariance_prediction_is_eq_38_with_the_reference_F_and_G():
+    from gw_navigation import mekf_jit as J
+    from gw_navigation.mekf import rz_t2
+    f, pp = make_filter()
+    x1, x2 = nominal_state(f, omega=(3e-4, -2e-4, 1e-4))
+    x2[18] = 2e-5                                  # MOSA2 turning: the TM2 housing terms
+    minv = np.linalg.inv(f.model.plant.mass_matrix(x1))
+    f._r2 = rz_t2(x1[19])
+    rng = np.random.default_rng(3)
+    wd, vj = rng.normal(size=3) * 1e-6, rng.normal(size=(16, 16)) * 1e-3
+    F, G = f.matrices(minv, x2[15:18], wd, x2[18], 3e-7, vj)
+    Jf, Jg = J.jacobians(np.ascontiguousarray(minv[SPEEDS16]), f._kx, x2[15:18].copy(), wd,
+                         float(x2[18]), 3e-7, f._r1, np.ascontiguousarray(f._r2), vj)
+    np.testing.assert_allclose(Jf, F, rtol=1e-13, atol=1e-13 * np.abs(F).max())
+    np.testing.assert_array_equal(Jg, G)
+    P, Qk = _spd(N_ERR, 4), _spd(19, 5) * 1e-6
+    for kin in (0.0, 1e-9):
+        Fs = np.eye(N_ERR) + F * DT
+        Gs = G * DT + 0.5 * (F @ G) * DT * DT
+        ref = Fs @ P @ Fs.T + Gs @ Qk @ Gs.T + np.diag(np.r_[np.full(16, kin ** 2 * DT), np.zeros(16)])
+        got = J.predict_cov(P, np.ascontiguousarray(minv[SPEEDS16]), f._kx, x2[15:18].copy(), wd,
+                            float(x2[18]), 3e-7, f._r1, np.ascontiguousarray(f._r2), vj, Qk, DT, kin)
+        np.testing.assert_allclose(got, 0.5 * (ref + ref.T), rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_array_equal(got, got.T)
+
+
+@pytest.mark.parametrize('rows', [np.arange(16), np.r_[0:12, 15], np.r_[12:15], np.r_[15]])
+def test_compiled_update_is_the_joseph_form_on_any_subset_of_rows(rows):
+    from gw_navigation import mekf_jit as J
+    P = _spd(N_ERR, 6)
+    r_diag = np.random.default_rng(7).uniform(1e-16, 1e-14, 16)
+    z = np.random.default_rng(8).normal(size=len(rows)) * 1e-7
+    H = np.eye(N_ERR)[rows]
+    R = np.diag(r_diag[rows])
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    IKH = np.eye(N_ERR) - K @ H
+    ref = IKH @ P @ IKH.T + K @ R @ K.T
+    Pn, dx = J.kalman_update(P, rows.astype(np.int64), z, r_diag[rows])
+    np.testing.assert_allclose(dx, K @ z, rtol=1e-9, atol=1e-9 * np.abs(K @ z).max())
+    np.testing.assert_allclose(Pn, 0.5 * (ref + ref.T), rtol=1e-8, atol=1e-9 * np.abs(ref).max())
+    # the gate is e' S^-1 e of the block
+    start = int(rows[0])
+    if np.array_equal(rows, np.arange(start, start + len(rows))):
+        assert J.gate_d2(P, r_diag, start, z) == pytest.approx(float(z @ np.linalg.solve(S, z)), rel=1e-10)
