@@ -59,9 +59,9 @@ class ThrusterAllocator:
         hi = delta > 0
         lo = delta < 0
         lim = np.inf
-        if np.any(hi):
+        if hi.any():
             lim = min(lim, float(np.min((self.f_max - self.bias) / delta[hi])))
-        if np.any(lo):
+        if lo.any():
             lim = min(lim, float(np.min((self.f_min - self.bias) / delta[lo])))
         if lim < 1.0:
             scale = lim

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from gw_dynamics import geometry as G
+from gw_dynamics import quaternion as Q
 from gw_dynamics.module import Module, Port
 from gw_dynamics.params import get_bool, get_float
 
@@ -63,7 +64,7 @@ class DfacsModule(Module):
                 # loops then only correct what the model misses
                 dw = np.asarray(nav['domega_b_radps2_ref'])
                 a_mosa = self.j_pivot * (dw[2] + float(nav['domega_mosa2_radps2_ref']))
-                torque_b = torque_b + L.inertia * dw + np.cross(w_ref, L.inertia * w_ref)
+                torque_b = torque_b + L.inertia * dw + Q.cross3(w_ref, L.inertia * w_ref)
                 torque_b[2] += a_mosa
                 t_mosa += a_mosa
             m['t_mosa2_nm'] = self._sat('mosa2', t_mosa, self.t_mosa_max)
@@ -90,7 +91,7 @@ class DfacsModule(Module):
     def _sat(self, name, u, limit):
         """Clip to the actuator's authority, counting saturated steps."""
         u = np.asarray(u, dtype=float)
-        if np.any(np.abs(u) > limit):
+        if (np.abs(u) > limit).any():
             self.counters[f'saturated_{name}'] = self.counters.get(f'saturated_{name}', 0) + 1
             u = np.clip(u, -limit, limit)
         return u if u.ndim else float(u)

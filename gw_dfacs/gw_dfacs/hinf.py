@@ -112,7 +112,7 @@ class DiscreteController:
         x_next = self.A @ self.x + np.outer(self.B, e)
         if self.u_max is not None:
             sat = np.abs(u) > self.u_max
-            if self.i_int is not None and np.any(sat):
+            if self.i_int is not None and sat.any():
                 i = self.i_int
                 # hold the integrator where its increment drives the output further out
                 push = self.C[i] * (x_next[i] - self.x[i]) * np.sign(u) > 0

@@ -8,17 +8,12 @@ import time
 MODULES = ['gw_navigation.mekf_jit']
 
 
-def main() -> None:
+def plant_kernels(cp) -> None:
+    """Call every compiled plant function once on scratch arrays (the constants ``cp`` of
+    :func:`gw_dynamics.plant_jit.pack_constants`): compiles them, or loads them from the cache."""
     import numpy as np
 
-    from gw_dynamics import geometry as G
     from gw_dynamics import plant_jit as pj
-    from gw_dynamics.launch.spec import config_files
-    from gw_dynamics.params import load_node_params
-    from gw_dynamics.plant import PlantParams
-    t0 = time.monotonic()
-    pp = PlantParams.from_params(load_node_params(config_files(), '/sc_a/plant'))
-    cp = pj.pack_constants(pp, G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD)
     x1 = np.zeros(20)
     x1[15] = 1.0
     x2 = np.zeros(19)
@@ -28,6 +23,17 @@ def main() -> None:
     pj.deriv(x1, x2, m, ext, cp)
     pj.rk4(x1, x2, ext, cp, 0.1, m, False)
     pj.rk4(x1, x2, ext, cp, 0.1, m, True)
+
+
+def main() -> None:
+    from gw_dynamics import geometry as G
+    from gw_dynamics import plant_jit as pj
+    from gw_dynamics.launch.spec import config_files
+    from gw_dynamics.params import load_node_params
+    from gw_dynamics.plant import PlantParams
+    t0 = time.monotonic()
+    pp = PlantParams.from_params(load_node_params(config_files(), '/sc_a/plant'))
+    plant_kernels(pj.pack_constants(pp, G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD))
     for name in MODULES:
         try:
             mod = importlib.import_module(name)

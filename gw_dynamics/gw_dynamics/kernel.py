@@ -47,8 +47,10 @@ class Kernel:
                 cls = S.load_entry(S.MODULES[role])
                 kw = {'ephemeris': self.eph} if role in ('plant', 'navigation') else {}
                 self.mods[sc][role] = cls(p, sc, RunInfo(p), **kw)
+                self.mods[sc][role].prepare()
         link_cls = S.load_entry(S.MODULES['link_delay'])
         self.link = link_cls(base, None, self.run, ephemeris=self.eph)
+        self.link.prepare()
 
     def _start(self) -> None:
         clock = self.run.clock

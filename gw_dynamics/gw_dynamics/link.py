@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import get_float, get_str
-from .quaternion import norm3
+from .quaternion import cross3, norm3
 
 C_MPS = 299_792_458.0
 
@@ -91,7 +91,7 @@ class LinkDelay:
         n = ray / dist
         axis = emitted_axis_inertial(k_emit_i / norm3(k_emit_i), v_e)
         # atan2, not acos: acos(1 - theta^2/2) loses every digit below ~1e-8 rad
-        offset = math.atan2(norm3(np.cross(axis, n)), float(axis @ n))
+        offset = math.atan2(norm3(cross3(axis, n)), float(axis @ n))
         theta = self.p.divergence_rad
         intensity = 2.0 * power_w / (math.pi * (theta * dist) ** 2) * math.exp(-2.0 * (offset / theta) ** 2)
         present = bool(laser_on) and offset < self.p.max_offset_div * theta

@@ -77,6 +77,11 @@ class Module:
         self.counters[counter] = self.counters.get(counter, 0) + 1
         self.log.append(message)
 
+    def prepare(self) -> None:
+        """Load what the first step would otherwise load (compiled kernels from the cache,
+        lazily imported models), so that it is not paid inside the stepping loop. Called once,
+        before the run starts (the node before it reports READY); changes no state."""
+
     def begin(self) -> dict:
         """Time masters: the outputs that open step 0."""
         return {}

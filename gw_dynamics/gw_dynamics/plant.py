@@ -582,7 +582,7 @@ class Plant:
         if cmd.thrust_n is not None:
             vals['thrust_n'] = cmd.thrust_n
         for n, v in vals.items():
-            if not np.all(np.isfinite(v)):
+            if not np.isfinite(v).all():
                 raise CommandError(f'{n} is not finite: {np.asarray(v).tolist()}')
         if cmd.thrust_n is not None:
             t = np.asarray(cmd.thrust_n)
@@ -592,13 +592,13 @@ class Plant:
             if len(bad):
                 raise CommandError(f'thrusters {bad.tolist()} commanded {t[bad].tolist()} N, '
                                    f'outside [{p.thr_min_n}, {p.thr_max_n}] N')
-        if np.any(np.abs(cmd.f_tm_n) > p.grs_force_max_n * (1 + 1e-9)):
+        if (np.abs(cmd.f_tm_n) > p.grs_force_max_n * (1 + 1e-9)).any():
             raise CommandError(f'GRS force {np.abs(cmd.f_tm_n).max():.3e} N exceeds {p.grs_force_max_n} N')
-        if np.any(np.abs(cmd.t_tm_nm) > p.grs_torque_max_nm * (1 + 1e-9)):
+        if (np.abs(cmd.t_tm_nm) > p.grs_torque_max_nm * (1 + 1e-9)).any():
             raise CommandError(f'GRS torque {np.abs(cmd.t_tm_nm).max():.3e} N m exceeds {p.grs_torque_max_nm} N m')
         if abs(cmd.t_mosa2_nm) > p.mosa_torque_max_nm * (1 + 1e-9):
             raise CommandError(f'MOSA2 torque {cmd.t_mosa2_nm:.3e} N m exceeds {p.mosa_torque_max_nm} N m')
-        if np.any(np.abs(cmd.paam_rad) > p.paam_range_rad * (1 + 1e-9)):
+        if (np.abs(cmd.paam_rad) > p.paam_range_rad * (1 + 1e-9)).any():
             raise CommandError(f'PAAM angle {np.abs(cmd.paam_rad).max():.3e} rad exceeds {p.paam_range_rad} rad')
 
     def _thrust(self, cmd: Command):
@@ -655,7 +655,7 @@ class Plant:
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
         minv = self._eye19 if moving else self._minv()
         x1, x2 = plant_jit.rk4(x1, x2, self._ext(ext), self._cp, dt, minv, moving)
-        if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(x2))):
+        if not (np.isfinite(x1).all() and np.isfinite(x2).all()):
             raise FloatingPointError(f'plant state became non-finite at t={self.t_s + dt:.1f} s')
         self.x1, self.x2 = x1, x2
         self.paam = np.asarray(cmd.paam_rad, dtype=float).copy()

@@ -33,6 +33,10 @@ class PlantModule(Module):
         bias = 0.5 * (self.pp.thr_min_n + self.pp.thr_max_n)
         self.last_cmd = Command(thrust_n=np.full(len(self.pp.thr_dir_b), bias))
 
+    def prepare(self) -> None:
+        from .jit_warmup import plant_kernels
+        plant_kernels(self.plant._cp)
+
     def _nominal(self, t_s):
         r = [self.eph.pos(i, t_s) for i in range(3)]
         return G.desired_attitude(r[G.remote_of(self.sc, 1)] - r[self.sc],

@@ -53,7 +53,7 @@ def check_unit(q, tol: float = 1e-6, what: str = 'quaternion') -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (4,):
         raise QuaternionError(f'{what} must have 4 elements, got shape {q.shape}')
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise QuaternionError(f'{what} is not finite: {q.tolist()}')
     n = float(np.sqrt(q @ q))
     if abs(n - 1.0) > tol:

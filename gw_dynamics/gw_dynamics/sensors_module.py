@@ -38,6 +38,9 @@ class SensorsModule(Module):
         self.epoch_jd = get_float(params, 'orbit.epoch_tdb_jd', positive=True)
         self._earth_cache = (None, None)
 
+    def prepare(self) -> None:
+        self._earth_m(0)           # imports the ephemeris models (erfa, scipy) once
+
     def _earth_m(self, k: int) -> np.ndarray:
         slot = int(k * self.dt // 60.0)
         if self._earth_cache[0] != slot:

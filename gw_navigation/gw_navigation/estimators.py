@@ -58,7 +58,7 @@ def measurements(frame):
     if g['valid']:
         tm = np.concatenate([g['tm'][0]['r_h_m'], g['tm'][0]['phi_h_rad'], g['tm'][1]['r_h_m'],
                              g['tm'][1]['phi_h_rad']]).astype(float)
-        if not np.all(np.isfinite(tm)):
+        if not np.isfinite(tm).all():
             reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
             tm = None
     mo = frame['mosa_angle']

@@ -49,6 +49,17 @@ class NavigationModule(Module):
             self._scan_prev = [None for _ in self.acq]
             self._acq_reported = [None, None]
 
+    def prepare(self) -> None:
+        # the estimators' model runs the plant's compiled equations; the MEKF its own kernels
+        from gw_dynamics import plant_jit
+        from gw_dynamics.jit_warmup import plant_kernels
+        from gw_dynamics.plant import PlantParams
+
+        from . import mekf_jit
+        plant_kernels(plant_jit.pack_constants(PlantParams.from_params(self.params),
+                                               G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD))
+        mekf_jit.warmup()
+
     def step(self, k: int, inputs: dict) -> dict:
         t_s = k * self.dt
         frame = inputs['sensors']

@@ -421,6 +421,7 @@ class ModuleNode(StepNode):
         try:
             sc = spacecraft_of(self) if self.NEEDS_SPACECRAFT else None
             self.module = self.MODULE(self.params, sc, self.ctx)
+            self.module.prepare()
         except (P.ConfigError, ValueError, KeyError) as exc:
             raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
         for port in self.MODULE.INPUTS:
