@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from gw_dynamics import quaternion as Q
-from gw_dynamics.codec import codec_for
 from gw_dynamics.launch.spec import config_files
 from gw_dynamics.module import quat
 from gw_dynamics.params import load_node_params
@@ -22,6 +21,7 @@ from gw_dynamics.plant import Command, Plant, PlantParams
 from gw_dynamics.sensors import (GrsParams, GrsReadout, MosaAngleSensor, StarTracker,
                                  StarTrackerParams)
 from gw_navigation.estimators import ESTIMATORS, make_estimator
+from navkit import command_record, sensor_frame
 
 DT = 0.1
 R_I = np.array([1.495978707e11, 0.0, 0.0])
@@ -41,31 +41,6 @@ def params(**over):
     return load_node_params(config_files(), '/sc_a/navigation', over)
 
 
-def make_frame(k, q_m, valid, grs_meas, alpha, sigma):
-    arr = codec_for('gw_msgs/SensorFrame').template('J2000')
-    m = arr[0]
-    m['step'] = k
-    st = m['star_tracker']
-    st['q_bi_meas'] = (q_m[1], q_m[2], q_m[3], q_m[0])
-    st['valid'], st['sigma_rad'] = valid, sigma
-    for i in range(2):
-        m['grs']['tm'][i]['r_h_m'] = grs_meas[i, :3]
-        m['grs']['tm'][i]['phi_h_rad'] = grs_meas[i, 3:]
-    m['grs']['valid'] = True
-    m['mosa_angle']['alpha_mosa2_rad'] = alpha
-    m['mosa_angle']['valid'] = True
-    return arr
-
-
-def command_record(thrust, pp):
-    arr = codec_for('gw_msgs/ActuatorCommand').template()
-    m = arr[0]
-    m['thrust_n'] = thrust
-    w = pp.thruster_matrix @ thrust
-    m['f_thr_b_n'], m['t_thr_b_nm'] = w[:3], w[3:]
-    return arr
-
-
 def record(seed, n_steps, q0=Q0, **over):
     """Core-only run: (params, [(q_true, frame array, command array of the step before)])."""
     p = params(**{'sim.seed': seed, **over})
@@ -81,12 +56,12 @@ def record(seed, n_steps, q0=Q0, **over):
     mosa.reset(seed, 0)
     thrust = np.full(12, 5e-5)
     c = Command(thrust_n=thrust, t_thr_b_nm=np.zeros(3), f_thr_b_n=np.zeros(3))
-    cmd = command_record(thrust, pp)
+    cmd = command_record(Command(thrust_n=thrust), pp)
     out, prev = [], None
     for k in range(n_steps):
         q_m, valid, _ = st.measure(plant.q_bi, None)
         meas = grs.measure(np.array([plant.x1[0:6], plant.x1[6:12]]))
-        out.append((plant.q_bi.copy(), make_frame(k, q_m, valid, meas, mosa.measure(plant.alpha),
+        out.append((plant.q_bi.copy(), sensor_frame(k, q_m, valid, meas, mosa.measure(plant.alpha),
                                                   stp.sigma_rad), prev))
         prev = cmd
         plant.step(c)

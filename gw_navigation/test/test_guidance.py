@@ -17,6 +17,7 @@ from gw_dynamics.launch.spec import config_files
 from gw_dynamics.module import RunInfo, ephemeris_for
 from gw_dynamics.params import load_node_params
 from gw_navigation.guidance import Guidance, eq18, slerp
+from navkit import bisect, boost, unit
 
 C = 299_792_458.0
 X = np.array([1.0, 0.0, 0.0])
@@ -41,10 +42,6 @@ def guid(eph):
 
 
 # ----------------------------------------------------------------------------- references
-def unit(v):
-    return v / np.linalg.norm(v)
-
-
 def angle(a, b):
     return math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b))
 
@@ -65,36 +62,6 @@ def r_bt(bench, alpha=0.0):
     """MOSA frame -> body (geometry docstring): MOSA1 at +30 deg about z_b, MOSA2 at
     -30 deg + alpha."""
     return rz(math.pi / 6) if bench == 1 else rz(-math.pi / 6 + alpha)
-
-
-def bisect(f, lo=9.0, hi=11.0):
-    flo = f(lo)
-    assert flo * f(hi) < 0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if mid in (lo, hi):
-            break
-        fm = f(mid)
-        if (fm < 0) == (flo < 0):
-            lo, flo = mid, fm
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
-def boost(k, v):
-    """Propagation direction in the rest frame of an observer moving at v (Lorentz boost of
-    the null 4-vector (1, k))."""
-    beta = np.asarray(v) / C
-    b = np.linalg.norm(beta)
-    g = 1.0 / math.sqrt(1.0 - b * b)
-    nb = beta / b
-    lam = np.eye(4)
-    lam[0, 0] = g
-    lam[0, 1:] = lam[1:, 0] = -g * beta
-    lam[1:, 1:] += (g - 1.0) * np.outer(nb, nb)
-    p = lam @ np.r_[1.0, k]
-    return unit(p[1:])
 
 
 def directions(eph, sc, bench, t):

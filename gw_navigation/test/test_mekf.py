@@ -11,8 +11,9 @@ from gw_dynamics.launch.spec import config_files
 from gw_dynamics.params import load_node_params
 from gw_dynamics.plant import QUAT, Command, Plant, PlantParams
 from gw_dynamics.sensors import GrsParams, GrsReadout, StarTracker, StarTrackerParams
-from gw_navigation.estimators import SmallAngle, make_estimator
+from gw_navigation.estimators import make_estimator
 from gw_navigation.mekf import N_ERR, SPEEDS16, Mekf, MekfConfig, SpacecraftModel
+from navkit import command_record, sensor_frame
 
 DT = 0.1
 R_I = np.array([1.495978707e11, 0.0, 0.0])
@@ -194,45 +195,14 @@ def simulate(seed, n_steps, estimator='mekf', slew=None, p=None):
         t_torque = np.zeros(3) if slew is None else slew(k * DT)
         q_m, valid, status = st.measure(plant.q_bi, None)
         meas = grs.measure(np.array([np.r_[plant.x1[0:3], plant.x1[3:6]], np.r_[plant.x1[6:9], plant.x1[9:12]]]))
-        frame = make_frame(k, q_m, valid, meas, plant.alpha + rng.normal(0, 2.2e-7))
+        frame = sensor_frame(k, q_m, valid, meas, plant.alpha + rng.normal(0, 2.2e-7))[0]
         e = est.step(k, frame, cmd, R_I, [], q0)
         out.append((plant.q_bi.copy(), None if e is None else e))
         c = Command(thrust_n=None if slew is not None else thrust, t_thr_b_nm=t_torque,
                     f_thr_b_n=np.zeros(3))
-        cmd = command_record(c, pp)
+        cmd = command_record(c, pp)[0]
         plant.step(c)
     return out, est
-
-
-def make_frame(k, q_m, valid, grs_meas, alpha):
-    from gw_dynamics.codec import codec_for
-    arr = codec_for('gw_msgs/SensorFrame').template('J2000')
-    m = arr[0]
-    m['step'] = k
-    st = m['star_tracker']
-    st['q_bi_meas'] = (q_m[1], q_m[2], q_m[3], q_m[0])
-    st['valid'] = valid
-    st['sigma_rad'] = 6.27e-6
-    for i in range(2):
-        m['grs']['tm'][i]['r_h_m'] = grs_meas[i, :3]
-        m['grs']['tm'][i]['phi_h_rad'] = grs_meas[i, 3:]
-    m['grs']['valid'] = True
-    m['mosa_angle']['alpha_mosa2_rad'] = alpha
-    m['mosa_angle']['valid'] = True
-    return m
-
-
-def command_record(c, pp):
-    from gw_dynamics.codec import codec_for
-    arr = codec_for('gw_msgs/ActuatorCommand').template()
-    m = arr[0]
-    if c.thrust_n is not None:
-        m['thrust_n'] = c.thrust_n
-        w = pp.thruster_matrix @ c.thrust_n
-        m['f_thr_b_n'], m['t_thr_b_nm'] = w[:3], w[3:]
-    else:
-        m['f_thr_b_n'], m['t_thr_b_nm'] = c.f_thr_b_n, c.t_thr_b_nm
-    return m
 
 
 def errors(out):
@@ -271,7 +241,7 @@ def test_bad_star_tracker_samples_are_rejected_and_the_estimate_stays_sane(bad):
     est = make_estimator(p, DT, 'mekf')
     out, est = simulate(5, 300, 'mekf', p=p)
     q_true = out[-1][0]
-    frame = make_frame(300, q_true, True, np.zeros((2, 6)), 0.0)
+    frame = sensor_frame(300, q_true, True, np.zeros((2, 6)), 0.0)[0]
     frame['grs']['valid'] = False           # only the star tracker speaks in this step
     frame['mosa_angle']['valid'] = False
     qm = {'nan': (np.nan, 0, 0, 1), 'nonunit': (0.1, 0.2, 0.3, 1.4), 'invalid': None,

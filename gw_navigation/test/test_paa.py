@@ -17,6 +17,7 @@ from gw_dynamics import orbits as orb
 from gw_dynamics import quaternion as Q
 from gw_dynamics.params import load_node_params
 from gw_navigation import paa as P
+from navkit import bisect, boost, unit
 
 CONFIG = Path(__file__).resolve().parents[2] / 'gw_dynamics' / 'config' / 'orbits.yaml'
 C = orb.C_MPS
@@ -45,41 +46,6 @@ def year(eph_year):
 
 
 # ----------------------------------------------------------------------------- references
-def unit(v):
-    return v / np.linalg.norm(v)
-
-
-def boost_direction(k, v_mps):
-    """Photon propagation direction in the rest frame of an observer moving at v: the null
-    4-vector (1, k) through the 4x4 Lorentz boost, then normalised."""
-    beta = np.asarray(v_mps) / C
-    b = np.linalg.norm(beta)
-    g = 1.0 / math.sqrt(1.0 - b * b)
-    nb = beta / b
-    lam = np.eye(4)
-    lam[0, 0] = g
-    lam[0, 1:] = lam[1:, 0] = -g * beta
-    lam[1:, 1:] += (g - 1.0) * np.outer(nb, nb)
-    p = lam @ np.concatenate([[1.0], k])
-    return p[1:] / p[0]
-
-
-def bisect_dt(f, lo=9.0, hi=11.0):
-    """Root of f on [lo, hi] by bisection down to adjacent floats."""
-    flo = f(lo)
-    assert flo * f(hi) < 0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if mid in (lo, hi):
-            break
-        fm = f(mid)
-        if (fm < 0) == (flo < 0):
-            lo, flo = mid, fm
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
 def reference_bench(pos, vel, sc, t, frame='sc'):
     """(paa, |ip|, |op|, signed ip, signed op) of both benches of ``sc`` at ``t`` from
     position/velocity functions pos(k, t), vel(k, t): bisection light times, Lorentz boost,
@@ -88,13 +54,13 @@ def reference_bench(pos, vel, sc, t, frame='sc'):
     n_lr, n_ls = {}, {}
     for b in (1, 2):
         j = (sc + b) % 3
-        dt_r = bisect_dt(lambda dt: np.linalg.norm(r_i - pos(j, t - dt)) - C * dt)
-        dt_e = bisect_dt(lambda dt: np.linalg.norm(pos(j, t + dt) - r_i) - C * dt)
+        dt_r = bisect(lambda dt: np.linalg.norm(r_i - pos(j, t - dt)) - C * dt)
+        dt_e = bisect(lambda dt: np.linalg.norm(pos(j, t + dt) - r_i) - C * dt)
         n_lr[b] = unit(pos(j, t - dt_r) - r_i)
         n_ls[b] = unit(pos(j, t + dt_e) - r_i)
         if frame == 'sc':
-            n_lr[b] = -boost_direction(-n_lr[b], vel(sc, t))
-            n_ls[b] = boost_direction(n_ls[b], vel(sc, t))
+            n_lr[b] = -boost(-n_lr[b], vel(sc, t))
+            n_ls[b] = boost(n_ls[b], vel(sc, t))
     ez = unit(np.cross(n_lr[2], n_lr[1]))
     out = {}
     for b in (1, 2):
@@ -150,7 +116,7 @@ def test_aberration_is_the_exact_lorentz_transformation():
         for _ in range(20):
             k = unit(RNG.normal(size=3))
             v = unit(RNG.normal(size=3)) * speed
-            np.testing.assert_allclose(P.aberrate(k, v), boost_direction(k, v), atol=2e-15)
+            np.testing.assert_allclose(P.aberrate(k, v), boost(k, v), atol=2e-15)
     # at 30 km/s it agrees with the first-order formula of gw_dynamics.link to O(beta^2)
     k = unit(RNG.normal(size=3))
     v = unit(RNG.normal(size=3)) * 3.0e4
