@@ -32,9 +32,12 @@ class Kernel:
     def __init__(self, param_files: list[Path], overrides: dict | None = None,
                  spacecraft: list[str] | None = None):
         overrides = dict(overrides or {})
-        self.spacecraft = spacecraft or list(SPACECRAFT)
-        overrides.setdefault('scenario.spacecraft', list(self.spacecraft))
         self.files = [Path(f) for f in param_files]
+        if spacecraft is None:             # the scenario's own list, as scripts/run.sh runs it
+            spacecraft = overrides.get('scenario.spacecraft') or \
+                S.scenario_settings(self.files)['spacecraft']
+        self.spacecraft = list(spacecraft)
+        overrides['scenario.spacecraft'] = list(self.spacecraft)
         base = load_node_params(self.files, '/link_delay', overrides)
         self.run = RunInfo(base)
         self.eph = ephemeris_for(base, self.run.clock)

@@ -360,6 +360,17 @@ def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float 
     return {'end_s': round(last_step * step_s, 3), 'arms': out}
 
 
+def settle_times(launcher_params: dict, sim_s: float) -> tuple[float, float]:
+    """(estimator, control) settling times of a run of ``sim_s`` seconds, from the launcher's
+    parameters: ``scenario.metrics.settle_s`` (default min(100 s, 10 % of the run)) and
+    ``scenario.metrics.control_settle_s`` (default the former), each at most half the run."""
+    from gw_dynamics.params import get_float
+    settle = get_float(launcher_params, 'scenario.metrics.settle_s', min(100.0, 0.1 * sim_s), min=0.0)
+    settle = min(settle, 0.5 * sim_s)
+    c_settle = get_float(launcher_params, 'scenario.metrics.control_settle_s', settle, min=0.0)
+    return settle, min(c_settle, 0.5 * sim_s)
+
+
 def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loops: bool = True,
                 max_steps: int | None = None, bag: Path | None = None) -> dict:
     """Metrics of a finished run (called by gw_run at the end, from the bag): per spacecraft
@@ -376,15 +387,12 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loo
     ``loops`` False skips the companion loops; ``max_steps`` limits the statistics to the
     first steps and ``bag`` reads another bag than RUN_DIR/bag (replay compares a replay
     with the part of the original run it replayed)."""
-    from gw_dynamics.params import get_bool, get_float, get_str_list, load_node_params
+    from gw_dynamics.params import get_bool, get_str_list, load_node_params
     bag = Path(bag) if bag is not None else Path(run_dir) / 'bag'
     step_s = summary['step_ns'] / 1e9
     files = [Path(f) for f in summary.get('param_files', []) if Path(f).is_file()]
     lp = load_node_params(files, '/launcher', {}) if files else {}
-    sim_s = float(summary['sim_s'])
-    settle = get_float(lp, 'scenario.metrics.settle_s', min(100.0, 0.1 * sim_s), min=0.0)
-    settle = min(settle, 0.5 * sim_s)
-    c_settle = min(get_float(lp, 'scenario.metrics.control_settle_s', settle, min=0.0), 0.5 * sim_s)
+    settle, c_settle = settle_times(lp, float(summary['sim_s']))
     if baselines is None:
         baselines = get_bool(lp, 'scenario.metrics.baselines', True)
     out = {'settle_s': settle, 'control_settle_s': c_settle, 'spacecraft': {}}

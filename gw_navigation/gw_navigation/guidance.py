@@ -85,7 +85,7 @@ class Guidance:
         w = Q.to_rotvec(d if d[0] >= 0 else -d) / self.anchor
         lerp = lambda x, y: (1.0 - f) * x + f * y      # noqa: E731
         v = tuple(lerp(a['v'][k], b['v'][k]) for k in range(2))
-        v = tuple(x / np.linalg.norm(x) for x in v)
+        v = tuple(x / Q.norm3(x) for x in v)
         paa = [tuple(lerp(a['paa'][k][j], b['paa'][k][j]) for j in range(3)) for k in range(2)]
         return {'q': q, 'omega_b': w, 'alpha': lerp(a['alpha'], b['alpha']), 'v': v, 'paa': paa,
                 'paam': np.array([paa[0][1], paa[0][2], paa[1][1], paa[1][2]])}
@@ -102,7 +102,7 @@ class Guidance:
         desired attitude built from the measured incident directions in the body frame."""
         l1 = G.r_b_t(1) @ np.array([1.0, -lam[0], eta[0]])
         l2 = G.r_b_t(2, alpha_meas) @ np.array([1.0, -lam[1], eta[1]])
-        q_des, a_des = G.desired_attitude(l1 / np.linalg.norm(l1), l2 / np.linalg.norm(l2))
+        q_des, a_des = G.desired_attitude(l1 / Q.norm3(l1), l2 / Q.norm3(l2))
         # the current body relative to the desired one
         return Q.to_rotvec(Q.conj(q_des)), float(alpha_meas - a_des)
 
@@ -112,7 +112,7 @@ class Guidance:
         replaces its ephemeris direction in eqs 12-14."""
         r_t = G.r_b_t(bench, alpha_est if bench == 2 else 0.0)
         l_b = r_t @ np.array([1.0, -lam, eta])
-        l_i = Q.dcm(q_est) @ (l_b / np.linalg.norm(l_b))
+        l_i = Q.dcm(q_est) @ (l_b / Q.norm3(l_b))
         v = list(ref['v'])
         v[bench - 1] = l_i
         q_ref, a_ref = G.desired_attitude(v[0], v[1])

@@ -99,15 +99,12 @@ def param_files(scenario: str, extra=()) -> list[Path]:
 
 
 def settle_times(files, sim_s: float, overrides: dict | None = None) -> tuple[float, float]:
-    """(estimator, control) settling times of a run of ``sim_s`` seconds: the rule of
-    :func:`analysis.run_metrics` (``scenario.metrics.settle_s``, default min(100 s, 10 %);
-    ``control_settle_s``, default the former; both at most half the run)."""
-    from gw_dynamics.params import get_float, load_node_params
-    lp = load_node_params(files, '/launcher', dict(overrides or {}))
-    settle = get_float(lp, 'scenario.metrics.settle_s', min(100.0, 0.1 * sim_s), min=0.0)
-    settle = min(settle, 0.5 * sim_s)
-    c_settle = min(get_float(lp, 'scenario.metrics.control_settle_s', settle, min=0.0), 0.5 * sim_s)
-    return settle, c_settle
+    """(estimator, control) settling times of a run of ``sim_s`` seconds: the rule of a
+    run's own metrics (:func:`analysis.settle_times`) on these parameter files."""
+    from gw_dynamics.params import load_node_params
+
+    from .analysis import settle_times as rule
+    return rule(load_node_params(files, '/launcher', dict(overrides or {})), sim_s)
 
 
 def kernel_overrides(seed: int, duration_s: float, overrides: dict | None = None) -> dict:

@@ -151,14 +151,14 @@ class NavigationModule(Module):
     def _axes(ref, offsets):
         """(q_ref, alpha_ref, desired axes, tangent bases) for offsets (in-plane,
         out-of-plane) of both benches from the nominal directions of ``ref``."""
-        e_z = np.cross(ref['v'][1], ref['v'][0])
-        e_z /= np.linalg.norm(e_z)
+        e_z = Q.cross3(ref['v'][1], ref['v'][0])
+        e_z /= Q.norm3(e_z)
         v, basis = [], []
         for off, v_nom in zip(offsets, ref['v']):
             u, w = ACQ.tangent_basis(v_nom, e_z)
             basis.append((v_nom, u, w))
             d = v_nom + off[0] * u + off[1] * w
-            v.append(d / np.linalg.norm(d))
+            v.append(d / Q.norm3(d))
         q, a = G.desired_attitude(v[0], v[1])
         return q, a, v, basis
 
@@ -166,7 +166,7 @@ class NavigationModule(Module):
         """Advance both benches' state machines; lasers; returns the status events."""
         ccd, qpd = frame['ccd'], frame['qpd']
         att_err, _ = self.guid.error_from_attitude(ref, e.q, e.alpha)
-        errn = float(np.linalg.norm(att_err))
+        errn = Q.norm3(att_err)
         states = {}
         r_ib = Q.dcm(e.q)
         for i, end in enumerate(self.acq):
@@ -178,7 +178,7 @@ class NavigationModule(Module):
             offset = None
             if det:
                 l_b = G.r_b_t(i + 1, e.alpha if i == 1 else 0.0) @ np.array([1.0, -lam, eta])
-                d_i = r_ib @ (l_b / np.linalg.norm(l_b))
+                d_i = r_ib @ (l_b / Q.norm3(l_b))
                 v_nom, u, w = self._basis[i]
                 offset = (float((d_i - v_nom) @ u), float((d_i - v_nom) @ w))
             # the attitude error of this bench's desired axis (the stage's own target)

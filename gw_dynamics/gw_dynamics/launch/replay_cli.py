@@ -380,6 +380,7 @@ def main(argv=None) -> int:
         'loop_wall_s': round(t_last - t_first, 3) if (t_first and t_last) else None,
         'real_time_factor': round(k_done * step_ns / 1e9 / outcome.wall_s, 3) if outcome.wall_s else None,
         'cpu_s': round(outcome.cpu_s + cpu_self, 3), 'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
+        'sum_rss_kb': outcome.sum_rss_kb + rss_self,
         'bag': bag_info, 'compare': {}, 'identical': None, 'metrics': {},
     }
     if outcome.status == 'ok':

@@ -153,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         'loop_real_time_factor': round(sim_s / t_loop, 3) if t_loop > 0 else None,
         'cpu_s': round(outcome.cpu_s + cpu_self, 3),
         'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
+        'sum_rss_kb': outcome.sum_rss_kb + rss_self,
         'domain_id': domain_id,
         'spacecraft': sc,
         'nodes': [{'node': s.fqn, 'role': s.role, 'spacecraft': s.sc,

@@ -58,7 +58,8 @@ class Outcome:
     warnings: list[str] = field(default_factory=list)
     wall_s: float = 0.0
     cpu_s: float = 0.0
-    peak_rss_kb: int = 0
+    peak_rss_kb: int = 0              # the largest process
+    sum_rss_kb: int = 0               # every process's peak, summed (an upper bound of the total)
 
 
 def acquire_domain_id(requested: int | None):
@@ -185,8 +186,8 @@ class Supervisor:
         t1 = max(dones) if plants and len(dones) == len(plants) else None
         return (min(steps) if steps else 0), t0, t1
 
-    def _print_progress(self, final: bool = False) -> None:
-        if self.quiet and not final:
+    def _print_progress(self) -> None:
+        if self.quiet:
             return
         k, t0, t1 = self.loop_times()
         sim_s = k * self.step_ns / 1e9
@@ -236,7 +237,7 @@ class Supervisor:
                 self._kill_hung_at_exit(now)
             time.sleep(0.05)
         self._stop_all()
-        self._print_progress(final=True)
+        self._print_progress()
         if status == 'ok':
             bad = [c for c in self.children if not c.hung_at_exit and
                    (c.signal is not None or c.exit_code != 0)]
@@ -251,6 +252,7 @@ class Supervisor:
         out.wall_s = time.monotonic() - self.t0
         out.cpu_s = sum(c.cpu_s for c in self.children)
         out.peak_rss_kb = max((c.maxrss_kb for c in self.children), default=0)
+        out.sum_rss_kb = sum(c.maxrss_kb or 0 for c in self.children)
         return out
 
     def run(self) -> Outcome:
