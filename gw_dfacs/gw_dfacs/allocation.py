@@ -68,5 +68,5 @@ class ThrusterAllocator:
         f = self.bias + scale * delta
         if self.res > 0:
             f = np.round(f / self.res) * self.res
-        f = np.clip(f, self.f_min, self.f_max)
+        f = np.minimum(np.maximum(f, self.f_min), self.f_max)
         return Allocation(f, self.B @ f, scale)

@@ -90,8 +90,13 @@ class DfacsModule(Module):
 
     def _sat(self, name, u, limit):
         """Clip to the actuator's authority, counting saturated steps."""
+        if isinstance(u, float):
+            if abs(u) > limit:
+                self.counters[f'saturated_{name}'] = self.counters.get(f'saturated_{name}', 0) + 1
+                return max(-limit, min(limit, u))
+            return u
         u = np.asarray(u, dtype=float)
         if (np.abs(u) > limit).any():
             self.counters[f'saturated_{name}'] = self.counters.get(f'saturated_{name}', 0) + 1
-            u = np.clip(u, -limit, limit)
+            u = np.minimum(np.maximum(u, -limit), limit)
         return u if u.ndim else float(u)

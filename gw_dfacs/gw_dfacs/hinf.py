@@ -104,21 +104,22 @@ class DiscreteController:
         self.saturated[:] = False
 
     def step(self, e):
-        scalar = np.ndim(e) == 0
+        scalar = isinstance(e, (float, int, np.number)) or (isinstance(e, np.ndarray) and e.ndim == 0)
         e = np.asarray(e, dtype=float).reshape(-1)
         if e.shape != (self.n_channels,):
             raise ValueError(f'{self.name}: expected {self.n_channels} errors, got {e.size}')
         u = self.C @ self.x + self.D * e
-        x_next = self.A @ self.x + np.outer(self.B, e)
+        x_next = self.A @ self.x + self.B[:, None] * e
         if self.u_max is not None:
             sat = np.abs(u) > self.u_max
-            if self.i_int is not None and sat.any():
-                i = self.i_int
-                # hold the integrator where its increment drives the output further out
-                push = self.C[i] * (x_next[i] - self.x[i]) * np.sign(u) > 0
-                hold = sat & push
-                x_next[i, hold] = self.x[i, hold]
-            u = np.clip(u, -self.u_max, self.u_max)
+            if sat.any():
+                if self.i_int is not None:
+                    i = self.i_int
+                    # hold the integrator where its increment drives the output further out
+                    push = self.C[i] * (x_next[i] - self.x[i]) * np.sign(u) > 0
+                    hold = sat & push
+                    x_next[i, hold] = self.x[i, hold]
+                u = np.minimum(np.maximum(u, -self.u_max), self.u_max)
             self.saturated = sat
         self.x = x_next
         return float(u[0]) if scalar else u

@@ -520,8 +520,13 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
         steppers = [n for n in nodes if isinstance(n, StepNode)]
         prof = _profiler()
         try:
-            while not all(n.done for n in steppers):
+            # one spin_once per event: look at one node's done flag per event (the first not
+            # known to be done; once it is, the others are re-checked), not at all of them
+            remaining = list(steppers)
+            while remaining:
                 executor.spin_once(timeout_sec=0.5)
+                if remaining[0].done:
+                    remaining = [n for n in remaining if not n.done]
         finally:
             if prof is not None:
                 prof.disable()
