@@ -112,3 +112,14 @@ def test_short_monte_carlo_is_finite_seeded_and_deterministic():
     assert res['aggregate']['a']['err']['x']['n'] == 3
     md = M.to_markdown(res)
     assert '| A | ERR | x |' in md and md.count('| 1 | A | mekf |') == 2
+
+
+def test_the_settling_rule_of_runs_and_monte_carlo_is_one():
+    from gw_navigation.analysis import settle_times
+    assert settle_times({}, 4000.0) == (100.0, 100.0)
+    assert settle_times({}, 300.0) == (30.0, 30.0)            # 10 % of a short run
+    p = {'scenario': {'metrics': {'settle_s': 500.0, 'control_settle_s': 50.0}}}
+    assert settle_times(p, 600.0) == (300.0, 50.0)            # at most half the run
+    # Monte Carlo reads the same rule from the scenario (paper.yaml: 100 s and 1500 s)
+    assert M.settle_times(M.param_files('paper'), 4000.0) == (100.0, 1500.0)
+    assert M.settle_times(M.param_files('paper'), 2000.0) == (100.0, 1000.0)

@@ -1,0 +1,41 @@
+"""The middleware-free kernel: which spacecraft it runs, and that preparing the modules (loading
+compiled kernels, lazy imports) changes nothing they compute."""
+import numpy as np
+
+from gw_dynamics.codec import codec_for
+from gw_dynamics.kernel import Kernel
+from gw_dynamics.launch.spec import config_files, scenario_file
+
+SMOKE = config_files() + [scenario_file('smoke')]
+
+
+def test_without_a_list_the_kernel_runs_the_scenarios_spacecraft(tmp_path):
+    two = tmp_path / 'two.yaml'
+    two.write_text('/**:\n  ros__parameters:\n    scenario:\n      spacecraft: [a, c]\n')
+    k = Kernel(SMOKE + [two], {'sim.duration_s': 1.0})
+    assert k.spacecraft == ['a', 'c'] and sorted(k.mods) == [0, 2]
+    k = Kernel(SMOKE, {'sim.duration_s': 1.0, 'scenario.spacecraft': ['b']})
+    assert k.spacecraft == ['b'] and sorted(k.mods) == [1]
+    k = Kernel(SMOKE + [two], {'sim.duration_s': 1.0}, ['b', 'c'])
+    assert k.spacecraft == ['b', 'c']
+
+
+def _records(k, n):
+    out = []
+
+    def record(topic, t_ns, arr, typ):
+        out.append((topic, codec_for(typ).encode(t_ns, arr, '')))
+    k.run_loop(n, record)
+    return out
+
+
+def test_prepare_changes_no_state():
+    ov = {'sim.duration_s': 3.0, 'sim.seed': 4}
+    plain = Kernel(SMOKE, ov, ['a'])
+    again = Kernel(SMOKE, ov, ['a'])
+    for mod in list(again.mods[0].values()) + [again.link]:
+        mod.prepare()                          # a second time: nothing may move
+    a, b = _records(plain, 20), _records(again, 20)
+    assert len(a) == len(b) > 60
+    assert all(x == y for x, y in zip(a, b))
+    assert np.isfinite(plain.mods[0]['navigation'].est.f.P).all()
