@@ -106,7 +106,6 @@ from typing import Union
 import erfa
 import numpy as np
 import scipy
-from scipy.integrate import solve_ivp
 
 from .params import ConfigError, get_bool, get_float
 from .seeds import SPACECRAFT
@@ -409,6 +408,7 @@ def _integrate_leg(config: OrbitConfig, y0: np.ndarray, t_end_s: float,
         return np.concatenate((y[9:], acc.ravel()))
 
     atol = np.concatenate((np.full(9, ATOL_POS_M), np.full(9, ATOL_VEL_MPS)))
+    from scipy.integrate import solve_ivp    # here: a run loading a cached ephemeris never needs it
     sol = solve_ivp(rhs, (0.0, t_end_s), y0, method='DOP853', t_eval=t_eval_s, rtol=RTOL,
                     atol=atol)
     if sol.status != 0:
