@@ -104,7 +104,8 @@ class DiscreteController:
         self.saturated[:] = False
 
     def step(self, e):
-        scalar = isinstance(e, (float, int, np.number)) or (isinstance(e, np.ndarray) and e.ndim == 0)
+        # np.ndim(e) == 0, without its cost
+        scalar = not isinstance(e, (list, tuple, np.ndarray)) or (isinstance(e, np.ndarray) and e.ndim == 0)
         e = np.asarray(e, dtype=float).reshape(-1)
         if e.shape != (self.n_channels,):
             raise ValueError(f'{self.name}: expected {self.n_channels} errors, got {e.size}')

@@ -34,9 +34,14 @@ class Kernel:
         overrides = dict(overrides or {})
         self.files = [Path(f) for f in param_files]
         if spacecraft is None:             # the scenario's own list, as scripts/run.sh runs it
-            spacecraft = overrides.get('scenario.spacecraft') or \
-                S.scenario_settings(self.files)['spacecraft']
+            spacecraft = overrides.get('scenario.spacecraft')
+            if spacecraft is None:
+                spacecraft = S.scenario_settings(self.files)['spacecraft']
+        if isinstance(spacecraft, str):
+            spacecraft = [s.strip() for s in spacecraft.split(',') if s.strip()]
         self.spacecraft = list(spacecraft)
+        if not self.spacecraft:
+            raise ValueError('Kernel: no spacecraft to run')
         overrides['scenario.spacecraft'] = list(self.spacecraft)
         base = load_node_params(self.files, '/link_delay', overrides)
         self.run = RunInfo(base)

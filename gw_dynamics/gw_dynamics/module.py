@@ -80,7 +80,8 @@ class Module:
     def prepare(self) -> None:
         """Load what the first step would otherwise load (compiled kernels from the cache,
         lazily imported models), so that it is not paid inside the stepping loop. Called once,
-        before the run starts (the node before it reports READY); changes no state."""
+        before the run starts (the node before it reports READY); changes nothing the steps
+        compute (no state, no random stream)."""
 
     def begin(self) -> dict:
         """Time masters: the outputs that open step 0."""

@@ -29,13 +29,27 @@ def _records(k, n):
     return out
 
 
-def test_prepare_changes_no_state():
+def test_prepare_changes_nothing_the_steps_compute(monkeypatch):
+    """A kernel whose modules were never prepared (prepare a no-op: the first step loads
+    everything lazily) and one whose modules were prepared twice give the same bytes."""
+    from gw_dynamics.module import Module
     ov = {'sim.duration_s': 3.0, 'sim.seed': 4}
-    plain = Kernel(SMOKE, ov, ['a'])
+    classes = {type(m) for m in Kernel(SMOKE, ov, ['a']).mods[0].values()}
+    with monkeypatch.context() as mp:
+        for cls in classes | {Module}:
+            mp.setattr(cls, 'prepare', lambda self: None)
+        plain = Kernel(SMOKE, ov, ['a'])
     again = Kernel(SMOKE, ov, ['a'])
     for mod in list(again.mods[0].values()) + [again.link]:
-        mod.prepare()                          # a second time: nothing may move
+        mod.prepare()                          # a second time: nothing may move either
     a, b = _records(plain, 20), _records(again, 20)
     assert len(a) == len(b) > 60
     assert all(x == y for x, y in zip(a, b))
     assert np.isfinite(plain.mods[0]['navigation'].est.f.P).all()
+
+
+def test_a_spacecraft_list_given_as_text_or_empty():
+    assert Kernel(SMOKE, {'sim.duration_s': 1.0}, 'a, b').spacecraft == ['a', 'b']
+    import pytest
+    with pytest.raises(ValueError, match='no spacecraft'):
+        Kernel(SMOKE, {'sim.duration_s': 1.0}, [])

@@ -308,7 +308,7 @@ class Mekf:
         rejected = {}
         kept = []
         for name, r, e in sensors:                     # gate each sensor on its own innovation
-            d2 = J.gate_d2(P, self.r_diag, r.start, e)
+            d2 = self._guard(J.gate_d2, P, self.r_diag, r.start, e)
             n = r.stop - r.start
             if d2 > self.cfg.gate_chi2 * n:
                 self.rejected[name] += 1
@@ -322,13 +322,23 @@ class Mekf:
         idx = _ROWS16 if len(kept) == 3 else \
             np.concatenate([np.arange(r.start, r.stop) for r, _ in kept])
         z = np.concatenate([e for _, e in kept])
-        self.P, dx = J.kalman_update(P, idx, z, self.r_diag[idx])
+        self.P, dx = self._guard(J.kalman_update, P, idx, z, self.r_diag[idx])
         # reset (eqs 42-43)
         x1[:12] += dx[0:12]
         x1[ALPHA] += dx[15]
         self.x2[SPEEDS16] += dx[16:32]
         x1[QUAT] = Q.normalize(Q.mul(x1[QUAT], np.array([1.0, dx[12], dx[13], dx[14]])))
         return rejected
+
+    def _guard(self, fn, *args):
+        """A compiled solve refuses non-finite input (LinAlgError, where numpy would let the
+        NaN through): a state that went non-finite is reported as such, as before."""
+        try:
+            return fn(*args)
+        except np.linalg.LinAlgError:
+            if not self.state_ok():
+                raise FloatingPointError('MEKF state became non-finite') from None
+            raise
 
     # ------------------------------------------------------------------ outputs
     def attitude_cov_rad2(self) -> np.ndarray:

@@ -333,3 +333,42 @@ def test_compiled_update_is_the_joseph_form_on_any_subset_of_rows(rows):
     start = int(rows[0])
     if np.array_equal(rows, np.arange(start, start + len(rows))):
         assert J.gate_d2(P, r_diag, start, z) == pytest.approx(float(z @ np.linalg.solve(S, z)), rel=1e-10)
+
+
+def test_predict_passes_the_state_before_it_moves_to_the_compiled_covariance():
+    """Mekf.predict end to end: the covariance it leaves is eq 38 with F, G of the Python
+    reference (Mekf.matrices) at the estimate *before* the step, Q_k its own."""
+    from gw_navigation.mekf import rz_t2
+    f, pp = make_filter()
+    x1, x2 = nominal_state(f, omega=(3e-4, -2e-4, 1e-4))
+    x2[18] = 2e-5
+    f.initialise(x1[QUAT], x1[:12], x1[19], x2[15:18])
+    f.x1[:], f.x2[:] = x1, x2
+    f.P = _spd(N_ERR, 9)
+    P0 = f.P.copy()
+    y1, y2 = f.x1.copy(), f.x2.copy()
+    y1[12:15] = 0.0                                     # as predict pins them
+    y2[12:15] = 0.0
+    cmd = Command(t_thr_b_nm=np.array([1e-6, -2e-6, 3e-6]), t_mosa2_nm=1e-7)
+    f.predict(cmd, R_I)
+    minv = f.model.minv(y1.copy())
+    f_srp, t_srp = f.model.srp(y1[QUAT], R_I)
+    ext = {'f_b': np.asarray(cmd.f_thr_b_n) + f_srp, 't_b': np.asarray(cmd.t_thr_b_nm) + t_srp,
+           'f_tm': np.asarray(cmd.f_tm_n), 't_tm': np.asarray(cmd.t_tm_nm), 't_mosa2': cmd.t_mosa2_nm}
+    acc = f.model.accel(y1, y2, ext, minv)
+    f._r2 = rz_t2(y1[19])
+    F, G = f.matrices(minv, y2[15:18], acc[12:15], y2[18], acc[15], f._vel_jac)
+    Fs = np.eye(N_ERR) + F * DT
+    Gs = G * DT + 0.5 * (F @ G) * DT * DT
+    ref = Fs @ P0 @ Fs.T + Gs @ f._qk @ Gs.T
+    np.testing.assert_allclose(f.P, 0.5 * (ref + ref.T), rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+    assert np.abs(f.P - P0).max() > 1e-2 * np.abs(P0).max()      # the step did move it
+
+
+def test_a_state_gone_non_finite_is_reported_as_such():
+    f, _ = make_filter()
+    x1, x2 = nominal_state(f)
+    f.initialise(x1[QUAT], x1[:12], x1[19])
+    f.P[3, 3] = np.nan
+    with pytest.raises(FloatingPointError, match='non-finite'):
+        f.update(x1[:12], x1[QUAT], x1[19])

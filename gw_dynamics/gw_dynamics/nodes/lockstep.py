@@ -421,9 +421,13 @@ class ModuleNode(StepNode):
         try:
             sc = spacecraft_of(self) if self.NEEDS_SPACECRAFT else None
             self.module = self.MODULE(self.params, sc, self.ctx)
-            self.module.prepare()
         except (P.ConfigError, ValueError, KeyError) as exc:
             raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
+        try:
+            self.module.prepare()
+        except Exception as exc:  # noqa: BLE001 - named, not a parameter error
+            raise NodeFault(self.fqn, f'could not prepare the {self.MODULE.ROLE} module '
+                            f'(compiled kernels, models): {type(exc).__name__}: {exc}') from None
         for port in self.MODULE.INPUTS:
             self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
         self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
