@@ -38,7 +38,7 @@ from ..bag import ShardWriter, qos_profile
 from ..codec import codec_for
 from ..module import Module, RunInfo
 from ..msgdefs import full_type
-from ..simtime import ns_to_s, ns_to_stamp
+from ..simtime import ns_to_s
 
 QOS_STEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
