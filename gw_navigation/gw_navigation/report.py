@@ -64,13 +64,7 @@ def fig_attitude(s: A.Series, sc: str, path: Path) -> None:
             a.grid(alpha=0.3)
         ax[i, 0].set_ylabel(f'{name} [urad]')
     ax[0, 0].legend(loc='upper right', fontsize=8, markerscale=6)
-    ax[0, 0].set_title(f'SC {sc.upper()}: attitude relative to the desired attitude')
-    ax[0, 1].set_title('enlarged view')
-    ax[2, 0].set_xlabel('t [s]')
-    ax[2, 1].set_xlabel('t [s]')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish_with_zoom(plt, fig, ax, f'SC {sc.upper()}: attitude relative to the desired attitude', path)
 
 
 def fig_errors(s: A.Series, sc: str, path: Path) -> None:
@@ -91,7 +85,12 @@ def fig_errors(s: A.Series, sc: str, path: Path) -> None:
             a.grid(alpha=0.3)
         ax[i, 0].set_ylabel(f'{name} [urad]')
     ax[0, 0].legend(loc='upper right', fontsize=8)
-    ax[0, 0].set_title(f'SC {sc.upper()}: attitude measurement and estimation errors')
+    _finish_with_zoom(plt, fig, ax, f'SC {sc.upper()}: attitude measurement and estimation errors', path)
+
+
+def _finish_with_zoom(plt, fig, ax, title: str, path: Path) -> None:
+    """Titles, time labels and the file of a 3 x 2 figure (whole run | enlarged view)."""
+    ax[0, 0].set_title(title)
     ax[0, 1].set_title('enlarged view')
     ax[2, 0].set_xlabel('t [s]')
     ax[2, 1].set_xlabel('t [s]')
