@@ -30,6 +30,9 @@ with the attitude error as the vector part of the error quaternion, q = q_hat (x
   sensor drops its rows). Joseph form (eq 40). Innovations beyond a chi-square gate are
   rejected and reported.
 - Reset (eqs 42-43): additive for every state but the attitude, q_hat <- q_hat (x) [1, dq_v].
+
+The covariance arithmetic (F, G, the prediction, the gate and the Joseph update) runs compiled
+in :mod:`gw_navigation.mekf_jit`; :meth:`Mekf.matrices` is its Python reference (tests).
 """
 from __future__ import annotations
 
