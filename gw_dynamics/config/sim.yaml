@@ -10,3 +10,4 @@
       startup_timeout_s: 120.0  # wall seconds for every node to connect and pass the start gate
       realtime: false           # pace simulated time to wall time (plants)
       record: true              # each node records what it publishes (needs run.dir)
+      null_modules: false       # benchmark only: modules publish default records, no numeric work

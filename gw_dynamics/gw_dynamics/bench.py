@@ -14,6 +14,10 @@ stepping, from the first plant step to the last). The kernel's "loop" is ``run_l
 (no serialisation, no bag), the ROS layouts record every topic: the difference between
 ``kernel`` and ``composed`` is middleware *and* recording.
 
+With ``--null`` the ROS layouts run once more with ``run.null_modules`` (every module answers
+with default records, no numeric work): ``null_distributed`` / ``null_composed`` are the
+ceiling the middleware, the lockstep and the recording leave, whatever the models cost.
+
 With ``--no-split`` unset the kernel also reports the time spent in each module role (the
 modules' ``step`` methods wrapped with a timer on the instances; about two clock reads per
 module call, well under 0.1 % of a step).
@@ -57,6 +61,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='keep the ROS runs in DIR/LAYOUT (default: a temporary directory, removed)')
     ap.add_argument('--no-split', action='store_true',
                     help='do not time the kernel per module role')
+    ap.add_argument('--null', action='store_true',
+                    help='also run the ROS layouts with run.null_modules (modules answer with '
+                    'default records): the ceiling of middleware, lockstep and recording')
     a = ap.parse_args(argv)
     a.layouts = [x.strip() for x in a.layouts.split(',') if x.strip()]
     bad = [x for x in a.layouts if x not in LAYOUTS]
@@ -175,6 +182,8 @@ def assemble(results: dict[str, dict], duration_s: float, machine: dict, *,
         'composed_loop_rtf': get('composed', 'loop_rtf'),
         'kernel_rtf': get('kernel', 'loop_rtf'),
         'kernel_total_rtf': get('kernel', 'rtf'),
+        'null_distributed_loop_rtf': get('null_distributed', 'loop_rtf'),
+        'null_composed_loop_rtf': get('null_composed', 'loop_rtf'),
         'wall_s': {k: v['wall_s'] for k, v in results.items()},
         'loop_wall_s': {k: v['loop_wall_s'] for k, v in results.items()},
         'cpu_s': {k: v['cpu_s'] for k, v in results.items()},
@@ -248,10 +257,13 @@ def format_table(report: dict) -> str:
 
 # ------------------------------------------------------------------------------ runs
 def run_ros_layout(layout: str, duration_s: float, scenario: str, seed: int,
-                   spacecraft: list[str] | None, out_dir: Path) -> dict:
+                   spacecraft: list[str] | None, out_dir: Path, null: bool = False) -> dict:
     cmd = [str(repo_dir() / 'scripts' / 'run.sh'), '--no-report', '--quiet', '--out', str(out_dir),
            '--duration', repr(float(duration_s)), '--layout', layout, '--scenario', scenario,
            '--seed', str(seed)]
+    label = f'null_{layout}' if null else layout
+    if null:
+        cmd += ['-p', 'run.null_modules:=true']
     if spacecraft:
         cmd += ['--spacecraft', ','.join(spacecraft)]
     env = dict(os.environ)
@@ -264,13 +276,14 @@ def run_ros_layout(layout: str, duration_s: float, scenario: str, seed: int,
     summ = out_dir / 'summary.json'
     if not summ.is_file():
         tail = '\n'.join(proc.stdout.splitlines()[-15:])
-        return {'layout': layout, 'status': 'failed', 'sim_s': None, 'rtf': None, 'loop_rtf': None,
+        return {'layout': label, 'status': 'failed', 'sim_s': None, 'rtf': None, 'loop_rtf': None,
                 'wall_s': None, 'loop_wall_s': None, 'cpu_s': None, 'peak_rss_kb': None,
                 'outer_wall_s': round(outer, 3), 'lost_messages': None,
                 'errors': [f'scripts/run.sh exited {proc.returncode} without a summary: {tail}']}
     r = ros_result(json.loads(summ.read_text()), outer)
     if proc.returncode != 0 and r['status'] == 'ok':
         r['status'] = f'exit {proc.returncode}'
+    r['layout'] = label
     return r
 
 
@@ -330,9 +343,12 @@ def main(argv: list[str] | None = None) -> int:
     machine = machine_info()
     results: dict[str, dict] = {}
     keep = a.keep.resolve() if a.keep else None
+    runs = list(a.layouts)
+    if a.null:
+        runs += [f'null_{x}' for x in a.layouts if x in ROS_LAYOUTS]
     with tempfile.TemporaryDirectory(prefix='gw_bench_') as tmp:
         base = keep or Path(tmp)
-        for layout in a.layouts:
+        for layout in runs:
             print(f'bench: {layout}, {a.duration:g} s simulated ...', file=sys.stderr, flush=True)
             if layout == 'kernel':
                 try:
@@ -346,7 +362,9 @@ def main(argv: list[str] | None = None) -> int:
                 if d.exists() and any(d.iterdir()):
                     print(f'bench: {d} exists and is not empty', file=sys.stderr)
                     return 2
-                r = run_ros_layout(layout, a.duration, a.scenario, a.seed, a.spacecraft, d)
+                null = layout.startswith('null_')
+                r = run_ros_layout(layout[5:] if null else layout, a.duration, a.scenario,
+                                   a.seed, a.spacecraft, d, null=null)
             results[layout] = r
             print(f'bench: {layout}: {r.get("status")}, RTF {r.get("rtf")} (loop {r.get("loop_rtf")})',
                   file=sys.stderr, flush=True)

@@ -121,6 +121,8 @@ class LinkModule(Module):
         arr = self.new(port)
         m = arr[0]
         m['step'] = k
+        if self.run.null_modules:          # benchmark mode: no beam physics
+            return arr
         for i, n in enumerate(need):
             if n is None:
                 continue

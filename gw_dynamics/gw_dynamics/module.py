@@ -45,6 +45,9 @@ class RunInfo:
         self.watchdog_s = P.get_float(p, 'run.watchdog_timeout_s', 10.0, positive=True)
         self.startup_s = P.get_float(p, 'run.startup_timeout_s', 120.0, positive=True)
         self.realtime = P.get_bool(p, 'run.realtime', False)
+        # benchmark mode (scripts/bench.sh --null): every module answers each step with
+        # default records, so a run measures the middleware, lockstep and recording alone
+        self.null_modules = P.get_bool(p, 'run.null_modules', False)
         self.start_gate = [g for g in P.get_str_list(p, 'run.start_gate', ['']) if g]
 
 
@@ -90,6 +93,19 @@ class Module:
     def step(self, k: int, inputs: dict) -> dict:
         """Outputs of step k: port name -> record array, or a list of them (events)."""
         raise NotImplementedError
+
+    def null_step(self, k: int) -> dict:
+        """The benchmark mode's step (``run.null_modules``): the per-step outputs with their
+        definitions' default values, stamped with the step they belong to (a time master's
+        step k opens step k + 1), no numeric work."""
+        s = k + 1 if self.TIME_MASTER else k
+        out = {}
+        if s < self.clock.n_steps:
+            for port in self.OUTPUTS:
+                if not port.event:
+                    out[port.name] = arr = self.new(port.name)
+                    arr[0]['step'] = s
+        return out
 
 
 def quat(rec):

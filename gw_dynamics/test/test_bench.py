@@ -77,3 +77,15 @@ def test_parse_options():
         B.parse(['--layouts', 'kernel,bogus'])
     with pytest.raises(SystemExit):
         B.parse(['--duration', '0'])
+
+
+def test_the_null_mode_runs_are_reported_beside_the_layouts():
+    a = B.parse(['--null', '--layouts', 'distributed,kernel'])
+    assert a.null and a.layouts == ['distributed', 'kernel']
+    assert not B.parse([]).null
+    res = {'distributed': B.ros_result(fake_summary('distributed', 1.5, 1.8)),
+           'null_distributed': B.ros_result(fake_summary('distributed', 4.0, 9.0))}
+    rep = B.assemble(res, 50.0, {'nproc': 2})
+    assert rep['null_distributed_loop_rtf'] == 9.0 and rep['distributed_loop_rtf'] == 1.8
+    assert rep['null_composed_loop_rtf'] is None
+    assert 'null_distributed' in B.format_table(rep)

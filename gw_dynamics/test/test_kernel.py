@@ -53,3 +53,18 @@ def test_a_spacecraft_list_given_as_text_or_empty():
     import pytest
     with pytest.raises(ValueError, match='no spacecraft'):
         Kernel(SMOKE, {'sim.duration_s': 1.0}, [])
+
+
+def test_null_step_gives_default_records_of_the_right_steps():
+    """The benchmark mode's step: every per-step output, stamped with the step it belongs to
+    (the plant's step k opens k + 1; nothing after the last), no events."""
+    k = Kernel(SMOKE, {'sim.duration_s': 1.0}, ['a'])
+    n = k.run.clock.n_steps
+    mods = k.mods[0]
+    assert int(mods['plant'].null_step(3)['truth'][0]['step']) == 4
+    assert mods['plant'].null_step(n - 1) == {}
+    assert int(mods['sensors'].null_step(n - 1)['frame'][0]['step']) == n - 1
+    nav = mods['navigation'].null_step(5)
+    assert list(nav) == ['nav'] and int(nav['nav'][0]['step']) == 5     # no acquisition event
+    assert not bool(nav['nav'][0]['valid'])
+    assert int(mods['dfacs'].null_step(2)['cmd'][0]['step']) == 2

@@ -440,6 +440,9 @@ class ModuleNode(StepNode):
         self._emit(self.module.begin())
 
     def step(self, k: int, msgs: dict) -> None:
+        if self.ctx.null_modules:
+            self._emit(self.module.null_step(k))
+            return
         self._emit(self.module.step(k, msgs))
 
     def _emit(self, outs: dict) -> None:
