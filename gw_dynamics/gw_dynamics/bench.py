@@ -35,6 +35,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from .seeds import spacecraft_list
+
 LAYOUTS = ('distributed', 'composed', 'kernel')
 ROS_LAYOUTS = ('distributed', 'composed')
 DEFAULT_DURATION_S = 200.0
@@ -71,7 +73,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
         ap.error(f'--layouts: unknown {bad}; expected a subset of {",".join(LAYOUTS)}')
     if a.duration <= 0:
         ap.error('--duration must be > 0')
-    a.spacecraft = [s.strip() for s in a.spacecraft.split(',')] if a.spacecraft else None
+    a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
     return a
 
 
@@ -363,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f'bench: {d} exists and is not empty', file=sys.stderr)
                     return 2
                 null = layout.startswith('null_')
-                r = run_ros_layout(layout[5:] if null else layout, a.duration, a.scenario,
+                r = run_ros_layout(layout.removeprefix('null_'), a.duration, a.scenario,
                                    a.seed, a.spacecraft, d, null=null)
             results[layout] = r
             print(f'bench: {layout}: {r.get("status")}, RTF {r.get("rtf")} (loop {r.get("loop_rtf")})',

@@ -17,7 +17,7 @@ from .codec import codec_for
 from .launch import spec as S
 from .module import RunInfo, ephemeris_for
 from .params import load_node_params
-from .seeds import SPACECRAFT, sc_index
+from .seeds import SPACECRAFT, sc_index, spacecraft_list
 
 
 @dataclass
@@ -38,7 +38,7 @@ class Kernel:
             if spacecraft is None:
                 spacecraft = S.scenario_settings(self.files)['spacecraft']
         if isinstance(spacecraft, str):
-            spacecraft = [s.strip() for s in spacecraft.split(',') if s.strip()]
+            spacecraft = spacecraft_list(spacecraft)
         self.spacecraft = list(spacecraft)
         if not self.spacecraft:
             raise ValueError('Kernel: no spacecraft to run')

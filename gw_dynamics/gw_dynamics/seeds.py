@@ -27,6 +27,11 @@ STREAM_IDS = {
 }
 
 
+def spacecraft_list(text: str) -> list[str]:
+    """A command line's spacecraft subset, 'a,b' or 'a, b' -> ['a', 'b'] (names not checked)."""
+    return [s.strip() for s in text.split(',') if s.strip()]
+
+
 def sc_index(sc: str) -> int:
     try:
         return SPACECRAFT.index(sc)

@@ -30,3 +30,10 @@ def test_streams_repeat_for_equal_keys_and_differ_otherwise():
     assert len(firsts) == 3 * len(STREAM_IDS)
     with pytest.raises(KeyError):
         stream(1, 'a', 'nope')
+
+
+def test_a_command_lines_spacecraft_list():
+    from gw_dynamics.seeds import spacecraft_list
+    assert spacecraft_list('a,b') == ['a', 'b']
+    assert spacecraft_list(' c , a ') == ['c', 'a']
+    assert spacecraft_list('a,,') == ['a'] and spacecraft_list('') == []

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gw_dynamics.seeds import spacecraft_list
+
 from .analysis import AXES, ESTIMATOR_NAMES, Series, _q, spacecraft_metrics
 
 DEFAULT_SEEDS = 20
@@ -399,7 +401,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     if a.jobs < 1:
         ap.error('--jobs must be >= 1')
     a.seed_values = seeds
-    a.spacecraft = [s.strip() for s in a.spacecraft.split(',')] if a.spacecraft else None
+    a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
     for s in a.spacecraft or []:
         if s not in ('a', 'b', 'c'):
             ap.error(f'--spacecraft: unknown {s!r}; expected a, b or c')

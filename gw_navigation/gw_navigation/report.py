@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gw_dynamics.seeds import spacecraft_list
+
 from . import analysis as A
 
 STATE_COLOURS = {
@@ -380,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--spacecraft', default=None, help='subset for the per-SC figures, e.g. a')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     rep = make_report(args.run_dir, args.recompute,
-                      args.spacecraft.split(',') if args.spacecraft else None)
+                      spacecraft_list(args.spacecraft) if args.spacecraft else None)
     print(f'report: {rep}')
     return 0
 

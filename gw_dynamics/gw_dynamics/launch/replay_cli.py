@@ -18,6 +18,7 @@ import yaml
 
 from ..bag import BAG_FILE, PARAMS_META, ShardContents, bag_topics, read_bag, read_metadata
 from ..params import ConfigError, get_float, get_int, load_node_params, unflatten, read_params_file
+from ..seeds import spacecraft_list
 from ..simtime import StepClock
 from . import spec as S
 from .run_cli import _parse_override
@@ -283,7 +284,7 @@ def main(argv=None) -> int:
         recorded_sc = S.scenario_settings(files)['spacecraft']
         lp = load_node_params(files, '/launcher', {})
         recorded_sc = lp.get('scenario', {}).get('spacecraft', recorded_sc)
-        sc = args.spacecraft.split(',') if args.spacecraft else list(recorded_sc)
+        sc = spacecraft_list(args.spacecraft) if args.spacecraft else list(recorded_sc)
         for s in sc:
             if s not in recorded_sc:
                 raise ReplayError(f'spacecraft {s!r} is not in the recording (it has {recorded_sc})')

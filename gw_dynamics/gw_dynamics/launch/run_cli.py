@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from ..params import ConfigError, get_float, get_int, load_node_params
+from ..seeds import spacecraft_list
 from ..simtime import StepClock
 from . import spec as S
 from .supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.realtime:
             overrides['run.realtime'] = True
         settings = S.scenario_settings(files)
-        sc = args.spacecraft.split(',') if args.spacecraft else settings['spacecraft']
+        sc = spacecraft_list(args.spacecraft) if args.spacecraft else settings['spacecraft']
         for s in sc:
             if s not in S.SPACECRAFT_ALL:
                 raise ConfigError(f'unknown spacecraft {s!r}; expected a, b or c')
