@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import link_jit as _lj
 from .params import get_float, get_str
-from .quaternion import cross3, norm3
+from .quaternion import norm3
 
 C_MPS = 299_792_458.0
 
@@ -86,16 +87,14 @@ class LinkDelay:
         """Arriving-beam values for a reception at t_r of what ``emitter`` sent at t_e."""
         r_e, v_e = self.eph.state(emitter, t_e_s)
         r_r, v_r = self.eph.state(receiver, t_r_s)
-        ray = r_r - r_e
-        dist = norm3(ray)
-        n = ray / dist
-        axis = emitted_axis_inertial(k_emit_i / norm3(k_emit_i), v_e)
-        # atan2, not acos: acos(1 - theta^2/2) loses every digit below ~1e-8 rad
-        offset = math.atan2(norm3(cross3(axis, n)), float(axis @ n))
+        # compiled: link_jit.arrival is emitted_axis_inertial, the offset of the ray from that
+        # axis (atan2, not acos: acos(1 - theta^2/2) loses every digit below ~1e-8 rad) and
+        # -aberrate(ray, v_r)
+        dist, offset, k_from = _lj.arrival(r_e, v_e, r_r, v_r,
+                                           np.asarray(k_emit_i, dtype=float), C_MPS)
         theta = self.p.divergence_rad
         intensity = 2.0 * power_w / (math.pi * (theta * dist) ** 2) * math.exp(-2.0 * (offset / theta) ** 2)
         present = bool(laser_on) and offset < self.p.max_offset_div * theta
-        k_from = -aberrate(n, v_r)
         return {'present': present, 'k_from_i': k_from, 'offset_rad': offset,
                 'intensity_w_m2': intensity if present else 0.0, 'light_time_s': t_r_s - t_e_s,
                 'distance_m': dist}

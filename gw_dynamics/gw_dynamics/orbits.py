@@ -107,6 +107,7 @@ import erfa
 import numpy as np
 import scipy
 
+from . import ephem_jit as _ej
 from .params import ConfigError, get_bool, get_float
 from .seeds import SPACECRAFT
 
@@ -250,6 +251,8 @@ def default_cache_dir() -> Path:
 # ----------------------------------------------------------------------------- helpers
 def sc_index(sc: ScLike) -> int:
     """0, 1, 2 or 'a', 'b', 'c' (any case) -> 0, 1, 2."""
+    if type(sc) is int and 0 <= sc <= 2:          # the per-step callers' case, first
+        return sc
     if isinstance(sc, str):
         try:
             return SPACECRAFT.index(sc.lower())
@@ -506,6 +509,7 @@ class Ephemeris:
         self._n = n
         self._r_m, self._v_mps, self._a_mps2 = r_m, v_mps, a_mps2
         self._coef = _hermite_coefficients(r_m, v_mps, a_mps2, self.sample_s)
+        self._coef_sc = [self._coef[i] for i in range(3)]     # contiguous per spacecraft
 
     # -- construction ----------------------------------------------------------------
     @staticmethod
@@ -643,8 +647,22 @@ class Ephemeris:
         return np.stack(np.broadcast_arrays(0.0, 1.0, 2.0 * s, 3.0 * s2, 4.0 * s2 * s,
                                             5.0 * s2 * s2), -1)
 
+    def _scalar_time(self, t_s) -> float | None:
+        """``t_s`` as a float inside the span if it is a scalar (else None)."""
+        if type(t_s) in (float, int) or isinstance(t_s, np.floating):
+            t = float(t_s)
+            if not self.t0_s <= t <= self.t1_s:
+                raise self._range_error(t)
+            return t
+        return None
+
     def _eval(self, sc: ScLike, t_s, deriv: int) -> np.ndarray:
         i = sc_index(sc)
+        t = self._scalar_time(t_s)
+        if t is not None:                  # compiled scalar query (ephem_jit)
+            if deriv == 0:
+                return _ej.pos(self._coef_sc[i], self._g0_s, self.sample_s, self._n - 2, t)
+            return _ej.state(self._coef_sc[i], self._g0_s, self.sample_s, self._n - 2, t)[1]
         k, s = self._locate(t_s)
         coef = self._coef[i]
         if isinstance(k, int):
@@ -669,15 +687,11 @@ class Ephemeris:
     def state(self, sc: ScLike, t_s) -> tuple[np.ndarray, np.ndarray]:
         """(position m, velocity m/s) of ``sc`` at ``t_s``."""
         i = sc_index(sc)
+        t = self._scalar_time(t_s)
+        if t is not None:                  # compiled scalar query (ephem_jit)
+            return _ej.state(self._coef_sc[i], self._g0_s, self.sample_s, self._n - 2, t)
         k, s = self._locate(t_s)
-        coef = self._coef[i]
-        if isinstance(k, int):
-            s2 = s * s
-            b = np.array(((1.0, s, s2, s2 * s, s2 * s2, s2 * s2 * s),
-                          (0.0, 1.0, 2.0 * s, 3.0 * s2, 4.0 * s2 * s, 5.0 * s2 * s2)))
-            rv = b @ coef[k]
-            return rv[0], rv[1] / self.sample_s
-        c = coef[k]
+        c = self._coef[i][k]
         return (np.einsum('...j,...jk->...k', self._basis(s, 0), c),
                 np.einsum('...j,...jk->...k', self._basis(s, 1), c) / self.sample_s)
 
@@ -738,17 +752,15 @@ def light_time_uniform(r_m, v_mps):
 
 def _newton_light_time(eph: Ephemeris, fixed_m, moving: int, t_fixed_s, sign: float):
     """Root dt of |r_moving(t_fixed + sign dt) - fixed| = c dt (Newton; see the callers)."""
-    if isinstance(t_fixed_s, float):       # scalar fast path (plain floats, no einsum)
-        d = eph.pos(moving, t_fixed_s) - fixed_m
-        dt = math.sqrt(float(d @ d)) / C_MPS
-        for _ in range(_LIGHT_TIME_MAX_ITER):
-            r_mv, v_mv = eph.state(moving, t_fixed_s + sign * dt)
-            d = r_mv - fixed_m
-            dn = math.sqrt(float(d @ d))
-            step = (dn - C_MPS * dt) / (sign * float(d @ v_mv) / dn - C_MPS)
-            dt -= step
-            if abs(step) < LIGHT_TIME_TOL_S:
-                return dt
+    if isinstance(t_fixed_s, float):       # scalar: compiled (ephem_jit)
+        dt, status, t_bad = _ej.light_time(
+            eph._coef_sc[moving], eph._g0_s, eph.sample_s, eph._n - 2, eph.t0_s, eph.t1_s,
+            np.asarray(fixed_m, dtype=float), t_fixed_s, sign, C_MPS, LIGHT_TIME_TOL_S,
+            _LIGHT_TIME_MAX_ITER)
+        if status == _ej.OK:
+            return dt
+        if status == _ej.OUT_OF_RANGE:
+            raise eph._range_error(t_bad)
     else:
         dt = _norm(eph.pos(moving, t_fixed_s) - fixed_m) / C_MPS
         for _ in range(_LIGHT_TIME_MAX_ITER):

@@ -192,6 +192,27 @@ def test_aberration_is_identity_at_rest():
         np.testing.assert_allclose(emitted_axis_inertial(n, np.zeros(3)), n, rtol=0, atol=4e-16)
 
 
+def test_compiled_arrival_equals_the_reference_functions():
+    """link_jit.arrival (what LinkDelay.arriving runs) against aberrate /
+    emitted_axis_inertial and the atan2 offset written out in numpy."""
+    from gw_dynamics.link_jit import arrival
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        r_e = rng.normal(size=3) * 1.5e11
+        r_r = r_e + rng.normal(size=3) * 3e9
+        v_e, v_r = rng.normal(size=3) * 3e4, rng.normal(size=3) * 3e4
+        ray = r_r - r_e
+        n = ray / np.linalg.norm(ray)
+        k = n + rng.normal(size=3) * 10.0 ** rng.uniform(-9, -1)
+        k *= rng.uniform(0.5, 2.0)                     # any length
+        dist, offset, k_from = arrival(r_e, v_e, r_r, v_r, k, C_MPS)
+        axis = emitted_axis_inertial(k / np.linalg.norm(k), v_e)
+        ref = math.atan2(np.linalg.norm(np.cross(axis, n)), axis @ n)
+        assert dist == pytest.approx(np.linalg.norm(ray), rel=1e-15)
+        assert offset == pytest.approx(ref, rel=1e-12, abs=2e-15)   # ulps of a unit cross product
+        np.testing.assert_allclose(k_from, -aberrate(n, v_r), rtol=0, atol=1e-15)
+
+
 def test_interpolate_direction():
     a, b = unit(np.array([1.0, 1e-6, 0.0])), unit(np.array([1.0, 3e-6, 2e-6]))
     np.testing.assert_allclose(interpolate_direction(a, b, 0.0), a, atol=1e-16)

@@ -397,6 +397,22 @@ def test_ephemeris_reproduces_samples_and_is_continuous(eph):
         np.testing.assert_allclose(fd, v, rtol=0, atol=1e-4)
 
 
+def test_compiled_scalar_queries_equal_the_vectorised_ones(eph):
+    """Scalar times go through ephem_jit, arrays through numpy: the same polynomial."""
+    rng = np.random.default_rng(3)
+    t0, t1 = eph.span_s
+    t = np.concatenate([[t0, t1], rng.uniform(t0, t1, 200), eph.sample_times_s()[1:4]])
+    t = t[(t >= t0) & (t <= t1)]
+    for i in range(3):
+        r_v, v_v = eph.state(i, t)
+        for j, tj in enumerate(t):
+            r, v = eph.state(i, float(tj))
+            np.testing.assert_allclose(r, r_v[j], rtol=1e-15, atol=0)
+            np.testing.assert_allclose(v, v_v[j], rtol=1e-13, atol=1e-12)
+            np.testing.assert_array_equal(eph.pos(i, float(tj)), r)
+            np.testing.assert_array_equal(eph.vel(i, float(tj)), v)
+
+
 def test_spacecraft_selection_and_shapes(eph):
     t = np.linspace(0.0, 1000.0, 10).reshape(2, 5)
     assert eph.pos(0, t).shape == (2, 5, 3)
