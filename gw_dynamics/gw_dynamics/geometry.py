@@ -75,9 +75,18 @@ def paam_rotation(inplane_rad: float, outplane_rad: float) -> np.ndarray:
 
 def emission_direction_b(bench: int, alpha_mosa2_rad: float, paam_in_rad: float = 0.0,
                          paam_out_rad: float = 0.0) -> np.ndarray:
-    """Unit emission direction of a bench in body coordinates."""
-    return r_b_t(bench, alpha_mosa2_rad) @ paam_rotation(paam_in_rad, paam_out_rad) @ np.array(
-        [1.0, 0.0, 0.0])
+    """Unit emission direction of a bench in body coordinates:
+    R_bT(bench, alpha) paam_rotation(in, out) e_x, written out (tests compare)."""
+    if bench == 1:
+        base = MOSA1_ANGLE_RAD
+    elif bench == 2:
+        base = MOSA2_NOMINAL_RAD + float(alpha_mosa2_rad)
+    else:
+        raise ValueError(f'bench must be 1 or 2, got {bench}')
+    co = math.cos(paam_out_rad)
+    x, y, z = math.cos(paam_in_rad) * co, math.sin(paam_in_rad) * co, math.sin(paam_out_rad)
+    cb, sb = math.cos(base), math.sin(base)
+    return np.array([cb * x - sb * y, sb * x + cb * y, z])
 
 
 def desired_frame(v_s1: np.ndarray, v_s2: np.ndarray) -> np.ndarray:

@@ -19,10 +19,17 @@ class QuaternionError(ValueError):
     """A quaternion is not finite or not of unit norm."""
 
 
+def _floats(a):
+    """The components of a small vector as Python floats when it is an ndarray: scalar
+    arithmetic on them is the same IEEE arithmetic as on numpy scalars, several times
+    cheaper (these helpers run hundreds of times a step)."""
+    return a.tolist() if type(a) is np.ndarray else a
+
+
 def mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product p (x) q."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
+    pw, px, py, pz = _floats(p)
+    qw, qx, qy, qz = _floats(q)
     return np.array([
         pw * qw - px * qx - py * qy - pz * qz,
         pw * qx + px * qw + py * qz - pz * qy,
@@ -32,11 +39,13 @@ def mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def conj(q: np.ndarray) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
+    w, x, y, z = _floats(q)
+    return np.array([w, -x, -y, -z])
 
 
 def normalize(q: np.ndarray) -> np.ndarray:
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w, x, y, z = _floats(q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
     if not n > 0.0 or not math.isfinite(n):
         raise QuaternionError(f'cannot normalise quaternion {q}')
     return np.asarray(q, dtype=float) / n
@@ -68,7 +77,7 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def dcm(q: np.ndarray) -> np.ndarray:
     """Rotation matrix R with v_ref = R v_rot for q = q_rot,ref."""
-    w, x, y, z = q
+    w, x, y, z = _floats(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -98,13 +107,14 @@ def from_dcm(r: np.ndarray) -> np.ndarray:
 
 def from_rotvec(phi: np.ndarray) -> np.ndarray:
     """Quaternion of a rotation by |phi| about phi/|phi|."""
-    a = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    p0, p1, p2 = _floats(phi)
+    a = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
     if a < 1e-8:
         # series to keep full precision for the tiny angles of this project
         s = 0.5 - a * a / 48.0
-        return normalize(np.array([1.0 - a * a / 8.0, s * phi[0], s * phi[1], s * phi[2]]))
+        return normalize(np.array([1.0 - a * a / 8.0, s * p0, s * p1, s * p2]))
     s = math.sin(0.5 * a) / a
-    return np.array([math.cos(0.5 * a), s * phi[0], s * phi[1], s * phi[2]])
+    return np.array([math.cos(0.5 * a), s * p0, s * p1, s * p2])
 
 
 def to_rotvec(q: np.ndarray) -> np.ndarray:
@@ -160,12 +170,14 @@ def to_xyzw(q: np.ndarray) -> tuple[float, float, float, float]:
 
 def cross3(a, b) -> np.ndarray:
     """Cross product of two 3-vectors (~10x faster than np.cross for single vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    a0, a1, a2 = _floats(a)
+    b0, b1, b2 = _floats(b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def norm3(a) -> float:
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    a0, a1, a2 = _floats(a)
+    return math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
 
 
 def skew(v: np.ndarray) -> np.ndarray:

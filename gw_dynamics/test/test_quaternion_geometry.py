@@ -82,3 +82,30 @@ def test_bench_topology():
         ['A1->B', 'A2->C', 'B1->C', 'B2->A', 'C1->A', 'C2->B']
     for a, b in G.LINKS:
         assert G.remote_of(a, G.bench_towards(a, b)) == b and G.remote_of(b, G.bench_towards(b, a)) == a
+
+
+def test_emission_direction_is_the_mosa_and_paam_rotations_of_x():
+    rng = np.random.default_rng(5)
+    ex = np.array([1.0, 0.0, 0.0])
+    for _ in range(50):
+        alpha, pin, pout = rng.normal(scale=[1e-2, 3e-6, 3e-6])
+        for bench in (1, 2):
+            ref = G.r_b_t(bench, alpha) @ G.paam_rotation(pin, pout) @ ex
+            np.testing.assert_allclose(G.emission_direction_b(bench, alpha, pin, pout), ref,
+                                       rtol=0, atol=2e-16)
+    # a positive out-of-plane PAAM angle tilts the beam towards +z
+    assert G.emission_direction_b(1, 0.0, 0.0, 1e-3)[2] > 0
+    with pytest.raises(ValueError):
+        G.emission_direction_b(3, 0.0)
+
+
+def test_small_vector_helpers_take_arrays_lists_and_records():
+    q = Q.normalize(np.array([0.9, 0.1, -0.2, 0.3]))
+    assert Q.mul(q, Q.conj(q)) == pytest.approx([1.0, 0.0, 0.0, 0.0], abs=1e-16)
+    np.testing.assert_array_equal(Q.mul(list(q), q), Q.mul(q, q))
+    np.testing.assert_array_equal(Q.dcm(list(q)), Q.dcm(q))
+    np.testing.assert_array_equal(Q.cross3([1.0, 0, 0], np.array([0, 1.0, 0])), [0, 0, 1.0])
+    rec = np.zeros(1, dtype=[('v', 'f8', 3)])[0]
+    rec['v'] = [3.0, 4.0, 12.0]
+    assert Q.norm3(rec['v']) == 13.0
+    np.testing.assert_allclose(Q.from_rotvec(Q.to_rotvec(q)), q, atol=1e-15)
