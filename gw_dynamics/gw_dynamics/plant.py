@@ -261,6 +261,7 @@ class Plant:
                 np.count_nonzero(params.j_mosa2_t2 - np.diag(np.diag(params.j_mosa2_t2))):
             raise ConfigError('the plant takes diagonal inertias (principal axes along b / T2)')
         self._m_cache = None
+        self._cmd_lim: dict[bool, tuple] = {}
         self._cp = plant_jit.pack_constants(params, G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD)
         self._j_pivot = params.j_mosa2_t2[2, 2] + params.m_mosa2_kg * float(
             params.mosa2_com_t2_m[0] ** 2 + params.mosa2_com_t2_m[1] ** 2)
@@ -575,6 +576,43 @@ class Plant:
     # ------------------------------------------------------------------ actuators
     def check_command(self, cmd: Command) -> None:
         """Raise CommandError if a value is not finite or outside an actuator's range."""
+        # fast path: every value in one vector, every limit in one comparison (NaN fails
+        # it); the slow path below finds what is wrong and says so
+        try:
+            parts = [np.ravel(cmd.f_tm_n), np.ravel(cmd.t_tm_nm), np.ravel(cmd.f_thr_b_n),
+                     np.ravel(cmd.t_thr_b_nm), np.ravel(cmd.paam_rad), np.ravel(cmd.t_mosa2_nm)]
+            if cmd.thrust_n is not None:
+                parts.append(np.ravel(cmd.thrust_n))
+            v = np.concatenate(parts).astype(float, copy=False)
+            lim = self._cmd_limits(cmd.thrust_n is not None)
+            if v.shape == lim[0].shape and (np.abs(v - lim[0]) <= lim[1]).all():
+                return
+        except (TypeError, ValueError):
+            pass
+        self._check_command_slow(cmd)
+
+    def _cmd_limits(self, with_thrust: bool):
+        """(centre, half width) of every value's valid range, in check_command's order."""
+        key = bool(with_thrust)
+        if key not in self._cmd_lim:
+            p = self.p
+            tol = 1e-12
+            inf = np.finfo(float).max       # any finite value (inf and NaN fail)
+            c = [np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(1)]
+            w = [np.full(6, p.grs_force_max_n * (1 + 1e-9)),
+                 np.full(6, p.grs_torque_max_nm * (1 + 1e-9)), np.full(3, inf), np.full(3, inf),
+                 np.full(4, p.paam_range_rad * (1 + 1e-9)),
+                 np.full(1, p.mosa_torque_max_nm * (1 + 1e-9))]
+            if key:
+                n = len(p.thr_dir_b)
+                c.append(np.full(n, 0.5 * (p.thr_min_n + p.thr_max_n)))
+                # half width shrunk by a few ulps so that the fast path never accepts what
+                # the slow path's [min - tol, max + tol] test refuses
+                w.append(np.full(n, 0.5 * (p.thr_max_n - p.thr_min_n) + tol * (1 - 1e-6)))
+            self._cmd_lim[key] = (np.concatenate(c), np.concatenate(w))
+        return self._cmd_lim[key]
+
+    def _check_command_slow(self, cmd: Command) -> None:
         p = self.p
         tol = 1e-12
         vals = {'f_tm_n': cmd.f_tm_n, 't_tm_nm': cmd.t_tm_nm, 'f_thr_b_n': cmd.f_thr_b_n,

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import geometry as G
 from . import quaternion as Q
-from .module import Module, Port, ephemeris_for, set_quat
+from .module import Module, Port, ephemeris_for
 from .plant import Command, CommandError, Plant, PlantParams
 
 
@@ -32,6 +32,7 @@ class PlantModule(Module):
         self.plant = Plant(self.pp, sc, self.eph, run.seed, self.dt)
         bias = 0.5 * (self.pp.thr_min_n + self.pp.thr_max_n)
         self.last_cmd = Command(thrust_n=np.full(len(self.pp.thr_dir_b), bias))
+        self._check_layout()
 
     def prepare(self) -> None:
         from .jit_warmup import plant_kernels
@@ -70,33 +71,29 @@ class PlantModule(Module):
         self.last_cmd = cmd
         return cmd
 
+    # gw_msgs/SpacecraftTruth's fields after the header, in definition order: _truth fills the
+    # record with one tuple assignment (a fifth of the cost of field-by-field writes)
+    TRUTH_FIELDS = ('step', 'r_i_m', 'v_i_mps', 'q_bi', 'omega_b_radps', 'alpha_mosa2_rad',
+                    'omega_mosa2_radps', 'tm', 'f_srp_b_n', 't_srp_b_nm', 'f_thr_b_n',
+                    't_thr_b_nm', 'paam_rad', 'laser_on', 'bench_out')
+    BEAM_FIELDS = ('r_i_m', 'v_i_mps', 'k_i', 'power_w', 'sc', 'bench', 'laser_on')
+
+    def _check_layout(self) -> None:
+        dt = self.new('truth').dtype
+        if dt.names != self.TRUTH_FIELDS or dt['bench_out'].base.names != self.BEAM_FIELDS:
+            raise TypeError('gw_msgs/SpacecraftTruth changed: update PlantModule.TRUTH_FIELDS '
+                            f'and BEAM_FIELDS (now {dt.names}, {dt["bench_out"].base.names})')
+
     def _truth(self, k: int):
         p = self.plant
         r_i, v_i = p.position()
+        w, x, y, z = p.q_bi.tolist()
+        tm = [p.tm_state(0), p.tm_state(1)]
+        last = p.last
+        beams = [(r_i, v_i, k_i, power, self.sc, b + 1, on)
+                 for b, (on, k_i, power) in enumerate(p.emissions())]
         arr = self.new('truth')
-        m = arr[0]
-        m['step'] = k
-        m['r_i_m'] = r_i
-        m['v_i_mps'] = v_i
-        set_quat(m['q_bi'], p.q_bi)
-        m['omega_b_radps'] = p.omega_b
-        m['alpha_mosa2_rad'] = p.alpha
-        m['omega_mosa2_radps'] = p.omega_alpha
-        for i in range(2):
-            r, phi, v, w = p.tm_state(i)
-            tm = m['tm'][i]
-            tm['r_h_m'], tm['phi_h_rad'], tm['v_h_mps'], tm['omega_h_radps'] = r, phi, v, w
-        for name, value in p.last.items():
-            m[name] = value
-        m['paam_rad'] = p.paam
-        m['laser_on'] = p.laser_on
-        for b, (on, k_i, power) in enumerate(p.emissions()):
-            e = m['bench_out'][b]
-            e['sc'] = self.sc
-            e['bench'] = b + 1
-            e['laser_on'] = on
-            e['r_i_m'] = r_i
-            e['v_i_mps'] = v_i
-            e['k_i'] = k_i
-            e['power_w'] = power
+        arr[0] = (k, r_i, v_i, (x, y, z, w), p.omega_b, p.alpha, p.omega_alpha, tm,
+                  last['f_srp_b_n'], last['t_srp_b_nm'], last['f_thr_b_n'], last['t_thr_b_nm'],
+                  p.paam, p.laser_on, beams)
         return arr

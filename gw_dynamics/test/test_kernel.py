@@ -68,3 +68,33 @@ def test_null_step_gives_default_records_of_the_right_steps():
     assert list(nav) == ['nav'] and int(nav['nav'][0]['step']) == 5     # no acquisition event
     assert not bool(nav['nav'][0]['valid'])
     assert int(mods['dfacs'].null_step(2)['cmd'][0]['step']) == 2
+
+
+def test_truth_record_carries_the_plant_state_field_by_field():
+    """PlantModule._truth fills the record with one tuple assignment in field order: each
+    field must hold what its name says."""
+    k = Kernel(SMOKE, {'sim.duration_s': 2.0, 'sim.seed': 2}, ['b'])
+    k.run_loop(7)
+    m = k.truth[1][0]
+    p = k.mods[1]['plant'].plant
+    assert int(m['step']) == 7
+    r_i, v_i = p.position()
+    np.testing.assert_array_equal(m['r_i_m'], r_i)
+    np.testing.assert_array_equal(m['v_i_mps'], v_i)
+    q = m['q_bi']
+    np.testing.assert_array_equal([q['w'], q['x'], q['y'], q['z']], p.q_bi)
+    np.testing.assert_array_equal(m['omega_b_radps'], p.omega_b)
+    assert m['alpha_mosa2_rad'] == p.alpha and m['omega_mosa2_radps'] == p.omega_alpha
+    for i in range(2):
+        for name, v in zip(('r_h_m', 'phi_h_rad', 'v_h_mps', 'omega_h_radps'), p.tm_state(i)):
+            np.testing.assert_array_equal(m['tm'][i][name], v)
+    for name, v in p.last.items():
+        np.testing.assert_array_equal(m[name], v)
+    np.testing.assert_array_equal(m['paam_rad'], p.paam)
+    assert list(m['laser_on']) == p.laser_on
+    for b, (on, k_i, power) in enumerate(p.emissions()):
+        e = m['bench_out'][b]
+        assert (e['sc'], e['bench'], bool(e['laser_on']), e['power_w']) == (1, b + 1, on, power)
+        np.testing.assert_array_equal(e['k_i'], k_i)
+        np.testing.assert_array_equal(e['r_i_m'], r_i)
+        np.testing.assert_array_equal(e['v_i_mps'], v_i)

@@ -174,6 +174,7 @@ def test_srp_at_one_au():
 
 @pytest.mark.parametrize('cmd,match', [
     (Command(t_mosa2_nm=float('nan')), 'not finite'),
+    (Command(f_thr_b_n=np.array([0.0, np.inf, 0.0])), 'not finite'),
     (Command(thrust_n=np.full(12, 2e-4)), 'outside'),
     (Command(thrust_n=np.full(12, 0.5e-6)), 'outside'),
     (Command(thrust_n=np.full(11, 5e-5)), '12 elements'),
@@ -187,6 +188,39 @@ def test_bad_commands_are_rejected_before_they_touch_the_state(cmd, match):
     with pytest.raises(CommandError, match=match):
         pl.check_command(cmd)
     np.testing.assert_array_equal(pl.x1, x1)
+
+
+def test_command_check_fast_path_agrees_with_the_full_check():
+    """check_command's one-comparison path accepts exactly what the itemised check accepts,
+    also within a tolerance of every limit."""
+    pl = make(plant_params())
+    p = pl.p
+    rng = np.random.default_rng(2)
+
+    def near(limit, size):
+        return limit * (1 + rng.choice([-1e-9, 0.0, 1e-9, 2e-9, -0.5], size)) * \
+            rng.choice([-1.0, 1.0], size)
+
+    def verdict(fn, cmd):
+        try:
+            fn(cmd)
+            return True
+        except CommandError:
+            return False
+    n_thr = len(p.thr_dir_b)
+    seen = set()
+    for _ in range(400):
+        thrust = rng.uniform(p.thr_min_n, p.thr_max_n, n_thr)
+        i = rng.integers(n_thr)
+        thrust[i] = rng.choice([p.thr_min_n, p.thr_max_n]) + rng.choice([-2e-12, -5e-13, 0.0, 5e-13, 2e-12])
+        cmd = Command(f_tm_n=near(p.grs_force_max_n, (2, 3)), t_tm_nm=near(p.grs_torque_max_nm, (2, 3)),
+                      thrust_n=thrust if rng.random() < 0.7 else None,
+                      t_mosa2_nm=float(near(p.mosa_torque_max_nm, 1)[0]),
+                      paam_rad=near(p.paam_range_rad, 4))
+        ok = verdict(pl.check_command, cmd)
+        assert ok == verdict(pl._check_command_slow, cmd)
+        seen.add(ok)
+    assert seen == {True, False}
 
 
 def test_noise_streams_follow_the_seed():
