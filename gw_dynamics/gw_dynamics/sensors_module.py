@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import quaternion as Q
-from .module import Module, Port, quat, set_quat, set_stamp
+from .module import Module, Port, quat
 from .params import get_float
 from .sensors import (AoaParams, AoaSensor, GrsParams, GrsReadout, MosaAngleSensor,
                       StarTracker, StarTrackerParams)
@@ -37,6 +37,7 @@ class SensorsModule(Module):
         # turns by ~1e-7 rad/s: evaluated once a minute of simulated time)
         self.epoch_jd = get_float(params, 'orbit.epoch_tdb_jd', positive=True)
         self._earth_cache = (None, None)
+        self._check_layout()
 
     def prepare(self) -> None:
         self._earth_m(0)           # imports the ephemeris models (erfa, scipy) once
@@ -48,48 +49,51 @@ class SensorsModule(Module):
             self._earth_cache = (slot, np.asarray(earth_state(self.epoch_jd, slot * 60.0)[0]))
         return self._earth_cache[1]
 
+    # gw_msgs/SensorFrame after its header, and each member, in definition order: step fills
+    # the record with one tuple assignment (a fifth of the cost of field-by-field writes)
+    LAYOUT = (('step', 'star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd'),
+              ('header', 'step', 'q_bi_meas', 'valid', 'status', 'sigma_rad'),
+              ('header', 'step', 'tm', 'valid'),
+              ('header', 'step', 'alpha_mosa2_rad', 'valid'),
+              ('header', 'step', 'sensor', 'detected', 'lambda_rad', 'eta_rad', 'power_w'))
+
+    def _check_layout(self) -> None:
+        dt = self.new('frame').dtype
+        got = (dt.names, dt['star_tracker'].names, dt['grs'].names, dt['mosa_angle'].names,
+               dt['ccd'].names)
+        if got != self.LAYOUT or dt['qpd'].names != self.LAYOUT[4] or \
+                dt['grs']['tm'].base.names != ('r_h_m', 'phi_h_rad') or \
+                dt['star_tracker']['q_bi_meas'].names != ('x', 'y', 'z', 'w'):
+            raise TypeError(f'gw_msgs/SensorFrame changed: update SensorsModule.LAYOUT (now {got})')
+        # the members' header frame_id (length and bytes) as the template has them
+        tpl = self.new('frame')[0]
+        self._hdr_tail = {part: tpl[part]['header'].item()[1:] for part in PARTS}
+
     def step(self, k: int, inputs: dict) -> dict:
         t = inputs['truth']
         bm = inputs['beams']
-        t_ns = self.clock.t_ns(k)
-        arr = self.new('frame')
-        m = arr[0]
-        m['step'] = k
-        for part in PARTS:
-            set_stamp(m[part]['header'], t_ns)
-            m[part]['step'] = k
+        stamp = divmod(self.clock.t_ns(k), 1_000_000_000)
+        hdr = {part: (stamp,) + tail for part, tail in self._hdr_tail.items()}
         q = quat(t['q_bi'])
         r_i = np.asarray(t['r_i_m'], dtype=float)
         to_earth = self._earth_m(k) - r_i
         q_m, valid, status = self.st.measure(q, -r_i / Q.norm3(r_i), [to_earth / Q.norm3(to_earth)])
-        st = m['star_tracker']
-        set_quat(st['q_bi_meas'], q_m)
-        st['valid'] = valid
-        st['status'] = status
-        st['sigma_rad'] = self.st.p.sigma_rad
+        w, x, y, z = q_m.tolist()
+        st = (hdr['star_tracker'], k, (x, y, z, w), valid, status, self.st.p.sigma_rad)
 
         tm = t['tm']
         pose = np.array([np.concatenate([tm[i]['r_h_m'], tm[i]['phi_h_rad']]) for i in range(2)])
         meas = self.grs.measure(pose)
-        g = m['grs']
-        for i in range(2):
-            g['tm'][i]['r_h_m'] = meas[i, :3]
-            g['tm'][i]['phi_h_rad'] = meas[i, 3:]
-        g['valid'] = True
+        grs = (hdr['grs'], k, [(meas[0, :3], meas[0, 3:]), (meas[1, :3], meas[1, 3:])], True)
 
         alpha = float(t['alpha_mosa2_rad'])
-        m['mosa_angle']['alpha_mosa2_rad'] = self.mosa.measure(alpha)
-        m['mosa_angle']['valid'] = True
+        mosa = (hdr['mosa_angle'], k, self.mosa.measure(alpha), True)
 
         b = bm['bench']
         beams = [(bool(b[i]['present']), np.asarray(b[i]['k_from_i'], dtype=float),
                   float(b[i]['intensity_w_m2'])) for i in range(2)]
-        for sensor, part, code in ((self.ccd, 'ccd', 0), (self.qpd, 'qpd', 1)):
-            det, lam, eta, pw = sensor.measure(q, alpha, beams)
-            a = m[part]
-            a['sensor'] = code
-            a['detected'] = det
-            a['lambda_rad'] = lam
-            a['eta_rad'] = eta
-            a['power_w'] = pw
+        aoa = [(hdr[part], k, code) + tuple(sensor.measure(q, alpha, beams))
+               for sensor, part, code in ((self.ccd, 'ccd', 0), (self.qpd, 'qpd', 1))]
+        arr = self.new('frame')
+        arr[0] = (k, st, grs, mosa, aoa[0], aoa[1])
         return {'frame': arr}
