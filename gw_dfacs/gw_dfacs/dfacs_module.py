@@ -24,6 +24,10 @@ from .allocation import ThrusterAllocator
 from .controllers import Dfacs, LoopConfig
 
 
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
+
+
 class DfacsModule(Module):
     ROLE = 'dfacs'
     INPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution'),)
@@ -44,12 +48,11 @@ class DfacsModule(Module):
 
     def step(self, k: int, inputs: dict) -> dict:
         nav = inputs['nav']
-        arr = self.new('cmd')
-        m = arr[0]
-        m['step'] = k
         L = self.loops
-        force_b = np.zeros(3)
-        torque_b = np.zeros(3)
+        force_b = _ZERO3
+        torque_b = _ZERO3
+        t_mosa = 0.0
+        f_tm2 = t_tm1 = t_tm2 = _ZERO3
         if nav['valid']:
             w_ref = np.asarray(nav['omega_b_radps_ref'])
             rate_err = np.asarray(nav['omega_b_radps_est']) - w_ref
@@ -67,26 +70,24 @@ class DfacsModule(Module):
                 torque_b = torque_b + L.inertia * dw + Q.cross3(w_ref, L.inertia * w_ref)
                 torque_b[2] += a_mosa
                 t_mosa += a_mosa
-            m['t_mosa2_nm'] = self._sat('mosa2', t_mosa, self.t_mosa_max)
+            t_mosa = self._sat('mosa2', t_mosa, self.t_mosa_max)
             tm1, tm2 = nav['tm_est'][0], nav['tm_est'][1]
             # drag-free: the SC follows TM1 (a TM displaced +x in its housing asks for +x force)
             force_b = -(self.r_t1 @ L.dragfree(tm1['r_h_m'], tm1['v_h_mps']))
-            m['f_tm2_n'] = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']),
-                                     self.f_grs_max)
+            f_tm2 = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']), self.f_grs_max)
             t = L.tm_att(np.concatenate([tm1['phi_h_rad'], tm2['phi_h_rad']]),
                          np.concatenate([tm1['omega_h_radps'], tm2['omega_h_radps']]))
             t = self._sat('grs_torque', t, self.t_grs_max)
-            m['t_tm1_nm'] = t[:3]
-            m['t_tm2_nm'] = t[3:]
+            t_tm1, t_tm2 = t[:3], t[3:]
         a = self.alloc.allocate(force_b, torque_b)
         if a.scale < 1.0:
             self.counters['saturated_thrusters'] = self.counters.get('saturated_thrusters', 0) + 1
-        m['thrust_n'] = a.thrust_n
-        m['f_thr_b_n'] = a.wrench[:3]
-        m['t_thr_b_nm'] = a.wrench[3:]
-        m['paam_rad'] = self._sat('paam', np.asarray(nav['paam_cmd_rad']), self.paam_max)
-        m['laser_on'] = nav['laser_cmd']
-        return {'cmd': arr}
+        paam = self._sat('paam', np.asarray(nav['paam_cmd_rad']), self.paam_max)
+        # TM1's force is not commanded (f_tm1_n stays zero): drag-free moves the SC around it
+        return {'cmd': self.record('cmd', {
+            'step': k, 't_tm1_nm': t_tm1, 'f_tm2_n': f_tm2, 't_tm2_nm': t_tm2,
+            'thrust_n': a.thrust_n, 'f_thr_b_n': a.wrench[:3], 't_thr_b_nm': a.wrench[3:],
+            't_mosa2_nm': t_mosa, 'paam_rad': paam, 'laser_on': nav['laser_cmd']})}
 
     def _sat(self, name, u, limit):
         """Clip to the actuator's authority, counting saturated steps."""

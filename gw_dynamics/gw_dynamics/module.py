@@ -67,6 +67,7 @@ class Module:
         self.dt = run.clock.dt_s
         self._codecs = {o.name: codec_for(o.type) for o in self.OUTPUTS}
         self._frames = {o.name: o.frame_id for o in self.OUTPUTS}
+        self._packers: dict[str, tuple] = {}
         self.log: list[str] = []          # human-readable events (rejections...) for the node
         self.counters: dict[str, int] = {}
 
@@ -74,6 +75,23 @@ class Module:
         """A fresh record array (1,) for output ``name`` (with the given string fields);
         fill ``arr[0][field]``."""
         return self._codecs[name].template(self._frames[name], strings)
+
+    def record(self, name: str, values: dict):
+        """A fresh record array (1,) for output ``name`` holding ``values`` (top-level field
+        -> value; a nested message as a tuple in its definition's field order, e.g. a
+        geometry_msgs/Quaternion as (x, y, z, w)) and the definition's defaults elsewhere,
+        written with one assignment: several times cheaper than field-by-field writes."""
+        packer = self._packers.get(name)
+        if packer is None:
+            tpl = self.new(name)
+            packer = self._packers[name] = (tpl.dtype.names, tpl[0].item(), frozenset(tpl.dtype.names))
+        names, defaults, known = packer
+        if not known.issuperset(values):
+            raise KeyError(f'{self._codecs[name].type} has no fields '
+                           f'{sorted(set(values) - known)}')
+        arr = self.new(name)
+        arr[0] = tuple([values.get(n, d) for n, d in zip(names, defaults)])
+        return arr
 
     def note(self, counter: str, message: str) -> None:
         """Record an event (a rejected input, a saturation...): counted, and logged by nodes."""

@@ -1,6 +1,7 @@
 """The middleware-free kernel: which spacecraft it runs, and that preparing the modules (loading
 compiled kernels, lazy imports) changes nothing they compute."""
 import numpy as np
+import pytest
 
 from gw_dynamics.codec import codec_for
 from gw_dynamics.kernel import Kernel
@@ -50,7 +51,6 @@ def test_prepare_changes_nothing_the_steps_compute(monkeypatch):
 
 def test_a_spacecraft_list_given_as_text_or_empty():
     assert Kernel(SMOKE, {'sim.duration_s': 1.0}, 'a, b').spacecraft == ['a', 'b']
-    import pytest
     with pytest.raises(ValueError, match='no spacecraft'):
         Kernel(SMOKE, {'sim.duration_s': 1.0}, [])
 
@@ -98,3 +98,33 @@ def test_truth_record_carries_the_plant_state_field_by_field():
         np.testing.assert_array_equal(e['k_i'], k_i)
         np.testing.assert_array_equal(e['r_i_m'], r_i)
         np.testing.assert_array_equal(e['v_i_mps'], v_i)
+
+
+def test_nested_field_orders_the_modules_write_as_tuples():
+    """Module.record takes nested messages as tuples in definition order (plant, sensors,
+    navigation write them so): a reordered .msg must fail here, not shift values."""
+    def names(typ, path):
+        dt = codec_for(typ).template('J2000').dtype
+        for p in path:
+            dt = dt[p].base
+        return dt.names
+    quat = ('x', 'y', 'z', 'w')
+    tm_state = ('r_h_m', 'phi_h_rad', 'v_h_mps', 'omega_h_radps')
+    assert names('gw_msgs/SpacecraftTruth', ['q_bi']) == quat
+    assert names('gw_msgs/SpacecraftTruth', ['tm']) == tm_state
+    assert names('gw_msgs/NavSolution', ['q_bi_ref']) == quat
+    assert names('gw_msgs/NavSolution', ['q_bi_est']) == quat
+    assert names('gw_msgs/NavSolution', ['tm_est']) == tm_state
+    assert names('gw_msgs/SensorFrame', ['grs', 'tm']) == ('r_h_m', 'phi_h_rad')
+
+
+def test_module_record_fills_named_fields_and_keeps_defaults():
+    k = Kernel(SMOKE, {'sim.duration_s': 1.0}, ['a'])
+    dm = k.mods[0]['dfacs']
+    arr = dm.record('cmd', {'step': 3, 't_mosa2_nm': 1.5e-6, 'paam_rad': [1.0, 2.0, 3.0, 4.0]})
+    ref = dm.new('cmd')
+    ref[0]['step'], ref[0]['t_mosa2_nm'], ref[0]['paam_rad'] = 3, 1.5e-6, [1.0, 2.0, 3.0, 4.0]
+    assert codec_for('gw_msgs/ActuatorCommand').encode(0, arr) == \
+        codec_for('gw_msgs/ActuatorCommand').encode(0, ref)
+    with pytest.raises(KeyError, match='no fields'):
+        dm.record('cmd', {'thrust': 1.0})

@@ -15,7 +15,7 @@ import numpy as np
 
 from gw_dynamics import geometry as G
 from gw_dynamics import quaternion as Q
-from gw_dynamics.module import Module, Port, ephemeris_for, set_quat
+from gw_dynamics.module import Module, Port, ephemeris_for
 from gw_dynamics.params import get_bool, get_float
 
 from . import acquisition as ACQ
@@ -73,23 +73,18 @@ class NavigationModule(Module):
         for name, n in self.est.absent.items():
             self.counters[f'absent_{name}'] = n
         self.counters['attitude_reinits'] = self.est.reinits
-        arr = self.new('nav')
-        m = arr[0]
-        m['step'] = k
-        m['estimator'] = self.est.code
-        set_quat(m['q_bi_ref'], ref['q'])
-        m['omega_b_radps_ref'] = ref['omega_b']
-        m['alpha_mosa2_ref_rad'] = ref['alpha']
+        qr = ref['q'].tolist()
+        paa = ref['paa']
+        m = {'step': k, 'estimator': self.est.code, 'q_bi_ref': (qr[1], qr[2], qr[3], qr[0]),
+             'omega_b_radps_ref': ref['omega_b'], 'alpha_mosa2_ref_rad': ref['alpha'],
+             'paa_rad': (paa[0][0], paa[1][0]), 'paa_inplane_rad': (paa[0][1], paa[1][1]),
+             'paa_outplane_rad': (paa[0][2], paa[1][2]), 'laser_cmd': (True, True)}
         if 'domega_b' in ref:
             m['domega_b_radps2_ref'] = ref['domega_b']
             m['omega_mosa2_radps_ref'] = ref['alpha_dot']
             m['domega_mosa2_radps2_ref'] = ref['alpha_ddot']
-        m['paa_rad'] = [ref['paa'][0][0], ref['paa'][1][0]]
-        m['paa_inplane_rad'] = [ref['paa'][0][1], ref['paa'][1][1]]
-        m['paa_outplane_rad'] = [ref['paa'][0][2], ref['paa'][1][2]]
         if self.paam_on:
             m['paam_cmd_rad'] = ref['paam']
-        m['laser_cmd'] = [True, True]
         events = []
         if self.acq is not None:
             if e is not None:
@@ -97,21 +92,17 @@ class NavigationModule(Module):
             for sh in self.shapers:
                 sh.advance()
         if e is not None:
-            set_quat(m['q_bi_est'], e.q)
-            m['omega_b_radps_est'] = e.omega
-            m['alpha_mosa2_rad_est'] = e.alpha
-            m['omega_mosa2_radps_est'] = e.omega_alpha
-            for i in range(2):
-                t = m['tm_est'][i]
-                t['r_h_m'], t['phi_h_rad'] = e.tm_x[6 * i:6 * i + 3], e.tm_x[6 * i + 3:6 * i + 6]
-                t['v_h_mps'], t['omega_h_radps'] = e.tm_v[6 * i:6 * i + 3], e.tm_v[6 * i + 3:6 * i + 6]
-            m['p_att_rad2'] = e.p_att.ravel()
-            m['p_diag'] = e.p_diag
-            m['valid'] = True
+            w, x, y, z = np.asarray(e.q, dtype=float).tolist()
+            tx, tv = e.tm_x, e.tm_v
             err, a_err, source = self.pointing_error(frame, ref, e)
-            m['att_err_rad'] = err
-            m['alpha_mosa2_err_rad'] = a_err
-            m['pointing_source'] = source
+            m.update({'q_bi_est': (x, y, z, w), 'omega_b_radps_est': e.omega,
+                      'alpha_mosa2_rad_est': e.alpha, 'omega_mosa2_radps_est': e.omega_alpha,
+                      'tm_est': [(tx[0:3], tx[3:6], tv[0:3], tv[3:6]),
+                                 (tx[6:9], tx[9:12], tv[6:9], tv[9:12])],
+                      'p_att_rad2': e.p_att.ravel(), 'p_diag': e.p_diag, 'valid': True,
+                      'att_err_rad': err, 'alpha_mosa2_err_rad': a_err,
+                      'pointing_source': source})
+        arr = self.record('nav', m)
         out = {'nav': arr}
         if events:
             out['acq'] = events
