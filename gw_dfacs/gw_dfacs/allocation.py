@@ -56,13 +56,15 @@ class ThrusterAllocator:
         w = np.concatenate([force_b_n, torque_b_nm])
         delta = self.pinv @ w
         scale = 1.0
-        hi = delta > 0
-        lo = delta < 0
+        # the largest fraction of delta within range: min over thrusters of (limit - bias) /
+        # delta_i, i.e. (f_max - bias) / max(delta) and (f_min - bias) / min(delta) (division
+        # is monotonic, so this is the same number as the minimum of the quotients)
+        d_hi, d_lo = float(delta.max()), float(delta.min())
         lim = np.inf
-        if hi.any():
-            lim = min(lim, float(np.min((self.f_max - self.bias) / delta[hi])))
-        if lo.any():
-            lim = min(lim, float(np.min((self.f_min - self.bias) / delta[lo])))
+        if d_hi > 0:
+            lim = (self.f_max - self.bias) / d_hi
+        if d_lo < 0:
+            lim = min(lim, (self.f_min - self.bias) / d_lo)
         if lim < 1.0:
             scale = lim
         f = self.bias + scale * delta

@@ -51,6 +51,18 @@ def test_allocation_scales_infeasible_wrench_keeping_direction(alloc):
     assert cos > 0.999
 
 
+def test_allocation_scale_is_the_smallest_quotient_of_the_itemised_limits(alloc):
+    """The scale is min over thrusters of (limit - bias) / delta_i, computed from the extreme
+    deltas: the same number, bit for bit."""
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        w = rng.normal(size=6) * 10.0 ** rng.uniform(-7, -3)
+        delta = alloc.pinv @ w
+        q = [((alloc.f_max if d > 0 else alloc.f_min) - alloc.bias) / d for d in delta if d != 0]
+        a = alloc.allocate(w[:3], w[3:])
+        assert a.scale == min(1.0, min(q))
+
+
 def test_allocation_zero_request_is_the_bias(alloc):
     a = alloc.allocate(np.zeros(3), np.zeros(3))
     assert np.allclose(a.thrust_n, alloc.bias)

@@ -693,7 +693,8 @@ class Plant:
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
         minv = self._eye19 if moving else self._minv()
         x1, x2 = plant_jit.rk4(x1, x2, self._ext(ext), self._cp, dt, minv, moving)
-        if not (np.isfinite(x1).all() and np.isfinite(x2).all()):
+        if not math.isfinite(float(x1.sum()) + float(x2.sum())) and \
+                not (np.isfinite(x1).all() and np.isfinite(x2).all()):
             raise FloatingPointError(f'plant state became non-finite at t={self.t_s + dt:.1f} s')
         self.x1, self.x2 = x1, x2
         self.paam = np.asarray(cmd.paam_rad, dtype=float).copy()

@@ -62,10 +62,11 @@ def check_unit(q, tol: float = 1e-6, what: str = 'quaternion') -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (4,):
         raise QuaternionError(f'{what} must have 4 elements, got shape {q.shape}')
-    if not np.isfinite(q).all():
-        raise QuaternionError(f'{what} is not finite: {q.tolist()}')
-    n = float(np.sqrt(q @ q))
-    if abs(n - 1.0) > tol:
+    w, x, y, z = q.tolist()
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not abs(n - 1.0) <= tol:                    # also NaN and inf
+        if not all(math.isfinite(c) for c in (w, x, y, z)):
+            raise QuaternionError(f'{what} is not finite: {q.tolist()}')
         raise QuaternionError(f'{what} is not unit: |q| = {n:.9f}')
     return q
 

@@ -45,6 +45,7 @@ def test_kinematics_dq_dt_is_half_q_times_omega():
 
 
 @pytest.mark.parametrize('bad,match', [([1, 0, 0, np.nan], 'not finite'), ([1.1, 0, 0, 0], 'not unit'),
+                                       ([np.inf, 0, 0, 0], 'not finite'), ([1e200, 0, 0, 0], 'not unit'),
                                        ([1, 0, 0], '4 elements')])
 def test_check_unit_rejects(bad, match):
     with pytest.raises(Q.QuaternionError, match=match):

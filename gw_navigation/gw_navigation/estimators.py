@@ -56,8 +56,8 @@ def measurements(frame):
     g = frame['grs']
     tm = None
     if g['valid']:
-        tm = np.concatenate([g['tm'][0]['r_h_m'], g['tm'][0]['phi_h_rad'], g['tm'][1]['r_h_m'],
-                             g['tm'][1]['phi_h_rad']]).astype(float)
+        # TM1 r, phi, TM2 r, phi (the order of the record's fields)
+        tm = np.array(g['tm'].tolist(), dtype=float).reshape(12)
         if not np.isfinite(tm).all():
             reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
             tm = None

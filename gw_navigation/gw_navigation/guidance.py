@@ -50,6 +50,7 @@ class Guidance:
         self.eph = ephemeris
         self.anchor = float(anchor_s)
         self._cache: dict[int, dict] = {}
+        self._segment = None
 
     # ------------------------------------------------------------------ anchors
     def _at(self, t_s: float) -> dict:
@@ -79,10 +80,17 @@ class Guidance:
         """Desired attitude, its rate, MOSA2 angle, desired directions and PAA at ``t_s``."""
         i = int(math.floor(t_s / self.anchor))
         f = t_s / self.anchor - i
-        a, b = self._anchor(i), self._anchor(i + 1)
-        q = slerp(a['q'], b['q'], f)
-        d = Q.mul(Q.conj(a['q']), b['q'])
-        w = Q.to_rotvec(d if d[0] >= 0 else -d) / self.anchor
+        seg = self._segment
+        if seg is None or seg[0] != i:
+            # the rotation from one anchor to the next (what slerp interpolates), once per
+            # anchor interval
+            a, b = self._anchor(i), self._anchor(i + 1)
+            d = Q.mul(Q.conj(a['q']), b['q'])
+            rv = Q.to_rotvec(d if d[0] >= 0 else -d)
+            seg = self._segment = (i, a, b, rv, rv / self.anchor)
+        _, a, b, rv, w = seg
+        q = Q.normalize(Q.mul(a['q'], Q.from_rotvec(f * rv)))     # slerp(a.q, b.q, f)
+        w = w.copy()
         lerp = lambda x, y: (1.0 - f) * x + f * y      # noqa: E731
         v = tuple(lerp(a['v'][k], b['v'][k]) for k in range(2))
         v = tuple(x / Q.norm3(x) for x in v)

@@ -349,6 +349,10 @@ class Mekf:
         return 4.0 * self.P[I_QV, I_QV]
 
     def state_ok(self) -> bool:
+        # a finite sum means every element is finite (one pass over each array); only a
+        # non-finite sum (a NaN / inf, or an overflow of finite values) needs the full check
+        if math.isfinite(float(self.x1.sum()) + float(self.x2.sum()) + float(self.P.sum())):
+            return True
         return bool(np.isfinite(self.x1).all() and np.isfinite(self.x2).all() and
                     np.isfinite(self.P).all())
 

@@ -358,6 +358,21 @@ def test_reference_rate_is_the_derivative_of_the_reference_attitude(eph, guid):
             assert np.linalg.norm(w_inertial - w_fd) > 0.1 * np.linalg.norm(w)
 
 
+def test_reference_attitude_is_the_slerp_of_its_anchors_in_any_query_order(eph):
+    """reference() keeps the rotation between two anchors once per interval: the attitude is
+    slerp's, bit for bit, whatever the order of the queries (acquisition asks t - h, t + h)."""
+    g = Guidance(0, eph, 10.0)
+    rng = np.random.default_rng(4)
+    for t in np.concatenate([np.arange(0.0, 40.0, 0.7), rng.uniform(0.0, 3000.0, 40)]):
+        t = float(t)
+        r = g.reference(t)
+        i = int(math.floor(t / 10.0))
+        a, b = g._anchor(i), g._anchor(i + 1)
+        np.testing.assert_array_equal(r['q'], slerp(a['q'], b['q'], t / 10.0 - i))
+        d = Q.mul(Q.conj(a['q']), b['q'])
+        np.testing.assert_array_equal(r['omega_b'], Q.to_rotvec(d if d[0] >= 0 else -d) / 10.0)
+
+
 def test_slerp_is_a_constant_rate_rotation_between_its_ends():
     rng = np.random.default_rng(3)
     q0 = Q.normalize(rng.normal(size=4))

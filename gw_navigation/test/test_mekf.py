@@ -372,3 +372,19 @@ def test_a_state_gone_non_finite_is_reported_as_such():
     f.P[3, 3] = np.nan
     with pytest.raises(FloatingPointError, match='non-finite'):
         f.update(x1[:12], x1[QUAT], x1[19])
+
+
+def test_state_check_sees_any_non_finite_element_and_not_an_overflowing_sum():
+    f, _ = make_filter()
+    x1, x2 = nominal_state(f)
+    f.initialise(x1[QUAT], x1[:12], x1[19])
+    assert f.state_ok()
+    for arr, i in ((f.x1, 7), (f.x2, 3), (f.P, (5, 9))):
+        for bad in (np.nan, np.inf, -np.inf):
+            keep = arr[i]
+            arr[i] = bad
+            assert not f.state_ok()
+            arr[i] = keep
+    f.x2[0], f.x2[1] = 1e308, 1e308          # finite, but their sum overflows
+    with np.errstate(over='ignore'):
+        assert f.state_ok()
