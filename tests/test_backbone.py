@@ -3,7 +3,8 @@
 Asserts on the recorded bags: every per-step topic holds every step in order with simulated
 stamps; distributed and composed layouts give identical payloads; the same seed repeats and
 another seed differs; a killed navigation process ends the run non-zero with the node and
-the topic named and a readable bag; two runs at once do not cross-talk.
+the topic named and a readable bag; SIGINT ends every process and finalises the bag; two
+runs at once do not cross-talk.
 """
 import json
 import os
@@ -132,6 +133,43 @@ def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     assert len(h) > 50 and h.steps == list(range(len(h)))
     assert s['bag']['truncated_shards'] == ['.shards/sc_a__navigation.mcap']
     assert 0 < len(bag.history('/sc_a/navigation/solution')) <= len(h)
+
+
+@pytest.mark.parametrize('layout', ['distributed', 'composed'])
+def test_sigint_ends_every_process_and_finalizes_the_bag(tmp_path, layout):
+    """SIGINT to run.sh: every node stops on it (each closes its own shard: none needs
+    recovery), run.sh exits 130 and the bag holds every step up to the interruption."""
+    out = tmp_path / layout
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report',
+                 '--layout', layout)
+    progress = out / '.run' / 'progress'
+    deadline = time.monotonic() + 180
+    pids = {}
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            ps = [json.loads(p.read_text()) for p in progress.glob('*.json')]
+        except (OSError, ValueError):
+            ps = []
+        plants = [p['next_step'] for p in ps if p['node'].endswith('/plant')]
+        if len(ps) == 14 and min(plants) > 200:
+            pids = {p['pid'] for p in ps}
+            break
+        time.sleep(0.2)
+    assert pids, 'the run never made progress'
+    os.kill(proc.pid, signal.SIGINT)
+    r = finish(proc, out, t0, timeout=120)
+    assert r.returncode == 130, r.stderr[-3000:]
+    s = r.summary
+    assert s['status'] == 'interrupted' and s['errors'] == ['run interrupted (SIGINT)']
+    assert s['bag']['truncated_shards'] == [], s['bag']
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    bag = Bag(r.bag_dir)
+    h = bag.history('/sc_a/plant/truth')
+    assert 200 < len(h) < 30000 and h.steps == list(range(len(h)))
+    assert s['steps_done'] >= 200
 
 
 def test_kernel_without_middleware_gives_the_same_bytes(runs):

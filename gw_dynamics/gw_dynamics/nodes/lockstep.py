@@ -30,6 +30,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.task import Future
 
 from gw_msgs.msg import NodeStatus
 
@@ -218,6 +219,7 @@ class StepNode(Node):
         self.done = False
         self.closed = False            # shard closed: everything this node has is on disk
         self.fault: NodeFault | None = None
+        self.on_done: Callable[[], None] | None = None   # run_nodes: every node done yet?
         self._t_created = time.monotonic()
         self._t_progress = time.monotonic()
         self._t_progress_file = 0.0
@@ -296,6 +298,8 @@ class StepNode(Node):
     def _set_done(self) -> None:
         self.done = True
         self.wall_done = time.time()
+        if self.on_done is not None:
+            self.on_done()
         self._send_status(NodeStatus.STATE_DONE, 'processed the final step')
         self._write_progress(force=True)
 
@@ -525,15 +529,22 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
             nodes.append(n)
             executor.add_node(n)
         steppers = [n for n in nodes if isinstance(n, StepNode)]
+        # the executor spins in C++ until every node is done (a future each node's last step
+        # completes), instead of returning to Python after every event
+        all_done = Future()
+
+        def check_done() -> None:
+            if all(n.done for n in steppers) and not all_done.done():
+                all_done.set_result(True)
+        for n in steppers:
+            n.on_done = check_done
         prof = _profiler()
         try:
-            # one spin_once per event: look at one node's done flag per event (the first not
-            # known to be done; once it is, the others are re-checked), not at all of them
-            remaining = list(steppers)
-            while remaining:
-                executor.spin_once(timeout_sec=0.5)
-                if remaining[0].done:
-                    remaining = [n for n in remaining if not n.done]
+            check_done()
+            while not all_done.done():
+                executor.spin_until_future_complete(all_done, timeout_sec=1.0)
+                if not all_done.done() and not rclpy.ok():
+                    raise ExternalShutdownException()
         finally:
             if prof is not None:
                 prof.disable()
