@@ -1,4 +1,5 @@
-"""H-infinity attitude and MOSA2 controllers at run time (numpy only, no middleware).
+"""H-infinity attitude and MOSA2 controllers at run time (no middleware; the step compiled in
+:mod:`gw_dfacs.hinf_jit`).
 
 The controllers are designed offline by :mod:`gw_dfacs.synthesis` (mixed-sensitivity
 H-infinity, python-control + slycot) and stored in ``gw_dfacs/config/controller.yaml`` as
@@ -44,6 +45,8 @@ from typing import Mapping
 import numpy as np
 
 from gw_dynamics.params import ConfigError, get, get_float, get_int, get_vector
+
+from . import hinf_jit as _J
 
 LOOPS = ('attitude', 'mosa2')
 
@@ -109,20 +112,11 @@ class DiscreteController:
         e = np.asarray(e, dtype=float).reshape(-1)
         if e.shape != (self.n_channels,):
             raise ValueError(f'{self.name}: expected {self.n_channels} errors, got {e.size}')
-        u = self.C @ self.x + self.D * e
-        x_next = self.A @ self.x + self.B[:, None] * e
+        u, self.x, sat = _J.step(self.A, self.B, self.C, self.D, self.x, e,
+                                 -1.0 if self.u_max is None else float(self.u_max),
+                                 -1 if self.i_int is None else int(self.i_int))
         if self.u_max is not None:
-            sat = np.abs(u) > self.u_max
-            if sat.any():
-                if self.i_int is not None:
-                    i = self.i_int
-                    # hold the integrator where its increment drives the output further out
-                    push = self.C[i] * (x_next[i] - self.x[i]) * np.sign(u) > 0
-                    hold = sat & push
-                    x_next[i, hold] = self.x[i, hold]
-                u = np.minimum(np.maximum(u, -self.u_max), self.u_max)
             self.saturated = sat
-        self.x = x_next
         return float(u[0]) if scalar else u
 
     def __call__(self, e, *_ignored):

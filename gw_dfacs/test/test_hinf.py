@@ -225,6 +225,38 @@ def test_anti_windup_holds_the_integrator():
     assert free.x[0, 0] == 500.0
 
 
+def test_compiled_step_is_the_state_space_update_with_anti_windup():
+    """hinf_jit.step against the formulas written out in numpy: linear part, clipping, and
+    the integrator held only where its increment pushes the output further out."""
+    rng = np.random.default_rng(6)
+    n, ch = 5, 3
+    a = 0.5 * np.eye(n) + rng.normal(size=(n, n)) * 0.05
+    a[2] = 0.0
+    a[2, 2] = 1.0                                  # state 2: the integrator
+    b, c = rng.normal(size=n), rng.normal(size=n)
+    ctl = hinf.DiscreteController(a, b, c, [0.7], n_channels=ch, u_max=1.5, integrator_state=2)
+    n_sat = n_held = 0
+    for _ in range(300):
+        x = ctl.x.copy()
+        e = rng.normal(size=ch) * rng.choice([0.1, 1.0, 5.0])
+        u_lin = c @ x + 0.7 * e
+        x_lin = a @ x + b[:, None] * e
+        sat = np.abs(u_lin) > 1.5
+        hold = sat & (c[2] * (x_lin[2] - x[2]) * np.sign(u_lin) > 0)
+        x_ref = x_lin.copy()
+        x_ref[2, hold] = x[2, hold]
+        u = ctl.step(e)
+        np.testing.assert_allclose(u, np.clip(u_lin, -1.5, 1.5), rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(ctl.x, x_ref, rtol=1e-13, atol=1e-15)
+        np.testing.assert_array_equal(ctl.saturated, sat)
+        n_sat += sat.sum()
+        n_held += hold.sum()
+    assert n_sat > 20 and n_held > 5                  # both branches were exercised
+    free = hinf.DiscreteController(0.5 * np.eye(n), b, c, [0.7])      # no limit, no integrator
+    u = free.step(100.0)
+    assert u == pytest.approx(0.7 * 100.0) and isinstance(u, float)
+
+
 # ------------------------------------------------------------------ run time == control
 @pytest.mark.parametrize('loop', ['attitude', 'mosa2'])
 def test_runtime_matches_control_forced_response(params, loop):

@@ -168,9 +168,18 @@ class AoaSensor:
     def reset(self, seed: int, sc: int) -> None:
         self.rng = stream(seed, sc, self.name)
 
-    def measure(self, q_bi, alpha_mosa2_rad, beams) -> tuple[list[bool], np.ndarray, np.ndarray, np.ndarray]:
+    @staticmethod
+    def geometry(q_bi, alpha_mosa2_rad, beams) -> list:
+        """Per bench, (lambda, eta, direction in T_i) of the arriving beam (None if absent):
+        the CCD and the QPD see the same beam, computed once for both."""
+        return [G.aoa_of_direction(np.asarray(k_from_i), q_bi, i + 1, alpha_mosa2_rad)
+                if present else None for i, (present, k_from_i, _) in enumerate(beams)]
+
+    def measure(self, q_bi, alpha_mosa2_rad, beams, geometry=None) -> tuple[list[bool], np.ndarray, np.ndarray, np.ndarray]:
         """beams: per bench (present, k_from_i, intensity_w_m2) -> (detected[2], lambda[2],
-        eta[2], power_w[2])."""
+        eta[2], power_w[2]). ``geometry``: :meth:`geometry` of the same arguments, if known."""
+        if geometry is None:
+            geometry = self.geometry(q_bi, alpha_mosa2_rad, beams)
         noise = self.rng.normal(0.0, self.p.noise_rad, (2, 2))
         det = [False, False]
         lam = np.zeros(2)
@@ -180,7 +189,7 @@ class AoaSensor:
             if not present:
                 continue
             power = float(intensity) * self.p.aperture_m2
-            l_, e_, v_t = G.aoa_of_direction(np.asarray(k_from_i), q_bi, i + 1, alpha_mosa2_rad)
+            l_, e_, v_t = geometry[i]
             if v_t[0] <= 0 or abs(l_) > self.p.fov_half_rad or abs(e_) > self.p.fov_half_rad:
                 continue
             pw[i] = power

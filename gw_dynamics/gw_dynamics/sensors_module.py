@@ -92,7 +92,8 @@ class SensorsModule(Module):
         b = bm['bench']
         beams = [(bool(b[i]['present']), np.asarray(b[i]['k_from_i'], dtype=float),
                   float(b[i]['intensity_w_m2'])) for i in range(2)]
-        aoa = [(hdr[part], k, code) + tuple(sensor.measure(q, alpha, beams))
+        geo = AoaSensor.geometry(q, alpha, beams)
+        aoa = [(hdr[part], k, code) + tuple(sensor.measure(q, alpha, beams, geo))
                for sensor, part, code in ((self.ccd, 'ccd', 0), (self.qpd, 'qpd', 1))]
         arr = self.new('frame')
         arr[0] = (k, st, grs, mosa, aoa[0], aoa[1])

@@ -223,6 +223,7 @@ class StepNode(Node):
         self._t_created = time.monotonic()
         self._t_progress = time.monotonic()
         self._t_progress_file = 0.0
+        self._progress_dir_made = False
         self.wall_started: float | None = None      # time.time() at the start gate / first step
         self.wall_done: float | None = None
         self._gate_seen: dict[str, int] = {}
@@ -388,7 +389,9 @@ class StepNode(Node):
             return
         self._t_progress_file = now
         d = self.ctx.run_dir / '.run' / 'progress'
-        d.mkdir(parents=True, exist_ok=True)
+        if not self._progress_dir_made:
+            d.mkdir(parents=True, exist_ok=True)
+            self._progress_dir_made = True
         tmp = d / f'.{_file_name(self.fqn)}.tmp'
         tmp.write_text(json.dumps({'node': self.fqn, 'next_step': self.next_step,
                                    'n_steps': self.ctx.clock.n_steps, 'done': self.done,
