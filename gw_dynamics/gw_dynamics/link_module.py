@@ -21,6 +21,11 @@ from .params import get_str_list
 from .seeds import SPACECRAFT, sc_index
 
 
+# gw_msgs/ArrivingBeam's fields, in definition order (_arriving writes them as one tuple)
+BEAM_FIELDS = ('present', 'from_sc', 'from_bench', 't_emit', 'light_time_s', 'k_from_i',
+               'offset_rad', 'intensity_w_m2')
+
+
 class LinkModule(Module):
     ROLE = 'link_delay'
     INPUTS = tuple(Port(f'truth_{s}', f'/sc_{s}/plant/truth', 'gw_msgs/SpacecraftTruth')
@@ -38,9 +43,16 @@ class LinkModule(Module):
         self.link = LinkDelay(self.lp, self.eph, light_time_receive)
         self.emitted: dict[int, dict[int, tuple]] = {s: {} for s in self.scs}
         self.emitted_upto = {s: -1 for s in self.scs}
+        self._pruned_to = {s: 0 for s in self.scs}     # emitted[s] holds no step below this
         self.next_out = {s: 0 for s in self.scs}
         self.clock_next = 0
         self._need_cache: dict[tuple[int, int], list] = {}
+        # a bench no beam reaches (its remote is not in the run): the definition's defaults
+        self._no_beam = self.new(f'beams_{SPACECRAFT[self.scs[0]]}')[0]['bench'][0].item()
+        names = self.new(f'beams_{SPACECRAFT[self.scs[0]]}').dtype['bench'].base.names
+        if names != BEAM_FIELDS:
+            raise TypeError(f'gw_msgs/ArrivingBeam changed: update link_module.BEAM_FIELDS '
+                            f'(now {names})')
 
     # ------------------------------------------------------------------ input
     def add_emission(self, s: int, k: int, rec) -> bool:
@@ -118,36 +130,36 @@ class LinkModule(Module):
     def _arriving(self, r: int, k: int, need):
         t_r = k * self.dt
         port = f'beams_{SPACECRAFT[r]}'
-        arr = self.new(port)
-        m = arr[0]
-        m['step'] = k
         if self.run.null_modules:          # benchmark mode: no beam physics
+            arr = self.new(port)
+            arr[0]['step'] = k
             return arr
-        for i, n in enumerate(need):
+        benches = []
+        for n in need:
             if n is None:
+                benches.append(self._no_beam)
                 continue
-            a = m['bench'][i]
             e, eb, t_e, s0, f = n
             st0 = self.emitted[e][s0][eb - 1]
             k_i = interpolate_direction(st0[1], self.emitted[e][s0 + 1][eb - 1][1], f) if f > 0 else st0[1]
             res = self.link.arriving(e, r, t_r, t_e, st0[0], k_i, st0[2])
-            a['present'] = res['present']
-            a['from_sc'] = e
-            a['from_bench'] = eb
             # before the run's start the emission time is negative (the beam left the emitter
             # on its initial state): builtin_interfaces/Time holds it as sec < 0, 0 <= nanosec
-            a['t_emit']['sec'], a['t_emit']['nanosec'] = divmod(int(round(t_e * 1e9)), 1_000_000_000)
-            a['light_time_s'] = res['light_time_s']
-            a['k_from_i'] = res['k_from_i']
-            a['offset_rad'] = res['offset_rad']
-            a['intensity_w_m2'] = res['intensity_w_m2']
-        return arr
+            # (gw_msgs/ArrivingBeam's fields in definition order)
+            benches.append((res['present'], e, eb, divmod(int(round(t_e * 1e9)), 1_000_000_000),
+                            res['light_time_s'], res['k_from_i'], res['offset_rad'],
+                            res['intensity_w_m2']))
+        return self.record(port, {'step': k, 'bench': benches})
 
     def _prune(self) -> None:
+        """Forget emissions no later reception can need (they are stored in step order:
+        delete from the oldest kept step up to the new bound)."""
         keep_from = min(self.next_out[r] for r in self.scs) - int(12.0 / self.dt) - 2
         for e in self.scs:
-            for s in [s for s in self.emitted[e] if s < keep_from]:
-                del self.emitted[e][s]
+            em = self.emitted[e]
+            for s in range(self._pruned_to[e], keep_from):
+                em.pop(s, None)
+            self._pruned_to[e] = max(self._pruned_to[e], keep_from)
 
     # ------------------------------------------------------------------ state
     def finished(self) -> bool:

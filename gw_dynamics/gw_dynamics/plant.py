@@ -666,11 +666,13 @@ class Plant:
         return srp_force(self.p, self.q_bi, r_i, scale)
 
     # ------------------------------------------------------------------ step
-    def step(self, cmd: Command, dt_s: float | None = None) -> None:
-        """Apply ``cmd`` (already validated with :meth:`check_command`) over one step."""
+    def step(self, cmd: Command, dt_s: float | None = None, r_i: np.ndarray | None = None) -> None:
+        """Apply ``cmd`` (already validated with :meth:`check_command`) over one step.
+        ``r_i``: :meth:`position` now, if the caller has it already."""
         dt = self.dt if dt_s is None else dt_s
         p = self.p
-        r_i, _ = self.position()
+        if r_i is None:
+            r_i, _ = self.position()
         f_srp, t_srp = self._srp(r_i)
         f_thr, t_thr = self._thrust(cmd)
         f_tm = np.asarray(cmd.f_tm_n, float).copy()

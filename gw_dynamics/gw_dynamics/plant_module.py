@@ -32,6 +32,7 @@ class PlantModule(Module):
         self.plant = Plant(self.pp, sc, self.eph, run.seed, self.dt)
         bias = 0.5 * (self.pp.thr_min_n + self.pp.thr_max_n)
         self.last_cmd = Command(thrust_n=np.full(len(self.pp.thr_dir_b), bias))
+        self._r_now = None          # the plant's position at the current step (from _truth)
         self._check_layout()
 
     def prepare(self) -> None:
@@ -55,7 +56,7 @@ class PlantModule(Module):
 
     def step(self, k: int, inputs: dict) -> dict:
         cmd = self._command(k, inputs['cmd'])
-        self.plant.step(cmd)
+        self.plant.step(cmd, r_i=self._r_now)       # the position the truth of step k has
         if k + 1 >= self.clock.n_steps:
             return {}
         return {'truth': self._truth(k + 1)}
@@ -87,6 +88,7 @@ class PlantModule(Module):
     def _truth(self, k: int):
         p = self.plant
         r_i, v_i = p.position()
+        self._r_now = r_i
         w, x, y, z = p.q_bi.tolist()
         tm = [p.tm_state(0), p.tm_state(1)]
         last = p.last
