@@ -583,16 +583,18 @@ class Plant:
                      np.ravel(cmd.t_thr_b_nm), np.ravel(cmd.paam_rad), np.ravel(cmd.t_mosa2_nm)]
             if cmd.thrust_n is not None:
                 parts.append(np.ravel(cmd.thrust_n))
-            v = np.concatenate(parts).astype(float, copy=False)
             lim = self._cmd_limits(cmd.thrust_n is not None)
-            if v.shape == lim[0].shape and (np.abs(v - lim[0]) <= lim[1]).all():
-                return
+            if tuple(a.size for a in parts) == lim[2]:
+                v = np.concatenate(parts).astype(float, copy=False)
+                if (np.abs(v - lim[0]) <= lim[1]).all():
+                    return
         except (TypeError, ValueError):
             pass
         self._check_command_slow(cmd)
 
     def _cmd_limits(self, with_thrust: bool):
-        """(centre, half width) of every value's valid range, in check_command's order."""
+        """(centre, half width) of every value's valid range in check_command's order, and
+        the expected size of each part."""
         key = bool(with_thrust)
         if key not in self._cmd_lim:
             p = self.p
@@ -609,7 +611,7 @@ class Plant:
                 # half width shrunk by a few ulps so that the fast path never accepts what
                 # the slow path's [min - tol, max + tol] test refuses
                 w.append(np.full(n, 0.5 * (p.thr_max_n - p.thr_min_n) + tol * (1 - 1e-6)))
-            self._cmd_lim[key] = (np.concatenate(c), np.concatenate(w))
+            self._cmd_lim[key] = (np.concatenate(c), np.concatenate(w), tuple(a.size for a in c))
         return self._cmd_lim[key]
 
     def _check_command_slow(self, cmd: Command) -> None:

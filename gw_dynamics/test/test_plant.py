@@ -178,6 +178,7 @@ def test_srp_at_one_au():
     (Command(thrust_n=np.full(12, 2e-4)), 'outside'),
     (Command(thrust_n=np.full(12, 0.5e-6)), 'outside'),
     (Command(thrust_n=np.full(11, 5e-5)), '12 elements'),
+    (Command(thrust_n=np.full(11, 5e-5), paam_rad=np.zeros(5)), '12 elements'),   # same total
     (Command(f_tm_n=np.array([[2e-6, 0, 0], [0, 0, 0]])), 'GRS force'),
     (Command(t_mosa2_nm=1.0), 'MOSA2 torque'),
     (Command(paam_rad=np.array([1e-3, 0, 0, 0])), 'PAAM'),
