@@ -24,14 +24,16 @@ STEP_NS = 100_000_000
 
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory, gw_run):
-    """Four runs of the smoke scenario: distributed seed 1 (the session's, shared with the
-    replay tests), composed seed 1, distributed seed 2, and two distributed seed-1 runs
-    started at the same time."""
+    """Runs of the smoke scenario: distributed seed 1 (the session's, shared with the replay
+    tests), composed seed 1 (in-process hand-over, and through DDS), distributed seed 2, and
+    two distributed seed-1 runs started at the same time."""
     base = tmp_path_factory.mktemp('backbone')
     out = {}
     common = ('--scenario', 'smoke', '--duration', DURATION, '--no-report')
     out['dist'] = gw_run(*common, '--seed', '1')
     out['composed'] = run(base / 'composed', *common, '--seed', '1', '--layout', 'composed').check_ok()
+    out['composed_dds'] = run(base / 'composed_dds', *common, '--seed', '1', '--layout', 'composed',
+                              '-p', 'run.intra_process:=false').check_ok()
     out['seed2'] = run(base / 'seed2', *common, '--seed', '2').check_ok()
     t0 = time.monotonic()
     p1 = start(base / 'twin1', *common, '--seed', '1')
@@ -69,15 +71,18 @@ def test_summary_accounts_for_every_message(runs):
     assert 'storage_identifier: mcap' in meta
 
 
-def test_layouts_give_identical_payloads(runs):
-    a, b = runs['dist'].bag(), runs['composed'].bag()
+@pytest.mark.parametrize('composed', ['composed', 'composed_dds'])
+def test_layouts_give_identical_payloads(runs, composed):
+    """Distributed and composed, the latter with its nodes handing messages to each other
+    in the process (the default) or through DDS (run.intra_process false)."""
+    a, b = runs['dist'].bag(), runs[composed].bag()
     assert a.topics() == b.topics()
     a.load()
     b.load()
     for topic in a.topics():
         assert_identical_to_reference(b.history(topic), a.history(topic))
-    assert runs['composed'].summary['layout'] == 'composed'
-    assert len({n['pid'] for n in runs['composed'].summary['nodes']}) == 1
+    assert runs[composed].summary['layout'] == 'composed'
+    assert len({n['pid'] for n in runs[composed].summary['nodes']}) == 1
 
 
 def test_same_seed_repeats_other_seed_differs(runs):
@@ -170,6 +175,52 @@ def test_sigint_ends_every_process_and_finalizes_the_bag(tmp_path, layout):
     h = bag.history('/sc_a/plant/truth')
     assert 200 < len(h) < 30000 and h.steps == list(range(len(h)))
     assert s['steps_done'] >= 200
+
+
+OBSERVER = r"""
+import json, sys, time
+import rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from gw_msgs.msg import SpacecraftTruth
+rclpy.init()
+node = rclpy.create_node('observer')
+got = []
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.VOLATILE)
+node.create_subscription(SpacecraftTruth, '/sc_a/plant/truth', got.append, qos, raw=True)
+print('subscribed', flush=True)
+deadline = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < deadline and len(got) < int(sys.argv[2]):
+    rclpy.spin_once(node, timeout_sec=0.2)
+print(json.dumps([bytes(b).hex() for b in got]), flush=True)
+"""
+
+
+def test_composed_layout_still_publishes_to_subscribers_outside_it(tmp_path):
+    """Composed: the nodes hand per-step messages to each other in the process, yet a
+    subscriber outside it (here another process, as ``ros2 topic echo`` would be) receives
+    them through DDS, the same bytes as the bag's."""
+    import subprocess
+    import sys
+    domain = 201 + os.getpid() % 20
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    obs = subprocess.Popen([sys.executable, '-c', OBSERVER, '120', '200'], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert obs.stdout.readline().strip() == 'subscribed'
+        # long enough for discovery to match the observer (it is not in the start gate)
+        r = run(tmp_path / 'composed', '--scenario', 'smoke', '--duration', '600', '--no-report',
+                '--layout', 'composed', '--domain-id', str(domain)).check_ok()
+        so, se = obs.communicate(timeout=180)
+    finally:
+        obs.kill()
+    # DDS pads a sample to a multiple of 4 bytes on the wire (the codec accepts that)
+    seen = [bytes.fromhex(h) for h in json.loads(so.strip().splitlines()[-1])]
+    assert len(seen) >= 100, (len(seen), se[-2000:])
+    recorded = r.bag().payloads()['/sc_a/plant/truth']
+    i = next(j for j, d in enumerate(recorded) if d == seen[0][:len(d)])   # matched from here
+    for d, o in zip(recorded[i:], seen):
+        assert o[:len(d)] == d and o[len(d):] == bytes(len(o) - len(d)) and len(o) - len(d) < 4
 
 
 def test_kernel_without_middleware_gives_the_same_bytes(runs):

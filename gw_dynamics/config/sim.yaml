@@ -11,3 +11,6 @@
       realtime: false           # pace simulated time to wall time (plants)
       record: true              # each node records what it publishes (needs run.dir)
       null_modules: false       # benchmark only: modules publish default records, no numeric work
+      intra_process: true       # composed layout: per-step messages between its nodes handed over
+                                # in the process (as rclcpp's intra-process comms), on DDS only
+                                # for subscribers outside it; false: every message through DDS

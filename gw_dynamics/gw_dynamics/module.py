@@ -48,6 +48,8 @@ class RunInfo:
         # benchmark mode (scripts/bench.sh --null): every module answers each step with
         # default records, so a run measures the middleware, lockstep and recording alone
         self.null_modules = P.get_bool(p, 'run.null_modules', False)
+        # composed layout: per-step messages between the process's nodes handed over in it
+        self.intra_process = P.get_bool(p, 'run.intra_process', True)
         self.start_gate = [g for g in P.get_str_list(p, 'run.start_gate', ['']) if g]
 
 

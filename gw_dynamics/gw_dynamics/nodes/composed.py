@@ -1,6 +1,8 @@
 """``gw_composed``: every node of a run in one process, on one executor (layout
 ``composed``). The node list and each node's ROS arguments come from the launcher's spec
-file, so the nodes load exactly the parameters they load as separate processes."""
+file, so the nodes load exactly the parameters they load as separate processes. Per-step
+messages between them are handed over in the process (``run.intra_process``, default on;
+:class:`gw_dynamics.nodes.lockstep.IntraProcess`)."""
 from __future__ import annotations
 
 import argparse
@@ -30,7 +32,7 @@ def main() -> None:
                 raise
         return make
     factories = [factory(s) for s in specs]
-    sys.exit(run_nodes(factories, args=[sys.argv[0]]))
+    sys.exit(run_nodes(factories, args=[sys.argv[0]], intra_process=True))
 
 
 if __name__ == '__main__':

@@ -22,6 +22,7 @@ import signal
 import sys
 import time
 import traceback
+from collections import deque
 from pathlib import Path
 from typing import Any, Callable
 
@@ -89,8 +90,10 @@ class Output:
         self.frame_id = frame_id
         self.event = event
         self.count = 0
+        self.local: list['Input'] = []      # subscribers in this process (IntraProcess.link)
         if node.shard:
             node.shard.add_topic(self.topic, typename, QOS_EVENT_REC if event else QOS_STEP_REC)
+        INTRA.outputs.setdefault(self.topic, []).append(self)
 
     def new(self):
         """A fresh (1,) record array with the definition's defaults; fill ``arr[0][...]``."""
@@ -98,10 +101,14 @@ class Output:
 
     def publish(self, stamp_ns: int, arr) -> bytes:
         data = self.codec.encode(stamp_ns, arr, self.frame_id)
-        self.pub.publish(data)
+        # on DDS unless every subscriber is in this process (then only for those outside it)
+        if not self.local or self.pub.get_subscription_count() > 0:
+            self.pub.publish(data)
         if self.node.shard:
             self.node.shard.write(self.topic, stamp_ns, data)
         self.count += 1
+        if self.local:
+            INTRA.deliver(self.local, data)
         return data
 
 
@@ -149,6 +156,8 @@ class Input:
         self.name = name or topic.rsplit('/', 1)[-1]
         self.received = 0
         self.rejected = 0
+        self.local = False                  # fed in the process by IntraProcess, not DDS
+        INTRA.inputs.setdefault(self.topic, []).append(self)
 
     def _on_raw(self, data: bytes) -> None:
         node = self.node
@@ -186,6 +195,71 @@ class Input:
 
     def take(self, k: int):
         return self.buffer.pop(k + self.offset, None)
+
+
+class IntraProcess:
+    """Per-step messages between nodes of one process (the composed layout), handed over in
+    the process as rclcpp's intra-process communication does, instead of through DDS.
+
+    After every node of the process is built, :meth:`link` connects each per-step input to
+    the outputs of the same topic in the process: the input's DDS subscription is removed
+    and the outputs give it their CDR bytes directly (the same bytes they record and would
+    publish), through a FIFO queue drained in batches from the executor (a guard condition),
+    so a chain of steps never nests and the nodes' timers (watchdog, progress) keep running
+    between batches. The outputs still publish on DDS whenever anything outside the process
+    subscribes (``ros2 topic echo``, a foreign recorder). Inputs with no publisher in the
+    process (a player, a node elsewhere) stay on DDS. The lockstep keys every message by its
+    step, so the data are the same as through DDS (tests compare the layouts byte by byte).
+    """
+    BATCH = 64                              # deliveries per executor event
+
+    def __init__(self):
+        self.outputs: dict[str, list[Output]] = {}
+        self.inputs: dict[str, list[Input]] = {}
+        self.queue: deque = deque()
+        self.draining = False
+        self.executor = None
+
+    def link(self, executor) -> int:
+        """Connect the inputs to the outputs of this process; returns the topics linked."""
+        n = 0
+        for topic, outs in self.outputs.items():
+            ins = [i for i in self.inputs.get(topic, []) if not i.local]
+            if not ins:
+                continue
+            for i in ins:
+                i.node.destroy_subscription(i.sub)
+                i.local = True
+            for o in outs:
+                o.local.extend(ins)
+            n += 1
+        self.executor = executor
+        return n
+
+    def deliver(self, inputs, data: bytes) -> None:
+        for i in inputs:
+            self.queue.append((i, data))
+        if not self.draining:
+            self.drain()
+
+    def drain(self) -> None:
+        if self.draining:
+            return
+        self.draining = True
+        q = self.queue
+        try:
+            for _ in range(self.BATCH):
+                if not q:
+                    break
+                inp, data = q.popleft()
+                inp._on_raw(data)
+        finally:
+            self.draining = False
+        if q:
+            self.executor.create_task(self.drain)   # the rest after the executor's other events
+
+
+INTRA = IntraProcess()
 
 
 class StepNode(Node):
@@ -317,13 +391,13 @@ class StepNode(Node):
             self._gate_seen[msg.node] = 1
 
     def _matched(self) -> bool:
-        return all(o.pub.get_subscription_count() > 0 for o in self.outputs if o.required) \
-            and all(i.sub.get_publisher_count() > 0 for i in self.inputs)
+        return not self._unmatched()
 
     def _unmatched(self) -> list[str]:
         out = [f'{o.topic} (no subscriber)' for o in self.outputs
-               if o.required and o.pub.get_subscription_count() == 0]
-        out += [f'{i.topic} (no publisher)' for i in self.inputs if i.sub.get_publisher_count() == 0]
+               if o.required and not o.local and o.pub.get_subscription_count() == 0]
+        out += [f'{i.topic} (no publisher)' for i in self.inputs
+                if not i.local and i.sub.get_publisher_count() == 0]
         return out
 
     def _on_timer(self) -> None:
@@ -515,7 +589,8 @@ def _set_parent_death_signal() -> None:
         pass
 
 
-def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = None) -> int:
+def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = None,
+              intra_process: bool = False) -> int:
     """Create the nodes, spin them on one EventsExecutor until every StepNode is done, a fault
     is raised or the process is interrupted; then close shards and shut down in the order
     that avoids Fast DDS spinning at exit. Returns the process exit code."""
@@ -532,6 +607,8 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
             nodes.append(n)
             executor.add_node(n)
         steppers = [n for n in nodes if isinstance(n, StepNode)]
+        if intra_process and steppers and all(n.ctx.intra_process for n in steppers):
+            INTRA.link(executor)
         # the executor spins in C++ until every node is done (a future each node's last step
         # completes), instead of returning to Python after every event
         all_done = Future()
