@@ -18,12 +18,12 @@ class Relay:
         self.name, self.router, self.log, self.depth = name, router, log, depth
         self.forward, self.hops = forward, hops
 
-    def _on_raw(self, data):
+    def accept(self, stamp, data):
         self.depth[0] += 1
         self.depth[1] = max(self.depth[1], self.depth[0])
         self.log.append((self.name, data))
         if self.forward is not None and data[1] < self.hops:
-            self.router.deliver(self.forward, (data[0], data[1] + 1))
+            self.router.deliver(self.forward, stamp, (data[0], data[1] + 1))
         self.depth[0] -= 1
 
 
@@ -37,7 +37,7 @@ def test_chain_is_delivered_in_order_without_nesting_in_batches():
     b = Relay('b', r, log, depth)
     a = Relay('a', r, log, depth, hops=300)
     a.forward = [a, b]                        # onward to itself and to a second subscriber
-    r.deliver([a], (0, 0))
+    r.deliver([a], 0, (0, 0))
     assert len(log) == IntraProcess.BATCH and len(ex.tasks) == 1
     n_events = 1
     while ex.tasks:
@@ -54,5 +54,5 @@ def test_fan_out_reaches_every_local_subscriber():
     r.executor = FakeExecutor()
     log, depth = [], [0, 0]
     subs = [Relay(n, r, log, depth) for n in 'xyz']
-    r.deliver(subs, (7, 0))
+    r.deliver(subs, 0, (7, 0))
     assert log == [('x', (7, 0)), ('y', (7, 0)), ('z', (7, 0))]

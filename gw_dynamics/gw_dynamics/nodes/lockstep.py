@@ -91,6 +91,7 @@ class Output:
         self.event = event
         self.count = 0
         self.local: list['Input'] = []      # subscribers in this process (IntraProcess.link)
+        self.observed = False               # with local subscribers: any outside (on DDS)?
         if node.shard:
             node.shard.add_topic(self.topic, typename, QOS_EVENT_REC if event else QOS_STEP_REC)
         INTRA.outputs.setdefault(self.topic, []).append(self)
@@ -102,13 +103,15 @@ class Output:
     def publish(self, stamp_ns: int, arr) -> bytes:
         data = self.codec.encode(stamp_ns, arr, self.frame_id)
         # on DDS unless every subscriber is in this process (then only for those outside it)
-        if not self.local or self.pub.get_subscription_count() > 0:
+        if not self.local or self.observed:
             self.pub.publish(data)
         if self.node.shard:
             self.node.shard.write(self.topic, stamp_ns, data)
         self.count += 1
         if self.local:
-            INTRA.deliver(self.local, data)
+            # the record itself, read-only as a decoded one is (the values the bytes carry)
+            arr.flags.writeable = False
+            INTRA.deliver(self.local, stamp_ns, arr[0])
         return data
 
 
@@ -160,9 +163,19 @@ class Input:
         INTRA.inputs.setdefault(self.topic, []).append(self)
 
     def _on_raw(self, data: bytes) -> None:
-        node = self.node
         try:
             stamp, _, rec = self.codec.decode(data)
+        except ValueError as exc:
+            self.rejected += 1
+            self.node.get_logger().error(f'rejected message on {self.topic}: {exc}')
+            return
+        self.accept(stamp, rec)
+
+    def accept(self, stamp: int, rec) -> None:
+        """A message of this topic (decoded, or handed over in the process): keyed by its
+        step, checked against it, buffered; the node steps when it can."""
+        node = self.node
+        try:
             k = node.ctx.clock.step_of(stamp)
             if 'step' in rec.dtype.names and int(rec['step']) != k:
                 raise ValueError(f'step field {int(rec["step"])} does not match the stamp '
@@ -207,7 +220,8 @@ class IntraProcess:
     publish), through a FIFO queue drained in batches from the executor (a guard condition),
     so a chain of steps never nests and the nodes' timers (watchdog, progress) keep running
     between batches. The outputs still publish on DDS whenever anything outside the process
-    subscribes (``ros2 topic echo``, a foreign recorder). Inputs with no publisher in the
+    subscribes (``ros2 topic echo``, a foreign recorder; looked up on every timer tick of
+    the node, 20 Hz). Inputs with no publisher in the
     process (a player, a node elsewhere) stay on DDS. The lockstep keys every message by its
     step, so the data are the same as through DDS (tests compare the layouts byte by byte).
     """
@@ -232,13 +246,14 @@ class IntraProcess:
                 i.local = True
             for o in outs:
                 o.local.extend(ins)
+                o.observed = o.pub.get_subscription_count() > 0
             n += 1
         self.executor = executor
         return n
 
-    def deliver(self, inputs, data: bytes) -> None:
+    def deliver(self, inputs, stamp_ns: int, rec) -> None:
         for i in inputs:
-            self.queue.append((i, data))
+            self.queue.append((i, stamp_ns, rec))
         if not self.draining:
             self.drain()
 
@@ -251,8 +266,8 @@ class IntraProcess:
             for _ in range(self.BATCH):
                 if not q:
                     break
-                inp, data = q.popleft()
-                inp._on_raw(data)
+                inp, stamp, rec = q.popleft()
+                inp.accept(stamp, rec)
         finally:
             self.draining = False
         if q:
@@ -395,7 +410,7 @@ class StepNode(Node):
 
     def _unmatched(self) -> list[str]:
         out = [f'{o.topic} (no subscriber)' for o in self.outputs
-               if o.required and not o.local and o.pub.get_subscription_count() == 0]
+               if o.required and not getattr(o, 'local', None) and o.pub.get_subscription_count() == 0]
         out += [f'{i.topic} (no publisher)' for i in self.inputs
                 if not i.local and i.sub.get_publisher_count() == 0]
         return out
@@ -403,6 +418,9 @@ class StepNode(Node):
     def _on_timer(self) -> None:
         if self.fault or self.done:
             return
+        for o in self.outputs:
+            if getattr(o, 'local', None):   # handed over in the process: anyone outside?
+                o.observed = o.pub.get_subscription_count() > 0
         now = time.monotonic()
         if not self.ready_sent and self._matched():
             self.ready_sent = True
