@@ -6,6 +6,8 @@ computed: ~100 steps ahead of the receiver) and ``/clock``.
 """
 from __future__ import annotations
 
+import traceback
+
 from ..link_module import LinkModule
 from ..params import ConfigError
 from ..seeds import SPACECRAFT
@@ -34,7 +36,10 @@ class LinkDelayNode(StepNode):
 
     def _make_cb(self, s):
         def cb(k, rec):
-            ok = self.module.add_emission(s, k, rec)
+            try:
+                ok = self.module.add_emission(s, k, rec)
+            except Exception as exc:  # noqa: BLE001 - a failing core stops the run, named
+                self._internal_error(exc, k)
             for line in self.module.log:
                 self.get_logger().error(line)
             self.module.log.clear()
@@ -42,10 +47,17 @@ class LinkDelayNode(StepNode):
                 self._pump()
         return cb
 
+    def _internal_error(self, exc: Exception, k: int) -> None:
+        traceback.print_exc()
+        self._raise_fault(f'internal error at step {k}: {type(exc).__name__}: {exc}', step=k)
+
     def _pump(self) -> None:
         if self.done or self.fault:
             return
-        outs = self.module.produce()
+        try:
+            outs = self.module.produce()
+        except Exception as exc:  # noqa: BLE001 - a failing core stops the run, named
+            self._internal_error(exc, self.module.watermark_step())
         for name, arr in outs:
             if name == 'clock':
                 t = int(arr[0]['clock']['sec']) * 1_000_000_000 + int(arr[0]['clock']['nanosec'])

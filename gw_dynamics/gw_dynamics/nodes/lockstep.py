@@ -103,7 +103,7 @@ class Output:
     def publish(self, stamp_ns: int, arr) -> bytes:
         data = self.codec.encode(stamp_ns, arr, self.frame_id)
         # on DDS unless every subscriber is in this process (then only for those outside it)
-        if not self.local or self.observed:
+        if not self.local or self.observed or self.event:
             self.pub.publish(data)
         if self.node.shard:
             self.node.shard.write(self.topic, stamp_ns, data)
@@ -215,15 +215,17 @@ class IntraProcess:
     the process as rclcpp's intra-process communication does, instead of through DDS.
 
     After every node of the process is built, :meth:`link` connects each per-step input to
-    the outputs of the same topic in the process: the input's DDS subscription is removed
-    and the outputs give it their CDR bytes directly (the same bytes they record and would
-    publish), through a FIFO queue drained in batches from the executor (a guard condition),
-    so a chain of steps never nests and the nodes' timers (watchdog, progress) keep running
-    between batches. The outputs still publish on DDS whenever anything outside the process
-    subscribes (``ros2 topic echo``, a foreign recorder; looked up on every timer tick of
-    the node, 20 Hz). Inputs with no publisher in the
-    process (a player, a node elsewhere) stay on DDS. The lockstep keys every message by its
-    step, so the data are the same as through DDS (tests compare the layouts byte by byte).
+    the outputs of the same topic and type in the process: the input's DDS subscription is
+    removed and the outputs give it their records directly (read-only, the values of the
+    bytes they record and would publish) through a FIFO queue. The publishing callback
+    drains a first batch; the rest continues in executor tasks, one per batch, so a chain of
+    steps never nests and the nodes' timers (watchdog, progress) run between batches. The
+    outputs still publish on DDS whenever anything outside the process subscribes (``ros2
+    topic echo``, a foreign recorder; looked up on the node's 20 Hz timer), and event
+    outputs always do. Inputs with no publisher in the process (a player, a node elsewhere)
+    stay on DDS; a linked input no longer hears a publisher outside the process on the same
+    topic (the composed layout has none). The lockstep keys every message by its step, so
+    the data are the same as through DDS (tests compare the layouts byte by byte).
     """
     BATCH = 64                              # deliveries per executor event
 
@@ -238,7 +240,9 @@ class IntraProcess:
         """Connect the inputs to the outputs of this process; returns the topics linked."""
         n = 0
         for topic, outs in self.outputs.items():
-            ins = [i for i in self.inputs.get(topic, []) if not i.local]
+            types = {o.codec.type for o in outs}
+            ins = [i for i in self.inputs.get(topic, [])
+                   if not i.local and {i.codec.type} == types]
             if not ins:
                 continue
             for i in ins:
@@ -613,6 +617,7 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
     is raised or the process is interrupted; then close shards and shut down in the order
     that avoids Fast DDS spinning at exit. Returns the process exit code."""
     _set_parent_death_signal()
+    INTRA.__init__()                        # this run's nodes register anew
     rclpy.init(args=args if args is not None else sys.argv)
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor()
@@ -640,6 +645,8 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
         try:
             check_done()
             while not all_done.done():
+                # bounded waits: without a timeout this call hung every process of a run,
+                # busy (tried once: a smoke run never ended)
                 executor.spin_until_future_complete(all_done, timeout_sec=1.0)
                 if not all_done.done() and not rclpy.ok():
                     raise ExternalShutdownException()
