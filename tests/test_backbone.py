@@ -25,8 +25,9 @@ STEP_NS = 100_000_000
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory, gw_run):
     """Runs of the smoke scenario: distributed seed 1 (the session's, shared with the replay
-    tests), composed seed 1 (in-process hand-over, and through DDS), distributed seed 2, and
-    two distributed seed-1 runs started at the same time."""
+    tests), composed seed 1 (in-process hand-over, and through DDS), one process per
+    spacecraft seed 1, distributed seed 2, and two distributed seed-1 runs started at the
+    same time."""
     base = tmp_path_factory.mktemp('backbone')
     out = {}
     common = ('--scenario', 'smoke', '--duration', DURATION, '--no-report')
@@ -34,6 +35,8 @@ def runs(tmp_path_factory, gw_run):
     out['composed'] = run(base / 'composed', *common, '--seed', '1', '--layout', 'composed').check_ok()
     out['composed_dds'] = run(base / 'composed_dds', *common, '--seed', '1', '--layout', 'composed',
                               '-p', 'run.intra_process:=false').check_ok()
+    out['spacecraft'] = run(base / 'spacecraft', *common, '--seed', '1',
+                            '--layout', 'spacecraft').check_ok()
     out['seed2'] = run(base / 'seed2', *common, '--seed', '2').check_ok()
     t0 = time.monotonic()
     p1 = start(base / 'twin1', *common, '--seed', '1')
@@ -71,18 +74,27 @@ def test_summary_accounts_for_every_message(runs):
     assert 'storage_identifier: mcap' in meta
 
 
-@pytest.mark.parametrize('composed', ['composed', 'composed_dds'])
-def test_layouts_give_identical_payloads(runs, composed):
-    """Distributed and composed, the latter with its nodes handing messages to each other
-    in the process (the default) or through DDS (run.intra_process false)."""
-    a, b = runs['dist'].bag(), runs[composed].bag()
+@pytest.mark.parametrize('other,layout,n_procs', [('composed', 'composed', 1),
+                                                   ('composed_dds', 'composed', 1),
+                                                   ('spacecraft', 'spacecraft', 5)])
+def test_layouts_give_identical_payloads(runs, other, layout, n_procs):
+    """Distributed against composed (its nodes handing messages to each other in the
+    process, the default, or through DDS: run.intra_process false) and against one process
+    per spacecraft (in-process within it, DDS between the spacecraft and the link delay)."""
+    a, b = runs['dist'].bag(), runs[other].bag()
     assert a.topics() == b.topics()
     a.load()
     b.load()
     for topic in a.topics():
         assert_identical_to_reference(b.history(topic), a.history(topic))
-    assert runs[composed].summary['layout'] == 'composed'
-    assert len({n['pid'] for n in runs[composed].summary['nodes']}) == 1
+    s = runs[other].summary
+    assert s['layout'] == layout
+    assert len({n['pid'] for n in s['nodes']}) == n_procs
+    if layout == 'spacecraft':
+        by_pid = {}
+        for n in s['nodes']:
+            by_pid.setdefault(n['pid'], set()).add(n['spacecraft'])
+        assert sorted(map(sorted, (v for v in by_pid.values() if v != {None}))) == [['a'], ['b'], ['c']]
 
 
 def test_same_seed_repeats_other_seed_differs(runs):

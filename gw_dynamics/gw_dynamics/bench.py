@@ -37,8 +37,9 @@ from pathlib import Path
 
 from .seeds import spacecraft_list
 
-LAYOUTS = ('distributed', 'composed', 'kernel')
-ROS_LAYOUTS = ('distributed', 'composed')
+LAYOUTS = ('distributed', 'composed', 'spacecraft', 'kernel')
+ROS_LAYOUTS = ('distributed', 'composed', 'spacecraft')
+DEFAULT_LAYOUTS = ('distributed', 'composed', 'kernel')
 DEFAULT_DURATION_S = 200.0
 ROLES = ('plant', 'sensors', 'navigation', 'dfacs', 'link_delay')
 
@@ -53,8 +54,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('--json', nargs='?', const='-', default=None, metavar='FILE',
                     help='print the results as one JSON line instead of the table (or, with '
                     'FILE, write them there as well)')
-    ap.add_argument('--layouts', default=','.join(LAYOUTS),
-                    help='comma-separated subset of ' + ','.join(LAYOUTS) + ' (default: all)')
+    ap.add_argument('--layouts', default=','.join(DEFAULT_LAYOUTS),
+                    help='comma-separated subset of ' + ','.join(LAYOUTS) + ' (default: '
+                    + ','.join(DEFAULT_LAYOUTS) + '; spacecraft: one process per spacecraft)')
     ap.add_argument('--spacecraft', default=None,
                     help="subset of spacecraft, e.g. a,b (default: the scenario's)")
     ap.add_argument('--scenario', default='paper', help='scenario name or params file (default paper)')
@@ -184,8 +186,11 @@ def assemble(results: dict[str, dict], duration_s: float, machine: dict, *,
         'composed_loop_rtf': get('composed', 'loop_rtf'),
         'kernel_rtf': get('kernel', 'loop_rtf'),
         'kernel_total_rtf': get('kernel', 'rtf'),
+        'spacecraft_rtf': get('spacecraft', 'rtf'),
+        'spacecraft_loop_rtf': get('spacecraft', 'loop_rtf'),
         'null_distributed_loop_rtf': get('null_distributed', 'loop_rtf'),
         'null_composed_loop_rtf': get('null_composed', 'loop_rtf'),
+        'null_spacecraft_loop_rtf': get('null_spacecraft', 'loop_rtf'),
         'wall_s': {k: v['wall_s'] for k, v in results.items()},
         'loop_wall_s': {k: v['loop_wall_s'] for k, v in results.items()},
         'cpu_s': {k: v['cpu_s'] for k, v in results.items()},

@@ -72,7 +72,8 @@ def test_parse_options():
     a = B.parse(['--duration', '50', '--layouts', 'kernel,composed', '--spacecraft', 'a,b'])
     assert a.duration == 50.0 and a.layouts == ['kernel', 'composed'] and a.spacecraft == ['a', 'b']
     a = B.parse([])
-    assert a.duration == B.DEFAULT_DURATION_S and a.layouts == list(B.LAYOUTS) and a.spacecraft is None
+    assert a.duration == B.DEFAULT_DURATION_S and a.layouts == list(B.DEFAULT_LAYOUTS) and a.spacecraft is None
+    assert B.parse(["--layouts", "spacecraft"]).layouts == ["spacecraft"]
     with pytest.raises(SystemExit):
         B.parse(['--layouts', 'kernel,bogus'])
     with pytest.raises(SystemExit):

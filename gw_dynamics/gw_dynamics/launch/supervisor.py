@@ -110,13 +110,22 @@ class Supervisor:
     def start(self) -> None:
         logs = self.run_dir / 'logs'
         logs.mkdir(parents=True, exist_ok=True)
-        if self.layout == 'composed':
-            spec_path = self.run_dir / '.run' / 'launch.json'
-            spec_path.parent.mkdir(parents=True, exist_ok=True)
-            write_spec(spec_path, self.specs)
-            self.children = [Child('composed', [s.fqn for s in self.specs],
-                                   ['gw_composed', '--spec', str(spec_path)],
-                                   logs / 'composed.log')]
+        if self.layout in ('composed', 'spacecraft'):
+            # composed: every node in one process; spacecraft: one process per spacecraft
+            # (its plant, sensors, navigation, DFACS), the link delay and the recorder alone
+            groups: dict[str, list[NodeSpec]] = {}
+            for sp in self.specs:
+                key = 'composed' if self.layout == 'composed' else (
+                    f'sc[{sp.sc}]' if sp.sc else sp.role)
+                groups.setdefault(key, []).append(sp)
+            self.children = []
+            for label, specs in groups.items():
+                spec_path = self.run_dir / '.run' / f'launch_{label.replace("[", "_").rstrip("]")}.json'
+                spec_path.parent.mkdir(parents=True, exist_ok=True)
+                write_spec(spec_path, specs)
+                self.children.append(Child(label, [sp.fqn for sp in specs],
+                                           ['gw_composed', '--spec', str(spec_path)],
+                                           logs / f'{label.replace("[", "_").rstrip("]")}.log'))
         else:
             self.children = [Child(s.label, [s.fqn], s.command(),
                                    logs / f'{s.label.replace("[", "_").rstrip("]")}.log')
