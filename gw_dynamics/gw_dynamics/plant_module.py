@@ -72,18 +72,15 @@ class PlantModule(Module):
         self.last_cmd = cmd
         return cmd
 
-    # gw_msgs/SpacecraftTruth's fields after the header, in definition order: _truth fills the
-    # record with one tuple assignment (a fifth of the cost of field-by-field writes)
-    TRUTH_FIELDS = ('step', 'r_i_m', 'v_i_mps', 'q_bi', 'omega_b_radps', 'alpha_mosa2_rad',
-                    'omega_mosa2_radps', 'tm', 'f_srp_b_n', 't_srp_b_nm', 'f_thr_b_n',
-                    't_thr_b_nm', 'paam_rad', 'laser_on', 'bench_out')
+    # gw_msgs/EmittedBeam's fields in definition order (_truth writes each bench's as a tuple;
+    # Module.record takes the top-level fields by name)
     BEAM_FIELDS = ('r_i_m', 'v_i_mps', 'k_i', 'power_w', 'sc', 'bench', 'laser_on')
 
     def _check_layout(self) -> None:
-        dt = self.new('truth').dtype
-        if dt.names != self.TRUTH_FIELDS or dt['bench_out'].base.names != self.BEAM_FIELDS:
-            raise TypeError('gw_msgs/SpacecraftTruth changed: update PlantModule.TRUTH_FIELDS '
-                            f'and BEAM_FIELDS (now {dt.names}, {dt["bench_out"].base.names})')
+        names = self.new('truth').dtype['bench_out'].base.names
+        if names != self.BEAM_FIELDS:
+            raise TypeError(f'gw_msgs/EmittedBeam changed: update PlantModule.BEAM_FIELDS '
+                            f'(now {names})')
 
     def _truth(self, k: int):
         p = self.plant
@@ -94,8 +91,8 @@ class PlantModule(Module):
         last = p.last
         beams = [(r_i, v_i, k_i, power, self.sc, b + 1, on)
                  for b, (on, k_i, power) in enumerate(p.emissions())]
-        arr = self.new('truth')
-        arr[0] = (k, r_i, v_i, (x, y, z, w), p.omega_b, p.alpha, p.omega_alpha, tm,
-                  last['f_srp_b_n'], last['t_srp_b_nm'], last['f_thr_b_n'], last['t_thr_b_nm'],
-                  p.paam, p.laser_on, beams)
-        return arr
+        return self.record('truth', {
+            'step': k, 'r_i_m': r_i, 'v_i_mps': v_i, 'q_bi': (x, y, z, w),
+            'omega_b_radps': p.omega_b, 'alpha_mosa2_rad': p.alpha,
+            'omega_mosa2_radps': p.omega_alpha, 'tm': tm, **last, 'paam_rad': p.paam,
+            'laser_on': p.laser_on, 'bench_out': beams})

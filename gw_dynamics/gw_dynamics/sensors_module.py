@@ -49,19 +49,18 @@ class SensorsModule(Module):
             self._earth_cache = (slot, np.asarray(earth_state(self.epoch_jd, slot * 60.0)[0]))
         return self._earth_cache[1]
 
-    # gw_msgs/SensorFrame after its header, and each member, in definition order: step fills
-    # the record with one tuple assignment (a fifth of the cost of field-by-field writes)
-    LAYOUT = (('step', 'star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd'),
-              ('header', 'step', 'q_bi_meas', 'valid', 'status', 'sigma_rad'),
+    # the members of gw_msgs/SensorFrame, each in definition order: step writes them as
+    # tuples (Module.record takes the frame's own fields by name)
+    LAYOUT = (('header', 'step', 'q_bi_meas', 'valid', 'status', 'sigma_rad'),
               ('header', 'step', 'tm', 'valid'),
               ('header', 'step', 'alpha_mosa2_rad', 'valid'),
               ('header', 'step', 'sensor', 'detected', 'lambda_rad', 'eta_rad', 'power_w'))
 
     def _check_layout(self) -> None:
         dt = self.new('frame').dtype
-        got = (dt.names, dt['star_tracker'].names, dt['grs'].names, dt['mosa_angle'].names,
+        got = (dt['star_tracker'].names, dt['grs'].names, dt['mosa_angle'].names,
                dt['ccd'].names)
-        if got != self.LAYOUT or dt['qpd'].names != self.LAYOUT[4] or \
+        if got != self.LAYOUT or dt['qpd'].names != self.LAYOUT[3] or \
                 dt['grs']['tm'].base.names != ('r_h_m', 'phi_h_rad') or \
                 dt['star_tracker']['q_bi_meas'].names != ('x', 'y', 'z', 'w'):
             raise TypeError(f'gw_msgs/SensorFrame changed: update SensorsModule.LAYOUT (now {got})')
@@ -95,6 +94,6 @@ class SensorsModule(Module):
         geo = AoaSensor.geometry(q, alpha, beams)
         aoa = [(hdr[part], k, code) + tuple(sensor.measure(q, alpha, beams, geo))
                for sensor, part, code in ((self.ccd, 'ccd', 0), (self.qpd, 'qpd', 1))]
-        arr = self.new('frame')
-        arr[0] = (k, st, grs, mosa, aoa[0], aoa[1])
-        return {'frame': arr}
+        return {'frame': self.record('frame', {'step': k, 'star_tracker': st, 'grs': grs,
+                                               'mosa_angle': mosa, 'ccd': aoa[0],
+                                               'qpd': aoa[1]})}
