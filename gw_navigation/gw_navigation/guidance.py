@@ -37,11 +37,19 @@ from gw_dynamics import quaternion as Q
 from . import paa as PAA
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, f: float) -> np.ndarray:
+def rotation_between(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Rotation vector (body axes of q0) of the shortest rotation from q0 to q1."""
     d = Q.mul(Q.conj(q0), q1)
-    if d[0] < 0:
-        d = -d
-    return Q.normalize(Q.mul(q0, Q.from_rotvec(f * Q.to_rotvec(d))))
+    return Q.to_rotvec(d if d[0] >= 0 else -d)
+
+
+def slerp_rotvec(q0: np.ndarray, rv: np.ndarray, f: float) -> np.ndarray:
+    """q0 turned by the fraction f of the rotation vector rv (body axes)."""
+    return Q.normalize(Q.mul(q0, Q.from_rotvec(f * rv)))
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, f: float) -> np.ndarray:
+    return slerp_rotvec(q0, rotation_between(q0, q1), f)
 
 
 class Guidance:
@@ -85,11 +93,10 @@ class Guidance:
             # the rotation from one anchor to the next (what slerp interpolates), once per
             # anchor interval
             a, b = self._anchor(i), self._anchor(i + 1)
-            d = Q.mul(Q.conj(a['q']), b['q'])
-            rv = Q.to_rotvec(d if d[0] >= 0 else -d)
+            rv = rotation_between(a['q'], b['q'])
             seg = self._segment = (i, a, b, rv, rv / self.anchor)
         _, a, b, rv, w = seg
-        q = Q.normalize(Q.mul(a['q'], Q.from_rotvec(f * rv)))     # slerp(a.q, b.q, f)
+        q = slerp_rotvec(a['q'], rv, f)                           # slerp(a.q, b.q, f)
         w = w.copy()
         lerp = lambda x, y: (1.0 - f) * x + f * y      # noqa: E731
         v = tuple(lerp(a['v'][k], b['v'][k]) for k in range(2))
