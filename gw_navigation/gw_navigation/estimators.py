@@ -195,7 +195,6 @@ class _Base:
 
 class MekfEstimator(_Base):
     code = ESTIMATORS['mekf']
-    FILTER = Mekf
 
     def __init__(self, params, dt):
         super().__init__(params, dt)
@@ -204,7 +203,9 @@ class MekfEstimator(_Base):
         self.f = self._make_filter(None)
 
     def _make_filter(self, q_ref):
-        return self.FILTER(self._model, self._cfg, self.dt)
+        """The filter, made at the first complete set of measurements (``q_ref``: the
+        desired attitude then, which the small-angle filter linearises about)."""
+        return Mekf(self._model, self._cfg, self.dt)
 
     def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
         f = self.f
@@ -234,7 +235,6 @@ class SmallAngle(MekfEstimator):
     """Ref. [12]: the MEKF's filter with the attitude as small angles about the desired
     attitude at its start (mekf.SmallAngleFilter); exact only near it."""
     code = ESTIMATORS['small_angle']
-    FILTER = SmallAngleFilter
 
     def _make_filter(self, q_ref):
         return SmallAngleFilter(self._model, self._cfg, self.dt, q0=q_ref)
