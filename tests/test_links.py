@@ -11,6 +11,9 @@ from gwtest import assert_always, assert_no_reorder_no_drop, wait_for
 DURATION = 2400.0
 STATE_TRACKING = 7
 STEP_NS = 100_000_000
+# a hang guard, not a speed check: the 2400 s run takes ~2 min on 2 idle cores, but over
+# 15 min on a slow host beside other jobs (measured), and its first test pays for it
+pytestmark = pytest.mark.timeout(3000)
 
 
 def text(v) -> str:
@@ -22,7 +25,7 @@ def text(v) -> str:
 
 @pytest.fixture(scope='module')
 def acq(gw_run):
-    return gw_run('--scenario', 'acquisition', '--duration', str(DURATION), timeout=1800)
+    return gw_run('--scenario', 'acquisition', '--duration', str(DURATION), timeout=2700)
 
 
 def test_all_three_arms_acquired_in_sequence_and_held(acq):

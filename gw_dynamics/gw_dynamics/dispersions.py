@@ -38,6 +38,8 @@ from .params import TRUTH_GROUPS, ConfigError, get, get_bool, get_str_list, grou
 from .seeds import stream
 
 DISTRIBUTIONS = ('normal', 'uniform')
+# what a spacecraft's plant and sensors are built from, the two modules that apply the draws
+DISPERSED_GROUPS = frozenset({'spacecraft', 'plant', 'sensors'})
 _SETTINGS = ('enabled', 'groups')
 
 
@@ -65,7 +67,11 @@ def _entry(name: str, d: Any) -> Entry:
     g = group_of(param, where)
     if g not in TRUTH_GROUPS or g == 'dispersions':
         raise ConfigError(f'{where}.param = {param}: only truth parameters are dispersed '
-                          f'(groups {sorted(TRUTH_GROUPS - {"dispersions"})})')
+                          f'(groups {sorted(DISPERSED_GROUPS)})')
+    if g not in DISPERSED_GROUPS:
+        raise ConfigError(f'{where}.param = {param}: {g}.* is shared by the constellation '
+                          f'(orbits, link, payload), not drawn per spacecraft; dispersed '
+                          f'groups: {sorted(DISPERSED_GROUPS)}')
     dist = d.get('dist', 'normal')
     if dist not in DISTRIBUTIONS:
         raise ConfigError(f'{where}.dist must be one of {DISTRIBUTIONS}, got {dist!r}')

@@ -8,6 +8,7 @@ records, bit for bit, as the nodes do (a test checks it against a recorded bag).
 """
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,8 +49,9 @@ class Kernel:
         # the truth's orbits (plant, link delay) and the ground's ephemeris the flight
         # software navigates with (navigation's on-board knowledge): two worlds, two objects
         self.eph = ephemeris_for(base, self.run.clock)
-        ground = load_node_params(self.files, f'/sc_{self.spacecraft[0]}/navigation', overrides)
-        self.ground_eph = ephemeris_for(ground, self.run.clock, 'onboard.orbit')
+        # each spacecraft's navigation builds its ground ephemeris from its own on-board
+        # parameters, as its node does; equal sections share one object
+        grounds: dict[str, object] = {}
         self.mods: dict[int, dict] = {}
         for name in self.spacecraft:
             sc = sc_index(name)
@@ -58,8 +60,13 @@ class Kernel:
                 # each module sees its own world's parameters only (params.ROLE_WORLDS)
                 p = load_node_params(self.files, f'/sc_{name}/{role}', overrides)
                 cls = S.load_entry(S.MODULES[role])
+                if role == 'navigation':
+                    key = json.dumps(p.get('onboard', {}).get('orbit', {}), sort_keys=True,
+                                     default=str)
+                    if key not in grounds:
+                        grounds[key] = ephemeris_for(p, self.run.clock, 'onboard.orbit')
                 kw = {'ephemeris': self.eph} if role == 'plant' else \
-                    {'ephemeris': self.ground_eph} if role == 'navigation' else {}
+                    {'ephemeris': grounds[key]} if role == 'navigation' else {}
                 self.mods[sc][role] = cls(p, sc, RunInfo(p), **kw)
                 self.mods[sc][role].prepare()
         link_cls = S.load_entry(S.MODULES['link_delay'])

@@ -107,6 +107,8 @@ def test_apply_replaces_the_values_and_leaves_the_input_alone():
 
 @pytest.mark.parametrize('entry,match', [
     ({'param': 'onboard.spacecraft.mass_kg', 'group': 'm', 'sigma': 1.0}, 'only truth parameters'),
+    ({'param': 'orbit.arm_m', 'group': 'm', 'sigma': 1.0}, 'shared by the constellation'),
+    ({'param': 'link.laser_power_w', 'group': 'm', 'sigma': 1.0}, 'shared by the constellation'),
     ({'param': 'navigaton.x', 'group': 'm', 'sigma': 1.0}, "unknown group 'navigaton'"),
     ({'param': 'spacecraft.mass_kg', 'group': 'm', 'sigma': -1.0}, 'sigma must be a number >= 0'),
     ({'param': 'spacecraft.mass_kg', 'group': 'm', 'sigma': 1.0, 'dist': 'cauchy'}, 'dist must be'),

@@ -394,8 +394,19 @@ def test_grs_readout_has_the_fig3_low_frequency_tail(slope):
     p = p.mean(axis=1)
     assert p[1:].mean() == pytest.approx(1.0, rel=0.04)
     assert p[1:4].mean() == pytest.approx(1.0, rel=0.15)
-    # the shaped part is what the readout has at low frequency: far above white at 0.1 mHz
-    assert np.abs(shaped).max() > 0
+    # the shaped part is what the readout has at low frequency: below the corner (0.15-0.9
+    # mHz bins of the 6500 s record) its PSD follows (f_c/f)^(2 n) times the white level, far
+    # above the white floor (for n = 2 a finite record's estimate leaks power from still lower
+    # frequencies into these bins: checked as a lower bound)
+    f, p = welch(shaped[:-1] / a, fs=FS, nperseg=n, detrend='linear', axis=0)
+    low = (f > 0) & (f < gp.corner_hz)
+    model = (gp.corner_hz / f[low]) ** (2 * slope)
+    ratio = p[low].mean(axis=1) / model
+    assert low.sum() >= 5 and model[0] > 20
+    if slope == 1:
+        assert np.all((ratio > 0.4) & (ratio < 2.5)), ratio
+    else:
+        assert np.all(ratio > 0.5), ratio
     g2 = GrsReadout(gp, FS)
     g2.reset(SEED, 1)
     np.testing.assert_array_equal([g2.measure(zero).reshape(12) for _ in range(50)], e[:50])

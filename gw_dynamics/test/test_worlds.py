@@ -31,7 +31,8 @@ def test_roles_belong_to_their_worlds():
     assert not (TRUTH_GROUPS & FLIGHT_GROUPS) and not (RUN_GROUPS & (TRUTH_GROUPS | FLIGHT_GROUPS))
 
 
-@pytest.mark.parametrize('scenario', ['paper', 'acquisition', 'large_angle', 'smoke'])
+@pytest.mark.parametrize('scenario', ['paper', 'paper_dispersed', 'acquisition', 'large_angle',
+                                      'smoke'])
 def test_each_node_sees_its_own_world_only(scenario):
     files = config_files() + [scenario_file(scenario)]
     for fqn in FLIGHT:
@@ -42,6 +43,10 @@ def test_each_node_sees_its_own_world_only(scenario):
         p = load_node_params(files, fqn)
         assert groups(p) <= RUN_GROUPS | TRUTH_GROUPS, (fqn, groups(p))
         assert 'spacecraft' in p and 'orbit' in p
+        # the dispersion table is truth: the truth's nodes have it, the flight's never
+        assert ('dispersions' in p) == (scenario == 'paper_dispersed'), fqn
+    for fqn in FLIGHT:
+        assert 'dispersions' not in load_node_params(files, fqn)
     # the package files each hold one world (sim.yaml: the run-wide settings)
     for pkg, names in CONFIG_FILES.items():
         for f in (x for x in config_files() if x.parent.parent.name == pkg):

@@ -69,17 +69,43 @@ def configurations(groups: list[str]) -> list[tuple[str, str, dict]]:
     return rows
 
 
-def dispersion_groups(scenario: str) -> list[str]:
+def noise_parameters() -> set[str]:
+    """The truth's noise levels the single-source rows switch (off unless it is the row's own
+    source)."""
+    return set(OTHER_OFF) | {k for _, o in NOISE.values() for k in o}
+
+
+def _group_table(scenario: str) -> dict[str, list]:
+    """Dispersion group -> its entries with a non-zero sigma (empty when the scenario draws
+    none)."""
     from gw_dynamics.dispersions import table
     from gw_dynamics.params import load_node_params
     p = load_node_params(param_files(scenario), '/sc_a/plant')
     if not p.get('dispersions', {}).get('enabled', False):
-        return []
-    seen: list[str] = []
+        return {}
+    out: dict[str, list] = {}
     for e in table(p):
-        if e.group not in seen and any(s > 0 for s in e.sigma):
-            seen.append(e.group)
-    return seen
+        if any(s > 0 for s in e.sigma):
+            out.setdefault(e.group, []).append(e)
+    return out
+
+
+def dispersion_groups(scenario: str) -> list[str]:
+    """The dispersion groups that get a row of their own: those with a non-zero sigma that
+    disperse something besides noise levels. A group that only scales noise levels (e.g. the
+    sensors' unit-to-unit spread) is no source alone: with every noise off it changes
+    nothing, and its noises have their own rows at the nominal level; it is drawn in "all"
+    (:func:`noise_scaling_groups`)."""
+    noise = noise_parameters()
+    return [g for g, es in _group_table(scenario).items()
+            if any(e.param not in noise for e in es)]
+
+
+def noise_scaling_groups(scenario: str) -> list[str]:
+    """The dispersion groups that only scale noise levels (no row of their own)."""
+    noise = noise_parameters()
+    return [g for g, es in _group_table(scenario).items()
+            if all(e.param in noise for e in es)]
 
 
 def _task(kw: dict) -> dict:
@@ -131,6 +157,7 @@ def run_budget(scenario: str, seeds, duration_s: float, spacecraft, jobs: int = 
     for r in table:
         r['share'] = [x / a if a else None for x, a in zip(r['e_e_rad'], allr)]
     return jsonable({'scenario': scenario, 'seeds': [int(s) for s in seeds],
+                     'noise_scaling_groups': noise_scaling_groups(scenario),
                      'duration_s': float(duration_s), 'spacecraft': list(spacecraft),
                      'wall_s': round(time.perf_counter() - t0, 1), 'rows': table,
                      'rss_of_single_sources_rad': rss})
@@ -145,6 +172,11 @@ def to_markdown(res: dict) -> str:
            'axis (statistics after the scenario\'s settling time), and its share of the '
            'all-sources ē_e'),
           '- a source is switched off in the truth only; the flight software keeps its knowledge',
+          '- a dispersion group\'s row has every noise source off: its cost alone, without the '
+          'noise it would add to (the "all" row has everything together)',
+          *([f'- no row of their own (they only scale noise levels, whose rows use the nominal '
+             f'level; drawn in "all"): {", ".join(res["noise_scaling_groups"])}']
+            if res.get('noise_scaling_groups') else []),
           f'- {res["wall_s"]:.0f} s wall', '',
           '| error source | ē_e x [rad] | ē_e y [rad] | ē_e z [rad] | share of all (x / y / z) |',
           '|---|---|---|---|---|']

@@ -112,9 +112,9 @@ class ShadowEstimators:
         from .estimators import make_estimator
         from gw_dynamics.seeds import SPACECRAFT
         self.dt = kernel.run.clock.dt_s
-        self.eph = kernel.ground_eph
         self.names = list(names)
         self.est, self.frame, self.cmd, self.q, self.ok, self.isc = {}, {}, {}, {}, {}, {}
+        self.eph = {}
         for isc, mods in kernel.mods.items():
             sc = SPACECRAFT[isc]
             p = mods['navigation'].params
@@ -123,6 +123,7 @@ class ShadowEstimators:
             self.ok[sc] = {n: [] for n in self.names}
             self.cmd[sc] = None
             self.isc[sc] = isc
+            self.eph[sc] = mods['navigation'].eph        # its navigation's ground ephemeris
         self._log: list[str] = []
 
     def __call__(self, topic: str, t_ns: int, arr, typ: str) -> None:
@@ -140,7 +141,7 @@ class ShadowEstimators:
         elif leaf == 'navigation/solution':
             r = arr[0]
             k = int(r['step'])
-            r_i = self.eph.pos(self.isc[sc], k * self.dt)
+            r_i = self.eph[sc].pos(self.isc[sc], k * self.dt)
             q_ref = _q(r['q_bi_ref'])
             for n, est in self.est[sc].items():
                 e = est.step(k, self.frame[sc], self.cmd[sc], r_i, self._log, q_ref)

@@ -8,8 +8,11 @@ from gw_navigation import error_budget as E
 
 def test_each_row_switches_one_truth_source_on():
     groups = E.dispersion_groups('paper_dispersed')
-    assert sorted(groups) == ['initial_state', 'mass_properties', 'sensor_noise',
-                              'solar_pressure', 'test_mass', 'thrusters']   # the 0-sigma one left out
+    # the 0-sigma one left out; the one that only scales noise levels has no row alone (with
+    # every noise off it would be the floor)
+    assert sorted(groups) == ['initial_state', 'mass_properties', 'solar_pressure', 'test_mass',
+                              'thrusters']
+    assert E.noise_scaling_groups('paper_dispersed') == ['sensor_noise']
     rows = {k: o for k, _, o in E.configurations(groups)}
     assert list(rows)[:2] == ['all', 'none'] and rows['all'] == {}
     every_noise = {k for _, o in E.NOISE.values() for k in o}
@@ -42,3 +45,4 @@ def test_a_short_budget_orders_the_sources(tmp_path):
     assert rows['all']['share'] == [1.0, 1.0, 1.0]
     md = E.to_markdown(res)
     assert all(r['label'] in md for r in res['rows']) and 'root-sum-square' in md
+    assert 'sensor_noise' in md and res['noise_scaling_groups'] == ['sensor_noise']

@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from ..bag import BAG_FILE, PARAMS_META, ShardContents, bag_topics, read_bag, read_metadata
-from ..params import (ConfigError, get_float, get_int, in_world, load_node_params, read_params_file,
+from ..params import (ConfigError, get_float, get_int, load_node_params, read_params_file,
                       unflatten, world_view)
 from ..seeds import spacecraft_list
 from ..simtime import StepClock

@@ -103,16 +103,48 @@ class Output:
     def publish(self, stamp_ns: int, arr) -> bytes:
         data = self.codec.encode(stamp_ns, arr, self.frame_id)
         # on DDS unless every subscriber is in this process (then only for those outside it)
-        if not self.local or self.observed or self.event:
-            self.pub.publish(data)
-        if self.node.shard:
-            self.node.shard.write(self.topic, stamp_ns, data)
-        self.count += 1
+        with UNINTERRUPTED:
+            if not self.local or self.observed or self.event:
+                self.pub.publish(data)
+            if self.node.shard:
+                self.node.shard.write(self.topic, stamp_ns, data)
+            self.count += 1
         if self.local:
             # the record itself, read-only as a decoded one is (the values the bytes carry)
             arr.flags.writeable = False
             INTRA.deliver(self.local, stamp_ns, arr[0])
         return data
+
+
+class _Uninterrupted:
+    """``with UNINTERRUPTED:`` defers a SIGINT (KeyboardInterrupt) to the end of the block, so
+    a message is published and written to the shard both or neither: an interrupted run's
+    bag then has every message its nodes published (the shard's published count matches).
+    Active once :func:`run_nodes` installed :func:`_on_sigint`."""
+    __slots__ = ('depth', 'pending')
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending = False
+
+    def __enter__(self) -> None:
+        self.depth += 1
+
+    def __exit__(self, *exc) -> None:
+        self.depth -= 1
+        if self.pending and self.depth == 0:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
+UNINTERRUPTED = _Uninterrupted()
+
+
+def _on_sigint(signum, frame) -> None:
+    if UNINTERRUPTED.depth:
+        UNINTERRUPTED.pending = True
+    else:
+        raise KeyboardInterrupt
 
 
 class EventOutput:
@@ -134,10 +166,11 @@ class EventOutput:
         for k, v in values.items():
             arr[0][k] = v
         data = self.codec.encode(stamp_ns, arr, frame_id)
-        self.pub.publish(data)
-        if self.node.shard:
-            self.node.shard.write(self.topic, stamp_ns, data)
-        self.count += 1
+        with UNINTERRUPTED:
+            self.pub.publish(data)
+            if self.node.shard:
+                self.node.shard.write(self.topic, stamp_ns, data)
+            self.count += 1
 
 
 class Input:
@@ -618,6 +651,9 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
     that avoids Fast DDS spinning at exit. Returns the process exit code."""
     _set_parent_death_signal()
     INTRA.__init__()                        # this run's nodes register anew
+    # before rclpy.init, whose handler chains to this one: SIGINT still stops the executor,
+    # but never between publishing a message and recording it
+    signal.signal(signal.SIGINT, _on_sigint)
     rclpy.init(args=args if args is not None else sys.argv)
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor()
