@@ -131,7 +131,7 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
     out = tmp_path / 'killed'
     t0 = time.monotonic()
     proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report')
-    deadline = time.monotonic() + 180
+    deadline = time.monotonic() + 600                   # a hang guard (a slow, loaded host)
     progress = out / '.run' / 'progress'
     pids = {}
     try:
@@ -140,7 +140,10 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
                 ps = [json.loads(p.read_text()) for p in progress.glob('*.json')]
             except (OSError, ValueError):
                 ps = []
-            if len(ps) == 14 and min(p['next_step'] for p in ps if p['node'].endswith('/plant')) > 150:
+            # 600 steps: every shard has flushed its first 64 kB (the smallest per-step
+            # stream, one node's actuator commands, fills it in ~150-200 steps; killed before
+            # that, a shard has nothing readable and the bag lacks its topic)
+            if len(ps) == 14 and min(p['next_step'] for p in ps if p['node'].endswith('/plant')) > 600:
                 pids = {p['node']: p['pid'] for p in ps}
                 break
             time.sleep(0.2)
