@@ -25,7 +25,10 @@ def text(v) -> str:
 
 @pytest.fixture(scope='module')
 def acq(gw_run):
-    return gw_run('--scenario', 'acquisition', '--duration', str(DURATION), timeout=2700)
+    # one process per spacecraft (the layout a host carries; the same bytes as the others,
+    # tests/test_backbone.py): the suite's longest run, at half the distributed layout's cost
+    return gw_run('--scenario', 'acquisition', '--duration', str(DURATION), '--layout',
+                  'spacecraft', timeout=2700)
 
 
 def test_all_three_arms_acquired_in_sequence_and_held(acq):
