@@ -8,7 +8,6 @@ records, bit for bit, as the nodes do (a test checks it against a recorded bag).
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Callable
 from .codec import codec_for
 from .launch import spec as S
 from .module import RunInfo, ephemeris_for
+from .orbits import OrbitConfig
 from .params import load_node_params
 from .seeds import SPACECRAFT, sc_index, spacecraft_list
 
@@ -51,7 +51,7 @@ class Kernel:
         self.eph = ephemeris_for(base, self.run.clock)
         # each spacecraft's navigation builds its ground ephemeris from its own on-board
         # parameters, as its node does; equal sections share one object
-        grounds: dict[str, object] = {}
+        grounds: dict[OrbitConfig, object] = {}
         self.mods: dict[int, dict] = {}
         for name in self.spacecraft:
             sc = sc_index(name)
@@ -61,8 +61,7 @@ class Kernel:
                 p = load_node_params(self.files, f'/sc_{name}/{role}', overrides)
                 cls = S.load_entry(S.MODULES[role])
                 if role == 'navigation':
-                    key = json.dumps(p.get('onboard', {}).get('orbit', {}), sort_keys=True,
-                                     default=str)
+                    key = OrbitConfig.from_params(p, 'onboard.orbit')
                     if key not in grounds:
                         grounds[key] = ephemeris_for(p, self.run.clock, 'onboard.orbit')
                 kw = {'ephemeris': self.eph} if role == 'plant' else \

@@ -154,8 +154,10 @@ def control_stats(err: np.ndarray, mask: np.ndarray, fs: float = 10.0) -> dict:
     return out
 
 
-def psd(x: np.ndarray, fs: float):
-    f, p = signal.welch(x, fs=fs, nperseg=min(len(x), 4096), axis=0)
+def psd(x: np.ndarray, fs: float, nperseg: int = 4096):
+    """(f, ASD) of each column of ``x``: Welch, segments of ``nperseg`` samples (at most
+    the series)."""
+    f, p = signal.welch(x, fs=fs, nperseg=min(len(x), nperseg), axis=0)
     return f, np.sqrt(p)
 
 

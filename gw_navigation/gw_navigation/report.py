@@ -111,9 +111,8 @@ def log_binned_asd(e: np.ndarray, fs: float, per_decade: int = 15):
     """(f, ASD) of each column of ``e``: Welch periodogram with the longest segments the
     series allows (2^15 samples: down to 0.3 mHz at 10 Hz) averaged in log-spaced bins, so
     the slow part shows and the fast part is not a band of noise."""
-    from scipy import signal
-    f, p = signal.welch(e, fs=fs, nperseg=min(len(e), 2 ** 15), axis=0)
-    f, p = f[1:], p[1:]
+    f, asd = A.psd(e, fs, nperseg=2 ** 15)
+    f, p = f[1:], asd[1:] ** 2
     edges = np.logspace(np.log10(f[0]), np.log10(f[-1]) + 1e-9,
                         int(np.log10(f[-1] / f[0]) * per_decade) + 2)
     idx = np.digitize(f, edges)
