@@ -1,13 +1,13 @@
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = 'gw_dfacs'
 
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=[PACKAGE],
+    packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -23,5 +23,6 @@ setup(
         'console_scripts': [
             'gw_dfacs = gw_dfacs.dfacs_node:main',
         ],
+        'gw_pointing.packages': ['gw_dfacs = gw_dfacs.plugin:PACKAGE'],
     },
 )

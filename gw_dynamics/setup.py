@@ -1,13 +1,13 @@
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = 'gw_dynamics'
 
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=[PACKAGE, PACKAGE + '.nodes', PACKAGE + '.launch'],
+    packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -22,15 +22,17 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'gw_plant = gw_dynamics.nodes.plant_node:main',
-            'gw_sensors = gw_dynamics.nodes.sensors_node:main',
-            'gw_link_delay = gw_dynamics.nodes.link_node:main',
-            'gw_recorder = gw_dynamics.nodes.recorder_node:main',
-            'gw_composed = gw_dynamics.nodes.composed:main',
-            'gw_run = gw_dynamics.launch.run_cli:main',
-            'gw_player = gw_dynamics.nodes.player_node:main',
-            'gw_replay = gw_dynamics.launch.replay_cli:main',
-            'gw_bag_recover = gw_dynamics.launch.recover_cli:main',
+            'gw_plant = gw_dynamics.ros.plant_node:main',
+            'gw_sensors = gw_dynamics.ros.sensors_node:main',
+            'gw_link_delay = gw_dynamics.ros.link_node:main',
+            'gw_recorder = gw_dynamics.bag.transport.recorder:main',
+            'gw_composed = gw_dynamics.runner.composed:main',
+            'gw_run = gw_dynamics.runner.run_cli:main',
+            'gw_player = gw_dynamics.bag.transport.player:main',
+            'gw_replay = gw_dynamics.runner.replay_cli:main',
+            'gw_bag_recover = gw_dynamics.runner.recover_cli:main',
         ],
+        # how the runner finds the packages of a run (gw_dynamics.framework.registry)
+        'gw_pointing.packages': ['gw_dynamics = gw_dynamics.plugin:PACKAGE'],
     },
 )

@@ -7,7 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
-# Every .msg file of msg/ is part of the contract (docs/messages.md describes them).
+# Every .msg file of msg/ is part of the contract (the README's topic/message map and docs/architecture.md describe them).
 file(GLOB _msg_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/msg/*.msg")
 list(SORT _msg_files)
 

@@ -157,13 +157,14 @@ fi
 # ---------------------------------------------------------------- 5. compiled kernels
 # numba compiles the numeric kernels on first use and caches them; do it once here so that
 # a dozen node processes do not all compile at the same time on their first run.
-JIT_HASH="$( (cd "$REPO" && cat gw_*/gw_*/*_jit.py 2>/dev/null; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1)"
+JIT_HASH="$( (cd "$REPO" && find gw_dynamics gw_navigation gw_dfacs \( -name '*_jit.py' -o -name jit.py \) \
+    -not -path '*/test/*' | LC_ALL=C sort | xargs cat; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1)"
 if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/jit" 2>/dev/null || true)" != "$JIT_HASH" ]; then
   log "compiling the numeric kernels (first time: ~30 s)"
   (
     export NUMBA_CACHE_DIR="$REPO/.cache/numba" AMENT_PREFIX_PATH="$VENV"
     set +u; . "$REPO/ros_ws/install/setup.bash"; set -u
-    "$VENV/bin/python" -m gw_dynamics.jit_warmup
+    "$VENV/bin/python" -m gw_dynamics.runner.jit_warmup
   ) > "$REPO/.cache/jit_warmup.log" 2>&1 || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
   echo "$JIT_HASH" > "$STAMPS/jit"
 fi

@@ -7,4 +7,4 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
-exec python -m gw_navigation.error_budget "$@"
+exec python -m gw_navigation.evaluation.error_budget "$@"

@@ -8,4 +8,4 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
-exec python -m gw_navigation.monte_carlo "$@"
+exec python -m gw_navigation.evaluation.monte_carlo "$@"

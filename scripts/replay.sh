@@ -6,4 +6,4 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
-exec gw_replay "$@"
+exec python -m gw_dynamics.runner.replay_cli "$@"

@@ -6,4 +6,4 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
-exec python -m gw_navigation.report "$@"
+exec python -m gw_navigation.evaluation.report "$@"

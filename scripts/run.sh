@@ -5,4 +5,4 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
-exec gw_run "$@"
+exec python -m gw_dynamics.runner.run_cli "$@"

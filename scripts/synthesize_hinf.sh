@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Offline H-infinity design of the DFACS attitude and MOSA2 loops (gw_dfacs.synthesis).
+# Offline H-infinity design of the DFACS attitude and MOSA2 loops (gw_dfacs.design.synthesis).
 #   scripts/synthesize_hinf.sh            re-synthesise, verify, write gw_dfacs/config/controller.yaml
 #   scripts/synthesize_hinf.sh --check    re-synthesise and compare with the committed file
 #   scripts/synthesize_hinf.sh --help     options
@@ -9,4 +9,4 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
 cd "$REPO"
-exec python -m gw_dfacs.synthesis "$@"
+exec python -m gw_dfacs.design.synthesis "$@"

@@ -112,8 +112,8 @@ def test_dispersed_truth_gives_identical_payloads_in_every_layout(runs, layout):
     b.load()
     for topic in a.topics():
         assert_identical_to_reference(b.history(topic), a.history(topic))
-    from gw_dynamics.bag import read_metadata
-    from gw_dynamics.dispersions import META
+    from gw_dynamics.bag.shards import read_metadata
+    from gw_dynamics.framework.dispersions import META
     for r in (runs['dispersed_distributed'], runs[f'dispersed_{layout}']):
         d = r.summary['dispersions']
         assert sorted(d) == ['a', 'b', 'c'] and 'mass' in d['a'] and 'thruster_gain' in d['c']
@@ -268,9 +268,9 @@ def test_kernel_without_middleware_gives_the_same_bytes(runs, name, scenario, se
     """The numeric kernel (every module in one loop, no ROS) reproduces the recorded
     per-step messages bit for bit: the nodes add transport, not behaviour (the dispersed
     truth too: the plants and sensors draw it from their parameters in either)."""
-    from gw_dynamics.codec import codec_for
-    from gw_dynamics.kernel import Kernel
-    from gw_dynamics.launch.spec import config_files, scenario_file
+    from gw_dynamics.bag.codec import codec_for
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file
     k = Kernel(config_files() + [scenario_file(scenario)],
                {'sim.duration_s': float(DURATION), 'sim.seed': seed})
     got: dict[str, list[bytes]] = {}

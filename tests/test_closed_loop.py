@@ -57,7 +57,7 @@ def test_estimate_fed_loop_beats_measurement_fed(paper):
 
 
 def test_estimator_converges_and_stays_unit(paper):
-    from gw_navigation.analysis import rotvec_errors, spacecraft_series
+    from gw_navigation.evaluation.analysis import rotvec_errors, spacecraft_series
     for sc in 'abc':
         nav = paper.history(f'/sc_{sc}/navigation/solution')
         assert_no_reorder_no_drop(nav, STEP_NS, n_steps=int(DURATION * 10))

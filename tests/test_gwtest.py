@@ -121,8 +121,8 @@ def test_identical_to_reference():
 def write_bag(path: Path, n: int, tweak=None, drop=()) -> Path:
     """A bag of n steps of gw_msgs/NodeStatus-free per-step Clock and ActuatorCommand
     messages, written as the nodes write them (shard -> merge)."""
-    from gw_dynamics.bag import ShardWriter, merge_shards
-    from gw_dynamics.codec import codec_for
+    from gw_dynamics.bag.shards import ShardWriter, merge_shards
+    from gw_dynamics.bag.codec import codec_for
     c = codec_for('gw_msgs/ActuatorCommand')
     sw = ShardWriter(path / 'shards' / 'a.mcap', '/sc_a/dfacs')
     sw.add_topic('/sc_a/dfacs/cmd', 'gw_msgs/ActuatorCommand')
@@ -142,7 +142,7 @@ def write_bag(path: Path, n: int, tweak=None, drop=()) -> Path:
 
 
 def test_bag_histories_and_the_replay_comparison(tmp_path):
-    from gw_dynamics.bagdiff import compare_bags
+    from gw_dynamics.bag.diff import compare_bags
     ref = write_bag(tmp_path / 'ref', 50)
     same = write_bag(tmp_path / 'same', 50)
 
@@ -174,7 +174,7 @@ def test_bag_histories_and_the_replay_comparison(tmp_path):
 
 
 def test_a_truncated_bag_reads_its_prefix(tmp_path):
-    from gw_dynamics.bag import ShardContents, read_bag
+    from gw_dynamics.bag.shards import ShardContents, read_bag
     ref = write_bag(tmp_path / 'ref', 20000)       # several chunks
     data = (ref / 'bag_0.mcap').read_bytes()
     cut = tmp_path / 'cut.mcap'
@@ -187,7 +187,7 @@ def test_a_truncated_bag_reads_its_prefix(tmp_path):
 
 def test_replay_names_a_gap_in_a_played_topic(tmp_path):
     """scan_steps (replay's input check): the complete steps before a gap, and the gap named."""
-    from gw_dynamics.launch.replay_cli import scan_steps
+    from gw_dynamics.runner.replay_cli import scan_steps
     bag = write_bag(tmp_path / 'gap', 50, drop={20})
     n, rep, breaks = scan_steps(bag, ['/sc_a/dfacs/cmd'], STEP_NS)
     assert n == 20 and not rep.truncated

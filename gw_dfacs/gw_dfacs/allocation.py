@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.params import ConfigError, get_float, get_vector
+from gw_dynamics.framework.params import ConfigError, get_float, get_vector
 
 
 @dataclass

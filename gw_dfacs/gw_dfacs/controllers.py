@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.params import ConfigError, get, get_float, get_vector
+from gw_dynamics.framework.params import ConfigError, get, get_float, get_vector
 
 POINTING_LAWS = ('hinf', 'pid')
 
@@ -91,7 +91,7 @@ class Dfacs:
         self.inertia, self.j_pivot = inertia, j_pivot
         self.law = cfg.pointing_law
         if self.law == 'hinf':
-            from .hinf import load_controllers
+            from gw_dfacs.hinf import load_controllers
             hinf = load_controllers(p)
             self.att, self.mosa = hinf['attitude'], hinf['mosa2']
         else:

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics import geometry as G
-from gw_dynamics import quaternion as Q
-from gw_dynamics.module import Module, Port
-from gw_dynamics.params import get_bool, get_float
+from gw_dynamics.models import geometry as G
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.module import Module, Port
+from gw_dynamics.framework.params import get_bool, get_float
 
-from .allocation import ThrusterAllocator
-from .controllers import Dfacs, LoopConfig
+from gw_dfacs.allocation import ThrusterAllocator
+from gw_dfacs.controllers import Dfacs, LoopConfig
 
 
 _ZERO3 = np.zeros(3)

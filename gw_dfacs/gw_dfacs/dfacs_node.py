@@ -1,8 +1,9 @@
 """DFACS node: runs :class:`gw_dfacs.dfacs_module.DfacsModule`. Topics: in
 ``navigation/solution``; out ``dfacs/cmd``."""
-from gw_dynamics.nodes.lockstep import ModuleNode, main_for
+from gw_dynamics.ros.executor import main_for
+from gw_dynamics.ros.module_node import ModuleNode
 
-from .dfacs_module import DfacsModule
+from gw_dfacs.dfacs_module import DfacsModule
 
 
 class DfacsNode(ModuleNode):

@@ -1,7 +1,7 @@
 """H-infinity attitude and MOSA2 controllers at run time (no middleware; the step compiled in
 :mod:`gw_dfacs.hinf_jit`).
 
-The controllers are designed offline by :mod:`gw_dfacs.synthesis` (mixed-sensitivity
+The controllers are designed offline by :mod:`gw_dfacs.design.synthesis` (mixed-sensitivity
 H-infinity, python-control + slycot) and stored in ``gw_dfacs/config/controller.yaml`` as
 discrete state-space matrices at the simulation step (0.1 s, Tustin map of a w-plane design
 on the exact zero-order-hold plant). Here they are only evaluated:
@@ -44,9 +44,9 @@ from typing import Mapping
 
 import numpy as np
 
-from gw_dynamics.params import ConfigError, get, get_float, get_int, get_vector
+from gw_dynamics.framework.params import ConfigError, get, get_float, get_int, get_vector
 
-from . import hinf_jit as _J
+from gw_dfacs import hinf_jit as _J
 
 LOOPS = ('attitude', 'mosa2')
 

@@ -1,4 +1,4 @@
-"""H-infinity attitude / MOSA2 controllers (gw_dfacs.hinf, gw_dfacs.synthesis).
+"""H-infinity attitude / MOSA2 controllers (gw_dfacs.hinf, gw_dfacs.design.synthesis).
 
 - the committed controller.yaml is what the synthesis produces (re-run once per module);
 - the discrete closed loops (stored controller + exact ZOH plant, both loops) are stable with
@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gw_dynamics.params import ConfigError, load_node_params, read_params_file, unflatten
-from gw_dfacs import hinf, synthesis
+from gw_dynamics.framework.params import ConfigError, load_node_params, read_params_file, unflatten
+from gw_dfacs import hinf
+from gw_dfacs.design import synthesis
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / 'gw_dfacs' / 'config' / 'controller.yaml'
@@ -33,7 +34,7 @@ T = 0.1
 @pytest.fixture(scope='module')
 def params():
     """What DFACS sees: every package's config (source tree) + the committed controllers."""
-    from gw_dynamics.launch.spec import config_files
+    from gw_dynamics.runner.spec import config_files
     files = [f for f in config_files() if f.name != 'controller.yaml'] + [COMMITTED]
     return load_node_params(files, '/sc_a/dfacs')
 

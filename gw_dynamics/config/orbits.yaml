@@ -1,4 +1,4 @@
-# Constellation orbits (gw_dynamics.orbits.OrbitConfig): the true heliocentric orbits of
+# Constellation orbits (gw_dynamics.models.orbits.core.OrbitConfig): the true heliocentric orbits of
 # spacecraft A, B, C, their ephemeris and the light times (the plant, the link delay). The
 # flight software navigates with the ground's ephemeris (onboard.orbit in
 # gw_navigation/config/onboard.yaml), never with these keys; floats are written as floats.
@@ -16,4 +16,4 @@
       inclination_deg: 60.0     # constellation plane to the ecliptic: the equal-arm design (Dhurandhar et al. 2005, CQG 22, 481)
       phase_deg: 0.0            # mean anomaly of A at t = 0 (0: A at perihelion, the sunward/ecliptic-south vertex); a free choice
       planets: true             # Sun + eight planets (reference paper sec. 3.2 PAA simulation and Table 1); false = Sun only (Keplerian)
-      sample_s: 600.0           # ephemeris sample spacing; quintic Hermite error stays at round-off (~1e-4 m) (gw_dynamics.orbits docstring)
+      sample_s: 600.0           # ephemeris sample spacing; quintic Hermite error stays at round-off (~1e-4 m) (gw_dynamics.models.orbits.core docstring)

@@ -4,7 +4,7 @@
     sim:
       step_ns: 100000000        # 0.1 s (reference paper Table 1)
       duration_s: 4000.0        # default run length (reference paper Table 1); scenarios override
-      seed: 1                   # run seed; every random stream derives from it (gw_dynamics.seeds)
+      seed: 1                   # run seed; every random stream derives from it (gw_dynamics.framework.seeds)
     run:
       watchdog_timeout_s: 10.0  # wall seconds a node may wait for an input before it stops the run
       startup_timeout_s: 120.0  # wall seconds for every node to connect and pass the start gate

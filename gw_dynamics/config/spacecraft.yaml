@@ -1,6 +1,6 @@
 # Physical parameters of the spacecraft as they truly are (the truth: plant, sensors). The
 # flight software has its own nominal copy (gw_navigation/config/onboard.yaml) and never reads
-# this file; dispersions (gw_dynamics.dispersions, scenario paper_dispersed) draw these values
+# this file; dispersions (gw_dynamics.framework.dispersions, scenario paper_dispersed) draw these values
 # around the nominal ones. Sources: the reference paper's Table 1 unless noted;
 # what the paper leaves out comes from public LISA / LISA Pathfinder (LPF) values or is an
 # engineering assumption, said so on each line.

@@ -1,6 +1,7 @@
-"""gw_dynamics: the physical world of gw-pointing and the shared simulation runtime.
+"""gw_dynamics: the universe of gw-pointing (truth models) and the runtime every package runs on.
 
-Numeric cores (no middleware): ``simtime``, ``seeds``, ``params``, ``quaternion``,
-``msgdefs``, ``codec``, ``bag`` and the plant/sensor/link models. ROS 2 adapters live in
-``gw_dynamics.nodes``; the process launcher in ``gw_dynamics.launch``.
+``framework`` (module contract, time, seeds, parameters, registry, constants), ``models``
+(plant, sensors, orbits, link: numpy/scipy cores, compiled parts, module adapters), ``ros``
+(the rclpy layer), ``bag`` (message codec, MCAP storage, recorder and player), ``runner``
+(launcher, supervisor, replay, the middleware-free kernel). docs/architecture.md section 1.
 """

@@ -7,8 +7,8 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from gw_dynamics.bag import ShardWriter, merge_shards, read_bag
-from gw_dynamics.codec import codec_for
+from gw_dynamics.bag.shards import ShardWriter, merge_shards, read_bag
+from gw_dynamics.bag.codec import codec_for
 
 TYPE = 'gw_msgs/msg/MosaAngle'
 
@@ -102,7 +102,7 @@ def test_truncated_bag_reads_its_prefix(tmp_path):
     data = (tmp_path / 'bag' / 'bag_0.mcap').read_bytes()
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[: len(data) // 2])
-    from gw_dynamics.bag import ShardContents
+    from gw_dynamics.bag.shards import ShardContents
     rep = ShardContents(cut)
     n = sum(1 for _ in read_bag(cut, report=rep))
     assert rep.truncated and 0 < n < 6000

@@ -1,10 +1,10 @@
-"""The pure helpers of scripts/bench.sh (gw_dynamics.bench): results from run summaries,
+"""The pure helpers of scripts/bench.sh (gw_dynamics.runner.bench): results from run summaries,
 the JSON object, the table, the options."""
 import json
 
 import pytest
 
-from gw_dynamics import bench as B
+from gw_dynamics.runner import bench as B
 
 
 def fake_summary(layout, rtf, loop_rtf, lost=None):

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from gw_dynamics.codec import Codec, codec_for
-from gw_dynamics.msgdefs import MsgRegistry
+from gw_dynamics.bag.codec import Codec, codec_for
+from gw_dynamics.bag.msgdefs import MsgRegistry
 
 REG = MsgRegistry()
 GW_TYPES = sorted(p.stem for p in next(

@@ -1,13 +1,13 @@
-"""Dispersions (gw_dynamics.dispersions): the truth drawn from the run seed, entry by entry,
+"""Dispersions (gw_dynamics.framework.dispersions): the truth drawn from the run seed, entry by entry,
 with the declared distributions; applied by the truth modules only."""
 import math
 
 import numpy as np
 import pytest
 
-from gw_dynamics import dispersions as D
-from gw_dynamics.launch.spec import config_files, scenario_file
-from gw_dynamics.params import ConfigError, load_node_params
+from gw_dynamics.framework import dispersions as D
+from gw_dynamics.runner.spec import config_files, scenario_file
+from gw_dynamics.framework.params import ConfigError, load_node_params
 
 FILES = config_files() + [scenario_file('paper_dispersed')]
 
@@ -133,7 +133,7 @@ def test_the_truth_modules_are_built_from_their_draws_and_the_flight_software_is
     """Kernel of paper_dispersed: each plant's constants and each sensor's noise are the drawn
     ones; navigation and DFACS keep the nominal on-board values; the kernel reports the
     draws of both truth modules; the launcher's report (dispersions.report) is the same."""
-    from gw_dynamics.kernel import Kernel
+    from gw_dynamics.runner.kernel import Kernel
     k = Kernel(FILES, {'sim.duration_s': 1.0, 'sim.seed': 11, 'run.dir': '', 'run.record': False})
     rep = k.dispersions()
     assert rep == D.report(FILES, {'sim.duration_s': 1.0, 'sim.seed': 11}, ['a', 'b', 'c'], 11)

@@ -1,6 +1,6 @@
-"""The composed layout's in-process hand-over (lockstep.IntraProcess): FIFO order, no nested
+"""The composed layout's in-process hand-over (gw_dynamics.ros.handover.IntraProcess): FIFO order, no nested
 deliveries however long the chain, batches handed back to the executor."""
-from gw_dynamics.nodes.lockstep import IntraProcess
+from gw_dynamics.ros.handover import IntraProcess
 
 
 class FakeExecutor:

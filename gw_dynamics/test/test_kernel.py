@@ -3,9 +3,10 @@ compiled kernels, lazy imports) changes nothing they compute."""
 import numpy as np
 import pytest
 
-from gw_dynamics.codec import codec_for
-from gw_dynamics.kernel import Kernel
-from gw_dynamics.launch.spec import config_files, scenario_file
+from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.framework.module import null_step
+from gw_dynamics.runner.kernel import Kernel
+from gw_dynamics.runner.spec import config_files, scenario_file
 
 SMOKE = config_files() + [scenario_file('smoke')]
 
@@ -33,7 +34,7 @@ def _records(k, n):
 def test_prepare_changes_nothing_the_steps_compute(monkeypatch):
     """A kernel whose modules were never prepared (prepare a no-op: the first step loads
     everything lazily) and one whose modules were prepared twice give the same bytes."""
-    from gw_dynamics.module import Module
+    from gw_dynamics.framework.module import Module
     ov = {'sim.duration_s': 3.0, 'sim.seed': 4}
     classes = {type(m) for m in Kernel(SMOKE, ov, ['a']).mods[0].values()}
     with monkeypatch.context() as mp:
@@ -61,13 +62,13 @@ def test_null_step_gives_default_records_of_the_right_steps():
     k = Kernel(SMOKE, {'sim.duration_s': 1.0}, ['a'])
     n = k.run.clock.n_steps
     mods = k.mods[0]
-    assert int(mods['plant'].null_step(3)['truth'][0]['step']) == 4
-    assert mods['plant'].null_step(n - 1) == {}
-    assert int(mods['sensors'].null_step(n - 1)['frame'][0]['step']) == n - 1
-    nav = mods['navigation'].null_step(5)
+    assert int(null_step(mods['plant'], 3)['truth'][0]['step']) == 4
+    assert null_step(mods['plant'], n - 1) == {}
+    assert int(null_step(mods['sensors'], n - 1)['frame'][0]['step']) == n - 1
+    nav = null_step(mods['navigation'], 5)
     assert list(nav) == ['nav'] and int(nav['nav'][0]['step']) == 5     # no acquisition event
     assert not bool(nav['nav'][0]['valid'])
-    assert int(mods['dfacs'].null_step(2)['cmd'][0]['step']) == 2
+    assert int(null_step(mods['dfacs'], 2)['cmd'][0]['step']) == 2
 
 
 def test_truth_record_carries_the_plant_state_field_by_field():

@@ -1,4 +1,4 @@
-"""Link delay (gw_dynamics.link, link_module) and the light-time helpers of gw_dynamics.orbits
+"""Link delay (gw_dynamics.models.link.core, link_module) and the light-time helpers of gw_dynamics.models.orbits.core
 against independent references.
 
 References written here, independently of the code under test: a direct fixed-point
@@ -11,15 +11,16 @@ import math
 import numpy as np
 import pytest
 
-from gw_dynamics import geometry as G
-from gw_dynamics import orbits as orb
-from gw_dynamics.codec import codec_for
-from gw_dynamics.launch.spec import config_files
-from gw_dynamics.link import (C_MPS, LinkDelay, LinkParams, aberrate, emitted_axis_inertial,
+from gw_dynamics.models import geometry as G
+from gw_dynamics.models.orbits import core as orb
+from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.runner.spec import config_files
+from gw_dynamics.framework.constants import C_MPS
+from gw_dynamics.models.link.core import (LinkDelay, LinkParams, aberrate, emitted_axis_inertial,
                               interpolate_direction)
-from gw_dynamics.link_module import LinkModule
-from gw_dynamics.module import RunInfo
-from gw_dynamics.params import ConfigError, load_node_params
+from gw_dynamics.models.link.module import LinkModule
+from gw_dynamics.framework.module import RunInfo
+from gw_dynamics.framework.params import ConfigError, load_node_params
 
 C = 299_792_458.0
 LINKS = [(e, r) for e in range(3) for r in range(3) if e != r]
@@ -195,7 +196,7 @@ def test_aberration_is_identity_at_rest():
 def test_compiled_arrival_equals_the_reference_functions():
     """link_jit.arrival (what LinkDelay.arriving runs) against aberrate /
     emitted_axis_inertial and the atan2 offset written out in numpy."""
-    from gw_dynamics.link_jit import arrival
+    from gw_dynamics.models.link.jit import arrival
     rng = np.random.default_rng(11)
     for _ in range(200):
         r_e = rng.normal(size=3) * 1.5e11

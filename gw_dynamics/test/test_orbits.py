@@ -1,7 +1,7 @@
 """Orbits: Keplerian accuracy, one-year constellation geometry, light times, ephemeris, cache.
 
 The reference solutions here (two-body Kepler propagation, bisection light times) are written
-independently of gw_dynamics.orbits: they share only the ephemeris under test and constants.
+independently of gw_dynamics.models.orbits.core: they share only the ephemeris under test and constants.
 """
 import copy
 import math
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gw_dynamics import orbits as orb
-from gw_dynamics.params import ConfigError, load_node_params
+from gw_dynamics.models.orbits import core as orb
+from gw_dynamics.framework.params import ConfigError, load_node_params
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'orbits.yaml'
 YEAR_S = 365.25 * 86400.0
@@ -113,7 +113,7 @@ def lead_deg(r_ahead, r_behind):
 
 
 def test_module_does_not_import_rclpy():
-    code = 'import sys, gw_dynamics.orbits; sys.exit(int("rclpy" in sys.modules))'
+    code = 'import sys, gw_dynamics.models.orbits.core; sys.exit(int("rclpy" in sys.modules))'
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
 
 

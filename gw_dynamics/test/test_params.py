@@ -1,7 +1,7 @@
 """Params files: ROS section matching, nesting, validation with clear errors."""
 import pytest
 
-from gw_dynamics.params import (ConfigError, get_float, get_vector, load_node_params,
+from gw_dynamics.framework.params import (ConfigError, get_float, get_vector, load_node_params,
                                 node_matches, read_params_file)
 
 

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from gw_dynamics import quaternion as Q
-from gw_dynamics.params import ConfigError
-from gw_dynamics.plant import ALPHA, Command, CommandError, Plant, PlantParams
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.params import ConfigError
+from gw_dynamics.models.plant.core import ALPHA, Command, CommandError, Plant, PlantParams
 from plantkit import StillOrbit, make, params, plant_params, quiet_params
 
 
@@ -273,7 +273,7 @@ def test_products_of_inertia_in_the_compiled_and_reference_equations():
                't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
         ref = pl._rhs_reference(x1, x2, ext)
         np.testing.assert_allclose(pl._rhs(x1, x2, ext), ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
-        from gw_dynamics import plant_jit
+        from gw_dynamics.models.plant import jit as plant_jit
         np.testing.assert_allclose(plant_jit.rhs(x1, x2, pl._ext(ext), pl._cp), ref, rtol=1e-12,
                                    atol=1e-15 * np.abs(ref).max())
         np.testing.assert_allclose(pl.mass_matrix(x1), pl.mass_matrix_reference(x1), rtol=1e-13,

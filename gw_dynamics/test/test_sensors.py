@@ -1,8 +1,8 @@
 """Sensor models (eqs 4-7, 15) and the sensors module against independent predictions.
 
-The references here are written independently of gw_dynamics.sensors / geometry /
+The references here are written independently of gw_dynamics.models.sensors.core / geometry /
 quaternion: a Hamilton product, a rotation by a quaternion and the MOSA frames are re-built
-from their definitions (docstring of gw_dynamics.geometry: T1 at +30 deg about z_b, T2 at
+from their definitions (docstring of gw_dynamics.models.geometry: T1 at +30 deg about z_b, T2 at
 -30 deg + alpha), noise statistics are compared with textbook Gaussian / white-noise results
 (mean |x| = sigma sqrt(2/pi); one-sided PSD 2 sigma^2 / fs) estimated with scipy's Welch.
 All streams are seeded; no timing assertions.
@@ -14,16 +14,16 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from gw_dynamics import quaternion as Q
-from gw_dynamics.codec import codec_for
-from gw_dynamics.launch.spec import config_files
-from gw_dynamics.module import RunInfo
-from gw_dynamics.msgdefs import MsgRegistry
-from gw_dynamics.params import ConfigError, load_node_params
-from gw_dynamics.seeds import stream
-from gw_dynamics.sensors import (AoaParams, AoaSensor, GrsParams, GrsReadout, MosaAngleSensor,
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.runner.spec import config_files
+from gw_dynamics.framework.module import RunInfo
+from gw_dynamics.bag.msgdefs import MsgRegistry
+from gw_dynamics.framework.params import ConfigError, load_node_params
+from gw_dynamics.framework.seeds import stream
+from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout, MosaAngleSensor,
                                  StarTracker, StarTrackerParams, white_sigma)
-from gw_dynamics.sensors_module import SensorsModule
+from gw_dynamics.models.sensors.module import SensorsModule
 
 FS = 10.0                      # sim.step_ns = 0.1 s (reference paper Table 1)
 SEED = 1
@@ -756,7 +756,7 @@ def test_sensors_module_is_deterministic_per_seed_and_spacecraft(scene):
 def test_a_misaligned_star_tracker_reports_its_own_frame():
     """Mounting error m: q_meas = q_bi (x) exp(m) (x) noise, i.e. a constant error the
     flight software does not know; zero misalignment is the aligned tracker, bit for bit."""
-    from gw_dynamics.sensors import StarTracker, StarTrackerParams
+    from gw_dynamics.models.sensors.core import StarTracker, StarTrackerParams
     q = Q.normalize(np.array([0.3, -0.2, 0.9, 0.1]))
     m = np.array([2e-5, -1e-5, 3e-5])
     aligned = StarTracker(StarTrackerParams.from_params(params()))

@@ -5,8 +5,8 @@ import json
 import subprocess
 import sys
 
-from gw_dynamics.launch.spec import NodeSpec
-from gw_dynamics.launch.supervisor import EXIT_GRACE_S, Child, Supervisor
+from gw_dynamics.runner.spec import NodeSpec
+from gw_dynamics.runner.supervisor import EXIT_GRACE_S, Child, Supervisor
 
 
 def progress(run_dir, node, **kw):

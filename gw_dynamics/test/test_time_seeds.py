@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from gw_dynamics.seeds import STREAM_IDS, stream
-from gw_dynamics.simtime import StepClock, ns_to_stamp, s_to_ns, stamp_to_ns
+from gw_dynamics.framework.seeds import STREAM_IDS, stream
+from gw_dynamics.framework.simtime import StepClock, ns_to_stamp, s_to_ns, stamp_to_ns
 
 
 def test_step_grid_is_exact_in_nanoseconds():
@@ -33,7 +33,7 @@ def test_streams_repeat_for_equal_keys_and_differ_otherwise():
 
 
 def test_a_command_lines_spacecraft_list():
-    from gw_dynamics.seeds import spacecraft_list
+    from gw_dynamics.framework.constants import spacecraft_list
     assert spacecraft_list('a,b') == ['a', 'b']
     assert spacecraft_list(' c , a ') == ['c', 'a']
     assert spacecraft_list('a,,') == ['a'] and spacecraft_list('') == []

@@ -1,4 +1,4 @@
-"""SIGINT between publishing a message and recording it (lockstep.UNINTERRUPTED): the
+"""SIGINT between publishing a message and recording it (gw_dynamics.ros.ports.UNINTERRUPTED): the
 interrupt waits for the end of the block, so both happen or neither; outside any block it
 interrupts at once, as Python's default handler does."""
 import os
@@ -6,12 +6,12 @@ import signal
 
 import pytest
 
-from gw_dynamics.nodes import lockstep as L
+from gw_dynamics.ros import ports as L
 
 
 @pytest.fixture
 def handler():
-    old = signal.signal(signal.SIGINT, L._on_sigint)
+    old = signal.signal(signal.SIGINT, L.on_sigint)
     yield
     signal.signal(signal.SIGINT, old)
     L.UNINTERRUPTED.__init__()

@@ -1,14 +1,14 @@
 """Two parameter worlds: the truth (plant, sensors, link delay) and the flight software's own
 knowledge (navigation, DFACS) never share a parameter, and a flight node is never given a
-truth file (gw_dynamics.params worlds, gw_dynamics.launch.spec.world_files)."""
+truth file (gw_dynamics.framework.params worlds, gw_dynamics.runner.spec.world_files)."""
 import re
 from pathlib import Path
 
 import pytest
 
-from gw_dynamics.launch.spec import (CONFIG_FILES, NodeSpec, config_files, scenario_file,
+from gw_dynamics.runner.spec import (NodeSpec, config_file_names, config_files, scenario_file,
                                      set_ros_args, world_files)
-from gw_dynamics.params import (FLIGHT_GROUPS, RUN_GROUPS, TRUTH_GROUPS, ConfigError, flatten,
+from gw_dynamics.framework.params import (FLIGHT_GROUPS, RUN_GROUPS, TRUTH_GROUPS, ConfigError, flatten,
                                 load_node_params, read_params_file, world_of_fqn)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -48,7 +48,7 @@ def test_each_node_sees_its_own_world_only(scenario):
     for fqn in FLIGHT:
         assert 'dispersions' not in load_node_params(files, fqn)
     # the package files each hold one world (sim.yaml: the run-wide settings)
-    for pkg, names in CONFIG_FILES.items():
+    for pkg, names in config_file_names().items():
         for f in (x for x in config_files() if x.parent.parent.name == pkg):
             g = {k.split('.')[0] for k in keys_of(f)}
             allowed = RUN_GROUPS | (TRUTH_GROUPS if pkg == 'gw_dynamics' else FLIGHT_GROUPS)

@@ -2,10 +2,10 @@
 # spacecraft, its sensors and the constellation. It is NOT the truth: the universe the plant,
 # sensors and link delay simulate is gw_dynamics/config (spacecraft.yaml, sensors.yaml,
 # orbits.yaml, ...), which the flight software never reads (each node is given its own
-# world's files only: gw_dynamics.launch.spec.world_files). Here: the design (nominal) values
+# world's files only: gw_dynamics.runner.spec.world_files). Here: the design (nominal) values
 # of the on-board database, the ground's orbit ephemeris and the noise the filters assume.
 # In the `paper` scenario the truth is nominal too, so both agree (a test keeps them equal);
-# `paper_dispersed` draws the truth around them (gw_dynamics.dispersions).
+# `paper_dispersed` draws the truth around them (gw_dynamics.framework.dispersions).
 /**:
   ros__parameters:
     onboard:

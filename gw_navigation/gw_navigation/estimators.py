@@ -27,13 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gw_dynamics import quaternion as Q
-from gw_dynamics.module import quat
-from gw_dynamics.params import ConfigError, get_float, get_int, get_str
-from gw_dynamics.plant import QUAT, WB, Command, model_params, srp_force
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.module import quat
+from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_str
+from gw_dynamics.models.plant.core import QUAT, WB, Command, model_params, srp_force
 
-from . import stkf_jit as SJ
-from .mekf import N_ERR, Mekf, MekfConfig, SmallAngleFilter, SpacecraftModel
+from gw_navigation import stkf_jit as SJ
+from gw_navigation.mekf import N_ERR, Mekf, MekfConfig, SmallAngleFilter, SpacecraftModel
 
 ESTIMATORS = {'mekf': 0, 'star_tracker': 1, 'st_kf': 2, 'small_angle': 3}
 

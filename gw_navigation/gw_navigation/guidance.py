@@ -31,10 +31,10 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from gw_dynamics import geometry as G
-from gw_dynamics import quaternion as Q
+from gw_dynamics.models import geometry as G
+from gw_dynamics.framework import quaternion as Q
 
-from . import paa as PAA
+from gw_navigation import paa as PAA
 
 
 def rotation_between(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:

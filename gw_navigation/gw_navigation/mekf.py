@@ -13,7 +13,7 @@ with the attitude error as the vector part of the error quaternion, q = q_hat (x
 (eq 24): three unconstrained parameters, small whatever the attitude, so the filter is global
 (no small-angle assumption on the attitude itself, large slews included).
 
-- Model: the plant's equations (gw_dynamics.plant, the *model code*) evaluated with the
+- Model: the plant's equations (gw_dynamics.models.plant.core, the *model code*) evaluated with the
   flight software's own knowledge of the spacecraft (``onboard.*``: nominal mass
   properties, thruster layout, solar-pressure model; never the truth's parameters), on the
   estimate, with the *commanded* inputs (thrusters, GRS, MOSA2 drive), the modelled mean
@@ -62,13 +62,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics import geometry as G_
-from gw_dynamics import quaternion as Q
-from gw_dynamics.params import ConfigError, get_float, get_int, get_vector
-from gw_dynamics.plant import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2, V1, V2,
+from gw_dynamics.models import geometry as G_
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_vector
+from gw_dynamics.models.plant.core import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2, V1, V2,
                                VB, W1, W2, WA, WB, Command, Plant, srp_force)
 
-from . import mekf_jit as J
+from gw_navigation import mekf_jit as J
 
 N_ERR = 44
 I_XIM, I_QV, I_ALPHA = slice(0, 12), slice(12, 15), 15
@@ -192,7 +192,7 @@ class SpacecraftModel:
 
     def __init__(self, plant_params, dt_s: float):
         """``plant_params``: the plant's constants as the flight software knows them
-        (gw_dynamics.plant.model_params of its on-board parameters)."""
+        (gw_dynamics.models.plant.core.model_params of its on-board parameters)."""
         pp = dataclasses.replace(plant_params, noise=False)
         self.orbit = _NoOrbit()
         self.orbit.r = np.array([1.495978707e11, 0.0, 0.0])

@@ -13,14 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics import geometry as G
-from gw_dynamics import quaternion as Q
-from gw_dynamics.module import Module, Port, ephemeris_for
-from gw_dynamics.params import get_bool, get_float
+from gw_dynamics.models import geometry as G
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.module import Module, Port
+from gw_dynamics.models.orbits.core import ephemeris_for
+from gw_dynamics.framework.params import get_bool, get_float
 
-from . import acquisition as ACQ
-from .estimators import make_estimator
-from .guidance import Guidance, OffsetShaper, reference_derivatives
+from gw_navigation import acquisition as ACQ
+from gw_navigation.estimators import make_estimator
+from gw_navigation.guidance import Guidance, OffsetShaper, reference_derivatives
 
 
 POINT_ATTITUDE, POINT_AOA = 0, 1
@@ -53,13 +54,12 @@ class NavigationModule(Module):
 
     def prepare(self) -> None:
         # the estimators' model runs the plant's compiled equations; the MEKF its own kernels
-        from gw_dynamics import plant_jit
-        from gw_dynamics.jit_warmup import plant_kernels
-        from gw_dynamics.plant import model_params
+        from gw_dynamics.models.plant import jit as plant_jit
+        from gw_dynamics.models.plant.core import model_params
 
-        from . import mekf_jit, stkf_jit
-        plant_kernels(plant_jit.pack_constants(model_params(self.params),
-                                               G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD))
+        from gw_navigation import mekf_jit, stkf_jit
+        plant_jit.warm(plant_jit.pack_constants(model_params(self.params),
+                                                G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD))
         mekf_jit.warmup()
         stkf_jit.warmup()
 

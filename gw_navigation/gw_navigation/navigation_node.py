@@ -1,8 +1,9 @@
 """Navigation-and-guidance node: runs :class:`gw_navigation.navigation_module.NavigationModule`.
 Topics: in ``sensors/frame``, ``dfacs/cmd`` (previous step); out ``navigation/solution``."""
-from gw_dynamics.nodes.lockstep import ModuleNode, main_for
+from gw_dynamics.ros.executor import main_for
+from gw_dynamics.ros.module_node import ModuleNode
 
-from .navigation_module import NavigationModule
+from gw_navigation.navigation_module import NavigationModule
 
 
 class NavigationNode(ModuleNode):

@@ -4,12 +4,12 @@ Numeric core: numpy and ``gw_dynamics`` only, never rclpy. Everything is vectori
 
 Definitions (eqs 9-11)
 ----------------------
-Bench ``b`` of spacecraft ``i`` points at ``j = remote_of(i, b)`` (``gw_dynamics.geometry``:
+Bench ``b`` of spacecraft ``i`` points at ``j = remote_of(i, b)`` (``gw_dynamics.models.geometry``:
 A1->B, A2->C, B1->C, B2->A, C1->A, C2->B). At time ``t`` (TDB s since the epoch):
 
 * ``n_lr``: reversed direction of the incident beam, i.e. the unit vector from ``r_i(t)``
   towards ``r_j(t - dt_lr)``, the beam emitted by ``j`` at ``t - dt_lr`` arriving at ``i`` at
-  ``t`` (``dt_lr`` from :func:`gw_dynamics.orbits.light_time_receive`, the exact form of eq 8);
+  ``t`` (``dt_lr`` from :func:`gw_dynamics.models.orbits.core.light_time_receive`, the exact form of eq 8);
 * ``n_ls``: direction in which the bench must emit at ``t`` to hit ``j`` at ``t + dt_ls``,
   the unit vector from ``r_i(t)`` towards ``r_j(t + dt_ls)`` (:func:`light_time_emit`);
 * PAA ``= arcsin |n_lr x n_ls|`` (eq 9), computed as ``atan2(|n_lr x n_ls|, n_lr . n_ls)``
@@ -19,7 +19,7 @@ A1->B, A2->C, B1->C, B2->A, C1->A, C2->B). At time ``t`` (TDB s since the epoch)
   desired axes taken as the incident directions, ``V_S1 = n_lr(bench 1)``,
   ``V_S2 = n_lr(bench 2)``: ``e_z = V_S2 x V_S1 / |...|`` (:func:`plane_normal`). For this
   constellation (A -> B -> C counter-clockwise about ``n = (r_B - r_A) x (r_C - r_A)``, see
-  ``gw_dynamics.orbits``) ``e_z = -n`` on all three spacecraft;
+  ``gw_dynamics.models.orbits.core``) ``e_z = -n`` on all three spacecraft;
 * with ``x = n_lr`` (in S), ``y = e_z x n_lr``, ``z = e_z`` (a right-handed frame, the MOSA
   frame T of a bench aligned on its incident beam, :func:`mosa_frame`):
 
@@ -34,13 +34,13 @@ A1->B, A2->C, B1->C, B2->A, C1->A, C2->B). At time ``t`` (TDB s since the epoch)
     ``sin^2 PAA = sin^2 ip + sin^2 op - sin^2 ip sin^2 op``.
 
   The same sign convention holds for bench 1 and bench 2 (both MOSA frames have
-  z_T = z_b, ``gw_dynamics.geometry``). :func:`inplane_outward` converts to the mirrored,
+  z_T = z_b, ``gw_dynamics.models.geometry``). :func:`inplane_outward` converts to the mirrored,
   per-bench convention (positive away from the other bench's axis) in which the paper's
   "equal magnitude, opposite sign at the two ends of a link" holds for the in-plane angle.
 
 Frames: heliocentric directions and the spacecraft's rest frame
 ---------------------------------------------------------------
-The orbits and light times live in the heliocentric frame (``gw_dynamics.orbits``; light on
+The orbits and light times live in the heliocentric frame (``gw_dynamics.models.orbits.core``; light on
 straight lines at c). Read literally in that frame (``frame='inertial'``) the directions
 above give ``n_ls - n_lr ~ 2 v_j,perp / c``, with ``v_j`` the remote's *heliocentric*
 velocity (~30 km/s): a PAA of up to ~200 urad that swings over ~397 urad peak to peak
@@ -48,7 +48,7 @@ in-plane over the year, set by the orbital velocity and not by the relative moti
 
 What the bench sees and the PAAM must correct is the angle in the spacecraft's own rest
 frame (momentarily comoving inertial frame, pure boost with axes parallel to the heliocentric
-ones: the frame of ``k_from_i`` and of the emitted ``k_emit_i`` in ``gw_dynamics.link``).
+ones: the frame of ``k_from_i`` and of the emitted ``k_emit_i`` in ``gw_dynamics.models.link.core``).
 Both photon directions are aberrated by the spacecraft velocity ``v_i``, to first order
 ``n' = n -+ v_i,perp / c``: the apparent source of the incoming photon shifts *towards*
 ``v_i`` (``n_lr' = n_lr + v_i,perp / c``) while the rest-frame emission direction of the
@@ -59,7 +59,7 @@ i.e. by about 100 times the PAA itself (in-plane: the ~397 urad p-p annual swing
 ~30-40 nrad p-p around ~2.0 urad; out-of-plane: 3.6-3.9 urad p-p becomes 6.91 urad p-p;
 the heliocentric values also depend on the choice of inertial frame, e.g. heliocentric vs
 barycentric, the rest-frame values do not). Terms of second order in v/c (exact Lorentz
-aberration vs the first-order formula of ``gw_dynamics.link``, measured over one year):
+aberration vs the first-order formula of ``gw_dynamics.models.link.core``, measured over one year):
 < 2.1e-12 rad on the total and in-plane PAA, < 2e-14 rad out-of-plane, since they are common
 to the two nearly parallel directions up to O(beta^2 * PAA). Other neglected effects, all
 below 1e-12 rad: Shapiro delay (~0.2 us, 600 m/s * 0.2 us / L ~ 4e-14 rad), light bending by
@@ -74,7 +74,7 @@ the rotation of the triangle about its normal at Omega / 2 in inertial space, th
 out-of-plane part the in-plane component sqrt(3)/2 Omega of that rotation). The plane S is
 built in the same frame as the PAA (the aberrated incident directions for ``'sc'``).
 
-PAAM command (``gw_dynamics.geometry.paam_rotation``)
+PAAM command (``gw_dynamics.models.geometry.paam_rotation``)
 -----------------------------------------------------
 ``geometry.paam_rotation(in, out) = Rz(in) Ry(-out)`` turns the MOSA axis x_T into
 ``(cos in cos out, sin in cos out, sin out)`` in the MOSA frame T: ``in`` is the azimuth
@@ -96,8 +96,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gw_dynamics import geometry as G
-from gw_dynamics.orbits import C_MPS, light_time_emit, light_time_receive
+from gw_dynamics.models import geometry as G
+from gw_dynamics.framework.constants import C_MPS
+from gw_dynamics.models.orbits.core import light_time_emit, light_time_receive
 
 #: Frames in which the directions are expressed: the spacecraft rest frame (default) or the
 #: heliocentric inertial frame of the ephemeris.

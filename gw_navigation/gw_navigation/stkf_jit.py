@@ -26,7 +26,7 @@ def _qmul(p, q):
 @njit(cache=True)
 def _rotvec_quat(x, y, z):
     """Quaternion of the rotation vector (x, y, z) (the series below 1e-8 rad, as
-    gw_dynamics.quaternion.from_rotvec)."""
+    gw_dynamics.framework.quaternion.from_rotvec)."""
     a = math.sqrt(x * x + y * y + z * z)
     if a < 1e-8:
         s = 0.5 - a * a / 48.0

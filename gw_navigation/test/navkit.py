@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from gw_dynamics.codec import codec_for
+from gw_dynamics.bag.codec import codec_for
 
 C = 299_792_458.0
 

@@ -4,7 +4,7 @@ The spiral is checked by brute force (a dense grid of the uncertainty cone again
 path the transmitter is actually commanded along, step by step), the state machines by
 synthetic CCD/QPD inputs, and one navigation-module run checks that an established link is
 kept while the spacecraft acquires its next arm. The link budget used for the detection
-radius is rebuilt here from the parameters (Gaussian far field, as gw_dynamics.link writes
+radius is rebuilt here from the parameters (Gaussian far field, as gw_dynamics.models.link.core writes
 it), not taken from the code under test.
 """
 import math
@@ -14,8 +14,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.spatial import cKDTree
 
-from gw_dynamics.launch.spec import config_files
-from gw_dynamics.params import ConfigError, load_node_params
+from gw_dynamics.runner.spec import config_files
+from gw_dynamics.framework.params import ConfigError, load_node_params
 from gw_navigation import acquisition as A
 
 DT = 0.1
@@ -502,10 +502,11 @@ def ideal_follower(sc, n_steps, beam_from=None, overrides=None):
     bench from t0 on, seen by the CCD and QPD with the angles of arrival of the true
     attitude (eq 15, computed here). Yields per step (t, nav record, module, axes in
     inertial of bench 1 and 2, ephemeris directions, aoa of the beam or None)."""
-    from gw_dynamics import geometry as G
-    from gw_dynamics import quaternion as Q
-    from gw_dynamics.codec import codec_for
-    from gw_dynamics.module import RunInfo, ephemeris_for, quat
+    from gw_dynamics.models import geometry as G
+    from gw_dynamics.framework import quaternion as Q
+    from gw_dynamics.bag.codec import codec_for
+    from gw_dynamics.framework.module import RunInfo, quat
+    from gw_dynamics.models.orbits.core import ephemeris_for
     from gw_navigation.guidance import Guidance
     from gw_navigation.navigation_module import NavigationModule
 

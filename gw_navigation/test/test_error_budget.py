@@ -1,9 +1,9 @@
-"""The error budget (gw_navigation.error_budget): its configurations switch exactly one truth
+"""The error budget (gw_navigation.evaluation.error_budget): its configurations switch exactly one truth
 source on at a time (the flight software's knowledge never), and a short budget runs."""
 import numpy as np
 
-from gw_dynamics.params import TRUTH_GROUPS
-from gw_navigation import error_budget as E
+from gw_dynamics.framework.params import TRUTH_GROUPS
+from gw_navigation.evaluation import error_budget as E
 
 
 def test_each_row_switches_one_truth_source_on():

@@ -2,7 +2,7 @@
 star_tracker) on a core-only simulation: bad sensor samples, convergence, the benefit of
 the inertial sensors, large angles.
 
-The plant core (gw_dynamics.plant, uncontrolled, thrusters on a constant bias that the
+The plant core (gw_dynamics.models.plant.core, uncontrolled, thrusters on a constant bias that the
 estimators are told) and the sensor cores (star tracker, GRS readout, MOSA angle) generate
 the data, recorded once per scenario and fed identically to every estimator. What
 test_mekf.py already covers (MEKF Jacobians, discretisation, NEES, one bad MEKF sample, the
@@ -13,12 +13,12 @@ import math
 import numpy as np
 import pytest
 
-from gw_dynamics import quaternion as Q
-from gw_dynamics.launch.spec import config_files
-from gw_dynamics.module import quat
-from gw_dynamics.params import load_node_params
-from gw_dynamics.plant import Command, Plant, PlantParams
-from gw_dynamics.sensors import (GrsParams, GrsReadout, MosaAngleSensor, StarTracker,
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.runner.spec import config_files
+from gw_dynamics.framework.module import quat
+from gw_dynamics.framework.params import load_node_params
+from gw_dynamics.models.plant.core import Command, Plant, PlantParams
+from gw_dynamics.models.sensors.core import (GrsParams, GrsReadout, MosaAngleSensor, StarTracker,
                                  StarTrackerParams)
 from gw_navigation.estimators import ESTIMATORS, make_estimator
 from navkit import command_record, sensor_frame
@@ -346,7 +346,7 @@ def test_the_filter_recovers_from_a_large_initial_attitude_error(nominal, name):
 def test_estimator_codes_match_the_message_constants():
     """make_estimator: every name builds its class, reports the NavSolution code, and an
     unknown name is a configuration error."""
-    from gw_dynamics.params import ConfigError
+    from gw_dynamics.framework.params import ConfigError
     msg = {'mekf': 0, 'star_tracker': 1, 'st_kf': 2, 'small_angle': 3}   # NavSolution.msg
     p = params()
     for n in NAMES:

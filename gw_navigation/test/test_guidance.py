@@ -2,7 +2,7 @@
 against geometry built independently here.
 
 References written for these tests, sharing nothing with the code under test but the frame
-definitions of gw_dynamics.geometry's docstring and the ephemeris positions: light times by
+definitions of gw_dynamics.models.geometry's docstring and the ephemeris positions: light times by
 bisection on |r_i(t) - r_j(t -+ dt)| = c dt, the aberration as a 4x4 Lorentz boost of the
 photon's null 4-vector, the desired attitude by TRIAD from the two bench axes, the MOSA
 frames and the angles of arrival from explicit rotation matrices (eq 15).
@@ -12,10 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from gw_dynamics import quaternion as Q
-from gw_dynamics.launch.spec import config_files
-from gw_dynamics.module import RunInfo, ephemeris_for
-from gw_dynamics.params import load_node_params
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.runner.spec import config_files
+from gw_dynamics.framework.module import RunInfo
+from gw_dynamics.models.orbits.core import ephemeris_for
+from gw_dynamics.framework.params import load_node_params
 from gw_navigation.guidance import Guidance, eq18, slerp
 from navkit import bisect, boost, unit
 
@@ -37,7 +38,7 @@ def truth(sc='a', **over):
 @pytest.fixture(scope='module')
 def eph():
     """The ground's ephemeris navigation guides with, built as the kernel builds it
-    (gw_dynamics.module.ephemeris_for of its on-board orbit knowledge)."""
+    (gw_dynamics.models.orbits.core.ephemeris_for of its on-board orbit knowledge)."""
     p = params()
     return ephemeris_for(p, RunInfo(p).clock, 'onboard.orbit')
 
@@ -142,12 +143,12 @@ def test_desired_directions_are_light_time_and_aberration_corrected(eph, guid, s
 
 def test_desired_direction_is_where_the_link_model_delivers_the_beam(eph, guid):
     """The direction the beam appears to come from at the receiver, as the link model
-    computes it (gw_dynamics.link: reversed propagation direction, first-order aberration by
+    computes it (gw_dynamics.models.link.core: reversed propagation direction, first-order aberration by
     the receiver's velocity), agrees with the guidance direction to second order in v/c:
     (v/c)^2 ~ 1e-8 is the bound, ~2e-9 rad is measured, far below the fine-pointing
     threshold (1e-7 rad)."""
-    from gw_dynamics.link import LinkDelay, LinkParams
-    from gw_dynamics.orbits import light_time_receive
+    from gw_dynamics.models.link.core import LinkDelay, LinkParams
+    from gw_dynamics.models.orbits.core import light_time_receive
     p = truth()
     # the universe's light (truth orbits; the ground's ephemeris is the same orbit here)
     link = LinkDelay(LinkParams.from_params(p), ephemeris_for(p, RunInfo(p).clock), light_time_receive)
@@ -425,8 +426,8 @@ def test_navigation_module_publishes_consistent_paa_and_pointing(eph, guid):
     reading the reference turned by a known rotation the error from the attitude is that
     rotation; with both CCDs seeing their beam the error comes from the angles of arrival;
     compensate_paa off leaves the PAAM at zero."""
-    from gw_dynamics.codec import codec_for
-    from gw_dynamics.module import quat
+    from gw_dynamics.bag.codec import codec_for
+    from gw_dynamics.framework.module import quat
     from gw_navigation.navigation_module import POINT_AOA, POINT_ATTITUDE, NavigationModule
 
     def frame(k, q, alpha, ccd=None):

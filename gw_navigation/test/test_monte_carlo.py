@@ -1,4 +1,4 @@
-"""The Monte Carlo driver (gw_navigation.monte_carlo): the statistics over seeds against
+"""The Monte Carlo driver (gw_navigation.evaluation.monte_carlo): the statistics over seeds against
 numpy by hand, the kernel-to-Series adapter against the arrays analysis reads from a bag,
 and a short two-seed run (finite metrics, seeds differ, a repeated seed repeats exactly)."""
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from gw_navigation import monte_carlo as M
-from gw_navigation.analysis import AXES, spacecraft_series
+from gw_navigation.evaluation import monte_carlo as M
+from gw_navigation.evaluation.analysis import AXES, spacecraft_series
 
 
 def fake_seed(seed, rng, missing=False):
@@ -68,9 +68,9 @@ def test_describe_edge_cases():
 def test_series_recorder_gives_the_bag_arrays(tmp_path):
     """The adapter builds, from the kernel's records, exactly the arrays
     analysis.spacecraft_series reads from a bag of the same records."""
-    from gw_dynamics.bag import ShardWriter, merge_shards
-    from gw_dynamics.codec import codec_for
-    from gw_dynamics.kernel import Kernel
+    from gw_dynamics.bag.shards import ShardWriter, merge_shards
+    from gw_dynamics.bag.codec import codec_for
+    from gw_dynamics.runner.kernel import Kernel
     k = Kernel(M.param_files('paper'), M.kernel_overrides(5, 30.0), ['a'])
     rec = M.SeriesRecorder(['a'])
     shard = ShardWriter(tmp_path / 'shards' / 'kernel.mcap', '/kernel')
@@ -115,7 +115,7 @@ def test_short_monte_carlo_is_finite_seeded_and_deterministic():
 
 
 def test_the_settling_rule_of_runs_and_monte_carlo_is_one():
-    from gw_navigation.analysis import settle_times
+    from gw_navigation.evaluation.analysis import settle_times
     assert settle_times({}, 4000.0) == (100.0, 100.0)
     assert settle_times({}, 300.0) == (30.0, 30.0)            # 10 % of a short run
     p = {'scenario': {'metrics': {'settle_s': 500.0, 'control_settle_s': 50.0}}}
@@ -130,7 +130,7 @@ def test_shadow_estimators_are_fed_what_the_running_one_is():
     estimates bit for bit: each step's frame, the command of the step before, the ground
     ephemeris position and the desired attitude are handed over as navigation gets them. The
     other baselines run on the same inputs (valid, finite, different)."""
-    from gw_dynamics.kernel import Kernel
+    from gw_dynamics.runner.kernel import Kernel
     k = Kernel(M.param_files('paper_dispersed'), M.kernel_overrides(4, 40.0), ['a', 'c'])
     rec = M.SeriesRecorder(['a', 'c'])
     sh = M.ShadowEstimators(k, ['mekf', 'st_kf', 'small_angle'])

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gw_dynamics import geometry as G
-from gw_dynamics import link
-from gw_dynamics import orbits as orb
-from gw_dynamics import quaternion as Q
-from gw_dynamics.params import load_node_params
+from gw_dynamics.models import geometry as G
+from gw_dynamics.models.link import core as link
+from gw_dynamics.models.orbits import core as orb
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.params import load_node_params
 from gw_navigation import paa as P
 from navkit import bisect, boost, unit
 
@@ -117,7 +117,7 @@ def test_aberration_is_the_exact_lorentz_transformation():
             k = unit(RNG.normal(size=3))
             v = unit(RNG.normal(size=3)) * speed
             np.testing.assert_allclose(P.aberrate(k, v), boost(k, v), atol=2e-15)
-    # at 30 km/s it agrees with the first-order formula of gw_dynamics.link to O(beta^2)
+    # at 30 km/s it agrees with the first-order formula of gw_dynamics.models.link.core to O(beta^2)
     k = unit(RNG.normal(size=3))
     v = unit(RNG.normal(size=3)) * 3.0e4
     d = np.linalg.norm(P.aberrate(k, v) - link.aberrate(k, v))
@@ -276,7 +276,7 @@ def test_link_ends_over_a_year(year):
 
 
 def test_rest_frame_matches_the_link_model(eph_year):
-    """The simulator's link model (gw_dynamics.link, first-order aberration) agrees: a beam
+    """The simulator's link model (gw_dynamics.models.link.core, first-order aberration) agrees: a beam
     emitted along the rest-frame n_ls lands on the heliocentric ray to r_j(t + dt_ls) (offset
     < 5e-9 rad, the O(beta^2) error of the first-order formulas; without point-ahead, i.e.
     along n_lr, the offset is the PAA, 2-4 urad), the incident beam appears along n_lr (same

@@ -2,8 +2,8 @@
 bins, checked on white noise (flat at sqrt(2 sigma^2 / fs)) and against the raw Welch ASD."""
 import numpy as np
 
-from gw_navigation import analysis as A
-from gw_navigation.report import log_binned_asd
+from gw_navigation.evaluation import analysis as A
+from gw_navigation.evaluation.report import log_binned_asd
 
 
 def test_white_noise_is_flat_at_its_level_in_log_bins():

@@ -1,6 +1,6 @@
 # The reference paper's closed loop (as `paper`) with the truth dispersed: each spacecraft's
 # mass properties, solar pressure, thrusters, test-mass coupling, initial state and sensor
-# noise drawn from the run seed (gw_dynamics.dispersions) around the nominal values the
+# noise drawn from the run seed (gw_dynamics.framework.dispersions) around the nominal values the
 # flight software knows (gw_navigation/config/onboard.yaml). The flight software is not told
 # (the table is truth: navigation and DFACS never see it). 1-sigma values and their sources:
 # README, "Models, parameters and their sources".

@@ -1,0 +1,365 @@
+"""Bags: MCAP shards written inside the publishing processes, merged into a rosbag2 bag.
+
+Recording design (docs/architecture.md, "Recording"): every node writes the CDR bytes it
+publishes, at the moment it publishes them, into its own MCAP *shard*
+(``RUN/.shards/<node>.mcap``). Nothing crosses a process boundary to be recorded, so nothing
+can be dropped by a slow recorder, whatever the rate. At the end of a run (also after a
+failure, and by ``scripts/bag_recover.sh`` after a crash) the shards are merged into one
+rosbag2 directory ``RUN/bag/`` (``metadata.yaml`` + ``bag_0.mcap``) in the layout
+rosbag2_storage_mcap writes: profile ``ros2``, one ``ros2msg`` schema per type with the
+full definition, ``cdr`` channels with ``offered_qos_profiles`` and ``topic_type_hash``
+metadata, a ``rosbag2`` metadata record, zstd chunks, message indexes and a summary with
+statistics.
+
+Log and publish times are simulated nanoseconds. Each shard is written in log-time order
+(the writer holds back messages until its node declares, with :meth:`ShardWriter.advance`,
+that nothing earlier will follow), so the merge is a streaming k-way merge with the key
+(log_time, node name, position in the shard): the same run gives the same bag bytes in any
+process layout.
+"""
+from __future__ import annotations
+
+import heapq
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import yaml
+from mcap.records import Channel, Metadata, Schema
+
+from gw_dynamics.bag.mcapio import McapWriter, Msg, ReadReport, iter_records
+from gw_dynamics.bag.msgdefs import MsgRegistry, full_type
+
+BAG_FILE = 'bag_0.mcap'
+SHARD_META = 'gw_shard'
+ROS_DISTRO = 'jazzy'
+_INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+_ZERO = {'sec': 0, 'nsec': 0}
+
+
+def qos_profile(reliability='reliable', history='keep_all', depth=0, durability='volatile'):
+    """One entry of ``offered_qos_profiles`` (rosbag2 metadata version 9 form)."""
+    return {'history': history, 'depth': depth, 'reliability': reliability,
+            'durability': durability, 'deadline': dict(_INFINITE), 'lifespan': dict(_INFINITE),
+            'liveliness': 'automatic', 'liveliness_lease_duration': dict(_INFINITE),
+            'avoid_ros_namespace_conventions': False}
+
+
+@dataclass
+class TopicInfo:
+    name: str
+    type: str                       # 'pkg/msg/Type'
+    qos: list = field(default_factory=lambda: [qos_profile()])
+
+
+class ShardWriter:
+    """MCAP shard of one node's publications."""
+
+    def __init__(self, path: str | Path, node: str, registry: MsgRegistry | None = None,
+                 flush_bytes: int = 64 * 1024):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.node = node
+        self.reg = registry or MsgRegistry()
+        # unchunked: messages go straight to the data section, flushed every flush_bytes,
+        # so a killed writer leaves all but the last <= flush_bytes readable
+        self._w = McapWriter(self.path, chunked=False, flush_bytes=flush_bytes,
+                             library='gw-pointing shard')
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.counts: dict[str, int] = {}
+        self._pending: list = []      # heap of (log_time, order, channel_id, data, seq)
+        self._order = 0
+        self._watermark = -1
+        self._closed = False
+
+    def add_topic(self, topic: str, typename: str, qos: list | None = None) -> None:
+        t = full_type(typename)
+        if topic in self._channels:
+            return
+        if t not in self._schemas:
+            self._schemas[t] = self._w.add_schema(t, 'ros2msg', self.reg.schema_text(t).encode())
+        meta = {'offered_qos_profiles': yaml.safe_dump(qos or [qos_profile()], sort_keys=False),
+                'topic_type_hash': self.reg.type_hash(t)}
+        self._channels[topic] = self._w.add_channel(topic, 'cdr', self._schemas[t], meta)
+        self._seq[topic] = 0
+        self.counts[topic] = 0
+
+    def write(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        if self._closed:
+            raise RuntimeError(f'shard of {self.node} is closed')
+        cid = self._channels[topic]
+        self._seq[topic] += 1
+        self.counts[topic] += 1
+        if log_time_ns <= self._watermark:
+            if log_time_ns < self._watermark:
+                raise ValueError(f'{self.node}: message on {topic} at {log_time_ns} ns is '
+                                 f'earlier than the declared watermark {self._watermark} ns')
+        heapq.heappush(self._pending, (log_time_ns, self._order, cid, data, self._seq[topic]))
+        self._order += 1
+
+    @property
+    def watermark_ns(self) -> int:
+        return max(self._watermark, 0)
+
+    def advance(self, watermark_ns: int) -> None:
+        """Declare that no later write will have log_time < ``watermark_ns``; writes what can
+        be written."""
+        self._watermark = max(self._watermark, watermark_ns)
+        p = self._pending
+        w = self._w
+        while p and p[0][0] <= watermark_ns:
+            t, _, cid, data, seq = heapq.heappop(p)
+            w.add_message(cid, t, data, t, seq)
+
+    def close(self, extra: dict | None = None) -> None:
+        if self._closed:
+            return
+        self.advance(2**63 - 1)
+        info = {'node': self.node, 'published': self.counts}
+        if extra:
+            info.update(extra)
+        self._w.add_metadata(SHARD_META, {'json': json.dumps(info, sort_keys=True)})
+        self._w.close()
+        self._closed = True
+
+    def abandon(self) -> None:
+        """Stop writing as a killed process would (tests of crash recovery)."""
+        self._w.abandon()
+        self._closed = True
+
+
+# ---------------------------------------------------------------------------- reading
+@dataclass
+class ShardContents:
+    path: Path
+    node: str | None = None
+    published: dict[str, int] | None = None
+    truncated: bool = False
+    error: str = ''
+    topics: set = field(default_factory=set)
+
+
+def iter_mcap_tolerant(path: str | Path, report: ShardContents | None = None,
+                       ) -> Iterator[tuple[Schema | None, Channel, Msg]]:
+    """(schema, channel, message) of every readable message in file order.
+
+    A file cut short (killed writer, disk full, copy interrupted) yields what precedes the
+    damage and sets ``report.truncated``; it never raises for damaged content.
+    """
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    rr = ReadReport()
+    for rec in iter_records(path, rr):
+        if isinstance(rec, Msg):
+            ch = channels.get(rec.channel_id)
+            if ch is not None:
+                yield schemas.get(ch.schema_id), ch, rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+            if report is not None:
+                report.topics.add(rec.topic)
+        elif isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Metadata) and rec.name == SHARD_META and report is not None:
+            info = json.loads(rec.metadata['json'])
+            report.node = info.get('node')
+            report.published = info.get('published')
+    if report is not None and rr.truncated:
+        report.truncated = True
+        report.error = rr.error
+
+
+@dataclass
+class MergeResult:
+    bag_dir: Path
+    topics: dict[str, dict]                  # topic -> {type, recorded, published}
+    shards: list[ShardContents]
+    message_count: int
+    start_ns: int
+    end_ns: int
+
+    @property
+    def truncated(self) -> list[str]:
+        return [str(s.path) for s in self.shards if s.truncated]
+
+
+def merge_shards(shard_paths: list[Path], bag_dir: str | Path, *,
+                 custom_data: dict[str, str] | None = None,
+                 metadata: dict[str, dict[str, str]] | None = None,
+                 chunk_size: int = 1024 * 1024) -> MergeResult:
+    """Merge shards into the rosbag2 directory ``bag_dir`` (created; must not exist yet).
+    ``metadata`` (name -> string map) is written as MCAP metadata records *before* the
+    messages, so a bag cut short still carries it (the run's parameters, for replay)."""
+    bag_dir = Path(bag_dir)
+    bag_dir.mkdir(parents=True, exist_ok=False)
+    shard_paths = sorted(Path(p) for p in shard_paths)
+    reports = [ShardContents(p) for p in shard_paths]
+    streams = []
+    for i, (p, rep) in enumerate(zip(shard_paths, reports)):
+        node = p.stem
+
+        def gen(p=p, rep=rep, node=node, i=i):
+            for pos, (schema, ch, msg) in enumerate(iter_mcap_tolerant(p, rep)):
+                yield (msg.log_time, node, pos), schema, ch, msg
+        streams.append(gen())
+
+    out_path = bag_dir / BAG_FILE
+    w = McapWriter(out_path, chunked=True, chunk_size=chunk_size, compression='zstd',
+                   flush_bytes=1 << 20)
+    for name, data in (metadata or {}).items():
+        w.add_metadata(name, data)
+    schema_ids: dict[str, int] = {}
+    channel_ids: dict[str, int] = {}
+    topics: dict[str, dict] = {}
+    seq: dict[str, int] = {}
+    start_ns, end_ns, count = None, 0, 0
+    merged = heapq.merge(*streams, key=lambda x: x[0])
+    for (t, _, _), schema, ch, msg in merged:
+        topic = ch.topic
+        if topic not in channel_ids:
+            sname = schema.name if schema else ''
+            if sname not in schema_ids:
+                schema_ids[sname] = w.add_schema(sname, schema.encoding if schema else '',
+                                                 schema.data if schema else b'')
+            channel_ids[topic] = w.add_channel(topic, ch.message_encoding, schema_ids[sname],
+                                               dict(ch.metadata))
+            topics[topic] = {'type': sname, 'recorded': 0, 'qos': ch.metadata.get('offered_qos_profiles', ''),
+                             'hash': ch.metadata.get('topic_type_hash', '')}
+            seq[topic] = 0
+        seq[topic] += 1
+        topics[topic]['recorded'] += 1
+        w.add_message(channel_ids[topic], t, msg.data, msg.publish_time, seq[topic])
+        count += 1
+        start_ns = t if start_ns is None else start_ns
+        end_ns = t
+    start_ns = start_ns or 0
+    # Published counts, from the shards that were closed properly; a shard whose writer was
+    # killed has no count, so its topics' published totals are marked incomplete.
+    for topic in topics:
+        topics[topic]['published'] = 0
+        topics[topic]['published_complete'] = True
+    for rep in reports:
+        for topic in rep.topics:
+            topics.setdefault(topic, {'type': '', 'recorded': 0, 'qos': '', 'hash': '',
+                                      'published': 0, 'published_complete': True})
+            if rep.published is None:
+                topics[topic]['published_complete'] = False
+            else:
+                topics[topic]['published'] += rep.published.get(topic, 0)
+    meta = _bag_metadata(topics, count, start_ns, end_ns, custom_data or {})
+    w.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(meta, sort_keys=False)})
+    w.close()
+    (bag_dir / 'metadata.yaml').write_text(yaml.safe_dump(meta, sort_keys=False))
+    for info in topics.values():
+        info.pop('qos', None)
+        info.pop('hash', None)
+    return MergeResult(bag_dir, topics, reports, count, start_ns, end_ns)
+
+
+def _bag_metadata(topics, count, start_ns, end_ns, custom_data) -> dict:
+    duration = end_ns - start_ns if count else 0
+    twmc = []
+    for name in sorted(topics):
+        info = topics[name]
+        if not info['recorded']:
+            continue
+        twmc.append({
+            'topic_metadata': {
+                'name': name, 'type': info['type'], 'serialization_format': 'cdr',
+                'offered_qos_profiles': yaml.safe_load(info['qos']) if info['qos'] else [],
+                'type_description_hash': info['hash']},
+            'message_count': info['recorded']})
+    return {'rosbag2_bagfile_information': {
+        'version': 9,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start_ns},
+        'message_count': count,
+        'topics_with_message_count': twmc,
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [BAG_FILE],
+        'files': [{'path': BAG_FILE,
+                   'starting_time': {'nanoseconds_since_epoch': start_ns},
+                   'duration': {'nanoseconds': duration},
+                   'message_count': count}],
+        'custom_data': {str(k): str(v) for k, v in custom_data.items()},
+        'ros_distro': ROS_DISTRO,
+    }}
+
+
+def read_bag(path: str | Path, topics: set[str] | None = None,
+             report: ShardContents | None = None) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log_time_ns, cdr bytes) of a bag directory or ``.mcap`` file, in file order
+    (log-time order for bags written here). Truncated files yield their readable prefix."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / BAG_FILE
+    for _, ch, msg in iter_mcap_tolerant(path, report):
+        if topics is None or ch.topic in topics:
+            yield ch.topic, msg.log_time, msg.data
+
+
+PARAMS_META = 'gw_pointing.params'
+
+
+def params_metadata(files: list[Path]) -> dict[str, str]:
+    """The MCAP metadata record that carries a run's parameter files (in load order)."""
+    out = {'count': str(len(files))}
+    for i, f in enumerate(files):
+        out[f'{i}.path'] = str(f)
+        out[f'{i}.text'] = Path(f).read_text()
+    return out
+
+
+def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
+    """The first MCAP metadata record called ``name`` of a bag (None if it has none)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / BAG_FILE
+    for rec in iter_records(path, ReadReport()):
+        if isinstance(rec, Metadata) and rec.name == name:
+            return dict(rec.metadata)
+    return None
+
+
+def bag_topics(path: str | Path) -> dict[str, tuple[str, list]]:
+    """topic -> ('pkg/msg/Type', offered QoS profiles) of a bag: from its metadata.yaml,
+    or (a bare ``.mcap`` file) from its MCAP channels."""
+    path = Path(path)
+    meta = path / 'metadata.yaml' if path.is_dir() else None
+    if meta and meta.exists():
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        return {t['topic_metadata']['name']: (t['topic_metadata']['type'],
+                                              t['topic_metadata'].get('offered_qos_profiles') or None)
+                for t in info['topics_with_message_count']}
+    out = {}
+    for rec in iter_records(path / BAG_FILE if path.is_dir() else path, ReadReport()):
+        if isinstance(rec, Channel) and rec.topic not in out:
+            q = rec.metadata.get('offered_qos_profiles', '')
+            out[rec.topic] = (rec.schema_id, yaml.safe_load(q) if q else None)
+        elif isinstance(rec, Schema):
+            out.setdefault('\0schemas', {})[rec.id] = rec.name
+    names = out.pop('\0schemas', {})
+    return {t: (names.get(sid, ''), q) for t, (sid, q) in out.items()}
+
+
+def bag_types(path: str | Path) -> dict[str, str]:
+    """topic -> 'pkg/msg/Type' from a bag's metadata.yaml (or its MCAP channels)."""
+    path = Path(path)
+    meta = path / 'metadata.yaml' if path.is_dir() else None
+    if meta and meta.exists():
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        return {t['topic_metadata']['name']: t['topic_metadata']['type']
+                for t in info['topics_with_message_count']}
+    out = {}
+    for schema, ch, _ in iter_mcap_tolerant(path / BAG_FILE if path.is_dir() else path):
+        out.setdefault(ch.topic, schema.name if schema else '')
+    return out
+
+
+__all__ = ['bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
+           'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents']

@@ -1,0 +1,36 @@
+"""Constants every part of gw-pointing shares, defined once: physical constants, the
+spacecraft and the arms of the constellation."""
+from __future__ import annotations
+
+import numpy as np
+
+#: Speed of light in vacuum, m/s (exact, SI definition of the metre).
+C_MPS = 299_792_458.0
+#: Astronomical unit, m (exact, IAU 2012 Resolution B2).
+AU_M = 149_597_870_700.0
+
+#: The spacecraft, by name; index 0, 1, 2 in every array of the constellation.
+SPACECRAFT = ('a', 'b', 'c')
+#: Arms as (from, to) spacecraft indices: AB, BC, CA.
+ARMS = ((0, 1), (1, 2), (2, 0))
+#: Arm names, in the order of :data:`ARMS`.
+ARM_NAMES = ('A-B', 'B-C', 'C-A')
+
+
+def sc_index(sc) -> int:
+    """0, 1, 2 or 'a', 'b', 'c' (any case) -> 0, 1, 2; ValueError for anything else."""
+    if type(sc) is int and 0 <= sc <= 2:          # the per-step callers' case, first
+        return sc
+    if isinstance(sc, str):
+        try:
+            return SPACECRAFT.index(sc.lower())
+        except ValueError:
+            pass
+    elif isinstance(sc, (int, np.integer)) and not isinstance(sc, bool) and 0 <= sc <= 2:
+        return int(sc)
+    raise ValueError(f'unknown spacecraft {sc!r}; expected 0, 1, 2 or one of {SPACECRAFT}')
+
+
+def spacecraft_list(text: str) -> list[str]:
+    """A command line's spacecraft subset, 'a,b' or 'a, b' -> ['a', 'b'] (names not checked)."""
+    return [s.strip() for s in text.split(',') if s.strip()]

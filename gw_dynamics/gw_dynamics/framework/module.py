@@ -1,0 +1,144 @@
+"""Flight-software and simulation modules (no middleware): the unit both the ROS 2 nodes and
+the middleware-free kernel run.
+
+A module is Basilisk's pattern: built from the nested parameters, seeded at construction
+from (run seed, spacecraft, stream), and stepped: ``step(k, inputs) -> outputs``. Inputs and
+outputs are message *records* (numpy structured records of the gw_msgs layouts, see
+:mod:`gw_dynamics.bag.codec`) keyed by port name, so a module speaks the message contract
+without any middleware: the node (``gw_dynamics.ros.module_node.ModuleNode``) decodes what
+arrives and publishes what the module returns; the kernel (:mod:`gw_dynamics.runner.kernel`) hands
+records from one module to the next. Every output record carries its ``step``; it is
+stamped with that step's simulated time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gw_dynamics.framework import params as P
+from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.framework.simtime import StepClock
+
+
+@dataclass(frozen=True)
+class Port:
+    name: str            # key in the step() dictionaries
+    topic: str           # ROS topic, relative to the spacecraft namespace unless absolute
+    type: str            # 'gw_msgs/SpacecraftTruth'
+    offset: int = 0      # inputs: step k needs the message of step k + offset (none if < 0)
+    frame_id: str = ''   # outputs: header frame
+    event: bool = False  # outputs: published on events only (transient local, no subscriber needed)
+
+
+class RunInfo:
+    """Run-wide parameters every module and node reads (``sim.*`` and ``run.*``)."""
+
+    def __init__(self, p: dict[str, Any]):
+        step_ns = P.get_int(p, 'sim.step_ns', min=1)
+        duration_s = P.get_float(p, 'sim.duration_s', positive=True)
+        self.clock = StepClock.from_duration(step_ns, duration_s)
+        self.seed = P.get_int(p, 'sim.seed', 0, min=0)
+        d = P.get_str(p, 'run.dir', '')
+        self.run_dir = Path(d) if d else None
+        self.record = P.get_bool(p, 'run.record', self.run_dir is not None)
+        self.watchdog_s = P.get_float(p, 'run.watchdog_timeout_s', 10.0, positive=True)
+        self.startup_s = P.get_float(p, 'run.startup_timeout_s', 120.0, positive=True)
+        self.realtime = P.get_bool(p, 'run.realtime', False)
+        # benchmark mode (scripts/bench.sh --null): every module answers each step with
+        # default records, so a run measures the middleware, lockstep and recording alone
+        self.null_modules = P.get_bool(p, 'run.null_modules', False)
+        # composed layout: per-step messages between the process's nodes handed over in it
+        self.intra_process = P.get_bool(p, 'run.intra_process', True)
+        self.start_gate = [g for g in P.get_str_list(p, 'run.start_gate', ['']) if g]
+
+
+class Module:
+    """Base class: subclasses set ROLE, INPUTS, OUTPUTS and implement :meth:`step`."""
+
+    ROLE = 'module'
+    TIME_MASTER = False
+    INPUTS: tuple[Port, ...] = ()
+    OUTPUTS: tuple[Port, ...] = ()
+
+    def __init__(self, params: dict, sc: int | None, run: RunInfo):
+        self.params = params
+        self.sc = sc
+        self.run = run
+        self.clock = run.clock
+        self.dt = run.clock.dt_s
+        self._codecs = {o.name: codec_for(o.type) for o in self.OUTPUTS}
+        self._frames = {o.name: o.frame_id for o in self.OUTPUTS}
+        self._packers: dict[str, tuple] = {}
+        self.log: list[str] = []          # human-readable events (rejections...) for the node
+        self.counters: dict[str, int] = {}
+
+    def new(self, name: str, strings: dict | None = None):
+        """A fresh record array (1,) for output ``name`` (with the given string fields);
+        fill ``arr[0][field]``."""
+        return self._codecs[name].template(self._frames[name], strings)
+
+    def record(self, name: str, values: dict):
+        """A fresh record array (1,) for output ``name`` holding ``values`` (top-level field
+        -> value; a nested message as a tuple in its definition's field order, e.g. a
+        geometry_msgs/Quaternion as (x, y, z, w)) and the definition's defaults elsewhere,
+        written with one assignment: several times cheaper than field-by-field writes."""
+        packer = self._packers.get(name)
+        if packer is None:
+            tpl = self.new(name)
+            packer = self._packers[name] = (tpl.dtype.names, tpl[0].item(), frozenset(tpl.dtype.names))
+        names, defaults, known = packer
+        if not known.issuperset(values):
+            raise KeyError(f'{self._codecs[name].type} has no fields '
+                           f'{sorted(set(values) - known)}')
+        arr = self.new(name)
+        arr[0] = tuple([values.get(n, d) for n, d in zip(names, defaults)])
+        return arr
+
+    def note(self, counter: str, message: str) -> None:
+        """Record an event (a rejected input, a saturation...): counted, and logged by nodes."""
+        self.counters[counter] = self.counters.get(counter, 0) + 1
+        self.log.append(message)
+
+    def prepare(self) -> None:
+        """Load what the first step would otherwise load (compiled kernels from the cache,
+        lazily imported models), so that it is not paid inside the stepping loop. Called once,
+        before the run starts (the node before it reports READY); changes nothing the steps
+        compute (no state, no random stream)."""
+
+    def begin(self) -> dict:
+        """Time masters: the outputs that open step 0."""
+        return {}
+
+    def step(self, k: int, inputs: dict) -> dict:
+        """Outputs of step k: port name -> record array, or a list of them (events)."""
+        raise NotImplementedError
+
+
+def null_step(module: Module, k: int) -> dict:
+    """The benchmark mode's step (``run.null_modules``, scripts/bench.sh --null) of any
+    module: its per-step outputs with their definitions' default values, stamped with the
+    step they belong to (a time master's step k opens step k + 1), no numeric work. A hook
+    of the benchmark, not part of the module contract."""
+    s = k + 1 if module.TIME_MASTER else k
+    out = {}
+    if s < module.clock.n_steps:
+        for port in module.OUTPUTS:
+            if not port.event:
+                out[port.name] = arr = module.new(port.name)
+                arr[0]['step'] = s
+    return out
+
+
+def quat(rec):
+    """geometry_msgs/Quaternion record -> [w, x, y, z]."""
+    import numpy as np
+    return np.array([rec['w'], rec['x'], rec['y'], rec['z']], dtype=float)
+
+
+def set_quat(rec, q) -> None:
+    rec['x'], rec['y'], rec['z'], rec['w'] = float(q[1]), float(q[2]), float(q[3]), float(q[0])
+
+
+def set_stamp(header_rec, t_ns: int) -> None:
+    header_rec['stamp'] = divmod(int(t_ns), 1_000_000_000)

@@ -1,0 +1,75 @@
+"""The node that runs one module (:class:`gw_dynamics.framework.module.Module`): the ROS
+wrapper of every numeric core (robot_localization's core/wrapper split)."""
+from __future__ import annotations
+
+import time
+
+from gw_dynamics.framework import params as P
+from gw_dynamics.framework.module import Module, null_step
+from gw_dynamics.framework.constants import sc_index
+from gw_dynamics.ros.step_node import NodeFault, StepNode
+
+
+def spacecraft_of(node) -> int:
+    """Spacecraft index of a node: parameter ``spacecraft_id`` or its namespace ``/sc_x``."""
+    sc = P.get_str(node.params, 'spacecraft_id', '')
+    if not sc:
+        ns = node.get_namespace().strip('/')
+        if not ns.startswith('sc_'):
+            raise P.ConfigError(f'{node.fqn}: cannot tell the spacecraft: set parameter '
+                                "'spacecraft_id' or run it in namespace /sc_a, /sc_b or /sc_c")
+        sc = ns[3:]
+    return sc_index(sc)
+
+
+class ModuleNode(StepNode):
+    """A node that runs one :class:`gw_dynamics.framework.module.Module`: its ports become the node's
+    inputs and outputs; each output record is published stamped with its step's time."""
+
+    MODULE: type[Module]
+    NEEDS_SPACECRAFT = True
+
+    def __init__(self, *, cli_args=None):
+        self.TIME_MASTER = self.MODULE.TIME_MASTER
+        super().__init__(self.MODULE.ROLE, cli_args=cli_args)
+        try:
+            sc = spacecraft_of(self) if self.NEEDS_SPACECRAFT else None
+            self.module = self.MODULE(self.params, sc, self.ctx)
+        except (P.ConfigError, ValueError, KeyError) as exc:
+            raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
+        try:
+            self.module.prepare()
+        except Exception as exc:  # noqa: BLE001 - named, not a parameter error
+            raise NodeFault(self.fqn, f'could not prepare the {self.MODULE.ROLE} module '
+                            f'(compiled kernels, models): {type(exc).__name__}: {exc}') from None
+        for port in self.MODULE.INPUTS:
+            self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
+        self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
+                                                event=port.event)
+                     for port in self.MODULE.OUTPUTS}
+        self._t_wall0 = None
+
+    def begin(self) -> None:
+        self._t_wall0 = time.monotonic()
+        self._emit(self.module.begin())
+
+    def step(self, k: int, msgs: dict) -> None:
+        if self.ctx.null_modules:
+            self._emit(null_step(self.module, k))
+            return
+        self._emit(self.module.step(k, msgs))
+
+    def _emit(self, outs: dict) -> None:
+        log = self.module.log
+        if log:
+            for line in log:
+                self.get_logger().error(line)
+            log.clear()
+        for name, value in outs.items():
+            for arr in (value if isinstance(value, list) else (value,)):
+                k = int(arr[0]['step'])
+                if self.ctx.realtime and self.TIME_MASTER and self._t_wall0 is not None:
+                    wait = self._t_wall0 + k * self.ctx.clock.dt_s - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)          # pacing only: the data do not depend on it
+                self.outs[name].publish(self.ctx.clock.t_ns(k), arr)

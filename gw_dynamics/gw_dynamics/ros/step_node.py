@@ -1,0 +1,290 @@
+"""The step node every gw-pointing node is built on (rclpy is imported in ``gw_dynamics.ros``
+and the ``*_node`` adapters only).
+
+A :class:`StepNode` is event driven: it declares per-step *inputs* (topics whose messages
+carry the simulated stamp of a step) and *outputs*; the framework keys every arriving
+message by its step, and calls :meth:`StepNode.step` once for each step, in order, as soon
+as every required input of that step has arrived. Nothing depends on arrival order or wall
+time, so a run's data is the same in any process layout and under any load.
+
+Also here: parameters (read from the ``--params-file`` files into nested dicts for the
+numeric cores), fast publishing through :mod:`gw_dynamics.bag.codec`, in-process recording into
+the node's MCAP shard (:mod:`gw_dynamics.bag.shards`), the start gate (time masters wait until every
+node of the run reports READY on ``/gw/status``), the wall-clock watchdog that names the topic
+a stalled node waits on, progress files for the launcher, and an orderly shutdown.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable
+
+from rclpy.node import Node
+
+from gw_msgs.msg import NodeStatus
+
+from gw_dynamics.bag.shards import ShardWriter
+from gw_dynamics.framework import params as P
+from gw_dynamics.framework.module import RunInfo
+from gw_dynamics.framework.simtime import ns_to_s
+from gw_dynamics.ros.ports import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
+
+STATUS_TOPIC = '/gw/status'
+
+
+class NodeFault(RuntimeError):
+    """A node must stop the run (watchdog, bad configuration, internal error)."""
+
+    def __init__(self, node: str, message: str, topic: str = '', step: int = -1):
+        super().__init__(message)
+        self.node, self.topic, self.step = node, topic, step
+
+
+
+class StepNode(Node):
+    """Base class of the gw-pointing nodes. Subclasses declare inputs/outputs in
+    ``__init__`` and implement :meth:`step` (and :meth:`begin` for time masters)."""
+
+    ROLE = 'node'
+    TIME_MASTER = False
+
+    def __init__(self, default_name: str, *, cli_args: list[str] | None = None):
+        super().__init__(default_name, cli_args=cli_args,
+                         use_global_arguments=cli_args is None,
+                         allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        self.fqn = self.get_fully_qualified_name()
+        try:
+            self.params = P.unflatten({name: prm.value for name, prm in self._parameters.items()
+                                       if name != 'use_sim_time'})
+            self.ctx = RunInfo(self.params)
+        except (P.ConfigError, ValueError) as exc:
+            raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
+        self.shard = None
+        if self.ctx.record and self.ctx.run_dir is not None:
+            self.shard = ShardWriter(self.ctx.run_dir / '.shards' / f'{_file_name(self.fqn)}.mcap',
+                                     self.fqn)
+        self.inputs: list[Input] = []
+        self.outputs: list[Output] = []
+        self.next_step = 0
+        self.started = not self.TIME_MASTER
+        self.ready_sent = False
+        self.done = False
+        self.closed = False            # shard closed: everything this node has is on disk
+        self.fault: NodeFault | None = None
+        self.on_done: Callable[[], None] | None = None   # run_nodes: every node done yet?
+        self._t_created = time.monotonic()
+        self._t_progress = time.monotonic()
+        self._t_progress_file = 0.0
+        self._progress_dir_made = False
+        self.wall_started: float | None = None      # time.time() at the start gate / first step
+        self.wall_done: float | None = None
+        self._gate_seen: dict[str, int] = {}
+        self._status = EventOutput(self, STATUS_TOPIC, 'gw_msgs/NodeStatus', QOS_STATUS,
+                                   QOS_STATUS_REC)
+        if self.TIME_MASTER:
+            self._gate_sub = self.create_subscription(NodeStatus, STATUS_TOPIC,
+                                                      self._on_status, QOS_STATUS)
+        self._timer = self.create_timer(0.05, self._on_timer)
+
+    # ------------------------------------------------------------------ declarations
+    def add_output(self, topic, typename, **kw) -> Output:
+        o = Output(self, topic, typename, **kw)
+        self.outputs.append(o)
+        return o
+
+    def add_event_output(self, topic, typename) -> EventOutput:
+        return EventOutput(self, topic, typename)
+
+    def add_input(self, topic, typename, **kw) -> Input:
+        i = Input(self, topic, typename, **kw)
+        self.inputs.append(i)
+        return i
+
+    # ------------------------------------------------------------------ subclass API
+    def step(self, k: int, msgs: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def begin(self) -> None:
+        """Time masters: publish what opens step 0."""
+
+    def waiting_for(self) -> list[tuple[str, int]]:
+        """(topic, step) of the inputs the next step still misses (for the watchdog)."""
+        k = self.next_step
+        return [(i.topic, k + i.offset) for i in self.inputs if not i.ready(k)]
+
+    def watermark_ns(self) -> int:
+        """No later publication of this node will be stamped before this time."""
+        return self.ctx.clock.t_ns(self.next_step)
+
+    def finished(self) -> bool:
+        return self.next_step >= self.ctx.clock.n_steps
+
+    # ------------------------------------------------------------------ machinery
+    def _pump(self) -> None:
+        if not self.started or self.done or self.fault:
+            return
+        n = self.ctx.clock.n_steps
+        progressed = False
+        while self.next_step < n and all(i.ready(self.next_step) for i in self.inputs):
+            k = self.next_step
+            msgs = {i.name: i.take(k) for i in self.inputs}
+            try:
+                self.step(k, msgs)
+            except NodeFault:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a failing core stops the run, named
+                traceback.print_exc()
+                self._raise_fault(f'internal error at step {k}: {type(exc).__name__}: {exc}',
+                                  step=k)
+            self.next_step = k + 1
+            progressed = True
+        if progressed:
+            self._progress()
+
+    def _progress(self) -> None:
+        self._t_progress = time.monotonic()
+        if self.finished() and not self.done:
+            self._set_done()
+        if self.shard:
+            self.shard.advance(self.watermark_ns())
+
+    def _set_done(self) -> None:
+        self.done = True
+        self.wall_done = time.time()
+        if self.on_done is not None:
+            self.on_done()
+        self._send_status(NodeStatus.STATE_DONE, 'processed the final step')
+        self._write_progress(force=True)
+
+    def _send_status(self, state: int, message: str = '', topic: str = '') -> None:
+        k_last = max(min(self.next_step, self.ctx.clock.n_steps) - 1, 0)
+        stamp = self.ctx.clock.t_ns(k_last)
+        if self.shard:
+            stamp = max(stamp, self.shard.watermark_ns)
+        self._status.publish(stamp, {'node': self.fqn, 'topic': topic, 'message': message},
+                             {'state': state, 'step': self.next_step})
+
+    def _on_status(self, msg: NodeStatus) -> None:
+        if msg.state == NodeStatus.STATE_READY:
+            self._gate_seen[msg.node] = 1
+
+    def _matched(self) -> bool:
+        return not self._unmatched()
+
+    def _unmatched(self) -> list[str]:
+        out = [f'{o.topic} (no subscriber)' for o in self.outputs
+               if o.required and not getattr(o, 'local', None) and o.pub.get_subscription_count() == 0]
+        out += [f'{i.topic} (no publisher)' for i in self.inputs
+                if not i.local and i.sub.get_publisher_count() == 0]
+        return out
+
+    def _on_timer(self) -> None:
+        if self.fault or self.done:
+            return
+        for o in self.outputs:
+            if getattr(o, 'local', None):   # handed over in the process: anyone outside?
+                o.observed = o.pub.get_subscription_count() > 0
+        now = time.monotonic()
+        if not self.ready_sent and self._matched():
+            self.ready_sent = True
+            self._send_status(NodeStatus.STATE_READY, 'connected')
+        if not self.started:
+            missing = [g for g in self.ctx.start_gate if g not in self._gate_seen]
+            if self.ready_sent and not missing:
+                self.started = True
+                self._t_progress = now
+                self.get_logger().info('start gate open: every node of the run is ready')
+                self.wall_started = time.time()
+                self.begin()
+                self._pump()
+            elif now - self._t_created > self.ctx.startup_s:
+                what = ', '.join(missing) if self.ready_sent else '; '.join(self._unmatched())
+                self._raise_fault(f'start gate still closed after {self.ctx.startup_s:.0f} s: '
+                                  f'not ready: {what}', topic=STATUS_TOPIC)
+            return
+        if not self.ready_sent:
+            if now - self._t_created > self.ctx.startup_s:
+                self._raise_fault('not connected after %.0f s: %s' % (
+                    self.ctx.startup_s, '; '.join(self._unmatched())))
+            return
+        self._write_progress()
+        # until this node has done the run's first step, the wait is the start-up (the other
+        # nodes open their start gates at slightly different times and may still be loading
+        # their compiled kernels): the start-up timeout applies
+        first = self.next_step == 0
+        limit = self.ctx.startup_s if first else self.ctx.watchdog_s
+        if now - self._t_progress > limit and not self._paced():
+            waits = self.waiting_for()
+            if waits:
+                topic, k = waits[0]
+                others = ''.join(f'; also {t} (step {s})' for t, s in waits[1:])
+                self._raise_fault(
+                    f'waited {now - self._t_progress:.1f} s (wall) for {topic} at step {k} '
+                    f'(t={ns_to_s(self.ctx.clock.t_ns(max(k, 0))):.1f} s){others}',
+                    topic=topic, step=k)
+
+    def _paced(self) -> bool:
+        return False
+
+    def _raise_fault(self, message: str, topic: str = '', step: int = -1) -> None:
+        self.fault = NodeFault(self.fqn, message, topic, step)
+        self.get_logger().error(message)
+        try:
+            self._send_status(NodeStatus.STATE_FAULT, message, topic)
+        except Exception:  # noqa: BLE001 - the fault must be reported even if DDS is gone
+            pass
+        write_fault(self.ctx.run_dir, self.fqn, message, topic, step)
+        raise self.fault
+
+    def _write_progress(self, force: bool = False) -> None:
+        if self.ctx.run_dir is None:
+            return
+        now = time.monotonic()
+        if not force and now - self._t_progress_file < 0.5:
+            return
+        self._t_progress_file = now
+        d = self.ctx.run_dir / '.run' / 'progress'
+        if not self._progress_dir_made:
+            d.mkdir(parents=True, exist_ok=True)
+            self._progress_dir_made = True
+        tmp = d / f'.{_file_name(self.fqn)}.tmp'
+        tmp.write_text(json.dumps({'node': self.fqn, 'next_step': self.next_step,
+                                   'n_steps': self.ctx.clock.n_steps, 'done': self.done,
+                                   'started': self.started, 'pid': os.getpid(),
+                                   'wall_started': self.wall_started,
+                                   'wall_done': self.wall_done,
+                                   'closed': self.closed}))
+        os.replace(tmp, d / f'{_file_name(self.fqn)}.json')
+
+    def close(self, reason: str = '') -> None:
+        """Flush and close the shard (after the executor stopped)."""
+        if self.shard:
+            extra = {'done': self.done, 'next_step': self.next_step}
+            if reason:
+                extra['stopped'] = reason
+            self.shard.close(extra)
+            self.shard = None
+        self.closed = True
+        if self.done:
+            self._write_progress(force=True)
+
+
+
+def _file_name(fqn: str) -> str:
+    return fqn.strip('/').replace('/', '__') or 'root'
+
+
+def write_fault(run_dir: Path | None, node: str, message: str, topic: str = '',
+                step: int = -1) -> None:
+    if run_dir is None:
+        return
+    d = Path(run_dir) / '.run' / 'faults'
+    d.mkdir(parents=True, exist_ok=True)
+    tmp = d / f'.{_file_name(node)}.tmp'
+    tmp.write_text(json.dumps({'node': node, 'message': message, 'topic': topic, 'step': step,
+                               'wall_time': time.time()}))
+    os.replace(tmp, d / f'{_file_name(node)}.json')

@@ -1,0 +1,397 @@
+"""``scripts/bench.sh``: the real-time factor, CPU time and memory of one scenario run in
+each layout:
+
+- ``distributed``: one process per node (``scripts/run.sh --layout distributed``);
+- ``composed``: every node in one process on one executor (``scripts/run.sh --layout composed``);
+- ``kernel``: the numeric kernel without middleware (:class:`gw_dynamics.runner.kernel.Kernel`, run
+  in a fresh interpreter so its CPU time and peak RSS are its own).
+
+The ROS layouts are run through ``scripts/run.sh --no-report --quiet`` in a temporary
+directory; their numbers are those of the run's ``summary.json`` (``real_time_factor`` counts
+the whole run, node start-up and bag merge included; ``loop_real_time_factor`` only the
+stepping, from the first plant step to the last). The kernel's "loop" is ``run_loop``; its
+"total" adds the imports and the construction (parameters, ephemeris, modules). The kernel records nothing
+(no serialisation, no bag), the ROS layouts record every topic: the difference between
+``kernel`` and ``composed`` is middleware *and* recording.
+
+With ``--null`` the ROS layouts run once more with ``run.null_modules`` (every module answers
+with default records, no numeric work): ``null_distributed`` / ``null_composed`` are the
+ceiling the middleware, the lockstep and the recording leave, whatever the models cost.
+
+With ``--no-split`` unset the kernel also reports the time spent in each module role (the
+modules' ``step`` methods wrapped with a timer on the instances; about two clock reads per
+module call, well under 0.1 % of a step).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from gw_dynamics.framework.constants import spacecraft_list
+
+LAYOUTS = ('distributed', 'composed', 'spacecraft', 'kernel')
+ROS_LAYOUTS = ('distributed', 'composed', 'spacecraft')
+DEFAULT_LAYOUTS = ('distributed', 'composed', 'kernel')
+DEFAULT_DURATION_S = 200.0
+ROLES = ('plant', 'sensors', 'navigation', 'dfacs', 'link_delay')
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog='scripts/bench.sh',
+        description='Real-time factor, CPU time and peak memory of one scenario in the '
+        'distributed and composed ROS 2 layouts and in the middleware-free numeric kernel.')
+    ap.add_argument('--duration', type=float, default=DEFAULT_DURATION_S, metavar='S',
+                    help=f'simulated seconds per layout (default {DEFAULT_DURATION_S:g})')
+    ap.add_argument('--json', nargs='?', const='-', default=None, metavar='FILE',
+                    help='print the results as one JSON line instead of the table (or, with '
+                    'FILE, write them there as well)')
+    ap.add_argument('--layouts', default=','.join(DEFAULT_LAYOUTS),
+                    help='comma-separated subset of ' + ','.join(LAYOUTS) + ' (default: '
+                    + ','.join(DEFAULT_LAYOUTS) + '; spacecraft: one process per spacecraft)')
+    ap.add_argument('--spacecraft', default=None,
+                    help="subset of spacecraft, e.g. a,b (default: the scenario's)")
+    ap.add_argument('--scenario', default='paper', help='scenario name or params file (default paper)')
+    ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
+    ap.add_argument('--keep', type=Path, metavar='DIR',
+                    help='keep the ROS runs in DIR/LAYOUT (default: a temporary directory, removed)')
+    ap.add_argument('--no-split', action='store_true',
+                    help='do not time the kernel per module role')
+    ap.add_argument('--null', action='store_true',
+                    help='also run the ROS layouts with run.null_modules (modules answer with '
+                    'default records): the ceiling of middleware, lockstep and recording')
+    a = ap.parse_args(argv)
+    a.layouts = [x.strip() for x in a.layouts.split(',') if x.strip()]
+    bad = [x for x in a.layouts if x not in LAYOUTS]
+    if bad or not a.layouts:
+        ap.error(f'--layouts: unknown {bad}; expected a subset of {",".join(LAYOUTS)}')
+    if a.duration <= 0:
+        ap.error('--duration must be > 0')
+    a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
+    return a
+
+
+# ------------------------------------------------------------------------------ machine
+def cpu_model() -> str:
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.lower().startswith('model name'):
+                return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_info() -> dict:
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count()
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    return {'nproc': usable, 'cpu_count': os.cpu_count(), 'cpu_model': cpu_model(),
+            'python': platform.python_version(), 'platform': platform.platform(),
+            'loadavg_at_start': load}
+
+
+def repo_dir() -> Path:
+    env = os.environ.get('GW_REPO')
+    if env and (Path(env) / 'scripts' / 'run.sh').is_file():
+        return Path(env)
+    for p in Path(__file__).resolve().parents:
+        if (p / 'scripts' / 'run.sh').is_file():
+            return p
+    raise FileNotFoundError('scripts/run.sh not found (source scripts/env.sh, or set GW_REPO)')
+
+
+# ------------------------------------------------------------------------------ results
+def _sum_lost(lost) -> int | None:
+    if lost is None:
+        return None
+    return int(sum(int(v) for v in lost.values()))
+
+
+def ros_result(summary: dict, outer_wall_s: float | None = None) -> dict:
+    """The benchmark numbers of one ROS run from its ``summary.json``."""
+    bag = summary.get('bag') or {}
+    procs = summary.get('processes') or []
+    sim_s = summary.get('sim_s')
+    return {
+        'layout': summary.get('layout'),
+        'status': summary.get('status'),
+        'errors': summary.get('errors', []),
+        'sim_s': sim_s,
+        'n_steps': summary.get('n_steps'),
+        'steps_done': summary.get('steps_done'),
+        'rtf': summary.get('real_time_factor'),
+        'loop_rtf': summary.get('loop_real_time_factor'),
+        'wall_s': summary.get('wall_s'),
+        'loop_wall_s': summary.get('loop_wall_s'),
+        'outer_wall_s': None if outer_wall_s is None else round(outer_wall_s, 3),
+        'cpu_s': summary.get('cpu_s'),
+        'peak_rss_kb': summary.get('peak_rss_kb'),
+        'sum_rss_kb': int(sum(int(p.get('max_rss_kb') or 0) for p in procs)) if procs else None,
+        'processes': len(procs),
+        'message_count': bag.get('message_count'),
+        'lost_messages': _sum_lost(bag.get('lost')),
+        'lost_topics': dict(bag.get('lost') or {}),
+    }
+
+
+def kernel_result(sim_s: float, n_steps: int, setup_s: float, loop_wall_s: float,
+                  cpu_s: float, peak_rss_kb: int, split_s: dict | None = None) -> dict:
+    wall = setup_s + loop_wall_s
+    out = {
+        'layout': 'kernel', 'status': 'ok', 'errors': [],
+        'sim_s': sim_s, 'n_steps': n_steps, 'steps_done': n_steps,
+        'rtf': round(sim_s / wall, 3) if wall > 0 else None,
+        'loop_rtf': round(sim_s / loop_wall_s, 3) if loop_wall_s > 0 else None,
+        'wall_s': round(wall, 3), 'loop_wall_s': round(loop_wall_s, 3),
+        'setup_s': round(setup_s, 3), 'outer_wall_s': None,
+        'cpu_s': round(cpu_s, 3), 'peak_rss_kb': int(peak_rss_kb), 'sum_rss_kb': int(peak_rss_kb),
+        'processes': 1, 'message_count': None, 'lost_messages': 0, 'lost_topics': {},
+    }
+    if split_s:
+        other = max(0.0, loop_wall_s - sum(split_s.values()))
+        sp = dict(split_s, kernel_loop=other)
+        out['step_split'] = {
+            r: {'s': round(v, 4),
+                'us_per_step': round(1e6 * v / n_steps, 2) if n_steps else None,
+                'fraction': round(v / loop_wall_s, 4) if loop_wall_s > 0 else None}
+            for r, v in sp.items()}
+    return out
+
+
+def assemble(results: dict[str, dict], duration_s: float, machine: dict, *,
+             scenario: str = 'paper', seed: int = 1, spacecraft=None) -> dict:
+    """The JSON object of a benchmark from the per-layout results (``ros_result`` /
+    ``kernel_result``)."""
+    def get(layout, key):
+        r = results.get(layout)
+        return None if r is None else r.get(key)
+    out = {
+        'distributed_rtf': get('distributed', 'rtf'),
+        'distributed_loop_rtf': get('distributed', 'loop_rtf'),
+        'composed_rtf': get('composed', 'rtf'),
+        'composed_loop_rtf': get('composed', 'loop_rtf'),
+        'kernel_rtf': get('kernel', 'loop_rtf'),
+        'kernel_total_rtf': get('kernel', 'rtf'),
+        'spacecraft_rtf': get('spacecraft', 'rtf'),
+        'spacecraft_loop_rtf': get('spacecraft', 'loop_rtf'),
+        'null_distributed_loop_rtf': get('null_distributed', 'loop_rtf'),
+        'null_composed_loop_rtf': get('null_composed', 'loop_rtf'),
+        'null_spacecraft_loop_rtf': get('null_spacecraft', 'loop_rtf'),
+        'wall_s': {k: v['wall_s'] for k, v in results.items()},
+        'loop_wall_s': {k: v['loop_wall_s'] for k, v in results.items()},
+        'cpu_s': {k: v['cpu_s'] for k, v in results.items()},
+        'peak_rss_kb': {k: v['peak_rss_kb'] for k, v in results.items()},
+        'sum_rss_kb': {k: v.get('sum_rss_kb') for k, v in results.items()},
+        'lost_messages': {k: v.get('lost_messages') for k, v in results.items()},
+        'status': {k: v.get('status') for k, v in results.items()},
+        'duration_s': duration_s,
+        'scenario': scenario,
+        'seed': seed,
+        'spacecraft': list(spacecraft) if spacecraft else None,
+        'machine': machine,
+        'layouts': results,
+    }
+    if 'kernel' in results and results['kernel'].get('step_split'):
+        out['kernel_step_split'] = results['kernel']['step_split']
+    return out
+
+
+def _f(x, spec: str) -> str:
+    if x is None:
+        return '—'
+    try:
+        return format(x, spec)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def format_table(report: dict) -> str:
+    """Plain-text table of a benchmark (``assemble``'s object)."""
+    res = report.get('layouts', {})
+    head = ('layout', 'status', 'RTF total', 'RTF loop', 'wall [s]', 'loop [s]', 'CPU [s]',
+            'CPU/wall', 'peak RSS [MB]', 'sum RSS [MB]', 'procs', 'lost msgs')
+    rows = []
+    for name in [n for n in LAYOUTS if n in res] + [n for n in res if n not in LAYOUTS]:
+        r = res[name]
+        cpu, wall = r.get('cpu_s'), r.get('wall_s')
+        rows.append((name, str(r.get('status')), _f(r.get('rtf'), '.2f'), _f(r.get('loop_rtf'), '.2f'),
+                     _f(wall, '.1f'), _f(r.get('loop_wall_s'), '.1f'), _f(cpu, '.1f'),
+                     _f(cpu / wall if cpu is not None and wall else None, '.2f'),
+                     _f(r['peak_rss_kb'] / 1024 if r.get('peak_rss_kb') is not None else None, '.0f'),
+                     _f(r['sum_rss_kb'] / 1024 if r.get('sum_rss_kb') is not None else None, '.0f'),
+                     str(r.get('processes', '—')), _f(r.get('lost_messages'), 'd')))
+    w = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(head)]
+
+    def line(cells):
+        return '  '.join(c.rjust(w[i]) if i >= 2 else c.ljust(w[i]) for i, c in enumerate(cells))
+    m = report.get('machine') or {}
+    sc = report.get('spacecraft')
+    out = [(f'gw-pointing benchmark: scenario {report.get("scenario")}, '
+            f'{report.get("duration_s"):g} s simulated, seed {report.get("seed")}, '
+            f'spacecraft {",".join(sc) if sc else "(scenario default)"}'),
+           (f'machine: {m.get("nproc")} CPU(s) usable, {m.get("cpu_model")}, load average '
+            f'at start {m.get("loadavg_at_start")}, at end {m.get("loadavg_at_end")}'), '',
+           line(head), line(['-' * x for x in w])]
+    out += [line(r) for r in rows]
+    split = report.get('kernel_step_split')
+    if split:
+        out += ['', 'kernel time per step by module role (all spacecraft):']
+        for role, v in split.items():
+            out.append(f'  {role:<12} {_f(v.get("us_per_step"), "10.1f")} us/step  '
+                       f'{_f(100 * v["fraction"] if v.get("fraction") is not None else None, "5.1f")} %')
+    errs = [(n, e) for n, r in res.items() for e in r.get('errors', [])]
+    if errs:
+        out += ['', 'errors:'] + [f'  {n}: {e}' for n, e in errs]
+    out.append('')
+    out.append('RTF total: simulated s / wall s of the whole run (start-up, bag merge; kernel: '
+               'construction); RTF loop: of the stepping only.')
+    return '\n'.join(out)
+
+
+# ------------------------------------------------------------------------------ runs
+def run_ros_layout(layout: str, duration_s: float, scenario: str, seed: int,
+                   spacecraft: list[str] | None, out_dir: Path, null: bool = False) -> dict:
+    cmd = [str(repo_dir() / 'scripts' / 'run.sh'), '--no-report', '--quiet', '--out', str(out_dir),
+           '--duration', repr(float(duration_s)), '--layout', layout, '--scenario', scenario,
+           '--seed', str(seed)]
+    label = f'null_{layout}' if null else layout
+    if null:
+        cmd += ['-p', 'run.null_modules:=true']
+    if spacecraft:
+        cmd += ['--spacecraft', ','.join(spacecraft)]
+    env = dict(os.environ)
+    if env.get('GW_REPO'):                      # bench.sh has run the bootstrap already
+        env.setdefault('GW_SKIP_BOOTSTRAP', '1')
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, check=False, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    outer = time.perf_counter() - t0
+    summ = out_dir / 'summary.json'
+    if not summ.is_file():
+        tail = '\n'.join(proc.stdout.splitlines()[-15:])
+        return {'layout': label, 'status': 'failed', 'sim_s': None, 'rtf': None, 'loop_rtf': None,
+                'wall_s': None, 'loop_wall_s': None, 'cpu_s': None, 'peak_rss_kb': None,
+                'outer_wall_s': round(outer, 3), 'lost_messages': None,
+                'errors': [f'scripts/run.sh exited {proc.returncode} without a summary: {tail}']}
+    r = ros_result(json.loads(summ.read_text()), outer)
+    if proc.returncode != 0 and r['status'] == 'ok':
+        r['status'] = f'exit {proc.returncode}'
+    r['layout'] = label
+    return r
+
+
+def _kernel_child(scenario: str, duration_s: float, seed: int, spacecraft, split: bool) -> dict:
+    """Runs in a fresh interpreter (spawn): the kernel's own CPU time and peak RSS."""
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file, scenario_settings
+    files = config_files() + [scenario_file(scenario)]
+    sc = list(spacecraft) if spacecraft else scenario_settings(files)['spacecraft']
+    k = Kernel(files, {'sim.duration_s': float(duration_s), 'sim.seed': int(seed)}, sc)
+    acc = {r: 0.0 for r in ROLES} if split else None
+    if split:
+        _instrument(k, acc)
+    setup = time.perf_counter() - t0
+    res = k.run_loop()
+    cpu = time.process_time() - c0
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return kernel_result(res.n_steps * k.run.clock.dt_s, res.n_steps, setup, res.wall_s, cpu,
+                         ru.ru_maxrss, acc)
+
+
+def _instrument(k, acc: dict) -> None:
+    """Wrap the step methods of the kernel's module instances with timers (the classes and
+    kernel.py are untouched)."""
+    pc = time.perf_counter
+
+    def wrap(obj, meth, role):
+        f = getattr(obj, meth)
+
+        def timed(*a, **kw):
+            t = pc()
+            r = f(*a, **kw)
+            acc[role] += pc() - t
+            return r
+        setattr(obj, meth, timed)
+    for mods in k.mods.values():
+        for role, mod in mods.items():
+            wrap(mod, 'step', role)
+    wrap(k.link, 'add_emission', 'link_delay')
+    wrap(k.link, 'produce', 'link_delay')
+
+
+def run_kernel(duration_s: float, scenario: str, seed: int, spacecraft, split: bool) -> dict:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from gw_dynamics.runner import bench  # noqa: PLW0406 - not __main__: the child imports it by name
+    with ProcessPoolExecutor(1, mp_context=mp.get_context('spawn')) as ex:
+        return ex.submit(bench._kernel_child, scenario, duration_s, seed, spacecraft,
+                         split).result()
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse(sys.argv[1:] if argv is None else argv)
+    machine = machine_info()
+    results: dict[str, dict] = {}
+    keep = a.keep.resolve() if a.keep else None
+    runs = list(a.layouts)
+    if a.null:
+        runs += [f'null_{x}' for x in a.layouts if x in ROS_LAYOUTS]
+    with tempfile.TemporaryDirectory(prefix='gw_bench_') as tmp:
+        base = keep or Path(tmp)
+        for layout in runs:
+            print(f'bench: {layout}, {a.duration:g} s simulated ...', file=sys.stderr, flush=True)
+            if layout == 'kernel':
+                try:
+                    r = run_kernel(a.duration, a.scenario, a.seed, a.spacecraft, not a.no_split)
+                except Exception as exc:  # noqa: BLE001 - report it with the other layouts
+                    r = {'layout': 'kernel', 'status': 'failed', 'rtf': None, 'loop_rtf': None,
+                         'wall_s': None, 'loop_wall_s': None, 'cpu_s': None, 'peak_rss_kb': None,
+                         'lost_messages': None, 'errors': [f'{type(exc).__name__}: {exc}']}
+            else:
+                d = base / layout
+                if d.exists() and any(d.iterdir()):
+                    print(f'bench: {d} exists and is not empty', file=sys.stderr)
+                    return 2
+                null = layout.startswith('null_')
+                r = run_ros_layout(layout.removeprefix('null_'), a.duration, a.scenario,
+                                   a.seed, a.spacecraft, d, null=null)
+            results[layout] = r
+            print(f'bench: {layout}: {r.get("status")}, RTF {r.get("rtf")} (loop {r.get("loop_rtf")})',
+                  file=sys.stderr, flush=True)
+    try:
+        machine['loadavg_at_end'] = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        pass
+    report = assemble(results, a.duration, machine, scenario=a.scenario, seed=a.seed,
+                      spacecraft=a.spacecraft)
+    if a.json is None:
+        print(format_table(report))
+    else:
+        print(json.dumps(report, separators=(',', ':')))
+        if a.json != '-':
+            out = Path(a.json)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(report, indent=1) + '\n')
+            print(f'bench: results in {out}', file=sys.stderr)
+    return 0 if all(r.get('status') == 'ok' for r in results.values()) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

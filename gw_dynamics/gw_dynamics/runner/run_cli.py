@@ -1,0 +1,229 @@
+"""``gw_run``: the command behind ``scripts/run.sh``."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from gw_dynamics.framework import dispersions
+from gw_dynamics.framework.params import (ConfigError, get_float, get_int, in_world, load_node_params,
+                                          parse_override, world_view)
+from gw_dynamics.framework import registry
+from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
+from gw_dynamics.framework.simtime import StepClock
+from gw_dynamics.runner import spec as S
+from gw_dynamics.runner.supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
+
+EPILOG = """\
+Output (DIR):
+  bag/            rosbag2 directory (metadata.yaml + bag_0.mcap) with every topic of the run
+  summary.json    machine-readable results: sim_s, wall_s, real_time_factor, seed, layout,
+                  nodes, per-topic published/recorded counts, metrics (estimators, baselines,
+                  NEES, control errors, companion loops), links (acquisition), errors
+  report/         figures (paper Figs 9-11, estimators, PAA, acquisition timeline), report.md
+  logs/           one log per process
+Exit status: 0 success, 1 run failed (the error names the node and the topic), 2 bad usage or
+configuration, 130 interrupted (the bag written so far is still finalised).
+"""
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog='scripts/run.sh', description='Run a gw-pointing scenario: the three-spacecraft '
+        'closed loop (plant, sensors, navigation, DFACS per spacecraft, link delay, recorder), '
+        'recorded to an MCAP bag.', epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--scenario', default='paper',
+                    help='scenario name (gw_dynamics/config/scenarios/NAME.yaml) or a params '
+                    'file; default: paper (the reference paper\'s closed loop, 4000 s)')
+    ap.add_argument('--duration', type=float, metavar='S', help='simulated seconds (default: the scenario\'s)')
+    ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
+    ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/SCENARIO_TIME_sSEED)')
+    ap.add_argument('--layout', choices=('distributed', 'composed', 'spacecraft'),
+                    default='distributed',
+                    help='distributed: one process per node (default); composed: every node in '
+                    'one process on one executor; spacecraft: one process per spacecraft (its '
+                    'four nodes), the link delay and the recorder in their own')
+    ap.add_argument('--realtime', action='store_true',
+                    help='pace simulated time to wall time (hardware-in-the-loop style)')
+    ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
+    ap.add_argument('--timeout', type=float, metavar='S',
+                    help='wall-clock seconds a node may wait for an input before the run stops '
+                    '(default: run.watchdog_timeout_s of sim.yaml)')
+    ap.add_argument('--params-file', action='append', default=[], type=Path, metavar='FILE',
+                    help='extra params file(s), loaded after the scenario (may repeat)')
+    ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                    help='override one parameter on every node, ROS syntax (may repeat)')
+    ap.add_argument('--spacecraft', default=None, help='subset of spacecraft, e.g. a,b (default: the scenario\'s)')
+    ap.add_argument('--no-report', action='store_true',
+                    help='skip the metrics and the report at the end (scripts/report.sh RUN_DIR '
+                    '--recompute makes them later)')
+    ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
+    ap.add_argument('--quiet', action='store_true', help='no progress lines')
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        scen = S.scenario_file(args.scenario)
+        files = S.config_files() + [scen] + [p.resolve() for p in args.params_file]
+        for f in files:
+            if not Path(f).is_file():
+                raise ConfigError(f'params file {f} does not exist')
+            world_view(f, 'all')                  # every parameter in a known group
+        overrides: dict[str, object] = dict(parse_override(s) for s in args.param)
+        in_world(overrides, 'all', '-p')
+        overrides['sim.seed'] = args.seed
+        if args.duration is not None:
+            overrides['sim.duration_s'] = float(args.duration)
+        if args.timeout is not None:
+            overrides['run.watchdog_timeout_s'] = float(args.timeout)
+        if args.realtime:
+            overrides['run.realtime'] = True
+        settings = S.scenario_settings(files)
+        sc = spacecraft_list(args.spacecraft) if args.spacecraft else settings['spacecraft']
+        for s in sc:
+            if s not in SPACECRAFT:
+                raise ConfigError(f'unknown spacecraft {s!r}; expected a, b or c')
+        base = load_node_params(files, '/sc_a/plant', overrides)
+        clock = StepClock.from_duration(get_int(base, 'sim.step_ns', min=1),
+                                        get_float(base, 'sim.duration_s', positive=True))
+        watchdog = get_float(base, 'run.watchdog_timeout_s', 10.0, positive=True)
+        # the truth's dispersed values (what the plants and sensors will draw), for the summary
+        # and the bag; a malformed table stops here
+        drawn = dispersions.report(files, overrides, sc, args.seed)
+    except (ConfigError, ValueError) as exc:
+        print(f'gw_run: configuration error: {exc}', file=sys.stderr)
+        return 2
+
+    name = settings['name']
+    run_dir = args.out or (Path(os.environ.get('GW_REPO', '.')) / 'runs' /
+                           f'{name}_{time.strftime("%Y%m%d-%H%M%S")}_s{args.seed}')
+    run_dir = run_dir.resolve()
+    if run_dir.exists() and any(run_dir.iterdir()):
+        print(f'gw_run: output directory {run_dir} exists and is not empty', file=sys.stderr)
+        return 2
+    run_dir.mkdir(parents=True, exist_ok=True)
+    overrides['run.dir'] = str(run_dir)
+    overrides['scenario.spacecraft'] = list(sc)
+    specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
+    # what scripts/bag_recover.sh needs if this process is killed before the end
+    (run_dir / '.run' / 'run.json').write_text(json.dumps({
+        'scenario': name, 'seed': args.seed, 'layout': args.layout, 'step_ns': clock.step_ns,
+        'n_steps': clock.n_steps, 'spacecraft': list(sc),
+        'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
+        indent=1))
+
+    domain_id, lock_fd = acquire_domain_id(args.domain_id)
+    sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
+                     n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
+                     quiet=args.quiet)
+
+    print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
+          f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
+          file=sys.stderr, flush=True)
+    outcome = sup.run()
+
+    custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
+              'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
+    meta = {dispersions.META: {'json': json.dumps(drawn, sort_keys=True)}} if any(drawn.values()) else {}
+    bag = close_run_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'], outcome,
+                        args.keep_shards, meta)
+
+    k_done, t_first, t_last = sup.loop_times()
+    sim_s = k_done * clock.step_ns / 1e9
+    t_loop = (t_last - t_first) if (t_first and t_last) else outcome.wall_s
+    cpu_self, rss_self = own_usage()
+    summary = {
+        'status': outcome.status,
+        'errors': outcome.errors,
+        'warnings': outcome.warnings,
+        'scenario': name,
+        'scenario_file': str(scen),
+        'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')],
+        'seed': args.seed,
+        'layout': args.layout,
+        'realtime': bool(args.realtime),
+        'step_ns': clock.step_ns,
+        'n_steps': clock.n_steps,
+        'steps_done': k_done,
+        'sim_s': sim_s,
+        'wall_s': round(outcome.wall_s, 3),
+        'loop_wall_s': round(t_loop, 3),
+        'real_time_factor': round(sim_s / outcome.wall_s, 3) if outcome.wall_s > 0 else None,
+        'loop_real_time_factor': round(sim_s / t_loop, 3) if t_loop > 0 else None,
+        'cpu_s': round(outcome.cpu_s + cpu_self, 3),
+        'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
+        'sum_rss_kb': outcome.sum_rss_kb + rss_self,
+        'domain_id': domain_id,
+        'spacecraft': sc,
+        'nodes': [{'node': s.fqn, 'role': s.role, 'spacecraft': s.sc,
+                   'process': next(c.label for c in sup.children if s.fqn in c.fqns),
+                   'pid': next(c.proc.pid for c in sup.children if s.fqn in c.fqns)}
+                  for s in specs],
+        'processes': [{'process': c.label, 'pid': c.proc.pid, 'exit_code': c.exit_code,
+                       'signal': c.signal, 'cpu_s': round(c.cpu_s, 3), 'max_rss_kb': c.maxrss_kb,
+                       'log': str(c.log.relative_to(run_dir))} for c in sup.children],
+        'bag': bag,
+        'dispersions': drawn,
+        'metrics': {},
+    }
+    if outcome.status == 'ok' and not args.no_report:
+        summary['metrics'] = _metrics(run_dir, summary)
+        if 'links' in summary['metrics']:
+            summary['links'] = summary['metrics'].pop('links')
+    (run_dir / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
+    if outcome.status == 'ok' and not args.no_report:
+        _report(run_dir)
+    if lock_fd is not None:
+        os.close(lock_fd)
+
+    for w in outcome.warnings:
+        print(f'gw_run: warning: {w}', file=sys.stderr)
+    if outcome.status == 'ok':
+        print(f'gw_run: done: {sim_s:.1f} s simulated in {outcome.wall_s:.1f} s '
+              f'(real-time factor {summary["real_time_factor"]}x, loop '
+              f'{summary["loop_real_time_factor"]}x); {bag.get("message_count", 0)} messages '
+              f'in {run_dir / "bag"}', file=sys.stderr)
+        return 0
+    print(f'gw_run: run {outcome.status}:', file=sys.stderr)
+    for e in outcome.errors:
+        print(f'  - {e}', file=sys.stderr)
+    print(f'gw_run: bag (readable) in {run_dir / "bag"}; logs in {run_dir / "logs"}', file=sys.stderr)
+    return 130 if outcome.status == 'interrupted' else 1
+
+
+def _report(run_dir: Path) -> None:
+    """Figures and report.md from the bag (the registered 'report' hook); a failure is
+    printed, it does not fail the run (scripts/report.sh RUN_DIR redoes it)."""
+    try:
+        make_report = registry.hook('report')
+        if make_report is None:
+            print('gw_run: no installed package provides a report', file=sys.stderr)
+            return
+        rep = make_report(run_dir)
+        print(f'gw_run: report {rep}', file=sys.stderr)
+    except Exception as exc:  # noqa: BLE001
+        print(f'gw_run: report failed: {type(exc).__name__}: {exc} (retry: scripts/report.sh '
+              f'{run_dir})', file=sys.stderr)
+
+
+def _metrics(run_dir: Path, summary: dict) -> dict:
+    """Metrics computed from the recorded bag (the registered 'metrics' hook); a failure
+    there is reported in the summary, it does not fail the run."""
+    try:
+        run_metrics = registry.hook('metrics')
+        if run_metrics is None:
+            return {'error': 'no installed package provides the metrics hook'}
+        return run_metrics(run_dir, summary)
+    except Exception as exc:  # noqa: BLE001
+        import traceback
+        traceback.print_exc()
+        return {'error': f'{type(exc).__name__}: {exc}'}
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,452 @@
+"""The launcher behind ``scripts/run.sh``: starts a run's processes, watches them, ends them,
+merges the bag and writes ``summary.json``.
+
+It is a plain Python program (no rclpy): children are ROS 2 processes; it talks to them
+through their exit codes, signals and small files in ``RUN/.run/`` (progress and fault
+reports written by :mod:`gw_dynamics.ros.step_node`).
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gw_dynamics.bag.shards import PARAMS_META, merge_shards, params_metadata
+from gw_dynamics.framework.params import ConfigError
+from gw_dynamics.framework.simtime import s_to_ns
+from gw_dynamics.runner.spec import NodeSpec, executable_in, write_spec
+
+GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
+GRACE_TERM_S = 5.0        # SIGTERM -> SIGKILL
+EXIT_GRACE_S = 15.0       # a process whose nodes all finished must exit within this
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'gw_pointing_domains'
+DOMAIN_RANGE = range(1, 101)
+
+
+@dataclass
+class Child:
+    label: str
+    fqns: list[str]
+    cmd: list[str]
+    log: Path
+    proc: subprocess.Popen | None = None
+    exit_code: int | None = None
+    signal: int | None = None
+    cpu_s: float = 0.0
+    maxrss_kb: int = 0
+    t_end: float = 0.0
+    t_done: float | None = None       # when all its nodes reported done
+    hung_at_exit: bool = False        # killed by us after finishing (data complete)
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.exit_code is None and self.signal is None
+
+
+@dataclass
+class Outcome:
+    status: str                       # ok | failed | interrupted
+    errors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    peak_rss_kb: int = 0              # the largest process
+    sum_rss_kb: int = 0               # every process's peak, summed (an upper bound of the total)
+
+
+def acquire_domain_id(requested: int | None):
+    """A ROS domain id no other gw-pointing run on this machine uses (held by a lock)."""
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    ids = [requested] if requested is not None else list(DOMAIN_RANGE)
+    for i in ids:
+        fd = os.open(DOMAIN_LOCK_DIR / f'{i}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return i, fd
+        except BlockingIOError:
+            os.close(fd)
+            if requested is not None:     # an explicit id may be shared on purpose
+                return i, None
+    raise RuntimeError(f'no free ROS domain id in {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1}')
+
+
+class Supervisor:
+    LABEL = 'gw_run'            # progress lines start with it
+
+    def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
+                 n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False):
+        self.run_dir = run_dir
+        self.specs = specs
+        self.layout = layout
+        self.domain_id = domain_id
+        self.n_steps = n_steps
+        self.step_ns = step_ns
+        self.watchdog_s = watchdog_s
+        self.quiet = quiet
+        self.children: list[Child] = []
+        self._stop_requested: str | None = None
+        self._alive_at_failure: dict[str, bool] = {}
+        self._our_signals: set[int] = set()
+        self.t0 = 0.0
+
+    # --------------------------------------------------------------------- start
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(self.domain_id)
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        env['ROS_LOG_DIR'] = str(self.run_dir / 'logs' / 'ros')
+        env['PYTHONUNBUFFERED'] = '1'
+        env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+        return env
+
+    def start(self) -> None:
+        logs = self.run_dir / 'logs'
+        logs.mkdir(parents=True, exist_ok=True)
+        if self.layout in ('composed', 'spacecraft'):
+            # composed: every node in one process; spacecraft: one process per spacecraft
+            # (its plant, sensors, navigation, DFACS), the link delay and the recorder alone
+            groups: dict[str, list[NodeSpec]] = {}
+            for sp in self.specs:
+                key = 'composed' if self.layout == 'composed' else (
+                    f'sc[{sp.sc}]' if sp.sc else sp.role)
+                groups.setdefault(key, []).append(sp)
+            self.children = []
+            for label, specs in groups.items():
+                spec_path = self.run_dir / '.run' / f'launch_{label.replace("[", "_").rstrip("]")}.json'
+                spec_path.parent.mkdir(parents=True, exist_ok=True)
+                write_spec(spec_path, specs)
+                self.children.append(Child(label, [sp.fqn for sp in specs],
+                                           [executable_in('gw_dynamics', 'gw_composed'), '--spec',
+                                            str(spec_path)],
+                                           logs / f'{label.replace("[", "_").rstrip("]")}.log'))
+        else:
+            self.children = [Child(s.label, [s.fqn], s.command(),
+                                   logs / f'{s.label.replace("[", "_").rstrip("]")}.log')
+                             for s in self.specs]
+        env = self._env()
+        self.t0 = time.monotonic()
+        for c in self.children:
+            fh = open(c.log, 'wb')
+            c.proc = subprocess.Popen(c.cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
+            fh.close()
+
+    # --------------------------------------------------------------------- watch
+    def _reap(self) -> None:
+        for c in self.children:
+            if not c.alive:
+                continue
+            try:
+                pid, status, ru = os.wait4(c.proc.pid, os.WNOHANG)
+            except ChildProcessError:
+                pid, status, ru = c.proc.pid, 0, None
+            if pid == 0:
+                continue
+            c.proc.returncode = 0
+            if os.WIFSIGNALED(status):
+                c.signal = os.WTERMSIG(status)
+            else:
+                c.exit_code = os.WEXITSTATUS(status)
+            if ru is not None:
+                c.cpu_s = ru.ru_utime + ru.ru_stime
+                c.maxrss_kb = ru.ru_maxrss
+            c.t_end = time.monotonic()
+
+    def faults(self) -> dict[str, dict]:
+        d = self.run_dir / '.run' / 'faults'
+        out = {}
+        for p in sorted(d.glob('*.json')) if d.is_dir() else []:
+            try:
+                f = json.loads(p.read_text())
+                out[f['node']] = f
+            except (OSError, ValueError, KeyError):
+                continue
+        return out
+
+    def progress(self) -> dict[str, dict]:
+        d = self.run_dir / '.run' / 'progress'
+        out = {}
+        for p in d.glob('*.json') if d.is_dir() else []:
+            try:
+                f = json.loads(p.read_text())
+                out[f['node']] = f
+            except (OSError, ValueError, KeyError):
+                continue
+        return out
+
+    def request_stop(self, why: str) -> None:
+        self._stop_requested = why
+
+    def loop_times(self) -> tuple[int, float | None, float | None]:
+        """(steps every plant completed, wall time the first plant started, wall time the
+        last plant finished or None) from the plants' progress files."""
+        plants = [v for k, v in self.progress().items() if k.endswith('/plant')]
+        steps = [v['next_step'] for v in plants]
+        starts = [v['wall_started'] for v in plants if v.get('wall_started')]
+        dones = [v['wall_done'] for v in plants if v.get('wall_done')]
+        t0 = min(starts) if starts else None
+        t1 = max(dones) if plants and len(dones) == len(plants) else None
+        return (min(steps) if steps else 0), t0, t1
+
+    def _print_progress(self) -> None:
+        if self.quiet:
+            return
+        k, t0, t1 = self.loop_times()
+        sim_s = k * self.step_ns / 1e9
+        t_run = ((t1 or time.time()) - t0) if t0 else 0.0
+        rtf = sim_s / t_run if t_run > 0 else 0.0
+        wall = time.monotonic() - self.t0
+        total = self.n_steps * self.step_ns / 1e9
+        print(f'[{self.LABEL} {wall:7.1f} s] t_sim {sim_s:9.1f} / {total:.1f} s '
+              f'({100.0 * k / self.n_steps:5.1f} %)  real-time factor {rtf:6.1f}x',
+              file=sys.stderr, flush=True)
+
+    def wait(self) -> Outcome:
+        """Watch until every child ended by itself, or stop them on a fault or a signal."""
+        errors: list[str] = []
+        last_print = 0.0
+        first_failure: float | None = None
+        died_by_signal = False
+        status = 'ok'
+        while True:
+            self._reap()
+            now = time.monotonic()
+            if not any(c.alive for c in self.children):
+                break
+            failed = [c for c in self.children if not c.alive and not c.hung_at_exit and
+                      (c.signal is not None or c.exit_code not in (0, None))]
+            faults = self.faults()
+            if (failed or faults) and first_failure is None:
+                first_failure = now
+                died_by_signal = any(c.signal is not None for c in failed)
+            if first_failure is not None and not self._alive_at_failure:
+                # who was alive when the failure showed (the others report faults or die)
+                self._alive_at_failure = {f: c.alive for c in self.children for f in c.fqns}
+            if first_failure is not None:
+                # Let the other nodes' watchdogs name what they wait on, then stop everyone.
+                grace = (self.watchdog_s + 3.0) if died_by_signal else 1.0
+                if now - first_failure > grace or not self._waiting_may_report():
+                    status = 'failed'
+                    break
+            if self._stop_requested:
+                status = 'interrupted'
+                errors.append(f'run interrupted ({self._stop_requested})')
+                break
+            if now - last_print > 2.0:
+                self._print_progress()
+                last_print = now
+            if first_failure is None:
+                self._kill_hung_at_exit(now)
+            time.sleep(0.05)
+        self._stop_all()
+        self._print_progress()
+        if status == 'ok':
+            bad = [c for c in self.children if not c.hung_at_exit and
+                   (c.signal is not None or c.exit_code != 0)]
+            if bad or self.faults():
+                status = 'failed'
+        if status == 'failed':
+            errors = self.diagnose() + errors
+        out = Outcome(status, errors)
+        out.warnings = [f'{c.label} did not exit within {EXIT_GRACE_S:.0f} s after its last step '
+                        '(middleware teardown); killed; its data are complete'
+                        for c in self.children if c.hung_at_exit]
+        out.wall_s = time.monotonic() - self.t0
+        out.cpu_s = sum(c.cpu_s for c in self.children)
+        out.peak_rss_kb = max((c.maxrss_kb for c in self.children), default=0)
+        out.sum_rss_kb = sum(c.maxrss_kb or 0 for c in self.children)
+        return out
+
+    def run(self) -> Outcome:
+        """Start, watch until the end (SIGINT/SIGTERM stop the run in order), then ignore
+        those signals so that finalising the bag is not cut short."""
+        def on_signal(signum, frame):
+            self.request_stop(signal.Signals(signum).name)
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+        self.start()
+        outcome = self.wait()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        return outcome
+
+    def _kill_hung_at_exit(self, now: float) -> None:
+        """A process whose nodes all reported done (shards closed) but that does not exit
+        (Fast DDS can spin in its participant teardown) is killed after EXIT_GRACE_S: the
+        run's data are complete, the run is not failed for it (a warning says so)."""
+        prog = None
+        for c in self.children:
+            if not c.alive:
+                continue
+            if c.t_done is None:
+                if prog is None:
+                    prog = self.progress()
+                if all(prog.get(f, {}).get('done') and prog.get(f, {}).get('closed')
+                       for f in c.fqns):
+                    c.t_done = now
+            elif now - c.t_done > EXIT_GRACE_S:
+                c.hung_at_exit = True
+                try:
+                    os.kill(c.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+
+    def publisher_of(self, topic: str) -> str | None:
+        return publisher_of(topic)
+
+    def _waiting_may_report(self) -> bool:
+        return any(c.alive for c in self.children)
+
+    def _stop_all(self) -> None:
+        def send(sig):
+            for c in self.children:
+                if c.alive:
+                    try:
+                        os.kill(c.proc.pid, sig)
+                    except ProcessLookupError:
+                        pass
+        for sig, grace in ((signal.SIGINT, GRACE_INT_S), (signal.SIGTERM, GRACE_TERM_S),
+                           (signal.SIGKILL, 5.0)):
+            if not any(c.alive for c in self.children):
+                break
+            self._our_signals.add(sig)
+            send(sig)
+            t_end = time.monotonic() + grace
+            while time.monotonic() < t_end and any(c.alive for c in self.children):
+                self._reap()
+                time.sleep(0.05)
+        self._reap()
+
+    # --------------------------------------------------------------------- diagnosis
+    def diagnose(self) -> list[str]:
+        """Human-readable causes, root causes first: for every node that reported a fault,
+        the chain of nodes it waited on is followed to one that did not report (it died, or
+        it is alive but silent); then every fault report."""
+        faults = self.faults()
+        state: dict[str, str] = {}
+        for c in self.children:
+            if c.hung_at_exit:
+                why = None                       # finished, killed by us at exit
+            elif c.signal is not None and c.signal not in self._our_signals:
+                why = f'was killed by {signal.Signals(c.signal).name}'
+            elif c.signal is not None:
+                why = None
+            elif c.exit_code not in (0, None, 130):
+                why = f'exited with code {c.exit_code}'
+            else:
+                why = None
+            for f in c.fqns:
+                if why:
+                    state[f] = why
+                elif self._alive_at_failure.get(f):
+                    state[f] = 'was still running but not answering'
+        roots: list[str] = []
+        for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
+            seen = {node}
+            pub = self.publisher_of(f.get('topic', ''))
+            while pub and pub in faults and pub not in seen:
+                seen.add(pub)
+                pub = self.publisher_of(faults[pub].get('topic', ''))
+            if pub and pub not in faults:
+                roots.append(f'{pub} {state.get(pub, "did not answer")}')
+        for node, why in state.items():
+            if node not in faults and not why.startswith('was still running') and \
+                    not any(r.startswith(node + ' ') for r in roots):
+                roots.append(f'{node} {why}')
+        lines = list(dict.fromkeys(roots))
+        for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
+            lines.append(f'{node}: {f["message"]}')
+        if not lines:
+            for c in self.children:
+                if c.signal is not None or c.exit_code not in (0, None):
+                    lines.append(f'{c.label} ended with '
+                                 f'{"signal " + signal.Signals(c.signal).name if c.signal else "code " + str(c.exit_code)}'
+                                 f' (log: {c.log})')
+        return lines
+
+
+def publisher_of(topic: str) -> str | None:
+    """The node that publishes a run topic (topic naming of docs/architecture.md)."""
+    parts = topic.strip('/').split('/')
+    if not topic:
+        return None
+    if topic == '/clock' or (len(parts) >= 2 and parts[1] == 'link'):
+        return '/link_delay'
+    if len(parts) >= 3 and parts[0].startswith('sc_'):
+        return f'/{parts[0]}/{parts[1]}'
+    return None
+
+
+def finalize_bag(run_dir: Path, custom: dict[str, str],
+                 param_files: list[Path] | None = None,
+                 metadata: dict[str, dict[str, str]] | None = None) -> dict:
+    """Merge the shards of a run into RUN/bag (also used by scripts/bag_recover.sh); the
+    run's parameter files go into the bag (metadata ``gw_pointing.params``) so that a bag
+    alone can be replayed, and ``metadata`` (name -> record) beside them (the run's
+    dispersions, ``gw_pointing.dispersions``)."""
+    shards = sorted((run_dir / '.shards').glob('*.mcap'))
+    bag_dir = run_dir / 'bag'
+    if bag_dir.exists():
+        raise FileExistsError(f'{bag_dir} exists already')
+    meta = {}
+    if param_files:
+        meta[PARAMS_META] = params_metadata([Path(f) for f in param_files if Path(f).is_file()])
+    meta.update(metadata or {})
+    res = merge_shards(shards, bag_dir, custom_data=custom, metadata=meta)
+    lost = {t: i['published'] - i['recorded'] for t, i in res.topics.items()
+            if i['published_complete'] and i['published'] != i['recorded']}
+    return {
+        'bag': str(bag_dir.relative_to(run_dir)),
+        'message_count': res.message_count,
+        'topics': {t: {'type': i['type'], 'published': i['published'] if i['published_complete'] else None,
+                       'recorded': i['recorded']} for t, i in sorted(res.topics.items())},
+        'lost': lost,
+        'truncated_shards': [str(Path(p).relative_to(run_dir)) for p in res.truncated],
+        'shards': len(shards),
+    }
+
+
+def close_run_bag(run_dir: Path, custom: dict, param_files: list[Path], outcome: Outcome,
+                  keep_shards: bool = False, metadata: dict | None = None) -> dict:
+    """finalize_bag, then remove the shards (unless kept or cut short); a bag that cannot
+    be finalised or misses messages fails the outcome (its errors say why)."""
+    try:
+        bag = finalize_bag(run_dir, custom, param_files, metadata)
+        if not keep_shards and not bag['truncated_shards']:
+            cleanup_shards(run_dir)
+    except Exception as exc:  # noqa: BLE001 - a bag problem must not hide the run's outcome
+        bag = {'error': f'{type(exc).__name__}: {exc}'}
+        outcome.errors.append(f'bag not finalised: {exc}')
+        if outcome.status == 'ok':
+            outcome.status = 'failed'
+    if bag.get('lost'):
+        outcome.errors.append(f'messages missing from the bag: {bag["lost"]}')
+        if outcome.status == 'ok':
+            outcome.status = 'failed'
+    return bag
+
+
+def cleanup_shards(run_dir: Path) -> None:
+    for p in (run_dir / '.shards').glob('*.mcap'):
+        p.unlink()
+    try:
+        (run_dir / '.shards').rmdir()
+    except OSError:
+        pass
+
+
+def own_usage() -> tuple[float, int]:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime, ru.ru_maxrss
+
+
+__all__ = ['Supervisor', 'acquire_domain_id', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
+           'ConfigError', 's_to_ns']
