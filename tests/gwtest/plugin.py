@@ -1,5 +1,5 @@
-"""pytest fixtures of gwtest (tests/conftest.py imports them: ``from gwtest.plugin import
-gw_run``)."""
+"""The gwtest pytest plugin (pytest.ini loads it: ``-p gwtest.plugin``, ``pythonpath = tests``):
+the ``gw_run`` fixture for every test."""
 from __future__ import annotations
 
 import pytest
