@@ -7,6 +7,7 @@ import pytest
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.models.plant.core import ALPHA, Command, CommandError, Plant, PlantParams
+import plant_reference as PR
 from plantkit import StillOrbit, make, params, plant_params, quiet_params
 
 
@@ -24,7 +25,7 @@ def test_fast_rhs_equals_reference():
         x1[ALPHA] = rng.normal() * 0.01
         ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
                't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
-        a, b = pl._rhs_reference(x1, x2, ext), pl._rhs(x1, x2, ext)
+        a, b = PR.rhs_reference(pl, x1, x2, ext), PR.rhs(pl, x1, x2, ext)
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15 * np.abs(a).max())
 
 
@@ -271,12 +272,12 @@ def test_products_of_inertia_in_the_compiled_and_reference_equations():
         x1[ALPHA] = rng.normal() * 0.01
         ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
                't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
-        ref = pl._rhs_reference(x1, x2, ext)
-        np.testing.assert_allclose(pl._rhs(x1, x2, ext), ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
+        ref = PR.rhs_reference(pl, x1, x2, ext)
+        np.testing.assert_allclose(PR.rhs(pl, x1, x2, ext), ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
         from gw_dynamics.models.plant import jit as plant_jit
         np.testing.assert_allclose(plant_jit.rhs(x1, x2, pl._ext(ext), pl._cp), ref, rtol=1e-12,
                                    atol=1e-15 * np.abs(ref).max())
-        np.testing.assert_allclose(pl.mass_matrix(x1), pl.mass_matrix_reference(x1), rtol=1e-13,
+        np.testing.assert_allclose(pl.mass_matrix(x1), PR.mass_matrix_reference(pl, x1), rtol=1e-13,
                                    atol=1e-12)
 
 

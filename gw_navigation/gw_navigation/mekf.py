@@ -203,12 +203,11 @@ class SpacecraftModel:
         self.bthr = pp.thruster_matrix
 
     def minv(self, x1):
-        self.plant.x1 = x1
-        return self.plant._minv()
+        return self.plant.inverse_mass_matrix(x1)
 
     def accel(self, x1, x2, ext, minv):
         """Accelerations of the 16 estimated speeds."""
-        _, acc = self.plant._deriv(x1, x2, minv, ext)
+        _, acc = self.plant.derivatives(x1, x2, minv, ext)
         return acc[SPEEDS16]
 
     def srp(self, q_bi, r_i):

@@ -75,7 +75,7 @@ def continuous(model, x1, x2, ext, xd=None):
     if xd is not None:
         ext = dict(ext, f_b=ext['f_b'] + xd[0:3], t_b=ext['t_b'] + xd[3:6])
     minv = np.linalg.inv(model.plant.mass_matrix(x1))
-    d1, acc = model.plant._deriv(x1, x2, minv, ext)
+    d1, acc = model.plant.derivatives(x1, x2, minv, ext)
     d2 = np.zeros_like(x2)
     d2[SPEEDS16] = acc[SPEEDS16]
     d1[12:15] = 0.0

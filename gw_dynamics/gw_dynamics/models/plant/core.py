@@ -64,10 +64,6 @@ EZ = np.array([0.0, 0.0, 1.0])
 SOLAR_FLUX_1AU_W_M2 = 1361.0          # total solar irradiance (Kopp & Lean 2011)
 
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
 def _bools(p, name, n):
     v = p.get('plant', {}).get('initial', {}).get('laser_on', [True] * n) if name.endswith('laser_on') else None
     if not isinstance(v, (list, tuple)) or len(v) != n or not all(isinstance(x, bool) for x in v):
@@ -378,207 +374,13 @@ class Plant:
         return r2m, s_m, e2, s1, s2
 
     def mass_matrix(self, x1) -> np.ndarray:
-        """M(x1) (compiled form of :meth:`mass_matrix_reference`)."""
+        """M(x1) (compiled; the readable form is gw_dynamics/test/plant_reference.py)."""
         return plant_jit.mass_matrix(np.ascontiguousarray(x1, dtype=float), self._cp)
 
-    def mass_matrix_reference(self, x1) -> np.ndarray:
-        """M(x1) = sum_k m_k Pv_k' Pv_k + Pw_k' J_k Pw_k over platform, MOSA2, TM1, TM2, with
-        the partial velocities stacked as (12 x 19) matrices."""
-        p = self.p
-        r2m, s_m, e2, s1, s2 = self._bodies(x1, None)
-        pv = self._pv_template.copy()
-        pw = self._pw_template.copy()
-        # rows 0-2 platform, 3-5 MOSA2, 6-8 TM1, 9-11 TM2 (frame b)
-        pv[3:6, WB] = -Q.skew(s_m)
-        pv[3:6, WA] = Q.cross3(EZ, r2m @ p.mosa2_com_t2_m)
-        pv[6:9, WB] = -Q.skew(s1)
-        pv[9:12, V2] = r2m
-        pv[9:12, WB] = -Q.skew(s2)
-        pv[9:12, WA] = Q.cross3(EZ, e2)
-        pw[9:12, W2] = r2m
-        jblk = self._j_template.copy()
-        jblk[3:6, 3:6] = r2m @ p.j_mosa2_t2 @ r2m.T
-        return pv.T @ (self._mass_weights[:, None] * pv) + pw.T @ jblk @ pw
-
-    def _rhs_reference(self, x1, x2, ext):
-        """Generalised forces minus velocity-product terms (right side of M x2' = ...),
-        written for reading; :meth:`_rhs` is the same in scalar arithmetic (tests compare)."""
-        p = self.p
-        r2m, s_m, e2, s1, s2 = self._bodies(x1, x2)
-        w = x2[WB]
-        vb = x2[VB]
-        ad = x2[WA]
-        f = np.zeros(N_VEL)
-        w_x_vb = Q.cross3(w, vb)
-        # -- platform
-        jp = p.j_platform_b
-        f[VB] += ext['f_b'] - p.m_platform_kg * w_x_vb
-        f[WB] += ext['t_b'] - Q.cross3(w, jp @ w)
-        # -- MOSA2
-        rc = r2m @ p.mosa2_com_t2_m
-        sd = ad * Q.cross3(EZ, rc)                                  # d/dt|b s_m
-        sdd0 = ad * ad * Q.cross3(EZ, Q.cross3(EZ, rc))
-        a0 = w_x_vb + Q.cross3(w, Q.cross3(w, s_m)) + 2.0 * Q.cross3(w, sd) + sdd0
-        jm = r2m @ p.j_mosa2_t2 @ r2m.T
-        wm = w + ad * EZ
-        w0 = ad * Q.cross3(w, EZ)
-        tm = -(jm @ w0) - Q.cross3(wm, jm @ wm)
-        fm = -p.m_mosa2_kg * a0
-        self._apply(f, fm, tm, s_m, Q.cross3(EZ, rc))
-        # -- TM1
-        v1 = x2[V1]
-        a0 = w_x_vb + Q.cross3(w, Q.cross3(w, s1)) + 2.0 * Q.cross3(w, self._r_t1 @ v1)
-        w1 = x2[W1]
-        w0 = Q.cross3(w, self._r_t1 @ w1)
-        ft = -self._m_tm * a0
-        tt = -self._j_tm * w0
-        f[V1] += self._r_t1.T @ ft
-        f[W1] += self._r_t1.T @ tt
-        f[VB] += ft
-        f[WB] += Q.cross3(s1, ft) + tt
-        # -- TM2
-        v2 = x2[V2]
-        w2 = x2[W2]
-        sd = ad * Q.cross3(EZ, e2) + r2m @ v2
-        sdd0 = ad * ad * Q.cross3(EZ, Q.cross3(EZ, e2)) + 2.0 * ad * Q.cross3(EZ, r2m @ v2)
-        a0 = w_x_vb + Q.cross3(w, Q.cross3(w, s2)) + 2.0 * Q.cross3(w, sd) + sdd0
-        w0 = ad * Q.cross3(EZ, r2m @ w2) + Q.cross3(w, ad * EZ + r2m @ w2)
-        ft = -self._m_tm * a0
-        tt = -self._j_tm * w0
-        f[V2] += r2m.T @ ft
-        f[W2] += r2m.T @ tt
-        f[VB] += ft
-        f[WB] += Q.cross3(s2, ft) + tt
-        f[WA] += float(EZ @ Q.cross3(e2, ft) + EZ @ tt)
-        # -- internal: TM-housing forces (actuation + stiffness) and the MOSA2 drive torque
-        f[V1] += ext['f_tm'][0] - self._m_tm * self._kp * x1[R1]
-        f[W1] += ext['t_tm'][0] - self._j_tm * self._ka * x1[PHI1]
-        f[V2] += ext['f_tm'][1] - self._m_tm * self._kp * x1[R2]
-        f[W2] += ext['t_tm'][1] - self._j_tm * self._ka * x1[PHI2]
-        f[WA] += ext['t_mosa2']
-        return f
-
-    @staticmethod
-    def _apply(f, force, torque, s, v_alpha):
-        """Add MOSA2's force (at its CoM s, frame b) and torque to the generalised forces;
-        ``v_alpha`` is its CoM's partial velocity for the MOSA2 rate."""
-        f[VB] += force
-        f[WB] += Q.cross3(s, force) + torque
-        f[WA] += float(v_alpha @ force + EZ @ torque)
-
-    def _rhs(self, x1, x2, ext):
-        """:meth:`_rhs_reference` in scalar arithmetic (~5x faster for 3-vectors)."""
-        p = self.p
-        cr = _cross
-        (r1x, r1y, r1z, f1x, f1y, f1z, r2x, r2y, r2z, f2x, f2y, f2z) = x1[:12].tolist()
-        alpha = float(x1[ALPHA])
-        u = x2.tolist()
-        v1, w1, v2, w2 = u[0:3], u[3:6], u[6:9], u[9:12]
-        vb, w, ad = u[12:15], u[15:18], u[18]
-        th = G.MOSA2_NOMINAL_RAD + alpha
-        c2, s2 = math.cos(th), math.sin(th)
-        c1, s1_ = self._c1, self._s1
-        mp, mm, mt, jt = self._mp, self._mm, self._m_tm, self._j_tm
-        px, py, pz = self._pivot
-        cx, cy, cz = self._com
-        # MOSA2 CoM, TM positions (frame b)
-        rc = (c2 * cx - s2 * cy, s2 * cx + c2 * cy, cz)
-        sm = (px + rc[0], py + rc[1], pz + rc[2])
-        h2x, h2y, h2z = self._h2
-        e2t = (h2x + r2x, h2y + r2y, h2z + r2z)
-        e2 = (c2 * e2t[0] - s2 * e2t[1], s2 * e2t[0] + c2 * e2t[1], e2t[2])
-        h1x, h1y, h1z = self._h1
-        sa = (h1x + c1 * r1x - s1_ * r1y, h1y + s1_ * r1x + c1 * r1y, h1z + r1z)
-        sb = (px + e2[0], py + e2[1], pz + e2[2])
-        wxvb = cr(w, vb)
-        f = [0.0] * N_VEL
-        fb, tb = ext['f_b'], ext['t_b']
-        # platform
-        (pxx, pxy, pxz), (_, pyy, pyz), (_, _, pzz) = self._jp
-        jw = (pxx * w[0] + pxy * w[1] + pxz * w[2], pxy * w[0] + pyy * w[1] + pyz * w[2],
-              pxz * w[0] + pyz * w[1] + pzz * w[2])
-        gyro = cr(w, jw)
-        FVB = [fb[0] - mp * wxvb[0], fb[1] - mp * wxvb[1], fb[2] - mp * wxvb[2]]
-        FWB = [tb[0] - gyro[0], tb[1] - gyro[1], tb[2] - gyro[2]]
-        # MOSA2
-        sd = (-ad * rc[1], ad * rc[0], 0.0)
-        ad2 = ad * ad
-        wsm = cr(w, cr(w, sm))
-        wsd = cr(w, sd)
-        a0 = (wxvb[0] + wsm[0] + 2 * wsd[0] - ad2 * rc[0],
-              wxvb[1] + wsm[1] + 2 * wsd[1] - ad2 * rc[1],
-              wxvb[2] + wsm[2] + 2 * wsd[2])
-        ja, jb, jz = self._jm
-        cc, ss, cs = c2 * c2, s2 * s2, c2 * s2
-        jxx, jyy, jxy = ja * cc + jb * ss, ja * ss + jb * cc, (ja - jb) * cs
-        wm = (w[0], w[1], w[2] + ad)
-        jwm = (jxx * wm[0] + jxy * wm[1], jxy * wm[0] + jyy * wm[1], jz * wm[2])
-        w0 = (ad * w[1], -ad * w[0], 0.0)
-        jw0 = (jxx * w0[0] + jxy * w0[1], jxy * w0[0] + jyy * w0[1], 0.0)
-        g = cr(wm, jwm)
-        tm = (-jw0[0] - g[0], -jw0[1] - g[1], -jw0[2] - g[2])
-        fm = (-mm * a0[0], -mm * a0[1], -mm * a0[2])
-        t_ = cr(sm, fm)
-        for i in range(3):
-            FVB[i] += fm[i]
-            FWB[i] += t_[i] + tm[i]
-        FWA = (-rc[1]) * fm[0] + rc[0] * fm[1] + tm[2]
-        # TM1
-        v1b = (c1 * v1[0] - s1_ * v1[1], s1_ * v1[0] + c1 * v1[1], v1[2])
-        w1b = (c1 * w1[0] - s1_ * w1[1], s1_ * w1[0] + c1 * w1[1], w1[2])
-        wsa = cr(w, cr(w, sa))
-        wv1 = cr(w, v1b)
-        ft = tuple(-mt * (wxvb[i] + wsa[i] + 2 * wv1[i]) for i in range(3))
-        ww1 = cr(w, w1b)
-        tt = (-jt * ww1[0], -jt * ww1[1], -jt * ww1[2])
-        f[0] = c1 * ft[0] + s1_ * ft[1]
-        f[1] = -s1_ * ft[0] + c1 * ft[1]
-        f[2] = ft[2]
-        f[3] = c1 * tt[0] + s1_ * tt[1]
-        f[4] = -s1_ * tt[0] + c1 * tt[1]
-        f[5] = tt[2]
-        t_ = cr(sa, ft)
-        for i in range(3):
-            FVB[i] += ft[i]
-            FWB[i] += t_[i] + tt[i]
-        # TM2
-        v2b = (c2 * v2[0] - s2 * v2[1], s2 * v2[0] + c2 * v2[1], v2[2])
-        w2b = (c2 * w2[0] - s2 * w2[1], s2 * w2[0] + c2 * w2[1], w2[2])
-        sd = (-ad * e2[1] + v2b[0], ad * e2[0] + v2b[1], v2b[2])
-        sdd0 = (-ad2 * e2[0] - 2 * ad * v2b[1], -ad2 * e2[1] + 2 * ad * v2b[0], 0.0)
-        wsb = cr(w, cr(w, sb))
-        wsd = cr(w, sd)
-        ft = tuple(-mt * (wxvb[i] + wsb[i] + 2 * wsd[i] + sdd0[i]) for i in range(3))
-        zw2 = (-ad * w2b[1], ad * w2b[0], 0.0)
-        ww = cr(w, (w2b[0], w2b[1], ad + w2b[2]))
-        tt = tuple(-jt * (zw2[i] + ww[i]) for i in range(3))
-        f[6] = c2 * ft[0] + s2 * ft[1]
-        f[7] = -s2 * ft[0] + c2 * ft[1]
-        f[8] = ft[2]
-        f[9] = c2 * tt[0] + s2 * tt[1]
-        f[10] = -s2 * tt[0] + c2 * tt[1]
-        f[11] = tt[2]
-        t_ = cr(sb, ft)
-        for i in range(3):
-            FVB[i] += ft[i]
-            FWB[i] += t_[i] + tt[i]
-        FWA += e2[0] * ft[1] - e2[1] * ft[0] + tt[2]
-        # internal forces: actuation, coupling stiffness, MOSA2 drive
-        ftm, ttm = ext['f_tm'], ext['t_tm']
-        kp, ka = self._kpl, self._kal
-        pos = (r1x, r1y, r1z, f1x, f1y, f1z, r2x, r2y, r2z, f2x, f2y, f2z)
-        for i in range(3):
-            f[i] += ftm[0][i] - mt * kp[i] * pos[i]
-            f[3 + i] += ttm[0][i] - jt * ka[i] * pos[3 + i]
-            f[6 + i] += ftm[1][i] - mt * kp[i] * pos[6 + i]
-            f[9 + i] += ttm[1][i] - jt * ka[i] * pos[9 + i]
-        f[12:15] = FVB
-        f[15:18] = FWB
-        f[18] = FWA + ext['t_mosa2']
-        return np.array(f)
-
-    def _deriv(self, x1, x2, minv, ext):
-        """(dx1, dx2) at (x1, x2): the compiled form (:mod:`plant_jit`)."""
+    def derivatives(self, x1, x2, minv, ext):
+        """(dx1, dx2) at (x1, x2) for the generalised forces ``ext`` (f_b, t_b, f_tm, t_tm,
+        t_mosa2) with the inverse mass matrix ``minv`` (None: computed at x1): the plant's
+        equations for a model (the estimator's) as well as for the truth."""
         if minv is None:
             minv = plant_jit.inverse(self.mass_matrix(x1))
         return plant_jit.deriv(np.ascontiguousarray(x1, dtype=float),
@@ -593,22 +395,6 @@ class Plant:
         e[18] = ext['t_mosa2']
         return e
 
-    def _deriv_python(self, x1, x2, minv, ext):
-        """The Python form of :meth:`_deriv` (reference for tests)."""
-        if minv is None:                      # configuration moving fast: M at this stage
-            minv = np.linalg.inv(self.mass_matrix_reference(x1))
-        acc = minv @ self._rhs(x1, x2, ext)
-        d1 = np.empty(N_POS)
-        d1[:12] = x2[:12]
-        d1[DELTA] = Q.dcm(x1[QUAT]) @ x2[VB]
-        qw, qx, qy, qz = x1[QUAT].tolist()
-        wx, wy, wz = x2[WB].tolist()
-        d1[QUAT] = (0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
-                    0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx))
-        d1[ALPHA] = x2[WA]
-        return d1, acc
-
-    # ------------------------------------------------------------------ actuators
     def check_command(self, cmd: Command) -> None:
         """Raise CommandError if a value is not finite or outside an actuator's range."""
         # fast path: every value in one vector, every limit in one comparison (NaN fails
@@ -732,7 +518,7 @@ class Plant:
         # (alpha moves by |alpha_dot| dt + |t_mosa2| dt^2 / J, about, within the step)
         moving = abs(x2[WA]) * dt + abs(t_m) * dt * dt / self._j_pivot > 1e-8 or \
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
-        minv = self._eye19 if moving else self._minv()
+        minv = self._eye19 if moving else self.inverse_mass_matrix(self.x1)
         x1, x2 = plant_jit.rk4(x1, x2, self._ext(ext), self._cp, dt, minv, moving)
         if not math.isfinite(float(x1.sum()) + float(x2.sum())) and \
                 not (np.isfinite(x1).all() and np.isfinite(x2).all()):
@@ -743,15 +529,15 @@ class Plant:
         self.last = {'f_srp_b_n': f_srp, 't_srp_b_nm': t_srp, 'f_thr_b_n': f_thr, 't_thr_b_nm': t_thr}
         self.t_s += dt
 
-    def _minv(self) -> np.ndarray:
-        """Inverse inertia matrix, recomputed when alpha moved by more than 1e-8 rad or a TM
-        offset by more than 1e-7 m since it was last computed (it depends on them only, and
-        changes by those amounts relative to ~1e-8 and ~3e-7 of its coupling terms)."""
-        a = float(self.x1[ALPHA])
-        r = self.x1[[0, 1, 2, 6, 7, 8]]
+    def inverse_mass_matrix(self, x1) -> np.ndarray:
+        """M(x1)^-1, recomputed when alpha moved by more than 1e-8 rad or a TM offset by more
+        than 1e-7 m since it was last computed (it depends on them only, and changes by those
+        amounts relative to ~1e-8 and ~3e-7 of its coupling terms)."""
+        a = float(x1[ALPHA])
+        r = x1[[0, 1, 2, 6, 7, 8]]
         c = self._m_cache
         if c is None or abs(a - c[0]) > 1e-8 or np.max(np.abs(r - c[1])) > 1e-7:
-            self._m_cache = c = (a, r.copy(), plant_jit.inverse(self.mass_matrix(self.x1)))
+            self._m_cache = c = (a, r.copy(), plant_jit.inverse(self.mass_matrix(x1)))
         return c[2]
 
     # ------------------------------------------------------------------ outputs

@@ -1,5 +1,5 @@
 """Compiled (numba) form of the plant's equations of motion: the same arithmetic as
-:meth:`gw_dynamics.models.plant.core.Plant._rhs_reference` / ``mass_matrix`` / the RK4 step, on flat
+the readable reference forms in gw_dynamics/test/plant_reference.py (``rhs_reference``, ``mass_matrix_reference``) and the RK4 step, on flat
 arrays, ~50x faster than the Python version (tests compare them to ~1e-15 relative).
 
 Why numba: the plant, the estimator's model (the MEKF propagates with the same equations)
