@@ -76,9 +76,8 @@ class NavigationModule(Module):
         for name, n in self.est.absent.items():
             self.counters[f'absent_{name}'] = n
         self.counters['attitude_reinits'] = self.est.reinits
-        qr = ref['q'].tolist()
         paa = ref['paa']
-        m = {'step': k, 'estimator': self.est.code, 'q_bi_ref': (qr[1], qr[2], qr[3], qr[0]),
+        m = {'step': k, 'estimator': self.est.code, 'q_bi_ref': Q.to_xyzw(ref['q']),
              'omega_b_radps_ref': ref['omega_b'], 'alpha_mosa2_ref_rad': ref['alpha'],
              'paa_rad': (paa[0][0], paa[1][0]), 'paa_inplane_rad': (paa[0][1], paa[1][1]),
              'paa_outplane_rad': (paa[0][2], paa[1][2]), 'laser_cmd': (True, True)}
@@ -95,10 +94,9 @@ class NavigationModule(Module):
             for sh in self.shapers:
                 sh.advance()
         if e is not None:
-            w, x, y, z = np.asarray(e.q, dtype=float).tolist()
             tx, tv = e.tm_x, e.tm_v
             err, a_err, source = self.pointing_error(frame, ref, e)
-            m.update({'q_bi_est': (x, y, z, w), 'omega_b_radps_est': e.omega,
+            m.update({'q_bi_est': Q.to_xyzw(e.q), 'omega_b_radps_est': e.omega,
                       'alpha_mosa2_rad_est': e.alpha, 'omega_mosa2_radps_est': e.omega_alpha,
                       'tm_est': [(tx[0:3], tx[3:6], tv[0:3], tv[3:6]),
                                  (tx[6:9], tx[9:12], tv[6:9], tv[9:12])],

@@ -16,7 +16,7 @@ from gw_dynamics.models.link import core as link
 from gw_dynamics.models.orbits import core as orb
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import load_node_params
-from gw_navigation import paa as P
+from gw_navigation import paa as PAA
 from navkit import bisect, boost, unit
 
 CONFIG = Path(__file__).resolve().parents[2] / 'gw_dynamics' / 'config' / 'orbits.yaml'
@@ -42,7 +42,7 @@ def eph_year():
 @pytest.fixture(scope='module')
 def year(eph_year):
     t = np.arange(0.0, YEAR_S + 1.0, 3600.0)
-    return (P.constellation_paa(eph_year, t, 'sc'), P.constellation_paa(eph_year, t, 'inertial'))
+    return (PAA.constellation_paa(eph_year, t, 'sc'), PAA.constellation_paa(eph_year, t, 'inertial'))
 
 
 # ----------------------------------------------------------------------------- references
@@ -116,20 +116,20 @@ def test_aberration_is_the_exact_lorentz_transformation():
         for _ in range(20):
             k = unit(RNG.normal(size=3))
             v = unit(RNG.normal(size=3)) * speed
-            np.testing.assert_allclose(P.aberrate(k, v), boost(k, v), atol=2e-15)
+            np.testing.assert_allclose(PAA.aberrate(k, v), boost(k, v), atol=2e-15)
     # at 30 km/s it agrees with the first-order formula of gw_dynamics.models.link.core to O(beta^2)
     k = unit(RNG.normal(size=3))
     v = unit(RNG.normal(size=3)) * 3.0e4
-    d = np.linalg.norm(P.aberrate(k, v) - link.aberrate(k, v))
+    d = np.linalg.norm(PAA.aberrate(k, v) - link.aberrate(k, v))
     assert 1e-11 < d < 2e-8
     # vectorised, and the identity at rest
     ks = np.stack([unit(RNG.normal(size=3)) for _ in range(5)])
-    np.testing.assert_allclose(P.aberrate(ks, np.zeros(3)), ks, atol=1e-16)
+    np.testing.assert_allclose(PAA.aberrate(ks, np.zeros(3)), ks, atol=1e-16)
     # the apparent source of an incoming photon moves towards the velocity, the rest-frame
     # emission direction away from it
     n = np.array([1.0, 0.0, 0.0])
     v = np.array([0.0, 3.0e4, 0.0])
-    n_lr, n_ls = P.to_rest_frame(n, n, v)
+    n_lr, n_ls = PAA.to_rest_frame(n, n, v)
     assert n_lr[1] == pytest.approx(1e-4, rel=1e-3) and n_ls[1] == pytest.approx(-1e-4, rel=1e-3)
 
 
@@ -138,19 +138,19 @@ def test_decomposition_of_synthetic_vectors():
     # known answers in a fixed frame
     x, y, z = np.eye(3)
     eps = 2.0e-6
-    paa, ip, op = P.decompose(x, np.array([math.cos(eps), math.sin(eps), 0.0]), z)
+    paa, ip, op = PAA.decompose(x, np.array([math.cos(eps), math.sin(eps), 0.0]), z)
     assert (paa, ip, op) == pytest.approx((eps, eps, 0.0), rel=1e-12, abs=1e-20)
-    paa, ip, op = P.decompose(x, np.array([math.cos(eps), 0.0, math.sin(eps)]), z)
+    paa, ip, op = PAA.decompose(x, np.array([math.cos(eps), 0.0, math.sin(eps)]), z)
     assert (paa, ip, op) == pytest.approx((eps, 0.0, eps), rel=1e-12, abs=1e-20)
-    paa, ip, op = P.decompose(x, np.array([math.cos(eps), -math.sin(eps), 0.0]), z)
+    paa, ip, op = PAA.decompose(x, np.array([math.cos(eps), -math.sin(eps), 0.0]), z)
     assert ip == pytest.approx(-eps, rel=1e-12)
-    paa, ip, op = P.decompose(x, np.array([math.cos(eps), 0.0, -math.sin(eps)]), z)
+    paa, ip, op = PAA.decompose(x, np.array([math.cos(eps), 0.0, -math.sin(eps)]), z)
     assert op == pytest.approx(-eps, rel=1e-12)
     # the plane normal is z_b of eq 12: bench 1 at +30 deg, bench 2 at -30 deg about it
     v1 = G.r_b_t(1) @ x
     v2 = G.r_b_t(2) @ x
-    np.testing.assert_allclose(P.plane_normal(v1, v2), z, atol=1e-15)
-    np.testing.assert_allclose(P.plane_normal(v1, v2), G.desired_frame(v1, v2)[:, 2], atol=1e-15)
+    np.testing.assert_allclose(PAA.plane_normal(v1, v2), z, atol=1e-15)
+    np.testing.assert_allclose(PAA.plane_normal(v1, v2), G.desired_frame(v1, v2)[:, 2], atol=1e-15)
     # random frames, angles from 1e-7 rad to 0.5 rad, vectorised
     n = 400
     ez = np.stack([unit(RNG.normal(size=3)) for _ in range(n)])
@@ -161,7 +161,7 @@ def test_decomposition_of_synthetic_vectors():
     op_true = mag[1] * RNG.choice([-1, 1], n)
     ls = (np.cos(op_true) * np.cos(ip_true))[:, None] * ex + \
         (np.cos(op_true) * np.sin(ip_true))[:, None] * ey + np.sin(op_true)[:, None] * ez
-    paa, ip, op = P.decompose(ex, ls, ez)
+    paa, ip, op = PAA.decompose(ex, ls, ez)
     np.testing.assert_allclose(ip, ip_true, rtol=1e-9, atol=1e-16)
     np.testing.assert_allclose(op, op_true, rtol=1e-9, atol=1e-16)
     # recombination: cos PAA = cos ip cos op, i.e. sin^2 PAA = sin^2 ip + sin^2 op - sin^2 ip sin^2 op
@@ -177,9 +177,9 @@ def test_decomposition_of_synthetic_vectors():
 
 
 def test_outward_convention_flips_bench_2_only():
-    assert P.inplane_outward(1, 2e-6) == 2e-6 and P.inplane_outward(2, 2e-6) == -2e-6
+    assert PAA.inplane_outward(1, 2e-6) == 2e-6 and PAA.inplane_outward(2, 2e-6) == -2e-6
     with pytest.raises(ValueError):
-        P.inplane_outward(3, 1.0)
+        PAA.inplane_outward(3, 1.0)
 
 
 # ----------------------------------------------------------------------------- ephemeris
@@ -189,13 +189,13 @@ def test_against_bisection_on_the_ephemeris():
     t_mid = 200.0 * 86400.0
     eph = orb.Ephemeris.compute(config(True), t_mid - 2000.0, t_mid + 2000.0)
     times = t_mid + np.array([-1500.0, -7.3, 0.0, 911.25, 1500.0])
-    for frame in P.FRAMES:
-        res = P.constellation_paa(eph, times, frame)
+    for frame in PAA.FRAMES:
+        res = PAA.constellation_paa(eph, times, frame)
         for k, t in enumerate(times):
             for sc in range(3):
                 ref = reference_bench(eph.pos, eph.vel, sc, float(t), frame)
                 for b in (1, 2):
-                    row = P.BENCHES.index((sc, b))
+                    row = PAA.BENCHES.index((sc, b))
                     paa, ip_abs, op_abs, ip, op = ref[b]
                     assert res.paa_rad[row, k] == pytest.approx(paa, abs=1e-13)
                     assert res.inplane_rad[row, k] == pytest.approx(ip, abs=1e-13)
@@ -216,12 +216,12 @@ def test_against_independent_two_body_orbits():
     def vel(k, t):
         return props[k][1](t)
     times = np.array([0.0, 1.3 * 86400.0, 3.0 * 86400.0])
-    res = P.constellation_paa(eph, times)
+    res = PAA.constellation_paa(eph, times)
     for k, t in enumerate(times):
         for sc in range(3):
             ref = reference_bench(pos, vel, sc, float(t))
             for b in (1, 2):
-                row = P.BENCHES.index((sc, b))
+                row = PAA.BENCHES.index((sc, b))
                 assert res.paa_rad[row, k] == pytest.approx(ref[b][0], abs=1e-11)
                 assert res.inplane_rad[row, k] == pytest.approx(ref[b][3], abs=1e-11)
                 assert res.outplane_rad[row, k] == pytest.approx(ref[b][4], abs=1e-11)
@@ -229,7 +229,7 @@ def test_against_independent_two_body_orbits():
 
 
 def test_result_layout_and_scalar_time(eph_year):
-    r = P.constellation_paa(eph_year, 1000.0, keep_vectors=True)
+    r = PAA.constellation_paa(eph_year, 1000.0, keep_vectors=True)
     assert r.names == ['A1', 'A2', 'B1', 'B2', 'C1', 'C2']
     assert r.remotes == ['B', 'C', 'C', 'A', 'A', 'B']
     assert r.paa_rad.shape == (6, 1) and r.n_lr.shape == (6, 1, 3) and r.e_z.shape == (3, 1, 3)
@@ -242,9 +242,9 @@ def test_result_layout_and_scalar_time(eph_year):
     for i in range(3):
         assert r.e_z[i, 0] @ n == pytest.approx(-1.0, abs=1e-9)
     with pytest.raises(ValueError):
-        P.constellation_paa(eph_year, 1000.0, frame='barycentric')
+        PAA.constellation_paa(eph_year, 1000.0, frame='barycentric')
     with pytest.raises(orb.EphemerisRangeError):
-        P.constellation_paa(eph_year, -55.0)          # the incident beam left before the span
+        PAA.constellation_paa(eph_year, -55.0)          # the incident beam left before the span
 
 
 def test_link_ends_over_a_year(year):
@@ -257,7 +257,7 @@ def test_link_ends_over_a_year(year):
         assert np.max(np.abs(ia - ib)) < 1e-12, name
         ba, bb = sc.benches[ra][1], sc.benches[rb][1]
         assert {ba, bb} == {1, 2}
-        assert np.max(np.abs(P.inplane_outward(ba, ia) + P.inplane_outward(bb, ib))) < 1e-12
+        assert np.max(np.abs(PAA.inplane_outward(ba, ia) + PAA.inplane_outward(bb, ib))) < 1e-12
         assert np.max(np.abs(sc.outplane_rad[ra] + sc.outplane_rad[rb])) < 1e-12, name
         # heliocentric frame: in-plane nearly opposite (to the ~2-4 urad rest-frame part) but
         # ~200 urad large
@@ -283,7 +283,7 @@ def test_rest_frame_matches_the_link_model(eph_year):
     tolerance), and the PAA from link's first-order directions matches to 5e-12 rad (the
     second-order terms are common to both directions)."""
     t = np.array([0.0, 1e6, 2e7])
-    r = P.constellation_paa(eph_year, t, 'sc', keep_vectors=True)
+    r = PAA.constellation_paa(eph_year, t, 'sc', keep_vectors=True)
     for row, (i, b) in enumerate(r.benches):
         j = G.remote_of(i, b)
         for k, tk in enumerate(t):
@@ -309,13 +309,13 @@ def test_paam_helpers_match_geometry_paam_rotation():
     for _ in range(50):
         a, e = RNG.uniform(-0.5, 0.5, size=2)
         d = G.paam_rotation(a, e) @ x
-        np.testing.assert_allclose(P.paam_emitted_direction(a, e), d, atol=1e-16)
-        assert P.paam_angles_for_direction(d) == pytest.approx((a, e), abs=1e-15)
-        assert P.paam_angles_for_direction(3.0 * d) == pytest.approx((a, e), abs=1e-15)
+        np.testing.assert_allclose(PAA.paam_emitted_direction(a, e), d, atol=1e-16)
+        assert PAA.paam_angles_for_direction(d) == pytest.approx((a, e), abs=1e-15)
+        assert PAA.paam_angles_for_direction(3.0 * d) == pytest.approx((a, e), abs=1e-15)
     # positive out-of-plane tilts towards +z_T, positive in-plane turns towards +y_T
     assert (G.paam_rotation(0.0, 1e-6) @ x)[2] > 0 and (G.paam_rotation(1e-6, 0.0) @ x)[1] > 0
     ip, op = np.array([1e-6, -2e-6]), np.array([3e-6, 0.0])
-    pin, pout = P.paam_angles(ip, op)
+    pin, pout = PAA.paam_angles(ip, op)
     np.testing.assert_array_equal(pin, ip)
     np.testing.assert_array_equal(pout, op)
 
@@ -326,9 +326,9 @@ def test_paam_command_turns_the_incident_direction_onto_n_ls(year, eph_year):
     is n_ls, the unrotated axis is n_lr. Tolerance 1e-13 rad on 2-4 urad angles."""
     sc_year, _ = year
     for tk in (0.0, 90.0 * 86400.0, 300.0 * 86400.0 + 1234.5):
-        r = P.constellation_paa(eph_year, tk, keep_vectors=True)
+        r = PAA.constellation_paa(eph_year, tk, keep_vectors=True)
         for i in range(3):
-            rows = {b: P.BENCHES.index((i, b)) for b in (1, 2)}
+            rows = {b: PAA.BENCHES.index((i, b)) for b in (1, 2)}
             q, alpha = G.desired_attitude(r.n_lr[rows[1], 0], r.n_lr[rows[2], 0])
             r_ib = Q.dcm(q)
             np.testing.assert_allclose(r_ib[:, 2], r.e_z[i, 0], atol=1e-14)     # z_b = e_z
@@ -338,13 +338,13 @@ def test_paam_command_turns_the_incident_direction_onto_n_ls(year, eph_year):
                 assert np.linalg.norm(axis - n_lr) < 1e-13
                 lam, eta, _ = G.aoa_of_direction(n_lr, q, b, alpha)
                 assert abs(lam) < 1e-13 and abs(eta) < 1e-13
-                pin, pout = P.paam_angles(r.inplane_rad[row, 0], r.outplane_rad[row, 0])
+                pin, pout = PAA.paam_angles(r.inplane_rad[row, 0], r.outplane_rad[row, 0])
                 k_i = r_ib @ G.emission_direction_b(b, alpha, float(pin), float(pout))
                 assert np.linalg.norm(k_i - n_ls) < 1e-13
                 # the MOSA frame of the module is the one of geometry for this attitude
                 r_it = r_ib @ G.r_b_t(b, alpha)
-                np.testing.assert_allclose(P.mosa_frame(n_lr, r.e_z[i, 0]), r_it, atol=1e-13)
+                np.testing.assert_allclose(PAA.mosa_frame(n_lr, r.e_z[i, 0]), r_it, atol=1e-13)
                 # general MOSA frame: the angles recover the direction's azimuth/elevation
-                a2, e2 = P.paam_angles_for_direction(r_it.T @ n_ls)
+                a2, e2 = PAA.paam_angles_for_direction(r_it.T @ n_ls)
                 assert float(a2) == pytest.approx(float(pin), abs=1e-13)
                 assert float(e2) == pytest.approx(float(pout), abs=1e-13)

@@ -21,14 +21,12 @@ from scipy import signal, stats
 
 from gw_dynamics.bag.shards import bag_types, read_bag
 from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.framework.constants import ARM_NAMES
+from gw_dynamics.framework.module import quat
 
 from gw_navigation.estimators import ESTIMATORS, make_estimator
 
 AXES = ('x', 'y', 'z')
-
-
-def _q(rec):
-    return np.array([rec['w'], rec['x'], rec['y'], rec['z']], dtype=float)
 
 
 def load_topics(bag: Path, topics: list[str]) -> dict[str, list]:
@@ -85,12 +83,12 @@ def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None =
     tr, fr, nv = (d[t][:n] for t in topics)
     return Series(
         t_s=np.array([int(r['step']) for r in tr]) * step_s,
-        q_true=np.array([_q(r['q_bi']) for r in tr]),
-        q_meas=np.array([_q(r['star_tracker']['q_bi_meas']) for r in fr]),
+        q_true=np.array([quat(r['q_bi']) for r in tr]),
+        q_meas=np.array([quat(r['star_tracker']['q_bi_meas']) for r in fr]),
         st_valid=np.array([bool(r['star_tracker']['valid']) for r in fr]),
-        q_est=np.array([_q(r['q_bi_est']) for r in nv]),
+        q_est=np.array([quat(r['q_bi_est']) for r in nv]),
         est_valid=np.array([bool(r['valid']) for r in nv]),
-        q_ref=np.array([_q(r['q_bi_ref']) for r in nv]),
+        q_ref=np.array([quat(r['q_bi_ref']) for r in nv]),
         p_att=np.array([np.asarray(r['p_att_rad2']).reshape(3, 3) for r in nv]),
         alpha_true=np.array([float(r['alpha_mosa2_rad']) for r in tr]),
         alpha_ref=np.array([float(r['alpha_mosa2_ref_rad']) for r in nv]),
@@ -222,7 +220,7 @@ def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None,
         for k in range(n):
             cmd = cmds[k - 1] if 0 < k <= len(cmds) else None
             e = est.step(k, frames[k], cmd, eph.pos(isc, k * dt), log,
-                         _q(navs[k]['q_bi_ref']))
+                         quat(navs[k]['q_bi_ref']))
             log.clear()
             if e is not None:
                 q[k], ok[k] = e.q, True
@@ -264,10 +262,10 @@ def companion_loop(files: list[Path], estimator: str, spacecraft: list[str], set
             return
         sc = parts[1][3:]
         if topic.endswith('/plant/truth'):
-            q_t[sc].append(_q(arr[0]['q_bi']))
+            q_t[sc].append(quat(arr[0]['q_bi']))
             a_t[sc].append(float(arr[0]['alpha_mosa2_rad']))
         elif topic.endswith('/navigation/solution'):
-            q_r[sc].append(_q(arr[0]['q_bi_ref']))
+            q_r[sc].append(quat(arr[0]['q_bi_ref']))
             a_e[sc].append(float(arr[0]['alpha_mosa2_ref_rad']))
     res = k.run_loop(None, rec)
     dt = k.run.clock.dt_s
@@ -292,7 +290,6 @@ def companion_loop(files: list[Path], estimator: str, spacecraft: list[str], set
 
 ACQ_STATES = ('IDLE', 'PRE_POINTING', 'SCANNING', 'STARING', 'CCD_ALIGN', 'ROUGH', 'FINE',
               'TRACKING', 'FAILED')
-ARMS = ('A-B', 'B-C', 'C-A')
 
 
 def _s(x) -> str:
@@ -332,7 +329,7 @@ def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float 
             last_step = max(last_step, int(fr[-1]['step']))
     n_tail = max(1, int(round(tail_s / step_s)))
     out = {}
-    for arm in ARMS:
+    for arm in ARM_NAMES:
         mine = {k: v for k, v in ends.items() if k[0] == arm}
         if not mine:
             continue

@@ -34,9 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from gw_dynamics.framework.constants import spacecraft_list
+from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import parse_override
 
-from gw_navigation.evaluation.analysis import (AXES, BASELINES, ESTIMATOR_NAMES, Series, _q, baseline_metrics,
+from gw_navigation.evaluation.analysis import (AXES, BASELINES, ESTIMATOR_NAMES, Series, baseline_metrics,
                        spacecraft_metrics)
 
 DEFAULT_SEEDS = 20
@@ -72,12 +73,12 @@ class SeriesRecorder:
         leaf = f'{parts[2]}/{parts[3]}'
         r = arr[0]
         if leaf == 'plant/truth':
-            d['truth'].append((int(r['step']), _q(r['q_bi']), float(r['alpha_mosa2_rad'])))
+            d['truth'].append((int(r['step']), quat(r['q_bi']), float(r['alpha_mosa2_rad'])))
         elif leaf == 'sensors/frame':
             st = r['star_tracker']
-            d['frame'].append((_q(st['q_bi_meas']), bool(st['valid'])))
+            d['frame'].append((quat(st['q_bi_meas']), bool(st['valid'])))
         elif leaf == 'navigation/solution':
-            d['nav'].append((_q(r['q_bi_est']), bool(r['valid']), _q(r['q_bi_ref']),
+            d['nav'].append((quat(r['q_bi_est']), bool(r['valid']), quat(r['q_bi_ref']),
                              np.asarray(r['p_att_rad2'], dtype=float).reshape(3, 3).copy(),
                              float(r['alpha_mosa2_ref_rad']), int(r['estimator'])))
 
@@ -143,7 +144,7 @@ class ShadowEstimators:
             r = arr[0]
             k = int(r['step'])
             r_i = self.eph[sc].pos(self.isc[sc], k * self.dt)
-            q_ref = _q(r['q_bi_ref'])
+            q_ref = quat(r['q_bi_ref'])
             for n, est in self.est[sc].items():
                 e = est.step(k, self.frame[sc], self.cmd[sc], r_i, self._log, q_ref)
                 self._log.clear()

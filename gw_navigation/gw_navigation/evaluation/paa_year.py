@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 from gw_dynamics.models.orbits import core as orb  # noqa: E402
 from gw_dynamics.framework.params import ConfigError, load_node_params  # noqa: E402
 
-from gw_navigation import paa as P  # noqa: E402
+from gw_navigation import paa as PAA  # noqa: E402
 
 CSV_COLUMNS = ('t_s', 'bench', 'remote', 'paa_rad', 'paa_inplane_rad', 'paa_outplane_rad',
                'light_time_s', 'arm_m')
@@ -79,7 +79,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='sample spacing in seconds (default 3600)')
     ap.add_argument('--params-file', action='append', default=[], type=Path, metavar='FILE',
                     help='extra params file(s), loaded after the package config files (may repeat)')
-    ap.add_argument('--frame', choices=P.FRAMES, default='sc',
+    ap.add_argument('--frame', choices=PAA.FRAMES, default='sc',
                     help='sc: spacecraft rest frame, with aberration (default, what the PAAM '
                     'corrects); inertial: heliocentric directions')
     ap.add_argument('--no-cache', action='store_true',
@@ -115,7 +115,7 @@ def _summary(x: np.ndarray) -> dict:
             'pp': float(np.ptp(x))}
 
 
-def bench_stats(res: P.ConstellationPaa) -> dict:
+def bench_stats(res: PAA.ConstellationPaa) -> dict:
     out = {}
     for row, name in enumerate(res.names):
         out[name] = {
@@ -124,14 +124,14 @@ def bench_stats(res: P.ConstellationPaa) -> dict:
             'paa_inplane_rad': _summary(res.inplane_rad[row]),
             'paa_outplane_rad': _summary(res.outplane_rad[row]),
             'paa_inplane_outward_rad': _summary(
-                P.inplane_outward(res.benches[row][1], res.inplane_rad[row])),
+                PAA.inplane_outward(res.benches[row][1], res.inplane_rad[row])),
             'light_time_s': _summary(res.light_time_lr_s[row]),
             'arm_m': _summary(res.arm_m[row]),
         }
     return out
 
 
-def link_stats(res: P.ConstellationPaa) -> list[dict]:
+def link_stats(res: PAA.ConstellationPaa) -> list[dict]:
     """Same-time comparison of the two ends of each link."""
     out = []
     for link, ra, rb in res.link_ends():
@@ -143,7 +143,7 @@ def link_stats(res: P.ConstellationPaa) -> list[dict]:
             'inplane_max_abs_sum_rad': float(np.max(np.abs(ia + ib))),
             'inplane_max_abs_magnitude_diff_rad': float(np.max(np.abs(np.abs(ia) - np.abs(ib)))),
             'inplane_outward_max_abs_sum_rad': float(np.max(np.abs(
-                P.inplane_outward(res.benches[ra][1], ia) + P.inplane_outward(res.benches[rb][1], ib)))),
+                PAA.inplane_outward(res.benches[ra][1], ia) + PAA.inplane_outward(res.benches[rb][1], ib)))),
             'outplane_max_abs_sum_rad': float(np.max(np.abs(oa + ob))),
             'outplane_max_abs_diff_rad': float(np.max(np.abs(oa - ob))),
             'inplane_same_sign_fraction': float(np.mean(np.sign(ia) == np.sign(ib))),
@@ -162,7 +162,7 @@ def predictions(config: orb.OrbitConfig) -> dict:
             'inertial_inplane_pp_rad': 4.0 * math.sqrt(orb.GM_SUN_M3PS2 / orb.SEMI_MAJOR_AXIS_M) / orb.C_MPS}
 
 
-def frame_digest(res: P.ConstellationPaa) -> dict:
+def frame_digest(res: PAA.ConstellationPaa) -> dict:
     """Compact per-bench summary (for the frame not written to the CSV)."""
     return {name: {'paa_max_rad': float(res.paa_rad[r].max()),
                    'inplane_mean_rad': float(res.inplane_rad[r].mean()),
@@ -172,7 +172,7 @@ def frame_digest(res: P.ConstellationPaa) -> dict:
             for r, name in enumerate(res.names)}
 
 
-def build_stats(res: P.ConstellationPaa, other: P.ConstellationPaa, config: orb.OrbitConfig,
+def build_stats(res: PAA.ConstellationPaa, other: PAA.ConstellationPaa, config: orb.OrbitConfig,
                 files: list[Path], step_s: float, span_s: float) -> dict:
     y, m, d, fd = _jd2cal(config.epoch_tdb_jd)
     return {
@@ -208,7 +208,7 @@ def _jd2cal(jd: float):
 
 
 # ----------------------------------------------------------------------------- outputs
-def write_csv(path: Path, res: P.ConstellationPaa) -> None:
+def write_csv(path: Path, res: PAA.ConstellationPaa) -> None:
     names, remotes = res.names, res.remotes
     fmt = '%.3f,%s,%s,%.10e,%.10e,%.10e,%.12f,%.3f\n'
     lines = [','.join(CSV_COLUMNS) + '\n']
@@ -223,7 +223,7 @@ def write_csv(path: Path, res: P.ConstellationPaa) -> None:
     path.write_text(''.join(lines))
 
 
-def plot(path: Path, res: P.ConstellationPaa, stats: dict) -> None:
+def plot(path: Path, res: PAA.ConstellationPaa, stats: dict) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -440,8 +440,8 @@ def run(args: argparse.Namespace) -> dict:
            else orb.Ephemeris.load_or_compute(config, t0, t1))
     t_c = time.perf_counter()
     timings['ephemeris' + (' (cache)' if eph.from_cache else '')] = t_c - t_b
-    res = P.constellation_paa(eph, t_s, args.frame)
-    other = P.constellation_paa(eph, t_s, 'inertial' if args.frame == 'sc' else 'sc')
+    res = PAA.constellation_paa(eph, t_s, args.frame)
+    other = PAA.constellation_paa(eph, t_s, 'inertial' if args.frame == 'sc' else 'sc')
     t_d = time.perf_counter()
     timings['paa (both frames)'] = t_d - t_c
     out = args.out
