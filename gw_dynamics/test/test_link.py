@@ -364,6 +364,7 @@ def link_run(eph):
     clocks = []
     for k in range(N_STEPS):
         t = k * DT
+        ins = {}
         for e in range(3):
             arr = codec.template('')
             m = arr[0]
@@ -382,8 +383,10 @@ def link_run(eph):
                 o['r_i_m'], o['v_i_mps'], o['k_i'] = r_e, v_e, k_i
                 o['power_w'] = 2.0
                 o['laser_on'] = not (e == 0 and b == 1) or LASER_WINDOW[0] <= k < LASER_WINDOW[1]
-            assert mod.add_emission(e, k, m)
-        for name, arr in mod.produce():
+            ins[f'truth_{"abc"[e]}'] = m
+        produced = [(name, arr) for name, arrs in mod.step(k, ins).items() for arr in arrs]
+        assert mod.counters.get('rejected_emissions', 0) == 0
+        for name, arr in produced:
             if name == 'clock':
                 clocks.append(arr[0]['clock'].copy())
                 continue
@@ -391,7 +394,7 @@ def link_run(eph):
             step = int(arr[0]['step'])
             assert step not in beams[r]
             beams[r][step] = arr[0].copy()
-        # the kernel consumes the beams of step k right after this produce()
+        # the kernel consumes the beams of step k right after this step()
         for r in range(3):
             assert k in beams[r], (r, k)
         assert len(clocks) == k + 1
@@ -513,9 +516,11 @@ def test_link_module_rejects_out_of_order_emissions(eph):
     p = params({'sim.duration_s': 2.0})
     mod = LinkModule(p, None, RunInfo(p), ephemeris=eph)
     rec = codec_for('gw_msgs/SpacecraftTruth').template('')[0]
-    assert not mod.add_emission(0, 1, rec)           # step 0 missing
-    assert mod.add_emission(0, 0, rec)
-    assert not mod.add_emission(0, 0, rec)           # repeated
-    assert mod.counters['rejected_emissions'] == 2
+    assert mod.step(1, {'truth_a': rec}) == {}       # step 0 missing
+    assert mod.counters['rejected_emissions'] == 1
     # nothing of step 0 can be produced before every spacecraft emitted it (clock waits)
-    assert [n for n, _ in mod.produce()] == []
+    assert mod.step(0, {'truth_a': rec}) == {}
+    assert mod.counters['rejected_emissions'] == 1
+    assert mod.step(0, {'truth_a': rec}) == {}       # repeated
+    assert mod.counters['rejected_emissions'] == 2
+    assert mod.waiting_for()[0] == ('truth_b', 0)

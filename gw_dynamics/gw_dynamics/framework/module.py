@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from gw_dynamics.framework import params as P
+from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework.simtime import StepClock
 
@@ -29,6 +30,7 @@ class Port:
     offset: int = 0      # inputs: step k needs the message of step k + offset (none if < 0)
     frame_id: str = ''   # outputs: header frame
     event: bool = False  # outputs: published on events only (transient local, no subscriber needed)
+    required: bool = True  # outputs: the node reports READY only once something subscribes
 
 
 class RunInfo:
@@ -54,10 +56,19 @@ class RunInfo:
 
 
 class Module:
-    """Base class: subclasses set ROLE, INPUTS, OUTPUTS and implement :meth:`step`."""
+    """Base class: subclasses set ROLE, INPUTS, OUTPUTS and implement :meth:`step`.
+
+    Two kinds of module share this contract. A *lockstep* module (``LOCKSTEP = True``: plant,
+    sensors, navigation, DFACS) is stepped once per step k with every input of step k
+    (``inputs[port] = record``, or None for an offset input before the run's start). A
+    *streaming* module (``LOCKSTEP = False``: the link delay) is stepped with whatever inputs
+    have arrived for step k, one port or several (``step(k, {'truth_a': rec})``), and returns
+    every output it can now compute, of any step (each record names its step); it tells how
+    far it got through :meth:`finished`, :meth:`watermark_step` and :meth:`waiting_for`."""
 
     ROLE = 'module'
     TIME_MASTER = False
+    LOCKSTEP = True
     INPUTS: tuple[Port, ...] = ()
     OUTPUTS: tuple[Port, ...] = ()
 
@@ -111,7 +122,33 @@ class Module:
         return {}
 
     def step(self, k: int, inputs: dict) -> dict:
-        """Outputs of step k: port name -> record array, or a list of them (events)."""
+        """Outputs of step k: port name -> record array, or a list of them (events; a
+        streaming module's outputs of several steps)."""
+        raise NotImplementedError
+
+    def inputs(self) -> tuple[Port, ...]:
+        """The input ports this instance uses (all of INPUTS unless it says otherwise)."""
+        return self.INPUTS
+
+    def outputs(self) -> tuple[Port, ...]:
+        """The output ports this instance uses."""
+        return self.OUTPUTS
+
+    def stamp_ns(self, port: str, arr) -> int:
+        """The header stamp of an output record: its step's time."""
+        return self.clock.t_ns(int(arr[0]['step']))
+
+    # streaming modules (LOCKSTEP = False) only
+    def finished(self) -> bool:
+        """Every output of every step produced."""
+        raise NotImplementedError
+
+    def watermark_step(self) -> int:
+        """No later output will be of a step before this one."""
+        raise NotImplementedError
+
+    def waiting_for(self) -> list[tuple[str, int]]:
+        """(input port, step) the next outputs wait for (for the watchdog)."""
         raise NotImplementedError
 
 
@@ -131,13 +168,13 @@ def null_step(module: Module, k: int) -> dict:
 
 
 def quat(rec):
-    """geometry_msgs/Quaternion record -> [w, x, y, z]."""
-    import numpy as np
-    return np.array([rec['w'], rec['x'], rec['y'], rec['z']], dtype=float)
+    """geometry_msgs/Quaternion record (x, y, z, w) -> [w, x, y, z]."""
+    return Q.from_xyzw(rec['x'], rec['y'], rec['z'], rec['w'])
 
 
 def set_quat(rec, q) -> None:
-    rec['x'], rec['y'], rec['z'], rec['w'] = float(q[1]), float(q[2]), float(q[3]), float(q[0])
+    """[w, x, y, z] -> a geometry_msgs/Quaternion record."""
+    rec['x'], rec['y'], rec['z'], rec['w'] = Q.to_xyzw(q)
 
 
 def set_stamp(header_rec, t_ns: int) -> None:

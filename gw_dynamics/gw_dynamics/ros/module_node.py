@@ -3,6 +3,7 @@ wrapper of every numeric core (robot_localization's core/wrapper split)."""
 from __future__ import annotations
 
 import time
+import traceback
 
 from gw_dynamics.framework import params as P
 from gw_dynamics.framework.module import Module, null_step
@@ -42,11 +43,11 @@ class ModuleNode(StepNode):
         except Exception as exc:  # noqa: BLE001 - named, not a parameter error
             raise NodeFault(self.fqn, f'could not prepare the {self.MODULE.ROLE} module '
                             f'(compiled kernels, models): {type(exc).__name__}: {exc}') from None
-        for port in self.MODULE.INPUTS:
+        for port in self.module.inputs():
             self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
         self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
-                                                event=port.event)
-                     for port in self.MODULE.OUTPUTS}
+                                                event=port.event, required=port.required)
+                     for port in self.module.outputs()}
         self._t_wall0 = None
 
     def begin(self) -> None:
@@ -73,3 +74,64 @@ class ModuleNode(StepNode):
                     if wait > 0:
                         time.sleep(wait)          # pacing only: the data do not depend on it
                 self.outs[name].publish(self.ctx.clock.t_ns(k), arr)
+
+
+class StreamModuleNode(StepNode):
+    """A node that runs one *streaming* module (``LOCKSTEP = False``, the link delay): every
+    message is handed to the module as it arrives (``step(k, {port: record})``) and whatever
+    the module can then compute, of any step, is published at once, stamped by the module
+    (:meth:`Module.stamp_ns`). Progress, the watchdog's wait and the end come from the
+    module's :meth:`~Module.finished`, :meth:`~Module.watermark_step` and
+    :meth:`~Module.waiting_for`."""
+
+    MODULE: type[Module]
+
+    def __init__(self, *, cli_args=None):
+        super().__init__(self.MODULE.ROLE, cli_args=cli_args)
+        try:
+            self.module = self.MODULE(self.params, None, self.ctx)
+        except (P.ConfigError, ValueError, KeyError) as exc:
+            raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
+        try:
+            self.module.prepare()
+        except Exception as exc:  # noqa: BLE001 - named, not a parameter error
+            raise NodeFault(self.fqn, f'could not prepare the {self.MODULE.ROLE} module: '
+                            f'{type(exc).__name__}: {exc}') from None
+        self.inp = {port.name: self.add_input(port.topic, port.type, name=port.name,
+                                              callback=self._make_cb(port.name))
+                    for port in self.module.inputs()}
+        self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
+                                                required=port.required)
+                     for port in self.module.outputs()}
+
+    def _make_cb(self, name: str):
+        def cb(k, rec):
+            if self.done or self.fault:
+                return
+            try:
+                outs = self.module.step(k, {name: rec})
+            except Exception as exc:  # noqa: BLE001 - a failing core stops the run, named
+                traceback.print_exc()
+                self._raise_fault(f'internal error at step {k}: {type(exc).__name__}: {exc}',
+                                  step=k)
+            for line in self.module.log:
+                self.get_logger().error(line)
+            self.module.log.clear()
+            for port, arrs in outs.items():
+                for arr in arrs:
+                    self.outs[port].publish(self.module.stamp_ns(port, arr), arr)
+            if outs:
+                self._progress()
+        return cb
+
+    def _pump(self) -> None:
+        """Nothing to do between messages: the module steps as each one arrives."""
+
+    def finished(self) -> bool:
+        return self.module.finished()
+
+    def watermark_ns(self) -> int:
+        return self.ctx.clock.t_ns(self.module.watermark_step())
+
+    def waiting_for(self):
+        return [(self.inp[name].topic, k) for name, k in self.module.waiting_for()]

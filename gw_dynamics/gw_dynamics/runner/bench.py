@@ -331,8 +331,7 @@ def _instrument(k, acc: dict) -> None:
     for mods in k.mods.values():
         for role, mod in mods.items():
             wrap(mod, 'step', role)
-    wrap(k.link, 'add_emission', 'link_delay')
-    wrap(k.link, 'produce', 'link_delay')
+    wrap(k.link, 'step', 'link_delay')
 
 
 def run_kernel(duration_s: float, scenario: str, seed: int, spacecraft, split: bool) -> dict:

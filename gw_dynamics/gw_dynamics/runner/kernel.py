@@ -112,6 +112,7 @@ class Kernel:
         t0, c0 = time.perf_counter(), time.process_time()
         scs = sorted(self.mods)
         truth, beams, cmd_prev, topic = self.truth, self.beams, self.cmd_prev, self.topic
+        truth_port = {sc: f'truth_{SPACECRAFT[sc]}' for sc in scs}
 
         def rec(key, arr, t_ns):
             if record is not None:
@@ -121,15 +122,13 @@ class Kernel:
             t_ns = clock.t_ns(k)
             for sc in scs:
                 rec(topic[(sc, 'truth')], truth[sc], t_ns)
-                self.link.add_emission(sc, k, truth[sc][0])
-            for name, arr in self.link.produce():
-                if name == 'clock':
-                    rec(self.link_topics['clock'], arr, clock.t_ns(self.link.clock_next - 1))
-                else:
-                    sc = sc_index(name[-1])
-                    step = int(arr[0]['step'])
-                    beams[sc][step] = arr
-                    rec(self.link_topics[name], arr, clock.t_ns(step))
+            outs = self.link.step(k, {truth_port[sc]: truth[sc][0] for sc in scs})
+            for name, arrs in outs.items():
+                for arr in arrs:
+                    t_out = self.link.stamp_ns(name, arr)
+                    if name != 'clock':
+                        beams[sc_index(name[-1])][int(arr[0]['step'])] = arr
+                    rec(self.link_topics[name], arr, t_out)
             for sc in scs:
                 m = self.mods[sc]
                 frame = m['sensors'].step(k, {'truth': truth[sc][0],

@@ -28,12 +28,16 @@ BEAM_FIELDS = ('present', 'from_sc', 'from_bench', 't_emit', 'light_time_s', 'k_
 
 
 class LinkModule(Module):
+    """A streaming module (:class:`gw_dynamics.framework.module.Module`): ``step(k, {'truth_a':
+    rec, ...})`` takes the emissions of step k of the spacecraft given and returns every
+    arriving beam and clock step that can now be computed (port -> list of records)."""
     ROLE = 'link_delay'
+    LOCKSTEP = False
     INPUTS = tuple(Port(f'truth_{s}', f'/sc_{s}/plant/truth', 'gw_msgs/SpacecraftTruth')
                    for s in SPACECRAFT)
     OUTPUTS = tuple(Port(f'beams_{s}', f'/sc_{s}/link/beams_in', 'gw_msgs/ArrivingBeams',
                          frame_id='J2000') for s in SPACECRAFT) + \
-        (Port('clock', '/clock', 'rosgraph_msgs/Clock'),)
+        (Port('clock', '/clock', 'rosgraph_msgs/Clock', required=False),)
 
     def __init__(self, params, sc, run, ephemeris=None):
         super().__init__(params, None, run)
@@ -55,8 +59,35 @@ class LinkModule(Module):
             raise TypeError(f'gw_msgs/ArrivingBeam changed: update link_module.BEAM_FIELDS '
                             f'(now {names})')
 
+    def step(self, k: int, inputs: dict) -> dict:
+        """Store the emissions of step k of the spacecraft in ``inputs`` (port 'truth_x' ->
+        its SpacecraftTruth record), then produce what can be: port -> list of records."""
+        accepted = False
+        for name, rec in inputs.items():
+            accepted |= self._add_emission(sc_index(name[-1]), k, rec)
+        out: dict[str, list] = {}
+        if accepted:
+            for name, arr in self._produce():
+                out.setdefault(name, []).append(arr)
+        return out
+
+    def inputs(self):
+        """The truth of the run's spacecraft only."""
+        return tuple(p for p in self.INPUTS if sc_index(p.name[-1]) in self.scs)
+
+    def outputs(self):
+        """The arriving beams of the run's spacecraft and the clock."""
+        return tuple(p for p in self.OUTPUTS
+                     if p.name == 'clock' or sc_index(p.name[-1]) in self.scs)
+
+    def stamp_ns(self, port: str, arr) -> int:
+        if port == 'clock':
+            c = arr[0]['clock']
+            return int(c['sec']) * 1_000_000_000 + int(c['nanosec'])
+        return self.clock.t_ns(int(arr[0]['step']))
+
     # ------------------------------------------------------------------ input
-    def add_emission(self, s: int, k: int, rec) -> bool:
+    def _add_emission(self, s: int, k: int, rec) -> bool:
         """Store spacecraft s's emission of step k; False (and a note) if out of order."""
         if k <= self.emitted_upto[s]:
             self.note('rejected_emissions', f'rejected repeated emission of spacecraft '
@@ -104,7 +135,7 @@ class LinkModule(Module):
                 return False
         return True
 
-    def produce(self) -> list[tuple[str, object]]:
+    def _produce(self) -> list[tuple[str, object]]:
         """Every (output port, record) that can be computed now, in a fixed order."""
         outs = []
         n_steps = self.clock.n_steps
@@ -170,8 +201,8 @@ class LinkModule(Module):
     def watermark_step(self) -> int:
         return min(min(self.next_out.values()), self.clock_next)
 
-    def waiting_for(self) -> list[tuple[int, int]]:
-        """(emitter, step) the next productions wait for."""
+    def waiting_for(self) -> list[tuple[str, int]]:
+        """(input port, step) the next productions wait for."""
         out = []
         for r in self.scs:
             k = self.next_out[r]
@@ -179,5 +210,5 @@ class LinkModule(Module):
                 continue
             for n in self._needed(r, k):
                 if n is not None and self.emitted_upto[n[0]] < n[3] + (1 if n[4] > 0 else 0):
-                    out.append((n[0], n[3] + (1 if n[4] > 0 else 0)))
+                    out.append((f'truth_{SPACECRAFT[n[0]]}', n[3] + (1 if n[4] > 0 else 0)))
         return out
