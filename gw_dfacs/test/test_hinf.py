@@ -25,6 +25,8 @@ import pytest
 from gw_dynamics.framework.params import ConfigError, load_node_params, read_params_file, unflatten
 from gw_dfacs import hinf
 from gw_dfacs.design import synthesis
+from gw_dfacs.design.controller_yaml import compare
+from gw_dfacs.design.spec import physics_from_params
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / 'gw_dfacs' / 'config' / 'controller.yaml'
@@ -54,7 +56,7 @@ def fresh(committed):
 
 @pytest.fixture(scope='module')
 def inertias(params):
-    ph = synthesis.physics_from_params(params)
+    ph = physics_from_params(params)
     return {'attitude': ph.j_axes, 'mosa2': [ph.j_pivot]}
 
 
@@ -63,10 +65,15 @@ def zoh(J):
 
 
 # ------------------------------------------------------------------ reproducibility
+def test_the_cli_writes_the_packages_controller_file():
+    assert synthesis.DEFAULT_OUT == Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
+    assert synthesis.DEFAULT_OUT.is_file()
+
+
 def test_synthesis_reproduces_committed_file(fresh, committed):
     # tolerance 1e-6 x max|M| per matrix (justified in synthesis' docstring: a re-run on one
     # machine is bit-identical; BLAS/LAPACK differences stay < 1e-10, design changes >= 1e-4)
-    assert synthesis.compare(fresh, committed) == []
+    assert compare(fresh, committed) == []
     assert fresh.failures == []
 
 
@@ -74,7 +81,7 @@ def test_compare_detects_a_changed_matrix(fresh, committed):
     bad = copy.deepcopy(committed)
     a = bad['dfacs']['hinf']['attitude']['a']
     a[6] *= 1 + 1e-4
-    diffs = synthesis.compare(fresh, bad)
+    diffs = compare(fresh, bad)
     assert len(diffs) == 1 and 'attitude.a' in diffs[0]
 
 
