@@ -147,8 +147,11 @@ def test_concurrent_runs_do_not_cross_talk(runs):
 def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     out = tmp_path / 'killed'
     t0 = time.monotonic()
+    # a watchdog short enough to name the killed node quickly, long enough that a node of a
+    # live run is never taken for dead on a loaded host (4 s failed once at load ~6 on 2
+    # cores: a plant stalled 4 s at its second step, before the kill)
     proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report',
-                 '--timeout', '4')
+                 '--timeout', '20')
     prog = out / '.run' / 'progress' / 'sc_a__navigation.json'
     deadline = time.monotonic() + 180
     pid = None
