@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.module import Module, Port
 from gw_dynamics.framework.params import get_bool, get_float
+from gw_dynamics.models import geometry as G
 
 from gw_dfacs.allocation import ThrusterAllocator
 from gw_dfacs.controllers import Dfacs, LoopConfig

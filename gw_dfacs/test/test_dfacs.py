@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.bag.codec import codec_for
-from gw_dynamics.runner.spec import config_files
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.params import ConfigError, load_node_params
+from gw_dynamics.models import geometry as G
+from gw_dynamics.runner.spec import config_files
 
 from gw_dfacs.allocation import ThrusterAllocator
 from gw_dfacs.controllers import Dfacs, LoopConfig, Pid, PidGains

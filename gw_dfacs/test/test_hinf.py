@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gw_dynamics.framework.params import ConfigError, load_node_params, read_params_file, unflatten
 from gw_dfacs import hinf
 from gw_dfacs.design import synthesis
 from gw_dfacs.design.controller_yaml import compare
 from gw_dfacs.design.spec import physics_from_params
+from gw_dynamics.framework.params import ConfigError, load_node_params, read_params_file, unflatten
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / 'gw_dfacs' / 'config' / 'controller.yaml'

@@ -1,9 +1,9 @@
 """Shared helpers for the plant tests: parameters from the package config, a fixed orbit."""
 import numpy as np
 
-from gw_dynamics.runner.spec import config_files
 from gw_dynamics.framework.params import load_node_params
 from gw_dynamics.models.plant.core import Plant, PlantParams
+from gw_dynamics.runner.spec import config_files
 
 
 class StillOrbit:

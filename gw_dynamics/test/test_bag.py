@@ -7,8 +7,8 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from gw_dynamics.bag.shards import ShardWriter, merge_shards, read_bag
 from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.bag.shards import ShardWriter, merge_shards, read_bag
 
 TYPE = 'gw_msgs/msg/MosaAngle'
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from gw_dynamics.framework import dispersions as D
-from gw_dynamics.runner.spec import config_files, scenario_file
 from gw_dynamics.framework.params import ConfigError, load_node_params
+from gw_dynamics.runner.spec import config_files, scenario_file
 
 FILES = config_files() + [scenario_file('paper_dispersed')]
 

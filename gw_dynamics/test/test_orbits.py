@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gw_dynamics.models.orbits import core as orb
 from gw_dynamics.framework.params import ConfigError, load_node_params
+from gw_dynamics.models.orbits import core as orb
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'orbits.yaml'
 YEAR_S = 365.25 * 86400.0

@@ -2,7 +2,7 @@
 import pytest
 
 from gw_dynamics.framework.params import (ConfigError, get_float, get_vector, load_node_params,
-                                node_matches, read_params_file)
+                                          node_matches, read_params_file)
 
 
 def write(tmp_path, name, text):

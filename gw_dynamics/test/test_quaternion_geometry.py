@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation as R
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.models import geometry as G
 
 RNG = np.random.default_rng(3)
 

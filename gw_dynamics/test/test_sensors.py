@@ -14,15 +14,16 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.bag.codec import codec_for
-from gw_dynamics.runner.spec import config_files
-from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.bag.msgdefs import MsgRegistry
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.params import ConfigError, load_node_params
 from gw_dynamics.framework.seeds import stream
-from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout, MosaAngleSensor,
-                                 StarTracker, StarTrackerParams, white_sigma)
+from gw_dynamics.runner.spec import config_files
+from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout,
+                                             MosaAngleSensor, StarTracker, StarTrackerParams,
+                                             white_sigma)
 from gw_dynamics.models.sensors.module import SensorsModule
 
 FS = 10.0                      # sim.step_ns = 0.1 s (reference paper Table 1)

@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 from gw_dynamics.runner.spec import NodeSpec
-from gw_dynamics.runner.supervisor import EXIT_GRACE_S, Child, Supervisor
+from gw_dynamics.runner.supervisor import Child, EXIT_GRACE_S, Supervisor
 
 
 def progress(run_dir, node, **kw):

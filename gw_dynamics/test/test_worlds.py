@@ -8,8 +8,9 @@ import pytest
 
 from gw_dynamics.runner.spec import (NodeSpec, config_file_names, config_files, scenario_file,
                                      set_ros_args, world_files)
-from gw_dynamics.framework.params import (FLIGHT_GROUPS, RUN_GROUPS, TRUTH_GROUPS, ConfigError, flatten,
-                                load_node_params, read_params_file, world_of_fqn)
+from gw_dynamics.framework.params import (FLIGHT_GROUPS, RUN_GROUPS, TRUTH_GROUPS, ConfigError,
+                                          flatten, load_node_params, read_params_file,
+                                          world_of_fqn)
 
 REPO = Path(__file__).resolve().parents[2]
 FLIGHT = ('/sc_a/navigation', '/sc_b/dfacs')

@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_str_list
 from gw_dynamics.framework.seeds import stream
+from gw_dynamics.models import geometry as G
 
 IDLE, PRE_POINTING, SCANNING, STARING, CCD_ALIGN, ROUGH, FINE, TRACKING, FAILED = range(9)
 NAMES = ('IDLE', 'PRE_POINTING', 'SCANNING', 'STARING', 'CCD_ALIGN', 'ROUGH', 'FINE',

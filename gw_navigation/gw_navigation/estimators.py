@@ -30,10 +30,10 @@ import numpy as np
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_str
-from gw_dynamics.models.plant.core import QUAT, WB, Command, model_params, srp_force
+from gw_dynamics.models.plant.core import Command, QUAT, WB, model_params, srp_force
 
 from gw_navigation import stkf_jit as SJ
-from gw_navigation.mekf import N_ERR, Mekf, MekfConfig, SmallAngleFilter, SpacecraftModel
+from gw_navigation.mekf import Mekf, MekfConfig, N_ERR, SmallAngleFilter, SpacecraftModel
 
 ESTIMATORS = {'mekf': 0, 'star_tracker': 1, 'st_kf': 2, 'small_angle': 3}
 

@@ -31,8 +31,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.models import geometry as G
 
 from gw_navigation import paa as PAA
 

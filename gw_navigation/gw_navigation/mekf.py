@@ -62,11 +62,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.models import geometry as G_
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_vector
-from gw_dynamics.models.plant.core import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2, V1, V2,
-                               VB, W1, W2, WA, WB, Command, Plant, srp_force)
+from gw_dynamics.models import geometry as G_
+from gw_dynamics.models.plant.core import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2,
+                                           V1, V2, VB, W1, W2, WA, WB, Command, Plant, srp_force)
 
 from gw_navigation import mekf_jit as J
 

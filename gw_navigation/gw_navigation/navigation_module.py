@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.module import Module, Port
-from gw_dynamics.models.orbits.core import ephemeris_for
 from gw_dynamics.framework.params import get_bool, get_float
+from gw_dynamics.models import geometry as G
+from gw_dynamics.models.orbits.core import ephemeris_for
 
 from gw_navigation import acquisition as ACQ
 from gw_navigation.estimators import make_estimator

@@ -96,8 +96,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework.constants import C_MPS
+from gw_dynamics.models import geometry as G
 from gw_dynamics.models.orbits.core import light_time_emit, light_time_receive
 
 #: Frames in which the directions are expressed: the spacecraft rest frame (default) or the

@@ -14,8 +14,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.spatial import cKDTree
 
-from gw_dynamics.runner.spec import config_files
 from gw_dynamics.framework.params import ConfigError, load_node_params
+from gw_dynamics.runner.spec import config_files
 from gw_navigation import acquisition as A
 
 DT = 0.1

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.runner.spec import config_files
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import load_node_params
 from gw_dynamics.models.plant.core import Command, Plant, PlantParams
+from gw_dynamics.runner.spec import config_files
 from gw_dynamics.models.sensors.core import (GrsParams, GrsReadout, MosaAngleSensor, StarTracker,
-                                 StarTrackerParams)
+                                             StarTrackerParams)
 from gw_navigation.estimators import ESTIMATORS, make_estimator
 from navkit import command_record, sensor_frame
 

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.runner.spec import config_files
 from gw_dynamics.framework.module import RunInfo
-from gw_dynamics.models.orbits.core import ephemeris_for
 from gw_dynamics.framework.params import load_node_params
+from gw_dynamics.models.orbits.core import ephemeris_for
+from gw_dynamics.runner.spec import config_files
 from gw_navigation.guidance import Guidance, eq18, slerp
 from navkit import bisect, boost, unit
 

@@ -7,10 +7,10 @@ from scipy.linalg import expm
 from scipy.stats import chi2
 
 from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.runner.spec import config_files
 from gw_dynamics.framework.params import load_node_params
-from gw_dynamics.models.plant.core import QUAT, Command, Plant, PlantParams, model_params
+from gw_dynamics.models.plant.core import Command, Plant, PlantParams, QUAT, model_params
 from gw_dynamics.models.sensors.core import GrsParams, GrsReadout, StarTracker, StarTrackerParams
+from gw_dynamics.runner.spec import config_files
 from gw_navigation.estimators import make_estimator
 from gw_navigation.mekf import (H_FULL, N_ERR, SPEEDS16, Mekf, MekfConfig, SmallAngleFilter,
                                 SpacecraftModel)

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gw_navigation.evaluation import analysis as A
-from gw_navigation.evaluation import report as R
+from gw_navigation.evaluation import analysis as A, report as R
 
 
 def wxyz(rot: Rotation) -> np.ndarray:

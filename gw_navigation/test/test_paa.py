@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.params import load_node_params
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.link import core as link
 from gw_dynamics.models.orbits import core as orb
-from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.framework.params import load_node_params
 from gw_navigation import paa as PAA
 from navkit import bisect, boost, unit
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gw_dynamics.bag.shards import ShardContents, bag_types, read_bag
 from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.bag.shards import ShardContents, bag_types, read_bag
 
 
 @dataclass

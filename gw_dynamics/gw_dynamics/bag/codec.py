@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.bag.msgdefs import PRIMITIVES, STRINGS, MsgRegistry, normalize_type
+from gw_dynamics.bag.msgdefs import MsgRegistry, PRIMITIVES, STRINGS, normalize_type
 
 ENCAPSULATION = b'\x00\x01\x00\x00'
 _HDR = struct.Struct('<iII')   # stamp.sec, stamp.nanosec, frame_id length (incl. NUL)

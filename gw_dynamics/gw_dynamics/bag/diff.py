@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gw_dynamics.bag.shards import bag_types, read_bag
 from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.bag.shards import bag_types, read_bag
 
 NS = 1_000_000_000
 

@@ -34,7 +34,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from gw_dynamics.framework.params import TRUTH_GROUPS, ConfigError, get, get_bool, get_str_list, group_of
+from gw_dynamics.framework.params import (ConfigError, TRUTH_GROUPS, get, get_bool, get_str_list,
+                                          group_of)
 from gw_dynamics.framework.seeds import stream
 
 DISTRIBUTIONS = ('normal', 'uniform')

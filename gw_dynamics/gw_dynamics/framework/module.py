@@ -16,9 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gw_dynamics.framework import params as P
-from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.framework import params as P, quaternion as Q
 from gw_dynamics.framework.simtime import StepClock
 
 

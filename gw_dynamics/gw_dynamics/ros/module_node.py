@@ -6,8 +6,8 @@ import time
 import traceback
 
 from gw_dynamics.framework import params as P
-from gw_dynamics.framework.module import Module, null_step
 from gw_dynamics.framework.constants import sc_index
+from gw_dynamics.framework.module import Module, null_step
 from gw_dynamics.ros.step_node import NodeFault, StepNode
 
 

@@ -15,12 +15,11 @@ from typing import Callable
 
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework import registry
-from gw_dynamics.runner import spec as S
-from gw_dynamics.framework.module import RunInfo
-from gw_dynamics.models.orbits.core import ephemeris_for
-from gw_dynamics.models.orbits.core import OrbitConfig
-from gw_dynamics.framework.params import load_node_params
 from gw_dynamics.framework.constants import SPACECRAFT, sc_index, spacecraft_list
+from gw_dynamics.framework.module import RunInfo
+from gw_dynamics.framework.params import load_node_params
+from gw_dynamics.models.orbits.core import OrbitConfig, ephemeris_for
+from gw_dynamics.runner import spec as S
 
 
 @dataclass

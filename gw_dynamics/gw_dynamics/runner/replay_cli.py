@@ -16,9 +16,11 @@ from pathlib import Path
 
 import yaml
 
-from gw_dynamics.bag.shards import BAG_FILE, PARAMS_META, ShardContents, bag_topics, read_bag, read_metadata
-from gw_dynamics.framework.params import (ConfigError, parse_override, get_float, get_int, load_node_params, read_params_file,
-                      unflatten, world_view)
+from gw_dynamics.bag.shards import (BAG_FILE, PARAMS_META, ShardContents, bag_topics, read_bag,
+                                    read_metadata)
+from gw_dynamics.framework.params import (ConfigError, parse_override, get_float, get_int,
+                                          load_node_params, read_params_file, unflatten,
+                                          world_view)
 from gw_dynamics.framework import registry
 from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.simtime import StepClock

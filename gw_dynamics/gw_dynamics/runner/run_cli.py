@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 
 from gw_dynamics.framework import dispersions
-from gw_dynamics.framework.params import (ConfigError, get_float, get_int, in_world, load_node_params,
-                                          parse_override, world_view)
+from gw_dynamics.framework.params import (ConfigError, get_float, get_int, in_world,
+                                          load_node_params, parse_override, world_view)
 from gw_dynamics.framework import registry
 from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.simtime import StepClock

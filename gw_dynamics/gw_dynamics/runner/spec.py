@@ -17,7 +17,7 @@ import yaml
 from gw_dynamics.framework import registry
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import (ConfigError, get_str, get_str_list, load_node_params,
-                      read_params_file, unflatten, world_view, write_params)
+                                          read_params_file, unflatten, world_view, write_params)
 
 # Parameter files, in load order (later files override earlier ones): each registered
 # package's (gw_dynamics.framework.registry), the truth's (gw_dynamics: the universe the plant,

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 from scipy import signal, stats
 
-from gw_dynamics.bag.shards import bag_types, read_bag
 from gw_dynamics.bag.codec import codec_for
+from gw_dynamics.bag.shards import bag_types, read_bag
 from gw_dynamics.framework.constants import ARM_NAMES
 from gw_dynamics.framework.module import quat
 

@@ -31,7 +31,8 @@ import numpy as np
 
 from gw_dynamics.framework.constants import spacecraft_list
 
-from gw_navigation.evaluation.monte_carlo import _die_with_parent, jsonable, param_files, run_seed, warm_ephemeris
+from gw_navigation.evaluation.monte_carlo import (_die_with_parent, jsonable, param_files,
+                                                  run_seed, warm_ephemeris)
 
 # the truth's noise sources: name -> (what it is, its parameters and their "off" values)
 NOISE = {

@@ -33,8 +33,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from gw_dynamics.models.orbits import core as orb  # noqa: E402
 from gw_dynamics.framework.params import ConfigError, load_node_params  # noqa: E402
+from gw_dynamics.models.orbits import core as orb  # noqa: E402
 
 from gw_navigation import paa as PAA  # noqa: E402
 

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.models.link import jit as _lj
-from gw_dynamics.framework.params import get_float, get_str
 from gw_dynamics.framework.constants import C_MPS
+from gw_dynamics.framework.params import get_float, get_str
 from gw_dynamics.framework.quaternion import norm3
+from gw_dynamics.models.link import jit as _lj
 
 
 @dataclass

@@ -14,12 +14,12 @@ import math
 
 import numpy as np
 
+from gw_dynamics.framework.constants import SPACECRAFT, sc_index
+from gw_dynamics.framework.module import Module, Port
+from gw_dynamics.framework.params import get_str_list
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.link.core import LinkDelay, LinkParams, interpolate_direction
-from gw_dynamics.framework.module import Module, Port
 from gw_dynamics.models.orbits.core import ephemeris_for
-from gw_dynamics.framework.params import get_str_list
-from gw_dynamics.framework.constants import SPACECRAFT, sc_index
 
 
 # gw_msgs/ArrivingBeam's fields, in definition order (_arriving writes them as one tuple)

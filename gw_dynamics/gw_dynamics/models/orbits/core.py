@@ -107,9 +107,9 @@ import erfa
 import numpy as np
 import scipy
 
-from gw_dynamics.models.orbits import jit as _ej
-from gw_dynamics.framework.params import ConfigError, get_bool, get_float, get_str
 from gw_dynamics.framework.constants import ARMS, AU_M, C_MPS, sc_index
+from gw_dynamics.framework.params import ConfigError, get_bool, get_float, get_str
+from gw_dynamics.models.orbits import jit as _ej
 
 _log = logging.getLogger(__name__)
 

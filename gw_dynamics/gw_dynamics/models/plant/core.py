@@ -47,12 +47,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.constants import AU_M, C_MPS
+from gw_dynamics.framework.params import ConfigError, get_float, get_vector
+from gw_dynamics.framework.seeds import stream
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.plant import jit as plant_jit
-from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.framework.params import ConfigError, get_float, get_vector
-from gw_dynamics.framework.constants import AU_M, C_MPS
-from gw_dynamics.framework.seeds import stream
 
 N_POS, N_VEL = 20, 19
 # index slices of x2 (speeds) and x1 (coordinates)

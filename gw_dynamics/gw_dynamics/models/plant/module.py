@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics.framework import dispersions
-from gw_dynamics.models import geometry as G
-from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework import dispersions, quaternion as Q
 from gw_dynamics.framework.module import Module, Port
+from gw_dynamics.models import geometry as G
 from gw_dynamics.models.orbits.core import ephemeris_for
 from gw_dynamics.models.plant.core import Command, CommandError, Plant, PlantParams
 

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.models import geometry as G
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import ConfigError, get_bool, get_float, get_int, get_vector
 from gw_dynamics.framework.seeds import stream
+from gw_dynamics.models import geometry as G
 
 
 def white_sigma(asd: float, fs_hz: float) -> float:

@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics.framework import dispersions
-from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework import dispersions, quaternion as Q
 from gw_dynamics.framework.module import Module, Port, quat
 from gw_dynamics.framework.params import get_float
-from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout, MosaAngleSensor,
-                      StarTracker, StarTrackerParams)
+from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout,
+                                             MosaAngleSensor, StarTracker, StarTrackerParams)
 
 PARTS = ('star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd')
 
