@@ -35,7 +35,7 @@ class DfacsModule(Module):
 
     def __init__(self, params, sc, run):
         super().__init__(params, sc, run)
-        self.loops = Dfacs(LoopConfig.from_params(params), params, self.dt)
+        self.loop_config = LoopConfig.from_params(params)
         self.alloc = ThrusterAllocator.from_params(params)
         self.r_t1 = G.r_b_t(1)
         # actuator authority (on-board database): commands are saturated here, never sent
@@ -45,6 +45,11 @@ class DfacsModule(Module):
         self.t_mosa_max = get_float(params, 'onboard.spacecraft.mosa2.torque_max_nm', positive=True)
         self.paam_max = get_float(params, 'onboard.payload.paam_range_rad', positive=True)
         self.feedforward = get_bool(params, 'dfacs.feedforward')
+        self.reset(run)
+
+    def reset(self, run) -> None:
+        super().reset(run)
+        self.loops = Dfacs(self.loop_config, self.params, self.dt)   # the controllers' states
         self.j_pivot = self.loops.j_pivot
 
     def step(self, k: int, inputs: dict) -> dict:

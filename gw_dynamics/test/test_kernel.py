@@ -129,3 +129,23 @@ def test_module_record_fills_named_fields_and_keeps_defaults():
         codec_for('gw_msgs/ActuatorCommand').encode(0, ref)
     with pytest.raises(KeyError, match='no fields'):
         dm.record('cmd', {'thrust': 1.0})
+
+
+@pytest.mark.parametrize('scenario', ['smoke', 'acquisition', 'paper_dispersed'])
+def test_reset_repeats_the_run_bit_for_bit(scenario):
+    """Module.reset of every module (the kernel's reset) puts the run back at its start:
+    the same steps again give the same bytes on every topic, dispersions and random streams
+    included."""
+    k = Kernel(config_files() + [scenario_file(scenario)], {'sim.duration_s': 15.0})
+
+    def run():
+        out = []
+        k.run_loop(record=lambda topic, t, arr, typ: out.append(
+            (topic, t, codec_for(typ).encode(t, arr))))
+        return out
+    first = run()
+    drawn = k.dispersions()
+    k.reset()
+    second = run()
+    assert len(first) > 150 * 4 and first == second
+    assert k.dispersions() == drawn

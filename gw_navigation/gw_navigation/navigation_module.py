@@ -39,18 +39,27 @@ class NavigationModule(Module):
         # the ground's ephemeris of the constellation (on-board knowledge), not the truth orbit
         self.eph = ephemeris if ephemeris is not None else \
             ephemeris_for(params, run.clock, 'onboard.orbit')
-        self.est = make_estimator(params, self.dt)
-        self.guid = Guidance(sc, self.eph, get_float(params, 'navigation.guidance.anchor_s', positive=True))
+        self.anchor_s = get_float(params, 'navigation.guidance.anchor_s', positive=True)
         self.use_aoa = get_bool(params, 'navigation.pointing.use_aoa')
         self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
-        self.acq = None
+        self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
-            ap = ACQ.AcqParams.from_params(params)
-            self.acq = [ACQ.LinkEnd(ap, sc, b, run.seed) for b in (1, 2)]
-            w = get_float(params, 'navigation.acquisition.shaping_radps', positive=True)
-            self.shapers = [OffsetShaper(w, self.dt) for _ in self.acq]
+            self.acq_params = ACQ.AcqParams.from_params(params)
+            self.shaping_radps = get_float(params, 'navigation.acquisition.shaping_radps',
+                                           positive=True)
+        self.reset(run)
+
+    def reset(self, run) -> None:
+        super().reset(run)
+        self.est = make_estimator(self.params, self.dt)
+        self.guid = Guidance(self.sc, self.eph, self.anchor_s)
+        self.acq = None
+        if self.acq_params is not None:
+            self.acq = [ACQ.LinkEnd(self.acq_params, self.sc, b, run.seed) for b in (1, 2)]
+            self.shapers = [OffsetShaper(self.shaping_radps, self.dt) for _ in self.acq]
             self._scan_prev = [None for _ in self.acq]
             self._acq_reported = [None, None]
+            self._basis = None
 
     def prepare(self) -> None:
         # the estimators' model runs the plant's compiled equations; the MEKF its own kernels

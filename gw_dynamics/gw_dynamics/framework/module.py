@@ -83,6 +83,18 @@ class Module:
         self.log: list[str] = []          # human-readable events (rejections...) for the node
         self.counters: dict[str, int] = {}
 
+    def reset(self, run: RunInfo) -> None:
+        """Put the module in its state at the start of ``run``: the initial state, every
+        random stream drawn anew from (run seed, spacecraft, stream), the counters cleared.
+        A constructor ends by calling it; calling it again restarts the module, and the same
+        run and inputs then give the same outputs (Basilisk's Reset). Subclasses extend it
+        (``super().reset(run)`` first)."""
+        self.run = run
+        self.clock = run.clock
+        self.dt = run.clock.dt_s
+        self.log = []
+        self.counters = {}
+
     def new(self, name: str, strings: dict | None = None):
         """A fresh record array (1,) for output ``name`` (with the given string fields);
         fill ``arr[0][field]``."""

@@ -73,6 +73,16 @@ class Kernel:
         self.link = link_cls(base, None, self.run, ephemeris=self.eph)
         self.link.prepare()
 
+    def reset(self) -> None:
+        """Every module back to the start of its run (Module.reset), the loop to step 0: the
+        next run_loop repeats the run from the beginning."""
+        for mods in self.mods.values():
+            for mod in mods.values():
+                mod.reset(mod.run)
+        self.link.reset(self.link.run)
+        if hasattr(self, 'k'):
+            del self.k
+
     def dispersions(self) -> dict:
         """The truth's dispersed values of this run: spacecraft -> entry -> draw, as its plant
         and sensors drew them (gw_dynamics.framework.dispersions)."""

@@ -44,6 +44,16 @@ class LinkModule(Module):
         self.scs = [sc_index(s) for s in get_str_list(params, 'scenario.spacecraft', list(SPACECRAFT))]
         self.lp = LinkParams.from_params(params)
         self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
+        self.reset(run)
+        # a bench no beam reaches (its remote is not in the run): the definition's defaults
+        self._no_beam = self.new(f'beams_{SPACECRAFT[self.scs[0]]}')[0]['bench'][0].item()
+        names = self.new(f'beams_{SPACECRAFT[self.scs[0]]}').dtype['bench'].base.names
+        if names != BEAM_FIELDS:
+            raise TypeError(f'gw_msgs/ArrivingBeam changed: update link_module.BEAM_FIELDS '
+                            f'(now {names})')
+
+    def reset(self, run) -> None:
+        super().reset(run)
         from gw_dynamics.models.orbits.core import light_time_receive
         self.link = LinkDelay(self.lp, self.eph, light_time_receive)
         self.emitted: dict[int, dict[int, tuple]] = {s: {} for s in self.scs}
@@ -52,12 +62,6 @@ class LinkModule(Module):
         self.next_out = {s: 0 for s in self.scs}
         self.clock_next = 0
         self._need_cache: dict[tuple[int, int], list] = {}
-        # a bench no beam reaches (its remote is not in the run): the definition's defaults
-        self._no_beam = self.new(f'beams_{SPACECRAFT[self.scs[0]]}')[0]['bench'][0].item()
-        names = self.new(f'beams_{SPACECRAFT[self.scs[0]]}').dtype['bench'].base.names
-        if names != BEAM_FIELDS:
-            raise TypeError(f'gw_msgs/ArrivingBeam changed: update link_module.BEAM_FIELDS '
-                            f'(now {names})')
 
     def step(self, k: int, inputs: dict) -> dict:
         """Store the emissions of step k of the spacecraft in ``inputs`` (port 'truth_x' ->

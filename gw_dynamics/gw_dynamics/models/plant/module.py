@@ -30,16 +30,21 @@ class PlantModule(Module):
     OUTPUTS = (Port('truth', 'plant/truth', 'gw_msgs/SpacecraftTruth', frame_id='J2000'),)
 
     def __init__(self, params, sc, run, ephemeris=None):
-        # the truth of this spacecraft: its parameters with the run's dispersions drawn
-        params, self.dispersed = dispersions.apply(params, run.seed, sc)
         super().__init__(params, sc, run)
-        self.pp = PlantParams.from_params(params)
+        self.nominal = params       # the truth's nominal values; reset draws the dispersions
         self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
-        self.plant = Plant(self.pp, sc, self.eph, run.seed, self.dt)
+        self._check_layout()
+        self.reset(run)
+
+    def reset(self, run) -> None:
+        super().reset(run)
+        # the truth of this spacecraft: its parameters with the run's dispersions drawn
+        self.params, self.dispersed = dispersions.apply(self.nominal, run.seed, self.sc)
+        self.pp = PlantParams.from_params(self.params)
+        self.plant = Plant(self.pp, self.sc, self.eph, run.seed, self.dt)
         bias = 0.5 * (self.pp.thr_min_n + self.pp.thr_max_n)
         self.last_cmd = Command(thrust_n=np.full(len(self.pp.thr_dir_b), bias))
         self._r_now = None          # the plant's position at the current step (from _truth)
-        self._check_layout()
 
     def prepare(self) -> None:
         from gw_dynamics.models.plant import jit as plant_jit

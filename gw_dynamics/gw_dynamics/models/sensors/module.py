@@ -24,25 +24,31 @@ class SensorsModule(Module):
     OUTPUTS = (Port('frame', 'sensors/frame', 'gw_msgs/SensorFrame', frame_id='J2000'),)
 
     def __init__(self, params, sc, run):
-        nominal = params
-        # the true sensors of this spacecraft: the run's dispersions drawn (noise levels,
-        # mounting); the star tracker reports its datasheet accuracy, not its true one
-        params, self.dispersed = dispersions.apply(params, run.seed, sc)
         super().__init__(params, sc, run)
-        fs = 1.0 / self.dt
-        self.st = StarTracker(StarTrackerParams.from_params(params))
-        self.st_sigma_datasheet = StarTrackerParams.from_params(nominal).sigma_rad
-        self.grs = GrsReadout(GrsParams.from_params(params), fs)
-        self.mosa = MosaAngleSensor(get_float(params, 'sensors.mosa_angle.asd_rad'), fs)
-        self.ccd = AoaSensor(AoaParams.from_params(params, 'ccd'), 'ccd')
-        self.qpd = AoaSensor(AoaParams.from_params(params, 'qpd'), 'qpd')
-        for s in (self.st, self.grs, self.mosa, self.ccd, self.qpd):
-            s.reset(run.seed, sc)
+        self.nominal = params       # the truth's nominal values; reset draws the dispersions
+        # the star tracker reports its datasheet accuracy, not its true one
+        self.st_sigma_datasheet = StarTrackerParams.from_params(params).sigma_rad
         # the Earth-Moon system as the star tracker's bright body (its direction from the SC
         # turns by ~1e-7 rad/s: evaluated once a minute of simulated time)
         self.epoch_jd = get_float(params, 'orbit.epoch_tdb_jd', positive=True)
         self._earth_cache = (None, None)
         self._check_layout()
+        self.reset(run)
+
+    def reset(self, run) -> None:
+        super().reset(run)
+        # the true sensors of this spacecraft: the run's dispersions drawn (noise levels,
+        # mounting), every noise stream and filter state anew
+        params, self.dispersed = dispersions.apply(self.nominal, run.seed, self.sc)
+        self.params = params
+        fs = 1.0 / self.dt
+        self.st = StarTracker(StarTrackerParams.from_params(params))
+        self.grs = GrsReadout(GrsParams.from_params(params), fs)
+        self.mosa = MosaAngleSensor(get_float(params, 'sensors.mosa_angle.asd_rad'), fs)
+        self.ccd = AoaSensor(AoaParams.from_params(params, 'ccd'), 'ccd')
+        self.qpd = AoaSensor(AoaParams.from_params(params, 'qpd'), 'qpd')
+        for s in (self.st, self.grs, self.mosa, self.ccd, self.qpd):
+            s.reset(run.seed, self.sc)
 
     def prepare(self) -> None:
         self._earth_m(0)           # imports the ephemeris models (erfa, scipy) once
