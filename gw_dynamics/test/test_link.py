@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework.constants import C_MPS
 from gw_dynamics.models import geometry as G
@@ -24,7 +25,7 @@ from gw_dynamics.models.link.module import LinkModule
 
 C = 299_792_458.0
 LINKS = [(e, r) for e in range(3) for r in range(3) if e != r]
-AU = 1.495978707e11
+AU = AU_M
 
 
 def params(overrides=None):

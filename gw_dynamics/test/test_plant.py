@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.constants import AU_M, C_MPS
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.models.plant.core import ALPHA, Command, CommandError, Plant, PlantParams
 import plant_reference as PR
@@ -167,8 +168,8 @@ def test_thrusters_are_quantised_and_balanced():
 
 def test_srp_at_one_au():
     pl = make(plant_params(noise=False))
-    f, t = pl._srp(np.array([1.495978707e11, 0.0, 0.0]))
-    assert np.linalg.norm(f) == pytest.approx(1361 / 299792458 * 3.0 * 1.3, rel=1e-9)
+    f, t = pl._srp(np.array([AU_M, 0.0, 0.0]))
+    assert np.linalg.norm(f) == pytest.approx(1361 / C_MPS * 3.0 * 1.3, rel=1e-9)
     assert f[0] > 0                                                          # away from the Sun
     np.testing.assert_allclose(t, np.cross(pl.p.srp_cop_b_m, f))
 

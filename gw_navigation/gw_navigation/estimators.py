@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_str
 from gw_dynamics.models.plant.core import Command, QUAT, WB, model_params, srp_force
@@ -283,7 +284,7 @@ class StKf(_Base):
         minv = np.linalg.inv(m)
         self.jinv = minv[15:18, 15:18]
         self.j = np.linalg.inv(self.jinv)
-        s = model.noise_psd(Q.IDENTITY, np.array([1.495978707e11, 0, 0]))
+        s = model.noise_psd(Q.IDENTITY, np.array([AU_M, 0.0, 0.0]))
         self.s_acc = minv[15:18] @ s @ minv[15:18].T                               # rad^2/s^4/Hz
         self.s_acc_k = self.s_acc / (2 * dt)                 # per-step variance (zero-order hold)
         cfg = MekfConfig.from_params(params, dt)

@@ -63,6 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_vector
 from gw_dynamics.models import geometry as G_
 from gw_dynamics.models.plant.core import (ALPHA, DELTA, N_POS, N_VEL, PHI1, PHI2, QUAT, R1, R2,
@@ -195,7 +196,7 @@ class SpacecraftModel:
         (gw_dynamics.models.plant.core.model_params of its on-board parameters)."""
         pp = dataclasses.replace(plant_params, noise=False)
         self.orbit = _NoOrbit()
-        self.orbit.r = np.array([1.495978707e11, 0.0, 0.0])
+        self.orbit.r = np.array([AU_M, 0.0, 0.0])
         self.plant = Plant(pp, 0, self.orbit, 0, dt_s)
         self.plant.reset(0.0, Q.IDENTITY.copy())
         self.pp = pp
