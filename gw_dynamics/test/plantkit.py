@@ -1,7 +1,6 @@
 """Shared helpers for the plant tests: parameters from the package config, a fixed orbit."""
 import numpy as np
 
-from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.framework.params import load_node_params
 from gw_dynamics.models.plant.core import Plant, PlantParams
 from gw_dynamics.runner.spec import config_files
@@ -10,7 +9,7 @@ from gw_dynamics.runner.spec import config_files
 class StillOrbit:
     """An ephemeris stand-in: a fixed heliocentric point (1 au on x)."""
     def state(self, sc, t):
-        return np.array([AU_M, 0.0, 0.0]), np.zeros(3)
+        return np.array([1.495978707e11, 0.0, 0.0]), np.zeros(3)
 
     def pos(self, sc, t):
         return self.state(sc, t)[0]

@@ -73,11 +73,11 @@ def test_the_runtime_names_no_flight_package():
 # of bag/ is the contract's records, so framework/module.py may use it)
 ALLOWED = {
     'framework': {'framework', 'bag.codec', 'bag.msgdefs'},
-    'bag': {'framework', 'bag'},
+    'bag': {'framework', 'bag'},                       # storage: never its transport
     'models': {'framework', 'models'},
     'ros': {'framework', 'bag', 'models', 'ros'},
-    'bag.transport': {'framework', 'bag', 'ros'},
-    'runner': {'framework', 'bag', 'models', 'ros', 'runner'},
+    'bag.transport': {'framework', 'bag', 'bag.transport', 'ros'},
+    'runner': {'framework', 'bag', 'bag.transport', 'models', 'ros', 'runner'},
 }
 
 
@@ -97,12 +97,13 @@ def test_layers_import_downwards(layer):
         for m in imports(f):
             if not m.startswith('gw_dynamics.'):
                 continue
-            target = m.split('.')[1]
-            sub = '.'.join(m.split('.')[1:3])
-            if target in ('plugin',):
-                bad.append((rel(f), m))
-            elif target not in ALLOWED[layer] and sub not in ALLOWED[layer] \
-                    and not (target == 'bag' and 'bag' in ALLOWED[layer]):
+            parts = m.split('.')
+            target = 'bag.transport' if parts[1:3] == ['bag', 'transport'] else parts[1]
+            if target == 'bag' and len(parts) > 2 and parts[2] in ('codec', 'msgdefs'):
+                target = f'bag.{parts[2]}'
+            allowed = ALLOWED[layer] | ({'bag.codec', 'bag.msgdefs'} if 'bag' in ALLOWED[layer]
+                                        else set())
+            if target not in allowed:
                 bad.append((rel(f), m))
     assert bad == []
 

@@ -11,21 +11,20 @@ import math
 import numpy as np
 import pytest
 
-from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework.constants import C_MPS
-from gw_dynamics.models import geometry as G
-from gw_dynamics.models.orbits import core as orb
-from gw_dynamics.runner.spec import config_files
-from gw_dynamics.models.link.core import (LinkDelay, LinkParams, aberrate, emitted_axis_inertial,
-                                          interpolate_direction)
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.params import ConfigError, load_node_params
+from gw_dynamics.models import geometry as G
+from gw_dynamics.models.link.core import (LinkDelay, LinkParams, aberrate, emitted_axis_inertial,
+                                          interpolate_direction)
+from gw_dynamics.models.orbits import core as orb
+from gw_dynamics.runner.spec import config_files
 from gw_dynamics.models.link.module import LinkModule
 
 C = 299_792_458.0
 LINKS = [(e, r) for e in range(3) for r in range(3) if e != r]
-AU = AU_M
+AU = 1.495978707e11
 
 
 def params(overrides=None):

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.framework.constants import AU_M, C_MPS
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.models.plant.core import ALPHA, Command, CommandError, Plant, PlantParams
 import plant_reference as PR
@@ -16,7 +15,9 @@ def total_energy(pl):
     return pl.kinetic_energy() + pl.potential_energy()
 
 
-def test_fast_rhs_equals_reference():
+def test_public_derivatives_equal_the_readable_equations():
+    """Plant.derivatives (the compiled equations, what the plant and the MEKF's model run)
+    against M^-1 f of the readable reference forms."""
     pl = make(plant_params())
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -26,8 +27,9 @@ def test_fast_rhs_equals_reference():
         x1[ALPHA] = rng.normal() * 0.01
         ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
                't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
-        a, b = PR.rhs_reference(pl, x1, x2, ext), PR.rhs(pl, x1, x2, ext)
-        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15 * np.abs(a).max())
+        acc_ref = np.linalg.solve(PR.mass_matrix_reference(pl, x1), PR.rhs_reference(pl, x1, x2, ext))
+        _, acc = pl.derivatives(x1, x2, None, ext)
+        np.testing.assert_allclose(acc, acc_ref, rtol=1e-9, atol=1e-12 * np.abs(acc_ref).max())
 
 
 def test_mass_matrix_is_symmetric_positive_and_matches_total_mass():
@@ -168,8 +170,8 @@ def test_thrusters_are_quantised_and_balanced():
 
 def test_srp_at_one_au():
     pl = make(plant_params(noise=False))
-    f, t = pl._srp(np.array([AU_M, 0.0, 0.0]))
-    assert np.linalg.norm(f) == pytest.approx(1361 / C_MPS * 3.0 * 1.3, rel=1e-9)
+    f, t = pl._srp(np.array([1.495978707e11, 0.0, 0.0]))   # 1 au (IAU 2012), independent of the code
+    assert np.linalg.norm(f) == pytest.approx(1361 / 299792458 * 3.0 * 1.3, rel=1e-9)
     assert f[0] > 0                                                          # away from the Sun
     np.testing.assert_allclose(t, np.cross(pl.p.srp_cop_b_m, f))
 
@@ -274,7 +276,6 @@ def test_products_of_inertia_in_the_compiled_and_reference_equations():
         ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
                't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
         ref = PR.rhs_reference(pl, x1, x2, ext)
-        np.testing.assert_allclose(PR.rhs(pl, x1, x2, ext), ref, rtol=1e-12, atol=1e-15 * np.abs(ref).max())
         from gw_dynamics.models.plant import jit as plant_jit
         np.testing.assert_allclose(plant_jit.rhs(x1, x2, pl._ext(ext), pl._cp), ref, rtol=1e-12,
                                    atol=1e-15 * np.abs(ref).max())

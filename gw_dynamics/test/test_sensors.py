@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.bag.msgdefs import MsgRegistry
 from gw_dynamics.framework import quaternion as Q
@@ -29,7 +28,7 @@ from gw_dynamics.models.sensors.module import SensorsModule
 
 FS = 10.0                      # sim.step_ns = 0.1 s (reference paper Table 1)
 SEED = 1
-AU = AU_M
+AU = 1.495978707e11
 
 
 def params(overrides=None):

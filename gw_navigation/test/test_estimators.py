@@ -13,7 +13,6 @@ import math
 import numpy as np
 import pytest
 
-from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import load_node_params
@@ -25,7 +24,7 @@ from gw_navigation.estimators import ESTIMATORS, make_estimator
 from navkit import command_record, sensor_frame
 
 DT = 0.1
-R_I = np.array([AU_M, 0.0, 0.0])
+R_I = np.array([1.495978707e11, 0.0, 0.0])
 Q0 = Q.normalize(np.array([0.7, 0.1, 0.5, -0.2]))          # initial (and nominal) attitude
 NAMES = ('mekf', 'st_kf', 'small_angle', 'star_tracker')
 

@@ -6,7 +6,6 @@ import pytest
 from scipy.linalg import expm
 from scipy.stats import chi2
 
-from gw_dynamics.framework.constants import AU_M
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import load_node_params
 from gw_dynamics.models.plant.core import Command, Plant, PlantParams, QUAT, model_params
@@ -18,7 +17,7 @@ from gw_navigation.mekf import (H_FULL, N_ERR, SPEEDS16, Mekf, MekfConfig, Small
 from navkit import command_record, sensor_frame
 
 DT = 0.1
-R_I = np.array([AU_M, 0.0, 0.0])
+R_I = np.array([1.495978707e11, 0.0, 0.0])
 
 
 class StillOrbit:

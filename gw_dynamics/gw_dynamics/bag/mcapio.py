@@ -1,11 +1,12 @@
 """Fast MCAP writing and tolerant reading for gw-pointing bags (no rclpy).
 
 The official ``mcap`` Python writer builds every record field by field. Measured with
-``scripts/bench.sh --mcap-writer`` (2026-12-18, 2 cores, in a slow hour: ``timeit
-sum(range(1000))`` 45 us against ~10 normally), microseconds per message, this writer /
-``mcap.writer.Writer``: 164-byte messages unchunked (the shards) 5.2 / 27.8, chunked zstd
-(the merged bag) 14.2 / 51.4; 1 kB messages 7.3 / 13.4 and 4.3 / 16.8. At the run's ~10^4
-messages/s the library's writer would cost a large part of a core. This module writes the hot
+``scripts/bench.sh --mcap-writer`` (2026-12-18, 2 cores, a slow hour: ``timeit
+sum(range(1000))`` 27 us against ~10 normally; best of 3 x 20000 messages), microseconds per
+message, this writer / ``mcap.writer.Writer``: 164-byte messages unchunked (the shards) 2.5 /
+13.8, chunked zstd (the merged bag) 5.2 / 15.9; 1 kB messages 4.0 / 10.1 and 6.4 / 12.1, so
+1.9-5.5x faster. At the run's ~10^4 messages/s the library's writer would cost a large part
+of a core. This module writes the hot
 records (Message, Chunk, Message Index) with one ``struct.pack`` each and uses the ``mcap``
 library's record classes for everything written once (Header, Schema, Channel, Metadata,
 Statistics, indexes, Footer), so the files follow the MCAP specification exactly; tests read

@@ -1,6 +1,7 @@
 """Benchmark: gw-pointing's MCAP writer (:class:`gw_dynamics.bag.mcapio.McapWriter`) against
-the ``mcap`` library's own ``mcap.writer.Writer``, on the messages a run records (164-byte
-arriving beams, ~1 kB navigation solutions), unchunked as the per-node shards write and
+the ``mcap`` library's own ``mcap.writer.Writer``, on messages of the sizes a run records
+(164 bytes: an arriving-beams message; 1 kB: a navigation solution), unchunked as the
+per-node shards write and
 chunked with zstd as the merged bag is: ``scripts/bench.sh --mcap-writer`` (or
 ``python -m gw_dynamics.bag.writer_bench``). Prints microseconds per message, best of
 ``--repeat`` runs (the least disturbed by other load), and checks both files read back the
@@ -16,8 +17,10 @@ from pathlib import Path
 
 
 def _messages(n: int, size: int):
-    payload = bytes(range(256)) * (size // 256 + 1)
-    return [(k * 100_000_000, payload[k % 256:k % 256 + size]) for k in range(n)]
+    payload = bytes(range(256)) * (size // 256 + 2)
+    msgs = [(k * 100_000_000, payload[k % 256:k % 256 + size]) for k in range(n)]
+    assert all(len(d) == size for _, d in msgs)
+    return msgs
 
 
 def run_ours(path: Path, msgs, chunked: bool) -> float:

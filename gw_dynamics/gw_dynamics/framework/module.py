@@ -85,9 +85,11 @@ class Module:
 
     def reset(self, run: RunInfo) -> None:
         """Put the module in its state at the start of ``run``: the initial state, every
-        random stream drawn anew from (run seed, spacecraft, stream), the counters cleared.
-        A constructor ends by calling it; calling it again restarts the module, and the same
-        run and inputs then give the same outputs (Basilisk's Reset). Subclasses extend it
+        random stream drawn anew from (run seed, spacecraft, stream), the dispersions drawn
+        from the run seed, the counters cleared. A constructor ends by calling it; calling it
+        again restarts the module, and the same run and inputs then give the same outputs
+        (Basilisk's Reset). ``run`` may change the seed, not the clock: what the constructor
+        sized from the run's span (the ephemeris) stays. Subclasses extend it
         (``super().reset(run)`` first)."""
         self.run = run
         self.clock = run.clock
@@ -171,7 +173,7 @@ def null_step(module: Module, k: int) -> dict:
     s = k + 1 if module.TIME_MASTER else k
     out = {}
     if s < module.clock.n_steps:
-        for port in module.OUTPUTS:
+        for port in module.outputs():
             if not port.event:
                 out[port.name] = arr = module.new(port.name)
                 arr[0]['step'] = s

@@ -31,6 +31,9 @@ class ModuleNode(StepNode):
     NEEDS_SPACECRAFT = True
 
     def __init__(self, *, cli_args=None):
+        if not self.MODULE.LOCKSTEP:
+            raise TypeError(f'{self.MODULE.__name__} is a streaming module: run it in a '
+                            'StreamModuleNode')
         self.TIME_MASTER = self.MODULE.TIME_MASTER
         super().__init__(self.MODULE.ROLE, cli_args=cli_args)
         try:
@@ -87,6 +90,9 @@ class StreamModuleNode(StepNode):
     MODULE: type[Module]
 
     def __init__(self, *, cli_args=None):
+        if self.MODULE.LOCKSTEP:
+            raise TypeError(f'{self.MODULE.__name__} is a lockstep module: run it in a '
+                            'ModuleNode')
         super().__init__(self.MODULE.ROLE, cli_args=cli_args)
         try:
             self.module = self.MODULE(self.params, None, self.ctx)

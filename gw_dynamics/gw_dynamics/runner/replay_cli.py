@@ -18,11 +18,11 @@ import yaml
 
 from gw_dynamics.bag.shards import (BAG_FILE, PARAMS_META, ShardContents, bag_topics, read_bag,
                                     read_metadata)
-from gw_dynamics.framework.params import (ConfigError, parse_override, get_float, get_int,
-                                          load_node_params, read_params_file, unflatten,
-                                          world_view)
 from gw_dynamics.framework import registry
 from gw_dynamics.framework.constants import spacecraft_list
+from gw_dynamics.framework.params import (ConfigError, get_float, get_int, load_node_params,
+                                          parse_override, read_params_file, unflatten,
+                                          world_view)
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
 from gw_dynamics.runner.supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage

@@ -8,11 +8,10 @@ import sys
 import time
 from pathlib import Path
 
-from gw_dynamics.framework import dispersions
+from gw_dynamics.framework import dispersions, registry
+from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
-from gw_dynamics.framework import registry
-from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
 from gw_dynamics.runner.supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
@@ -95,6 +94,11 @@ def main(argv: list[str] | None = None) -> int:
         # the truth's dispersed values (what the plants and sensors will draw), for the summary
         # and the bag; a malformed table stops here
         drawn = dispersions.report(files, overrides, sc, args.seed)
+        # every process's executable installed (lib/<package>), before anything is written
+        for role in registry.spacecraft_roles() + registry.run_roles():
+            S.executable(role)
+        if args.layout != 'distributed':
+            S.executable_in('gw_dynamics', 'gw_composed')
     except (ConfigError, ValueError) as exc:
         print(f'gw_run: configuration error: {exc}', file=sys.stderr)
         return 2

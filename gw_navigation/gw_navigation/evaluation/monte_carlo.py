@@ -514,6 +514,13 @@ def summary_text(res: dict) -> str:
 
 
 # ------------------------------------------------------------------------------ CLI
+def _override(text: str):
+    try:
+        return parse_override(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         prog='scripts/monte_carlo.sh',
@@ -533,7 +540,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('--params-file', action='append', default=[], type=Path, metavar='FILE',
                     help='extra params file(s), loaded after the scenario (may repeat)')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
-                    type=parse_override, help='override one parameter (may repeat)')
+                    type=_override, help='override one parameter (may repeat)')
     ap.add_argument('--quiet', action='store_true', help='no per-seed progress lines')
     a = ap.parse_args(argv)
     if a.seed_list:

@@ -49,7 +49,8 @@ class LinkModule(Module):
         self._no_beam = self.new(f'beams_{SPACECRAFT[self.scs[0]]}')[0]['bench'][0].item()
         names = self.new(f'beams_{SPACECRAFT[self.scs[0]]}').dtype['bench'].base.names
         if names != BEAM_FIELDS:
-            raise TypeError(f'gw_msgs/ArrivingBeam changed: update link_module.BEAM_FIELDS '
+            raise TypeError(f'gw_msgs/ArrivingBeam changed: update BEAM_FIELDS of '
+                            f'gw_dynamics.models.link.module '
                             f'(now {names})')
 
     def reset(self, run) -> None:
