@@ -232,7 +232,9 @@ class Supervisor:
                 self._alive_at_failure = {f: c.alive for c in self.children for f in c.fqns}
             if first_failure is not None:
                 # Let the other nodes' watchdogs name what they wait on, then stop everyone.
-                grace = (self.watchdog_s + 3.0) if died_by_signal else 1.0
+                # (their timers run late on a loaded host: a margin that grows with the wait)
+                grace = (self.watchdog_s + max(3.0, 0.25 * self.watchdog_s)) \
+                    if died_by_signal else 1.0
                 if now - first_failure > grace or not self._waiting_may_report():
                     status = 'failed'
                     break
