@@ -12,9 +12,9 @@ PACKAGE = Package(
              'gw_dynamics.models.sensors.module:SensorsModule', sequence=1),
         Role('link_delay', 'truth', 'gw_link_delay', 'gw_dynamics.ros.link_node:LinkDelayNode',
              'gw_dynamics.models.link.module:LinkModule', per_spacecraft=False, sequence=100),
-        Role('recorder', 'run', 'gw_recorder', 'gw_dynamics.bag.transport.recorder:RecorderNode',
+        Role('recorder', 'run', 'gw_recorder', 'gw_dynamics.bag.transport.recorder_node:RecorderNode',
              per_spacecraft=False, sequence=101),
-        Role('player', 'run', 'gw_player', 'gw_dynamics.bag.transport.player:PlayerNode',
+        Role('player', 'run', 'gw_player', 'gw_dynamics.bag.transport.player_node:PlayerNode',
              per_spacecraft=False, sequence=102, in_run=False),
     ),
     # sim.yaml holds the run-wide settings both worlds read

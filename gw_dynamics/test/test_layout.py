@@ -41,20 +41,22 @@ def rel(p: Path) -> str:
     return str(p.relative_to(REPO))
 
 
-# files allowed to import rclpy: the ROS layer, the node adapters, the bag's transport
-ROS_OK = ('gw_dynamics/gw_dynamics/ros/', 'gw_dynamics/gw_dynamics/bag/transport/',
-          'gw_dynamics/gw_dynamics/runner/composed.py', 'gw_navigation/gw_navigation/navigation_node.py',
-          'gw_dfacs/gw_dfacs/dfacs_node.py')
-
-
-def test_only_the_ros_layer_imports_rclpy():
-    offenders = []
+def test_only_node_files_import_rclpy():
+    """rclpy (the middleware) is imported only in files named *_node.py: the ROS layer's node
+    files, the bag's transport nodes, the flight node adapters. Every other file (the numeric
+    cores, the framework, bag storage, the runner) is free of it, and a file's name says
+    which kind it is."""
+    offenders, node_files = [], []
     for pkg in ('gw_dynamics', 'gw_navigation', 'gw_dfacs'):
         for f in sources(REPO / pkg / pkg):
-            if any(m == 'rclpy' or m.startswith('rclpy.') for m in imports(f)) and \
-                    not rel(f).startswith(ROS_OK):
-                offenders.append(rel(f))
+            if any(m == 'rclpy' or m.startswith('rclpy.') for m in imports(f)):
+                (node_files if f.name.endswith('_node.py') else offenders).append(rel(f))
     assert offenders == []
+    # the rule has something to bite on: the middleware is where the names say it is
+    assert {'gw_dynamics/gw_dynamics/ros/executor_node.py',
+            'gw_dynamics/gw_dynamics/ros/ports_node.py',
+            'gw_dynamics/gw_dynamics/ros/step_node.py',
+            'gw_dynamics/gw_dynamics/bag/transport/recorder_node.py'} <= set(node_files)
 
 
 def test_the_runtime_names_no_flight_package():

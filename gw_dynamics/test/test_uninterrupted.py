@@ -1,4 +1,4 @@
-"""SIGINT between publishing a message and recording it (gw_dynamics.ros.ports.UNINTERRUPTED): the
+"""SIGINT between publishing a message and recording it (gw_dynamics.ros.ports_node.UNINTERRUPTED): the
 interrupt waits for the end of the block, so both happen or neither; outside any block it
 interrupts at once, as Python's default handler does."""
 import os
@@ -6,7 +6,7 @@ import signal
 
 import pytest
 
-from gw_dynamics.ros import ports as L
+from gw_dynamics.ros import ports_node as L
 
 
 @pytest.fixture

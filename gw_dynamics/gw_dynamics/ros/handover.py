@@ -5,7 +5,7 @@ from collections import deque
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from gw_dynamics.ros.ports import Input, Output
+    from gw_dynamics.ros.ports_node import Input, Output
 
 
 class IntraProcess:

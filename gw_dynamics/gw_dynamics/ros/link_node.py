@@ -6,7 +6,7 @@ Inputs: ``/sc_x/plant/truth`` of every spacecraft of the run. Outputs: ``/sc_x/l
 computed: ~100 steps ahead of the receiver) and ``/clock``.
 """
 from gw_dynamics.models.link.module import LinkModule
-from gw_dynamics.ros.executor import main_for
+from gw_dynamics.ros.executor_node import main_for
 from gw_dynamics.ros.module_node import StreamModuleNode
 
 

@@ -30,7 +30,7 @@ from gw_dynamics.bag.shards import ShardWriter
 from gw_dynamics.framework import params as P
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.simtime import ns_to_s
-from gw_dynamics.ros.ports import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
+from gw_dynamics.ros.ports_node import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
 
 STATUS_TOPIC = '/gw/status'
 

@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from gw_dynamics.framework.registry import load_entry
-from gw_dynamics.ros.executor import run_nodes
+from gw_dynamics.ros.executor_node import run_nodes
 from gw_dynamics.ros.step_node import NodeFault
 from gw_dynamics.runner.spec import read_spec
 

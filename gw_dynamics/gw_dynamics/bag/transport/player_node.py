@@ -25,8 +25,8 @@ from types import SimpleNamespace
 from gw_dynamics.bag.shards import bag_topics, read_bag
 from gw_dynamics.framework.params import ConfigError, get_int, get_str, get_str_list
 from gw_dynamics.framework.simtime import ns_to_s
-from gw_dynamics.ros.executor import main_for
-from gw_dynamics.ros.ports import QOS_STEP, QOS_STEP_REC, msg_class
+from gw_dynamics.ros.executor_node import main_for
+from gw_dynamics.ros.ports_node import QOS_STEP, QOS_STEP_REC, msg_class
 from gw_dynamics.ros.step_node import NodeFault, StepNode
 
 

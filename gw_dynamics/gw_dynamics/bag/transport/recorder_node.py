@@ -1,6 +1,6 @@
 """Recorder node: records the topics no node of the run records itself.
 
-Every gw-pointing node writes what it publishes into its own shard (gw_dynamics.ros.ports.Output), which
+Every gw-pointing node writes what it publishes into its own shard (gw_dynamics.ros.ports_node.Output), which
 is how the run's ~10^4 messages/s are recorded without loss. This node covers the rest of
 the graph: any topic published by a process outside the run (a user's monitor, a
 hardware-in-the-loop bridge, ...) is subscribed to as raw CDR when discovered and written
@@ -19,8 +19,8 @@ from gw_msgs.msg import NodeStatus
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.bag.msgdefs import full_type
 from gw_dynamics.framework.params import get_str_list
-from gw_dynamics.ros.executor import main_for
-from gw_dynamics.ros.ports import QOS_STATUS, msg_class
+from gw_dynamics.ros.executor_node import main_for
+from gw_dynamics.ros.ports_node import QOS_STATUS, msg_class
 from gw_dynamics.ros.step_node import STATUS_TOPIC, StepNode
 
 DEFAULT_EXCLUDE = ['/rosout', '/parameter_events']
