@@ -260,6 +260,10 @@ def get_float(params, name, default=_MISSING, *, min=None, max=None, positive=Fa
         raise ConfigError(f'parameter {name} must be finite, got {v}')
     if positive and not v > 0:
         raise ConfigError(f'parameter {name} must be > 0, got {v}')
+    return _in_range(name, v, min, max)
+
+
+def _in_range(name, v, min, max):
     if min is not None and v < min:
         raise ConfigError(f'parameter {name} must be >= {min}, got {v}')
     if max is not None and v > max:
@@ -271,11 +275,7 @@ def get_int(params, name, default=_MISSING, *, min=None, max=None) -> int:
     v = get(params, name, default)
     if isinstance(v, bool) or not isinstance(v, int):
         raise ConfigError(f'parameter {name} must be an integer, got {v!r}')
-    if min is not None and v < min:
-        raise ConfigError(f'parameter {name} must be >= {min}, got {v}')
-    if max is not None and v > max:
-        raise ConfigError(f'parameter {name} must be <= {max}, got {v}')
-    return v
+    return _in_range(name, v, min, max)
 
 
 def get_bool(params, name, default=_MISSING) -> bool:

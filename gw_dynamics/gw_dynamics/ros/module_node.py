@@ -23,6 +23,22 @@ def spacecraft_of(node) -> int:
     return sc_index(sc)
 
 
+def build_module(node, per_spacecraft: bool) -> Module:
+    """The node's module, built from its parameters and prepared (compiled kernels, models);
+    a bad parameter or a failed preparation is a NodeFault naming the node."""
+    try:
+        sc = spacecraft_of(node) if per_spacecraft else None
+        module = node.MODULE(node.params, sc, node.ctx)
+    except (P.ConfigError, ValueError, KeyError) as exc:
+        raise NodeFault(node.fqn, f'bad parameters: {exc}') from None
+    try:
+        module.prepare()
+    except Exception as exc:  # noqa: BLE001 - named, not a parameter error
+        raise NodeFault(node.fqn, f'could not prepare the {node.MODULE.ROLE} module '
+                        f'(compiled kernels, models): {type(exc).__name__}: {exc}') from None
+    return module
+
+
 class ModuleNode(StepNode):
     """A node that runs one :class:`gw_dynamics.framework.module.Module`: its ports become the node's
     inputs and outputs; each output record is published stamped with its step's time."""
@@ -36,16 +52,7 @@ class ModuleNode(StepNode):
                             'StreamModuleNode')
         self.TIME_MASTER = self.MODULE.TIME_MASTER
         super().__init__(self.MODULE.ROLE, cli_args=cli_args)
-        try:
-            sc = spacecraft_of(self) if self.NEEDS_SPACECRAFT else None
-            self.module = self.MODULE(self.params, sc, self.ctx)
-        except (P.ConfigError, ValueError, KeyError) as exc:
-            raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
-        try:
-            self.module.prepare()
-        except Exception as exc:  # noqa: BLE001 - named, not a parameter error
-            raise NodeFault(self.fqn, f'could not prepare the {self.MODULE.ROLE} module '
-                            f'(compiled kernels, models): {type(exc).__name__}: {exc}') from None
+        self.module = build_module(self, self.NEEDS_SPACECRAFT)
         for port in self.module.inputs():
             self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
         self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
@@ -94,15 +101,7 @@ class StreamModuleNode(StepNode):
             raise TypeError(f'{self.MODULE.__name__} is a lockstep module: run it in a '
                             'ModuleNode')
         super().__init__(self.MODULE.ROLE, cli_args=cli_args)
-        try:
-            self.module = self.MODULE(self.params, None, self.ctx)
-        except (P.ConfigError, ValueError, KeyError) as exc:
-            raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
-        try:
-            self.module.prepare()
-        except Exception as exc:  # noqa: BLE001 - named, not a parameter error
-            raise NodeFault(self.fqn, f'could not prepare the {self.MODULE.ROLE} module: '
-                            f'{type(exc).__name__}: {exc}') from None
+        self.module = build_module(self, False)
         self.inp = {port.name: self.add_input(port.topic, port.type, name=port.name,
                                               callback=self._make_cb(port.name))
                     for port in self.module.inputs()}

@@ -160,8 +160,10 @@ class Supervisor:
                 c.maxrss_kb = ru.ru_maxrss
             c.t_end = time.monotonic()
 
-    def faults(self) -> dict[str, dict]:
-        d = self.run_dir / '.run' / 'faults'
+    def _node_files(self, kind: str) -> dict[str, dict]:
+        """The nodes' reports under .run/<kind>/ (one JSON file a node, keyed by its 'node'),
+        skipping a file that is being written or unreadable."""
+        d = self.run_dir / '.run' / kind
         out = {}
         for p in sorted(d.glob('*.json')) if d.is_dir() else []:
             try:
@@ -171,16 +173,11 @@ class Supervisor:
                 continue
         return out
 
+    def faults(self) -> dict[str, dict]:
+        return self._node_files('faults')
+
     def progress(self) -> dict[str, dict]:
-        d = self.run_dir / '.run' / 'progress'
-        out = {}
-        for p in d.glob('*.json') if d.is_dir() else []:
-            try:
-                f = json.loads(p.read_text())
-                out[f['node']] = f
-            except (OSError, ValueError, KeyError):
-                continue
-        return out
+        return self._node_files('progress')
 
     def request_stop(self, why: str) -> None:
         self._stop_requested = why
