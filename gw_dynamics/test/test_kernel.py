@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gw_dynamics.bag.codec import codec_for
-from gw_dynamics.framework.module import null_step
+from gw_dynamics.framework.module import Module, Port, null_step
 from gw_dynamics.runner.kernel import Kernel
 from gw_dynamics.runner.spec import config_files, scenario_file
 
@@ -76,7 +76,7 @@ def test_truth_record_carries_the_plant_state_field_by_field():
     field must hold what its name says."""
     k = Kernel(SMOKE, {'sim.duration_s': 2.0, 'sim.seed': 2}, ['b'])
     k.run_loop(7)
-    m = k.truth[1][0]
+    m = k.last['/sc_b/plant/truth'][0]
     p = k.mods[1]['plant'].plant
     assert int(m['step']) == 7
     r_i, v_i = p.position()
@@ -149,3 +149,63 @@ def test_reset_repeats_the_run_bit_for_bit(scenario):
     second = run()
     assert len(first) > 150 * 4 and first == second
     assert k.dispersions() == drawn
+
+
+class _Monitor(Module):
+    """A module the registry does not know, joined to the run by its ports alone."""
+    ROLE = 'monitor'
+    INPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution'),
+              Port('truth', 'plant/truth', 'gw_msgs/SpacecraftTruth'),
+              Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand', offset=-1))
+    OUTPUTS = (Port('out', 'monitor/out', 'gw_msgs/ActuatorCommand'),)
+
+    def __init__(self, params, sc, run):
+        super().__init__(params, sc, run)
+        self.seen = []
+
+    def step(self, k, inputs):
+        prev = inputs['cmd']
+        self.seen.append((k, int(inputs['nav']['step']), int(inputs['truth']['step']),
+                          None if prev is None else int(prev['step'])))
+        return {'out': self.record('out', {'step': k})}
+
+
+def _with_monitor(monkeypatch, inputs=None):
+    from gw_dynamics.framework import registry
+    every = dict(registry.roles())
+    every['monitor'] = registry.Role('monitor', 'flight', 'gw_monitor', 'none:None',
+                                     'none:_Monitor', sequence=50)
+    cls = type('Monitor', (_Monitor,), {'INPUTS': inputs} if inputs else {})
+    real = registry.module_class
+    monkeypatch.setattr(registry, 'roles', lambda: every)
+    monkeypatch.setattr(registry, 'module_class',
+                        lambda role: cls if role == 'monitor' else real(role))
+
+
+def test_a_module_joins_the_kernel_by_its_ports_alone(monkeypatch):
+    """The kernel wires modules by their ports: a new role gets the records of its input
+    topics of step k (k - 1 for an offset -1 input, None before the start), its outputs are
+    recorded under its namespace, and nothing the other modules compute changes."""
+    ov = {'sim.duration_s': 2.0, 'sim.seed': 5}
+    plain = _records(Kernel(SMOKE, ov, ['a', 'b']), 12)
+    with monkeypatch.context() as mp:
+        _with_monitor(mp)
+        k = Kernel(SMOKE, ov, ['a', 'b'])
+        both = _records(k, 12)
+    assert [r for r in both if '/monitor/' not in r[0]] == plain
+    assert sum(r[0] == '/sc_b/monitor/out' for r in both) == 12
+    for sc in (0, 1):
+        assert k.mods[sc]['monitor'].seen == [(i, i, i, i - 1 if i else None) for i in range(12)]
+
+
+def test_the_kernel_names_a_missing_input_and_a_cycle(monkeypatch):
+    ov = {'sim.duration_s': 1.0}
+    with monkeypatch.context() as mp:
+        _with_monitor(mp, (Port('x', 'nobody/makes', 'gw_msgs/ActuatorCommand'),))
+        k = Kernel(SMOKE, ov, ['a'])
+        with pytest.raises(RuntimeError, match='/sc_a/monitor needs /sc_a/nobody/makes of step 0'):
+            k.run_loop(1)
+    with monkeypatch.context() as mp:
+        _with_monitor(mp, (Port('x', 'monitor/out', 'gw_msgs/ActuatorCommand'),))
+        with pytest.raises(RuntimeError, match='cycle: /sc_a/monitor'):
+            Kernel(SMOKE, ov, ['a'])

@@ -33,6 +33,7 @@ class NavigationModule(Module):
               Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand', offset=-1))
     OUTPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution', frame_id='J2000'),
                Port('acq', 'navigation/acquisition', 'gw_msgs/AcquisitionStatus', event=True))
+    EPHEMERIS = 'onboard.orbit'
 
     def __init__(self, params, sc, run, ephemeris=None):
         super().__init__(params, sc, run)

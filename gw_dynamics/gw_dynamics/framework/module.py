@@ -70,6 +70,11 @@ class Module:
     LOCKSTEP = True
     INPUTS: tuple[Port, ...] = ()
     OUTPUTS: tuple[Port, ...] = ()
+    # the parameter section of the orbits the module propagates ('orbit': the truth;
+    # 'onboard.orbit': the flight software's ground ephemeris), or None: a runner hosting
+    # several modules builds one ephemeris per distinct configuration and hands it to each
+    # (keyword ``ephemeris``)
+    EPHEMERIS: str | None = None
 
     def __init__(self, params: dict, sc: int | None, run: RunInfo):
         self.params = params

@@ -31,6 +31,16 @@ class KernelResult:
 
 
 class Kernel:
+    """Every registered module of a run (the spacecraft roles per spacecraft, the run-wide
+    modules once), wired by their ports alone: an input is the record its topic (relative to
+    the module's spacecraft namespace unless absolute) carried at step ``k + offset``. Each
+    step runs the streaming modules first (given every input of step k there is), then the
+    lockstep modules in the order of their step-k dependencies (spacecraft by spacecraft,
+    ties by the roles' registered sequence). A time master's outputs open the next step: they
+    are recorded when it begins, as its node publishes them then. Which roles exist, what they
+    consume and what they need is read from the registry and the ports: the kernel names no
+    role."""
+
     def __init__(self, param_files: list[Path], overrides: dict | None = None,
                  spacecraft: list[str] | None = None):
         overrides = dict(overrides or {})
@@ -45,70 +55,118 @@ class Kernel:
         if not self.spacecraft:
             raise ValueError('Kernel: no spacecraft to run')
         overrides['scenario.spacecraft'] = list(self.spacecraft)
-        base = load_node_params(self.files, '/link_delay', overrides)
-        self.run = RunInfo(base)
-        # the truth's orbits (plant, link delay) and the ground's ephemeris the flight
-        # software navigates with (navigation's on-board knowledge): two worlds, two objects
-        self.eph = ephemeris_for(base, self.run.clock)
-        # each spacecraft's navigation builds its ground ephemeris from its own on-board
-        # parameters, as its node does; equal sections share one object
-        grounds: dict[OrbitConfig, object] = {}
+        # one ephemeris per distinct orbit configuration, shared by the modules that
+        # propagate it (Module.EPHEMERIS: the truth's orbits, or the ground's ephemeris the
+        # flight software navigates with, built from its own on-board parameters)
+        ephemerides: dict[OrbitConfig, object] = {}
+
+        def build(role: str, fqn: str, sc: int | None):
+            p = load_node_params(self.files, fqn, overrides)   # its own world's parameters
+            cls = registry.module_class(role)
+            run = RunInfo(p)
+            kw = {}
+            if cls.EPHEMERIS:
+                key = OrbitConfig.from_params(p, cls.EPHEMERIS)
+                if key not in ephemerides:
+                    ephemerides[key] = ephemeris_for(p, run.clock, cls.EPHEMERIS)
+                kw['ephemeris'] = ephemerides[key]
+            mod = cls(p, sc, run, **kw)
+            mod.prepare()
+            return mod
+        every = registry.roles()
         self.mods: dict[int, dict] = {}
         for name in self.spacecraft:
             sc = sc_index(name)
-            self.mods[sc] = {}
-            for role in registry.spacecraft_roles():
-                # each module sees its own world's parameters only (params.world_of_fqn)
-                p = load_node_params(self.files, f'/sc_{name}/{role}', overrides)
-                cls = registry.module_class(role)
-                if role == 'navigation':
-                    key = OrbitConfig.from_params(p, 'onboard.orbit')
-                    if key not in grounds:
-                        grounds[key] = ephemeris_for(p, self.run.clock, 'onboard.orbit')
-                kw = {'ephemeris': self.eph} if role == 'plant' else \
-                    {'ephemeris': grounds[key]} if role == 'navigation' else {}
-                self.mods[sc][role] = cls(p, sc, RunInfo(p), **kw)
-                self.mods[sc][role].prepare()
-        link_cls = registry.module_class('link_delay')
-        self.link = link_cls(base, None, self.run, ephemeris=self.eph)
-        self.link.prepare()
+            self.mods[sc] = {role: build(role, f'/sc_{name}/{role}', sc)
+                             for role in registry.spacecraft_roles() if every[role].module}
+        # run-wide modules (the link delay), one each
+        self.shared = {role: build(role, f'/{role}', None)
+                       for role in registry.run_roles() if every[role].module}
+        self._wire()
+        self.run = self._units[0]['mod'].run     # sim.* and run.* are the same in every world
+
+    @property
+    def link(self):
+        """The link delay module (the run-wide module of the truth)."""
+        return self.shared['link_delay']
+
+    def _wire(self) -> None:
+        """The step order and every port's absolute topic, from the ports."""
+        def topic(port, sc):
+            return port.topic if port.topic.startswith('/') else \
+                f'/sc_{SPACECRAFT[sc]}/{port.topic}'
+        units = [(None, role, mod) for role, mod in self.shared.items()] + \
+            [(sc, role, mod) for sc in sorted(self.mods) for role, mod in self.mods[sc].items()]
+        seq = {role: r.sequence for role, r in registry.roles().items()}
+        self._units = []
+        for sc, role, mod in units:
+            self._units.append({
+                'name': role if sc is None else f'/sc_{SPACECRAFT[sc]}/{role}', 'mod': mod,
+                'lockstep': mod.LOCKSTEP, 'master': mod.TIME_MASTER,
+                'rank': (-1 if sc is None else sc, seq.get(role, 0)),
+                'inputs': [(p.name, topic(p, sc), p.offset) for p in mod.INPUTS],
+                'outputs': {p.name: (topic(p, sc), p.type) for p in mod.OUTPUTS}})
+        # lockstep order: Kahn's algorithm over step-k edges (an input of offset 0 made by a
+        # module that is not a time master), the lowest (spacecraft, sequence) first
+        made_by = {t: u['name'] for u in self._units if u['lockstep'] and not u['master']
+                   for t, _ in u['outputs'].values()}
+        lock = [u for u in self._units if u['lockstep']]
+        deps = {u['name']: {made_by[t] for _, t, off in u['inputs'] if off == 0 and t in made_by}
+                for u in lock}
+        order = []
+        while lock:
+            ready = [u for u in lock if not deps[u['name']] - {o['name'] for o in order}]
+            if not ready:
+                raise RuntimeError('Kernel: the modules\' step-k inputs form a cycle: '
+                                   + ', '.join(u['name'] for u in lock))
+            u = min(ready, key=lambda x: x['rank'])
+            order.append(u)
+            lock.remove(u)
+        self._order = [u for u in self._units if not u['lockstep']] + order
+        self._keep = -min([off for u in self._units for _, _, off in u['inputs']] + [0])
 
     def reset(self) -> None:
         """Every module back to the start of its run (Module.reset), the loop to step 0: the
         next run_loop repeats the run from the beginning."""
-        for mods in self.mods.values():
-            for mod in mods.values():
-                mod.reset(mod.run)
-        self.link.reset(self.link.run)
+        for u in self._units:
+            u['mod'].reset(u['mod'].run)
         if hasattr(self, 'k'):
             del self.k
 
     def dispersions(self) -> dict:
-        """The truth's dispersed values of this run: spacecraft -> entry -> draw, as its plant
-        and sensors drew them (gw_dynamics.framework.dispersions)."""
+        """The truth's dispersed values of this run: spacecraft -> entry -> draw, as its modules
+        drew them (gw_dynamics.framework.dispersions), the first to draw an entry first."""
         out = {}
         for sc in sorted(self.mods):
-            d = dict(self.mods[sc]['plant'].dispersed)
-            for k, v in self.mods[sc]['sensors'].dispersed.items():
-                d.setdefault(k, v)
+            d = {}
+            for role in sorted(self.mods[sc], key=lambda r: registry.roles()[r].sequence):
+                for k, v in getattr(self.mods[sc][role], 'dispersed', {}).items():
+                    d.setdefault(k, v)
             out[SPACECRAFT[sc]] = d
         return out
 
     def _start(self) -> None:
-        clock = self.run.clock
         self.k = 0
-        self.truth = {}
-        self.beams: dict[int, dict[int, object]] = {sc: {} for sc in self.mods}
-        self.cmd_prev = {sc: None for sc in self.mods}
-        self.topic = {}
-        for sc in sorted(self.mods):
-            ns = f'/sc_{SPACECRAFT[sc]}'
-            for role, mod in self.mods[sc].items():
-                for port in mod.OUTPUTS:
-                    self.topic[(sc, port.name)] = (f'{ns}/{port.topic}', port.type, port.frame_id)
-            self.truth[sc] = self.mods[sc]['plant'].begin()['truth']
-        self.link_topics = {p.name: (p.topic, p.type, p.frame_id) for p in self.link.OUTPUTS}
-        self._clock = clock
+        self.store: dict[str, dict[int, object]] = {}   # topic -> step -> record array
+        self.last: dict[str, object] = {}               # topic -> its latest record array
+        self.pending = []                               # time masters' outputs, next step's
+        for u in self._order:
+            if u['master']:
+                self._outputs(u, u['mod'].begin(), None, self.pending)
+
+    def _outputs(self, u, outs: dict, record, pending) -> None:
+        mod = u['mod']
+        for name, value in outs.items():
+            t, typ = u['outputs'][name]
+            per_step = self.store.setdefault(t, {})
+            for arr in (value if isinstance(value, list) else (value,)):
+                if 'step' in arr.dtype.names:        # /clock has none: recorded only
+                    per_step[int(arr[0]['step'])] = arr
+                self.last[t] = arr
+                if pending is not None:
+                    pending.append((t, typ, mod.stamp_ns(name, arr), arr))
+                elif record is not None:
+                    record(t, mod.stamp_ns(name, arr), arr, typ)
 
     def run_loop(self, n_steps: int | None = None,
                  record: Callable[[str, int, object, str], None] | None = None) -> KernelResult:
@@ -116,49 +174,34 @@ class Kernel:
         ``record(topic, t_ns, arr, type)`` sees every record the nodes would publish."""
         if not hasattr(self, 'k'):
             self._start()
-        clock = self._clock
+        clock = self.run.clock
         end = clock.n_steps if n_steps is None else min(clock.n_steps, self.k + n_steps)
         t0, c0 = time.perf_counter(), time.process_time()
-        scs = sorted(self.mods)
-        truth, beams, cmd_prev, topic = self.truth, self.beams, self.cmd_prev, self.topic
-        truth_port = {sc: f'truth_{SPACECRAFT[sc]}' for sc in scs}
-
-        def rec(key, arr, t_ns):
-            if record is not None:
-                record(key[0], t_ns, arr, key[1])
-
+        store, keep = self.store, self._keep
         for k in range(self.k, end):
-            t_ns = clock.t_ns(k)
-            for sc in scs:
-                rec(topic[(sc, 'truth')], truth[sc], t_ns)
-            outs = self.link.step(k, {truth_port[sc]: truth[sc][0] for sc in scs})
-            for name, arrs in outs.items():
-                for arr in arrs:
-                    t_out = self.link.stamp_ns(name, arr)
-                    if name != 'clock':
-                        beams[sc_index(name[-1])][int(arr[0]['step'])] = arr
-                    rec(self.link_topics[name], arr, t_out)
-            for sc in scs:
-                m = self.mods[sc]
-                frame = m['sensors'].step(k, {'truth': truth[sc][0],
-                                             'beams': beams[sc].pop(k)[0]})['frame']
-                rec(topic[(sc, 'frame')], frame, t_ns)
-                prev = cmd_prev[sc][0] if cmd_prev[sc] is not None else None
-                nout = m['navigation'].step(k, {'sensors': frame[0], 'cmd': prev})
-                nav = nout['nav']
-                rec(topic[(sc, 'nav')], nav, t_ns)
-                for ev in nout.get('acq', []):
-                    rec(topic[(sc, 'acq')], ev, t_ns)
-                cmd = m['dfacs'].step(k, {'nav': nav[0]})['cmd']
-                rec(topic[(sc, 'cmd')], cmd, t_ns)
-                cmd_prev[sc] = cmd
-                out = m['plant'].step(k, {'cmd': cmd[0]})
-                if 'truth' in out:
-                    truth[sc] = out['truth']
+            opened, self.pending = self.pending, []
+            if record is not None:
+                for t, typ, t_ns, arr in opened:
+                    record(t, t_ns, arr, typ)
+            for u in self._order:
+                inputs = {}
+                for port, t, off in u['inputs']:
+                    rec = store.get(t, {}).get(k + off)
+                    if rec is not None:
+                        inputs[port] = rec[0]
+                    elif u['lockstep'] and k + off >= 0:
+                        raise RuntimeError(f'Kernel: {u["name"]} needs {t} of step {k + off}, '
+                                           'which no module of the run has made')
+                    elif u['lockstep']:
+                        inputs[port] = None          # an offset input before the start
+                outs = u['mod'].step(k, inputs)
+                self._outputs(u, outs, record, self.pending if u['master'] else None)
+            for per_step in store.values():
+                per_step.pop(k - keep, None)
         n = end - self.k
         self.k = end
         counters = {}
-        for sc in scs:
+        for sc in sorted(self.mods):
             for role, mod in self.mods[sc].items():
                 for c, v in mod.counters.items():
                     counters[f'/sc_{SPACECRAFT[sc]}/{role}.{c}'] = v

@@ -38,6 +38,7 @@ class LinkModule(Module):
     OUTPUTS = tuple(Port(f'beams_{s}', f'/sc_{s}/link/beams_in', 'gw_msgs/ArrivingBeams',
                          frame_id='J2000') for s in SPACECRAFT) + \
         (Port('clock', '/clock', 'rosgraph_msgs/Clock', required=False),)
+    EPHEMERIS = 'orbit'
 
     def __init__(self, params, sc, run, ephemeris=None):
         super().__init__(params, None, run)

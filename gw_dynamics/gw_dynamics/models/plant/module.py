@@ -28,6 +28,7 @@ class PlantModule(Module):
     TIME_MASTER = True
     INPUTS = (Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand'),)
     OUTPUTS = (Port('truth', 'plant/truth', 'gw_msgs/SpacecraftTruth', frame_id='J2000'),)
+    EPHEMERIS = 'orbit'
 
     def __init__(self, params, sc, run, ephemeris=None):
         super().__init__(params, sc, run)
