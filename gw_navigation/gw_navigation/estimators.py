@@ -1,5 +1,7 @@
 """Attitude estimators of the navigation module (no middleware), one interface:
-``step(k, frame, cmd_prev, r_i_m) -> Estimate``.
+``step(k, samples, cmd_prev, r_i_m, log, q_ref) -> Estimate``, on typed values (the step's
+:class:`Samples` and the previous step's plant ``Command``): the navigation module converts
+the message records (``navigation_module.samples_of``, ``command_of``).
 
 Every filter is given the same knowledge (the on-board parameters: model, solar-pressure
 model, sensor noise, tuning) and every input its design can use (the commanded torques; the
@@ -29,7 +31,6 @@ import numpy as np
 
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.constants import AU_M
-from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_str
 from gw_dynamics.models.plant.core import Command, QUAT, WB, model_params, srp_force
 
@@ -53,32 +54,35 @@ class Estimate:
     t_dist: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown torque, b [N m]
 
 
-def measurements(frame):
-    """(q_meas or None, tm_pose or None, alpha or None, rejection reasons) of a sensor frame."""
+@dataclass(frozen=True)
+class Samples:
+    """One step's samples of the attitude sensors, as measured (not yet checked). A sensor
+    that flagged its sample invalid (a star tracker blinded, a channel down) gives None."""
+    step: int                              # the step the samples belong to
+    q_bi_st: np.ndarray | None = None      # star tracker quaternion (w, x, y, z)
+    tm: np.ndarray | None = None           # GRS readout (12): TM1 r [m], phi [rad], TM2 r, phi
+    alpha_mosa2_rad: float | None = None   # MOSA2 angle sensor
+
+
+def measurements(samples: Samples):
+    """(q_meas or None, tm_pose or None, alpha or None, rejection reasons) of a step's samples:
+    a star tracker quaternion must be finite and unit (then normalised), the GRS readout and
+    the MOSA2 angle finite."""
     reasons = {}
-    st = frame['star_tracker']
     q_meas = None
-    if st['valid']:
+    if samples.q_bi_st is not None:
         try:
-            q_meas = Q.normalize(Q.check_unit(quat(st['q_bi_meas']), what='star tracker quaternion'))
+            q_meas = Q.normalize(Q.check_unit(samples.q_bi_st, what='star tracker quaternion'))
         except Q.QuaternionError as exc:
             reasons['star_tracker'] = str(exc)
-    g = frame['grs']
-    tm = None
-    if g['valid']:
-        # TM1 r, phi, TM2 r, phi (the order of the record's fields)
-        tm = np.array(g['tm'].tolist(), dtype=float).reshape(12)
-        if not np.isfinite(tm).all():
-            reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
-            tm = None
-    mo = frame['mosa_angle']
-    alpha = None
-    if mo['valid']:
-        a = float(mo['alpha_mosa2_rad'])
-        if math.isfinite(a):
-            alpha = a
-        else:
-            reasons['mosa_angle'] = f'MOSA2 angle not finite: {a}'
+    tm = samples.tm
+    if tm is not None and not np.isfinite(tm).all():
+        reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
+        tm = None
+    alpha = samples.alpha_mosa2_rad
+    if alpha is not None and not math.isfinite(alpha):
+        reasons['mosa_angle'] = f'MOSA2 angle not finite: {alpha}'
+        alpha = None
     return q_meas, tm, alpha, reasons
 
 
@@ -124,11 +128,13 @@ class _Base:
         self._last = None
         self._blank = False
 
-    def step(self, k, frame, cmd_rec, r_i, log, q_ref=None) -> 'Estimate | None':
-        """The estimate of step k from its sensor frame and the command of step k-1. A frame
-        whose ``step`` is not k, or a step not after the last one processed (repeated, out
-        of order), is rejected with a logged reason and the last estimate is returned."""
-        fk = int(frame['step'])
+    def step(self, k, samples: Samples, cmd: Command | None, r_i, log,
+             q_ref=None) -> 'Estimate | None':
+        """The estimate of step k from its samples and the command of step k-1 (None before
+        the first). Samples of another step than k are rejected, and the step propagated on
+        the command alone; a step not after the last one processed (repeated, out of order) is
+        rejected with a logged reason and the last estimate is returned."""
+        fk = samples.step
         if self._k_last is not None and k <= self._k_last:
             self.rejected['frame'] = self.rejected.get('frame', 0) + 1
             log.append(f'rejected sensor frame for step {k}: step {self._k_last} was processed '
@@ -142,14 +148,12 @@ class _Base:
             self.rejected['frame'] = self.rejected.get('frame', 0) + 1
             log.append(f'rejected sensor frame for step {k}: its step field is {fk}; '
                        'propagating without measurements')
-            frame = frame.copy()
-            for part in ('star_tracker', 'grs', 'mosa_angle'):
-                frame[part]['valid'] = False
+            samples = Samples(fk)
         try:
-            q_m, tm, alpha, reasons = measurements(frame)
-            self._flags(k, frame, log)
+            q_m, tm, alpha, reasons = measurements(samples)
+            self._flags(k, samples, log)
             self._reject(reasons, log)
-            self._last = self._step(k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref)
+            self._last = self._step(k, q_m, tm, alpha, cmd, r_i, log, q_ref)
         finally:
             self._blank = False
         return self._last
@@ -159,13 +163,13 @@ class _Base:
             self.rejected[name] = self.rejected.get(name, 0) + 1
             log.append(f'rejected {name} sample: {why}')
 
-    def _flags(self, k, frame, log):
+    def _flags(self, k, samples: Samples, log):
         """A star tracker flagged invalid (bright body in a baffle, no solution) is an
         absent sample, not bad data: counted in ``absent``, logged once when the outage
         begins and once when it ends (not at 10 Hz)."""
         if self._blank:
             return
-        if not frame['star_tracker']['valid']:
+        if samples.q_bi_st is None:
             self.absent['star_tracker'] = self.absent.get('star_tracker', 0) + 1
             if self._st_invalid_from is None:
                 self._st_invalid_from = k
@@ -208,7 +212,7 @@ class MekfEstimator(_Base):
         desired attitude then, which the small-angle filter linearises about)."""
         return Mekf(self._model, self._cfg, self.dt)
 
-    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None) -> Estimate | None:
+    def _step(self, k, q_m, tm, alpha, cmd, r_i, log, q_ref=None) -> Estimate | None:
         f = self.f
         if not f.initialised:
             if q_m is None or tm is None or alpha is None:
@@ -216,7 +220,7 @@ class MekfEstimator(_Base):
             f = self.f = self._make_filter(q_ref)
             f.initialise(q_m, tm, alpha)
         else:
-            f.predict(Command.from_record(cmd_rec) if cmd_rec is not None else None, r_i)
+            f.predict(cmd, r_i)
             gated = f.update(tm, q_m, alpha)
             self._reject(gated, log)
             if q_m is None:
@@ -252,7 +256,7 @@ class StarTrackerOnly(_Base):
         self.w = np.zeros(3)
         self.sigma = MekfConfig.from_params(params, dt).sigma_st_rad   # the datasheet's
 
-    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None):
+    def _step(self, k, q_m, tm, alpha, cmd, r_i, log, q_ref=None):
         self._aux(tm, alpha)
         if q_m is not None:
             if self.q is not None:
@@ -305,7 +309,7 @@ class StKf(_Base):
         return np.diag([(self.init_att / 2) ** 2] * 3 + [self.init_rate ** 2] * 3
                        + [self.init_torque ** 2] * 3)
 
-    def _step(self, k, frame, q_m, tm, alpha, cmd_rec, r_i, log, q_ref=None):
+    def _step(self, k, q_m, tm, alpha, cmd, r_i, log, q_ref=None):
         self._aux(tm, alpha)
         if self.q is None:
             if q_m is None:
@@ -313,7 +317,7 @@ class StKf(_Base):
             self.q = q_m
             self.P = self._p0()
         else:
-            t = np.zeros(3) if cmd_rec is None else np.asarray(cmd_rec['t_thr_b_nm'], float)
+            t = np.zeros(3) if cmd is None else np.asarray(cmd.t_thr_b_nm, float)
             _, t_srp = srp_force(self.pp, self.q, r_i)
             self.q, self.w, self.P = SJ.predict(self.q, self.w, self.t_dist, self.P, self.jinv,
                                                 self.j, t + t_srp, self.s_acc_k, self.q_direct,

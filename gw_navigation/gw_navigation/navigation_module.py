@@ -14,17 +14,35 @@ from __future__ import annotations
 import numpy as np
 
 from gw_dynamics.framework import quaternion as Q
-from gw_dynamics.framework.module import Module, Port
+from gw_dynamics.framework.module import Module, Port, quat
 from gw_dynamics.framework.params import get_bool, get_float
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.orbits.core import ephemeris_for
+from gw_dynamics.models.plant.core import Command
 
 from gw_navigation import acquisition as ACQ
-from gw_navigation.estimators import make_estimator
+from gw_navigation.estimators import Samples, make_estimator
 from gw_navigation.guidance import Guidance, OffsetShaper, reference_derivatives
 
 
 POINT_ATTITUDE, POINT_AOA = 0, 1
+
+
+def samples_of(frame) -> Samples:
+    """The estimators' samples of a gw_msgs/SensorFrame record (a sensor flagged invalid
+    gives None; values as measured, checked by the estimator)."""
+    st, g, mo = frame['star_tracker'], frame['grs'], frame['mosa_angle']
+    return Samples(
+        step=int(frame['step']),
+        q_bi_st=quat(st['q_bi_meas']) if st['valid'] else None,
+        # TM1 r, phi, TM2 r, phi (the order of the record's fields)
+        tm=np.array(g['tm'].tolist(), dtype=float).reshape(12) if g['valid'] else None,
+        alpha_mosa2_rad=float(mo['alpha_mosa2_rad']) if mo['valid'] else None)
+
+
+def command_of(cmd) -> Command | None:
+    """The plant command of a gw_msgs/ActuatorCommand record (None: no command yet)."""
+    return None if cmd is None else Command.from_record(cmd)
 
 
 class NavigationModule(Module):
@@ -80,7 +98,8 @@ class NavigationModule(Module):
         ref = self.guid.reference(t_s)
         if self.acq is not None:
             ref = self._acquisition_reference(t_s, ref)
-        e = self.est.step(k, frame, inputs['cmd'], r_i, self.log, ref['q'])
+        e = self.est.step(k, samples_of(frame), command_of(inputs['cmd']), r_i, self.log,
+                          ref['q'])
         for name, n in self.est.rejected.items():
             self.counters[f'rejected_{name}'] = n
         for name, n in self.est.absent.items():

@@ -21,6 +21,7 @@ from gw_dynamics.runner.spec import config_files
 from gw_dynamics.models.sensors.core import (GrsParams, GrsReadout, MosaAngleSensor, StarTracker,
                                              StarTrackerParams)
 from gw_navigation.estimators import ESTIMATORS, make_estimator
+from gw_navigation.navigation_module import command_of, samples_of
 from navkit import command_record, sensor_frame
 
 DT = 0.1
@@ -86,7 +87,8 @@ def feed(p, data, name, tweak=None, q_ref=Q0):
         fr = arr.copy()[0]
         if tweak is not None:
             fr = tweak(k, fr) or fr
-        e = est.step(k, fr, None if cmd is None else cmd[0], R_I, log, q_ref)
+        e = est.step(k, samples_of(fr), None if cmd is None else command_of(cmd[0]), R_I, log,
+                     q_ref)
         ests.append(e)
         errs.append(np.full(3, np.nan) if e is None else Q.to_rotvec(Q.mul(Q.conj(q_true), e.q)))
     return ests, np.array(errs), log, est
@@ -236,10 +238,11 @@ def test_a_repeated_or_out_of_order_frame_is_rejected_and_logged(nominal, name):
     log = []
     for k in range(50):
         cmd = data[k][2]
-        est.step(k, data[k][1].copy()[0], None if cmd is None else cmd[0], R_I, log, Q0)
+        est.step(k, samples_of(data[k][1][0]), None if cmd is None else command_of(cmd[0]), R_I,
+                 log, Q0)
     n = len(log)
-    est.step(50, data[49][1].copy()[0], None, R_I, log, Q0)      # frame of step 49 again
-    est.step(49, data[49][1].copy()[0], None, R_I, log, Q0)      # step going backwards
+    est.step(50, samples_of(data[49][1][0]), None, R_I, log, Q0)      # frame of step 49 again
+    est.step(49, samples_of(data[49][1][0]), None, R_I, log, Q0)      # step going backwards
     assert len(log) == n + 2
     assert 'its step field is 49' in log[-2] and 'processed already' in log[-1]
     assert est.rejected['frame'] == 2
@@ -399,3 +402,32 @@ def test_compiled_star_tracker_filter_steps_are_the_textbook_formulas():
     np.testing.assert_allclose(td2, td + dx[6:9], rtol=1e-12, atol=1e-22)
     np.testing.assert_allclose(q2, Q.normalize(Q.mul(q1, np.array([1.0, *dx[0:3]]))), rtol=0,
                                atol=1e-15)
+
+
+def test_measurements_check_the_typed_samples():
+    """The estimators' input is typed (Samples): an absent sample (None) is no rejection, a
+    non-unit quaternion, a non-finite readout or angle is rejected with its reason, a good
+    quaternion comes back normalised."""
+    from gw_navigation.estimators import Samples, measurements
+    q = np.array([1.0, 1e-9, 0.0, 0.0])
+    tm = np.zeros(12)
+    assert measurements(Samples(4)) == (None, None, None, {})
+    q_m, tm_m, a_m, why = measurements(Samples(4, q, tm, 1e-3))
+    assert why == {} and abs(np.linalg.norm(q_m) - 1) < 1e-15 and tm_m is tm and a_m == 1e-3
+    bad_tm = tm.copy()
+    bad_tm[5] = np.nan
+    q_m, tm_m, a_m, why = measurements(Samples(4, 1.3 * q, bad_tm, math.inf))
+    assert (q_m, tm_m, a_m) == (None, None, None)
+    assert sorted(why) == ['grs', 'mosa_angle', 'star_tracker'] and 'unit' in why['star_tracker']
+
+
+def test_samples_of_a_frame_record_follow_the_valid_flags(nominal):
+    p, data = nominal
+    fr = data[30][1].copy()[0]
+    s = samples_of(fr)
+    assert s.step == 30 and s.q_bi_st.shape == (4,) and s.tm.shape == (12,)
+    np.testing.assert_array_equal(s.q_bi_st, quat(fr['star_tracker']['q_bi_meas']))
+    fr['star_tracker']['valid'] = False
+    fr['grs']['valid'] = False
+    fr['mosa_angle']['valid'] = False
+    assert samples_of(fr) == type(s)(30)

@@ -12,6 +12,7 @@ from gw_dynamics.models.plant.core import Command, Plant, PlantParams, QUAT, mod
 from gw_dynamics.models.sensors.core import GrsParams, GrsReadout, StarTracker, StarTrackerParams
 from gw_dynamics.runner.spec import config_files
 from gw_navigation.estimators import make_estimator
+from gw_navigation.navigation_module import command_of, samples_of
 from gw_navigation.mekf import (H_FULL, N_ERR, SPEEDS16, Mekf, MekfConfig, SmallAngleFilter,
                                 SpacecraftModel)
 from navkit import command_record, sensor_frame
@@ -240,7 +241,7 @@ def simulate(seed, n_steps, estimator='mekf', slew=None, p=None, truth_over=None
         q_m, valid, status = st.measure(plant.q_bi, None)
         meas = grs.measure(np.array([np.r_[plant.x1[0:3], plant.x1[3:6]], np.r_[plant.x1[6:9], plant.x1[9:12]]]))
         frame = sensor_frame(k, q_m, valid, meas, plant.alpha + rng.normal(0, 2.2e-7))[0]
-        e = est.step(k, frame, cmd, R_I, [], q0)
+        e = est.step(k, samples_of(frame), command_of(cmd), R_I, [], q0)
         out.append((plant.q_bi.copy(), None if e is None else e))
         c = Command(thrust_n=None if slew is not None else thrust, t_thr_b_nm=t_torque,
                     f_thr_b_n=np.zeros(3))
@@ -297,7 +298,7 @@ def test_bad_star_tracker_samples_are_rejected_and_the_estimate_stays_sane(bad):
         frame['star_tracker']['q_bi_meas'] = qm
     log = []
     before = dict(est.rejected)
-    e = est.step(300, frame, None, R_I, log, None)
+    e = est.step(300, samples_of(frame), None, R_I, log, None)
     assert np.all(np.isfinite(e.q)) and abs(np.linalg.norm(e.q) - 1) < 1e-12
     assert Q.angle_between(e.q, q_true) < 1e-5
     if bad != 'invalid':

@@ -25,6 +25,7 @@ from gw_dynamics.framework.constants import ARM_NAMES
 from gw_dynamics.framework.module import quat
 
 from gw_navigation.estimators import ESTIMATORS, make_estimator
+from gw_navigation.navigation_module import command_of, samples_of
 
 AXES = ('x', 'y', 'z')
 
@@ -218,8 +219,8 @@ def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None,
         ok = np.zeros(n, dtype=bool)
         log: list[str] = []
         for k in range(n):
-            cmd = cmds[k - 1] if 0 < k <= len(cmds) else None
-            e = est.step(k, frames[k], cmd, eph.pos(isc, k * dt), log,
+            cmd = command_of(cmds[k - 1]) if 0 < k <= len(cmds) else None
+            e = est.step(k, samples_of(frames[k]), cmd, eph.pos(isc, k * dt), log,
                          quat(navs[k]['q_bi_ref']))
             log.clear()
             if e is not None:

@@ -37,6 +37,7 @@ from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import parse_override
 
+from gw_navigation.navigation_module import command_of, samples_of
 from gw_navigation.evaluation.analysis import (AXES, BASELINES, ESTIMATOR_NAMES, Series,
                                                baseline_metrics, spacecraft_metrics)
 
@@ -137,9 +138,9 @@ class ShadowEstimators:
             return
         leaf = f'{parts[2]}/{parts[3]}'
         if leaf == 'sensors/frame':
-            self.frame[sc] = arr[0]
+            self.frame[sc] = samples_of(arr[0])
         elif leaf == 'dfacs/cmd':
-            self.cmd[sc] = arr[0]
+            self.cmd[sc] = command_of(arr[0])
         elif leaf == 'navigation/solution':
             r = arr[0]
             k = int(r['step'])
