@@ -60,19 +60,19 @@ class DfacsModule(Module):
         t_mosa = 0.0
         f_tm2 = t_tm1 = t_tm2 = _ZERO3
         if nav['valid']:
-            w_ref = np.asarray(nav['omega_b_radps_ref'])
-            rate_err = np.asarray(nav['omega_b_radps_est']) - w_ref
+            w_ref = np.asarray(nav['omega_b_ref_radps'])
+            rate_err = np.asarray(nav['omega_b_est_radps']) - w_ref
             torque_b = L.att(nav['att_err_rad'], rate_err)
             if L.law == 'hinf' and L.att.saturated.any():
                 self.counters['saturated_attitude_law'] = \
                     self.counters.get('saturated_attitude_law', 0) + 1
             t_mosa = float(L.mosa([nav['alpha_mosa2_err_rad']],
-                                  [nav['omega_mosa2_radps_est'] - nav['omega_mosa2_radps_ref']])[0])
+                                  [nav['omega_mosa2_est_radps'] - nav['omega_mosa2_ref_radps']])[0])
             if self.feedforward:
                 # the torques that make the SC and MOSA2 follow the desired trajectory: the
                 # loops then only correct what the model misses
-                dw = np.asarray(nav['domega_b_radps2_ref'])
-                a_mosa = self.j_pivot * (dw[2] + float(nav['domega_mosa2_radps2_ref']))
+                dw = np.asarray(nav['domega_b_ref_radps2'])
+                a_mosa = self.j_pivot * (dw[2] + float(nav['domega_mosa2_ref_radps2']))
                 torque_b = torque_b + L.inertia * dw + Q.cross3(w_ref, L.inertia * w_ref)
                 torque_b[2] += a_mosa
                 t_mosa += a_mosa

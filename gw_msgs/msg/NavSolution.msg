@@ -14,26 +14,26 @@ uint8 POINTING_FROM_AOA = 1       # eq 18 from CCD/QPD angles of arrival on both
 
 uint8 estimator
 geometry_msgs/Quaternion q_bi_est     # estimated SC attitude (b relative to i)
-float64[3] omega_b_radps_est          # estimated SC rate in b [rad/s]
-float64 alpha_mosa2_rad_est           # estimated MOSA2 angle [rad]
-float64 omega_mosa2_radps_est         # estimated MOSA2 rate [rad/s]
+float64[3] omega_b_est_radps          # estimated SC rate in b [rad/s]
+float64 alpha_mosa2_est_rad           # estimated MOSA2 angle [rad]
+float64 omega_mosa2_est_radps         # estimated MOSA2 rate [rad/s]
 TestMassState[2] tm_est               # estimated TM poses and rates, housing frames
 float64[9] p_att_rad2                 # covariance of the attitude error vector (row-major 3x3) [rad^2]
 float64[44] p_diag                    # diagonal of the error-state covariance (units of each state squared;
                                       # gw_navigation.mekf: the paper's 32, then force, torque, GRS drift)
-float64[3] f_dist_b_n_est             # estimated unknown force on the platform, frame b [N] (0: not estimated)
-float64[3] t_dist_b_nm_est            # estimated unknown torque on the platform, frame b [N m] (0: not estimated)
+float64[3] f_dist_b_est_n             # estimated unknown force on the platform, frame b [N] (0: not estimated)
+float64[3] t_dist_b_est_nm            # estimated unknown torque on the platform, frame b [N m] (0: not estimated)
 bool valid                            # false until the estimator is initialised
 
 uint8 pointing_source
 geometry_msgs/Quaternion q_bi_ref     # desired SC attitude
-float64[3] omega_b_radps_ref          # rate of the desired attitude, frame b [rad/s]
+float64[3] omega_b_ref_radps          # rate of the desired attitude, frame b [rad/s]
 float64[3] att_err_rad                # SC attitude pointing error (theta, phi, psi about x_b, y_b, z_b) [rad]
 float64 alpha_mosa2_err_rad           # MOSA2 pointing error [rad]
 float64 alpha_mosa2_ref_rad           # desired MOSA2 angle [rad]
-float64[3] domega_b_radps2_ref        # angular acceleration of the desired attitude, frame b [rad/s^2] (DFACS feedforward)
-float64 omega_mosa2_radps_ref         # rate of the desired MOSA2 angle [rad/s]
-float64 domega_mosa2_radps2_ref       # acceleration of the desired MOSA2 angle [rad/s^2] (DFACS feedforward)
+float64[3] domega_b_ref_radps2        # angular acceleration of the desired attitude, frame b [rad/s^2] (DFACS feedforward)
+float64 omega_mosa2_ref_radps         # rate of the desired MOSA2 angle [rad/s]
+float64 domega_mosa2_ref_radps2       # acceleration of the desired MOSA2 angle [rad/s^2] (DFACS feedforward)
 
 float64[2] paa_rad                    # point-ahead angle of bench 1, bench 2 (eq 9) [rad]
 float64[2] paa_inplane_rad            # in-plane component (eq 10), signed [rad]

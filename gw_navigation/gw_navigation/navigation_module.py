@@ -107,13 +107,13 @@ class NavigationModule(Module):
         self.counters['attitude_reinits'] = self.est.reinits
         paa = ref['paa']
         m = {'step': k, 'estimator': self.est.code, 'q_bi_ref': Q.to_xyzw(ref['q']),
-             'omega_b_radps_ref': ref['omega_b'], 'alpha_mosa2_ref_rad': ref['alpha'],
+             'omega_b_ref_radps': ref['omega_b'], 'alpha_mosa2_ref_rad': ref['alpha'],
              'paa_rad': (paa[0][0], paa[1][0]), 'paa_inplane_rad': (paa[0][1], paa[1][1]),
              'paa_outplane_rad': (paa[0][2], paa[1][2]), 'laser_cmd': (True, True)}
         if 'domega_b' in ref:
-            m['domega_b_radps2_ref'] = ref['domega_b']
-            m['omega_mosa2_radps_ref'] = ref['alpha_dot']
-            m['domega_mosa2_radps2_ref'] = ref['alpha_ddot']
+            m['domega_b_ref_radps2'] = ref['domega_b']
+            m['omega_mosa2_ref_radps'] = ref['alpha_dot']
+            m['domega_mosa2_ref_radps2'] = ref['alpha_ddot']
         if self.paam_on:
             m['paam_cmd_rad'] = ref['paam']
         events = []
@@ -125,12 +125,12 @@ class NavigationModule(Module):
         if e is not None:
             tx, tv = e.tm_x, e.tm_v
             err, a_err, source = self.pointing_error(frame, ref, e)
-            m.update({'q_bi_est': Q.to_xyzw(e.q), 'omega_b_radps_est': e.omega,
-                      'alpha_mosa2_rad_est': e.alpha, 'omega_mosa2_radps_est': e.omega_alpha,
+            m.update({'q_bi_est': Q.to_xyzw(e.q), 'omega_b_est_radps': e.omega,
+                      'alpha_mosa2_est_rad': e.alpha, 'omega_mosa2_est_radps': e.omega_alpha,
                       'tm_est': [(tx[0:3], tx[3:6], tv[0:3], tv[3:6]),
                                  (tx[6:9], tx[9:12], tv[6:9], tv[9:12])],
                       'p_att_rad2': e.p_att.ravel(), 'p_diag': e.p_diag, 'valid': True,
-                      'f_dist_b_n_est': e.f_dist, 't_dist_b_nm_est': e.t_dist,
+                      'f_dist_b_est_n': e.f_dist, 't_dist_b_est_nm': e.t_dist,
                       'att_err_rad': err, 'alpha_mosa2_err_rad': a_err,
                       'pointing_source': source})
         arr = self.record('nav', m)

@@ -346,7 +346,7 @@ def test_one_bench_fallback_replaces_that_bench_direction_by_the_measured_one(gu
 
 # ----------------------------------------------------------------------------- rates, PAA
 def test_reference_rate_is_the_derivative_of_the_reference_attitude(eph, guid):
-    """omega_b_radps_ref (body frame, dq/dt = q (x) [0, w] / 2) against a central difference
+    """omega_b_ref_radps (body frame, dq/dt = q (x) [0, w] / 2) against a central difference
     of the exact desired attitude built by brute force (+-1 s): it is the mean rate over the
     10 s anchor interval, which differs from the instantaneous one by ~|w| x 10 s x 2 pi /
     yr ~ 1e-12 relative; the difference of directions known to ~1e-13 rad over 2 s limits
@@ -463,7 +463,7 @@ def test_navigation_module_publishes_consistent_paa_and_pointing(eph, guid):
         else:
             np.testing.assert_array_equal(m['paam_cmd_rad'], np.zeros(4))
         assert np.linalg.norm(Q.to_rotvec(Q.mul(Q.conj(ref['q']), quat(m['q_bi_ref'])))) < 1e-15
-        np.testing.assert_allclose(m['omega_b_radps_ref'], ref['omega_b'], rtol=1e-12)
+        np.testing.assert_allclose(m['omega_b_ref_radps'], ref['omega_b'], rtol=1e-12)
         # the MEKF starts on that first sample: the error is the rotation
         assert m['valid'] and m['pointing_source'] == POINT_ATTITUDE
         np.testing.assert_allclose(m['att_err_rad'], vec, atol=1e-13)
@@ -473,6 +473,6 @@ def test_navigation_module_publishes_consistent_paa_and_pointing(eph, guid):
     m = nav.step(k + 1, {'sensors': frame(k + 1, Q.from_dcm(r_true), alpha, ccd=meas),
                          'cmd': None})['nav'][0]
     assert m['pointing_source'] == POINT_AOA
-    err, a_err = Guidance.error_from_aoa([meas[0], meas[2]], [meas[1], meas[3]], m['alpha_mosa2_rad_est'])
+    err, a_err = Guidance.error_from_aoa([meas[0], meas[2]], [meas[1], meas[3]], m['alpha_mosa2_est_rad'])
     np.testing.assert_allclose(m['att_err_rad'], err, atol=1e-15)
     np.testing.assert_allclose(m['att_err_rad'], [1e-6, 2e-6, -1.5e-6], atol=2e-8)
