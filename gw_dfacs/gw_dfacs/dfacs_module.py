@@ -41,8 +41,9 @@ class DfacsModule(Module):
         # actuator authority (on-board database): commands are saturated here, never sent
         # out of range
         self.f_grs_max = get_float(params, 'onboard.spacecraft.grs.force_max_n', positive=True)
-        self.t_grs_max = get_float(params, 'onboard.spacecraft.grs.torque_max_nm', positive=True)
-        self.t_mosa_max = get_float(params, 'onboard.spacecraft.mosa2.torque_max_nm', positive=True)
+        self.t_grs_max_nm = get_float(params, 'onboard.spacecraft.grs.torque_max_nm', positive=True)
+        self.t_mosa2_max_nm = get_float(params, 'onboard.spacecraft.mosa2.torque_max_nm',
+                                        positive=True)
         self.paam_max = get_float(params, 'onboard.payload.paam_range_rad', positive=True)
         self.feedforward = get_bool(params, 'dfacs.feedforward')
         self.reset(run)
@@ -57,8 +58,8 @@ class DfacsModule(Module):
         L = self.loops
         force_b = _ZERO3
         torque_b = _ZERO3
-        t_mosa = 0.0
-        f_tm2 = t_tm1 = t_tm2 = _ZERO3
+        t_mosa2_nm = 0.0
+        f_tm2_n = t_tm1_nm = t_tm2_nm = _ZERO3
         if nav['valid']:
             w_ref = np.asarray(nav['omega_b_ref_radps'])
             rate_err = np.asarray(nav['omega_b_est_radps']) - w_ref
@@ -66,7 +67,7 @@ class DfacsModule(Module):
             if L.law == 'hinf' and L.att.saturated.any():
                 self.counters['saturated_attitude_law'] = \
                     self.counters.get('saturated_attitude_law', 0) + 1
-            t_mosa = float(L.mosa([nav['alpha_mosa2_err_rad']],
+            t_mosa2_nm = float(L.mosa([nav['alpha_mosa2_err_rad']],
                                   [nav['omega_mosa2_est_radps'] - nav['omega_mosa2_ref_radps']])[0])
             if self.feedforward:
                 # the torques that make the SC and MOSA2 follow the desired trajectory: the
@@ -75,25 +76,25 @@ class DfacsModule(Module):
                 a_mosa = self.j_pivot * (dw[2] + float(nav['domega_mosa2_ref_radps2']))
                 torque_b = torque_b + L.inertia * dw + Q.cross3(w_ref, L.inertia * w_ref)
                 torque_b[2] += a_mosa
-                t_mosa += a_mosa
-            t_mosa = self._sat('mosa2', t_mosa, self.t_mosa_max)
+                t_mosa2_nm += a_mosa
+            t_mosa2_nm = self._sat('mosa2', t_mosa2_nm, self.t_mosa2_max_nm)
             tm1, tm2 = nav['tm_est'][0], nav['tm_est'][1]
             # drag-free: the SC follows TM1 (a TM displaced +x in its housing asks for +x force)
             force_b = -(self.r_t1 @ L.dragfree(tm1['r_h_m'], tm1['v_h_mps']))
-            f_tm2 = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']), self.f_grs_max)
+            f_tm2_n = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']), self.f_grs_max)
             t = L.tm_att(np.concatenate([tm1['phi_h_rad'], tm2['phi_h_rad']]),
                          np.concatenate([tm1['omega_h_radps'], tm2['omega_h_radps']]))
-            t = self._sat('grs_torque', t, self.t_grs_max)
-            t_tm1, t_tm2 = t[:3], t[3:]
+            t = self._sat('grs_torque', t, self.t_grs_max_nm)
+            t_tm1_nm, t_tm2_nm = t[:3], t[3:]
         a = self.alloc.allocate(force_b, torque_b)
         if a.scale < 1.0:
             self.counters['saturated_thrusters'] = self.counters.get('saturated_thrusters', 0) + 1
         paam = self._sat('paam', np.asarray(nav['paam_cmd_rad']), self.paam_max)
         # TM1's force is not commanded (f_tm1_n stays zero): drag-free moves the SC around it
         return {'cmd': self.record('cmd', {
-            'step': k, 't_tm1_nm': t_tm1, 'f_tm2_n': f_tm2, 't_tm2_nm': t_tm2,
+            'step': k, 't_tm1_nm': t_tm1_nm, 'f_tm2_n': f_tm2_n, 't_tm2_nm': t_tm2_nm,
             'thrust_n': a.thrust_n, 'f_thr_b_n': a.wrench[:3], 't_thr_b_nm': a.wrench[3:],
-            't_mosa2_nm': t_mosa, 'paam_rad': paam, 'laser_on': nav['laser_cmd']})}
+            't_mosa2_nm': t_mosa2_nm, 'paam_rad': paam, 'laser_on': nav['laser_cmd']})}
 
     def _sat(self, name, u, limit):
         """Clip to the actuator's authority, counting saturated steps."""

@@ -39,8 +39,8 @@ def rhs_reference(pl, x1, x2, ext):
     w_x_vb = Q.cross3(w, vb)
     # -- platform
     jp = p.j_platform_b
-    f[VB] += ext['f_b'] - p.m_platform_kg * w_x_vb
-    f[WB] += ext['t_b'] - Q.cross3(w, jp @ w)
+    f[VB] += ext['f_b_n'] - p.m_platform_kg * w_x_vb
+    f[WB] += ext['t_b_nm'] - Q.cross3(w, jp @ w)
     # -- MOSA2
     rc = r2m @ p.mosa2_com_t2_m
     sd = ad * Q.cross3(EZ, rc)                                  # d/dt|b s_m
@@ -78,11 +78,11 @@ def rhs_reference(pl, x1, x2, ext):
     f[WB] += Q.cross3(s2, ft) + tt
     f[WA] += float(EZ @ Q.cross3(e2, ft) + EZ @ tt)
     # -- internal: TM-housing forces (actuation + stiffness) and the MOSA2 drive torque
-    f[V1] += ext['f_tm'][0] - pl._m_tm * pl._kp * x1[R1]
-    f[W1] += ext['t_tm'][0] - pl._j_tm * pl._ka * x1[PHI1]
-    f[V2] += ext['f_tm'][1] - pl._m_tm * pl._kp * x1[R2]
-    f[W2] += ext['t_tm'][1] - pl._j_tm * pl._ka * x1[PHI2]
-    f[WA] += ext['t_mosa2']
+    f[V1] += ext['f_tm_n'][0] - pl._m_tm * pl._kp * x1[R1]
+    f[W1] += ext['t_tm_nm'][0] - pl._j_tm * pl._ka * x1[PHI1]
+    f[V2] += ext['f_tm_n'][1] - pl._m_tm * pl._kp * x1[R2]
+    f[W2] += ext['t_tm_nm'][1] - pl._j_tm * pl._ka * x1[PHI2]
+    f[WA] += ext['t_mosa2_nm']
     return f
 
 def apply(f, force, torque, s, v_alpha):

@@ -25,8 +25,8 @@ def test_public_derivatives_equal_the_readable_equations():
         x2 = rng.normal(size=19) * 1e-3
         x1[:12] = rng.normal(size=12) * 1e-6
         x1[ALPHA] = rng.normal() * 0.01
-        ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
-               't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
+        ext = {'f_b_n': rng.normal(size=3), 't_b_nm': rng.normal(size=3), 'f_tm_n': rng.normal(size=(2, 3)),
+               't_tm_nm': rng.normal(size=(2, 3)), 't_mosa2_nm': rng.normal()}
         acc_ref = np.linalg.solve(PR.mass_matrix_reference(pl, x1), PR.rhs_reference(pl, x1, x2, ext))
         _, acc = pl.derivatives(x1, x2, None, ext)
         np.testing.assert_allclose(acc, acc_ref, rtol=1e-9, atol=1e-12 * np.abs(acc_ref).max())
@@ -273,8 +273,8 @@ def test_products_of_inertia_in_the_compiled_and_reference_equations():
         x2 = rng.normal(size=19) * 1e-3
         x1[:12] = rng.normal(size=12) * 1e-6
         x1[ALPHA] = rng.normal() * 0.01
-        ext = {'f_b': rng.normal(size=3), 't_b': rng.normal(size=3), 'f_tm': rng.normal(size=(2, 3)),
-               't_tm': rng.normal(size=(2, 3)), 't_mosa2': rng.normal()}
+        ext = {'f_b_n': rng.normal(size=3), 't_b_nm': rng.normal(size=3), 'f_tm_n': rng.normal(size=(2, 3)),
+               't_tm_nm': rng.normal(size=(2, 3)), 't_mosa2_nm': rng.normal()}
         ref = PR.rhs_reference(pl, x1, x2, ext)
         from gw_dynamics.models.plant import jit as plant_jit
         np.testing.assert_allclose(plant_jit.rhs(x1, x2, pl._ext(ext), pl._cp), ref, rtol=1e-12,

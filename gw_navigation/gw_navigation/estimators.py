@@ -50,8 +50,8 @@ class Estimate:
     tm_v: np.ndarray                 # (12)
     p_att: np.ndarray                # (3, 3) attitude angle covariance [rad^2]
     p_diag: np.ndarray = field(default_factory=lambda: np.zeros(N_ERR))
-    f_dist: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown force, b [N]
-    t_dist: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown torque, b [N m]
+    f_dist_n: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown force, b [N]
+    t_dist_nm: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown torque, b [N m]
 
 
 @dataclass(frozen=True)
@@ -233,7 +233,7 @@ class MekfEstimator(_Base):
         return Estimate(q=x1[QUAT].copy(), omega=x2[WB].copy(), alpha=float(x1[19]),
                         omega_alpha=float(x2[18]), tm_x=x1[:12].copy(), tm_v=x2[:12].copy(),
                         p_att=f.attitude_cov_rad2(), p_diag=np.diag(f.P).copy(),
-                        f_dist=f.force_b_n.copy(), t_dist=f.torque_b_nm.copy())
+                        f_dist_n=f.force_b_n.copy(), t_dist_nm=f.torque_b_nm.copy())
 
 
 class SmallAngle(MekfEstimator):
@@ -302,7 +302,7 @@ class StKf(_Base):
         self.q_direct = np.diag(q)
         self.q = None
         self.w = np.zeros(3)
-        self.t_dist = np.zeros(3)
+        self.t_dist_nm = np.zeros(3)
         self.P = None
 
     def _p0(self):
@@ -318,9 +318,9 @@ class StKf(_Base):
             self.P = self._p0()
         else:
             t = np.zeros(3) if cmd is None else np.asarray(cmd.t_thr_b_nm, float)
-            _, t_srp = srp_force(self.pp, self.q, r_i)
-            self.q, self.w, self.P = SJ.predict(self.q, self.w, self.t_dist, self.P, self.jinv,
-                                                self.j, t + t_srp, self.s_acc_k, self.q_direct,
+            _, t_srp_nm = srp_force(self.pp, self.q, r_i)
+            self.q, self.w, self.P = SJ.predict(self.q, self.w, self.t_dist_nm, self.P, self.jinv,
+                                                self.j, t + t_srp_nm, self.s_acc_k, self.q_direct,
                                                 self.dt)
             if q_m is None:
                 self._st_gated = 0
@@ -336,8 +336,8 @@ class StKf(_Base):
                         self.P[0:6, 0:6] = p0[0:6, 0:6]
                 else:
                     self._gated(False, log)
-                    self.q, self.w, self.t_dist, self.P = SJ.update(
-                        self.q, self.w, self.t_dist, self.P, e, self.sig_q ** 2)
+                    self.q, self.w, self.t_dist_nm, self.P = SJ.update(
+                        self.q, self.w, self.t_dist_nm, self.P, e, self.sig_q ** 2)
         if self.tm.x is None or self.mosa.x is None:
             return None
         pd = np.zeros(N_ERR)
@@ -347,7 +347,7 @@ class StKf(_Base):
         return Estimate(q=self.q.copy(), omega=self.w.copy(), alpha=float(self.mosa.x[0]),
                         omega_alpha=float(self.mosa.v[0]), tm_x=self.tm.x.copy(),
                         tm_v=self.tm.v.copy(), p_att=4.0 * self.P[0:3, 0:3], p_diag=pd,
-                        t_dist=self.t_dist.copy())
+                        t_dist_nm=self.t_dist_nm.copy())
 
 
 def make_estimator(params, dt, name: str | None = None):

@@ -219,8 +219,8 @@ class SpacecraftModel:
         pp = self.pp
         s = np.zeros((N_VEL, N_VEL))
         wrench = pp.thr_noise_asd_n ** 2 * (self.bthr @ self.bthr.T)      # 6 x 6
-        f_srp, t_srp = self.srp(q_bi, r_i)
-        v = np.concatenate([f_srp, t_srp])
+        f_srp_n, t_srp_nm = self.srp(q_bi, r_i)
+        v = np.concatenate([f_srp_n, t_srp_nm])
         wrench += pp.srp_noise_asd_rel ** 2 * np.outer(v, v)
         idx = np.r_[12:15, 15:18]
         s[np.ix_(idx, idx)] = wrench
@@ -376,12 +376,12 @@ class Mekf:
         minv = self.model.minv(x1.copy())
         if cmd is None:
             cmd = Command()
-        f_srp, t_srp = self.model.srp(x1[QUAT], r_i)
+        f_srp_n, t_srp_nm = self.model.srp(x1[QUAT], r_i)
         xd = self.xd
-        ext = {'f_b': np.asarray(cmd.f_thr_b_n) + f_srp + xd[0:3],
-               't_b': np.asarray(cmd.t_thr_b_nm) + t_srp + xd[3:6],
-               'f_tm': np.asarray(cmd.f_tm_n), 't_tm': np.asarray(cmd.t_tm_nm),
-               't_mosa2': float(cmd.t_mosa2_nm)}
+        ext = {'f_b_n': np.asarray(cmd.f_thr_b_n) + f_srp_n + xd[0:3],
+               't_b_nm': np.asarray(cmd.t_thr_b_nm) + t_srp_nm + xd[3:6],
+               'f_tm_n': np.asarray(cmd.f_tm_n), 't_tm_nm': np.asarray(cmd.t_tm_nm),
+               't_mosa2_nm': float(cmd.t_mosa2_nm)}
         acc = self.model.accel(x1, x2, ext, minv)             # 16
         self._r2 = rz_t2(x1[ALPHA])
         if self._vel_jac is None or self._n_pred % self.vel_jacobian_every == 0:

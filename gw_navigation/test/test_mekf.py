@@ -74,7 +74,7 @@ def continuous(model, x1, x2, ext, xd=None):
     """(dx1, dx2) of the estimator model with V_b pinned (as the filter propagates); ``xd``
     adds the unknown force and torque (frame b) to the platform's."""
     if xd is not None:
-        ext = dict(ext, f_b=ext['f_b'] + xd[0:3], t_b=ext['t_b'] + xd[3:6])
+        ext = dict(ext, f_b_n=ext['f_b_n'] + xd[0:3], t_b_nm=ext['t_b_nm'] + xd[3:6])
     minv = np.linalg.inv(model.plant.mass_matrix(x1))
     d1, acc = model.plant.derivatives(x1, x2, minv, ext)
     d2 = np.zeros_like(x2)
@@ -97,8 +97,8 @@ def nominal_state(f, omega=(1e-6, -2e-6, 5e-7)):
 def test_F_and_G_match_numerical_jacobians_of_the_model():
     f, pp = make_filter()
     x1, x2 = nominal_state(f)
-    ext = {'f_b': np.zeros(3), 't_b': np.array([1e-6, -2e-6, 3e-6]), 'f_tm': np.zeros((2, 3)),
-           't_tm': np.zeros((2, 3)), 't_mosa2': 1e-7}
+    ext = {'f_b_n': np.zeros(3), 't_b_nm': np.array([1e-6, -2e-6, 3e-6]), 'f_tm_n': np.zeros((2, 3)),
+           't_tm_nm': np.zeros((2, 3)), 't_mosa2_nm': 1e-7}
     minv = np.linalg.inv(f.model.plant.mass_matrix(x1))
     acc = continuous(f.model, x1, x2, ext)[1]
     f._r2 = __import__('gw_navigation.mekf', fromlist=['rz_t2']).rz_t2(x1[19])
@@ -141,11 +141,11 @@ def test_F_and_G_match_numerical_jacobians_of_the_model():
         e = dict(ext)
         gen = np.zeros(19)
         gen[j] = 1e-9
-        e['f_b'] = ext['f_b'] + gen[12:15]
-        e['t_b'] = ext['t_b'] + gen[15:18]
-        e['t_mosa2'] = ext['t_mosa2'] + gen[18]
-        e['f_tm'] = ext['f_tm'] + np.array([gen[0:3], gen[6:9]])
-        e['t_tm'] = ext['t_tm'] + np.array([gen[3:6], gen[9:12]])
+        e['f_b_n'] = ext['f_b_n'] + gen[12:15]
+        e['t_b_nm'] = ext['t_b_nm'] + gen[15:18]
+        e['t_mosa2_nm'] = ext['t_mosa2_nm'] + gen[18]
+        e['f_tm_n'] = ext['f_tm_n'] + np.array([gen[0:3], gen[6:9]])
+        e['t_tm_nm'] = ext['t_tm_nm'] + np.array([gen[3:6], gen[9:12]])
         a1 = continuous(f.model, x1, x2, e)[1][SPEEDS16]
         a0 = continuous(f.model, x1, x2, ext)[1][SPEEDS16]
         np.testing.assert_allclose((a1 - a0) / 1e-9, G[16:32, j], rtol=1e-5,
@@ -237,13 +237,13 @@ def simulate(seed, n_steps, estimator='mekf', slew=None, p=None, truth_over=None
     out = []
     cmd = None
     for k in range(n_steps):
-        t_torque = np.zeros(3) if slew is None else slew(k * DT)
+        t_cmd_nm = np.zeros(3) if slew is None else slew(k * DT)
         q_m, valid, status = st.measure(plant.q_bi, None)
         meas = grs.measure(np.array([np.r_[plant.x1[0:3], plant.x1[3:6]], np.r_[plant.x1[6:9], plant.x1[9:12]]]))
         frame = sensor_frame(k, q_m, valid, meas, plant.alpha + rng.normal(0, 2.2e-7))[0]
         e = est.step(k, samples_of(frame), command_of(cmd), R_I, [], q0)
         out.append((plant.q_bi.copy(), None if e is None else e))
-        c = Command(thrust_n=None if slew is not None else thrust, t_thr_b_nm=t_torque,
+        c = Command(thrust_n=None if slew is not None else thrust, t_thr_b_nm=t_cmd_nm,
                     f_thr_b_n=np.zeros(3))
         cmd = command_record(c, pp)[0]
         plant.step(c)
@@ -412,10 +412,10 @@ def test_predict_passes_the_state_before_it_moves_to_the_compiled_covariance():
     cmd = Command(t_thr_b_nm=np.array([1e-6, -2e-6, 3e-6]), t_mosa2_nm=1e-7)
     f.predict(cmd, R_I)
     minv = f.model.minv(y1.copy())
-    f_srp, t_srp = f.model.srp(y1[QUAT], R_I)
-    ext = {'f_b': np.asarray(cmd.f_thr_b_n) + f_srp + f.xd[0:3],
-           't_b': np.asarray(cmd.t_thr_b_nm) + t_srp + f.xd[3:6],
-           'f_tm': np.asarray(cmd.f_tm_n), 't_tm': np.asarray(cmd.t_tm_nm), 't_mosa2': cmd.t_mosa2_nm}
+    f_srp_n, t_srp_nm = f.model.srp(y1[QUAT], R_I)
+    ext = {'f_b_n': np.asarray(cmd.f_thr_b_n) + f_srp_n + f.xd[0:3],
+           't_b_nm': np.asarray(cmd.t_thr_b_nm) + t_srp_nm + f.xd[3:6],
+           'f_tm_n': np.asarray(cmd.f_tm_n), 't_tm_nm': np.asarray(cmd.t_tm_nm), 't_mosa2_nm': cmd.t_mosa2_nm}
     acc = f.model.accel(y1, y2, ext, minv)
     f._r2 = rz_t2(y1[19])
     F, G = f.matrices(minv, y2[15:18], acc[12:15], y2[18], acc[15], f._vel_jac)
@@ -476,7 +476,7 @@ def test_an_unknown_torque_and_force_are_estimated():
     for name, p in (('told', params(**{'sim.seed': 11})), ('blind', params(**blind))):
         out_s, est_s = simulate(11, 3000, 'st_kf', p=p, truth_over=over)
         es, _ = errors(out_s)
-        res[name] = (np.abs(es[1000:]).mean(), est_s.t_dist.copy())
+        res[name] = (np.abs(es[1000:]).mean(), est_s.t_dist_nm.copy())
     np.testing.assert_allclose(res['told'][1], wrench[3:], rtol=0.3, atol=0.1 * np.abs(wrench[3:]).max())
     assert res['told'][0] < 0.3 * res['blind'][0], res
 

@@ -33,7 +33,7 @@ from typing import Iterator
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex,
+from mcap.records import (Channel, ChunkIndex, DataEnd, Header, Metadata, MetadataIndex,
                           Schema, Statistics, SummaryOffset)
 
 MAGIC = b'\x89MCAP0\r\n'

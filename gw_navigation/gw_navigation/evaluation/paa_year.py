@@ -428,31 +428,31 @@ def print_summary(st: dict, timings: dict, out: Path) -> None:
 # ----------------------------------------------------------------------------- main
 def run(args: argparse.Namespace) -> dict:
     timings = {}
-    t_a = time.perf_counter()
-    timings['imports'] = t_a - _T_START
+    wall_a = time.perf_counter()
+    timings['imports'] = wall_a - _T_START
     files = param_files(args.params_file)
     config = orb.OrbitConfig.from_params(load_node_params(files, NODE_FQN))
     span_s = float(args.days) * orb.DAY_S
     t_s = sample_times(span_s, float(args.step_s))
     t0, t1 = -MARGIN_S, float(t_s[-1]) + MARGIN_S
-    t_b = time.perf_counter()
+    wall_b = time.perf_counter()
     eph = (orb.Ephemeris.compute(config, t0, t1) if args.no_cache
            else orb.Ephemeris.load_or_compute(config, t0, t1))
-    t_c = time.perf_counter()
-    timings['ephemeris' + (' (cache)' if eph.from_cache else '')] = t_c - t_b
+    wall_c = time.perf_counter()
+    timings['ephemeris' + (' (cache)' if eph.from_cache else '')] = wall_c - wall_b
     res = PAA.constellation_paa(eph, t_s, args.frame)
     other = PAA.constellation_paa(eph, t_s, 'inertial' if args.frame == 'sc' else 'sc')
-    t_d = time.perf_counter()
-    timings['paa (both frames)'] = t_d - t_c
+    wall_d = time.perf_counter()
+    timings['paa (both frames)'] = wall_d - wall_c
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     st = build_stats(res, other, config, files, float(args.step_s), span_s)
     write_csv(out / 'paa.csv', res)
-    t_e = time.perf_counter()
-    timings['csv'] = t_e - t_d
+    wall_e = time.perf_counter()
+    timings['csv'] = wall_e - wall_d
     plot(out / 'paa.png', res, st)
-    t_f = time.perf_counter()
-    timings['figure'] = t_f - t_e
+    wall_f = time.perf_counter()
+    timings['figure'] = wall_f - wall_e
     st['timings_s'] = timings
     st['wall_s'] = time.perf_counter() - _T_START
     write_md(out / 'paa_stats.md', st)

@@ -378,8 +378,8 @@ class Plant:
         return plant_jit.mass_matrix(np.ascontiguousarray(x1, dtype=float), self._cp)
 
     def derivatives(self, x1, x2, minv, ext):
-        """(dx1, dx2) at (x1, x2) for the generalised forces ``ext`` (f_b, t_b, f_tm, t_tm,
-        t_mosa2) with the inverse mass matrix ``minv`` (None: computed at x1): the plant's
+        """(dx1, dx2) at (x1, x2) for the generalised forces ``ext`` (f_b_n, t_b_nm, f_tm_n,
+        t_tm_nm, t_mosa2_nm) with the inverse mass matrix ``minv`` (None: computed at x1): the plant's
         equations for a model (the estimator's) as well as for the truth."""
         if minv is None:
             minv = plant_jit.inverse(self.mass_matrix(x1))
@@ -388,11 +388,11 @@ class Plant:
 
     def _ext(self, ext) -> np.ndarray:
         e = np.empty(19)
-        e[0:3] = ext['f_b']
-        e[3:6] = ext['t_b']
-        e[6:12] = np.asarray(ext['f_tm']).ravel()
-        e[12:18] = np.asarray(ext['t_tm']).ravel()
-        e[18] = ext['t_mosa2']
+        e[0:3] = ext['f_b_n']
+        e[3:6] = ext['t_b_nm']
+        e[6:12] = np.asarray(ext['f_tm_n']).ravel()
+        e[12:18] = np.asarray(ext['t_tm_nm']).ravel()
+        e[18] = ext['t_mosa2_nm']
         return e
 
     def check_command(self, cmd: Command) -> None:
@@ -498,25 +498,25 @@ class Plant:
         p = self.p
         if r_i is None:
             r_i, _ = self.position()
-        f_srp, t_srp = self._srp(r_i)
-        f_thr, t_thr = self._thrust(cmd)
-        f_tm = np.asarray(cmd.f_tm_n, float).copy()
-        t_tm = np.asarray(cmd.t_tm_nm, float).copy()
-        t_m = float(cmd.t_mosa2_nm)
+        f_srp_n, t_srp_nm = self._srp(r_i)
+        f_thr_n, t_thr_nm = self._thrust(cmd)
+        f_tm_n = np.asarray(cmd.f_tm_n, float).copy()
+        t_tm_nm = np.asarray(cmd.t_tm_nm, float).copy()
+        t_mosa2_nm = float(cmd.t_mosa2_nm)
         if p.noise:
             if self._sig_grs_f > 0:
-                f_tm += self.rng_grs.normal(0.0, self._sig_grs_f, (2, 3))
+                f_tm_n += self.rng_grs.normal(0.0, self._sig_grs_f, (2, 3))
             if self._sig_grs_t > 0:
-                t_tm += self.rng_grs.normal(0.0, self._sig_grs_t, (2, 3))
+                t_tm_nm += self.rng_grs.normal(0.0, self._sig_grs_t, (2, 3))
             if self._sig_mosa > 0:
-                t_m += self.rng_mosa.normal(0.0, self._sig_mosa)
-        ext = {'f_b': f_srp + f_thr, 't_b': t_srp + t_thr, 'f_tm': f_tm, 't_tm': t_tm,
-               't_mosa2': t_m}
+                t_mosa2_nm += self.rng_mosa.normal(0.0, self._sig_mosa)
+        ext = {'f_b_n': f_srp_n + f_thr_n, 't_b_nm': t_srp_nm + t_thr_nm, 'f_tm_n': f_tm_n,
+               't_tm_nm': t_tm_nm, 't_mosa2_nm': t_mosa2_nm}
         x1, x2 = self.x1, self.x2
         # M is held over the step when the configuration barely moves in it (the usual case),
         # else evaluated at every RK4 stage so that the step stays exact to RK4 order
         # (alpha moves by |alpha_dot| dt + |t_mosa2| dt^2 / J, about, within the step)
-        moving = abs(x2[WA]) * dt + abs(t_m) * dt * dt / self._j_pivot > 1e-8 or \
+        moving = abs(x2[WA]) * dt + abs(t_mosa2_nm) * dt * dt / self._j_pivot > 1e-8 or \
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
         minv = self._eye19 if moving else self.inverse_mass_matrix(self.x1)
         x1, x2 = plant_jit.rk4(x1, x2, self._ext(ext), self._cp, dt, minv, moving)
@@ -526,7 +526,8 @@ class Plant:
         self.x1, self.x2 = x1, x2
         self.paam = np.asarray(cmd.paam_rad, dtype=float).copy()
         self.laser_on = [bool(cmd.laser_on[0]), bool(cmd.laser_on[1])]
-        self.last = {'f_srp_b_n': f_srp, 't_srp_b_nm': t_srp, 'f_thr_b_n': f_thr, 't_thr_b_nm': t_thr}
+        self.last = {'f_srp_b_n': f_srp_n, 't_srp_b_nm': t_srp_nm, 'f_thr_b_n': f_thr_n,
+                     't_thr_b_nm': t_thr_nm}
         self.t_s += dt
 
     def inverse_mass_matrix(self, x1) -> np.ndarray:

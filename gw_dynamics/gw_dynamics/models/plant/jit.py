@@ -11,7 +11,8 @@ The platform inertia may have products of inertia (J_xy, J_xz, J_yz: cp[31:34]);
 zero the arithmetic is that of a diagonal inertia, bit for bit.
 
 Packed constants ``cp`` (see :func:`pack_constants`) and external inputs ``ext`` (19):
-f_b (3), t_b (3), f_tm1, f_tm2 (6, housing frames), t_tm1, t_tm2 (6), t_mosa2.
+f_b_n (3), t_b_nm (3), f_tm1_n, f_tm2_n (6, housing frames), t_tm1_nm, t_tm2_nm (6),
+t_mosa2_nm [N, N m].
 """
 from __future__ import annotations
 
