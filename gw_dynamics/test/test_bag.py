@@ -1,8 +1,5 @@
 """Shards, merge into a rosbag2 bag, truncation recovery; readable by rosbags and mcap."""
-import os
-import shutil
 
-import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
