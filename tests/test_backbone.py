@@ -287,3 +287,57 @@ def test_kernel_without_middleware_gives_the_same_bytes(runs, name, scenario, se
     for topic in per_step_topics('abc'):
         assert got[topic] == bag[topic], f'{topic}: kernel and nodes differ'
 
+
+
+def _kernel_payloads(scenario: str, duration_s: float, seed: int) -> dict:
+    from gw_dynamics.bag.codec import codec_for
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    k = Kernel(config_files() + [scenario_file(scenario)],
+               {'sim.duration_s': duration_s, 'sim.seed': seed})
+    got: dict[str, list[bytes]] = {}
+
+    def record(topic, t_ns, arr, typ):
+        fid = 'J2000' if typ.endswith(('SpacecraftTruth', 'SensorFrame', 'NavSolution',
+                                       'ArrivingBeams')) else ''
+        got.setdefault(topic, []).append(codec_for(typ).encode(t_ns, arr, fid))
+    k.run_loop(record=record)
+    return got
+
+
+def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
+    """Two runs on one explicit ROS domain. On this machine the second is refused before it
+    starts (exit 2, the domain named, nothing written). One that did not take this machine's
+    lock (a run of another host on the network; here: another lock folder) is seen by its
+    nodes through the first run's status (NodeStatus.run_id): it stops, naming the other
+    run. The first run either stops too, naming it, or ends with exactly the data of a solo
+    run: never 'ok' with the other run's messages in it."""
+    domain = 221 + os.getpid() % 11
+    common = ('--scenario', 'smoke', '--no-report', '--domain-id', str(domain))
+    t0 = time.monotonic()
+    a = start(tmp_path / 'A', *common, '--duration', '300', '--seed', '1')
+    try:
+        deadline = time.monotonic() + 120
+        while not (tmp_path / 'A' / '.run' / 'run.json').exists():     # A holds the domain
+            assert a.poll() is None and time.monotonic() < deadline, 'run A did not start'
+            time.sleep(0.2)
+        b = run(tmp_path / 'B', *common, '--duration', '10', '--seed', '2', timeout=120)
+        assert b.returncode == 2, b.stderr[-2000:]
+        assert f'ROS domain {domain} is in use by another gw-pointing run' in b.stderr
+        assert not (tmp_path / 'B').exists()
+        monkeypatch.setenv('GW_DOMAIN_LOCK_DIR', str(tmp_path / 'other_host_locks'))
+        c = run(tmp_path / 'C', *common, '--duration', '10', '--seed', '2', timeout=300)
+        monkeypatch.delenv('GW_DOMAIN_LOCK_DIR')
+        assert c.returncode == 1, c.stderr[-3000:]
+        assert 'of another run' in c.stderr and f'ROS domain {domain}' in c.stderr, c.stderr[-3000:]
+        ra = finish(a, tmp_path / 'A', t0, timeout=900)
+    finally:
+        if a.poll() is None:
+            os.killpg(a.pid, signal.SIGKILL)
+    if ra.returncode != 0:
+        assert ra.returncode == 1 and 'of another run' in ra.stderr, ra.stderr[-3000:]
+    else:
+        bag = ra.bag().payloads()
+        ref = _kernel_payloads('smoke', 300.0, 1)
+        for topic in per_step_topics('abc'):
+            assert bag[topic] == ref[topic], f'{topic}: run A holds data of another run'

@@ -6,6 +6,8 @@ uint8 STATE_DONE = 2          # processed the final step
 uint8 STATE_FAULT = 3         # stopped: see topic and message
 
 string node                   # fully qualified node name, e.g. /sc_a/navigation
+string run_id                 # the run the node belongs to (run.id); a status of another run on
+                              # the same ROS domain is a fault of every node that sees it
 uint8 state
 uint64 step
 string topic                  # topic the node was waiting on (FAULT)

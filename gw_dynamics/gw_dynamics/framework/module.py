@@ -42,6 +42,9 @@ class RunInfo:
         self.seed = P.get_int(p, 'sim.seed', 0, min=0)
         d = P.get_str(p, 'run.dir', '')
         self.run_dir = Path(d) if d else None
+        # the run's identity (scripts/run.sh and replay.sh draw one per run): a node that sees
+        # a node of another run on its ROS domain stops, naming it, rather than mix their data
+        self.run_id = P.get_str(p, 'run.id', '')
         self.record = P.get_bool(p, 'run.record', self.run_dir is not None)
         self.watchdog_s = P.get_float(p, 'run.watchdog_timeout_s', 10.0, positive=True)
         self.startup_s = P.get_float(p, 'run.startup_timeout_s', 120.0, positive=True)

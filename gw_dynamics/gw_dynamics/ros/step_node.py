@@ -85,9 +85,10 @@ class StepNode(Node):
         self._gate_seen: dict[str, int] = {}
         self._status = EventOutput(self, STATUS_TOPIC, 'gw_msgs/NodeStatus', QOS_STATUS,
                                    QOS_STATUS_REC)
-        if self.TIME_MASTER:
-            self._gate_sub = self.create_subscription(NodeStatus, STATUS_TOPIC,
-                                                      self._on_status, QOS_STATUS)
+        # every node listens to the run's status topic: time masters for the start gate, all
+        # of them for a node of another run on the same domain
+        self._status_sub = self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status,
+                                                    QOS_STATUS)
         self._timer = self.create_timer(0.05, self._on_timer)
 
     # ------------------------------------------------------------------ declarations
@@ -165,11 +166,21 @@ class StepNode(Node):
         stamp = self.ctx.clock.t_ns(k_last)
         if self.shard:
             stamp = max(stamp, self.shard.watermark_ns)
-        self._status.publish(stamp, {'node': self.fqn, 'topic': topic, 'message': message},
+        self._status.publish(stamp, {'node': self.fqn, 'run_id': self.ctx.run_id, 'topic': topic,
+                                     'message': message},
                              {'state': state, 'step': self.next_step})
 
     def _on_status(self, msg: NodeStatus) -> None:
-        if msg.state == NodeStatus.STATE_READY:
+        if self.ctx.run_id and msg.run_id != self.ctx.run_id:
+            if not self.fault and not self.done:
+                domain = os.environ.get('ROS_DOMAIN_ID', '0')
+                self._raise_fault(
+                    f'{msg.node} of another run (run id {msg.run_id or "none"}; this run is '
+                    f'{self.ctx.run_id}) publishes on ROS domain {domain}: two runs on one '
+                    'domain would consume each other\'s messages; give each run its own '
+                    '--domain-id (or leave it out: run.sh picks a free one)', topic=STATUS_TOPIC)
+            return
+        if self.TIME_MASTER and msg.state == NodeStatus.STATE_READY:
             self._gate_seen[msg.node] = 1
 
     def _matched(self) -> bool:

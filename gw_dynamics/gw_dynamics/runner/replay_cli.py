@@ -25,7 +25,8 @@ from gw_dynamics.framework.params import (ConfigError, get_float, get_int, load_
                                           world_view)
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
-from gw_dynamics.runner.supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
+from gw_dynamics.runner.supervisor import (DomainInUse, Supervisor, acquire_domain_id, close_run_bag,
+                                           own_usage, run_identity)
 
 REPLAYABLE = ('plant', 'sensors', 'navigation', 'dfacs', 'link_delay')
 NOT_PLAYED = {'/gw/status', '/rosout', '/parameter_events'}
@@ -323,7 +324,7 @@ def main(argv=None) -> int:
     passthrough = sorted(t for t in topics if t not in NOT_PLAYED and t not in set(outputs)
                          and t not in set(played))
     user = dict(parse_override(s) for s in args.param)
-    flat = {'run.dir': str(out), 'run.record': True,
+    flat = {'run.dir': str(out), 'run.record': True, 'run.id': run_identity(),
             'replay.bag': str(bag), 'replay.topics': played, 'replay.monitor': monitor,
             'replay.window_steps': int(args.window)}
     if passthrough:
@@ -355,7 +356,11 @@ def main(argv=None) -> int:
         print(f'gw_replay: internal error: {clock.n_steps} steps planned, {n} expected', file=sys.stderr)
         return 2
 
-    domain_id, lock_fd = acquire_domain_id(args.domain_id)
+    try:
+        domain_id, lock_fd = acquire_domain_id(args.domain_id)
+    except DomainInUse as exc:
+        print(f'gw_replay: {exc}', file=sys.stderr)
+        return 2
     sup = ReplaySupervisor(out, specs, layout='distributed', domain_id=domain_id, n_steps=n,
                            step_ns=step_ns, watchdog_s=watchdog, quiet=args.quiet, played=played)
 

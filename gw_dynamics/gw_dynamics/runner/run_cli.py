@@ -14,7 +14,8 @@ from gw_dynamics.framework.params import (ConfigError, get_float, get_int, in_wo
                                           load_node_params, parse_override, world_view)
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
-from gw_dynamics.runner.supervisor import Supervisor, acquire_domain_id, close_run_bag, own_usage
+from gw_dynamics.runner.supervisor import (DomainInUse, Supervisor, acquire_domain_id, close_run_bag,
+                                           own_usage, run_identity)
 
 EPILOG = """\
 Output (DIR):
@@ -110,8 +111,14 @@ def main(argv: list[str] | None = None) -> int:
     if run_dir.exists() and any(run_dir.iterdir()):
         print(f'gw_run: output directory {run_dir} exists and is not empty', file=sys.stderr)
         return 2
+    try:
+        domain_id, lock_fd = acquire_domain_id(args.domain_id)
+    except DomainInUse as exc:
+        print(f'gw_run: {exc}', file=sys.stderr)
+        return 2
     run_dir.mkdir(parents=True, exist_ok=True)
     overrides['run.dir'] = str(run_dir)
+    overrides['run.id'] = run_identity()
     overrides['scenario.spacecraft'] = list(sc)
     specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
     # what scripts/bag_recover.sh needs if this process is killed before the end
@@ -121,7 +128,6 @@ def main(argv: list[str] | None = None) -> int:
         'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
         indent=1))
 
-    domain_id, lock_fd = acquire_domain_id(args.domain_id)
     sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
                      n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
                      quiet=args.quiet)

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +28,8 @@ from gw_dynamics.runner.spec import NodeSpec, executable_in, write_spec
 GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
 GRACE_TERM_S = 5.0        # SIGTERM -> SIGKILL
 EXIT_GRACE_S = 15.0       # a process whose nodes all finished must exit within this
+# the locks of the ROS domains in use by runs on this machine (GW_DOMAIN_LOCK_DIR: another
+# place, e.g. for a test that plays a second host)
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'gw_pointing_domains'
 DOMAIN_RANGE = range(1, 101)
 
@@ -62,19 +65,35 @@ class Outcome:
     sum_rss_kb: int = 0               # every process's peak, summed (an upper bound of the total)
 
 
+def run_identity() -> str:
+    """A new run's identity (``run.id``, in every node's status): unique per run, not part
+    of the simulation (the seed alone sets its random streams)."""
+    return uuid.uuid4().hex[:12]
+
+
+class DomainInUse(RuntimeError):
+    """The ROS domain asked for is held by another gw-pointing run on this machine."""
+
+
 def acquire_domain_id(requested: int | None):
-    """A ROS domain id no other gw-pointing run on this machine uses (held by a lock)."""
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    """(id, lock fd): a ROS domain id no other gw-pointing run on this machine uses, held by a
+    lock for the run's life. An explicit id that another run holds raises DomainInUse (two
+    runs on one domain would consume each other's messages; a run of another host on the
+    same network is caught by the nodes themselves: NodeStatus.run_id)."""
+    lock_dir = Path(os.environ.get('GW_DOMAIN_LOCK_DIR') or DOMAIN_LOCK_DIR)
+    lock_dir.mkdir(parents=True, exist_ok=True)
     ids = [requested] if requested is not None else list(DOMAIN_RANGE)
     for i in ids:
-        fd = os.open(DOMAIN_LOCK_DIR / f'{i}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+        fd = os.open(lock_dir / f'{i}.lock', os.O_CREAT | os.O_RDWR, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             return i, fd
         except BlockingIOError:
             os.close(fd)
-            if requested is not None:     # an explicit id may be shared on purpose
-                return i, None
+            if requested is not None:
+                raise DomainInUse(f'ROS domain {i} is in use by another gw-pointing run on this '
+                                  f'machine ({lock_dir / f"{i}.lock"}): give this run another '
+                                  '--domain-id, or leave it out (a free one is picked)') from None
     raise RuntimeError(f'no free ROS domain id in {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1}')
 
 
@@ -447,5 +466,5 @@ def own_usage() -> tuple[float, int]:
     return ru.ru_utime + ru.ru_stime, ru.ru_maxrss
 
 
-__all__ = ['Supervisor', 'acquire_domain_id', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
+__all__ = ['Supervisor', 'DomainInUse', 'acquire_domain_id', 'run_identity', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
            'ConfigError', 's_to_ns']
