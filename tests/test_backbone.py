@@ -341,3 +341,32 @@ def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
         ref = _kernel_payloads('smoke', 300.0, 1)
         for topic in per_step_topics('abc'):
             assert bag[topic] == ref[topic], f'{topic}: run A holds data of another run'
+
+
+@pytest.mark.parametrize('args,message', [
+    (('-p', 'navigation.estimatr:=st_kf'),
+     'unknown parameter navigation.estimatr; did you mean navigation.estimator?'),
+    (('-p', 'navigation.estimator:=bogus'),
+     "/sc_a/navigation: parameter navigation.estimator must be one of"),
+    (('-p', 'spacecraft.mass_kg:=-5'), '/sc_a/plant: parameter spacecraft.mass_kg must be > 0'),
+    (('--params-file', 'SECTION'), "section '/sc_b/navigaton' addresses no node of a run; "
+                                   'did you mean /sc_b/navigation'),
+])
+def test_a_bad_parameter_stops_before_anything_starts(tmp_path, args, message):
+    """A misspelt name (on the command line or as a params file's node), or a value its node
+    would refuse: exit 2 naming it, before any process starts or anything is written."""
+    if 'SECTION' in args:
+        f = tmp_path / 'user.yaml'
+        f.write_text('/sc_b/navigaton:\n  ros__parameters:\n    navigation:\n      estimator: st_kf\n')
+        args = ('--params-file', str(f))
+    r = run(tmp_path / 'out', '--scenario', 'smoke', '--duration', '5', *args, timeout=120)
+    assert r.returncode == 2 and message in r.stderr, r.stderr[-2000:]
+    assert not (tmp_path / 'out').exists()
+
+
+def test_replay_refuses_a_misspelt_parameter(runs, tmp_path):
+    """replay.sh with a misspelt -p would otherwise replay unchanged and report 'identical'."""
+    r = run(tmp_path / 'rep', str(runs['dist'].bag_dir), '--nodes', 'navigation',
+            '-p', 'navigation.estimatr:=st_kf', script='replay.sh', timeout=120)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert 'unknown parameter navigation.estimatr; did you mean navigation.estimator?' in r.stderr

@@ -55,3 +55,56 @@ def test_typed_getters():
         get_float(p, 'x.q')
     with pytest.raises(ConfigError, match='3 elements'):
         get_vector(p, 'x.v', 3)
+
+
+def test_a_misspelt_parameter_or_node_is_named_with_the_closest_declared_ones(tmp_path):
+    from gw_dynamics.framework.params import check_names, check_sections, declared_names
+    f = tmp_path / 'base.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    navigation:\n      estimator: mekf\n'
+                 '      tracker: {alpha: 0.1, beta: 0.01}\n')
+    declared = declared_names([f])
+    assert {'navigation.estimator', 'navigation.tracker.alpha', 'run.dir'} <= declared
+    check_names(['navigation.estimator', 'run.id', 'dispersions.mass.sigma'], declared, '-p')
+    with pytest.raises(ConfigError, match=r'-p: unknown parameter navigation.estimatr; '
+                                          r'did you mean navigation.estimator\?'):
+        check_names(['navigation.estimatr'], declared, '-p')
+    with pytest.raises(ConfigError, match=r'unknown parameter navigation.zzz; the declared '
+                                          r'navigation\.\* parameters'):
+        check_names(['navigation.zzz'], declared, 'x.yaml')
+    user = tmp_path / 'user.yaml'
+    user.write_text('/sc_a/navigaton:\n  ros__parameters:\n    navigation:\n      estimator: st_kf\n')
+    fqns = ['/sc_a/navigation', '/sc_a/plant', '/link_delay']
+    with pytest.raises(ConfigError, match=r"section '/sc_a/navigaton' addresses no node.*"
+                                          r"did you mean /sc_a/navigation"):
+        check_sections(user, fqns)
+    user.write_text('/**:\n  ros__parameters:\n    sim: {seed: 3}\n/sc_a/*:\n  ros__parameters:\n'
+                    '    navigation: {estimator: st_kf}\n')
+    check_sections(user, fqns)
+
+
+def test_every_parameter_the_code_reads_is_declared():
+    """The check of names refuses what is not declared, so every name the code reads (a
+    literal in a get_* call) is in a package config file or LAUNCHER_PARAMS: a new parameter
+    without a declaration fails here, not in a user's run."""
+    import re
+    from pathlib import Path
+    from gw_dynamics.framework.params import CHECKED_ELSEWHERE, declared_names
+    from gw_dynamics.runner.spec import config_files
+    declared = declared_names(config_files())
+    repo = Path(__file__).resolve().parents[2]
+    pat = re.compile(r"get(?:_float|_int|_str|_bool|_str_list|_list|_vector)?\("
+                     r"[\w.]+, *'([a-z0-9_.]+)'")
+    read = set()
+    for pkg in ('gw_dynamics', 'gw_navigation', 'gw_dfacs'):
+        for src in (repo / pkg / pkg).rglob('*.py'):
+            read.update(pat.findall(src.read_text()))
+    assert len(read) > 80
+    missing = sorted(n for n in read if n not in declared and not n.startswith(CHECKED_ELSEWHERE)
+                     and '.' in n and not n.startswith('x.'))
+    assert missing == []
+
+
+def test_the_shipped_scenarios_pass_the_check_of_names():
+    from gw_dynamics.runner.spec import check_parameters, config_files, scenario_file
+    for name in ('paper', 'paper_dispersed', 'acquisition', 'large_angle', 'smoke'):
+        check_parameters(config_files() + [scenario_file(name)], {})

@@ -185,6 +185,56 @@ def group_of(name: str, where: str = '<params>') -> str:
     return g
 
 
+# Parameters no package config file declares, set by the launchers (run.dir, run.id, the
+# start gate...), by a scenario (its name, spacecraft and metrics settings) or by replay.sh;
+# the dispersion table (dispersions.*) is checked entry by entry by framework.dispersions.
+LAUNCHER_PARAMS = frozenset({
+    'run.dir', 'run.id', 'run.start_gate', 'run.cache_dir', 'run.record_exclude',
+    'spacecraft_id', 'scenario.name', 'scenario.description', 'scenario.spacecraft',
+    'scenario.compare_loops', 'scenario.metrics.settle_s', 'scenario.metrics.control_settle_s',
+    'scenario.metrics.baselines', 'replay.bag', 'replay.topics', 'replay.passthrough',
+    'replay.monitor', 'replay.window_steps'})
+CHECKED_ELSEWHERE = ('dispersions.',)
+
+
+def declared_names(files: Iterable[str | Path]) -> frozenset[str]:
+    """Every parameter name the given (package config) files declare, with LAUNCHER_PARAMS."""
+    out = set(LAUNCHER_PARAMS)
+    for f in files:
+        for params in read_params_file(f).values():
+            out.update(params)
+    return frozenset(out)
+
+
+def check_names(names: Iterable[str], declared: frozenset[str], where: str) -> None:
+    """ConfigError for the first name that is not declared: a misspelt parameter would
+    otherwise be ignored silently. The message names the closest declared names."""
+    import difflib
+    for name in names:
+        if name in declared or name.startswith(CHECKED_ELSEWHERE):
+            continue
+        close = difflib.get_close_matches(name, sorted(declared), n=3, cutoff=0.8)
+        group = name.split('.', 1)[0] + '.'
+        hint = (f'; did you mean {" or ".join(close)}?' if close else
+                f'; the declared {group}* parameters are in the package config files '
+                '(<package>/config/*.yaml)' if any(d.startswith(group) for d in declared)
+                else '')
+        raise ConfigError(f'{where}: unknown parameter {name}{hint}')
+
+
+def check_sections(path: str | Path, fqns: Iterable[str]) -> None:
+    """ConfigError when a section of a params file addresses no node a run can have (a
+    misspelt node name would otherwise leave its parameters unused)."""
+    import difflib
+    fqns = sorted(fqns)
+    for section in read_params_file(path):
+        if not any(node_matches(section, f) for f in fqns):
+            close = difflib.get_close_matches(section, fqns, n=3, cutoff=0.6)
+            raise ConfigError(f'{path}: section {section!r} addresses no node of a run'
+                              + (f'; did you mean {" or ".join(close)}?' if close else
+                                 f'; the nodes are {", ".join(fqns)} (or /** for all)'))
+
+
 def world_of_fqn(fqn: str) -> str:
     """The world of a node from its full name: ``/sc_a/navigation`` -> 'flight'."""
     from gw_dynamics.framework.registry import role_world

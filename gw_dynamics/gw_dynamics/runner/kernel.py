@@ -17,7 +17,7 @@ from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework import registry
 from gw_dynamics.framework.constants import SPACECRAFT, sc_index, spacecraft_list
 from gw_dynamics.framework.module import RunInfo
-from gw_dynamics.framework.params import load_node_params
+from gw_dynamics.framework.params import ConfigError, load_node_params
 from gw_dynamics.models.orbits.core import OrbitConfig, ephemeris_for
 from gw_dynamics.runner import spec as S
 
@@ -42,7 +42,10 @@ class Kernel:
     role."""
 
     def __init__(self, param_files: list[Path], overrides: dict | None = None,
-                 spacecraft: list[str] | None = None):
+                 spacecraft: list[str] | None = None, *, prepare: bool = True):
+        """Build (and, unless ``prepare`` is false, prepare) every module of the run from its
+        own parameters; a bad parameter is a ConfigError naming the node it belongs to (the
+        launchers build a kernel unprepared to check a run's values before starting it)."""
         overrides = dict(overrides or {})
         self.files = [Path(f) for f in param_files]
         if spacecraft is None:             # the scenario's own list, as scripts/run.sh runs it
@@ -61,17 +64,21 @@ class Kernel:
         ephemerides: dict[OrbitConfig, object] = {}
 
         def build(role: str, fqn: str, sc: int | None):
-            p = load_node_params(self.files, fqn, overrides)   # its own world's parameters
             cls = registry.module_class(role)
-            run = RunInfo(p)
-            kw = {}
-            if cls.EPHEMERIS:
-                key = OrbitConfig.from_params(p, cls.EPHEMERIS)
-                if key not in ephemerides:
-                    ephemerides[key] = ephemeris_for(p, run.clock, cls.EPHEMERIS)
-                kw['ephemeris'] = ephemerides[key]
-            mod = cls(p, sc, run, **kw)
-            mod.prepare()
+            try:
+                p = load_node_params(self.files, fqn, overrides)   # its own world's parameters
+                run = RunInfo(p)
+                kw = {}
+                if cls.EPHEMERIS:
+                    key = OrbitConfig.from_params(p, cls.EPHEMERIS)
+                    if key not in ephemerides:
+                        ephemerides[key] = ephemeris_for(p, run.clock, cls.EPHEMERIS)
+                    kw['ephemeris'] = ephemerides[key]
+                mod = cls(p, sc, run, **kw)
+            except (ConfigError, ValueError, KeyError) as exc:
+                raise ConfigError(f'{fqn}: {exc}') from None
+            if prepare:
+                mod.prepare()
             return mod
         every = registry.roles()
         self.mods: dict[int, dict] = {}

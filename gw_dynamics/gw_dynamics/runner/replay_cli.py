@@ -275,6 +275,13 @@ def main(argv=None) -> int:
         bad = [r for r in roles if r not in REPLAYABLE]
         if bad or not roles:
             raise ReplayError(f'unknown node kind(s) {bad}; expected some of {", ".join(REPLAYABLE)}')
+        user_files = [p.resolve() for p in args.params_file]
+        for f in user_files:
+            if not f.is_file():
+                raise ConfigError(f'params file {f} does not exist')
+        # every name the command line sets declared, every section a node (a misspelt one
+        # would be ignored, and the replay would report 'identical' for a change not made)
+        S.check_parameters(user_files, dict(parse_override(s) for s in args.param))
         bag, src_run = locate_bag(args.bag)
         out.mkdir(parents=True, exist_ok=True)
         files = recorded_param_files(bag, src_run, out / '.run' / 'recorded_params', args.params_file)
@@ -293,6 +300,9 @@ def main(argv=None) -> int:
         for s in sc:
             if s not in recorded_sc:
                 raise ReplayError(f'spacecraft {s!r} is not in the recording (it has {recorded_sc})')
+        # every value, as the replayed nodes will check it (the modules built, not prepared)
+        from gw_dynamics.runner.kernel import Kernel
+        Kernel(files, dict(parse_override(s) for s in args.param), list(sc), prepare=False)
         topics = bag_topics(bag)
         nodes, played, monitor, outputs = plan(roles, sc, set(topics), list(recorded_sc))
         if not played:

@@ -76,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             world_view(f, 'all')                  # every parameter in a known group
         overrides: dict[str, object] = dict(parse_override(s) for s in args.param)
         in_world(overrides, 'all', '-p')
+        S.check_parameters(files, overrides)      # every name declared, every section a node
         overrides['sim.seed'] = args.seed
         if args.duration is not None:
             overrides['sim.duration_s'] = float(args.duration)
@@ -95,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         # the truth's dispersed values (what the plants and sensors will draw), for the summary
         # and the bag; a malformed table stops here
         drawn = dispersions.report(files, overrides, sc, args.seed)
+        # every value, as each node will check it: the modules built (not prepared) here
+        from gw_dynamics.runner.kernel import Kernel
+        Kernel(files, overrides, list(sc), prepare=False)
         # every process's executable installed (lib/<package>), before anything is written
         for role in registry.spacecraft_roles() + registry.run_roles():
             S.executable(role)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from gw_dynamics.framework import registry
+from gw_dynamics.framework import params as P, registry
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import (ConfigError, get_str, get_str_list, load_node_params,
                                           read_params_file, unflatten, world_view, write_params)
@@ -93,6 +93,32 @@ def config_files() -> list[Path]:
             if p.is_file():
                 files.append(p)
     return files
+
+
+def node_names() -> list[str]:
+    """The full name of every node a run or a replay can have (each spacecraft's roles, the
+    run-wide ones)."""
+    every = registry.roles()
+    return [f'/sc_{s}/{r}' for s in SPACECRAFT for r, role in every.items() if role.per_spacecraft] \
+        + [f'/{r}' for r, role in every.items() if not role.per_spacecraft]
+
+
+def check_parameters(files: list[Path], overrides: dict, where_overrides: str = '-p') -> None:
+    """Every name the run's files beyond the package config files (the scenario, the user's
+    params files) and the command line's overrides set must be declared, and every section
+    of those files must address a node: ConfigError otherwise (exit 2 before anything
+    starts). The values are checked by building the modules (Kernel(prepare=False))."""
+    base = config_files()
+    declared = P.declared_names(base)
+    fqns = node_names()
+    known = {Path(f).resolve() for f in base}
+    for f in files:
+        if Path(f).resolve() in known:
+            continue
+        P.check_sections(f, fqns)
+        for params in P.read_params_file(f).values():
+            P.check_names(params, declared, str(f))
+    P.check_names(overrides, declared, where_overrides)
 
 
 def scenario_file(name: str) -> Path:

@@ -589,7 +589,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'monte_carlo: [{i}/{n}] seed {r["seed"]}: {"; ".join(cells)} ({r["wall_s"]:.1f} s)',
               file=sys.stderr, flush=True)
     try:
-        param_files(a.scenario, a.params_file)
+        from gw_dynamics.runner.spec import check_parameters
+        check_parameters(param_files(a.scenario, a.params_file), dict(a.param))
     except ConfigError as exc:
         print(f'monte_carlo: configuration error: {exc}', file=sys.stderr)
         return 2
