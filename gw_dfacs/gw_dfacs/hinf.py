@@ -109,7 +109,9 @@ class DiscreteController:
     def step(self, e):
         # np.ndim(e) == 0, without its cost
         scalar = not isinstance(e, (list, tuple, np.ndarray)) or (isinstance(e, np.ndarray) and e.ndim == 0)
-        e = np.asarray(e, dtype=float).reshape(-1)
+        # a copy: the compiled step has one signature (a read-only record field, as decoded
+        # from a message, would compile another at the first step)
+        e = np.array(e, dtype=float).reshape(-1)
         if e.shape != (self.n_channels,):
             raise ValueError(f'{self.name}: expected {self.n_channels} errors, got {e.size}')
         u, self.x, sat = _J.step(self.A, self.B, self.C, self.D, self.x, e,

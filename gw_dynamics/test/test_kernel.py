@@ -209,3 +209,43 @@ def test_the_kernel_names_a_missing_input_and_a_cycle(monkeypatch):
         _with_monitor(mp, (Port('x', 'monitor/out', 'gw_msgs/ActuatorCommand'),))
         with pytest.raises(RuntimeError, match='cycle: /sc_a/monitor'):
             Kernel(SMOKE, ov, ['a'])
+
+
+NO_COMPILE = r'''
+import importlib, json, sys
+from numba.core.registry import CPUDispatcher
+from gw_dynamics.framework import registry
+from gw_dynamics.runner import jit_warmup
+from gw_dynamics.runner.kernel import Kernel
+from gw_dynamics.runner.spec import config_files, scenario_file
+jit_warmup.main()
+mods = ['gw_dynamics.models.plant.jit'] + [m for p in registry.packages() for m in p.jit_modules]
+def count():
+    return {f'{n}.{k}': len(v.signatures) for n in mods
+            for k, v in vars(importlib.import_module(n)).items() if isinstance(v, CPUDispatcher)}
+warm = count()
+scenario, estimator = sys.argv[1], sys.argv[2]
+k = Kernel(config_files() + [scenario_file(scenario)],
+           {'sim.duration_s': 3.0, 'navigation.estimator': estimator})
+def read_only(topic, t_ns, arr, typ):     # as a node's decoded messages are
+    arr.setflags(write=False)
+k.run_loop(None, read_only)
+print(json.dumps({n: [warm.get(n), c] for n, c in count().items() if warm.get(n) != c}))
+'''
+
+
+@pytest.mark.parametrize('scenario,estimator', [('smoke', 'mekf'), ('smoke', 'st_kf'),
+                                                ('smoke', 'small_angle'),
+                                                ('acquisition', 'mekf')])
+def test_the_warm_up_compiles_every_signature_a_run_uses(scenario, estimator):
+    """A node's inputs are decoded messages (read-only arrays) and its state may hold slices:
+    after the bootstrap's warm-up (jit_warmup), no compiled kernel may need a new signature
+    in a run, or a node would compile at its first step, on the watchdog's time. Fresh
+    interpreter: nothing compiled by other tests."""
+    import json
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-c', NO_COMPILE, scenario, estimator],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {}

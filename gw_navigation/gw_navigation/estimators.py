@@ -286,7 +286,7 @@ class StKf(_Base):
         m = model.plant.mass_matrix(model.plant.x1)
         # rotational inertia seen by body torques, all other speeds eliminated
         minv = np.linalg.inv(m)
-        self.jinv = minv[15:18, 15:18]
+        self.jinv = np.ascontiguousarray(minv[15:18, 15:18])   # the compiled layout
         self.j = np.linalg.inv(self.jinv)
         s = model.noise_psd(Q.IDENTITY, np.array([AU_M, 0.0, 0.0]))
         self.s_acc = minv[15:18] @ s @ minv[15:18].T                               # rad^2/s^4/Hz
