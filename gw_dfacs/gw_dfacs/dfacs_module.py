@@ -40,7 +40,7 @@ class DfacsModule(Module):
         self.r_t1 = G.r_b_t(1)
         # actuator authority (on-board database): commands are saturated here, never sent
         # out of range
-        self.f_grs_max = get_float(params, 'onboard.spacecraft.grs.force_max_n', positive=True)
+        self.f_grs_max_n = get_float(params, 'onboard.spacecraft.grs.force_max_n', positive=True)
         self.t_grs_max_nm = get_float(params, 'onboard.spacecraft.grs.torque_max_nm', positive=True)
         self.t_mosa2_max_nm = get_float(params, 'onboard.spacecraft.mosa2.torque_max_nm',
                                         positive=True)
@@ -81,7 +81,7 @@ class DfacsModule(Module):
             tm1, tm2 = nav['tm_est'][0], nav['tm_est'][1]
             # drag-free: the SC follows TM1 (a TM displaced +x in its housing asks for +x force)
             force_b = -(self.r_t1 @ L.dragfree(tm1['r_h_m'], tm1['v_h_mps']))
-            f_tm2_n = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']), self.f_grs_max)
+            f_tm2_n = self._sat('grs_force', L.susp(tm2['r_h_m'], tm2['v_h_mps']), self.f_grs_max_n)
             t = L.tm_att(np.concatenate([tm1['phi_h_rad'], tm2['phi_h_rad']]),
                          np.concatenate([tm1['omega_h_radps'], tm2['omega_h_radps']]))
             t = self._sat('grs_torque', t, self.t_grs_max_nm)

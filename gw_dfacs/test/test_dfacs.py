@@ -179,7 +179,7 @@ def test_module_saturates_within_authority():
     for k in range(50):
         cmd = mod.step(k, {'nav': nav[0]})['cmd'][0]
     assert abs(cmd['t_thr_b_nm'][0]) <= mod.loops.att.u_max * (1 + 1e-6) + 1e-9
-    assert np.all(np.abs(cmd['f_tm2_n']) <= mod.f_grs_max)
+    assert np.all(np.abs(cmd['f_tm2_n']) <= mod.f_grs_max_n)
     assert mod.counters['saturated_attitude_law'] > 0
     assert mod.counters['saturated_grs_force'] == 50
     th = np.array(cmd['thrust_n'])

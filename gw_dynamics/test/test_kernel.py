@@ -202,13 +202,51 @@ def test_the_kernel_names_a_missing_input_and_a_cycle(monkeypatch):
     ov = {'sim.duration_s': 1.0}
     with monkeypatch.context() as mp:
         _with_monitor(mp, (Port('x', 'nobody/makes', 'gw_msgs/ActuatorCommand'),))
-        k = Kernel(SMOKE, ov, ['a'])
-        with pytest.raises(RuntimeError, match='/sc_a/monitor needs /sc_a/nobody/makes of step 0'):
-            k.run_loop(1)
+        with pytest.raises(RuntimeError, match=r'/sc_a/monitor needs /sc_a/nobody/makes '
+                                               r'\(port x\), which no module of the run makes'):
+            Kernel(SMOKE, ov, ['a'])
+    with monkeypatch.context() as mp:          # an event topic is recorded, not handed on
+        _with_monitor(mp, (Port('x', 'navigation/acquisition', 'gw_msgs/AcquisitionStatus'),))
+        with pytest.raises(RuntimeError, match='needs /sc_a/navigation/acquisition'):
+            Kernel(SMOKE, ov, ['a'])
     with monkeypatch.context() as mp:
         _with_monitor(mp, (Port('x', 'monitor/out', 'gw_msgs/ActuatorCommand'),))
-        with pytest.raises(RuntimeError, match='cycle: /sc_a/monitor'):
+        with pytest.raises(RuntimeError, match=r'cycle or wait on one: /sc_a/monitor '
+                                               r'\(needs /sc_a/monitor\)'):
             Kernel(SMOKE, ov, ['a'])
+
+
+class _Probe(Module):
+    """A streaming module (as the link delay) that listens to a lockstep module's output."""
+    ROLE = 'probe'
+    LOCKSTEP = False
+    INPUTS = (Port('nav_a', '/sc_a/navigation/solution', 'gw_msgs/NavSolution'),
+              Port('truth_a', '/sc_a/plant/truth', 'gw_msgs/SpacecraftTruth'))
+
+    def __init__(self, params, sc, run):
+        super().__init__(params, sc, run)
+        self.got = []
+
+    def step(self, k, inputs):
+        self.got += [(k, port, int(rec['step'])) for port, rec in sorted(inputs.items())]
+        return {}
+
+
+def test_a_streaming_module_gets_every_input_of_its_step(monkeypatch):
+    """A streaming module is stepped first with what step k has (the truth the plant made
+    at k - 1), then with what the lockstep modules made of step k (navigation's solution)."""
+    from gw_dynamics.framework import registry
+    every = dict(registry.roles())
+    every['probe'] = registry.Role('probe', 'run', 'gw_probe', 'none:None', 'none:_Probe',
+                                   per_spacecraft=False, sequence=99)
+    real = registry.module_class
+    monkeypatch.setattr(registry, 'roles', lambda: every)
+    monkeypatch.setattr(registry, 'module_class',
+                        lambda role: _Probe if role == 'probe' else real(role))
+    k = Kernel(SMOKE, {'sim.duration_s': 1.0}, ['a'])
+    k.run_loop(5)
+    assert k.shared['probe'].got == [x for i in range(5)
+                                     for x in ((i, 'truth_a', i), (i, 'nav_a', i))]
 
 
 NO_COMPILE = r'''

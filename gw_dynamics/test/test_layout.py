@@ -52,6 +52,11 @@ def test_only_node_files_import_rclpy():
             if any(m == 'rclpy' or m.startswith('rclpy.') for m in imports(f)):
                 (node_files if f.name.endswith('_node.py') else offenders).append(rel(f))
     assert offenders == []
+    # and the node files live in the ROS layer, the bag's transport or a flight package's top
+    # level (its node adapter), never among the models, the framework or the evaluation
+    places = ('gw_dynamics/gw_dynamics/ros/', 'gw_dynamics/gw_dynamics/bag/transport/')
+    assert [f for f in node_files if not f.startswith(places)
+            and not re.fullmatch(r'gw_(navigation|dfacs)/gw_\1/\w+_node\.py', f)] == []
     # the rule has something to bite on: the middleware is where the names say it is
     assert {'gw_dynamics/gw_dynamics/ros/executor_node.py',
             'gw_dynamics/gw_dynamics/ros/ports_node.py',

@@ -119,9 +119,9 @@ def test_mosa2_rotation_reaction_conserves_momentum():
         return pl.x1[12:15] + r @ (m @ pts) / m.sum()
 
     c0 = system_com(pl)
-    for t_m in (2e-5, -2e-5):
+    for t_mosa2_nm in (2e-5, -2e-5):
         for _ in range(1000):
-            pl.step(Command(t_mosa2_nm=t_m))
+            pl.step(Command(t_mosa2_nm=t_mosa2_nm))
     lin, ang = pl.momenta()
     assert pl.alpha == pytest.approx(2e-5 / 2.6 * 100.0 ** 2, rel=0.05)    # ~J_pivot 2.6 kg m^2
     # |H| of MOSA2 alone reached ~5e-3 N m s: zero to ~1e-14 of that

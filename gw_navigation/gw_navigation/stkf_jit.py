@@ -43,7 +43,7 @@ def _unit(q):
 
 @njit(cache=True)
 def predict(q, w, td, P, jinv, j, torque, s_acc_k, q_direct, dt):
-    """One step of the rigid body (J w' = torque + t_d - w x J w, the attitude turned by the
+    """One step of the rigid body (J w' = torque + td - w x J w, the attitude turned by the
     mean rate) and of the covariance P = Fs P Fs' + Gs S Gs' + Q_direct with Fs = E + F dt,
     Gs = G dt + F G dt^2 / 2, F = [[-[w x], E/2, 0], [0, 0, J^-1], [0, 0, 0]], G = [0; E; 0]
     (F at the rate after the step). Returns (q, w, P)."""
@@ -84,7 +84,7 @@ def gate(P, e, sig_q2):
 @njit(cache=True)
 def update(q, w, td, P, e, sig_q2):
     """Joseph-form update on the attitude innovation e = vec(q^-1 (x) q_m) (H = [E 0 0]);
-    multiplicative attitude reset, additive rate and torque. Returns (q, w, t_d, P)."""
+    multiplicative attitude reset, additive rate and torque. Returns (q, w, td, P)."""
     S = P[0:3, 0:3].copy()
     for i in range(3):
         S[i, i] += sig_q2

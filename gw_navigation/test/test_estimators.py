@@ -426,7 +426,11 @@ def test_samples_of_a_frame_record_follow_the_valid_flags(nominal):
     fr = data[30][1].copy()[0]
     s = samples_of(fr)
     assert s.step == 30 and s.q_bi_st.shape == (4,) and s.tm.shape == (12,)
-    np.testing.assert_array_equal(s.q_bi_st, quat(fr['star_tracker']['q_bi_meas']))
+    q = fr['star_tracker']['q_bi_meas']
+    assert s.q_bi_st.tolist() == [q['w'], q['x'], q['y'], q['z']]          # (w, x, y, z)
+    assert s.tm.tolist() == [float(v) for tm in fr['grs']['tm'] for v in (*tm['r_h_m'],
+                                                                         *tm['phi_h_rad'])]
+    assert s.alpha_mosa2_rad == fr['mosa_angle']['alpha_mosa2_rad']
     fr['star_tracker']['valid'] = False
     fr['grs']['valid'] = False
     fr['mosa_angle']['valid'] = False

@@ -61,7 +61,8 @@ class Kernel:
         # one ephemeris per distinct orbit configuration, shared by the modules that
         # propagate it (Module.EPHEMERIS: the truth's orbits, or the ground's ephemeris the
         # flight software navigates with, built from its own on-board parameters)
-        ephemerides: dict[OrbitConfig, object] = {}
+        # (a world's ephemeris is never the other's object, even where they are equal)
+        ephemerides: dict[tuple[str, OrbitConfig], object] = {}
 
         def build(role: str, fqn: str, sc: int | None):
             cls = registry.module_class(role)
@@ -70,7 +71,7 @@ class Kernel:
                 run = RunInfo(p)
                 kw = {}
                 if cls.EPHEMERIS:
-                    key = OrbitConfig.from_params(p, cls.EPHEMERIS)
+                    key = (cls.EPHEMERIS, OrbitConfig.from_params(p, cls.EPHEMERIS))
                     if key not in ephemerides:
                         ephemerides[key] = ephemeris_for(p, run.clock, cls.EPHEMERIS)
                     kw['ephemeris'] = ephemerides[key]
@@ -98,7 +99,8 @@ class Kernel:
         return self.shared['link_delay']
 
     def _wire(self) -> None:
-        """The step order and every port's absolute topic, from the ports."""
+        """The step order and every port's absolute topic, from the ports each module
+        instance uses (Module.inputs/outputs, as its node declares them)."""
         def topic(port, sc):
             return port.topic if port.topic.startswith('/') else \
                 f'/sc_{SPACECRAFT[sc]}/{port.topic}'
@@ -111,12 +113,20 @@ class Kernel:
                 'name': role if sc is None else f'/sc_{SPACECRAFT[sc]}/{role}', 'mod': mod,
                 'lockstep': mod.LOCKSTEP, 'master': mod.TIME_MASTER,
                 'rank': (-1 if sc is None else sc, seq.get(role, 0)),
-                'inputs': [(p.name, topic(p, sc), p.offset) for p in mod.INPUTS],
-                'outputs': {p.name: (topic(p, sc), p.type) for p in mod.OUTPUTS}})
+                'inputs': [(p.name, topic(p, sc), p.offset) for p in mod.inputs()],
+                'outputs': {p.name: (topic(p, sc), p.type, p.event) for p in mod.outputs()}})
+        # every lockstep input is made by a module of the run (events are recorded, not
+        # handed on: no module steps on an event topic)
+        made = {t for u in self._units for t, _, event in u['outputs'].values() if not event}
+        for u in self._units:
+            for port, t, _ in u['inputs']:
+                if u['lockstep'] and t not in made:
+                    raise RuntimeError(f'Kernel: {u["name"]} needs {t} (port {port}), which no '
+                                       'module of the run makes')
         # lockstep order: Kahn's algorithm over step-k edges (an input of offset 0 made by a
         # module that is not a time master), the lowest (spacecraft, sequence) first
         made_by = {t: u['name'] for u in self._units if u['lockstep'] and not u['master']
-                   for t, _ in u['outputs'].values()}
+                   for t, _, _ in u['outputs'].values()}
         lock = [u for u in self._units if u['lockstep']]
         deps = {u['name']: {made_by[t] for _, t, off in u['inputs'] if off == 0 and t in made_by}
                 for u in lock}
@@ -124,12 +134,14 @@ class Kernel:
         while lock:
             ready = [u for u in lock if not deps[u['name']] - {o['name'] for o in order}]
             if not ready:
-                raise RuntimeError('Kernel: the modules\' step-k inputs form a cycle: '
-                                   + ', '.join(u['name'] for u in lock))
+                raise RuntimeError('Kernel: these modules\' step-k inputs form a cycle or wait on '
+                                   'one: ' + ', '.join(f'{u["name"]} (needs '
+                                   + ', '.join(sorted(deps[u['name']])) + ')' for u in lock))
             u = min(ready, key=lambda x: x['rank'])
             order.append(u)
             lock.remove(u)
-        self._order = [u for u in self._units if not u['lockstep']] + order
+        self._streaming = [u for u in self._units if not u['lockstep']]
+        self._order = self._streaming + order
         self._keep = -min([off for u in self._units for _, _, off in u['inputs']] + [0])
 
     def reset(self) -> None:
@@ -164,10 +176,11 @@ class Kernel:
     def _outputs(self, u, outs: dict, record, pending) -> None:
         mod = u['mod']
         for name, value in outs.items():
-            t, typ = u['outputs'][name]
+            t, typ, event = u['outputs'][name]
             per_step = self.store.setdefault(t, {})
             for arr in (value if isinstance(value, list) else (value,)):
-                if 'step' in arr.dtype.names:        # /clock has none: recorded only
+                # /clock has no step, events are not handed on: recorded only
+                if not event and 'step' in arr.dtype.names:
                     per_step[int(arr[0]['step'])] = arr
                 self.last[t] = arr
                 if pending is not None:
@@ -190,6 +203,7 @@ class Kernel:
             if record is not None:
                 for t, typ, t_ns, arr in opened:
                     record(t, t_ns, arr, typ)
+            given = {}
             for u in self._order:
                 inputs = {}
                 for port, t, off in u['inputs']:
@@ -201,8 +215,16 @@ class Kernel:
                                            'which no module of the run has made')
                     elif u['lockstep']:
                         inputs[port] = None          # an offset input before the start
+                if not u['lockstep']:
+                    given[u['name']] = set(inputs)
                 outs = u['mod'].step(k, inputs)
                 self._outputs(u, outs, record, self.pending if u['master'] else None)
+            # a streaming module also gets what the lockstep modules made of step k
+            for u in self._streaming:
+                late = {port: store[t][k + off][0] for port, t, off in u['inputs']
+                        if port not in given[u['name']] and k + off in store.get(t, {})}
+                if late:
+                    self._outputs(u, u['mod'].step(k, late), record, None)
             for per_step in store.values():
                 per_step.pop(k - keep, None)
         n = end - self.k

@@ -147,9 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     bag = close_run_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'], outcome,
                         args.keep_shards, meta)
 
-    k_done, t_first, t_last = sup.loop_times()
+    k_done, wall_first, wall_last = sup.loop_times()
     sim_s = k_done * clock.step_ns / 1e9
-    t_loop = (t_last - t_first) if (t_first and t_last) else outcome.wall_s
+    wall_loop = (wall_last - wall_first) if (wall_first and wall_last) else outcome.wall_s
     cpu_self, rss_self = own_usage()
     summary = {
         'status': outcome.status,
@@ -166,9 +166,9 @@ def main(argv: list[str] | None = None) -> int:
         'steps_done': k_done,
         'sim_s': sim_s,
         'wall_s': round(outcome.wall_s, 3),
-        'loop_wall_s': round(t_loop, 3),
+        'loop_wall_s': round(wall_loop, 3),
         'real_time_factor': round(sim_s / outcome.wall_s, 3) if outcome.wall_s > 0 else None,
-        'loop_real_time_factor': round(sim_s / t_loop, 3) if t_loop > 0 else None,
+        'loop_real_time_factor': round(sim_s / wall_loop, 3) if wall_loop > 0 else None,
         'cpu_s': round(outcome.cpu_s + cpu_self, 3),
         'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
         'sum_rss_kb': outcome.sum_rss_kb + rss_self,

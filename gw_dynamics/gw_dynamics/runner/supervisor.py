@@ -217,8 +217,8 @@ class Supervisor:
             return
         k, t0, t1 = self.loop_times()
         sim_s = k * self.step_ns / 1e9
-        t_run = ((t1 or time.time()) - t0) if t0 else 0.0
-        rtf = sim_s / t_run if t_run > 0 else 0.0
+        wall_run = ((t1 or time.time()) - t0) if t0 else 0.0
+        rtf = sim_s / wall_run if wall_run > 0 else 0.0
         wall = time.monotonic() - self.t0
         total = self.n_steps * self.step_ns / 1e9
         print(f'[{self.LABEL} {wall:7.1f} s] t_sim {sim_s:9.1f} / {total:.1f} s '

@@ -37,9 +37,9 @@ from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import parse_override
 
-from gw_navigation.navigation_module import command_of, samples_of
 from gw_navigation.evaluation.analysis import (AXES, BASELINES, ESTIMATOR_NAMES, Series,
                                                baseline_metrics, spacecraft_metrics)
+from gw_navigation.navigation_module import command_of, samples_of
 
 DEFAULT_SEEDS = 20
 DEFAULT_DURATION_S = 1000.0

@@ -515,7 +515,7 @@ class Plant:
         x1, x2 = self.x1, self.x2
         # M is held over the step when the configuration barely moves in it (the usual case),
         # else evaluated at every RK4 stage so that the step stays exact to RK4 order
-        # (alpha moves by |alpha_dot| dt + |t_mosa2| dt^2 / J, about, within the step)
+        # (alpha moves by |alpha_dot| dt + |t_mosa2_nm| dt^2 / J, about, within the step)
         moving = abs(x2[WA]) * dt + abs(t_mosa2_nm) * dt * dt / self._j_pivot > 1e-8 or \
             max(abs(v) for v in x2[[0, 1, 2, 6, 7, 8]].tolist()) * dt > 1e-7
         minv = self._eye19 if moving else self.inverse_mass_matrix(self.x1)
