@@ -140,11 +140,13 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
                 ps = [json.loads(p.read_text()) for p in progress.glob('*.json')]
             except (OSError, ValueError):
                 ps = []
-            # 600 steps: every shard has flushed its first 64 kB (the smallest per-step
-            # stream, one node's actuator commands, fills it in ~150-200 steps; killed before
-            # that, a shard has nothing readable and the bag lacks its topic)
-            if len(ps) == 14 and min(p['next_step'] for p in ps if p['node'].endswith('/plant')) > 600:
+            # past step 100 on every node (a shard reaches the disk at least every simulated
+            # second, however small its topics: the first 64 kB of the smallest one, one
+            # node's commands, would take ~150-200 steps)
+            steps = [p['next_step'] for p in ps if p['node'].startswith('/sc_')]
+            if len(ps) == 14 and min(steps) > 100:
                 pids = {p['node']: p['pid'] for p in ps}
+                k_seen = min(steps)           # every spacecraft node had done this many
                 break
             time.sleep(0.2)
     finally:
@@ -170,8 +172,10 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and 'is a finished bag' in again.stderr
     s = json.loads((out / 'summary.json').read_text())
-    # each shard loses at most its unflushed last 64 kB (~100 steps of the largest topics)
-    assert s['status'] == 'recovered' and 30 < s['steps_done'] <= k_kill, (s['steps_done'], k_kill)
+    # each shard loses at most its last simulated second (10 steps; shards.FLUSH_SIM_NS) and
+    # a step in progress, whatever the load: every topic is there up to k_seen - 11
+    assert s['status'] == 'recovered' and k_seen - 11 <= s['steps_done'] <= k_kill, \
+        (s['steps_done'], k_seen, k_kill)
     bag = Bag(out / 'bag')
     h = bag.history('/sc_a/plant/truth')
     assert len(h) > 30 and h.steps == list(range(len(h)))

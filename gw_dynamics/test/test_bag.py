@@ -112,3 +112,43 @@ def test_watermark_violation_is_an_error(tmp_path):
     w.advance(1000)
     with pytest.raises(ValueError, match='earlier than the declared watermark'):
         w.write('/t', 900, msg(0, 0.0))
+
+
+def _recovered_steps(tmp_path, shard) -> list[int]:
+    res = merge_shards([shard], tmp_path / 'bag')
+    assert res.truncated == [str(shard)]
+    return [codec_for(TYPE).decode(d)[2]['step'] for _, _, d in read_bag(tmp_path / 'bag')]
+
+
+def test_a_hard_kill_costs_at_most_a_second_of_simulated_time(tmp_path, monkeypatch):
+    """A small per-step topic never fills the byte buffer in a run's span, yet a writer killed
+    at any step has every message older than one simulated second on disk, on a machine of
+    any speed (the wall clock stands still here)."""
+    import gw_dynamics.bag.shards as S
+    monkeypatch.setattr(S.time, 'monotonic', lambda: 1000.0)
+    shard = tmp_path / 'nav.mcap'
+    w = ShardWriter(shard, '/sc_a/navigation')            # the default 64 kB buffer
+    w.add_topic('/sc_a/navigation/x', TYPE)
+    for k in range(157):                                    # killed after step 156 (15.6 s)
+        w.write('/sc_a/navigation/x', k * 100_000_000, msg(k, 0.0))
+        w.advance(k * 100_000_000)
+    w.abandon()
+    steps = _recovered_steps(tmp_path, shard)
+    assert steps == list(range(len(steps))) and steps[-1] >= 156 - 10
+
+
+def test_a_hard_kill_costs_at_most_a_second_of_wall_time(tmp_path, monkeypatch):
+    """A run slower than real time (paced, or a loaded host) is bounded by the wall clock."""
+    import gw_dynamics.bag.shards as S
+    clock = [0.0]
+    monkeypatch.setattr(S.time, 'monotonic', lambda: clock[0])
+    shard = tmp_path / 'nav.mcap'
+    w = ShardWriter(shard, '/sc_a/navigation', flush_sim_ns=10**15)   # no simulated bound
+    w.add_topic('/sc_a/navigation/x', TYPE)
+    for k in range(40):
+        clock[0] = 0.25 * k                                  # 4 steps a wall second
+        w.write('/sc_a/navigation/x', k * 100_000_000, msg(k, 0.0))
+        w.advance(k * 100_000_000)
+    w.abandon()                                              # at 9.75 s wall
+    steps = _recovered_steps(tmp_path, shard)
+    assert steps[-1] >= 39 - 4

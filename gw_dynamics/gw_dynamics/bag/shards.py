@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import heapq
 import json
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -53,19 +54,31 @@ class TopicInfo:
     qos: list = field(default_factory=lambda: [qos_profile()])
 
 
+# a shard reaches the disk (the OS) at least this often: what a hard kill of its process costs
+FLUSH_SIM_NS = 1_000_000_000
+FLUSH_WALL_S = 1.0
+
+
 class ShardWriter:
     """MCAP shard of one node's publications."""
 
     def __init__(self, path: str | Path, node: str, registry: MsgRegistry | None = None,
-                 flush_bytes: int = 64 * 1024):
+                 flush_bytes: int = 64 * 1024, flush_sim_ns: int = FLUSH_SIM_NS,
+                 flush_wall_s: float = FLUSH_WALL_S):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.node = node
         self.reg = registry or MsgRegistry()
-        # unchunked: messages go straight to the data section, flushed every flush_bytes,
-        # so a killed writer leaves all but the last <= flush_bytes readable
+        # unchunked: messages go straight to the data section, handed to the OS every
+        # flush_bytes and at least every flush_sim_ns of simulated time and every
+        # flush_wall_s of wall time (the first bound that comes), so a killed writer leaves
+        # all but its last <= 1 s (simulated or wall) readable, whatever the load
         self._w = McapWriter(self.path, chunked=False, flush_bytes=flush_bytes,
                              library='gw-pointing shard')
+        self.flush_sim_ns = int(flush_sim_ns)
+        self.flush_wall_s = float(flush_wall_s)
+        self._flushed_sim_ns = 0
+        self._flushed_wall = time.monotonic()
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
@@ -113,6 +126,11 @@ class ShardWriter:
         while p and p[0][0] <= watermark_ns:
             t, _, cid, data, seq = heapq.heappop(p)
             w.add_message(cid, t, data, t, seq)
+        now = time.monotonic()
+        if self._watermark - self._flushed_sim_ns >= self.flush_sim_ns or \
+                now - self._flushed_wall >= self.flush_wall_s:
+            w.flush()
+            self._flushed_sim_ns, self._flushed_wall = self._watermark, now
 
     def close(self, extra: dict | None = None) -> None:
         if self._closed:

@@ -223,10 +223,12 @@ class StepNode(Node):
                     self.ctx.startup_s, '; '.join(self._unmatched())))
             return
         self._write_progress()
-        # until this node has done the run's first step, the wait is the start-up (the other
-        # nodes open their start gates at slightly different times and may still be loading
-        # their compiled kernels): the start-up timeout applies
-        first = self.next_step == 0
+        # until this node has done the run's first two steps, the wait is the start-up: the
+        # other nodes open their start gates at slightly different times, and a node's step 1
+        # waits on the others' step 0, the step that loads what nothing loaded before (a
+        # compiled kernel missing from the cache compiles there): the start-up timeout
+        # applies, never the watchdog
+        first = self.next_step <= 1
         limit = self.ctx.startup_s if first else self.ctx.watchdog_s
         if now - self._t_progress > limit and not self._paced():
             waits = self.waiting_for()
