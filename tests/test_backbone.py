@@ -370,3 +370,30 @@ def test_replay_refuses_a_misspelt_parameter(runs, tmp_path):
             '-p', 'navigation.estimatr:=st_kf', script='replay.sh', timeout=120)
     assert r.returncode == 2, r.stderr[-2000:]
     assert 'unknown parameter navigation.estimatr; did you mean navigation.estimator?' in r.stderr
+
+
+@pytest.mark.parametrize('damage', ['half', 'random'])
+def test_a_report_on_a_damaged_bag_says_so(runs, tmp_path, damage):
+    """report.sh on a run whose bag was cut in half or overwritten: the report, summary.json
+    (report_input) and the exit status (3) say what it was computed from; the metrics of
+    the complete run are kept, not overwritten by those of the readable part."""
+    import shutil
+    import subprocess
+    from gwtest.runner import REPO
+    run_dir = tmp_path / 'run'
+    shutil.copytree(runs['dist'].dir, run_dir)
+    f = run_dir / 'bag' / 'bag_0.mcap'
+    size = f.stat().st_size
+    f.write_bytes(f.read_bytes()[:size // 2] if damage == 'half' else os.urandom(size))
+    for extra in ([], ['--recompute']):
+        r = subprocess.run([str(REPO / 'scripts' / 'report.sh'), str(run_dir), *extra],
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 3, r.stderr[-2000:]
+        assert 'the bag is damaged or partial' in r.stderr
+        text = (run_dir / 'report' / 'report.md').read_text()
+        assert '**The bag is damaged or partial**' in text
+        inp = json.loads((run_dir / 'summary.json').read_text())['report_input']
+        assert inp['complete'] is False and inp['readable_s'] < 30.0
+        assert inp['messages_readable'] < inp['messages_declared']
+    s = json.loads((run_dir / 'summary.json').read_text())
+    assert 'spacecraft' in s.get('metrics_at_run_end', s['metrics']) or damage == 'random'

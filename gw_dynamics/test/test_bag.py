@@ -152,3 +152,30 @@ def test_a_hard_kill_costs_at_most_a_second_of_wall_time(tmp_path, monkeypatch):
     w.abandon()                                              # at 9.75 s wall
     steps = _recovered_steps(tmp_path, shard)
     assert steps[-1] >= 39 - 4
+
+
+def test_bag_health_says_what_a_damaged_bag_holds(tmp_path):
+    from gw_dynamics.bag.shards import bag_health
+    a, b = make_shards(tmp_path, n=300)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag')
+    topics = ['/sc_a/sensors/mosa_angle', '/sc_b/link/x']
+    h = bag_health(tmp_path / 'bag', 100_000_000, topics)
+    assert h['complete'] and h['problems'] == [] and h['complete_steps'] == 300
+    assert h['messages_readable'] == h['messages_declared'] == 900
+    f = tmp_path / 'bag' / 'bag_0.mcap'
+    whole = f.read_bytes()
+    f.write_bytes(whole[:len(whole) // 2])      # cut in half: the data, not the index, left
+    h = bag_health(tmp_path / 'bag', 100_000_000, topics)
+    assert not h['complete'] and h['truncated'] and h['problems']
+    f.write_bytes(whole[:1200])                 # cut inside the data
+    h = bag_health(tmp_path / 'bag', 100_000_000, topics)
+    assert not h['complete'] and h['messages_readable'] < 900 and h['complete_steps'] < 300
+    assert 'of the 900 its metadata.yaml declares' in '; '.join(h['problems'])
+    f.write_bytes(bytes(range(256)) * 40)                          # not a bag at all
+    h = bag_health(tmp_path / 'bag', 100_000_000, topics)
+    assert not h['complete'] and h['messages_readable'] == 0 and h['complete_steps'] == 0
+    assert 'not an MCAP file' in h['problems'][0]
+    (tmp_path / 'bag' / 'metadata.yaml').unlink()
+    assert 'metadata.yaml is missing' in '; '.join(bag_health(tmp_path / 'bag', 1, [])['problems'])

@@ -321,6 +321,48 @@ def read_bag(path: str | Path, topics: set[str] | None = None,
             yield ch.topic, msg.log_time, msg.data
 
 
+def bag_health(path: str | Path, step_ns: int, per_step_topics: list[str]) -> dict:
+    """What a bag (possibly damaged: cut, overwritten, a file missing) really holds: its
+    readable messages against the count its metadata.yaml declares, whether its file is cut
+    or unreadable (and why), and the steps complete on every per-step topic (all steps 0..k-1
+    present in order). ``complete`` is True only for an intact bag of every declared message.
+    """
+    path = Path(path)
+    bag_dir = path if path.is_dir() else path.parent
+    expected = None
+    try:
+        info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+        expected = int(info['rosbag2_bagfile_information']['message_count'])
+    except (OSError, ValueError, TypeError, KeyError, yaml.YAMLError):
+        pass
+    rep = ShardContents(path)
+    count = 0
+    nxt = {t: 0 for t in per_step_topics}
+    error = ''
+    try:
+        for topic, log_ns, _ in read_bag(path, None, rep):
+            count += 1
+            if topic in nxt and log_ns == nxt[topic] * step_ns:
+                nxt[topic] += 1
+    except OSError as exc:
+        rep.truncated, error = True, f'cannot read it: {exc}'
+    missing = sorted(t for t in per_step_topics if t not in rep.topics)
+    steps = min(nxt.values()) if nxt else 0
+    problems = []
+    if rep.truncated:
+        problems.append(error or rep.error or 'cut short')
+    if expected is None:
+        problems.append('its metadata.yaml is missing or unreadable')
+    elif count != expected:
+        problems.append(f'{count} readable messages of the {expected} its metadata.yaml declares')
+    if missing:
+        problems.append(f'no {", ".join(missing[:4])}' + (' ...' if len(missing) > 4 else ''))
+    return {'bag': str(bag_dir), 'complete': not problems, 'problems': problems,
+            'messages_readable': count, 'messages_declared': expected,
+            'truncated': rep.truncated, 'complete_steps': steps,
+            'readable_s': steps * step_ns / 1e9}
+
+
 PARAMS_META = 'gw_pointing.params'
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gw_dynamics.bag.shards import bag_health
 from gw_dynamics.framework.constants import spacecraft_list
 
 from gw_navigation.evaluation import analysis as A
@@ -371,15 +372,37 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
     if not (bag / 'metadata.yaml').is_file():
         raise SystemExit(f'report: no bag in {bag} (metadata.yaml missing; scripts/bag_recover.sh '
                          'rebuilds it from the shards)')
+    step_s = summary['step_ns'] / 1e9
+    # what the report is computed from: a damaged bag is said in the report, in summary.json
+    # (report_input) and in the exit status of scripts/report.sh
+    per_step = [f'/sc_{sc}/{t}' for sc in summary.get('spacecraft', [])
+                for t in ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')]
+    health = bag_health(bag, int(summary['step_ns']), per_step)
+    run_s = float(summary.get('sim_s') or 0.0)
+    partial = health['readable_s'] < run_s - step_s / 2
+    source = 'summary.json (computed when the run ended)'
+    recomputed_error = ''
     if recompute or not summary.get('metrics') or 'error' in summary.get('metrics', {}):
-        summary['metrics'] = A.run_metrics(run_dir, summary)
+        old = summary.get('metrics')
+        if old and 'error' not in old and not health['complete'] and \
+                'metrics_at_run_end' not in summary:
+            summary['metrics_at_run_end'] = old      # of the complete data: kept, not lost
+        try:
+            summary['metrics'] = A.run_metrics(run_dir, summary)
+            source = 'the bag, recomputed now'
+        except Exception as exc:  # noqa: BLE001 - a damaged bag: said, not a traceback
+            if health['complete']:
+                raise
+            recomputed_error = f'{type(exc).__name__}: {exc}'
+            summary['metrics'] = {'error': f'not computable from the damaged bag: '
+                                           f'{recomputed_error}'}
         if 'links' in summary['metrics']:
             summary['links'] = summary['metrics'].pop('links')
-        summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+    summary['report_input'] = dict(health, metrics_from=source, run_sim_s=run_s)
+    summary_path.write_text(json.dumps(summary, indent=1) + '\n')
     metrics = summary['metrics']
     out = run_dir / 'report'
     out.mkdir(exist_ok=True)
-    step_s = summary['step_ns'] / 1e9
     settle = float(metrics.get('settle_s', 0.0))
     c_settle = float(metrics.get('control_settle_s', settle))
     scs = spacecraft or list(metrics.get('spacecraft', {}))
@@ -387,7 +410,21 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
           f'- simulated {summary.get("sim_s")} s in {summary.get("wall_s")} s wall '
           f'(real-time factor {summary.get("real_time_factor")}x), layout {summary.get("layout")}, '
           f'status **{summary.get("status")}**',
-          f'- estimator statistics after {settle:g} s, control statistics after {c_settle:g} s', '']
+          f'- estimator statistics after {settle:g} s, control statistics after {c_settle:g} s']
+    if health['complete'] and not partial:
+        md += [f'- computed from: {bag} ({health["messages_readable"]} messages, intact); '
+               f'metrics from {source}', '']
+    else:
+        md += ['', f'> **The bag is damaged or partial**: {"; ".join(health["problems"]) or "it ends early"}. '
+               f'Every topic is complete for {health["complete_steps"]} steps '
+               f'({health["readable_s"]:.1f} s of the run\'s {run_s:.1f} s); the figures show '
+               'what is readable. ' + (
+                   f'The metrics are those of {source}, from the complete data, not from this '
+                   'bag (`scripts/report.sh --recompute` computes them from what is readable).'
+                   if 'ended' in source else
+                   f'The metrics were recomputed from the readable {health["readable_s"]:.1f} s.'
+                   if not recomputed_error else
+                   f'The metrics could not be recomputed from it ({recomputed_error}).'), '']
     disp = dispersions_table(summary.get('dispersions') or {})
     if disp:
         md += ['## The truth of this run (dispersions drawn from the seed)', '',
@@ -447,7 +484,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     rep = make_report(args.run_dir, args.recompute,
                       spacecraft_list(args.spacecraft) if args.spacecraft else None)
+    inp = json.loads((Path(args.run_dir) / 'summary.json').read_text())['report_input']
     print(f'report: {rep}')
+    if not inp['complete'] or inp['readable_s'] < inp['run_sim_s'] - 1e-6:
+        print(f'report: the bag is damaged or partial ({"; ".join(inp["problems"]) or "it ends early"}): '
+              f'complete for {inp["readable_s"]:.1f} s of {inp["run_sim_s"]:.1f} s; metrics from '
+              f'{inp["metrics_from"]} (exit status 3)', file=sys.stderr)
+        return 3
     return 0
 
 
