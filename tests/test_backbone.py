@@ -351,6 +351,7 @@ def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
     (('-p', 'spacecraft.mass_kg:=-5'), '/sc_a/plant: parameter spacecraft.mass_kg must be > 0'),
     (('--params-file', 'SECTION'), "section '/sc_b/navigaton' addresses no node of a run; "
                                    'did you mean /sc_b/navigation'),
+    (('--spacecraft', 'a,a'), "spacecraft a named twice in 'a,a'"),
 ])
 def test_a_bad_parameter_stops_before_anything_starts(tmp_path, args, message):
     """A misspelt name (on the command line or as a params file's node), or a value its node
@@ -397,3 +398,12 @@ def test_a_report_on_a_damaged_bag_says_so(runs, tmp_path, damage):
         assert inp['messages_readable'] < inp['messages_declared']
     s = json.loads((run_dir / 'summary.json').read_text())
     assert 'spacecraft' in s.get('metrics_at_run_end', s['metrics']) or damage == 'random'
+
+
+def test_a_run_that_records_nothing_says_so(tmp_path):
+    """-p run.record:=false: the run ends ok, and says there is nothing to report on instead
+    of writing an empty 'ok' report."""
+    r = run(tmp_path / 'norec', '--scenario', 'smoke', '--duration', '2',
+            '-p', 'run.record:=false').check_ok()
+    assert 'run.record is false: nothing was recorded, so no metrics and no report' in r.stderr
+    assert not (tmp_path / 'norec' / 'report').exists()

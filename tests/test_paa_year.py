@@ -89,3 +89,10 @@ def test_help_and_bad_usage(tmp_path):
     assert r.returncode == 0 and '--out' in r.stdout and '--step-s' in r.stdout
     r = _run('--out', str(tmp_path / 'x'), '--days', '-1', timeout=120)
     assert r.returncode == 2 and '--days must be positive' in r.stderr
+
+
+def test_an_existing_output_is_not_overwritten(out):
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    r = _run('--out', str(out), '--days', '1', timeout=120)
+    assert r.returncode == 2 and 'exists and is not an empty directory' in r.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before

@@ -122,7 +122,11 @@ def test_replay_rejects_bad_usage(recorded, tmp_path):
     r = replay(tmp_path / 'a', recorded.bag_dir, '--nodes', 'navigation,guidance')
     assert r.returncode == 2 and "unknown node kind(s) ['guidance']" in r.stderr
     r = replay(tmp_path / 'b', recorded.bag_dir, '--nodes', 'dfacs', '--spacecraft', 'd')
-    assert r.returncode == 2 and "spacecraft 'd' is not in the recording" in r.stderr
+    assert r.returncode == 2 and "unknown spacecraft 'd'" in r.stderr
+    r = replay(tmp_path / 'b2', recorded.bag_dir, '--nodes', 'dfacs', '--spacecraft', 'a,a')
+    assert r.returncode == 2 and 'spacecraft a named twice' in r.stderr
+    r = replay(tmp_path / 'b3', recorded.bag_dir, '--nodes', 'dfacs', '--duration', '-1')
+    assert r.returncode == 2 and '--duration must be > 0, got -1' in r.stderr
     r = replay(tmp_path / 'c', tmp_path / 'nowhere', '--nodes', 'dfacs')
     assert r.returncode == 2 and 'is not a run directory' in r.stderr
 

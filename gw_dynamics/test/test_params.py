@@ -108,3 +108,12 @@ def test_the_shipped_scenarios_pass_the_check_of_names():
     from gw_dynamics.runner.spec import check_parameters, config_files, scenario_file
     for name in ('paper', 'paper_dispersed', 'acquisition', 'large_angle', 'smoke'):
         check_parameters(config_files() + [scenario_file(name)], {})
+
+
+def test_a_spacecraft_list_names_each_spacecraft_once():
+    from gw_dynamics.framework.constants import spacecraft_list
+    assert spacecraft_list('a, c') == ['a', 'c']
+    with pytest.raises(ValueError, match="spacecraft a named twice in 'a,b,a'"):
+        spacecraft_list('a,b,a')
+    with pytest.raises(ValueError, match="unknown spacecraft 'd'"):
+        spacecraft_list('a,d')

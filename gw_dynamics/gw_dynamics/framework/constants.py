@@ -32,5 +32,13 @@ def sc_index(sc) -> int:
 
 
 def spacecraft_list(text: str) -> list[str]:
-    """A command line's spacecraft subset, 'a,b' or 'a, b' -> ['a', 'b'] (names not checked)."""
-    return [s.strip() for s in text.split(',') if s.strip()]
+    """A command line's spacecraft subset, 'a,b' or 'a, b' -> ['a', 'b']; ValueError for a
+    name that is no spacecraft or one named twice (a run would start its nodes twice)."""
+    out = [s.strip() for s in text.split(',') if s.strip()]
+    for s in out:
+        if s not in SPACECRAFT:
+            raise ValueError(f'unknown spacecraft {s!r} in {text!r}; expected a, b or c')
+    twice = sorted({s for s in out if out.count(s) > 1})
+    if twice:
+        raise ValueError(f'spacecraft {", ".join(twice)} named twice in {text!r}')
+    return out

@@ -75,7 +75,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
         ap.error(f'--layouts: unknown {bad}; expected a subset of {",".join(LAYOUTS)}')
     if a.duration <= 0:
         ap.error('--duration must be > 0')
-    a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
+    try:
+        a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
+    except ValueError as exc:
+        ap.error(f'--spacecraft: {exc}')
     return a
 
 

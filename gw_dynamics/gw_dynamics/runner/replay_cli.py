@@ -271,6 +271,8 @@ def main(argv=None) -> int:
     try:
         if out.exists() and any(out.iterdir()):
             raise ReplayError(f'output directory {out} exists and is not empty')
+        if args.duration is not None and not args.duration > 0:
+            raise ReplayError(f'--duration must be > 0, got {args.duration:g}')
         roles = [r.strip() for r in args.nodes.split(',') if r.strip()]
         bad = [r for r in roles if r not in REPLAYABLE]
         if bad or not roles:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from gw_dynamics.framework import dispersions, registry
 from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
-from gw_dynamics.framework.params import (ConfigError, get_float, get_int, in_world,
+from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
@@ -89,10 +89,13 @@ def main(argv: list[str] | None = None) -> int:
         for s in sc:
             if s not in SPACECRAFT:
                 raise ConfigError(f'unknown spacecraft {s!r}; expected a, b or c')
+        if len(set(sc)) != len(sc):
+            raise ConfigError(f'a spacecraft is named twice in {list(sc)}')
         base = load_node_params(files, '/sc_a/plant', overrides)
         clock = StepClock.from_duration(get_int(base, 'sim.step_ns', min=1),
                                         get_float(base, 'sim.duration_s', positive=True))
         watchdog = get_float(base, 'run.watchdog_timeout_s', 10.0, positive=True)
+        recorded = get_bool(base, 'run.record', True)
         # the truth's dispersed values (what the plants and sensors will draw), for the summary
         # and the bag; a malformed table stops here
         drawn = dispersions.report(files, overrides, sc, args.seed)
@@ -185,12 +188,15 @@ def main(argv: list[str] | None = None) -> int:
         'dispersions': drawn,
         'metrics': {},
     }
-    if outcome.status == 'ok' and not args.no_report:
+    if outcome.status == 'ok' and not args.no_report and not recorded:
+        print('gw_run: run.record is false: nothing was recorded, so no metrics and no report',
+              file=sys.stderr)
+    if outcome.status == 'ok' and not args.no_report and recorded:
         summary['metrics'] = _metrics(run_dir, summary)
         if 'links' in summary['metrics']:
             summary['links'] = summary['metrics'].pop('links')
     (run_dir / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
-    if outcome.status == 'ok' and not args.no_report:
+    if outcome.status == 'ok' and not args.no_report and recorded:
         _report(run_dir)
     if lock_fd is not None:
         os.close(lock_fd)

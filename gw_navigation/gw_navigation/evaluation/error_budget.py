@@ -206,8 +206,11 @@ def parse(argv):
     a = ap.parse_args(argv)
     if a.seeds < 1 or a.duration <= 0 or a.jobs < 1:
         ap.error('--seeds, --duration and --jobs must be positive')
-    a.spacecraft = spacecraft_list(a.spacecraft)
-    if not a.spacecraft or any(s not in ('a', 'b', 'c') for s in a.spacecraft):
+    try:
+        a.spacecraft = spacecraft_list(a.spacecraft)
+    except ValueError as exc:
+        ap.error(f'--spacecraft: {exc}')
+    if not a.spacecraft:
         ap.error('--spacecraft: a, b and/or c')
     return a
 

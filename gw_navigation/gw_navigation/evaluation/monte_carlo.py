@@ -563,10 +563,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     if a.jobs < 1:
         ap.error('--jobs must be >= 1')
     a.seed_values = seeds
-    a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
-    for s in a.spacecraft or []:
-        if s not in ('a', 'b', 'c'):
-            ap.error(f'--spacecraft: unknown {s!r}; expected a, b or c')
+    try:
+        a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
+    except ValueError as exc:
+        ap.error(f'--spacecraft: {exc}')
     return a
 
 

@@ -464,6 +464,10 @@ def run(args: argparse.Namespace) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
+    if args.out.exists() and (not args.out.is_dir() or any(args.out.iterdir())):
+        print(f'paa_year: error: {args.out} exists and is not an empty directory (nothing is '
+              'overwritten: name a new one)', file=sys.stderr)
+        return 2
     try:
         run(args)
     except (ConfigError, orb.EphemerisRangeError) as exc:

@@ -482,8 +482,11 @@ def main(argv: list[str] | None = None) -> int:
                     help='recompute the metrics from the bag and rewrite summary.json')
     ap.add_argument('--spacecraft', default=None, help='subset for the per-SC figures, e.g. a')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    rep = make_report(args.run_dir, args.recompute,
-                      spacecraft_list(args.spacecraft) if args.spacecraft else None)
+    try:
+        sc = spacecraft_list(args.spacecraft) if args.spacecraft else None
+    except ValueError as exc:
+        ap.error(f'--spacecraft: {exc}')
+    rep = make_report(args.run_dir, args.recompute, sc)
     inp = json.loads((Path(args.run_dir) / 'summary.json').read_text())['report_input']
     print(f'report: {rep}')
     if not inp['complete'] or inp['readable_s'] < inp['run_sim_s'] - 1e-6:
