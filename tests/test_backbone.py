@@ -407,3 +407,25 @@ def test_a_run_that_records_nothing_says_so(tmp_path):
             '-p', 'run.record:=false').check_ok()
     assert 'run.record is false: nothing was recorded, so no metrics and no report' in r.stderr
     assert not (tmp_path / 'norec' / 'report').exists()
+
+
+def test_sigint_in_the_report_phase_stops_it_and_keeps_the_run(tmp_path):
+    """After the run, while the metrics and the report are computed, SIGINT stops them (exit
+    130): the bag and summary.json of the run are complete, the report is said to be
+    interrupted (scripts/report.sh makes it later)."""
+    out = tmp_path / 'rep'
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '120')
+    deadline = time.monotonic() + 600
+    while not (out / 'summary.json').exists():           # written when the bag is finished
+        assert proc.poll() is None and time.monotonic() < deadline, 'the run did not finish'
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    r = finish(proc, out, t0, timeout=120)
+    if r.returncode == 0:
+        pytest.skip('the report was done before the signal arrived')
+    assert r.returncode == 130, r.stderr[-2000:]
+    assert 'interrupted while computing the metrics and the report' in r.stderr
+    s = r.summary
+    assert s['status'] == 'ok' and s['report'] == 'interrupted' and s['steps_done'] == 1200
+    assert_no_reorder_no_drop(r.history('/sc_a/plant/truth'), STEP_NS)

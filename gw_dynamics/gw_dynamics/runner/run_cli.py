@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -188,16 +189,36 @@ def main(argv: list[str] | None = None) -> int:
         'dispersions': drawn,
         'metrics': {},
     }
+    summary_path = run_dir / 'summary.json'
+    # the run's own record first: an interrupted evaluation loses nothing of the run
+    summary_path.write_text(json.dumps(summary, indent=1) + '\n')
     if outcome.status == 'ok' and not args.no_report and not recorded:
         print('gw_run: run.record is false: nothing was recorded, so no metrics and no report',
               file=sys.stderr)
     if outcome.status == 'ok' and not args.no_report and recorded:
-        summary['metrics'] = _metrics(run_dir, summary)
-        if 'links' in summary['metrics']:
-            summary['links'] = summary['metrics'].pop('links')
-    (run_dir / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
-    if outcome.status == 'ok' and not args.no_report and recorded:
-        _report(run_dir)
+        # the bag is finished: SIGINT/SIGTERM may stop the metrics and the report again
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            summary['metrics'] = _metrics(run_dir, summary)
+            if 'links' in summary['metrics']:
+                summary['links'] = summary['metrics'].pop('links')
+            summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+            _report(run_dir)
+        except KeyboardInterrupt:
+            summary['metrics'] = {}
+            summary['report'] = 'interrupted'
+            summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+            print(f'gw_run: interrupted while computing the metrics and the report: the run '
+                  f'and its bag are complete ({run_dir / "bag"}); scripts/report.sh {run_dir} '
+                  'makes the report', file=sys.stderr)
+            return 130
+        finally:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            if lock_fd is not None:
+                os.close(lock_fd)
+                lock_fd = None
     if lock_fd is not None:
         os.close(lock_fd)
 
@@ -214,6 +235,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  - {e}', file=sys.stderr)
     print(f'gw_run: bag (readable) in {run_dir / "bag"}; logs in {run_dir / "logs"}', file=sys.stderr)
     return 130 if outcome.status == 'interrupted' else 1
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def _report(run_dir: Path) -> None:
