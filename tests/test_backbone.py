@@ -140,7 +140,11 @@ def test_concurrent_runs_do_not_cross_talk(runs):
         b = runs[k].bag().payloads()
         assert set(a) == set(b)
         for topic in a:
-            assert a[topic] == b[topic], f'{topic} of {k} differs from the solo run'
+            if topic == '/gw/status':     # the same records but for each run's identity
+                assert_identical_to_reference(runs[k].history(topic), runs['dist'].history(topic))
+                assert a[topic] != b[topic]
+            else:
+                assert a[topic] == b[topic], f'{topic} of {k} differs from the solo run'
     assert runs['twin1'].summary['domain_id'] != runs['twin2'].summary['domain_id']
 
 
@@ -289,7 +293,7 @@ def test_kernel_without_middleware_gives_the_same_bytes(runs, name, scenario, se
 
 
 
-def _kernel_payloads(scenario: str, duration_s: float, seed: int) -> dict:
+def _kernel_payloads(scenario: str, duration_s: float, seed: int, n_steps=None) -> dict:
     from gw_dynamics.bag.codec import codec_for
     from gw_dynamics.runner.kernel import Kernel
     from gw_dynamics.runner.spec import config_files, scenario_file
@@ -301,7 +305,7 @@ def _kernel_payloads(scenario: str, duration_s: float, seed: int) -> dict:
         fid = 'J2000' if typ.endswith(('SpacecraftTruth', 'SensorFrame', 'NavSolution',
                                        'ArrivingBeams')) else ''
         got.setdefault(topic, []).append(codec_for(typ).encode(t_ns, arr, fid))
-    k.run_loop(record=record)
+    k.run_loop(n_steps, record=record)
     return got
 
 
@@ -310,12 +314,13 @@ def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
     starts (exit 2, the domain named, nothing written). One that did not take this machine's
     lock (a run of another host on the network; here: another lock folder) is seen by its
     nodes through the first run's status (NodeStatus.run_id): it stops, naming the other
-    run. The first run either stops too, naming it, or ends with exactly the data of a solo
-    run: never 'ok' with the other run's messages in it."""
+    run. The first run (long enough to outlive the second's start-up on a loaded host) either
+    stops too, naming it, or goes on with exactly the data of a solo run (checked on what it
+    recorded until it is interrupted): never with the other run's messages in it."""
     domain = 221 + os.getpid() % 11
     common = ('--scenario', 'smoke', '--no-report', '--domain-id', str(domain))
     t0 = time.monotonic()
-    a = start(tmp_path / 'A', *common, '--duration', '300', '--seed', '1')
+    a = start(tmp_path / 'A', *common, '--duration', '3000', '--seed', '1')
     try:
         deadline = time.monotonic() + 120
         while not (tmp_path / 'A' / '.run' / 'run.json').exists():     # A holds the domain
@@ -328,19 +333,28 @@ def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
         monkeypatch.setenv('GW_DOMAIN_LOCK_DIR', str(tmp_path / 'other_host_locks'))
         c = run(tmp_path / 'C', *common, '--duration', '10', '--seed', '2', timeout=300)
         monkeypatch.delenv('GW_DOMAIN_LOCK_DIR')
+        assert a.poll() is None or a.returncode != 0, 'run A ended before run C could meet it'
         assert c.returncode == 1, c.stderr[-3000:]
         assert 'of another run' in c.stderr and f'ROS domain {domain}' in c.stderr, c.stderr[-3000:]
-        ra = finish(a, tmp_path / 'A', t0, timeout=900)
+        try:
+            a.wait(timeout=30)          # A stops by itself when it saw C's status
+        except Exception:  # noqa: BLE001 - still running: it did not see C; stop it
+            os.killpg(a.pid, signal.SIGINT)
+        ra = finish(a, tmp_path / 'A', t0, timeout=300)
     finally:
         if a.poll() is None:
             os.killpg(a.pid, signal.SIGKILL)
-    if ra.returncode != 0:
-        assert ra.returncode == 1 and 'of another run' in ra.stderr, ra.stderr[-3000:]
-    else:
-        bag = ra.bag().payloads()
-        ref = _kernel_payloads('smoke', 300.0, 1)
-        for topic in per_step_topics('abc'):
-            assert bag[topic] == ref[topic], f'{topic}: run A holds data of another run'
+    if ra.returncode == 1:
+        assert 'of another run' in ra.stderr, ra.stderr[-3000:]
+        return
+    assert ra.returncode == 130, ra.stderr[-3000:]
+    bag = ra.bag().payloads()
+    n = ra.summary['steps_done']
+    assert n > 10
+    ref = _kernel_payloads('smoke', 3000.0, 1, n + 1)
+    for topic in per_step_topics('abc'):
+        got = bag[topic]
+        assert got and got == ref[topic][:len(got)], f'{topic}: run A holds data of another run'
 
 
 @pytest.mark.parametrize('args,message', [

@@ -196,15 +196,34 @@ def assert_close_to_reference(history, reference, field: str, *, atol: float = 0
     return worst
 
 
+# the one field that differs between two runs of the same seed and configuration: the run's
+# identity in its status records (NodeStatus.run_id); everything else is the same bytes
+RUN_IDENTITY = {'/gw/status': 'run_id'}
+
+
+def _same(history, reference, i) -> bool:
+    field = RUN_IDENTITY.get(history.topic)
+    if field is None:
+        return history.raw[i] == reference.raw[i]
+    return _without(history.records[i], field) == _without(reference.records[i], field)
+
+
+def _without(rec, field: str):
+    if isinstance(rec, dict):
+        return {k: v for k, v in rec.items() if k != field}
+    return [(n, rec[n].tolist() if hasattr(rec[n], 'tolist') else rec[n])
+            for n in rec.dtype.names if n not in (field, f'{field}__len')]
+
+
 def assert_identical_to_reference(history, reference) -> None:
     """The same CDR bytes at the same log times, message for message, as the reference
-    history."""
+    history (on /gw/status: the same records but for the run's identity, RUN_IDENTITY)."""
     n = min(len(history), len(reference))
     for i in range(n):
         if history.log_ns[i] != reference.log_ns[i]:
             raise AssertionError(f'{history.topic}: message {i} logged at {history.log_ns[i]} ns, '
                                  f'the reference at {reference.log_ns[i]} ns')
-        if history.raw[i] != reference.raw[i]:
+        if not _same(history, reference, i):
             raise AssertionError(f'{history.topic}: message {i} (log t={history.log_ns[i] / 1e9:.1f} s) '
                                  'differs from the reference')
     if len(history) != len(reference):
