@@ -3,6 +3,12 @@
 #
 #   scripts/bootstrap.sh            set up (or check) everything, quietly when nothing changed
 #   scripts/bootstrap.sh --force    redo every step
+#   scripts/bootstrap.sh --quiet    no progress lines (errors are still printed)
+#   scripts/bootstrap.sh --help     this text
+#
+# Every other script runs it first (through scripts/env.sh), so a fresh clone needs no
+# separate set-up step. On 2 cores a first set-up takes ~5-10 min (wheels 1-2 min, colcon
+# build 1-6 min, numeric kernels ~1 min); later calls check the stamps in ~1 s.
 #
 # Steps, each skipped when its inputs have not changed since the last success:
 #   1. system tools (Python 3.11 with venv and headers, cmake, a C/C++ compiler, make):
@@ -11,7 +17,9 @@
 #      scripts/requirements.txt + scripts/constraints.txt;
 #   3. the CMake path fix for the ROS wheels (their exported CMake files carry the wheel build
 #      machine's include paths);
-#   4. `colcon build` of ros_ws/ (its src/ links to the top-level packages).
+#   4. colcon build of ros_ws/ (its src/ links to the top-level packages);
+#   5. the numeric kernels compiled by numba into .cache/numba (so that a first run's
+#      processes do not all compile them at once).
 # Stamps live in .venv/.gw_stamps/. A lock serialises concurrent calls.
 set -euo pipefail
 
@@ -19,10 +27,28 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO/.venv"
 STAMPS="$VENV/.gw_stamps"
 FORCE=0
-[ "${1:-}" = "--force" ] && FORCE=1
+QUIET=0
+for arg in "$@"; do
+  case "$arg" in
+    --force) FORCE=1 ;;
+    -q|--quiet) QUIET=1 ;;
+    -h|--help) sed -n '2,/^set -euo/{/^set -euo/d;s/^# \{0,1\}//;p}' "${BASH_SOURCE[0]}"
+               echo "Exit status: 0 set up; 1 a step failed (the error names it and its log); 2 bad usage."
+               exit 0 ;;
+    *) printf 'scripts/bootstrap.sh: error: unknown option %s (see scripts/bootstrap.sh --help)\n' "$arg" >&2
+       exit 2 ;;
+  esac
+done
 
-log() { printf '[bootstrap] %s\n' "$*" >&2; }
+T_START=$SECONDS
+DID=0
+log() { [ $QUIET = 1 ] || printf '[bootstrap] %s\n' "$*" >&2; }
 die() { printf '[bootstrap] ERROR: %s\n' "$*" >&2; exit 1; }
+# `heartbeat WHAT &` prints every 20 s that WHAT is still going (kill it when done)
+heartbeat() {
+  local t0=$SECONDS
+  while sleep 20; do log "  ... $1 ($((SECONDS - t0)) s so far)"; done
+}
 
 hash_files() {  # stable hash of the named files' paths and contents
   (cd "$REPO" && for f in "$@"; do printf '%s\n' "$f"; cat "$f"; done) | sha256sum | cut -d' ' -f1
@@ -66,7 +92,8 @@ missing_tools() {
 MISSING="$(missing_tools | tr '\n' ' ' | xargs || true)"
 if [ -n "$MISSING" ]; then
   if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
-    log "installing system packages: $MISSING"
+    DID=1
+    log "step 1/5: installing system packages with apt-get: $MISSING"
     pkgs=()
     for m in $MISSING; do
       case "$m" in
@@ -92,10 +119,13 @@ fi
 mkdir -p "$STAMPS"
 PIP_HASH="$(hash_files scripts/requirements.txt scripts/constraints.txt)"
 if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/pip" 2>/dev/null || true)" != "$PIP_HASH" ]; then
-  log "installing pinned wheels (first time: ~1-2 min)"
+  log "step 2/5: installing the pinned wheels into .venv (first time: ~1-2 min)"
+  DID=1
+  if [ $QUIET = 0 ]; then heartbeat "pip install" & hb=$!; fi
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
       -r "$REPO/scripts/requirements.txt" -c "$REPO/scripts/constraints.txt" 2>&1 |
     grep -v "is ignored: it is neither a file nor a directory" >&2 || true
+  [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
   "$VENV/bin/python" -c "import rclpy, numpy, scipy, mcap, control, slycot, erfa, rosbags, yaml" ||
     die "the virtual environment is incomplete after pip install (see messages above)"
   rm -f "$STAMPS/cmake" "$STAMPS/colcon"
@@ -112,7 +142,7 @@ if [ $FORCE = 1 ] || [ ! -f "$STAMPS/cmake" ]; then
            -e "s#/opt/python/cp311-cp311/include/python3.11#$PYINC#g" "$f"
     n=$((n + 1))
   done
-  log "CMake path fix applied to $n files"
+  log "step 3/5: CMake path fix applied to $n files"
   touch "$STAMPS/cmake"
 fi
 
@@ -129,7 +159,8 @@ BUILD_INPUTS=$(cd "$REPO" && find $PKG_DIRS \
 COLCON_HASH="$( (echo "$REPO"; hash_files $BUILD_INPUTS; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1)"
 if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/colcon" 2>/dev/null || true)" != "$COLCON_HASH" ] ||
    [ ! -f "$REPO/ros_ws/install/setup.bash" ]; then
-  log "colcon build of ros_ws (first time: ~1 min)"
+  DID=1
+  log "step 4/5: colcon build of ros_ws (first time: 1-6 min on 2 cores; log .cache/colcon_build.log)"
   mkdir -p "$REPO/ros_ws/src"
   # A removed or renamed message or console script would survive in the install space:
   # when the set of such files changes, rebuild those packages from scratch.
@@ -148,7 +179,19 @@ if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/colcon" 2>/dev/null || true)" != "$COLCON
     unset PYTHONPATH
     "$VENV/bin/colcon" build --symlink-install --event-handlers console_direct- \
         --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
-        > "$REPO/.cache/colcon_build.log" 2>&1
+        > "$REPO/.cache/colcon_build.log" 2>&1 &
+    build=$!
+    # the package start/finish lines as they come, and a heartbeat while gw_msgs compiles
+    if [ $QUIET = 0 ]; then
+      tail -n +1 -F --pid=$build "$REPO/.cache/colcon_build.log" 2>/dev/null |
+        grep --line-buffered -E '^(Starting|Finished|Failed|Aborted)' |
+        sed -u 's/^/[bootstrap]   /' >&2 &
+      heartbeat "colcon build" &
+      hb=$!
+    fi
+    rc=0; wait $build || rc=$?
+    [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
+    exit $rc
   ) || { tail -n 40 "$REPO/.cache/colcon_build.log" >&2; die "colcon build failed (full log: .cache/colcon_build.log)"; }
   echo "$COLCON_HASH" > "$STAMPS/colcon"
   printf '%s' "$MSG_SET" > "$STAMPS/msgset"
@@ -160,11 +203,15 @@ fi
 JIT_HASH="$( (cd "$REPO" && find gw_dynamics gw_navigation gw_dfacs \( -name '*_jit.py' -o -name jit.py \) \
     -not -path '*/test/*' | LC_ALL=C sort | xargs cat; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1)"
 if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/jit" 2>/dev/null || true)" != "$JIT_HASH" ]; then
-  log "compiling the numeric kernels (first time: ~30 s)"
+  DID=1
+  log "step 5/5: compiling the numeric kernels with numba (first time: ~1 min; cached in .cache/numba)"
   (
     export NUMBA_CACHE_DIR="$REPO/.cache/numba" AMENT_PREFIX_PATH="$VENV"
     set +u; . "$REPO/ros_ws/install/setup.bash"; set -u
-    "$VENV/bin/python" -m gw_dynamics.runner.jit_warmup
-  ) > "$REPO/.cache/jit_warmup.log" 2>&1 || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
+    "$VENV/bin/python" -u -m gw_dynamics.runner.jit_warmup 2>&1 | tee "$REPO/.cache/jit_warmup.log" |
+      { if [ $QUIET = 1 ]; then cat >/dev/null; else sed -u 's/^/[bootstrap]   /' >&2; fi; }
+    exit "${PIPESTATUS[0]}"
+  ) || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
   echo "$JIT_HASH" > "$STAMPS/jit"
 fi
+[ $DID = 0 ] || log "ready: set up in $((SECONDS - T_START)) s"

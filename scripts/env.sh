@@ -3,9 +3,19 @@
 # It runs the idempotent bootstrap (a few seconds when nothing changed), activates the venv
 # and the colcon workspace, and sets the ROS environment the scripts and tests rely on.
 _gw_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-if [ -z "${GW_SKIP_BOOTSTRAP:-}" ]; then
-  "$_gw_repo/scripts/bootstrap.sh" || return 1 2>/dev/null || exit 1
+# A script's -h/--help needs no set-up check once the environment exists; its -q/--quiet
+# silences the bootstrap's progress too.
+_gw_help=0; _gw_quiet=()
+for _gw_a in "$@"; do
+  case "$_gw_a" in -h|--help) _gw_help=1 ;; -q|--quiet) _gw_quiet=(--quiet) ;; esac
+done
+if [ $_gw_help = 1 ] && [ -x "$_gw_repo/.venv/bin/python" ] && [ -f "$_gw_repo/ros_ws/install/setup.bash" ]; then
+  GW_SKIP_BOOTSTRAP=1
 fi
+if [ -z "${GW_SKIP_BOOTSTRAP:-}" ]; then
+  "$_gw_repo/scripts/bootstrap.sh" "${_gw_quiet[@]}" || return 1 2>/dev/null || exit 1
+fi
+unset _gw_help _gw_quiet _gw_a
 export GW_REPO="$_gw_repo"
 export VIRTUAL_ENV="$_gw_repo/.venv"
 export PATH="$VIRTUAL_ENV/bin:$PATH"

@@ -1,9 +1,22 @@
 #!/usr/bin/env bash
-# Run the whole gw-pointing test suite: unit tests of every package and the integration
-# tests that start real nodes through scripts/run.sh. Extra arguments go to pytest
-# (e.g. scripts/test.sh -k codec, scripts/test.sh -x).
+# Run the whole gw-pointing test suite: unit tests of every package (gw_*/test) and the
+# integration tests (tests/) that start real nodes through scripts/run.sh and the other
+# scripts. .ci/run calls it. ~590 tests, 20-40 min on 2 cores.
+#
+#   scripts/test.sh                       the whole suite
+#   scripts/test.sh -k codec              pytest arguments are passed on (-k, -x, PATH, ...)
+#   scripts/test.sh gw_navigation/test    one package's unit tests (seconds to minutes)
+#   scripts/test.sh --pytest-help         pytest's own options
+#   scripts/test.sh --help                this text
+#
+# Exit status: pytest's (0 all passed; 1 a test failed; 2 interrupted; 4 bad usage;
+# 5 no test collected).
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+case "${1:-}" in
+  -h|--help) sed -n '2,/^set -euo/{/^set -euo/d;s/^# \{0,1\}//;p}' "${BASH_SOURCE[0]}"; exit 0 ;;
+  --pytest-help) shift; set -- --help "$@" ;;
+esac
 # shellcheck source=scripts/env.sh
 . "$REPO/scripts/env.sh"
 cd "$REPO"

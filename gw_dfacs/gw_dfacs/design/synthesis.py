@@ -153,13 +153,13 @@ Reproducibility (``--check``)
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 
+from gw_dynamics.framework import cli
 from gw_dynamics.framework.params import ConfigError
 
 from gw_dfacs.design.controller_yaml import CHECK_RTOL, compare, read_committed, report, to_yaml
@@ -196,16 +196,16 @@ def synthesize(params=None, gammas: dict | None = None) -> Design:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(
-        prog='python -m gw_dfacs.design.synthesis',
-        description='Mixed-sensitivity H-infinity design of the DFACS attitude and MOSA2 loops; '
-                    'writes gw_dfacs/config/controller.yaml (exit status 1 if a requirement fails).')
+    ap = cli.parser('synthesize_hinf', 'Mixed-sensitivity H-infinity design of the DFACS '
+                    'attitude and MOSA2 loops (python-control + slycot); verifies the closed '
+                    'loops and writes gw_dfacs/config/controller.yaml.',
+                    'Here exit status 1 means: the synthesis failed, a requirement is missed, or (--check) '
+                    'the committed file differs.', quiet_help='no design report')
     ap.add_argument('--out', type=Path, default=DEFAULT_OUT,
                     help=f'output file (default {DEFAULT_OUT})')
     ap.add_argument('--check', action='store_true',
                     help='re-run the synthesis with the gamma of the existing file and compare the '
                          f'matrices (|delta| <= {CHECK_RTOL:g} x max|M|) instead of writing it')
-    ap.add_argument('-q', '--quiet', action='store_true', help='no report')
     args = ap.parse_args(argv)
     try:
         gammas = None

@@ -8,7 +8,6 @@ chunked with zstd as the merged bag is: ``scripts/bench.sh --mcap-writer`` (or
 same messages."""
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import tempfile
@@ -58,10 +57,17 @@ def read_back(path: Path):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog='python -m gw_dynamics.bag.writer_bench', description=__doc__)
-    ap.add_argument('--messages', type=int, default=50_000)
-    ap.add_argument('--repeat', type=int, default=5)
-    ap.add_argument('--json', action='store_true')
+    from gw_dynamics.framework import cli
+    ap = cli.parser('bench', "gw-pointing's MCAP writer against the mcap library's own writer, "
+                    'on messages of the sizes a run records, unchunked (as the per-node shards '
+                    'write) and chunked with zstd (as the merged bag is): microseconds per '
+                    'message, best of --repeat runs; both files are checked to read back the '
+                    'same messages.', quiet=False)
+    ap.prog = 'scripts/bench.sh --mcap-writer'
+    ap.add_argument('--messages', type=int, default=50_000, metavar='N',
+                    help='messages per file (default 50000)')
+    ap.add_argument('--repeat', type=int, default=5, metavar='R', help='runs, best kept (default 5)')
+    ap.add_argument('--json', action='store_true', help='one JSON line instead of the table')
     a = ap.parse_args(argv)
     out = {}
     with tempfile.TemporaryDirectory() as d:

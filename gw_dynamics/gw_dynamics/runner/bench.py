@@ -35,6 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from gw_dynamics.framework import cli
 from gw_dynamics.framework.constants import spacecraft_list
 
 LAYOUTS = ('distributed', 'composed', 'spacecraft', 'kernel')
@@ -45,10 +46,11 @@ ROLES = ('plant', 'sensors', 'navigation', 'dfacs', 'link_delay')
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        prog='scripts/bench.sh',
-        description='Real-time factor, CPU time and peak memory of one scenario in the '
-        'distributed and composed ROS 2 layouts and in the middleware-free numeric kernel.')
+    ap = cli.parser('bench', 'Real-time factor, CPU time and peak memory of one scenario in the '
+                    'distributed and composed ROS 2 layouts and in the middleware-free numeric '
+                    'kernel. The table (or --json) goes to stdout.',
+                    'scripts/bench.sh --mcap-writer [--help]: the MCAP writer benchmark instead.\n'
+                    'Here exit status 1 means: a layout did not run to the end (the table says which).')
     ap.add_argument('--duration', type=float, default=DEFAULT_DURATION_S, metavar='S',
                     help=f'simulated seconds per layout (default {DEFAULT_DURATION_S:g})')
     ap.add_argument('--json', nargs='?', const='-', default=None, metavar='FILE',
@@ -59,7 +61,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     + ','.join(DEFAULT_LAYOUTS) + '; spacecraft: one process per spacecraft)')
     ap.add_argument('--spacecraft', default=None,
                     help="subset of spacecraft, e.g. a,b (default: the scenario's)")
-    ap.add_argument('--scenario', default='paper', help='scenario name or params file (default paper)')
+    ap.add_argument('--scenario', default='paper', help=cli.scenario_help('paper'))
     ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
     ap.add_argument('--keep', type=Path, metavar='DIR',
                     help='keep the ROS runs in DIR/LAYOUT (default: a temporary directory, removed)')
@@ -358,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix='gw_bench_') as tmp:
         base = keep or Path(tmp)
         for layout in runs:
-            print(f'bench: {layout}, {a.duration:g} s simulated ...', file=sys.stderr, flush=True)
+            cli.progress(a.quiet, 'bench', f'{layout}, {a.duration:g} s simulated ...')
             if layout == 'kernel':
                 try:
                     r = run_kernel(a.duration, a.scenario, a.seed, a.spacecraft, not a.no_split)
@@ -375,8 +377,8 @@ def main(argv: list[str] | None = None) -> int:
                 r = run_ros_layout(layout.removeprefix('null_'), a.duration, a.scenario,
                                    a.seed, a.spacecraft, d, null=null)
             results[layout] = r
-            print(f'bench: {layout}: {r.get("status")}, RTF {r.get("rtf")} (loop {r.get("loop_rtf")})',
-                  file=sys.stderr, flush=True)
+            cli.progress(a.quiet, 'bench', f'{layout}: {r.get("status")}, RTF {r.get("rtf")} '
+                         f'(loop {r.get("loop_rtf")})')
     try:
         machine['loadavg_at_end'] = [round(x, 2) for x in os.getloadavg()]
     except OSError:

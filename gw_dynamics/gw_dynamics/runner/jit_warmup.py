@@ -18,12 +18,15 @@ def main() -> None:
     t0 = time.monotonic()
     pp = PlantParams.from_params(load_node_params(config_files(), '/sc_a/plant'))
     pj.warm(pj.pack_constants(pp, G.MOSA1_ANGLE_RAD, G.MOSA2_NOMINAL_RAD))
+    print(f'{pj.__name__} compiled ({time.monotonic() - t0:.1f} s)', flush=True)
     for pkg in registry.packages():
         for name in pkg.jit_modules:
+            t1 = time.monotonic()
             mod = importlib.import_module(name)
             if hasattr(mod, 'warmup'):
                 mod.warmup()
-    print(f'numeric kernels compiled in {time.monotonic() - t0:.1f} s')
+            print(f'{name} compiled ({time.monotonic() - t1:.1f} s)', flush=True)
+    print(f'numeric kernels compiled in {time.monotonic() - t0:.1f} s', flush=True)
 
 
 if __name__ == '__main__':

@@ -20,7 +20,6 @@ DIR/error_budget.md (the table).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gw_dynamics.framework import cli
 from gw_dynamics.framework.constants import spacecraft_list
 
 from gw_navigation.evaluation.monte_carlo import (_die_with_parent, jsonable, param_files,
@@ -191,18 +191,17 @@ def to_markdown(res: dict) -> str:
 
 
 def parse(argv):
-    ap = argparse.ArgumentParser(
-        prog='scripts/error_budget.sh',
-        description='Attitude estimation error per error source (each alone, and all '
-        'together), numeric kernel, over a few seeds.')
-    ap.add_argument('--scenario', default='paper_dispersed', help='scenario (default paper_dispersed)')
+    ap = cli.parser('error_budget', 'Attitude estimation error per error source (each alone, '
+                    'and all together), numeric kernel, over a few seeds.',
+                    'Output (DIR): error_budget.json (per configuration the per-seed metrics '
+                    'and the means) and error_budget.md (the table).')
+    ap.add_argument('--scenario', default='paper_dispersed', help=cli.scenario_help('paper_dispersed'))
     ap.add_argument('--seeds', type=int, default=3, metavar='N', help='seeds 1..N (default 3)')
     ap.add_argument('--duration', type=float, default=4000.0, metavar='S',
                     help='simulated seconds per run (default 4000)')
     ap.add_argument('--spacecraft', default='a', help='spacecraft (default a)')
     ap.add_argument('--jobs', type=int, default=2, metavar='J', help='worker processes (default 2)')
     ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/error_budget_TIME)')
-    ap.add_argument('--quiet', action='store_true', help='no progress lines')
     a = ap.parse_args(argv)
     if a.seeds < 1 or a.duration <= 0 or a.jobs < 1:
         ap.error('--seeds, --duration and --jobs must be positive')

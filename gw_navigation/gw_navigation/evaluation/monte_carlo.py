@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gw_dynamics.framework import cli
 from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.module import quat
 from gw_dynamics.framework.params import parse_override
@@ -523,17 +524,19 @@ def _override(text: str):
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        prog='scripts/monte_carlo.sh',
-        description="The paper's estimator metrics (ē_m, ē_e, ERR of eq 44, NEES, control "
-        'error) over many run seeds, each seed the closed loop run by the numeric kernel.')
+    ap = cli.parser('monte_carlo', "The paper's estimator metrics (ē_m, ē_e, ERR of eq 44, "
+                    'NEES, control error) over many run seeds, each seed the closed loop run by '
+                    'the numeric kernel (no ROS), seeds in parallel.',
+                    'Output (DIR): monte_carlo.json (per-seed results, per-spacecraft '
+                    'aggregates) and monte_carlo.md.',
+                    quiet_help='no per-seed progress lines')
     g = ap.add_mutually_exclusive_group()
     g.add_argument('--seeds', type=int, metavar='N',
                    help=f'seeds 1..N (default {DEFAULT_SEEDS})')
     g.add_argument('--seed-list', metavar='S1,S2,...', help='explicit seeds, e.g. 1,2,3')
     ap.add_argument('--duration', type=float, default=DEFAULT_DURATION_S, metavar='S',
                     help=f'simulated seconds per seed (default {DEFAULT_DURATION_S:g}; the paper: 4000)')
-    ap.add_argument('--scenario', default='paper', help='scenario name or params file (default paper)')
+    ap.add_argument('--scenario', default='paper', help=cli.scenario_help('paper'))
     ap.add_argument('--spacecraft', default=None, help="subset, e.g. a (default: the scenario's)")
     ap.add_argument('--jobs', type=int, default=2, metavar='J', help='worker processes (default 2)')
     ap.add_argument('--out', type=Path, metavar='DIR',
@@ -542,7 +545,6 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='extra params file(s), loaded after the scenario (may repeat)')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                     type=_override, help='override one parameter (may repeat)')
-    ap.add_argument('--quiet', action='store_true', help='no per-seed progress lines')
     a = ap.parse_args(argv)
     if a.seed_list:
         try:

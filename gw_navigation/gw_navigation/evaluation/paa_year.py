@@ -11,7 +11,7 @@ Outputs in ``--out DIR``:
   one row per bench per sample (samples at ``k * step`` for ``0 <= k * step <= span``, both
   ends included; rows ordered by time, then A1, A2, B1, B2, C1, C2). ``light_time_s`` is the
   incident beam's light time dt_lr, ``arm_m`` the instantaneous distance |r_remote(t) - r(t)|;
-* ``paa.png``: in-plane and out-of-plane PAA of the six benches (urad) over the span;
+* ``paa.png``: in-plane and out-of-plane PAA of the six benches (µrad) over the span;
 * ``paa_stats.json`` / ``paa_stats.md``: per-bench mean, min, max and peak-to-peak of the
   total, in-plane and out-of-plane PAA, the checks at the two ends of each link, the same
   summary in the other frame (heliocentric / rest frame), the first-order predictions and
@@ -33,6 +33,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from gw_dynamics.framework import cli  # noqa: E402
 from gw_dynamics.framework.params import ConfigError, load_node_params  # noqa: E402
 from gw_dynamics.models.orbits import core as orb  # noqa: E402
 
@@ -61,17 +62,16 @@ EPILOG = """\
 Output (DIR): paa.csv, paa.png, paa_stats.json, paa_stats.md (see the module docstring of
 gw_navigation.evaluation.paa_year). Parameters: the installed package config files
 (gw_dynamics.runner.spec.config_files()), then each --params-file in order (later files win),
-as node /sc_a/navigation sees them; only orbit.* is used.
-Exit status: 0 success, 2 bad usage or configuration.
+as node /sc_a/navigation sees them; only orbit.* is used. An existing, non-empty DIR is
+never overwritten (exit 2).
 """
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        prog='scripts/paa_year.sh',
-        description='Point-ahead angles (reference paper eqs 9-11, Fig. 5) of the six optical '
-        'benches over a span of the perturbed orbits: CSV, figure and statistics.',
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser('paa_year', 'Point-ahead angles (reference paper eqs 9-11, Fig. 5) of the '
+                    'six optical benches over a span of the perturbed orbits: CSV, figure and '
+                    'statistics.', EPILOG, quiet_help='print no summary table (errors are '
+                    'still printed)')
     ap.add_argument('--out', type=Path, required=True, metavar='DIR', help='output directory')
     ap.add_argument('--days', type=float, default=YEAR_DAYS, metavar='D',
                     help=f'span in days from the epoch (default {YEAR_DAYS}: one year)')
@@ -277,7 +277,7 @@ def write_md(path: Path, st: dict) -> None:
              f'orbits with planets = {st["orbit_config"]["planets"]}, L = {st["orbit_config"]["arm_m"]:g} m.\n')
     L.append('Conventions: in-plane ' + st['conventions']['inplane'] + '; out-of-plane ' +
              st['conventions']['outplane'] + '.\n')
-    L.append('## Per bench (urad; p-p also in nrad)\n')
+    L.append('## Per bench (µrad; p-p also in nrad)\n')
     L.append('| bench | remote | PAA mean | PAA min | PAA max | PAA p-p | in-plane mean | in-plane min | '
              'in-plane max | in-plane p-p [nrad] | out-of-plane mean | out-of-plane min | '
              'out-of-plane max | out-of-plane p-p | light time [s] | arm [m] |')
@@ -306,7 +306,7 @@ def write_md(path: Path, st: dict) -> None:
         L.append(f'| {name} | {_u(s["paa_max_rad"])} | {_u(s["inplane_mean_rad"])} | '
                  f'{s["inplane_pp_rad"] * 1e6:.4f} | {_u(s["outplane_mean_rad"])} | '
                  f'{s["outplane_pp_rad"] * 1e6:.4f} |')
-    L.append('(urad)\n')
+    L.append('(µrad)\n')
     ol = other['links']
     L.append(f'Link ends in that frame: max abs(ip1 + ip2) = '
              f'{max(k["inplane_max_abs_sum_rad"] for k in ol):.3e} rad, max abs(ip1 - ip2) = '
@@ -335,13 +335,13 @@ def write_md(path: Path, st: dict) -> None:
                  'means and peak-to-peak values below are not comparable with it.*\n')
     L.append('| quantity | paper | this run (rest frame), six benches | first-order prediction |')
     L.append('|---|---|---|---|')
-    L.append(f'| in-plane mean | {p["inplane_mean_rad"] * 1e6:+.3f} urad | {min(ip_means) * 1e6:+.4f} .. '
-             f'{max(ip_means) * 1e6:+.4f} urad | +-{pred["inplane_abs_rad"] * 1e6:.4f} urad (Omega L / c) |')
+    L.append(f'| in-plane mean | {p["inplane_mean_rad"] * 1e6:+.3f} µrad | {min(ip_means) * 1e6:+.4f} .. '
+             f'{max(ip_means) * 1e6:+.4f} µrad | +-{pred["inplane_abs_rad"] * 1e6:.4f} µrad (Omega L / c) |')
     L.append(f'| in-plane p-p | {p["inplane_pp_rad"] * 1e9:.0f} nrad | {min(ip_pps) * 1e9:.1f} .. '
              f'{max(ip_pps) * 1e9:.1f} nrad | 0 (rigid triangle) |')
-    L.append(f'| out-of-plane mean | 0 | {min(op_means) * 1e6:+.4f} .. {max(op_means) * 1e6:+.4f} urad | 0 |')
-    L.append(f'| out-of-plane p-p | {p["outplane_pp_rad"] * 1e6:.2f} urad | {min(op_pps) * 1e6:.4f} .. '
-             f'{max(op_pps) * 1e6:.4f} urad | {pred["outplane_pp_rad"] * 1e6:.4f} urad (2 sqrt(3) Omega L / c) |')
+    L.append(f'| out-of-plane mean | 0 | {min(op_means) * 1e6:+.4f} .. {max(op_means) * 1e6:+.4f} µrad | 0 |')
+    L.append(f'| out-of-plane p-p | {p["outplane_pp_rad"] * 1e6:.2f} µrad | {min(op_pps) * 1e6:.4f} .. '
+             f'{max(op_pps) * 1e6:.4f} µrad | {pred["outplane_pp_rad"] * 1e6:.4f} µrad (2 sqrt(3) Omega L / c) |')
     L.append(f'| "3.98e-4 rad" p-p | {p["outplane_pp_alt_rad"]:.3g} rad | heliocentric-frame in-plane p-p '
              f'{min(hel_pp):.4g} .. {max(hel_pp):.4g} rad | {pred["inertial_inplane_pp_rad"]:.4g} rad (4 v / c) |')
     L.append(f'| link ends, in-plane | equal magnitude, opposite sign | equal, same sign about z_b: max abs(ip1 - ip2) '
@@ -369,21 +369,21 @@ EXPLANATION = """\
 * **Frame / PAA definition.** The paper's magnitudes are those of the PAA in the spacecraft's
   rest frame, set by the *relative* velocity of the two ends: n_ls - n_lr = 2 (v_j - v_i)_perp / c.
   Read literally in the heliocentric frame, eq 9 gives 2 v_j,perp / c with the remote's full
-  orbital velocity (~30 km/s): up to ~200 urad, in-plane, swinging by {hel:.3e} rad p-p over the
+  orbital velocity (~30 km/s): up to ~200 µrad, in-plane, swinging by {hel:.3e} rad p-p over the
   year. That is the "3.98e-4 rad" the paper quotes next to 6.90e-6 rad (its out-of-plane
   sentence), apparently a heliocentric-frame value left in the text. The aberration of both
   directions by the bench's own velocity removes it at first order in v/c (it does not cancel in
   the PAA, it is ~100 times the PAA); second-order terms are below 2e-12 rad
   (gw_navigation.paa docstring).
 * **Magnitudes.** In the rest frame the in-plane PAA is the rotation of the triangle about its
-  normal (Omega / 2 in inertial space) times 2 L / c, i.e. Omega L / c = {oml:.4f} urad; we get
-  {ip:.4f} .. {ip_hi:.4f} urad (Sun-only orbits give Omega L / c on all six benches; the planets
+  normal (Omega / 2 in inertial space) times 2 L / c, i.e. Omega L / c = {oml:.4f} µrad; we get
+  {ip:.4f} .. {ip_hi:.4f} µrad (Sun-only orbits give Omega L / c on all six benches; the planets
   shift the means by less than 0.1 %; the arms here span {arm_lo:.5e} .. {arm_hi:.5e} m). The
-  paper's 1.985 urad is {dev:.2f} % below Omega L / c, more than our orbits vary: it points to a
+  paper's 1.985 µrad is {dev:.2f} % below Omega L / c, more than our orbits vary: it points to a
   slightly different constellation (e.g. a mean arm of ~2.99e9 m, another orbit design or
   epoch); the paper does not give its initial conditions. The in-plane p-p
   (tens of nrad, from the flexing and the eccentric motion) and the out-of-plane p-p
-  (2 sqrt(3) Omega L / c = {opp:.4f} urad, the in-plane part of the rotation) agree with the paper.
+  (2 sqrt(3) Omega L / c = {opp:.4f} µrad, the in-plane part of the rotation) agree with the paper.
 * **Sign of the in-plane PAA.** Here it is signed about z_b = e_z = V_S2 x V_S1 (eq 12), which is
   -n for this triangle (A -> B -> C counter-clockwise about n) on all three spacecraft, and all six
   in-plane PAAs are positive. The paper's bench numbering runs the other way round the triangle
@@ -405,8 +405,8 @@ EXPLANATION = """\
 def print_summary(st: dict, timings: dict, out: Path) -> None:
     print(f'PAA of the six benches ({"rest frame" if st["frame"] == "sc" else "heliocentric frame"}), {st["n_samples"]} samples '
           f'every {st["step_s"]:g} s over {st["span_s"] / 86400:g} d, epoch {st["epoch_tdb"]}')
-    print(f'{"bench":>5} {"->":>2} {"PAA min..max [urad]":>22} {"in-plane mean [urad]":>21} '
-          f'{"p-p [nrad]":>10} {"out-of-plane mean [urad]":>25} {"p-p [urad]":>10} {"light time [s]":>18}')
+    print(f'{"bench":>5} {"->":>2} {"PAA min..max [µrad]":>22} {"in-plane mean [µrad]":>21} '
+          f'{"p-p [nrad]":>10} {"out-of-plane mean [µrad]":>25} {"p-p [µrad]":>10} {"light time [s]":>18}')
     for name, s in st['benches'].items():
         a, i, o, lt = s['paa_rad'], s['paa_inplane_rad'], s['paa_outplane_rad'], s['light_time_s']
         print(f'{name:>5} {s["remote"]:>2} {a["min"] * 1e6:10.4f}..{a["max"] * 1e6:<10.4f} '
@@ -458,7 +458,8 @@ def run(args: argparse.Namespace) -> dict:
     write_md(out / 'paa_stats.md', st)
     (out / 'paa_stats.json').write_text(json.dumps(st, indent=2) + '\n')
     st['wall_s'] = time.perf_counter() - _T_START
-    print_summary(st, timings, out)
+    if not getattr(args, 'quiet', False):
+        print_summary(st, timings, out)
     return st
 
 

@@ -1,0 +1,72 @@
+"""One command-line convention for every script (README, "Command-line conventions"): --help
+prints usage, options and the exit status without setting anything up or running anything;
+an unknown option is exit 2; -q/--quiet everywhere; scenario names listed where a scenario
+is chosen; plain text, no reStructuredText markup."""
+import subprocess
+
+import pytest
+
+from gwtest.runner import REPO
+
+PY_SCRIPTS = ['run', 'replay', 'report', 'bag_recover', 'paa_year', 'synthesize_hinf', 'bench',
+              'monte_carlo', 'error_budget']
+SHELL_SCRIPTS = ['bootstrap', 'test']
+SCENARIO_CHOOSERS = ['run', 'monte_carlo', 'error_budget', 'bench']
+
+
+def _sh(script, *args, timeout=120):
+    return subprocess.run([str(REPO / 'scripts' / f'{script}.sh'), *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize('script', PY_SCRIPTS + SHELL_SCRIPTS)
+def test_help_prints_and_runs_nothing(script):
+    r = _sh(script, '--help')
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = r.stdout
+    assert f'scripts/{script}.sh' in out
+    assert 'Exit status' in out
+    for markup in ('``', ':class:', ':func:', ':mod:', 'python -m '):
+        assert markup not in out, f'{markup!r} in the help of {script}.sh'
+    # nothing was set up or checked, no progress of any kind
+    assert '[bootstrap]' not in r.stderr and 'gw_run' not in r.stderr, r.stderr[-2000:]
+    if script in PY_SCRIPTS:
+        assert out.startswith(f'usage: scripts/{script}.sh')
+        assert '-q, --quiet' in out
+    if script in SCENARIO_CHOOSERS:
+        for name in ('paper', 'paper_dispersed', 'acquisition', 'large_angle', 'smoke'):
+            assert name in out
+
+
+def test_mcap_writer_bench_help():
+    r = _sh('bench', '--mcap-writer', '--help')
+    assert r.returncode == 0 and r.stdout.startswith('usage: scripts/bench.sh --mcap-writer')
+
+
+@pytest.mark.parametrize('script', PY_SCRIPTS + ['bootstrap'])
+def test_an_unknown_option_is_exit_2(script):
+    r = _sh(script, '--no-such-option')
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    assert 'error' in r.stderr and '--no-such-option' in r.stderr
+    assert 'Traceback' not in r.stderr
+
+
+def test_test_sh_passes_pytest_help_on():
+    r = _sh('test', '--pytest-help')
+    assert r.returncode == 0 and '--deselect' in r.stdout      # pytest's own option list
+
+
+def test_list_params():
+    """run.sh --list-params: every declared parameter with its value, unit, check and file;
+    what the scenario and -p set is said; a misspelt name is still exit 2."""
+    r = _sh('run', '--scenario', 'paper_dispersed', '-p', 'navigation.estimator:=st_kf',
+            '--list-params')
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    assert ('navigation.estimator = st_kf (set by -p; package default mekf)  '
+            '(one of mekf, star_tracker, st_kf, small_angle)') in lines
+    i = lines.index('spacecraft.mass_kg = 700 [kg]  (finite number, > 0)')
+    assert lines[i + 1].startswith('    gw_dynamics/config/spacecraft.yaml: ')
+    assert len(lines) > 400
+    r = _sh('run', '-p', 'navigation.estimatr:=st_kf', '--list-params')
+    assert r.returncode == 2 and 'did you mean navigation.estimator' in r.stderr
