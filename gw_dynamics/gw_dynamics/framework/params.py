@@ -10,6 +10,7 @@ error inside twelve processes.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from pathlib import Path
@@ -188,12 +189,26 @@ def group_of(name: str, where: str = '<params>') -> str:
 # Parameters no package config file declares, set by the launchers (run.dir, run.id, the
 # start gate...), by a scenario (its name, spacecraft and metrics settings) or by replay.sh;
 # the dispersion table (dispersions.*) is checked entry by entry by framework.dispersions.
-LAUNCHER_PARAMS = frozenset({
-    'run.dir', 'run.id', 'run.start_gate', 'run.cache_dir', 'run.record_exclude',
-    'spacecraft_id', 'scenario.name', 'scenario.description', 'scenario.spacecraft',
-    'scenario.compare_loops', 'scenario.metrics.settle_s', 'scenario.metrics.control_settle_s',
-    'scenario.metrics.baselines', 'replay.bag', 'replay.topics', 'replay.passthrough',
-    'replay.monitor', 'replay.window_steps'})
+LAUNCHER_PARAMS: dict[str, str] = {
+    'run.dir': 'the run directory (scripts/run.sh --out)',
+    'run.id': "the run's identity, drawn per run: a node that sees another run's stops",
+    'run.start_gate': 'the nodes the time master waits for before step 0 (the launcher)',
+    'run.cache_dir': 'where the orbit propagation is cached (the launcher: .cache/)',
+    'run.record_exclude': 'topics the recorder leaves out (default: none of the run\'s)',
+    'spacecraft_id': "the node's spacecraft (the launcher, from its namespace)",
+    'scenario.name': "the scenario's name (its file)",
+    'scenario.description': "the scenario's one-line description (its file)",
+    'scenario.spacecraft': 'the spacecraft of the run (the scenario; run.sh --spacecraft)',
+    'scenario.compare_loops': 'estimators whose closed loop the metrics also run (companion loops)',
+    'scenario.metrics.settle_s': 'estimator metrics start after this many seconds',
+    'scenario.metrics.control_settle_s': 'control-error metrics start after this many seconds',
+    'scenario.metrics.baselines': 'replay the baseline estimators in the metrics (true/false)',
+    'replay.bag': 'the bag replay.sh plays (the launcher)',
+    'replay.topics': 'the topics the player feeds to the replayed nodes',
+    'replay.passthrough': 'topics copied from the bag into the replay\'s bag, not played',
+    'replay.monitor': "the replayed nodes' per-step outputs (the player's flow control)",
+    'replay.window_steps': 'how many steps the player may run ahead (replay.sh --window)',
+}
 CHECKED_ELSEWHERE = ('dispersions.',)
 
 
@@ -287,6 +302,34 @@ def load_node_params(files: Iterable[str | Path], fqn: str,
 
 # ------------------------------------------------------------------ typed access helpers
 _MISSING = object()
+# While recording_checks() is active, each typed getter below notes the check it applies to
+# a parameter (its type, range or allowed values): scripts/run.sh --list-params shows them.
+_CHECKS: dict[str, str] | None = None
+
+
+@contextlib.contextmanager
+def recording_checks():
+    """Collect {parameter name: the check its getter applies} while the block runs."""
+    global _CHECKS
+    prev, _CHECKS = _CHECKS, {}
+    try:
+        yield _CHECKS
+    finally:
+        _CHECKS = prev
+
+
+def _note(name: str, text: str) -> None:
+    if _CHECKS is not None:
+        _CHECKS.setdefault(name, text)
+
+
+def _range_text(kind: str, min=None, max=None, positive=False) -> str:
+    parts = ['> 0'] if positive else []
+    if min is not None:
+        parts.append(f'>= {min:g}' if isinstance(min, float) else f'>= {min}')
+    if max is not None:
+        parts.append(f'<= {max:g}' if isinstance(max, float) else f'<= {max}')
+    return kind + (', ' + ', '.join(parts) if parts else '')
 
 
 def get(params: Mapping[str, Any], name: str, default: Any = _MISSING) -> Any:
@@ -302,6 +345,7 @@ def get(params: Mapping[str, Any], name: str, default: Any = _MISSING) -> Any:
 
 
 def get_float(params, name, default=_MISSING, *, min=None, max=None, positive=False) -> float:
+    _note(name, _range_text('finite number', min, max, positive))
     v = get(params, name, default)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(f'parameter {name} must be a number, got {v!r}')
@@ -322,6 +366,7 @@ def _in_range(name, v, min, max):
 
 
 def get_int(params, name, default=_MISSING, *, min=None, max=None) -> int:
+    _note(name, _range_text('integer', min, max))
     v = get(params, name, default)
     if isinstance(v, bool) or not isinstance(v, int):
         raise ConfigError(f'parameter {name} must be an integer, got {v!r}')
@@ -329,6 +374,7 @@ def get_int(params, name, default=_MISSING, *, min=None, max=None) -> int:
 
 
 def get_bool(params, name, default=_MISSING) -> bool:
+    _note(name, 'true or false')
     v = get(params, name, default)
     if not isinstance(v, bool):
         raise ConfigError(f'parameter {name} must be true or false, got {v!r}')
@@ -336,6 +382,7 @@ def get_bool(params, name, default=_MISSING) -> bool:
 
 
 def get_str(params, name, default=_MISSING, *, choices=None) -> str:
+    _note(name, f'one of {", ".join(map(str, choices))}' if choices is not None else 'string')
     v = get(params, name, default)
     if not isinstance(v, str):
         raise ConfigError(f'parameter {name} must be a string, got {v!r}')
@@ -345,6 +392,7 @@ def get_str(params, name, default=_MISSING, *, choices=None) -> str:
 
 
 def get_vector(params, name, n=None, default=_MISSING, *, finite=True) -> list[float]:
+    _note(name, (f'{n} ' if n is not None else 'list of ') + ('finite ' if finite else '') + 'numbers')
     v = get(params, name, default)
     if not isinstance(v, (list, tuple)) or not all(
             isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
@@ -358,6 +406,7 @@ def get_vector(params, name, n=None, default=_MISSING, *, finite=True) -> list[f
 
 
 def get_str_list(params, name, default=_MISSING) -> list[str]:
+    _note(name, 'list of strings')
     v = get(params, name, default)
     if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
         raise ConfigError(f'parameter {name} must be a list of strings, got {v!r}')
