@@ -42,3 +42,25 @@ def test_a_finished_process_that_hangs_at_exit_is_killed_and_reported(tmp_path):
         busy.proc.wait()
         if hung.proc.poll() is None:
             hung.proc.kill()
+
+
+def test_the_start_up_line_says_what_the_run_waits_for(tmp_path, capsys):
+    """Before the first step the progress line counts the nodes built and connected and
+    names what is still loading, then what a connecting node still waits for."""
+    specs = [NodeSpec(r, 'a', r, '/sc_a', 'x', 'y') for r in ('plant', 'sensors', 'navigation')]
+    sup = Supervisor(tmp_path, specs, layout='distributed', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=1.0)
+    line = sup._startup_line()
+    assert 'starting: 0 of 3 nodes built, 0 connected' in line
+    assert 'still loading: /sc_a/plant, /sc_a/sensors, /sc_a/navigation' in line
+    progress(tmp_path, '/sc_a/plant', next_step=0, started=False, phase='gate', waiting=[])
+    progress(tmp_path, '/sc_a/sensors', next_step=0, started=False, phase='connecting',
+             waiting=['/sc_a/sensors/frame (no subscriber)'])
+    line = sup._startup_line()
+    assert '2 of 3 nodes built, 1 connected' in line and 'still loading: /sc_a/navigation' in line
+    progress(tmp_path, '/sc_a/navigation', next_step=0, started=False, phase='gate', waiting=[])
+    line = sup._startup_line()
+    assert '3 of 3 nodes built, 2 connected' in line
+    assert '/sc_a/sensors waits for /sc_a/sensors/frame (no subscriber)' in line
+    sup._print_progress()                        # no plant has started: the start-up line
+    assert 'starting: 3 of 3 nodes built' in capsys.readouterr().err

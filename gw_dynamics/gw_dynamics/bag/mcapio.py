@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
+from gw_dynamics.framework.outdir import OutputWriteError, as_write_error
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Channel, ChunkIndex, DataEnd, Header, Metadata, MetadataIndex,
@@ -57,7 +58,11 @@ class McapWriter:
                  compression: str = 'zstd', flush_bytes: int = 64 << 10,
                  profile: str = 'ros2', library: str = 'gw-pointing'):
         self.path = Path(path)
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except OSError as exc:
+            raise as_write_error(exc, self.path) from exc
+        self._failed: OutputWriteError | None = None
         self._pos = 0
         self._buf = bytearray()
         self.chunked = chunked
@@ -93,12 +98,28 @@ class McapWriter:
             self._flush()
 
     def _flush(self) -> None:
+        # A failed write (disk full, quota, I/O error) leaves the file as far as it got: a
+        # readable prefix (iter_records reads up to the cut). The writer then refuses any
+        # further write, so no later flush appends to a record cut in the middle (or repeats
+        # bytes already written) and damages what precedes.
+        if self._failed is not None:
+            raise self._failed
         mv = memoryview(self._buf)
-        while mv:
-            n = os.write(self._fd, mv)
-            mv = mv[n:]
+        try:
+            while mv:
+                n = os.write(self._fd, mv)
+                mv = mv[n:]
+        except OSError as exc:
+            self._failed = as_write_error(exc, self.path)
+            self._buf = bytearray()
+            raise self._failed from exc
         self._pos += len(self._buf)
         self._buf = bytearray()
+
+    @property
+    def failed(self) -> OutputWriteError | None:
+        """The write error that stopped this writer, if any."""
+        return self._failed
 
     @property
     def _tell(self) -> int:
@@ -197,9 +218,22 @@ class McapWriter:
         self._chunk_t0 = None
         self._chunk_t1 = 0
 
-    def close(self) -> None:
+    def close(self, fsync: bool = False) -> None:
+        """Finish the file (summary, footer); ``fsync``: and make it durable before returning
+        (the merged bag, before it is renamed into place). A writer stopped by a write error
+        only closes its descriptor and raises that error again."""
         if self._closed:
             return
+        if self._failed is not None:
+            self.abandon()
+            raise self._failed
+        try:
+            self._close(fsync)
+        except BaseException:
+            self.abandon()
+            raise
+
+    def _close(self, fsync: bool) -> None:
         if self.chunked:
             self._finish_chunk()
         self._raw(_build(DataEnd(data_section_crc=0)))
@@ -235,12 +269,20 @@ class McapWriter:
             crc = zlib.crc32(f.read() + footer_head)
         self._raw(footer_head + _U32.pack(crc) + MAGIC)
         self._flush()
+        if fsync:
+            try:
+                os.fsync(self._fd)
+            except OSError as exc:
+                self._failed = as_write_error(exc, self.path)
+                raise self._failed from exc
         os.close(self._fd)
         self._closed = True
 
     def abandon(self) -> None:
         """Close without flushing the buffer or writing a summary, as a killed process leaves
-        the file (crash-recovery tests)."""
+        the file (crash-recovery tests; a write that failed)."""
+        if self._closed:
+            return
         os.close(self._fd)
         self._closed = True
 

@@ -19,8 +19,12 @@ process layout.
 """
 from __future__ import annotations
 
+import errno
 import heapq
 import json
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +35,7 @@ from mcap.records import Channel, Metadata, Schema
 
 from gw_dynamics.bag.mcapio import McapWriter, Msg, ReadReport, iter_records
 from gw_dynamics.bag.msgdefs import MsgRegistry, full_type
+from gw_dynamics.framework.outdir import OutputWriteError, as_write_error, fsync_dir
 
 BAG_FILE = 'bag_0.mcap'
 SHARD_META = 'gw_shard'
@@ -101,6 +106,10 @@ class ShardWriter:
         self.counts[topic] = 0
 
     def write(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        if self._w.failed is not None:
+            # the disk filled (or another write error): the shard keeps what it has, a
+            # readable prefix; nothing more is written to it
+            raise self._w.failed
         if self._closed:
             raise RuntimeError(f'shard of {self.node} is closed')
         cid = self._channels[topic]
@@ -135,6 +144,9 @@ class ShardWriter:
     def close(self, extra: dict | None = None) -> None:
         if self._closed:
             return
+        if self._w.failed is not None:
+            self.abandon()
+            raise self._w.failed
         self.advance(2**63 - 1)
         info = {'node': self.node, 'published': self.counts}
         if extra:
@@ -204,16 +216,60 @@ class MergeResult:
         return [str(s.path) for s in self.shards if s.truncated]
 
 
+PARTIAL_PREFIX = '.partial-'       # RUN/.bag.partial-XXXX: a merge in progress (or killed)
+
+
+def partial_bag_dirs(bag_dir: str | Path) -> list[Path]:
+    """The temporary directories unfinished merges into ``bag_dir`` left (killed merges)."""
+    bag_dir = Path(bag_dir)
+    return sorted(bag_dir.parent.glob(f'.{bag_dir.name}{PARTIAL_PREFIX}*'))
+
+
 def merge_shards(shard_paths: list[Path], bag_dir: str | Path, *,
                  custom_data: dict[str, str] | None = None,
                  metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 1024 * 1024) -> MergeResult:
     """Merge shards into the rosbag2 directory ``bag_dir`` (created; must not exist yet).
     ``metadata`` (name -> string map) is written as MCAP metadata records *before* the
-    messages, so a bag cut short still carries it (the run's parameters, for replay)."""
+    messages, so a bag cut short still carries it (the run's parameters, for replay).
+
+    The bag is written into a temporary directory beside ``bag_dir``
+    (``.<name>.partial-XXXX``), synced, and renamed to ``bag_dir`` once ``bag_0.mcap`` and
+    ``metadata.yaml`` are complete: ``bag_dir`` appears whole or not at all. A merge that
+    fails (disk full, an I/O error, an interruption) removes its temporary directory, which
+    also gives back the space it took, leaves the shards untouched and raises; a write error
+    is an OutputWriteError naming the bag and the reason ('no space left on device
+    (ENOSPC)')."""
     bag_dir = Path(bag_dir)
-    bag_dir.mkdir(parents=True, exist_ok=False)
+    if os.path.lexists(bag_dir):
+        raise FileExistsError(errno.EEXIST, 'the bag directory exists already', str(bag_dir))
     shard_paths = sorted(Path(p) for p in shard_paths)
+    try:
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp_dir = Path(tempfile.mkdtemp(dir=bag_dir.parent, prefix=f'.{bag_dir.name}{PARTIAL_PREFIX}'))
+        os.chmod(tmp_dir, 0o755)
+    except OSError as exc:
+        raise as_write_error(exc, bag_dir, 'create the bag directory') from exc
+    try:
+        try:
+            res = _merge_into(shard_paths, tmp_dir, custom_data, metadata, chunk_size)
+        except OutputWriteError as exc:
+            # name the bag's final place, not the temporary one
+            target = bag_dir / exc.path.name if exc.path.parent == tmp_dir else bag_dir
+            raise OutputWriteError(target, exc, what=exc.what) from exc
+        try:
+            os.rename(tmp_dir, bag_dir)
+        except OSError as exc:
+            raise as_write_error(exc, bag_dir, 'create the bag directory') from exc
+    except BaseException:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+        raise
+    fsync_dir(bag_dir.parent)
+    res.bag_dir = bag_dir
+    return res
+
+
+def _merge_into(shard_paths, bag_dir: Path, custom_data, metadata, chunk_size):
     reports = [ShardContents(p) for p in shard_paths]
     streams = []
     for i, (p, rep) in enumerate(zip(shard_paths, reports)):
@@ -227,50 +283,68 @@ def merge_shards(shard_paths: list[Path], bag_dir: str | Path, *,
     out_path = bag_dir / BAG_FILE
     w = McapWriter(out_path, chunked=True, chunk_size=chunk_size, compression='zstd',
                    flush_bytes=1 << 20)
-    for name, data in (metadata or {}).items():
-        w.add_metadata(name, data)
-    schema_ids: dict[str, int] = {}
-    channel_ids: dict[str, int] = {}
-    topics: dict[str, dict] = {}
-    seq: dict[str, int] = {}
-    start_ns, end_ns, count = None, 0, 0
-    merged = heapq.merge(*streams, key=lambda x: x[0])
-    for (t, _, _), schema, ch, msg in merged:
-        topic = ch.topic
-        if topic not in channel_ids:
-            sname = schema.name if schema else ''
-            if sname not in schema_ids:
-                schema_ids[sname] = w.add_schema(sname, schema.encoding if schema else '',
-                                                 schema.data if schema else b'')
-            channel_ids[topic] = w.add_channel(topic, ch.message_encoding, schema_ids[sname],
-                                               dict(ch.metadata))
-            topics[topic] = {'type': sname, 'recorded': 0, 'qos': ch.metadata.get('offered_qos_profiles', ''),
-                             'hash': ch.metadata.get('topic_type_hash', '')}
-            seq[topic] = 0
-        seq[topic] += 1
-        topics[topic]['recorded'] += 1
-        w.add_message(channel_ids[topic], t, msg.data, msg.publish_time, seq[topic])
-        count += 1
-        start_ns = t if start_ns is None else start_ns
-        end_ns = t
-    start_ns = start_ns or 0
-    # Published counts, from the shards that were closed properly; a shard whose writer was
-    # killed has no count, so its topics' published totals are marked incomplete.
-    for topic in topics:
-        topics[topic]['published'] = 0
-        topics[topic]['published_complete'] = True
-    for rep in reports:
-        for topic in rep.topics:
-            topics.setdefault(topic, {'type': '', 'recorded': 0, 'qos': '', 'hash': '',
-                                      'published': 0, 'published_complete': True})
-            if rep.published is None:
-                topics[topic]['published_complete'] = False
-            else:
-                topics[topic]['published'] += rep.published.get(topic, 0)
-    meta = _bag_metadata(topics, count, start_ns, end_ns, custom_data or {})
-    w.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(meta, sort_keys=False)})
-    w.close()
-    (bag_dir / 'metadata.yaml').write_text(yaml.safe_dump(meta, sort_keys=False))
+    try:
+        for name, data in (metadata or {}).items():
+            w.add_metadata(name, data)
+        schema_ids: dict[str, int] = {}
+        channel_ids: dict[str, int] = {}
+        topics: dict[str, dict] = {}
+        seq: dict[str, int] = {}
+        start_ns, end_ns, count = None, 0, 0
+        merged = heapq.merge(*streams, key=lambda x: x[0])
+        for (t, _, _), schema, ch, msg in merged:
+            topic = ch.topic
+            if topic not in channel_ids:
+                sname = schema.name if schema else ''
+                if sname not in schema_ids:
+                    schema_ids[sname] = w.add_schema(sname, schema.encoding if schema else '',
+                                                     schema.data if schema else b'')
+                channel_ids[topic] = w.add_channel(topic, ch.message_encoding, schema_ids[sname],
+                                                   dict(ch.metadata))
+                topics[topic] = {'type': sname, 'recorded': 0,
+                                 'qos': ch.metadata.get('offered_qos_profiles', ''),
+                                 'hash': ch.metadata.get('topic_type_hash', '')}
+                seq[topic] = 0
+            seq[topic] += 1
+            topics[topic]['recorded'] += 1
+            w.add_message(channel_ids[topic], t, msg.data, msg.publish_time, seq[topic])
+            count += 1
+            start_ns = t if start_ns is None else start_ns
+            end_ns = t
+        start_ns = start_ns or 0
+        # Published counts, from the shards that were closed properly; a shard whose writer
+        # was killed has no count, so its topics' published totals are marked incomplete.
+        for topic in topics:
+            topics[topic]['published'] = 0
+            topics[topic]['published_complete'] = True
+        for rep in reports:
+            for topic in rep.topics:
+                topics.setdefault(topic, {'type': '', 'recorded': 0, 'qos': '', 'hash': '',
+                                          'published': 0, 'published_complete': True})
+                if rep.published is None:
+                    topics[topic]['published_complete'] = False
+                else:
+                    topics[topic]['published'] += rep.published.get(topic, 0)
+        meta = _bag_metadata(topics, count, start_ns, end_ns, custom_data or {})
+        w.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(meta, sort_keys=False)})
+        w.close(fsync=True)
+    except BaseException:
+        w.abandon()
+        raise
+    meta_path = bag_dir / 'metadata.yaml'
+    data = yaml.safe_dump(meta, sort_keys=False).encode()
+    try:
+        fd = os.open(meta_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        raise as_write_error(exc, meta_path) from exc
+    fsync_dir(bag_dir)
     for info in topics.values():
         info.pop('qos', None)
         info.pop('hash', None)
@@ -422,4 +496,4 @@ def bag_types(path: str | Path) -> dict[str, str]:
 
 
 __all__ = ['bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
-           'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents']
+           'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents', 'partial_bag_dirs']

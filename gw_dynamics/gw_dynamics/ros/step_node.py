@@ -81,6 +81,8 @@ class StepNode(Node):
         self._t_progress_file = 0.0
         self._progress_dir_made = False
         self.wall_started: float | None = None      # time.time() at the start gate / first step
+        self._waiting: list[str] = []               # start-up: the gate's missing nodes or
+                                                    # the topics not yet connected
         self.wall_done: float | None = None
         self._gate_seen: dict[str, int] = {}
         self._status = EventOutput(self, STATUS_TOPIC, 'gw_msgs/NodeStatus', QOS_STATUS,
@@ -205,7 +207,11 @@ class StepNode(Node):
             self._send_status(NodeStatus.STATE_READY, 'connected')
         if not self.started:
             missing = [g for g in self.ctx.start_gate if g not in self._gate_seen]
+            # what the start-up waits for, in the progress file (the launcher prints it)
+            self._waiting = missing if self.ready_sent else self._unmatched()
+            self._write_progress()
             if self.ready_sent and not missing:
+                self._waiting = []
                 self.started = True
                 self._t_progress = now
                 self.get_logger().info('start gate open: every node of the run is ready')
@@ -265,13 +271,22 @@ class StepNode(Node):
             d.mkdir(parents=True, exist_ok=True)
             self._progress_dir_made = True
         tmp = d / f'.{_file_name(self.fqn)}.tmp'
-        tmp.write_text(json.dumps({'node': self.fqn, 'next_step': self.next_step,
-                                   'n_steps': self.ctx.clock.n_steps, 'done': self.done,
-                                   'started': self.started, 'pid': os.getpid(),
-                                   'wall_started': self.wall_started,
-                                   'wall_done': self.wall_done,
-                                   'closed': self.closed}))
-        os.replace(tmp, d / f'{_file_name(self.fqn)}.json')
+        phase = ('done' if self.done else 'running' if self.started else
+                 'gate' if self.ready_sent else 'connecting')
+        try:
+            tmp.write_text(json.dumps({'node': self.fqn, 'next_step': self.next_step,
+                                       'phase': phase, 'waiting': self._waiting,
+                                       'n_steps': self.ctx.clock.n_steps, 'done': self.done,
+                                       'started': self.started, 'pid': os.getpid(),
+                                       'wall_started': self.wall_started,
+                                       'wall_done': self.wall_done,
+                                       'closed': self.closed}))
+            os.replace(tmp, d / f'{_file_name(self.fqn)}.json')
+        except OSError:           # a full disk: the launcher's view lags, the run goes on
+            try:                  # (its shard says what failed); no 0-byte file is left
+                tmp.unlink()
+            except OSError:
+                pass
 
     def close(self, reason: str = '') -> None:
         """Flush and close the shard (after the executor stopped)."""

@@ -7,6 +7,7 @@ reports written by :mod:`gw_dynamics.ros.step_node`).
 """
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
@@ -23,6 +24,7 @@ from pathlib import Path
 from gw_dynamics.bag.shards import PARAMS_META, merge_shards, params_metadata
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.framework.simtime import s_to_ns
+from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.runner.spec import NodeSpec, executable_in, write_spec
 
 GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
@@ -97,11 +99,126 @@ def acquire_domain_id(requested: int | None):
     raise RuntimeError(f'no free ROS domain id in {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1}')
 
 
+# ----------------------------------------------------------------------- the run's lock
+# RUN/.run/launcher.lock: flock'ed (exclusive) by the launcher from the start of its
+# processes to its exit, so a tool that must not work on a live run (scripts/bag_recover.sh)
+# can tell: a launcher killed by SIGKILL releases it with its last file descriptor, which is
+# exactly the "killed run" case. Its content (JSON: pid, process start time, tool) says who
+# holds it. RUN/.run/processes.json lists the run's processes (pid, start time) for the
+# moment between a launcher's death and its children's (they get SIGTERM and close their
+# shards; see framework.process.set_parent_death_signal).
+RUN_LOCK = Path('.run') / 'launcher.lock'
+PROCESSES_FILE = Path('.run') / 'processes.json'
+
+
+class RunDirInUse(RuntimeError):
+    """The run directory is held by a live launcher (or a recovery) on this machine."""
+
+
+def process_start_time(pid: int) -> int | None:
+    """The start time of process ``pid`` (clock ticks since boot, /proc/PID/stat field 22),
+    None if there is no such process: with the pid, it names a process without confusion
+    with a later one that reuses the pid."""
+    try:
+        with open(f'/proc/{pid}/stat', 'rb') as f:
+            data = f.read()
+        return int(data[data.rindex(b')') + 2:].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def process_alive(pid: int | None, start_time: int | None) -> bool:
+    """Whether the process ``pid`` that started at ``start_time`` still runs (not a zombie)."""
+    if not pid:
+        return False
+    st = process_start_time(int(pid))
+    if st is None or (start_time is not None and st != int(start_time)):
+        return False
+    try:
+        with open(f'/proc/{pid}/stat', 'rb') as f:
+            data = f.read()
+        return data[data.rindex(b')') + 2:].split()[0] != b'Z'
+    except (OSError, ValueError):
+        return False
+
+
+def hold_run_lock(run_dir: Path, tool: str) -> int:
+    """Take RUN/.run/launcher.lock (exclusive, non-blocking) for this process and record who
+    holds it; the descriptor (returned) is not inherited by children and is released when
+    it is closed or the process ends, however it ends. RunDirInUse if another process holds
+    it."""
+    path = run_dir / RUN_LOCK
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = _lock_info(fd)
+        os.close(fd)
+        raise RunDirInUse(f'{run_dir} is in use by {_holder_words(holder)}') from None
+    except BaseException:
+        os.close(fd)
+        raise
+    try:
+        info = json.dumps({'pid': os.getpid(), 'start_time': process_start_time(os.getpid()),
+                           'tool': tool, 'wall_time': time.time()}).encode() + b'\n'
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, info, 0)
+    except OSError:
+        pass                      # the lock is what matters; its content is informative
+    return fd
+
+
+def _lock_info(fd: int) -> dict:
+    try:
+        return json.loads(os.pread(fd, 4096, 0) or b'{}')
+    except (OSError, ValueError):
+        return {}
+
+
+def _holder_words(info: dict) -> str:
+    if not info.get('pid'):
+        return 'another process'
+    return f'{info.get("tool") or "a launcher"} (pid {info["pid"]})'
+
+
+def run_lock_holder(run_dir: Path) -> dict | None:
+    """Who holds RUN/.run/launcher.lock (its recorded pid, start time, tool), None when no
+    process holds it (or there is none). Opens the lock read-only: nothing of the run's is
+    changed."""
+    path = run_dir / RUN_LOCK
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return _lock_info(fd) or {'pid': None}
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+def live_processes(run_dir: Path) -> list[dict]:
+    """The run's processes (RUN/.run/processes.json) still running: a launcher killed hard
+    leaves its children running for the few seconds they take to close their shards."""
+    try:
+        info = json.loads((run_dir / PROCESSES_FILE).read_text())
+    except (OSError, ValueError):
+        return []
+    return [p for p in info.get('processes', [])
+            if isinstance(p, dict) and process_alive(p.get('pid'), p.get('start_time'))]
+
+
 class Supervisor:
     LABEL = 'gw_run'            # progress lines start with it
 
     def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
-                 n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False):
+                 n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False,
+                 lock_fd: int | None = None):
         self.run_dir = run_dir
         self.specs = specs
         self.layout = layout
@@ -111,6 +228,9 @@ class Supervisor:
         self.watchdog_s = watchdog_s
         self.quiet = quiet
         self.children: list[Child] = []
+        # RUN/.run/launcher.lock, held from start() (or from the caller's hold_run_lock) to
+        # the process's end
+        self.lock_fd: int | None = lock_fd
         self._stop_requested: str | None = None
         self._alive_at_failure: dict[str, bool] = {}
         self._our_signals: set[int] = set()
@@ -127,6 +247,9 @@ class Supervisor:
         return env
 
     def start(self) -> None:
+        if self.lock_fd is None:
+            # held to this process's exit: the bag merge and summary.json come after run()
+            self.lock_fd = hold_run_lock(self.run_dir, self.LABEL)
         logs = self.run_dir / 'logs'
         logs.mkdir(parents=True, exist_ok=True)
         if self.layout in ('composed', 'spacecraft'):
@@ -157,6 +280,24 @@ class Supervisor:
             c.proc = subprocess.Popen(c.cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
                                       stdin=subprocess.DEVNULL, start_new_session=True)
             fh.close()
+        self._write_processes()
+
+    def _write_processes(self) -> None:
+        me = os.getpid()
+        procs = [{'process': c.label, 'pid': c.proc.pid,
+                  'start_time': process_start_time(c.proc.pid)} for c in self.children if c.proc]
+        try:
+            atomic_write_text(self.run_dir / PROCESSES_FILE, json.dumps({
+                'launcher': {'pid': me, 'start_time': process_start_time(me)},
+                'processes': procs}, indent=1) + '\n')
+        except OSError as exc:      # informative only (the lock says whether the run lives)
+            print(f'{self.LABEL}: warning: {exc}', file=sys.stderr)
+
+    def release_lock(self) -> None:
+        """Release RUN/.run/launcher.lock (the end of the process does it too)."""
+        if self.lock_fd is not None:
+            os.close(self.lock_fd)
+            self.lock_fd = None
 
     # --------------------------------------------------------------------- watch
     def _reap(self) -> None:
@@ -216,6 +357,9 @@ class Supervisor:
         if self.quiet:
             return
         k, t0, t1 = self.loop_times()
+        if t0 is None:
+            print(self._startup_line(), file=sys.stderr, flush=True)
+            return
         sim_s = k * self.step_ns / 1e9
         wall_run = ((t1 or time.time()) - t0) if t0 else 0.0
         rtf = sim_s / wall_run if wall_run > 0 else 0.0
@@ -224,6 +368,28 @@ class Supervisor:
         print(f'[{self.LABEL} {wall:7.1f} s] t_sim {sim_s:9.1f} / {total:.1f} s '
               f'({100.0 * k / self.n_steps:5.1f} %)  real-time factor {rtf:6.1f}x',
               file=sys.stderr, flush=True)
+
+    def _startup_line(self) -> str:
+        """Before the first step: how many nodes are up, connected and at the start gate,
+        and what the slowest of them still waits for (from the nodes' progress files)."""
+        wall = time.monotonic() - self.t0
+        prog = self.progress()
+        n = len(self.specs)
+        phases = [p.get('phase', 'running' if p.get('started') else 'gate') for p in prog.values()]
+        connected = sum(ph != 'connecting' for ph in phases)
+        line = (f'[{self.LABEL} {wall:7.1f} s] starting: {len(prog)} of {n} nodes built, '
+                f'{connected} connected (the run starts when all {n} are)')
+        pending = [s.fqn for s in self.specs if s.fqn not in prog]
+        if pending:     # its process imports, builds its module, loads the compiled kernels
+            line += f'; still loading: {_names(pending)}'
+        else:
+            waits = [(f, p.get('waiting') or []) for f, p in prog.items()
+                     if p.get('phase') == 'connecting']
+            if waits:
+                f, w = waits[0]
+                line += f'; {f} waits for ' + (', '.join(w[:2]) + (' ...' if len(w) > 2 else '')
+                                               if w else 'its topics')
+        return line
 
     def wait(self) -> Outcome:
         """Watch until every child ended by itself, or stop them on a fault or a signal."""
@@ -273,6 +439,9 @@ class Supervisor:
                 status = 'failed'
         if status == 'failed':
             errors = self.diagnose() + errors
+            full = self.disk_full()
+            if full:
+                errors.insert(0, full)
         out = Outcome(status, errors)
         out.warnings = [f'{c.label} did not exit within {EXIT_GRACE_S:.0f} s after its last step '
                         '(middleware teardown); killed; its data are complete'
@@ -344,6 +513,35 @@ class Supervisor:
         self._reap()
 
     # --------------------------------------------------------------------- diagnosis
+    DISK_FULL_MARKS = (b'No space left on device', b'ENOSPC', b'no space left on device',
+                       b'Disk quota exceeded', b'EDQUOT')
+
+    def disk_full(self) -> str | None:
+        """'the disk is full ...' when a process that failed says so in its log (a shard
+        that could not be written: OutputWriteError / OSError ENOSPC), else None."""
+        hits = []
+        for c in self.children:
+            if c.hung_at_exit or (c.signal is None and c.exit_code in (0, None)):
+                continue
+            try:
+                with open(c.log, 'rb') as f:
+                    f.seek(max(0, os.path.getsize(c.log) - 65536))
+                    tail = f.read()
+            except OSError:
+                continue
+            if any(m in tail for m in self.DISK_FULL_MARKS):
+                hits.append(c.label)
+        if not hits:
+            return None
+        try:
+            st = os.statvfs(self.run_dir)
+            free = f'; {st.f_bavail * st.f_frsize / 1e6:.1f} MB free there now'
+        except OSError:
+            free = ''
+        return (f'no space left on device (ENOSPC) on the file system of {self.run_dir}: '
+                f'{", ".join(hits)} could not write (see their logs){free}; the shards '
+                f'written so far are kept in {self.run_dir / ".shards"}')
+
     def diagnose(self) -> list[str]:
         """Human-readable causes, root causes first: for every node that reported a fault,
         the chain of nodes it waited on is followed to one that did not report (it died, or
@@ -442,7 +640,13 @@ def close_run_bag(run_dir: Path, custom: dict, param_files: list[Path], outcome:
             cleanup_shards(run_dir)
     except Exception as exc:  # noqa: BLE001 - a bag problem must not hide the run's outcome
         bag = {'error': f'{type(exc).__name__}: {exc}'}
-        outcome.errors.append(f'bag not finalised: {exc}')
+        hint = ''
+        if isinstance(exc, OSError) and (run_dir / '.shards').is_dir():
+            hint = (f' (the shards are kept in {run_dir / ".shards"}: once the cause is '
+                    f'removed, scripts/bag_recover.sh {run_dir} merges them)')
+        if isinstance(exc, OSError) and exc.errno is not None:
+            bag['errno'] = errno.errorcode.get(exc.errno, exc.errno)
+        outcome.errors.append(f'bag not finalised: {exc}{hint}')
         if outcome.status == 'ok':
             outcome.status = 'failed'
     if bag.get('lost'):
@@ -466,5 +670,10 @@ def own_usage() -> tuple[float, int]:
     return ru.ru_utime + ru.ru_stime, ru.ru_maxrss
 
 
-__all__ = ['Supervisor', 'DomainInUse', 'acquire_domain_id', 'run_identity', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
+__all__ = ['Supervisor', 'DomainInUse', 'RunDirInUse', 'hold_run_lock', 'run_lock_holder',
+           'live_processes', 'process_alive', 'RUN_LOCK', 'PROCESSES_FILE', 'acquire_domain_id', 'run_identity', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
            'ConfigError', 's_to_ns']
+
+
+def _names(fqns: list[str], most: int = 4) -> str:
+    return ', '.join(fqns[:most]) + (f' and {len(fqns) - most} more' if len(fqns) > most else '')
