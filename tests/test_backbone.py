@@ -275,18 +275,7 @@ def test_kernel_without_middleware_gives_the_same_bytes(runs, name, scenario, se
     """The numeric kernel (every module in one loop, no ROS) reproduces the recorded
     per-step messages bit for bit: the nodes add transport, not behaviour (the dispersed
     truth too: the plants and sensors draw it from their parameters in either)."""
-    from gw_dynamics.bag.codec import codec_for
-    from gw_dynamics.runner.kernel import Kernel
-    from gw_dynamics.runner.spec import config_files, scenario_file
-    k = Kernel(config_files() + [scenario_file(scenario)],
-               {'sim.duration_s': float(DURATION), 'sim.seed': seed})
-    got: dict[str, list[bytes]] = {}
-
-    def record(topic, t_ns, arr, typ):
-        fid = 'J2000' if typ.endswith(('SpacecraftTruth', 'SensorFrame', 'NavSolution',
-                                       'ArrivingBeams')) else ''
-        got.setdefault(topic, []).append(codec_for(typ).encode(t_ns, arr, fid))
-    k.run_loop(record=record)
+    got = _kernel_payloads(scenario, float(DURATION), seed)
     bag = runs[name].bag().payloads()
     for topic in per_step_topics('abc'):
         assert got[topic] == bag[topic], f'{topic}: kernel and nodes differ'
@@ -423,12 +412,14 @@ def test_a_run_that_records_nothing_says_so(tmp_path):
     assert not (tmp_path / 'norec' / 'report').exists()
 
 
-def test_sigint_in_the_report_phase_stops_it_and_keeps_the_run(tmp_path):
+def test_sigint_in_the_report_phase_stops_it_and_keeps_the_run(tmp_path, monkeypatch):
     """After the run, while the metrics and the report are computed, SIGINT stops them (exit
     130): the bag and summary.json of the run are complete, the report is said to be
-    interrupted (scripts/report.sh makes it later)."""
+    interrupted (scripts/report.sh makes it later). The run holds in that phase
+    (GW_TEST_HOLD_BEFORE_METRICS_S) so that the signal lands in it on any machine."""
     out = tmp_path / 'rep'
     t0 = time.monotonic()
+    monkeypatch.setenv('GW_TEST_HOLD_BEFORE_METRICS_S', '600')
     proc = start(out, '--scenario', 'smoke', '--duration', '120')
     deadline = time.monotonic() + 600
     while not (out / 'summary.json').exists():           # written when the bag is finished
@@ -436,8 +427,6 @@ def test_sigint_in_the_report_phase_stops_it_and_keeps_the_run(tmp_path):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)
     r = finish(proc, out, t0, timeout=120)
-    if r.returncode == 0:
-        pytest.skip('the report was done before the signal arrived')
     assert r.returncode == 130, r.stderr[-2000:]
     assert 'interrupted while computing the metrics and the report' in r.stderr
     s = r.summary

@@ -12,5 +12,6 @@ PACKAGE = Package(
     config_files=('onboard.yaml', 'navigation.yaml'),
     jit_modules=('gw_navigation.mekf_jit', 'gw_navigation.stkf_jit'),
     hooks={'metrics': 'gw_navigation.evaluation.analysis:run_metrics',
-           'report': 'gw_navigation.evaluation.report:make_report'},
+           'report': 'gw_navigation.evaluation.report:make_report',
+           'key_results': 'gw_navigation.evaluation.report:key_results'},
 )

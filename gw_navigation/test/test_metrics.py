@@ -97,7 +97,7 @@ def test_control_stats():
 
 
 def test_spacecraft_metrics_of_a_synthetic_series():
-    """Measurement errors of 2 urad, estimate errors of 0.5 urad (after the settle time):
+    """Measurement errors of 2 µrad, estimate errors of 0.5 µrad (after the settle time):
     e_m, e_e and ERR = 75 % per axis; the settle time and invalid samples are left out."""
     n = 4000
     t = np.arange(n) * 0.1
@@ -134,3 +134,10 @@ def test_table2_lines():
     assert lines[4] == '| A | **mekf** (in the loop) | ERR | 75.00 % | 75.00 % | — |'
     assert lines[5:] == ['| A | st_kf (replayed) | ē_e [rad] | 1.000e-06 | 1.000e-06 | 1.000e-06 |',
                          '| A | st_kf (replayed) | ERR | 50.00 % | 50.00 % | 50.00 % |']
+
+
+def test_nees_of_no_sample_is_empty_not_an_error():
+    """A bag cut before the settling time leaves no sample after it: no NEES, no IndexError
+    (the mask of an empty selection was a float array)."""
+    assert A.nees_stats(np.ones((5, 3)), np.broadcast_to(np.eye(3), (5, 3, 3)).copy(),
+                        np.zeros(5, bool)) == {}

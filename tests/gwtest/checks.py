@@ -231,9 +231,9 @@ def assert_identical_to_reference(history, reference) -> None:
 
 
 def assert_report_matches_summary(text: str, summary: dict) -> None:
-    """The Table 2 rows of report.md (the estimator in the loop: e_e and ERR per axis, and
-    the star tracker's e_m) are the summary's numbers, as printed (4 significant digits,
-    ERR in % with 2 decimals)."""
+    """The Table 2 rows of report.md (the estimator in the loop, or in a replay's report the
+    one replayed open loop: e_e and ERR per axis, and the star tracker's e_m) are the
+    summary's numbers, as printed (4 significant digits, ERR in % with 2 decimals)."""
     m = summary['metrics']['spacecraft']
     seen = set()
     for line in text.splitlines():
@@ -242,10 +242,11 @@ def assert_report_matches_summary(text: str, summary: dict) -> None:
             continue
         x = m[cells[0].lower()]
         vals = [float(c.replace('%', '').strip()) for c in cells[3:]]
-        if cells[2] == 'ERR' and 'in the loop' in cells[1]:
+        ran = 'in the loop' in cells[1] or 'replayed open loop' in cells[1]
+        if cells[2] == 'ERR' and ran:
             assert vals == [round(100 * e, 2) for e in x['err']], (line, x['err'])
             seen.add((cells[0], 'err'))
-        elif cells[2].startswith('ē_e') and 'in the loop' in cells[1]:
+        elif cells[2].startswith('ē_e') and ran:
             assert vals == [float(f'{e:.3e}') for e in x['e_e_rad']], (line, x['e_e_rad'])
             seen.add((cells[0], 'e_e'))
         elif cells[2].startswith('ē_m'):

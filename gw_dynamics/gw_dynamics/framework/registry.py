@@ -44,7 +44,7 @@ class Package:
     roles: tuple[Role, ...] = ()
     config_files: tuple[str, ...] = ()          # share/<name>/config/..., in load order
     jit_modules: tuple[str, ...] = ()           # modules with a warmup() of numba kernels
-    hooks: dict[str, str] = field(default_factory=dict)   # 'metrics', 'report' -> 'mod:fn'
+    hooks: dict[str, str] = field(default_factory=dict)   # 'metrics', 'report', 'key_results' -> 'mod:fn'
 
 
 def load_entry(entry: str):

@@ -8,9 +8,9 @@ metrics changed.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -18,13 +18,14 @@ import yaml
 
 from gw_dynamics.bag.shards import (BAG_FILE, PARAMS_META, ShardContents, bag_topics, read_bag,
                                     read_metadata)
-from gw_dynamics.framework import registry
+from gw_dynamics.framework import cli, registry
 from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_float, get_int, load_node_params,
                                           parse_override, read_params_file, unflatten,
                                           world_view)
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
+from gw_dynamics.framework.outdir import atomic_write_text, prepare_out_dir
 from gw_dynamics.runner.supervisor import (DomainInUse, Supervisor, acquire_domain_id, close_run_bag,
                                            own_usage, run_identity)
 
@@ -41,8 +42,7 @@ Output (DIR):
                  recording's over the same span) and metric_changes; steps replayed;
                  truncation of the source bag; timing
   logs/          one log per process
-Exit status: 0 replay done (identical or not: see summary.json), 1 replay failed (a node
-faulted; the error names it), 2 bad usage, configuration or bag, 130 interrupted.
+A replay that ran is exit 0 whether its outputs are identical or not (summary.json says).
 Examples:
   scripts/replay.sh runs/paper/bag --nodes navigation --spacecraft a --out /tmp/rp
   scripts/replay.sh runs/paper --nodes navigation,dfacs -p navigation.mekf.gate_chi2:=25.0 --out /tmp/rp2
@@ -54,10 +54,9 @@ class ReplayError(RuntimeError):
 
 
 def parse(argv):
-    ap = argparse.ArgumentParser(
-        prog='scripts/replay.sh', description='Replay a recorded bag into live gw-pointing nodes '
-        'and compare their outputs with the recording.', epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser('replay', 'Replay a recorded bag into live gw-pointing nodes (open loop: '
+                    'the recorded inputs, not the nodes\' outputs, drive them) and compare '
+                    'their outputs with the recording.', EPILOG)
     ap.add_argument('bag', type=Path, help='a run directory, its bag/ directory or a .mcap file')
     ap.add_argument('--nodes', required=True,
                     help=f'comma-separated node kinds to run live: {",".join(REPLAYABLE)}')
@@ -78,8 +77,7 @@ def parse(argv):
     ap.add_argument('--timeout', type=float, metavar='S',
                     help='wall-clock seconds a node may wait before the replay stops')
     ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
-    ap.add_argument('--keep-shards', action='store_true')
-    ap.add_argument('--quiet', action='store_true', help='no progress lines')
+    ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
     return ap.parse_args(argv)
 
 
@@ -269,8 +267,13 @@ def main(argv=None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     out = args.out.resolve()
     try:
-        if out.exists() and any(out.iterdir()):
-            raise ReplayError(f'output directory {out} exists and is not empty')
+        existed = out.exists()
+    except OSError:                 # a name too long: prepare_out_dir says so
+        existed = True
+    try:
+        # a new or empty, writable directory (not a file, not read-only, a name that fits);
+        # removed again if the replay cannot start (OutDirError is a ValueError)
+        out = prepare_out_dir(out, 'gw_replay')
         if args.duration is not None and not args.duration > 0:
             raise ReplayError(f'--duration must be > 0, got {args.duration:g}')
         roles = [r.strip() for r in args.nodes.split(',') if r.strip()]
@@ -283,9 +286,9 @@ def main(argv=None) -> int:
                 raise ConfigError(f'params file {f} does not exist')
         # every name the command line sets declared, every section a node (a misspelt one
         # would be ignored, and the replay would report 'identical' for a change not made)
-        S.check_parameters(user_files, dict(parse_override(s) for s in args.param))
+        user = dict(parse_override(s) for s in args.param)
+        S.check_parameters(user_files, user)
         bag, src_run = locate_bag(args.bag)
-        out.mkdir(parents=True, exist_ok=True)
         files = recorded_param_files(bag, src_run, out / '.run' / 'recorded_params', args.params_file)
         files += [p.resolve() for p in args.params_file]
         for f in files:
@@ -304,7 +307,7 @@ def main(argv=None) -> int:
                 raise ReplayError(f'spacecraft {s!r} is not in the recording (it has {recorded_sc})')
         # every value, as the replayed nodes will check it (the modules built, not prepared)
         from gw_dynamics.runner.kernel import Kernel
-        Kernel(files, dict(parse_override(s) for s in args.param), list(sc), prepare=False)
+        Kernel(files, user, list(sc), prepare=False)
         topics = bag_topics(bag)
         nodes, played, monitor, outputs = plan(roles, sc, set(topics), list(recorded_sc))
         if not played:
@@ -313,6 +316,8 @@ def main(argv=None) -> int:
         n_avail, rep, breaks = scan_steps(bag, played, step_ns)
     except (ReplayError, ConfigError, ValueError, KeyError, OSError) as exc:
         print(f'gw_replay: {exc}', file=sys.stderr)
+        if not existed and out.is_dir():
+            shutil.rmtree(out, ignore_errors=True)      # what this call made of it
         return 2
 
     n = min(n_avail, clock0.n_steps)
@@ -335,7 +340,6 @@ def main(argv=None) -> int:
 
     passthrough = sorted(t for t in topics if t not in NOT_PLAYED and t not in set(outputs)
                          and t not in set(played))
-    user = dict(parse_override(s) for s in args.param)
     flat = {'run.dir': str(out), 'run.record': True, 'run.id': run_identity(),
             'replay.bag': str(bag), 'replay.topics': played, 'replay.monitor': monitor,
             'replay.window_steps': int(args.window)}
@@ -415,7 +419,7 @@ def main(argv=None) -> int:
         for d in diffs.values():
             print(f'gw_replay: {d.line()}', file=sys.stderr)
         if not args.no_metrics:
-            m = _metrics(bag, out, summary, n, args.baselines)
+            m = _metrics(bag, out, summary, n, args.baselines, args.quiet)
             summary['metrics'] = m.get('after', m)          # the replay's, as a run's summary
             summary['metrics_recorded'] = m.get('before', {})
             summary['metric_changes'] = ch = m.get('changes', {})
@@ -428,10 +432,15 @@ def main(argv=None) -> int:
                     print(line, file=sys.stderr)
             elif 'error' not in m:
                 print('gw_replay: metrics unchanged', file=sys.stderr)
-    (out / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
-    if lock_fd is not None:
-        import os
-        os.close(lock_fd)
+    try:
+        atomic_write_text(out / 'summary.json', json.dumps(summary, indent=1) + '\n')
+    except OSError as exc:
+        print(f'gw_replay: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        if lock_fd is not None:
+            import os
+            os.close(lock_fd)
     for w in outcome.warnings:
         print(f'gw_replay: warning: {w}', file=sys.stderr)
     if outcome.status == 'ok':
@@ -461,7 +470,8 @@ def _recovered(bag: Path) -> bool:
     return (info.get('custom_data') or {}).get('gw_pointing.recovered') == 'true'
 
 
-def _metrics(src_bag: Path, out: Path, summary: dict, n: int, baselines: bool) -> dict:
+def _metrics(src_bag: Path, out: Path, summary: dict, n: int, baselines: bool,
+             quiet: bool = False) -> dict:
     """The metrics of the replayed span, from the recording and from the replay (same
     functions as gw_run's), and what changed."""
     try:
@@ -469,8 +479,10 @@ def _metrics(src_bag: Path, out: Path, summary: dict, n: int, baselines: bool) -
         if run_metrics is None:
             return {'error': 'no installed package provides the metrics hook'}
         base = dict(summary, sim_s=n * summary['step_ns'] / 1e9)
-        before = run_metrics(out, base, baselines=baselines, loops=False, max_steps=n, bag=src_bag)
-        after = run_metrics(out, base, baselines=baselines, loops=False, max_steps=n)
+        before = run_metrics(out, base, baselines=baselines, loops=False, max_steps=n, bag=src_bag,
+                             quiet=quiet)
+        after = run_metrics(out, base, baselines=baselines, loops=False, max_steps=n,
+                            quiet=quiet)
         return {'before': before, 'after': after, 'changes': metric_changes(before, after)}
     except Exception as exc:  # noqa: BLE001 - the comparison stands without the metrics
         import traceback

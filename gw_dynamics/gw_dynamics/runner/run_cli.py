@@ -9,12 +9,13 @@ import sys
 import time
 from pathlib import Path
 
-from gw_dynamics.framework import dispersions, registry
+from gw_dynamics.framework import cli, dispersions, registry
 from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
+from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
 from gw_dynamics.runner.supervisor import (DomainInUse, Supervisor, acquire_domain_id, close_run_bag,
                                            own_usage, run_identity)
 
@@ -26,19 +27,22 @@ Output (DIR):
                   NEES, control errors, companion loops), links (acquisition), errors
   report/         figures (paper Figs 9-11, estimators, PAA, acquisition timeline), report.md
   logs/           one log per process
-Exit status: 0 success, 1 run failed (the error names the node and the topic), 2 bad usage or
-configuration, 130 interrupted (the bag written so far is still finalised).
+At the end the key results (Table 2 rows, NEES, control error, lost messages) are printed.
+Parameters: --list-params prints every parameter a node declares (default, unit, range, file).
 """
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        prog='scripts/run.sh', description='Run a gw-pointing scenario: the three-spacecraft '
-        'closed loop (plant, sensors, navigation, DFACS per spacecraft, link delay, recorder), '
-        'recorded to an MCAP bag.', epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser('run', 'Run a gw-pointing scenario: the three-spacecraft closed loop '
+                    '(plant, sensors, navigation, DFACS per spacecraft, link delay, recorder), '
+                    'recorded to an MCAP bag.', EPILOG)
     ap.add_argument('--scenario', default='paper',
-                    help='scenario name (gw_dynamics/config/scenarios/NAME.yaml) or a params '
-                    'file; default: paper (the reference paper\'s closed loop, 4000 s)')
+                    help=cli.scenario_help('paper, the reference paper\'s closed loop, 4000 s'))
+    ap.add_argument('--list-params', nargs='?', const='text', choices=('text', 'md'),
+                    metavar='md',
+                    help='print every declared parameter (default, the value the scenario, '
+                    'params files and -p give, unit, allowed values, file, note) and exit; '
+                    '"md": a Markdown table (docs/parameters.md)')
     ap.add_argument('--duration', type=float, metavar='S', help='simulated seconds (default: the scenario\'s)')
     ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
     ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/SCENARIO_TIME_sSEED)')
@@ -62,7 +66,6 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='skip the metrics and the report at the end (scripts/report.sh RUN_DIR '
                     '--recompute makes them later)')
     ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
-    ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap.parse_args(argv)
 
 
@@ -92,6 +95,12 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f'unknown spacecraft {s!r}; expected a, b or c')
         if len(set(sc)) != len(sc):
             raise ConfigError(f'a spacecraft is named twice in {list(sc)}')
+        if args.list_params:
+            from gw_dynamics.runner import param_list
+            entries = param_list.reference(files, overrides, list(sc))
+            print(param_list.format_text(entries) if args.list_params == 'text' else
+                  param_list.format_markdown(entries, 'gw-pointing parameters'), end='')
+            return 0
         base = load_node_params(files, '/sc_a/plant', overrides)
         clock = StepClock.from_duration(get_int(base, 'sim.step_ns', min=1),
                                         get_float(base, 'sim.duration_s', positive=True))
@@ -115,22 +124,25 @@ def main(argv: list[str] | None = None) -> int:
     name = settings['name']
     run_dir = args.out or (Path(os.environ.get('GW_REPO', '.')) / 'runs' /
                            f'{name}_{time.strftime("%Y%m%d-%H%M%S")}_s{args.seed}')
-    run_dir = run_dir.resolve()
-    if run_dir.exists() and any(run_dir.iterdir()):
-        print(f'gw_run: output directory {run_dir} exists and is not empty', file=sys.stderr)
-        return 2
     try:
         domain_id, lock_fd = acquire_domain_id(args.domain_id)
     except DomainInUse as exc:
         print(f'gw_run: {exc}', file=sys.stderr)
         return 2
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        # a new or empty, writable directory (not a file, not read-only, a name that fits)
+        run_dir = prepare_out_dir(run_dir, 'gw_run')
+    except OutDirError as exc:
+        if lock_fd is not None:
+            os.close(lock_fd)
+        print(f'gw_run: {exc}', file=sys.stderr)
+        return 2
     overrides['run.dir'] = str(run_dir)
     overrides['run.id'] = run_identity()
     overrides['scenario.spacecraft'] = list(sc)
     specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
     # what scripts/bag_recover.sh needs if this process is killed before the end
-    (run_dir / '.run' / 'run.json').write_text(json.dumps({
+    atomic_write_text(run_dir / '.run' / 'run.json', json.dumps({
         'scenario': name, 'seed': args.seed, 'layout': args.layout, 'step_ns': clock.step_ns,
         'n_steps': clock.n_steps, 'spacecraft': list(sc),
         'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
@@ -190,8 +202,20 @@ def main(argv: list[str] | None = None) -> int:
         'metrics': {},
     }
     summary_path = run_dir / 'summary.json'
-    # the run's own record first: an interrupted evaluation loses nothing of the run
-    summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+    # the run's own record first: an interrupted evaluation loses nothing of the run; written
+    # whole or not at all (a full disk leaves no 0-byte summary.json)
+    try:
+        atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
+    except OSError as exc:
+        if lock_fd is not None:
+            os.close(lock_fd)
+        print(f'gw_run: {exc}', file=sys.stderr)
+        for e in outcome.errors:
+            print(f'  - {e}', file=sys.stderr)
+        print(f'gw_run: the shards are in {run_dir / ".shards"} unless the bag was merged '
+              f'({run_dir / "bag"}); scripts/bag_recover.sh {run_dir} rebuilds both once there '
+              'is room', file=sys.stderr)
+        return 1
     if outcome.status == 'ok' and not args.no_report and not recorded:
         print('gw_run: run.record is false: nothing was recorded, so no metrics and no report',
               file=sys.stderr)
@@ -200,19 +224,27 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, _interrupt)
         try:
-            summary['metrics'] = _metrics(run_dir, summary)
+            # tests only: hold the process in this phase, so that a signal surely lands in it
+            hold_s = float(os.environ.get('GW_TEST_HOLD_BEFORE_METRICS_S') or 0)
+            if hold_s > 0:
+                time.sleep(hold_s)
+            summary['metrics'] = _metrics(run_dir, summary, args.quiet)
             if 'links' in summary['metrics']:
                 summary['links'] = summary['metrics'].pop('links')
-            summary_path.write_text(json.dumps(summary, indent=1) + '\n')
-            _report(run_dir)
+            atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
+            _report(run_dir, args.quiet)
         except KeyboardInterrupt:
             summary['metrics'] = {}
             summary['report'] = 'interrupted'
-            summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+            atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
             print(f'gw_run: interrupted while computing the metrics and the report: the run '
                   f'and its bag are complete ({run_dir / "bag"}); scripts/report.sh {run_dir} '
                   'makes the report', file=sys.stderr)
             return 130
+        except OSError as exc:            # summary.json with the metrics, or the report
+            print(f'gw_run: {exc}; the run and its bag are complete ({run_dir / "bag"}): '
+                  f'scripts/report.sh {run_dir} --recompute once that is fixed', file=sys.stderr)
+            return 1
         finally:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -224,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
 
     for w in outcome.warnings:
         print(f'gw_run: warning: {w}', file=sys.stderr)
+    if outcome.status == 'ok' and summary['metrics']:
+        _print_key_results(summary)
     if outcome.status == 'ok':
         print(f'gw_run: done: {sim_s:.1f} s simulated in {outcome.wall_s:.1f} s '
               f'(real-time factor {summary["real_time_factor"]}x, loop '
@@ -237,11 +271,23 @@ def main(argv: list[str] | None = None) -> int:
     return 130 if outcome.status == 'interrupted' else 1
 
 
+def _print_key_results(summary: dict) -> None:
+    """The registered 'key_results' lines of the run (Table 2 rows, NEES, control error,
+    lost messages) on stdout: what a user looks at first."""
+    try:
+        lines = registry.hook('key_results')
+        for line in (lines(summary) if lines is not None else []):
+            print(line)
+        sys.stdout.flush()
+    except Exception as exc:  # noqa: BLE001 -- the run's record is already complete
+        print(f'gw_run: key results not printed: {type(exc).__name__}: {exc}', file=sys.stderr)
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def _report(run_dir: Path) -> None:
+def _report(run_dir: Path, quiet: bool = False) -> None:
     """Figures and report.md from the bag (the registered 'report' hook); a failure is
     printed, it does not fail the run (scripts/report.sh RUN_DIR redoes it)."""
     try:
@@ -249,21 +295,21 @@ def _report(run_dir: Path) -> None:
         if make_report is None:
             print('gw_run: no installed package provides a report', file=sys.stderr)
             return
-        rep = make_report(run_dir)
+        rep = make_report(run_dir, quiet=quiet)
         print(f'gw_run: report {rep}', file=sys.stderr)
     except Exception as exc:  # noqa: BLE001
         print(f'gw_run: report failed: {type(exc).__name__}: {exc} (retry: scripts/report.sh '
               f'{run_dir})', file=sys.stderr)
 
 
-def _metrics(run_dir: Path, summary: dict) -> dict:
+def _metrics(run_dir: Path, summary: dict, quiet: bool = False) -> dict:
     """Metrics computed from the recorded bag (the registered 'metrics' hook); a failure
     there is reported in the summary, it does not fail the run."""
     try:
         run_metrics = registry.hook('metrics')
         if run_metrics is None:
             return {'error': 'no installed package provides the metrics hook'}
-        return run_metrics(run_dir, summary)
+        return run_metrics(run_dir, summary, quiet=quiet)
     except Exception as exc:  # noqa: BLE001
         import traceback
         traceback.print_exc()

@@ -12,15 +12,20 @@
 """
 from __future__ import annotations
 
+import copy
+import json
 import math
+import os
+import signal as os_signal
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import signal, stats
 
 from gw_dynamics.bag.codec import codec_for
-from gw_dynamics.bag.shards import bag_types, read_bag
+from gw_dynamics.bag.shards import BAG_FILE, bag_types, read_bag
 from gw_dynamics.framework.constants import ARM_NAMES
 from gw_dynamics.framework.module import quat
 
@@ -30,14 +35,17 @@ from gw_navigation.navigation_module import command_of, samples_of
 AXES = ('x', 'y', 'z')
 
 
-def load_topics(bag: Path, topics: list[str]) -> dict[str, list]:
-    """topic -> list of decoded records (bag order), for fast-encodable types."""
+def load_topics(bag: Path, topics: list[str], copy: bool = True) -> dict[str, list]:
+    """topic -> list of decoded records (bag order), for fast-encodable types. ``copy``
+    False keeps the codec's read-only views of each message's own bytes (safe to keep: the
+    bytes are the message's, not the file's; a third faster to read a sensor frame)."""
     types = bag_types(bag)
     want = {t for t in topics if t in types}
     codecs = {t: codec_for(types[t]) for t in want}
     out = {t: [] for t in want}
     for topic, _, data in read_bag(bag, want):
-        out[topic].append(codecs[topic].decode(data)[2].copy())
+        rec = codecs[topic].decode(data)[2]
+        out[topic].append(rec.copy() if copy else rec)
     return out
 
 
@@ -72,10 +80,13 @@ class Series:
     estimator: int
 
 
-def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None = None) -> Series | None:
+def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None = None,
+                      data: dict | None = None) -> Series | None:
+    """The series of one spacecraft from its truth, sensor frames and navigation solutions
+    (read from ``bag``, or taken from ``data``: :func:`load_topics` of them, already read)."""
     ns = f'/sc_{sc}'
     topics = [f'{ns}/plant/truth', f'{ns}/sensors/frame', f'{ns}/navigation/solution']
-    d = load_topics(bag, topics)
+    d = load_topics(bag, topics, copy=False) if data is None else data
     if any(len(d.get(t, [])) == 0 for t in topics):
         return None
     n = min(len(d[t]) for t in topics)
@@ -107,7 +118,7 @@ def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray) -> dict:
     """Time-averaged attitude NEES and its 95 % band for the effective sample count (the
     series is autocorrelated: N_eff = N / (2 tau_int), tau_int from its autocorrelation)."""
     e, pp = err[mask], p[mask]
-    ok = np.array([np.all(np.isfinite(x)) and np.linalg.det(x) > 0 for x in pp])
+    ok = np.array([np.all(np.isfinite(x)) and np.linalg.det(x) > 0 for x in pp], dtype=bool)
     e, pp = e[ok], pp[ok]
     if len(e) < 10:
         return {}
@@ -118,6 +129,7 @@ def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray) -> dict:
     cut = np.argmax(ac < 0.05) if np.any(ac < 0.05) else len(ac)
     tau = 0.5 + float(ac[1:cut].sum())
     n_eff = max(1.0, len(nees) / (2.0 * tau))
+    from scipy import stats         # here, not at import: scripts' --help stays instant
     lo = stats.chi2.ppf(0.025, 3 * n_eff) / n_eff
     hi = stats.chi2.ppf(0.975, 3 * n_eff) / n_eff
     m = float(nees.mean())
@@ -131,6 +143,7 @@ BANDS_HZ = ((0.001, 0.01), (0.01, 0.1), (0.1, 1.0))
 def band_rms(x: np.ndarray, fs: float, lo: float, hi: float) -> list[float]:
     """rms of each column of ``x`` within [lo, hi) Hz (integral of its Welch PSD)."""
     nper = min(len(x), 4096)
+    from scipy import signal
     f, p = signal.welch(x, fs=fs, nperseg=nper, axis=0)
     m = (f >= lo) & (f < hi)
     if m.sum() < 2:
@@ -156,6 +169,7 @@ def control_stats(err: np.ndarray, mask: np.ndarray, fs: float = 10.0) -> dict:
 def psd(x: np.ndarray, fs: float, nperseg: int = 4096):
     """(f, ASD) of each column of ``x``: Welch, segments of ``nperseg`` samples (at most
     the series)."""
+    from scipy import signal
     f, p = signal.welch(x, fs=fs, nperseg=min(len(x), nperseg), axis=0)
     return f, np.sqrt(p)
 
@@ -193,13 +207,15 @@ BASELINES = ('mekf', 'st_kf', 'small_angle', 'star_tracker')
 
 
 def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None,
-                      max_steps: int | None = None) -> dict:
+                      max_steps: int | None = None, data: dict | None = None) -> dict:
     """Re-run estimator cores offline on the recorded sensor frames and commands of one
     spacecraft: ``name -> (n, 4) q_est`` (identity rows where not yet valid) and ``name ->
     valid mask``. The estimators are deterministic functions of those inputs, so the one that
-    ran in the loop is reproduced bit for bit (a check of the replay itself)."""
+    ran in the loop is reproduced bit for bit (a check of the replay itself). ``data``: the
+    spacecraft's topics already read (:func:`load_topics`), else they are read from ``bag``."""
     ns = f'/sc_{sc}'
-    d = load_topics(bag, [f'{ns}/sensors/frame', f'{ns}/dfacs/cmd', f'{ns}/navigation/solution'])
+    d = load_topics(bag, [f'{ns}/sensors/frame', f'{ns}/dfacs/cmd', f'{ns}/navigation/solution'],
+                    copy=False) if data is None else data
     frames, cmds, navs = (d.get(f'{ns}/{t}', []) for t in
                           ('sensors/frame', 'dfacs/cmd', 'navigation/solution'))
     n = min(len(frames), len(navs))
@@ -212,21 +228,36 @@ def replay_estimators(bag: Path, sc: str, params: dict, names, eph=None,
         from gw_dynamics.models.orbits.core import ephemeris_for
         eph = ephemeris_for(params, RunInfo(params).clock, 'onboard.orbit')
     isc = 'abc'.index(sc)
-    out = {}
-    for name in names:
-        est = make_estimator(params, dt, name)
-        q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-        ok = np.zeros(n, dtype=bool)
-        log: list[str] = []
-        for k in range(n):
-            cmd = command_of(cmds[k - 1]) if 0 < k <= len(cmds) else None
-            e = est.step(k, samples_of(frames[k]), cmd, eph.pos(isc, k * dt), log,
-                         quat(navs[k]['q_bi_ref']))
+    # the estimators side by side, step by step: the step's inputs (the frame's samples, the
+    # command, the ephemeris position, the reference) made once for all of them, read-only
+    # (an estimator that wrote into them would raise, not change another's inputs), each
+    # estimator its own Samples and Command objects
+    names = list(names)
+    ests = {name: make_estimator(params, dt, name) for name in names}
+    qs = {name: np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)) for name in names}
+    oks = {name: np.zeros(n, dtype=bool) for name in names}
+    log: list[str] = []
+    for k in range(n):
+        cmd = command_of(cmds[k - 1]) if 0 < k <= len(cmds) else None
+        if cmd is not None:
+            _read_only(cmd.__dict__.values())
+        smp = samples_of(frames[k])
+        _read_only((smp.q_bi_st, smp.tm))
+        pos = eph.pos(isc, k * dt)
+        q_ref = quat(navs[k]['q_bi_ref'])
+        _read_only((pos, q_ref))
+        for name, est in ests.items():
+            e = est.step(k, copy.copy(smp), copy.copy(cmd), pos, log, q_ref)
             log.clear()
             if e is not None:
-                q[k], ok[k] = e.q, True
-        out[name] = (q, ok)
-    return out
+                qs[name][k], oks[name][k] = e.q, True
+    return {name: (qs[name], oks[name]) for name in names}
+
+
+def _read_only(arrays) -> None:
+    for a in arrays:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
 
 
 def baseline_metrics(s: Series, replays: dict, settle_s: float) -> dict:
@@ -309,7 +340,7 @@ def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float 
     for sc in spacecraft:
         ns = f'/sc_{sc}'
         topics += [f'{ns}/navigation/acquisition', f'{ns}/sensors/frame', f'{ns}/link/beams_in']
-    d = load_topics(bag, topics)
+    d = load_topics(bag, topics, copy=False)
     ends = {}
     last_step = 0
     for sc in spacecraft:
@@ -361,6 +392,268 @@ def link_metrics(bag: Path, spacecraft: list[str], step_s: float, tail_s: float 
     return {'end_s': round(last_step * step_s, 3), 'arms': out}
 
 
+# ----------------------------------------------------------------------------- progress
+class Progress:
+    """One line per phase of the evaluation on stderr, ``[label elapsed s] what``; nothing
+    when ``quiet``. ``t0`` (time.monotonic()) lets worker processes count from the caller's
+    start."""
+
+    def __init__(self, label: str, quiet: bool = False, t0: float | None = None, stream=None):
+        self.label, self.quiet = label, bool(quiet)
+        self.t0 = time.monotonic() if t0 is None else t0
+        self.stream = stream
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self.t0
+
+    def __call__(self, what: str) -> None:
+        if not self.quiet:
+            print(f'[{self.label} {self.elapsed():6.1f} s] {what}', file=self.stream or sys.stderr,
+                  flush=True)
+
+
+# ----------------------------------------------------------------------------- workers
+def usable_cpus() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+class TaskError(RuntimeError):
+    pass
+
+
+WORKER_CODE = 'from gw_navigation.evaluation.analysis import worker_main; worker_main()'
+
+
+def worker_main() -> None:
+    """A worker process of :func:`run_tasks`: ``(fn, args, kwargs)`` pickled on stdin, its
+    ``(True, result)`` or ``(False, error text)`` pickled to the file descriptor argv[1]."""
+    import pickle
+    import traceback
+    fd = int(sys.argv[1])
+    try:
+        fn, args, kwargs = pickle.load(sys.stdin.buffer)
+        reply = (True, fn(*args, **kwargs))
+    except KeyboardInterrupt:
+        os._exit(130)
+    except BaseException as exc:  # noqa: BLE001 - handed to the caller, who raises it
+        traceback.print_exc()                   # the whole story on stderr, the gist returned
+        reply = (False, f'{type(exc).__name__}: {exc}')
+    with os.fdopen(fd, 'wb') as f:
+        pickle.dump(reply, f, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+class _Worker:
+    """One task in a fresh interpreter (``python -c WORKER_CODE``): no state shared with
+    the caller, whatever its main module; the result comes back on a pipe of its own."""
+
+    def __init__(self, key, fn, args, kwargs):
+        import pickle
+        import subprocess
+        self.key = key
+        r, w = os.pipe()
+        try:
+            self.proc = subprocess.Popen([sys.executable, '-c', WORKER_CODE, str(w)],
+                                         stdin=subprocess.PIPE, pass_fds=(w,))
+        except BaseException:
+            os.close(r)
+            raise
+        finally:
+            os.close(w)
+        self.result = os.fdopen(r, 'rb')
+        try:
+            self.proc.stdin.write(pickle.dumps((fn, args, kwargs), protocol=pickle.HIGHEST_PROTOCOL))
+            self.proc.stdin.close()
+        except BrokenPipeError:
+            pass
+
+    def fileno(self) -> int:
+        return self.result.fileno()
+
+    def collect(self):
+        import pickle
+        data = self.result.read()
+        self.result.close()
+        code = self.proc.wait()
+        if not data and code in (130, -os_signal.SIGINT):      # Ctrl-C reached the worker too
+            raise KeyboardInterrupt(f'{self.key}: interrupted')
+        if not data:
+            raise TaskError(f'{self.key}: its worker process ended without a result '
+                            f'(exit status {code})')
+        ok, val = pickle.loads(data)
+        if not ok:
+            raise TaskError(f'{self.key}: {val}')
+        return val
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except Exception:  # noqa: BLE001
+                self.proc.kill()
+                self.proc.wait()
+        if not self.result.closed:
+            self.result.close()
+
+
+def run_tasks(tasks: list[tuple[str, object, tuple, dict]], workers: int | None = None,
+              on_done=None) -> dict:
+    """Run independent ``(key, fn, args, kwargs)`` tasks, at most ``workers`` at a time
+    (default: the usable CPUs), each in a worker process of its own (a fresh interpreter:
+    ``fn`` is a module-level function, its arguments and result picklable) -> key ->
+    result, in the order of ``tasks``. One worker, or one task, runs them here, in order.
+    The first failure raises TaskError naming the task (the other processes are ended), and
+    an interruption ends them too: no process is left running. ``on_done(key, result)`` is
+    called as each one ends."""
+    workers = usable_cpus() if workers is None else max(1, int(workers))
+    results: dict = {}
+    if workers == 1 or len(tasks) <= 1:
+        for key, fn, args, kwargs in tasks:
+            results[key] = fn(*args, **kwargs)
+            if on_done:
+                on_done(key, results[key])
+        return {k: results[k] for k, *_ in tasks}
+    from multiprocessing.connection import wait
+    pending = list(tasks)
+    running: list[_Worker] = []
+    try:
+        while pending or running:
+            while pending and len(running) < workers:
+                running.append(_Worker(*pending.pop(0)))
+            for w in wait(running):
+                running.remove(w)
+                results[w.key] = w.collect()
+                if on_done:
+                    on_done(w.key, results[w.key])
+    finally:
+        for w in running:
+            w.stop()
+    return {k: results[k] for k, *_ in tasks}
+
+
+# ----------------------------------------------------------------------------- series cache
+def bag_key(bag: Path) -> dict:
+    """What identifies a bag's content for the series cache: its file's path, size and
+    modification time (a rewritten or recovered bag is another key)."""
+    bag = Path(bag)
+    f = bag / BAG_FILE if bag.is_dir() else bag
+    try:
+        st = f.stat()
+        return {'bag': str(f.resolve()), 'size': int(st.st_size), 'mtime_ns': int(st.st_mtime_ns)}
+    except OSError:
+        return {'bag': str(f), 'size': -1, 'mtime_ns': -1}
+
+
+def series_cache_path(run_dir: Path, sc: str) -> Path:
+    return Path(run_dir) / '.run' / 'evaluation' / f'series_{sc}.npz'
+
+
+SERIES_FIELDS = ('t_s', 'q_true', 'q_meas', 'st_valid', 'q_est', 'est_valid', 'q_ref', 'p_att',
+                 'alpha_true', 'alpha_ref')
+
+
+def save_series_cache(run_dir: Path, sc: str, s: Series, bag: Path, max_steps: int | None,
+                      paa: tuple | None = None) -> None:
+    """The series the metrics read from the bag, for the report (RUN/.run/evaluation/):
+    keyed by :func:`bag_key` and ``max_steps``, so that a report reads the bag only if it
+    changed. A failure to write it costs the report a read, nothing else."""
+    path = series_cache_path(run_dir, sc)
+    arrays = {k: getattr(s, k) for k in SERIES_FIELDS}
+    arrays['estimator'] = np.array(s.estimator)
+    if paa is not None:
+        arrays['paa_t_s'], arrays['paa_inplane_rad'], arrays['paa_outplane_rad'] = paa
+    arrays['key'] = np.array(json.dumps(dict(bag_key(bag), max_steps=max_steps)))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.stem + '.tmp.npz')
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
+def load_series_cache(run_dir: Path, sc: str, bag: Path, min_steps: int = 0):
+    """(Series, PAA (t, in-plane, out-of-plane) or None) cached by the metrics of the same
+    bag, if there is one that holds the whole bag (made without ``max_steps``, or with at
+    least ``min_steps`` steps); else None."""
+    path = series_cache_path(run_dir, sc)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path) as z:
+            key = json.loads(str(z['key']))
+            want = bag_key(bag)
+            if any(key.get(k) != v for k, v in want.items()):
+                return None
+            n = len(z['t_s'])
+            if key.get('max_steps') is not None and n < min_steps:
+                return None
+            s = Series(**{k: z[k] for k in SERIES_FIELDS}, estimator=int(z['estimator']))
+            paa = (z['paa_t_s'], z['paa_inplane_rad'], z['paa_outplane_rad']) \
+                if 'paa_t_s' in z.files else None
+        return s, paa
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def spacecraft_topics(sc: str) -> list[str]:
+    """The per-step topics of a spacecraft the metrics and the report read."""
+    return [f'/sc_{sc}/{t}' for t in ('plant/truth', 'sensors/frame', 'navigation/solution',
+                                      'dfacs/cmd')]
+
+
+def paa_of(records: list) -> tuple:
+    """(t index steps, in-plane (n, 2), out-of-plane (n, 2)) of NavSolution records."""
+    return (np.array([int(r['step']) for r in records], dtype=float),
+            np.array([r['paa_inplane_rad'] for r in records], dtype=float).reshape(-1, 2),
+            np.array([r['paa_outplane_rad'] for r in records], dtype=float).reshape(-1, 2))
+
+
+def spacecraft_task(run_dir: str, bag: str, sc: str, step_s: float, settle: float,
+                    c_settle: float, files: list[str], baselines: bool,
+                    max_steps: int | None, quiet: bool, t0: float) -> dict | None:
+    """Everything the metrics compute for one spacecraft, from one read of its topics:
+    its series and statistics, the baselines replayed on its recorded inputs (saved to
+    RUN/estimators_<sc>.npz for the report) and the series cache for the report. Runs in
+    a worker process or in the caller's (see :func:`run_metrics`)."""
+    prog = Progress('metrics', quiet, t0)
+    bag, run_dir = Path(bag), Path(run_dir)
+    prog(f'SC {sc.upper()}: reading its topics from the bag')
+    d = load_topics(bag, spacecraft_topics(sc))
+    s = spacecraft_series(bag, sc, step_s, max_steps, data=d)
+    if s is None:
+        prog(f'SC {sc.upper()}: not in the bag')
+        return None
+    m = spacecraft_metrics(s, settle, c_settle)
+    m['estimator_name'] = ESTIMATOR_NAMES.get(s.estimator, str(s.estimator))
+    nv = d.get(f'/sc_{sc}/navigation/solution', [])[:len(s.t_s)]
+    steps, inp, out = paa_of(nv)
+    save_series_cache(run_dir, sc, s, bag, max_steps, (steps * step_s, inp, out))
+    files = [Path(f) for f in files]
+    if baselines and files:
+        from gw_dynamics.framework.params import load_node_params
+        p = load_node_params(files, f'/sc_{sc}/navigation', {})
+        names = [b for b in BASELINES if b != m['estimator_name']]
+        prog(f'SC {sc.upper()}: replaying the baselines {", ".join(names)} on its recorded inputs')
+        reps = replay_estimators(bag, sc, p, names, None, max_steps, data=d)
+        m['baselines'] = baseline_metrics(s, reps, settle)
+        np.savez_compressed(run_dir / f'estimators_{sc}.npz',
+                            **{f'{k}_q': v[0] for k, v in reps.items()},
+                            **{f'{k}_valid': v[1] for k, v in reps.items()})
+    return m
+
+
+def loop_task(files: list[str], est: str, spacecraft: list[str], c_settle: float, out_npz: str,
+              quiet: bool, t0: float) -> dict:
+    prog = Progress('metrics', quiet, t0)
+    prog(f'companion loop {est} (all spacecraft): running the closed loop again with {est} '
+         'feeding DFACS')
+    return companion_loop([Path(f) for f in files], est, spacecraft, c_settle, Path(out_npz))
+
+
 def settle_times(launcher_params: dict, sim_s: float) -> tuple[float, float]:
     """(estimator, control) settling times of a run of ``sim_s`` seconds, from the launcher's
     parameters: ``scenario.metrics.settle_s`` (default min(100 s, 10 % of the run)) and
@@ -372,8 +665,21 @@ def settle_times(launcher_params: dict, sim_s: float) -> tuple[float, float]:
     return settle, min(c_settle, 0.5 * sim_s)
 
 
+def topic_counts(bag: Path) -> dict[str, int] | None:
+    """topic -> message count from a bag directory's metadata.yaml (None without one)."""
+    import yaml
+    meta = Path(bag) / 'metadata.yaml'
+    try:
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        return {t['topic_metadata']['name']: int(t['message_count'])
+                for t in info['topics_with_message_count']}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, yaml.YAMLError):
+        return None
+
+
 def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loops: bool = True,
-                max_steps: int | None = None, bag: Path | None = None) -> dict:
+                max_steps: int | None = None, bag: Path | None = None, quiet: bool = False,
+                workers: int | None = None) -> dict:
     """Metrics of a finished run (called by gw_run at the end, from the bag): per spacecraft
     the running estimator's e_m / e_e / ERR, NEES and control error, every other estimator
     replayed offline on the same recorded inputs (``baselines``; default: the scenario's
@@ -387,8 +693,16 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loo
 
     ``loops`` False skips the companion loops; ``max_steps`` limits the statistics to the
     first steps and ``bag`` reads another bag than RUN_DIR/bag (replay compares a replay
-    with the part of the original run it replayed)."""
+    with the part of the original run it replayed).
+
+    The work is independent per spacecraft (one read of its topics, its statistics, its
+    baselines replayed) and per companion loop: it runs in up to ``workers`` processes
+    (default: the usable CPUs; 1: all here, in order), the longest (the companion loops)
+    first; the numbers do not depend on it. Progress goes to stderr, a line per phase with
+    the seconds since the start, unless ``quiet``. The series read go to
+    RUN/.run/evaluation/ for the report (:func:`load_series_cache`)."""
     from gw_dynamics.framework.params import get_bool, get_str_list, load_node_params
+    prog = Progress('metrics', quiet)
     bag = Path(bag) if bag is not None else Path(run_dir) / 'bag'
     step_s = summary['step_ns'] / 1e9
     files = [Path(f) for f in summary.get('param_files', []) if Path(f).is_file()]
@@ -396,33 +710,44 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loo
     settle, c_settle = settle_times(lp, float(summary['sim_s']))
     if baselines is None:
         baselines = get_bool(lp, 'scenario.metrics.baselines', True)
+    scs = list(summary.get('spacecraft', []))
+    compare = get_str_list(lp, 'scenario.compare_loops', []) if files and loops else []
+    if workers is None and not compare and not (baselines and files) and \
+            int(summary.get('n_steps') or 0) < 20000:
+        workers = 1         # reading a short bag only: a worker's start-up would cost more
+    prog(f'metrics of {bag}: {len(scs)} spacecraft'
+         + (', baselines replayed' if baselines and files else '')
+         + (f', companion loop(s) {", ".join(compare)}' if compare else '')
+         + f'; up to {workers or usable_cpus()} processes')
+    tasks = [(f'loop {est}', loop_task,
+              ([str(f) for f in files], est, scs, c_settle, str(Path(run_dir) / f'loop_{est}.npz'),
+               quiet, prog.t0), {}) for est in compare]
+    tasks += [(f'sc {sc}', spacecraft_task,
+               (str(run_dir), str(bag), sc, step_s, settle, c_settle, [str(f) for f in files],
+                bool(baselines), max_steps, quiet, prog.t0), {}) for sc in scs]
+
+    def done(key, res):
+        if key.startswith('loop'):
+            prog(f'companion {key}: done (its kernel ran {res.get("wall_s")} s)')
+        else:
+            prog(f'SC {key[3:].upper()}: done' if res is not None else f'SC {key[3:].upper()}: no data')
+    res = run_tasks(tasks, workers, done)
     out = {'settle_s': settle, 'control_settle_s': c_settle, 'spacecraft': {}}
-    eph = None
-    for sc in summary.get('spacecraft', []):
-        s = spacecraft_series(bag, sc, step_s, max_steps)
-        if s is None:
-            continue
-        m = spacecraft_metrics(s, settle, c_settle)
-        m['estimator_name'] = ESTIMATOR_NAMES.get(s.estimator, str(s.estimator))
-        if baselines and files:
-            p = load_node_params(files, f'/sc_{sc}/navigation', {})
-            if eph is None:
-                from gw_dynamics.framework.module import RunInfo
-                from gw_dynamics.models.orbits.core import ephemeris_for
-                eph = ephemeris_for(p, RunInfo(p).clock, 'onboard.orbit')
-            names = [b for b in BASELINES if b != m['estimator_name']]
-            reps = replay_estimators(bag, sc, p, names, eph, max_steps)
-            m['baselines'] = baseline_metrics(s, reps, settle)
-            np.savez_compressed(Path(run_dir) / f'estimators_{sc}.npz',
-                                **{f'{k}_q': v[0] for k, v in reps.items()},
-                                **{f'{k}_valid': v[1] for k, v in reps.items()})
-        out['spacecraft'][sc] = m
-    if any(len(v) for v in load_topics(bag, [f'/sc_{sc}/navigation/acquisition'
-                                             for sc in summary.get('spacecraft', [])]).values()):
-        out['links'] = link_metrics(bag, summary.get('spacecraft', []), step_s)
-    for est in get_str_list(lp, 'scenario.compare_loops', []) if files and loops else []:
-        out.setdefault('loops', {})[est] = companion_loop(
-            files, est, summary.get('spacecraft', []), c_settle, Path(run_dir) / f'loop_{est}.npz')
+    for sc in scs:
+        if res[f'sc {sc}'] is not None:
+            out['spacecraft'][sc] = res[f'sc {sc}']
+    counts = topic_counts(bag) if Path(bag).is_dir() else None
+    acq = [f'/sc_{sc}/navigation/acquisition' for sc in scs]
+    if counts is not None:
+        has_acq = any(counts.get(t, 0) > 0 for t in acq)
+    else:
+        has_acq = any(len(v) for v in load_topics(bag, acq, copy=False).values())
+    if has_acq:
+        prog('laser link acquisition: reading the events, frames and arriving beams')
+        out['links'] = link_metrics(bag, scs, step_s)
+    for est in compare:
+        out.setdefault('loops', {})[est] = res[f'loop {est}']
+    prog('metrics done')
     return out
 
 
