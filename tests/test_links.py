@@ -6,7 +6,7 @@ import pytest
 
 from gwtest import assert_always, assert_no_reorder_no_drop, wait_for
 
-# the sequence A-B, B-C, C-A completes in ~2100 s with the default cone (10 urad); 2400 s
+# the sequence A-B, B-C, C-A completes in ~2100 s with the default cone (10 µrad); 2400 s
 # leaves every arm established for a while, so "held" means something
 DURATION = 2400.0
 STATE_TRACKING = 7
@@ -51,8 +51,8 @@ def test_all_three_arms_acquired_in_sequence_and_held(acq):
                 seq = ['PRE_POINTING', 'STARING', 'CCD_ALIGN', 'FINE', 'TRACKING']
             times = [st[s] for s in seq]
             assert times == sorted(times), (name, e['spacecraft'], st)
-            # fine pointing: the QPD sees the beam to ~0.1 urad, the partner's beam arrives
-            # within a fraction of the 2 urad divergence
+            # fine pointing: the QPD sees the beam to ~0.1 µrad, the partner's beam arrives
+            # within a fraction of the 2 µrad divergence
             assert e['qpd_detected_fraction'] == 1.0
             assert e['qpd_residual_rad'] < 3e-7, e
             assert e['arriving_offset_rad'] < 1e-6, e

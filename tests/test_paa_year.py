@@ -52,7 +52,7 @@ def test_csv_header_rows_and_values(out):
         assert 9.9 < lt < 10.1
         assert 2.95e9 < arm < 3.05e9
         assert lt * 299_792_458.0 == pytest.approx(arm, rel=2e-3)
-        assert 1e-7 < paa < 1e-5                     # of order urad
+        assert 1e-7 < paa < 1e-5                     # of order µrad
         assert abs(ip) < 1e-5 and abs(op) < 1e-5
         # components recombine: cos PAA = cos ip cos op
         assert math.sin(paa) ** 2 == pytest.approx(

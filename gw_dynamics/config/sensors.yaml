@@ -3,7 +3,7 @@
     sensors:
       star_tracker:
         mean_abs_error_rad: 5.0e-6     # per-axis mean |error| of reference paper Table 2 (e_m);
-                                       # sigma = 5.0e-6 * sqrt(pi/2) = 6.27 urad (Table 1: 15 urad ~ 2.4 sigma)
+                                       # sigma = 5.0e-6 * sqrt(pi/2) = 6.27 µrad (Table 1: 15 µrad ~ 2.4 sigma)
         fov_deg: [17.5, 13.5]          # Table 1
         boresight_b: [0.0, 0.0, 1.0]   # on the anti-Sun face: z_b (eq 12 orientation) points ~150 deg from the Sun
         sun_exclusion_deg: 30.0        # typical star tracker Sun exclusion half angle
@@ -23,6 +23,6 @@
         noise_rad: 5.0e-7              # 1-sigma per axis per sample
         threshold_w: 1.0e-12
       qpd:
-        fov_half_rad: 5.0e-5           # QPD/DWS linear range, +-50 urad of sky (assumed)
+        fov_half_rad: 5.0e-5           # QPD/DWS linear range, +-50 µrad of sky (assumed)
         noise_rad: 1.0e-8              # DWS, 10 nrad per sample
         threshold_w: 1.0e-11

@@ -66,6 +66,6 @@
       laser_power_w: 2.0           # emitted power (LISA/Taiji class 1-2 W)
       wavelength_m: 1.064e-6       # Nd:YAG
       telescope_diameter_m: 0.4    # Taiji telescope aperture (0.4 m class)
-      beam_waist_m: 0.17           # waist at the telescope: divergence lambda/(pi w0) = 2.0 urad,
-                                   # the reference paper's "about 2 urad"
-      paam_range_rad: 5.0e-5       # PAAM angle range (PAA is a few urad); assumed
+      beam_waist_m: 0.17           # waist at the telescope: divergence lambda/(pi w0) = 2.0 µrad,
+                                   # the reference paper's "about 2 µrad"
+      paam_range_rad: 5.0e-5       # PAAM angle range (PAA is a few µrad); assumed

@@ -232,7 +232,7 @@ def lp():
 
 def test_divergence_is_the_gaussian_beam_formula(lp):
     """theta = lambda / (pi w0) (1/e^2 intensity half-angle of a Gaussian beam), with the
-    configured 1.064 um and w0 = 0.17 m: 1.99 urad, the paper's "about 2 urad". The waist fits
+    configured 1.064 um and w0 = 0.17 m: 1.99 µrad, the paper's "about 2 µrad". The waist fits
     the 0.4 m telescope: w0 / (D/2) = 0.85, close to the 0.89 that maximises the far-field
     on-axis intensity of a truncated Gaussian (Degnan & Klein 1974)."""
     pay = P0['payload']
@@ -345,8 +345,8 @@ def test_link_delay_emission_time_from_the_ephemeris(eph, lp):
 # ================================================================== LinkModule
 N_STEPS = 300                  # 30 s: receiver steps with t_e > 0 from k = 101 on
 DT = 0.1
-D0, D1 = 1.0e-6, 2.0e-8        # pointing error of every bench: D0 + D1 * step [rad]: 1-7 urad,
-                               # inside 5 theta_d = 10 urad and away from 0 (where acos is coarse)
+D0, D1 = 1.0e-6, 2.0e-8        # pointing error of every bench: D0 + D1 * step [rad]: 1-7 µrad,
+                               # inside 5 theta_d = 10 µrad and away from 0 (where acos is coarse)
 LASER_WINDOW = (120, 180)      # A1 (A -> B) emits only in these steps
 
 
@@ -447,8 +447,8 @@ def test_link_module_carries_the_pointing_error_at_emission_time(link_run, eph):
     direction interpolated between the two emitted steps bracketing t_e (before t = 0: step 0),
     evaluated with the link's first-order emission aberration, it agrees to
     5e-10 + 6e-16 / offset: the code's acos of a rounded dot product (~5 ulp of 1.1e-16)
-    resolves 6e-16 / offset rad (5e-10 at 1 urad; before t_e = 0 the held step-0 direction
-    misses the turning ray by only ~0.2 urad, hence the offset-dependent term). That pins t_e
+    resolves 6e-16 / offset rad (5e-10 at 1 µrad; before t_e = 0 the held step-0 direction
+    misses the turning ray by only ~0.2 µrad, hence the offset-dependent term). That pins t_e
     to ~0.05 step: the 0.18 step between the ephemeris and a fixed 10 s delay is 3.6e-9."""
     _, k_emit, beams, _ = link_run
     pairs = {(r, i): (G.remote_of(r, i), G.bench_towards(G.remote_of(r, i), r))

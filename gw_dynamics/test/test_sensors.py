@@ -175,7 +175,7 @@ def test_star_tracker_measurement_is_truth_times_noise_quaternion(st_params):
 
 
 def test_star_tracker_mean_abs_error_matches_table_2(st_errors, st_params):
-    """Reference paper Table 2: e_m = 4.99 / 5.02 / 5.01 urad per axis. For Gaussian noise
+    """Reference paper Table 2: e_m = 4.99 / 5.02 / 5.01 µrad per axis. For Gaussian noise
     mean|x| = sigma sqrt(2/pi) and std(|x|) = sigma sqrt(1 - 2/pi), so the estimate over N
     samples has a relative standard error sqrt(pi/2 - 1)/sqrt(N) = 0.42 % for N = 32768; we
     allow 4 standard errors (1.7 %), which also contains the paper's three values."""
@@ -188,8 +188,8 @@ def test_star_tracker_mean_abs_error_matches_table_2(st_errors, st_params):
 
 
 def test_star_tracker_sigma_and_unbiased(st_errors, st_params):
-    """Per-axis std = the reported sigma_rad = e_m sqrt(pi/2) = 6.2666 urad (the "1-sigma" of
-    Table 1's 15 urad is then ~2.4 sigma). Sample std has relative standard error
+    """Per-axis std = the reported sigma_rad = e_m sqrt(pi/2) = 6.2666 µrad (the "1-sigma" of
+    Table 1's 15 µrad is then ~2.4 sigma). Sample std has relative standard error
     1/sqrt(2N) = 0.39 %: 4 of them = 1.6 %. Means: |mean| < 4 sigma/sqrt(N). Axes are
     independent: |corr| < 4/sqrt(N)."""
     errs, _ = st_errors
@@ -552,7 +552,7 @@ def test_ccd_is_wide_and_coarse_qpd_narrow_and_fine(aoa_params):
     ccd, qpd = aoa_params['ccd'], aoa_params['qpd']
     assert ccd.fov_half_rad >= 10 * qpd.fov_half_rad
     assert ccd.noise_rad >= 10 * qpd.noise_rad
-    # the QPD resolves far below the 2 urad beam divergence; the CCD below its own FOV
+    # the QPD resolves far below the 2 µrad beam divergence; the CCD below its own FOV
     assert qpd.noise_rad < 0.1 * 2e-6 and ccd.noise_rad < 0.01 * ccd.fov_half_rad
     rng = np.random.default_rng(34)
     q = random_quaternion(rng)
@@ -653,7 +653,7 @@ def scene():
                      [-3e-9, 4e-9, 1e-9, 0.0, 5e-8, -1e-7]])
     lam_eta = (1.5e-5, -2.0e-5)
     kf = beam_from(*lam_eta, q, 1, alpha)
-    # the link's nominal intensity: 2 P / (pi (theta L)^2), P = 2 W, theta 2 urad, L 3e9 m
+    # the link's nominal intensity: 2 P / (pi (theta L)^2), P = 2 W, theta 2 µrad, L 3e9 m
     inten = 2 * 2.0 / (math.pi * (2e-6 * 3e9) ** 2)
     return dict(q=q, r_i=r_i, alpha=alpha, pose=pose, lam_eta=lam_eta,
                 beams=[(True, kf, inten), (False, np.zeros(3), 0.0)])

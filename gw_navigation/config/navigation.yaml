@@ -38,9 +38,9 @@
         dwell_divergences: 1.0     # the spiral advances one divergence every dwell_s ...
         dwell_s: 10.0              # ... so a point of the cone stays lit for ~2 x 10 s, the round trip
         max_turn_radps: 0.02       # the spiral turns about its centre at most this fast (speed / r would
-                                   # be 0.2 rad/s at 1 urad): the SC follows it within its pointing
+                                   # be 0.2 rad/s at 1 µrad): the SC follows it within its pointing
                                    # loops' bandwidth and the other bench's link holds; 0.02 = the
-                                   # outer turn's rate, a constant-rate spiral over the 10 urad cone
+                                   # outer turn's rate, a constant-rate spiral over the 10 µrad cone
         ground_nav_position_m: 3000.0     # 1-sigma orbit determination error of the remote (ground)
         ground_nav_attitude_rad: 1.0e-6   # 1-sigma pointing knowledge error at pre-pointing
         settle_rad: 2.0e-6         # pre-pointing done when the attitude error stays below this ...

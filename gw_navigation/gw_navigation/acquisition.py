@@ -223,7 +223,7 @@ class LinkEnd:
         # when it has not seen the beam in this state yet
         t_lost = t - max(self.t_state, self.t_qpd if self.t_qpd is not None else -math.inf)
         if ccd_offset is not None:
-            # what the CCD sees, averaged over ~2 s (its noise: ~0.5 urad a sample)
+            # what the CCD sees, averaged over ~2 s (its noise: ~0.5 µrad a sample)
             if self.seen is None or self.t_seen is None or t - self.t_seen > 30.0:
                 self.seen = np.array(ccd_offset, dtype=float)
             else:
@@ -244,7 +244,7 @@ class LinkEnd:
             if ccd[0]:
                 self._go(t, CCD_ALIGN, 'CCD sees the receiver\'s beam')
             elif dt_state > p.scan_duration(self.cone) + 40.0:
-                self._fail(t, f'spiral of {self.cone * 1e6:.1f} urad finished without an answer')
+                self._fail(t, f'spiral of {self.cone * 1e6:.1f} µrad finished without an answer')
         elif s == STARING:
             if ccd[0]:
                 self._go(t, CCD_ALIGN, 'CCD sees the transmitter\'s beam')
@@ -280,7 +280,7 @@ class LinkEnd:
             if self.attempt < p.max_attempts and dt_state > 20.0:
                 self.attempt += 1
                 self.cone *= p.cone_growth
-                self._go(t, PRE_POINTING, f'retry {self.attempt} (cone {self.cone * 1e6:.1f} urad)')
+                self._go(t, PRE_POINTING, f'retry {self.attempt} (cone {self.cone * 1e6:.1f} µrad)')
 
     def _fail(self, t: float, why: str) -> None:
         self._go(t, FAILED, why + (f'; retry {self.attempt + 1} of {self.p.max_attempts} follows'

@@ -43,7 +43,7 @@ Frames: heliocentric directions and the spacecraft's rest frame
 The orbits and light times live in the heliocentric frame (``gw_dynamics.models.orbits.core``; light on
 straight lines at c). Read literally in that frame (``frame='inertial'``) the directions
 above give ``n_ls - n_lr ~ 2 v_j,perp / c``, with ``v_j`` the remote's *heliocentric*
-velocity (~30 km/s): a PAA of up to ~200 urad that swings over ~397 urad peak to peak
+velocity (~30 km/s): a PAA of up to ~200 µrad that swings over ~397 µrad peak to peak
 in-plane over the year, set by the orbital velocity and not by the relative motion.
 
 What the bench sees and the PAAM must correct is the angle in the spacecraft's own rest
@@ -54,9 +54,9 @@ Both photon directions are aberrated by the spacecraft velocity ``v_i``, to firs
 ``v_i`` (``n_lr' = n_lr + v_i,perp / c``) while the rest-frame emission direction of the
 outgoing one shifts *away* from it (``n_ls' = n_ls - v_i,perp / c``). The first-order terms do
 **not** cancel in the PAA, they add: ``n_ls' - n_lr' ~ 2 (v_j - v_i)_perp / c``, the
-relative velocity. So the aberration changes the PAA by ~2 v_i,perp / c, up to ~200 urad,
-i.e. by about 100 times the PAA itself (in-plane: the ~397 urad p-p annual swing becomes
-~30-40 nrad p-p around ~2.0 urad; out-of-plane: 3.6-3.9 urad p-p becomes 6.91 urad p-p;
+relative velocity. So the aberration changes the PAA by ~2 v_i,perp / c, up to ~200 µrad,
+i.e. by about 100 times the PAA itself (in-plane: the ~397 µrad p-p annual swing becomes
+~30-40 nrad p-p around ~2.0 µrad; out-of-plane: 3.6-3.9 µrad p-p becomes 6.91 µrad p-p;
 the heliocentric values also depend on the choice of inertial frame, e.g. heliocentric vs
 barycentric, the rest-frame values do not). Terms of second order in v/c (exact Lorentz
 aberration vs the first-order formula of ``gw_dynamics.models.link.core``, measured over one year):
@@ -68,8 +68,8 @@ frame over 10 s.
 
 This module implements both; ``frame='sc'`` (the default, used by ``paa_year``) is the
 rest-frame PAA with the *exact* special-relativistic aberration (:func:`aberrate`), the one
-whose numbers match the paper's Fig. 5 (in-plane ~1.99 urad = Omega L / c in magnitude,
-out-of-plane 6.90 urad p-p = 2 sqrt(3) Omega L / c, Omega = 2 pi / yr; the in-plane part is
+whose numbers match the paper's Fig. 5 (in-plane ~1.99 µrad = Omega L / c in magnitude,
+out-of-plane 6.90 µrad p-p = 2 sqrt(3) Omega L / c, Omega = 2 pi / yr; the in-plane part is
 the rotation of the triangle about its normal at Omega / 2 in inertial space, the
 out-of-plane part the in-plane component sqrt(3)/2 Omega of that rotation). The plane S is
 built in the same frame as the PAA (the aberrated incident directions for ``'sc'``).

@@ -73,7 +73,7 @@ def test_pitch_and_speed_are_derived_from_the_beam_divergence():
         assert a.pitch_rad == pytest.approx(acq['pitch_divergences'] * theta, rel=1e-14)
         assert a.speed_radps == pytest.approx(acq['dwell_divergences'] * theta / acq['dwell_s'],
                                               rel=1e-14)
-    # the nominal numbers: theta = 1.064 um / (pi 0.17 m) = 1.992 urad, ~ the paper's 2 urad
+    # the nominal numbers: theta = 1.064 um / (pi 0.17 m) = 1.992 µrad, ~ the paper's 2 µrad
     a = A.AcqParams.from_params(params())
     assert a.pitch_rad == pytest.approx(1.9922e-6, rel=1e-4)
 
@@ -142,7 +142,7 @@ def test_adjacent_turns_of_the_scan_are_one_pitch_apart(ap):
 
 
 def test_spiral_covers_the_whole_cone_without_gaps_larger_than_the_divergence(p, ap):
-    """Every point of the uncertainty cone (0.1 urad grid, 31 000 points) lies within one
+    """Every point of the uncertainty cone (0.1 µrad grid, 31 000 points) lies within one
     divergence half-angle of a position the transmitter is commanded to (one per 0.1 s
     navigation step), for the first cone and for the wider cone of a retry. In the interior
     the worst point is midway between two turns (pitch / 2); the worst of all is at the
@@ -400,7 +400,7 @@ def test_a_scan_that_never_finds_the_beam_fails_and_retries_wider_then_gives_up(
         assert d.scan_radius(t_scan, t_fail) == pytest.approx(cone, rel=1e-12)
         assert d.lasers(t_scan, t_fail) == {True}
         why = d.end.reason
-        assert 'spiral' in why and f'{cone * 1e6:.1f} urad' in why
+        assert 'spiral' in why and f'{cone * 1e6:.1f} µrad' in why
         if attempt < ap.max_attempts:
             assert f'retry {attempt + 1} of {ap.max_attempts} follows' in why
             d.run(25.0, until=A.PRE_POINTING)

@@ -414,7 +414,7 @@ def test_paam_command_turns_the_beam_onto_the_point_ahead_direction(eph, guid, s
             assert angle(emitted, d['ls']) < 2e-11, angle(emitted, d['ls'])
             total = angle(d['lr'], d['ls'])
             assert ref['paa'][b - 1][0] == pytest.approx(total, abs=2e-12)
-            assert 1e-6 < total < 1e-5                    # ~2.6 urad (Fig. 5 scale)
+            assert 1e-6 < total < 1e-5                    # ~2.6 µrad (Fig. 5 scale)
             # without it the beam would miss by the PAA, > the divergence half-angle
             assert angle(r_ib @ r_bt(b, ref['alpha'] if b == 2 else 0.0) @ X, d['ls']) > 1e-6
 

@@ -259,8 +259,8 @@ def test_link_ends_over_a_year(year):
         assert {ba, bb} == {1, 2}
         assert np.max(np.abs(PAA.inplane_outward(ba, ia) + PAA.inplane_outward(bb, ib))) < 1e-12
         assert np.max(np.abs(sc.outplane_rad[ra] + sc.outplane_rad[rb])) < 1e-12, name
-        # heliocentric frame: in-plane nearly opposite (to the ~2-4 urad rest-frame part) but
-        # ~200 urad large
+        # heliocentric frame: in-plane nearly opposite (to the ~2-4 µrad rest-frame part) but
+        # ~200 µrad large
         ja, jb = inertial.inplane_rad[ra], inertial.inplane_rad[rb]
         assert np.max(np.abs(ja)) > 1.9e-4 and np.max(np.abs(ja + jb)) < 4.5e-6
     # magnitudes against the first-order rigid-rotation values (Omega L / c, 2 sqrt 3 Omega L / c)
@@ -279,7 +279,7 @@ def test_rest_frame_matches_the_link_model(eph_year):
     """The simulator's link model (gw_dynamics.models.link.core, first-order aberration) agrees: a beam
     emitted along the rest-frame n_ls lands on the heliocentric ray to r_j(t + dt_ls) (offset
     < 5e-9 rad, the O(beta^2) error of the first-order formulas; without point-ahead, i.e.
-    along n_lr, the offset is the PAA, 2-4 urad), the incident beam appears along n_lr (same
+    along n_lr, the offset is the PAA, 2-4 µrad), the incident beam appears along n_lr (same
     tolerance), and the PAA from link's first-order directions matches to 5e-12 rad (the
     second-order terms are common to both directions)."""
     t = np.array([0.0, 1e6, 2e7])
@@ -323,7 +323,7 @@ def test_paam_helpers_match_geometry_paam_rotation():
 def test_paam_command_turns_the_incident_direction_onto_n_ls(year, eph_year):
     """Attitude and MOSA2 angle from eqs 12-14 on the incident beams (geometry.desired_attitude),
     then the PAAM command from paam_angles: the emitted beam (geometry.emission_direction_b)
-    is n_ls, the unrotated axis is n_lr. Tolerance 1e-13 rad on 2-4 urad angles."""
+    is n_ls, the unrotated axis is n_lr. Tolerance 1e-13 rad on 2-4 µrad angles."""
     sc_year, _ = year
     for tk in (0.0, 90.0 * 86400.0, 300.0 * 86400.0 + 1234.5):
         r = PAA.constellation_paa(eph_year, tk, keep_vectors=True)

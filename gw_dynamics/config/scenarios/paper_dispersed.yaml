@@ -92,7 +92,7 @@
         param: plant.initial.attitude_error_rad
         group: initial_state
         sigma: 2.0e-5
-        source: "assumed: 20 urad per axis after coarse pointing (the nominal error is of that size)"
+        source: "assumed: 20 µrad per axis after coarse pointing (the nominal error is of that size)"
       initial_rate:
         param: plant.initial.rate_b_radps
         group: initial_state
