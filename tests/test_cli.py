@@ -70,3 +70,20 @@ def test_list_params():
     assert len(lines) > 400
     r = _sh('run', '-p', 'navigation.estimatr:=st_kf', '--list-params')
     assert r.returncode == 2 and 'did you mean navigation.estimator' in r.stderr
+
+
+def test_report_of_a_directory_without_a_bag_is_exit_2(tmp_path):
+    (tmp_path / 'summary.json').write_text('{"step_ns": 100000000}')
+    r = _sh('report', str(tmp_path))
+    assert r.returncode == 2 and f'no bag in {tmp_path / "bag"}' in r.stderr, r.stderr
+    assert 'Traceback' not in r.stderr
+    r = _sh('report', str(tmp_path / 'nowhere'))
+    assert r.returncode == 2 and 'is not a run directory (it does not exist)' in r.stderr
+
+
+def test_every_run_ends_with_its_key_results(tmp_path):
+    """On stdout, also without the metrics (--no-report): the messages and what was lost."""
+    from gwtest.runner import run
+    r = run(tmp_path / 'k', '--scenario', 'smoke', '--duration', '2', '--no-report').check_ok()
+    assert 'metrics: none in the summary' in r.stdout
+    assert 'messages: ' in r.stdout and 'lost: none' in r.stdout, r.stdout

@@ -56,6 +56,8 @@ def test_a_run_that_fills_the_disk_fails_cleanly(tmp_path):
         r = run(out, '--scenario', 'smoke', '--duration', '60', timeout=300)
         assert r.returncode == 1, r.stderr[-3000:]
         assert 'no space left on device (ENOSPC)' in r.stderr and str(out) in r.stderr
+        # the run's own diagnosis (not only the merge's): the file system and who failed
+        assert f'no space left on device (ENOSPC) on the file system of {out}: ' in r.stderr
         assert 'Traceback' not in r.stderr, r.stderr[-3000:]
         for name in ('summary.json', 'bag/bag_0.mcap', 'bag/metadata.yaml'):
             p = out / name

@@ -267,13 +267,13 @@ class StepNode(Node):
             return
         self._t_progress_file = now
         d = self.ctx.run_dir / '.run' / 'progress'
-        if not self._progress_dir_made:
-            d.mkdir(parents=True, exist_ok=True)
-            self._progress_dir_made = True
         tmp = d / f'.{_file_name(self.fqn)}.tmp'
         phase = ('done' if self.done else 'running' if self.started else
                  'gate' if self.ready_sent else 'connecting')
         try:
+            if not self._progress_dir_made:
+                d.mkdir(parents=True, exist_ok=True)
+                self._progress_dir_made = True
             tmp.write_text(json.dumps({'node': self.fqn, 'next_step': self.next_step,
                                        'phase': phase, 'waiting': self._waiting,
                                        'n_steps': self.ctx.clock.n_steps, 'done': self.done,

@@ -16,8 +16,8 @@ from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
 from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
-from gw_dynamics.runner.supervisor import (DomainInUse, Supervisor, acquire_domain_id, close_run_bag,
-                                           own_usage, run_identity)
+from gw_dynamics.runner.supervisor import (DomainInUse, RunDirInUse, Supervisor, acquire_domain_id,
+                                           close_run_bag, own_usage, run_identity)
 
 EPILOG = """\
 Output (DIR):
@@ -140,17 +140,26 @@ def main(argv: list[str] | None = None) -> int:
     overrides['run.dir'] = str(run_dir)
     overrides['run.id'] = run_identity()
     overrides['scenario.spacecraft'] = list(sc)
-    specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
-    # what scripts/bag_recover.sh needs if this process is killed before the end
-    atomic_write_text(run_dir / '.run' / 'run.json', json.dumps({
-        'scenario': name, 'seed': args.seed, 'layout': args.layout, 'step_ns': clock.step_ns,
-        'n_steps': clock.n_steps, 'spacecraft': list(sc),
-        'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
-        indent=1))
-
-    sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
-                     n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
-                     quiet=args.quiet)
+    try:
+        # the run directory's own files, then the processes' logs: a disk that fills here (the
+        # out-dir probe is small) is a clear error with nothing started
+        specs = S.build_specs(files, overrides, sc, run_dir / '.run' / 'overrides.yaml')
+        # what scripts/bag_recover.sh needs if this process is killed before the end
+        atomic_write_text(run_dir / '.run' / 'run.json', json.dumps({
+            'scenario': name, 'seed': args.seed, 'layout': args.layout, 'step_ns': clock.step_ns,
+            'n_steps': clock.n_steps, 'spacecraft': list(sc),
+            'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
+            indent=1))
+        sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
+                         n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
+                         quiet=args.quiet)
+        sup.start()
+    except (OSError, RunDirInUse) as exc:
+        if lock_fd is not None:
+            os.close(lock_fd)
+        print(f'gw_run: cannot start the run in {run_dir}: {exc}; nothing was started',
+              file=sys.stderr)
+        return 2 if isinstance(exc, RunDirInUse) else 1
 
     print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
           f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
@@ -223,8 +232,10 @@ def main(argv: list[str] | None = None) -> int:
         # the bag is finished: SIGINT/SIGTERM may stop the metrics and the report again
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, _interrupt)
+        saved = False
         try:
-            # tests only: hold the process in this phase, so that a signal surely lands in it
+            # tests only (a hook for the signal tests, no effect unless set): hold the
+            # process in this phase, so that a signal surely lands in it
             hold_s = float(os.environ.get('GW_TEST_HOLD_BEFORE_METRICS_S') or 0)
             if hold_s > 0:
                 time.sleep(hold_s)
@@ -232,14 +243,24 @@ def main(argv: list[str] | None = None) -> int:
             if 'links' in summary['metrics']:
                 summary['links'] = summary['metrics'].pop('links')
             atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
+            saved = True
             _report(run_dir, args.quiet)
         except KeyboardInterrupt:
-            summary['metrics'] = {}
+            if saved:       # the metrics are kept (the report may have added report_input)
+                try:
+                    summary = json.loads(summary_path.read_text())
+                except (OSError, ValueError):
+                    pass
+            else:
+                summary['metrics'] = {}
             summary['report'] = 'interrupted'
-            atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
-            print(f'gw_run: interrupted while computing the metrics and the report: the run '
-                  f'and its bag are complete ({run_dir / "bag"}); scripts/report.sh {run_dir} '
-                  'makes the report', file=sys.stderr)
+            try:
+                atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
+            except OSError as exc:
+                print(f'gw_run: {exc}', file=sys.stderr)
+            print(f'gw_run: interrupted while computing the {"report" if saved else "metrics and the report"}: '
+                  f'the run and its bag are complete ({run_dir / "bag"}); scripts/report.sh '
+                  f'{run_dir} makes the report', file=sys.stderr)
             return 130
         except OSError as exc:            # summary.json with the metrics, or the report
             print(f'gw_run: {exc}; the run and its bag are complete ({run_dir / "bag"}): '
@@ -256,8 +277,8 @@ def main(argv: list[str] | None = None) -> int:
 
     for w in outcome.warnings:
         print(f'gw_run: warning: {w}', file=sys.stderr)
-    if outcome.status == 'ok' and summary['metrics']:
-        _print_key_results(summary)
+    if outcome.status == 'ok':
+        _print_key_results(summary)        # without metrics (--no-report): the messages
     if outcome.status == 'ok':
         print(f'gw_run: done: {sim_s:.1f} s simulated in {outcome.wall_s:.1f} s '
               f'(real-time factor {summary["real_time_factor"]}x, loop '

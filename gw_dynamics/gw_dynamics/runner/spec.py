@@ -16,6 +16,7 @@ import yaml
 
 from gw_dynamics.framework import params as P, registry
 from gw_dynamics.framework.constants import SPACECRAFT
+from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.params import (ConfigError, get_str, get_str_list, load_node_params,
                                           read_params_file, unflatten, world_view, write_params)
 
@@ -155,7 +156,7 @@ def build_specs(param_files: list[Path], overrides: dict[str, object],
     flat = dict(overrides)
     flat['run.start_gate'] = [s.fqn for s in specs]
     overrides_file.parent.mkdir(parents=True, exist_ok=True)
-    overrides_file.write_text(
+    atomic_write_text(overrides_file,
         '# Written by gw_run: the launcher options of this run, loaded after every other file.\n'
         + yaml.safe_dump({'/**': {'ros__parameters': unflatten(flat)}}, sort_keys=True))
     read_params_file(overrides_file)
@@ -218,7 +219,7 @@ def scenario_settings(param_files: list[Path]) -> dict:
 
 
 def write_spec(path: Path, specs: list[NodeSpec]) -> None:
-    path.write_text(json.dumps([asdict(s) for s in specs], indent=1))
+    atomic_write_text(path, json.dumps([asdict(s) for s in specs], indent=1))
 
 
 def read_spec(path: Path) -> list[NodeSpec]:

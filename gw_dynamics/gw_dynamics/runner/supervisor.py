@@ -274,9 +274,18 @@ class Supervisor:
                                    logs / f'{s.label.replace("[", "_").rstrip("]")}.log')
                              for s in self.specs]
         env = self._env()
+        # every log opened before any process is started: a full or read-only disk is an
+        # OSError here, with nothing running yet
+        handles = []
+        try:
+            for c in self.children:
+                handles.append(open(c.log, 'wb'))
+        except OSError:
+            for fh in handles:
+                fh.close()
+            raise
         self.t0 = time.monotonic()
-        for c in self.children:
-            fh = open(c.log, 'wb')
+        for c, fh in zip(self.children, handles):
             c.proc = subprocess.Popen(c.cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
                                       stdin=subprocess.DEVNULL, start_new_session=True)
             fh.close()
@@ -459,7 +468,8 @@ class Supervisor:
             self.request_stop(signal.Signals(signum).name)
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
-        self.start()
+        if not self.children or self.children[0].proc is None:
+            self.start()
         outcome = self.wait()
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -531,16 +541,25 @@ class Supervisor:
                 continue
             if any(m in tail for m in self.DISK_FULL_MARKS):
                 hits.append(c.label)
-        if not hits:
-            return None
         try:
             st = os.statvfs(self.run_dir)
-            free = f'; {st.f_bavail * st.f_frsize / 1e6:.1f} MB free there now'
+            avail = st.f_bavail * st.f_frsize
         except OSError:
-            free = ''
+            avail = None
+        # the logs are on the same file system: a node's last words may not have fit, so a
+        # file system with (next to) nothing left is said whoever the logs name
+        full_now = avail is not None and avail < 64 * 1024
+        if not hits and not full_now:
+            return None
+        failed = [c.label for c in self.children if not c.hung_at_exit and
+                  not (c.signal is None and c.exit_code in (0, None))]
+        who = (f'{", ".join(hits)} could not write (see their logs)' if hits else
+               f'the processes that failed ({", ".join(failed) or "none yet"}) could not '
+               'say so in their logs')
+        free = '' if avail is None else f'; {avail / 1e6:.1f} MB free there now'
         return (f'no space left on device (ENOSPC) on the file system of {self.run_dir}: '
-                f'{", ".join(hits)} could not write (see their logs){free}; the shards '
-                f'written so far are kept in {self.run_dir / ".shards"}')
+                f'{who}{free}; the shards written so far are kept in '
+                f'{self.run_dir / ".shards"}')
 
     def diagnose(self) -> list[str]:
         """Human-readable causes, root causes first: for every node that reported a fault,

@@ -432,6 +432,9 @@ def worker_main() -> None:
     ``(True, result)`` or ``(False, error text)`` pickled to the file descriptor argv[1]."""
     import pickle
     import traceback
+
+    from gw_dynamics.framework.process import set_parent_death_signal
+    set_parent_death_signal()                   # no orphan if the caller is killed
     fd = int(sys.argv[1])
     try:
         fn, args, kwargs = pickle.load(sys.stdin.buffer)

@@ -18,6 +18,7 @@ import numpy as np
 
 from gw_dynamics.bag.shards import bag_health
 from gw_dynamics.framework import cli
+from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.constants import spacecraft_list
 
 from gw_navigation.evaluation import analysis as A
@@ -813,6 +814,10 @@ def _rtf_line(summary: dict) -> str:
     return text + ')'
 
 
+class ReportInputError(ValueError):
+    """The run directory cannot be reported on (no summary.json, no bag)."""
+
+
 def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | None = None,
                 quiet: bool = False, workers: int | None = None) -> Path:
     """RUN/report/: figures and report.md of a run (or of a replay: its summary says
@@ -830,11 +835,11 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
     try:
         summary = json.loads(summary_path.read_text())
     except (OSError, ValueError) as exc:
-        raise SystemExit(f'report: cannot read {summary_path}: {exc}')
+        raise ReportInputError(f'cannot read {summary_path}: {exc}') from None
     bag = run_dir / 'bag'
     if not (bag / 'metadata.yaml').is_file():
-        raise SystemExit(f'report: no bag in {bag} (metadata.yaml missing; scripts/bag_recover.sh '
-                         'rebuilds it from the shards)')
+        raise ReportInputError(f'no bag in {bag} (metadata.yaml missing; scripts/bag_recover.sh '
+                               f'{run_dir} rebuilds it from the shards)')
     step_s = summary['step_ns'] / 1e9
     replay = is_replay(summary)
     # what the report is computed from: a damaged bag is said in the report, in summary.json
@@ -902,7 +907,7 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
         health = res['bag health']
     partial = health['readable_s'] < run_s - step_s / 2
     summary['report_input'] = dict(health, metrics_from=source, run_sim_s=run_s)
-    summary_path.write_text(json.dumps(summary, indent=1) + '\n')
+    atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')   # whole or not at all
     md = [f'# gw-pointing {"replay" if replay else "run"} report: {summary.get("scenario")} '
           f'(seed {summary.get("seed")})', '']
     if replay:
@@ -997,7 +1002,7 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
         md += ['## Laser link acquisition', ''] + links_table(links) + \
               ['', '![acquisition timeline](acquisition_timeline.png)', '']
     rep = out / 'report.md'
-    rep.write_text('\n'.join(md) + '\n')
+    atomic_write_text(rep, '\n'.join(md) + '\n')
     prog(f'report done: {rep}')
     return rep
 
@@ -1025,11 +1030,21 @@ def main(argv: list[str] | None = None) -> int:
                 if not run_dir.is_dir() else 'has no summary.json')
         return cli.usage_error('scripts/report.sh', f'{run_dir} is not a run directory (it '
                                f'{what}); give the directory scripts/run.sh or replay.sh wrote')
+    import signal
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+    signal.signal(signal.SIGTERM, _term)          # the workers are ended as on Ctrl-C
     try:
         rep = make_report(run_dir, args.recompute, sc, quiet=args.quiet)
     except KeyboardInterrupt:
         print('report: interrupted; run it again to make the report', file=sys.stderr)
         return cli.EXIT_INTERRUPTED
+    except ReportInputError as exc:
+        return cli.usage_error('scripts/report.sh', str(exc))
+    except OSError as exc:                        # a full disk, a read-only run directory
+        print(f'report: {exc}; summary.json is as it was', file=sys.stderr)
+        return cli.EXIT_FAILED
     inp = json.loads((run_dir / 'summary.json').read_text())['report_input']
     print(f'report: {rep}')
     if not inp['complete'] or inp['readable_s'] < inp['run_sim_s'] - 1e-6:
