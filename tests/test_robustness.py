@@ -1,29 +1,10 @@
 """Bad places to write: --out at a file, under a file, with a name too long, on a read-only
 or a full file system. Each is a one-line error naming the path and the reason, no
 traceback, and nothing half-written (issue 14, item 5)."""
-import contextlib
-import os
-import subprocess
-
 import pytest
 
+from gwtest.fs import tmpfs
 from gwtest.runner import run
-
-
-@contextlib.contextmanager
-def tmpfs(where, size, options=''):
-    """A small tmpfs of our own on ``where`` (root only, as CI runs), unmounted after."""
-    where.mkdir(parents=True, exist_ok=True)
-    if os.geteuid() != 0:
-        pytest.skip('mounting a tmpfs needs root (CI runs as root)')
-    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={size}' + (f',{options}' if options else ''),
-                        'tmpfs', str(where)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here: {r.stderr.strip()}')
-    try:
-        yield where
-    finally:
-        subprocess.run(['umount', '-l', str(where)], capture_output=True)
 
 
 @pytest.mark.parametrize('script', ['run.sh', 'replay.sh'])

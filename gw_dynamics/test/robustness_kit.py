@@ -2,7 +2,6 @@
 fake run directories with real shards, a tiny tmpfs when the tests run as root."""
 from __future__ import annotations
 
-import contextlib
 import errno
 import json
 import os
@@ -10,10 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.bag.shards import ShardWriter
+from gwtest.fs import tmpfs  # noqa: F401 -- the tests' own tmpfs (tests/gwtest/fs.py)
 
 TYPE = 'gw_msgs/msg/MosaAngle'
 STEP_NS = 100_000_000
@@ -68,23 +67,6 @@ def recover_cmd(run_dir: Path, *extra: str) -> list[str]:
 def recover(run_dir: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(recover_cmd(run_dir, *extra), capture_output=True, text=True,
                           timeout=120, **kw)
-
-
-@contextlib.contextmanager
-def tmpfs(where: Path, size: str, options: str = ''):
-    """A tmpfs of ``size`` mounted on ``where`` (root only: skips otherwise); unmounted after."""
-    where.mkdir(parents=True, exist_ok=True)
-    if os.geteuid() != 0:
-        pytest.skip('mounting a small tmpfs needs root (the CI runs as root)')
-    opts = f'size={size}' + (f',{options}' if options else '')
-    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', opts, 'tmpfs', str(where)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here (no CAP_SYS_ADMIN?): {r.stderr.strip()}')
-    try:
-        yield where
-    finally:
-        subprocess.run(['umount', '-l', str(where)], capture_output=True)
 
 
 def fill(fs_dir: Path, leave: int = 0) -> Path:
