@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.models import geometry as G
@@ -150,11 +149,12 @@ class OffsetShaper:
         if not (omega_radps > 0 and dt_s > 0):
             raise ValueError('OffsetShaper needs omega_radps > 0 and dt_s > 0')
         w = float(omega_radps)
-        m = np.zeros((3, 3))
-        m[0, 1] = 1.0
-        m[1, 0], m[1, 1], m[1, 2] = -w * w, -2.0 * w, w * w
-        e = expm(m * dt_s)
-        self.ad, self.bd = e[:2, :2], e[:2, 2]
+        # the exact discretisation (the matrix exponential of [[0, 1, 0], [-w^2, -2w, w^2],
+        # [0, 0, 0]] dt) in closed form: the critically damped response over the step
+        h = float(dt_s)
+        e = math.exp(-w * h)
+        self.ad = e * np.array([[1.0 + w * h, h], [-w * w * h, 1.0 - w * h]])
+        self.bd = np.array([1.0 - e * (1.0 + w * h), w * w * h * e])
         self.w = w
         self.x = None
         self.v = np.zeros(2)

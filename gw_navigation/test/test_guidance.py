@@ -476,3 +476,18 @@ def test_navigation_module_publishes_consistent_paa_and_pointing(eph, guid):
     err, a_err = Guidance.error_from_aoa([meas[0], meas[2]], [meas[1], meas[3]], m['alpha_mosa2_est_rad'])
     np.testing.assert_allclose(m['att_err_rad'], err, atol=1e-15)
     np.testing.assert_allclose(m['att_err_rad'], [1e-6, 2e-6, -1.5e-6], atol=2e-8)
+
+
+@pytest.mark.parametrize('omega,dt', [(0.05, 0.1), (0.3, 0.1), (2.0, 0.5)])
+def test_offset_shaper_is_the_exact_discretisation(omega, dt):
+    """The shaper's closed-form step is the matrix exponential of its continuous system (a
+    critically damped second order driven by a target held over the step)."""
+    from scipy.linalg import expm
+    from gw_navigation.guidance import OffsetShaper
+    s = OffsetShaper(omega, dt)
+    m = np.zeros((3, 3))
+    m[0, 1] = 1.0
+    m[1, 0], m[1, 1], m[1, 2] = -omega ** 2, -2.0 * omega, omega ** 2
+    e = expm(m * dt)
+    np.testing.assert_allclose(s.ad, e[:2, :2], rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(s.bd, e[:2, 2], rtol=1e-13, atol=1e-15)
