@@ -9,9 +9,9 @@ import pytest
 from gwtest.runner import REPO
 
 PY_SCRIPTS = ['run', 'replay', 'report', 'bag_recover', 'paa_year', 'synthesize_hinf', 'bench',
-              'monte_carlo', 'error_budget']
-SHELL_SCRIPTS = ['bootstrap', 'test']
-SCENARIO_CHOOSERS = ['run', 'monte_carlo', 'error_budget', 'bench']
+              'monte_carlo', 'campaign', 'error_budget']
+SHELL_SCRIPTS = ['bootstrap', 'test', 'dask']
+SCENARIO_CHOOSERS = ['run', 'monte_carlo', 'campaign', 'error_budget', 'bench']
 
 
 def _sh(script, *args, timeout=120):

@@ -2,6 +2,7 @@
 numpy by hand, the kernel-to-Series adapter against the arrays analysis reads from a bag,
 and a short two-seed run (finite metrics, seeds differ, a repeated seed repeats exactly)."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -97,21 +98,30 @@ def _metrics(r):
 
 
 def test_short_monte_carlo_is_finite_seeded_and_deterministic():
-    res = M.run_monte_carlo([1, 2, 1], 30.0, 'paper', ['a'], jobs=2)
-    assert res['seeds'] == [1, 2, 1] and res['spacecraft'] == ['a']
-    r1, r2, r1b = res['per_seed']
-    assert [r['seed'] for r in res['per_seed']] == [1, 2, 1]
+    r1, r2, r1b = (M.run_seed(s, 30.0, 'paper', ['a']) for s in (1, 2, 1))
+    assert [r['seed'] for r in (r1, r2, r1b)] == [1, 2, 1]
     assert r1['n_steps'] == 300 and r1['settle_s'] == 15.0        # min(100 s, half the run)
     for r in (r1, r2):
         v = _metrics(r)
         assert all(x is not None and math.isfinite(x) for x in v)
         assert all(0.0 < x < 1.0 for x in r['spacecraft']['a']['err'])
+        assert set(r['spacecraft']['a']['baselines']) >= {'st_kf', 'small_angle'}
     assert _metrics(r1) != _metrics(r2)
     assert all(a != b for a, b in zip(_metrics(r1), _metrics(r2)))
     assert r1b['spacecraft'] == r1['spacecraft']                  # bit for bit
-    assert res['aggregate']['a']['err']['x']['n'] == 3
-    md = M.to_markdown(res)
-    assert '| A | ERR | x |' in md and md.count('| 1 | A | mekf |') == 2
+    assert M.aggregate([r1, r2, r1b])['a']['err']['x']['n'] == 3
+
+
+def test_monte_carlo_sh_is_a_campaign_with_its_defaults():
+    argv = M.campaign_argv(['--seeds', '5', '--jobs=3', '--out', 'D'])
+    assert argv[:4] == ['--runs', '5', '--workers', '3']
+    assert argv[argv.index('--scenario') + 1] == 'paper'
+    assert argv[argv.index('--duration') + 1] == '1000'
+    assert argv[argv.index('--out') + 1] == 'D' and argv.count('--out') == 1
+    d = M.campaign_argv(['--scenario', 'paper_dispersed', '--seed-list', '1,2'])
+    assert '--runs' not in d and d[d.index('--workers') + 1] == '2'
+    assert Path(d[d.index('--out') + 1]).name.startswith('monte_carlo_paper_dispersed_')
+    assert '--workers' not in M.campaign_argv(['--scheduler', 'tcp://h:8786'])
 
 
 def test_the_settling_rule_of_runs_and_monte_carlo_is_one():

@@ -17,14 +17,12 @@ are in each seed's ``baselines``, and the aggregates count the seeds in which th
 estimator is ahead of each on every axis. Companion loops are not computed (a Monte Carlo
 of another loop is one of another ``navigation.estimator``: ``-p navigation.estimator:=NAME``).
 
-Output: DIR/monte_carlo.json (per-seed results and per-spacecraft aggregates: mean, sample
-std, min, max and the 5/50/95 % percentiles of ERR, ē_e, ē_m and the control rms per axis)
-and DIR/monte_carlo.md.
+The per-seed task, its statistics and checks are what ``scripts/campaign.sh`` runs and
+aggregates (gw_navigation.evaluation.campaign: each seed one task on Dask distributed);
+``scripts/monte_carlo.sh`` is that campaign with the Monte Carlo's defaults (:func:`main`).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import os
 import sys
@@ -33,10 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gw_dynamics.framework import cli
-from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.module import quat
-from gw_dynamics.framework.params import parse_override
 
 from gw_navigation.evaluation.analysis import (AXES, BASELINES, ESTIMATOR_NAMES, Series,
                                                baseline_metrics, spacecraft_metrics)
@@ -224,10 +219,6 @@ def run_seed(seed: int, duration_s: float, scenario: str = 'paper',
     return jsonable(out)
 
 
-def _run_seed_kw(kw: dict) -> dict:
-    return run_seed(**kw)
-
-
 # ------------------------------------------------------------------------------ statistics
 def jsonable(x):
     """Plain JSON values (numpy scalars to Python, NaN/inf to None)."""
@@ -348,89 +339,6 @@ def code_version() -> str:
     return h.hexdigest()[:16]
 
 
-def run_monte_carlo(seeds, duration_s: float = DEFAULT_DURATION_S, scenario: str = 'paper',
-                    spacecraft: list[str] | None = None, jobs: int = 2,
-                    overrides: dict | None = None, params_files=(), progress=None,
-                    keep_dir: Path | None = None) -> dict:
-    """Run every seed (``jobs`` worker processes) and aggregate. ``progress(i, n, result)``
-    is called as seeds finish. Results are in the order of ``seeds`` (a repeated seed is run
-    again and counted again). With ``keep_dir`` each seed's result is written to
-    ``keep_dir/seed_N.json`` as it finishes, and a seed whose file is there already, of the
-    same settings, is not run again (an interrupted Monte Carlo resumes)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from gw_dynamics.runner.spec import scenario_settings
-    seeds = [int(s) for s in seeds]
-    if not seeds:
-        raise ValueError('no seeds')
-    files = param_files(scenario, params_files)
-    sc = list(spacecraft) if spacecraft else scenario_settings(files)['spacecraft']
-    kws = [{'seed': s, 'duration_s': float(duration_s), 'scenario': scenario, 'spacecraft': sc,
-            'overrides': dict(overrides or {}), 'params_files': [str(p) for p in params_files]}
-           for s in seeds]
-    t0 = time.perf_counter()
-    results: list[dict | None] = [None] * len(seeds)
-    settings = {k: v for k, v in kws[0].items() if k != 'seed'}
-    settings['files'] = [f.read_text() for f in files]        # what the results depend on
-    settings['code'] = code_version()
-
-    def kept(kw):
-        return None if keep_dir is None else Path(keep_dir) / f'seed_{kw["seed"]}.json'
-
-    def finished(i, r):
-        results[i] = r
-        f = kept(kws[i])
-        if f is not None:
-            f.parent.mkdir(parents=True, exist_ok=True)
-            tmp = f.with_suffix('.tmp')
-            tmp.write_text(json.dumps({'settings': settings, 'result': r}) + '\n')
-            tmp.replace(f)
-    todo = []
-    for i, kw in enumerate(kws):
-        f = kept(kw)
-        if f is not None and f.exists():
-            d = json.loads(f.read_text())
-            if d.get('settings') == settings:
-                results[i] = d['result']
-                continue
-        todo.append(i)
-    jobs = max(1, min(int(jobs), len(todo) or 1))
-    done = len(seeds) - len(todo)
-    if jobs == 1:
-        for i in todo:
-            finished(i, run_seed(**kws[i]))
-            done += 1
-            if progress:
-                progress(done, len(seeds), results[i])
-    else:
-        from gw_navigation.evaluation import monte_carlo as mod  # noqa: PLW0406 - workers import it by name
-        warm_ephemeris(files, duration_s, overrides)
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context('spawn'),
-                                 initializer=mod._die_with_parent) as ex:
-            futs = {ex.submit(mod._run_seed_kw, kws[i]): i for i in todo}
-            for f in as_completed(futs):
-                finished(futs[f], f.result())
-                done += 1
-                if progress:
-                    progress(done, len(seeds), results[futs[f]])
-    first = results[0]
-    return jsonable({
-        'scenario': scenario,
-        'duration_s': float(duration_s),
-        'spacecraft': sc,
-        'seeds': seeds,
-        'jobs': jobs,
-        'overrides': dict(overrides or {}),
-        'settle_s': first['settle_s'],
-        'control_settle_s': first['control_settle_s'],
-        'wall_s': round(time.perf_counter() - t0, 3),
-        'per_seed': results,
-        'aggregate': aggregate(results),
-        'checks': checks(results),
-    })
-
-
 # ------------------------------------------------------------------------------ output
 def _e(x, p: int = 3) -> str:
     return '—' if x is None else f'{x:.{p}e}'
@@ -447,166 +355,63 @@ LABEL = {'err': 'ERR', 'e_e_rad': 'ē_e [rad]', 'e_m_rad': 'ē_m [rad]',
          'err_small_angle': 'ERR small-angle [12]'}
 
 
-def to_markdown(res: dict) -> str:
-    seeds = res['seeds']
-    md = [f'# gw-pointing Monte Carlo: {res["scenario"]}, {len(seeds)} seeds', '',
-          (f'- {res["duration_s"]:g} s simulated per seed (numeric kernel), spacecraft '
-           f'{", ".join(s.upper() for s in res["spacecraft"])}; seeds {_seed_text(seeds)}'),
-          (f'- estimator statistics after {res["settle_s"]:g} s, control statistics after '
-           f'{res["control_settle_s"]:g} s (ē = mean |error| per body axis, '
-           'ERR = (ē_m - ē_e) / ē_m, eq 44)'),
-          f'- {res["wall_s"]:.1f} s wall with {res["jobs"]} worker(s)']
-    if res.get('overrides'):
-        md.append(f'- overrides: {res["overrides"]}')
-    md += ['', '## Over the seeds', '',
-           '| SC | quantity | axis | mean | std | min | p5 | p50 | p95 | max | n |',
-           '|---|---|---|---|---|---|---|---|---|---|---|']
-    for sc, qs in res['aggregate'].items():
-        for q, axes in qs.items():
-            f = FMT[q]
-            for a, d in axes.items():
-                if not d['n']:
-                    continue
-                md.append(f'| {sc.upper()} | {LABEL[q]} | {a} | ' + ' | '.join(
-                    f(d[k]) for k in ('mean', 'std', 'min', 'p5', 'p50', 'p95', 'max'))
-                    + f' | {d["n"]} |')
-    if res.get('checks'):
-        md += ['', '## Consistency and the baselines', '',
-               '| SC | seeds | NEES inside its 95 % band | ahead of st_kf on every axis | '
-               'ahead of small-angle [12] on every axis |', '|---|---|---|---|---|']
-        for sc, c in res['checks'].items():
-            a = c.get('ahead', {})
-            md.append(f'| {sc.upper()} | {c["n"]} | {c["nees_within_band"]} '
-                      f'({_pct(c["nees_within_band_fraction"])}) | '
-                      + ' | '.join(f'{a[b]} ({_pct(c["ahead_fraction"][b])})' if b in a else '—'
-                                   for b in ('st_kf', 'small_angle')) + ' |')
-    md += ['', ('Paper (Table 2, one run of 4000 s): ē_m 4.99/5.02/5.01e-6 rad, '
-                'ē_e 8.96/9.57/9.17e-7 rad, ERR 82.04/80.94/81.70 %.'), '',
-           '## Per seed', '',
-           '| seed | SC | estimator | ERR x / y / z | ē_e x / y / z [rad] | NEES (within 95 %) | wall [s] |',
-           '|---|---|---|---|---|---|---|']
-    for r in res['per_seed']:
-        for sc, m in r['spacecraft'].items():
-            n = m.get('nees_attitude') or {}
-            nees = f'{n["mean"]:.2f} ({"yes" if n.get("within_band") else "no"})' if n else '—'
-            md.append(f'| {r["seed"]} | {sc.upper()} | {m.get("estimator_name")} | '
-                      + ' / '.join(_pct(v) for v in m['err']) + ' | '
-                      + ' / '.join(_e(v, 2) for v in m['e_e_rad'])
-                      + f' | {nees} | {r["wall_s"]:.1f} |')
-    return '\n'.join(md) + '\n'
-
-
 def _seed_text(seeds) -> str:
     if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
         return f'{seeds[0]}–{seeds[-1]}'
     return ', '.join(str(s) for s in seeds)
 
 
-def summary_text(res: dict) -> str:
-    lines = [(f'monte_carlo: {res["scenario"]}, {len(res["seeds"])} seeds x '
-              f'{res["duration_s"]:g} s, {res["wall_s"]:.1f} s wall')]
-    for sc, qs in res['aggregate'].items():
-        for q in ('err', 'e_e_rad'):
-            f = FMT[q]
-            cells = []
-            for a, d in qs[q].items():
-                cells.append(f'{a} {f(d["mean"])} ± {f(d["std"])} [{f(d["min"])}, {f(d["max"])}]')
-            lines.append(f'  {sc.upper()} {LABEL[q]:<10} ' + '; '.join(cells))
-    return '\n'.join(lines)
-
-
 # ------------------------------------------------------------------------------ CLI
-def _override(text: str):
-    try:
-        return parse_override(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-def parse(argv: list[str]) -> argparse.Namespace:
-    ap = cli.parser('monte_carlo', "The paper's estimator metrics (ē_m, ē_e, ERR of eq 44, "
-                    'NEES, control error) over many run seeds, each seed the closed loop run by '
-                    'the numeric kernel (no ROS), seeds in parallel.',
-                    'Output (DIR): monte_carlo.json (per-seed results, per-spacecraft '
-                    'aggregates) and monte_carlo.md.',
-                    quiet_help='no per-seed progress lines')
-    g = ap.add_mutually_exclusive_group()
-    g.add_argument('--seeds', type=int, metavar='N',
-                   help=f'seeds 1..N (default {DEFAULT_SEEDS})')
-    g.add_argument('--seed-list', metavar='S1,S2,...', help='explicit seeds, e.g. 1,2,3')
-    ap.add_argument('--duration', type=float, default=DEFAULT_DURATION_S, metavar='S',
-                    help=f'simulated seconds per seed (default {DEFAULT_DURATION_S:g}; the paper: 4000)')
-    ap.add_argument('--scenario', default='paper', help=cli.scenario_help('paper'))
-    ap.add_argument('--spacecraft', default=None, help="subset, e.g. a (default: the scenario's)")
-    ap.add_argument('--jobs', type=int, default=2, metavar='J', help='worker processes (default 2)')
-    ap.add_argument('--out', type=Path, metavar='DIR',
-                    help='output directory (default runs/monte_carlo_SCENARIO_TIME)')
-    ap.add_argument('--params-file', action='append', default=[], type=Path, metavar='FILE',
-                    help='extra params file(s), loaded after the scenario (may repeat)')
-    ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
-                    type=_override, help='override one parameter (may repeat)')
-    a = ap.parse_args(argv)
-    if a.seed_list:
-        try:
-            seeds = [int(x) for x in a.seed_list.split(',') if x.strip()]
-        except ValueError:
-            ap.error(f'--seed-list: integers expected, got {a.seed_list!r}')
-        if len(set(seeds)) != len(seeds):
-            ap.error('--seed-list: a seed is repeated')
-    else:
-        n = DEFAULT_SEEDS if a.seeds is None else a.seeds
-        if n < 1:
-            ap.error('--seeds must be >= 1')
-        seeds = list(range(1, n + 1))
-    if any(s < 0 for s in seeds):
-        ap.error('seeds must be >= 0')
-    if a.duration <= 0:
-        ap.error('--duration must be > 0')
-    if a.jobs < 1:
-        ap.error('--jobs must be >= 1')
-    a.seed_values = seeds
-    try:
-        a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
-    except ValueError as exc:
-        ap.error(f'--spacecraft: {exc}')
-    return a
+def campaign_argv(argv: list[str]) -> list[str]:
+    """``scripts/monte_carlo.sh``'s options as ``scripts/campaign.sh``'s: the Monte Carlo is a
+    campaign with its own defaults (the ``paper`` scenario, 20 seeds x 1000 s, 2 workers,
+    output runs/monte_carlo_SCENARIO_TIME); ``--seeds N`` is ``--runs N``, ``--jobs J`` is
+    ``--workers J``; every other option is the campaign's."""
+    out, i = [], 0
+    given = set()
+    while i < len(argv):
+        a = argv[i]
+        name, eq, val = a.partition('=')
+        if name in ('--seeds', '--jobs'):
+            if not eq:
+                i += 1
+                val = argv[i] if i < len(argv) else ''
+            out += ['--runs' if name == '--seeds' else '--workers', val]
+            given.add(name)
+        else:
+            out.append(a)
+            given.add(name)
+        i += 1
+    if '--scenario' not in given:
+        out += ['--scenario', 'paper']
+    if '--duration' not in given:
+        out += ['--duration', f'{DEFAULT_DURATION_S:g}']
+    if not given & {'--seeds', '--runs', '--seed-list'}:
+        out += ['--runs', str(DEFAULT_SEEDS)]
+    if not given & {'--jobs', '--workers', '--scheduler'}:
+        out += ['--workers', '2']
+    if '--out' not in given:
+        scen = 'paper'
+        for j, a in enumerate(out):
+            if a == '--scenario' and j + 1 < len(out):
+                scen = out[j + 1]
+            elif a.startswith('--scenario='):
+                scen = a.split('=', 1)[1]
+        out += ['--out', str(Path(os.environ.get('GW_REPO', '.')) / 'runs' /
+                             f'monte_carlo_{Path(scen).stem}_{time.strftime("%Y%m%d-%H%M%S")}')]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    from gw_dynamics.framework.params import ConfigError
-    a = parse(sys.argv[1:] if argv is None else argv)
-    out = a.out or (Path(os.environ.get('GW_REPO', '.')) / 'runs' /
-                    f'monte_carlo_{Path(a.scenario).stem}_{time.strftime("%Y%m%d-%H%M%S")}')
-    out = out.resolve()
-    for f in ('monte_carlo.json', 'monte_carlo.md'):
-        if (out / f).exists():
-            print(f'monte_carlo: {out / f} exists; choose another --out', file=sys.stderr)
-            return 2
-
-    def progress(i, n, r):
-        if a.quiet:
-            return
-        cells = [f'{sc.upper()} ERR ' + '/'.join(_pct(v) for v in m['err'])
-                 for sc, m in r['spacecraft'].items()]
-        print(f'monte_carlo: [{i}/{n}] seed {r["seed"]}: {"; ".join(cells)} ({r["wall_s"]:.1f} s)',
-              file=sys.stderr, flush=True)
-    try:
-        from gw_dynamics.runner.spec import check_parameters
-        check_parameters(param_files(a.scenario, a.params_file), dict(a.param))
-    except ConfigError as exc:
-        print(f'monte_carlo: configuration error: {exc}', file=sys.stderr)
-        return 2
-    print(f'monte_carlo: {a.scenario}, {len(a.seed_values)} seeds x {a.duration:g} s, '
-          f'{a.jobs} job(s), output {out}', file=sys.stderr, flush=True)
-    res = run_monte_carlo(a.seed_values, a.duration, a.scenario, a.spacecraft, a.jobs,
-                          dict(a.param), a.params_file, progress, keep_dir=out / 'seeds')
-    out.mkdir(parents=True, exist_ok=True)
-    (out / 'monte_carlo.json').write_text(json.dumps(res, indent=1) + '\n')
-    (out / 'monte_carlo.md').write_text(to_markdown(res))
-    print(summary_text(res))
-    print(f'monte_carlo: {out / "monte_carlo.json"}, {out / "monte_carlo.md"}', file=sys.stderr)
-    return 0
-
+    """``scripts/monte_carlo.sh``: a campaign (gw_navigation.evaluation.campaign) with the
+    Monte Carlo's defaults."""
+    from gw_navigation.evaluation import campaign
+    argv = list(sys.argv[1:] if argv is None else argv)
+    intro = ("The Monte Carlo: scripts/campaign.sh with the Monte Carlo's defaults "
+             '(--scenario paper, --runs 20, --duration 1000, --workers 2, --out '
+             'runs/monte_carlo_SCENARIO_TIME); --seeds N is --runs N and --jobs J is --workers '
+             'J. The rest is the campaign\'s:\n')
+    return campaign.main(campaign_argv(argv), 'monte_carlo', intro)
 
 if __name__ == '__main__':
     sys.exit(main())
