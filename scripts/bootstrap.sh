@@ -119,15 +119,59 @@ fi
 mkdir -p "$STAMPS"
 PIP_HASH="$(hash_files scripts/requirements.txt scripts/constraints.txt)"
 if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/pip" 2>/dev/null || true)" != "$PIP_HASH" ]; then
-  log "step 2/5: installing the pinned wheels into .venv (first time: ~1-2 min)"
   DID=1
-  if [ $QUIET = 0 ]; then heartbeat "pip install" & hb=$!; fi
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
-      -r "$REPO/scripts/requirements.txt" -c "$REPO/scripts/constraints.txt" 2>&1 |
-    grep -v "is ignored: it is neither a file nor a directory" >&2 || true
-  [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
-  "$VENV/bin/python" -c "import rclpy, numpy, scipy, mcap, control, slycot, erfa, rosbags, yaml" ||
-    die "the virtual environment is incomplete after pip install (see messages above)"
+  # uv (pinned in constraints.txt) installs the same pins ~8x faster than pip and byte-compiles
+  # on every core; it reads no pip configuration, so the indexes pip is configured with are
+  # handed to it. pip does the job when uv cannot.
+  UV_VERSION="$(sed -n 's/^uv==//p' "$REPO/scripts/constraints.txt")"
+  uv_args() {  # the index options of pip's configuration (files and PIP_* variables), for uv
+    "$VENV/bin/python" - <<'PY'
+import ast, subprocess, sys
+out = subprocess.run([sys.executable, '-m', 'pip', 'config', 'list'], capture_output=True,
+                     text=True).stdout
+conf = {}
+for line in out.splitlines():
+    key, _, value = line.partition('=')
+    origin, _, name = key.partition('.')
+    try:
+        value = ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        continue
+    if origin == ':env:' or name not in conf:       # PIP_* variables override the files
+        conf[name] = value
+for name in ('index-url', 'extra-index-url', 'find-links'):
+    for v in str(conf.get(name, '')).split():
+        print(f'--{name}')
+        print(v)
+PY
+  }
+  via=pip
+  if [ -n "$UV_VERSION" ]; then
+    log "step 2/5: installing the pinned wheels into .venv with uv $UV_VERSION (first time: ~1 min)"
+    if [ $QUIET = 0 ]; then heartbeat "uv pip install" & hb=$!; fi
+    if "$VENV/bin/python" -m pip install -q --disable-pip-version-check "uv==$UV_VERSION" \
+          > "$REPO/.cache/uv_install.log" 2>&1 &&
+       mapfile -t UVARGS < <(uv_args) &&
+       "$VENV/bin/uv" pip install --quiet --python "$VENV/bin/python" --compile-bytecode \
+          --index-strategy unsafe-best-match "${UVARGS[@]}" \
+          -r "$REPO/scripts/requirements.txt" -c "$REPO/scripts/constraints.txt" \
+          >> "$REPO/.cache/uv_install.log" 2>&1; then
+      via=uv
+    else
+      log "  uv could not install them (log .cache/uv_install.log); pip will"
+    fi
+    [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
+  fi
+  if [ $via = pip ]; then
+    log "step 2/5: installing the pinned wheels into .venv with pip (first time: ~1-2 min)"
+    if [ $QUIET = 0 ]; then heartbeat "pip install" & hb=$!; fi
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+        -r "$REPO/scripts/requirements.txt" -c "$REPO/scripts/constraints.txt" 2>&1 |
+      grep -v "is ignored: it is neither a file nor a directory" >&2 || true
+    [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
+  fi
+  "$VENV/bin/python" -c "import rclpy, numpy, scipy, mcap, control, slycot, erfa, rosbags, yaml, distributed" ||
+    die "the virtual environment is incomplete after the install (see messages above)"
   rm -f "$STAMPS/cmake" "$STAMPS/colcon"
   echo "$PIP_HASH" > "$STAMPS/pip"
 fi
@@ -145,6 +189,27 @@ if [ $FORCE = 1 ] || [ ! -f "$STAMPS/cmake" ]; then
   log "step 3/5: CMake path fix applied to $n files"
   touch "$STAMPS/cmake"
 fi
+
+# ---------------------------------------------------------------- 5. (defined here: step 4 runs it beside gw_msgs)
+# numba compiles the numeric kernels on first use and caches them; do it once here so that
+# a dozen node processes do not all compile at the same time on their first run.
+jit_hash() {
+  (cd "$REPO" && find gw_dynamics gw_navigation gw_dfacs \( -name '*_jit.py' -o -name jit.py \) \
+      -not -path '*/test/*' | LC_ALL=C sort | xargs cat; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1
+}
+jit_needed() {
+  JIT_HASH="$(jit_hash)"
+  [ $FORCE = 1 ] || [ "$(cat "$STAMPS/jit" 2>/dev/null || true)" != "$JIT_HASH" ]
+}
+jit_warmup() {
+  (
+    export NUMBA_CACHE_DIR="$REPO/.cache/numba" AMENT_PREFIX_PATH="$VENV"
+    set +u; . "$REPO/ros_ws/install/setup.bash"; set -u
+    "$VENV/bin/python" -u -m gw_dynamics.runner.jit_warmup 2>&1 | tee "$REPO/.cache/jit_warmup.log" |
+      { if [ $QUIET = 1 ]; then cat >/dev/null; else sed -u 's/^/[bootstrap]   /' >&2; fi; }
+    exit "${PIPESTATUS[0]}"
+  )
+}
 
 # ---------------------------------------------------------------- 4. colcon build
 # Rebuild when anything colcon installs (not only Python sources, which are symlinked) changes:
@@ -171,47 +236,58 @@ if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/colcon" 2>/dev/null || true)" != "$COLCON
   for p in gw_msgs gw_dynamics gw_navigation gw_dfacs; do
     if [ -d "$REPO/$p" ]; then ln -sfn "../../$p" "$REPO/ros_ws/src/$p"; fi
   done
-  (
-    cd "$REPO/ros_ws"
-    export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
-    export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
-    export COLCON_LOG_PATH="$REPO/ros_ws/log"
-    unset PYTHONPATH
-    "$VENV/bin/colcon" build --symlink-install --event-handlers console_direct- \
-        --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
-        > "$REPO/.cache/colcon_build.log" 2>&1 &
-    build=$!
+  # The Python packages first (seconds), then gw_msgs (the C/C++ typesupports: minutes, on
+  # one core most of the time) beside the numba warm-up of step 5, which needs the Python
+  # packages' install space but not the messages. MAKEFLAGS without colcon's "-l" load limit:
+  # on a loaded machine make would otherwise build one target at a time.
+  colcon_build() {
+    (
+      cd "$REPO/ros_ws"
+      export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
+      export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
+      export COLCON_LOG_PATH="$REPO/ros_ws/log" MAKEFLAGS="-j$(nproc)"
+      unset PYTHONPATH
+      "$VENV/bin/colcon" build "$@" --symlink-install --event-handlers console_direct- \
+          --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF
+    )
+  }
+  : > "$REPO/.cache/colcon_build.log"
+  if [ $QUIET = 0 ]; then
     # the package start/finish lines as they come, and a heartbeat while gw_msgs compiles
-    if [ $QUIET = 0 ]; then
-      tail -n +1 -F --pid=$build "$REPO/.cache/colcon_build.log" 2>/dev/null |
-        grep --line-buffered -E '^(Starting|Finished|Failed|Aborted)' |
-        sed -u 's/^/[bootstrap]   /' >&2 &
-      heartbeat "colcon build" &
-      hb=$!
+    tail -n +1 -F "$REPO/.cache/colcon_build.log" 2>/dev/null |
+      grep --line-buffered -E '^(Starting|Finished|Failed|Aborted)' |
+      sed -u 's/^/[bootstrap]   /' >&2 &
+    follow=$!
+    heartbeat "colcon build" &
+    hb=$!
+  fi
+  rc=0
+  colcon_build --packages-ignore gw_msgs >> "$REPO/.cache/colcon_build.log" 2>&1 || rc=$?
+  jit_rc=0
+  if [ $rc = 0 ]; then
+    colcon_build --packages-select gw_msgs >> "$REPO/.cache/colcon_build.log" 2>&1 &
+    msgs=$!
+    if jit_needed; then
+      log "step 5/5 (beside gw_msgs): compiling the numeric kernels with numba (first time: ~1 min; cached in .cache/numba)"
+      jit_warmup || jit_rc=$?
+      [ $jit_rc != 0 ] || echo "$JIT_HASH" > "$STAMPS/jit"
     fi
-    rc=0; wait $build || rc=$?
-    [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
-    exit $rc
-  ) || { tail -n 40 "$REPO/.cache/colcon_build.log" >&2; die "colcon build failed (full log: .cache/colcon_build.log)"; }
+    wait $msgs || rc=$?
+  fi
+  if [ $QUIET = 0 ]; then
+    sleep 0.3; kill "$hb" "$follow" 2>/dev/null || true
+  fi
+  [ $rc = 0 ] || { tail -n 40 "$REPO/.cache/colcon_build.log" >&2; die "colcon build failed (full log: .cache/colcon_build.log)"; }
+  [ $jit_rc = 0 ] || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
   echo "$COLCON_HASH" > "$STAMPS/colcon"
   printf '%s' "$MSG_SET" > "$STAMPS/msgset"
 fi
 
 # ---------------------------------------------------------------- 5. compiled kernels
-# numba compiles the numeric kernels on first use and caches them; do it once here so that
-# a dozen node processes do not all compile at the same time on their first run.
-JIT_HASH="$( (cd "$REPO" && find gw_dynamics gw_navigation gw_dfacs \( -name '*_jit.py' -o -name jit.py \) \
-    -not -path '*/test/*' | LC_ALL=C sort | xargs cat; cat "$STAMPS/pip") | sha256sum | cut -d' ' -f1)"
-if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/jit" 2>/dev/null || true)" != "$JIT_HASH" ]; then
+if jit_needed; then
   DID=1
   log "step 5/5: compiling the numeric kernels with numba (first time: ~1 min; cached in .cache/numba)"
-  (
-    export NUMBA_CACHE_DIR="$REPO/.cache/numba" AMENT_PREFIX_PATH="$VENV"
-    set +u; . "$REPO/ros_ws/install/setup.bash"; set -u
-    "$VENV/bin/python" -u -m gw_dynamics.runner.jit_warmup 2>&1 | tee "$REPO/.cache/jit_warmup.log" |
-      { if [ $QUIET = 1 ]; then cat >/dev/null; else sed -u 's/^/[bootstrap]   /' >&2; fi; }
-    exit "${PIPESTATUS[0]}"
-  ) || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
+  jit_warmup || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
   echo "$JIT_HASH" > "$STAMPS/jit"
 fi
 [ $DID = 0 ] || log "ready: set up in $((SECONDS - T_START)) s"
