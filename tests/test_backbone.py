@@ -25,18 +25,15 @@ STEP_NS = 100_000_000
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory, gw_run):
     """Runs of the smoke scenario: distributed seed 1 (the session's, shared with the replay
-    tests), composed seed 1 (in-process hand-over, and through DDS), one process per
-    spacecraft seed 1, distributed seed 2, and two distributed seed-1 runs started at the
-    same time."""
+    tests), composed seed 1 with its nodes handing messages on through DDS, distributed seed
+    2, and two distributed seed-1 runs started at the same time; paper_dispersed seed 3 in
+    the three layouts (composed with the in-process hand-over, its default)."""
     base = tmp_path_factory.mktemp('backbone')
     out = {}
     common = ('--scenario', 'smoke', '--duration', DURATION, '--no-report')
     out['dist'] = gw_run(*common, '--seed', '1')
-    out['composed'] = run(base / 'composed', *common, '--seed', '1', '--layout', 'composed').check_ok()
     out['composed_dds'] = run(base / 'composed_dds', *common, '--seed', '1', '--layout', 'composed',
                               '-p', 'run.intra_process:=false').check_ok()
-    out['spacecraft'] = run(base / 'spacecraft', *common, '--seed', '1',
-                            '--layout', 'spacecraft').check_ok()
     out['seed2'] = run(base / 'seed2', *common, '--seed', '2').check_ok()
     # the dispersed truth (paper_dispersed) in the three layouts
     disp = ('--scenario', 'paper_dispersed', '--duration', DURATION, '--no-report', '--seed', '3')
@@ -79,14 +76,15 @@ def test_summary_accounts_for_every_message(runs):
     assert 'storage_identifier: mcap' in meta
 
 
-@pytest.mark.parametrize('other,layout,n_procs', [('composed', 'composed', 1),
-                                                   ('composed_dds', 'composed', 1),
-                                                   ('spacecraft', 'spacecraft', 5)])
-def test_layouts_give_identical_payloads(runs, other, layout, n_procs):
+@pytest.mark.parametrize('ref,other,layout,n_procs', [
+    ('dist', 'composed_dds', 'composed', 1),
+    ('dispersed_distributed', 'dispersed_composed', 'composed', 1),
+    ('dispersed_distributed', 'dispersed_spacecraft', 'spacecraft', 5)])
+def test_layouts_give_identical_payloads(runs, ref, other, layout, n_procs):
     """Distributed against composed (its nodes handing messages to each other in the
     process, the default, or through DDS: run.intra_process false) and against one process
     per spacecraft (in-process within it, DDS between the spacecraft and the link delay)."""
-    a, b = runs['dist'].bag(), runs[other].bag()
+    a, b = runs[ref].bag(), runs[other].bag()
     assert a.topics() == b.topics()
     a.load()
     b.load()
@@ -103,15 +101,10 @@ def test_layouts_give_identical_payloads(runs, other, layout, n_procs):
 
 
 @pytest.mark.parametrize('layout', ['composed', 'spacecraft'])
-def test_dispersed_truth_gives_identical_payloads_in_every_layout(runs, layout):
-    """paper_dispersed (each spacecraft's truth drawn from the seed): the same bytes on every
-    topic whatever the layout, and the draws reported in the summary and in the bag."""
-    a, b = runs['dispersed_distributed'].bag(), runs[f'dispersed_{layout}'].bag()
-    assert a.topics() == b.topics()
-    a.load()
-    b.load()
-    for topic in a.topics():
-        assert_identical_to_reference(b.history(topic), a.history(topic))
+def test_dispersed_truth_is_reported_the_same_in_every_layout(runs, layout):
+    """paper_dispersed (each spacecraft's truth drawn from the seed; its bytes are the same
+    in every layout: test_layouts_give_identical_payloads): the draws reported in the
+    summary and in the bag."""
     from gw_dynamics.bag.shards import read_metadata
     from gw_dynamics.framework.dispersions import META
     for r in (runs['dispersed_distributed'], runs[f'dispersed_{layout}']):
@@ -255,7 +248,7 @@ def test_composed_layout_still_publishes_to_subscribers_outside_it(tmp_path):
     try:
         assert obs.stdout.readline().strip() == 'subscribed'
         # long enough for discovery to match the observer (it is not in the start gate)
-        r = run(tmp_path / 'composed', '--scenario', 'smoke', '--duration', '600', '--no-report',
+        r = run(tmp_path / 'composed', '--scenario', 'smoke', '--duration', '300', '--no-report',
                 '--layout', 'composed', '--domain-id', str(domain)).check_ok()
         so, se = obs.communicate(timeout=180)
     finally:
@@ -390,7 +383,9 @@ def test_a_report_on_a_damaged_bag_says_so(runs, tmp_path, damage):
     size = f.stat().st_size
     f.write_bytes(f.read_bytes()[:size // 2] if damage == 'half' else os.urandom(size))
     for extra in ([], ['--recompute']):
-        r = subprocess.run([str(REPO / 'scripts' / 'report.sh'), str(run_dir), *extra],
+        # one spacecraft's figures: what is said about the input does not depend on them
+        r = subprocess.run([str(REPO / 'scripts' / 'report.sh'), str(run_dir), '--spacecraft', 'a',
+                            *extra],
                            capture_output=True, text=True, timeout=600)
         assert r.returncode == 3, r.stderr[-2000:]
         assert 'the bag is damaged or partial' in r.stderr

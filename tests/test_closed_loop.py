@@ -14,7 +14,10 @@ STEP_NS = 100_000_000
 
 @pytest.fixture(scope='module')
 def paper(gw_run):
-    return gw_run('--scenario', 'paper', '--duration', str(DURATION), timeout=1200)
+    # one process per spacecraft: the layout a host carries, the same bytes as the others
+    # (tests/test_backbone.py) at a lower cost
+    return gw_run('--scenario', 'paper', '--duration', str(DURATION), '--layout', 'spacecraft',
+                  timeout=1200)
 
 
 def test_paper_loop_metrics_for_every_spacecraft(paper):
