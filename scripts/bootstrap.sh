@@ -254,7 +254,7 @@ if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/colcon" 2>/dev/null || true)" != "$COLCON
   : > "$REPO/.cache/colcon_build.log"
   if [ $QUIET = 0 ]; then
     # the package start/finish lines as they come, and a heartbeat while gw_msgs compiles
-    tail -n +1 -F "$REPO/.cache/colcon_build.log" 2>/dev/null |
+    tail -n +1 -F --pid=$$ "$REPO/.cache/colcon_build.log" 2>/dev/null |
       grep --line-buffered -E '^(Starting|Finished|Failed|Aborted)' |
       sed -u 's/^/[bootstrap]   /' >&2 &
     follow=$!
