@@ -841,6 +841,11 @@ def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '
         return 2
     say(f'{a.scenario}, {len(a.seed_values)} runs x {duration:g} s, engine {a.engine}, '
         f'output {out}')
+
+    def _term(signum, frame):                 # SIGTERM ends the cluster as Ctrl-C does
+        raise KeyboardInterrupt
+    import signal
+    signal.signal(signal.SIGTERM, _term)
     try:
         doc = run_campaign(out, a.seed_values, duration, a.scenario, a.spacecraft, a.engine,
                            dict(a.param), a.params_file, not a.no_baselines, a.scheduler,
@@ -851,6 +856,9 @@ def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '
         return 130
     except CampaignError as exc:
         print(f'{prog}: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:                      # e.g. a full disk under DIR: what is kept stays
+        print(f'{prog}: {exc}; the runs kept so far are in {out / "runs"}', file=sys.stderr)
         return 1
     for line in summary_lines(doc):
         print(line)
