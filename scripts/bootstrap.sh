@@ -48,6 +48,7 @@ die() { printf '[bootstrap] ERROR: %s\n' "$*" >&2; exit 1; }
 # `heartbeat WHAT &` prints every 20 s that WHAT is still going (kill it when done)
 heartbeat() {
   local t0=$SECONDS
+  exec 9>&-             # a background helper never holds the set-up lock (fd 9)
   while sleep 20; do log "  ... $1 ($((SECONDS - t0)) s so far)"; done
 }
 
@@ -231,7 +232,7 @@ if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/colcon" 2>/dev/null || true)" != "$COLCON
     build=$!
     # the package start/finish lines as they come, and a heartbeat while gw_msgs compiles
     if [ $QUIET = 0 ]; then
-      tail -n +1 -F --pid=$build "$REPO/.cache/colcon_build.log" 2>/dev/null |
+      tail -n +1 -F --pid=$build "$REPO/.cache/colcon_build.log" 2>/dev/null 9>&- |
         grep --line-buffered -E '^(Starting|Finished|Failed|Aborted)' |
         sed -u 's/^/[bootstrap]   /' >&2 &
       heartbeat "colcon build" &
