@@ -139,3 +139,10 @@ def test_kept_runs_are_reused_only_when_ok_and_of_the_same_settings(specs, tmp_p
     assert C.load_kept(tmp_path, specs[2]) is None                  # never ran
     C.run_file(tmp_path, specs[2]).write_text('{"trunc')            # a cut file: run again
     assert C.load_kept(tmp_path, specs[2]) is None
+
+
+def test_the_default_duration_is_the_scenarios():
+    from gw_navigation.evaluation import monte_carlo as MC
+    assert C.scenario_duration(MC.param_files('paper_dispersed'), {}) == 4000.0
+    assert C.scenario_duration(MC.param_files('smoke'), {}) == 30.0
+    assert C.scenario_duration(MC.param_files('paper'), {'sim.duration_s': 12.5}) == 12.5

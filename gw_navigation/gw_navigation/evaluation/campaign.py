@@ -819,8 +819,14 @@ def _check_out(out: Path) -> str | None:
     return None
 
 
+def scenario_duration(files, overrides: dict) -> float:
+    """The run length these parameter files (and overrides) give, as scripts/run.sh reads it."""
+    from gw_dynamics.framework.params import get_float, load_node_params
+    return get_float(load_node_params(files, '/sc_a/plant', overrides), 'sim.duration_s',
+                     positive=True)
+
+
 def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '') -> int:
-    from gw_dynamics.framework.params import load_node_params
     from gw_dynamics.runner.spec import check_parameters
     a = parse(sys.argv[1:] if argv is None else argv, script, intro)
     prog = script
@@ -828,9 +834,7 @@ def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '
     try:
         files = MC.param_files(a.scenario, a.params_file)
         check_parameters(files, dict(a.param))
-        duration = a.duration
-        if duration is None:
-            duration = float(load_node_params(files, '/launcher', dict(a.param))['sim.duration_s'])
+        duration = a.duration if a.duration is not None else scenario_duration(files, dict(a.param))
     except (ConfigError, OSError) as exc:
         print(f'{prog}: configuration error: {exc}', file=sys.stderr)
         return 2
