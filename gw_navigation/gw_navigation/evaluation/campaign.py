@@ -296,8 +296,11 @@ def open_client(scheduler: str | None, workers: int | None, dashboard: str | Non
 
 
 def _running(client) -> int:
+    """Tasks executing: those the workers hold, at most their threads each (a worker also
+    holds one queued beyond its threads)."""
     try:
-        return sum(len(v) for v in client.processing().values())
+        threads = client.nthreads()
+        return sum(min(len(keys), threads.get(w, 1)) for w, keys in client.processing().items())
     except Exception:  # noqa: BLE001 - a progress line only
         return -1
 
