@@ -209,7 +209,7 @@ def test_a_run_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path):
     assert '## Failed runs' in (out / 'report.md').read_text()
     assert 'fails on purpose' in r.stderr
     # (a rerun tries a failed run again: test_kept_runs_are_reused_only_when_ok_... in
-    # gw_navigation/test/test_campaign.py)
+    # gw_navigation/test/test_campaign_summary.py)
 
 
 def _kernel_payloads(seed: int, duration_s: float, spacecraft: list[str]) -> dict:

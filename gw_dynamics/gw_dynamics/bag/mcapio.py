@@ -345,8 +345,23 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
             rep.truncated = True
             rep.error = f'{type(exc).__name__}: {exc}'
         finally:
+            _close_map(mv, mm)
+
+
+def _close_map(mv, mm) -> None:
+    """Release the view and close the map. A slice of it may still be referenced from a frame
+    in a reference cycle that the garbage collector has not freed yet (seen in a Dask worker,
+    whose collector runs less often): collect once and retry; if a view still lives the map
+    closes when it goes. Never an error for the reader: every record was read or copied."""
+    import gc
+    for attempt in (0, 1):
+        try:
             mv.release()
             mm.close()
+            return
+        except BufferError:
+            if attempt == 0:
+                gc.collect()
 
 
 def _iter(mv, start, end, rep, top):

@@ -3,7 +3,8 @@ identities, the reproduce command, the summary's independence of the order the r
 finished in, failed runs kept out of the statistics, the dispersion drivers against scipy,
 and a task that fails (a worker of other code; a run that raises) recorded, not raised.
 The cluster itself (LocalCluster, a scheduler and workers by hand, a killed worker, resume)
-is tested through scripts/campaign.sh in tests/test_campaign.py."""
+is tested through scripts/campaign.sh in tests/test_campaign.py (another basename than this
+file's: one pytest session collects both)."""
 import copy
 import json
 import random
