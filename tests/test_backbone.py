@@ -15,6 +15,7 @@ import pytest
 
 from gwtest import Bag, assert_identical_to_reference, assert_no_reorder_no_drop, run, start
 from gwtest.checks import per_step_topics
+from gwtest.kernel import kernel_payloads
 from gwtest.runner import finish
 
 DURATION = '30'
@@ -268,27 +269,10 @@ def test_kernel_without_middleware_gives_the_same_bytes(runs, name, scenario, se
     """The numeric kernel (every module in one loop, no ROS) reproduces the recorded
     per-step messages bit for bit: the nodes add transport, not behaviour (the dispersed
     truth too: the plants and sensors draw it from their parameters in either)."""
-    got = _kernel_payloads(scenario, float(DURATION), seed)
+    got = kernel_payloads(scenario, float(DURATION), seed)
     bag = runs[name].bag().payloads()
     for topic in per_step_topics('abc'):
         assert got[topic] == bag[topic], f'{topic}: kernel and nodes differ'
-
-
-
-def _kernel_payloads(scenario: str, duration_s: float, seed: int, n_steps=None) -> dict:
-    from gw_dynamics.bag.codec import codec_for
-    from gw_dynamics.runner.kernel import Kernel
-    from gw_dynamics.runner.spec import config_files, scenario_file
-    k = Kernel(config_files() + [scenario_file(scenario)],
-               {'sim.duration_s': duration_s, 'sim.seed': seed})
-    got: dict[str, list[bytes]] = {}
-
-    def record(topic, t_ns, arr, typ):
-        fid = 'J2000' if typ.endswith(('SpacecraftTruth', 'SensorFrame', 'NavSolution',
-                                       'ArrivingBeams')) else ''
-        got.setdefault(topic, []).append(codec_for(typ).encode(t_ns, arr, fid))
-    k.run_loop(n_steps, record=record)
-    return got
 
 
 def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
@@ -333,7 +317,7 @@ def test_two_runs_on_one_domain_never_mix(tmp_path, monkeypatch):
     bag = ra.bag().payloads()
     n = ra.summary['steps_done']
     assert n > 10
-    ref = _kernel_payloads('smoke', 3000.0, 1, n + 1)
+    ref = kernel_payloads('smoke', 3000.0, 1, n_steps=n + 1)
     for topic in per_step_topics('abc'):
         got = bag[topic]
         assert got and got == ref[topic][:len(got)], f'{topic}: run A holds data of another run'

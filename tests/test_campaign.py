@@ -20,6 +20,7 @@ import pytest
 
 from gw_navigation.evaluation.campaign import strip_execution
 from gwtest.checks import per_step_topics
+from gwtest.kernel import kernel_payloads
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / 'scripts' / 'campaign.sh'
@@ -212,22 +213,6 @@ def test_a_run_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path):
     # gw_navigation/test/test_campaign_summary.py)
 
 
-def _kernel_payloads(seed: int, duration_s: float, spacecraft: list[str]) -> dict:
-    from gw_dynamics.bag.codec import codec_for
-    from gw_dynamics.runner.kernel import Kernel
-    from gw_dynamics.runner.spec import config_files, scenario_file
-    k = Kernel(config_files() + [scenario_file('paper_dispersed')],
-               {'sim.duration_s': duration_s, 'sim.seed': seed}, spacecraft)
-    got: dict[str, list[bytes]] = {}
-
-    def record(topic, t_ns, arr, typ):
-        fid = 'J2000' if typ.endswith(('SpacecraftTruth', 'SensorFrame', 'NavSolution',
-                                       'ArrivingBeams')) else ''
-        got.setdefault(topic, []).append(codec_for(typ).encode(t_ns, arr, fid))
-    k.run_loop(None, record=record)
-    return got
-
-
 def test_engine_ros_reproduces_the_worst_run_of_the_kernel(local, tmp_path):
     """The worst run's reproduce command, run as a task of --engine ros (scripts/run.sh
     --layout spacecraft on a ROS domain of its own): the same metrics as the kernel's task,
@@ -251,6 +236,6 @@ def test_engine_ros_reproduces_the_worst_run_of_the_kernel(local, tmp_path):
         assert got['spacecraft']['a'][key] == want['spacecraft']['a'][key], key
     run_dir = next((out / 'ros').iterdir())
     bag = Bag(run_dir / 'bag').payloads()
-    ref = _kernel_payloads(worst['seed'], float(DURATION), ['a'])
+    ref = kernel_payloads('paper_dispersed', float(DURATION), worst['seed'], ['a'])
     for topic in per_step_topics('a'):
         assert bag[topic] == ref[topic], f'{topic}: the ROS run and the kernel differ'
