@@ -524,12 +524,11 @@ def results_digest(doc: dict) -> str:
 
 
 # ------------------------------------------------------------------------------ the report
-def _pct(x) -> str:
-    return '—' if x is None else f'{100 * x:.2f} %'
+_pct = MC._pct                 # the Monte Carlo's number formats
 
 
-def _e(x, p=2) -> str:
-    return '—' if x is None else f'{x:.{p}e}'
+def _e(x, p: int = 2) -> str:
+    return MC._e(x, p)
 
 
 def figures(doc: dict, out: Path) -> list[str]:
