@@ -1,7 +1,7 @@
 """The ROS 2 backbone end to end: real processes started through scripts/run.sh.
 
 Asserts on the recorded bags: every per-step topic holds every step in order with simulated
-stamps; distributed and composed layouts give identical payloads; the same seed repeats and
+stamps; the three layouts give identical payloads; the same seed repeats and
 another seed differs; a killed navigation process ends the run non-zero with the node and
 the topic named and a readable bag; SIGINT ends every process and finalises the bag; two
 runs at once do not cross-talk.
@@ -25,14 +25,14 @@ STEP_NS = 100_000_000
 
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory, gw_run):
-    """Runs of the smoke scenario: distributed seed 1 (the session's, shared with the replay
-    tests), composed seed 1 with its nodes handing messages on through DDS, distributed seed
-    2, and two distributed seed-1 runs started at the same time; paper_dispersed seed 3 in
+    """Runs of the smoke scenario in run.sh's default layout (one process per spacecraft):
+    seed 1 (the session's, shared with the replay tests), composed seed 1 with its nodes
+    handing messages on through DDS, seed 2, and two seed-1 runs started at the same time; paper_dispersed seed 3 in
     the three layouts (composed with the in-process hand-over, its default)."""
     base = tmp_path_factory.mktemp('backbone')
     out = {}
     common = ('--scenario', 'smoke', '--duration', DURATION, '--no-report')
-    out['dist'] = gw_run(*common, '--seed', '1')
+    out['ref'] = gw_run(*common, '--seed', '1')
     out['composed_dds'] = run(base / 'composed_dds', *common, '--seed', '1', '--layout', 'composed',
                               '-p', 'run.intra_process:=false').check_ok()
     out['seed2'] = run(base / 'seed2', *common, '--seed', '2').check_ok()
@@ -50,7 +50,7 @@ def runs(tmp_path_factory, gw_run):
 
 
 def test_every_step_topic_holds_every_step_in_order(runs):
-    r = runs['dist']
+    r = runs['ref']
     bag = r.bag()
     topics = per_step_topics('abc')
     assert set(topics) <= set(bag.topics()), set(topics) - set(bag.topics())
@@ -60,31 +60,32 @@ def test_every_step_topic_holds_every_step_in_order(runs):
 
 
 def test_summary_accounts_for_every_message(runs):
-    s = runs['dist'].summary
+    s = runs['ref'].summary
     assert s['status'] == 'ok' and s['errors'] == []
-    assert s['seed'] == 1 and s['layout'] == 'distributed' and s['n_steps'] == N_STEPS
+    assert s['seed'] == 1 and s['layout'] == 'spacecraft' and s['n_steps'] == N_STEPS
     assert s['sim_s'] == pytest.approx(N_STEPS * 0.1)
     assert s['wall_s'] > 0 and s['real_time_factor'] > 0
     roles = sorted({n['role'] for n in s['nodes']})
     assert roles == ['dfacs', 'link_delay', 'navigation', 'plant', 'recorder', 'sensors']
-    assert len(s['nodes']) == 14 and len({n['pid'] for n in s['nodes']}) == 14
+    assert len(s['nodes']) == 14 and len({n['pid'] for n in s['nodes']}) == 5
     topics = s['bag']['topics']
     for t in per_step_topics('abc'):
         assert topics[t]['published'] == topics[t]['recorded'] == N_STEPS, (t, topics[t])
     assert s['bag']['lost'] == {} and s['bag']['truncated_shards'] == []
     assert sum(t['recorded'] for t in topics.values()) == s['bag']['message_count']
-    meta = (runs['dist'].bag_dir / 'metadata.yaml').read_text()
+    meta = (runs['ref'].bag_dir / 'metadata.yaml').read_text()
     assert 'storage_identifier: mcap' in meta
 
 
 @pytest.mark.parametrize('ref,other,layout,n_procs', [
-    ('dist', 'composed_dds', 'composed', 1),
+    ('ref', 'composed_dds', 'composed', 1),
     ('dispersed_distributed', 'dispersed_composed', 'composed', 1),
     ('dispersed_distributed', 'dispersed_spacecraft', 'spacecraft', 5)])
 def test_layouts_give_identical_payloads(runs, ref, other, layout, n_procs):
-    """Distributed against composed (its nodes handing messages to each other in the
-    process, the default, or through DDS: run.intra_process false) and against one process
-    per spacecraft (in-process within it, DDS between the spacecraft and the link delay)."""
+    """One process per spacecraft (in-process within it, DDS between the spacecraft and the
+    link delay) against composed through DDS (run.intra_process false); one process per node
+    against composed (its nodes handing messages to each other in the process, the default)
+    and against one process per spacecraft."""
     a, b = runs[ref].bag(), runs[other].bag()
     assert a.topics() == b.topics()
     a.load()
@@ -115,11 +116,11 @@ def test_dispersed_truth_is_reported_the_same_in_every_layout(runs, layout):
         assert json.loads(read_metadata(r.bag_dir, META)['json']) == d
     assert runs['dispersed_distributed'].summary['dispersions'] == \
         runs[f'dispersed_{layout}'].summary['dispersions']
-    assert runs['dist'].summary['dispersions'] == {'a': {}, 'b': {}, 'c': {}}
+    assert runs['ref'].summary['dispersions'] == {'a': {}, 'b': {}, 'c': {}}
 
 
 def test_same_seed_repeats_other_seed_differs(runs):
-    a = runs['dist'].bag().payloads()
+    a = runs['ref'].bag().payloads()
     c = runs['seed2'].bag().payloads()
     for topic in a:
         if topic.endswith('/sensors/frame'):
@@ -129,13 +130,13 @@ def test_same_seed_repeats_other_seed_differs(runs):
 
 
 def test_concurrent_runs_do_not_cross_talk(runs):
-    a = runs['dist'].bag().payloads()
+    a = runs['ref'].bag().payloads()
     for k in ('twin1', 'twin2'):
         b = runs[k].bag().payloads()
         assert set(a) == set(b)
         for topic in a:
             if topic == '/gw/status':     # the same records but for each run's identity
-                assert_identical_to_reference(runs[k].history(topic), runs['dist'].history(topic))
+                assert_identical_to_reference(runs[k].history(topic), runs['ref'].history(topic))
                 assert a[topic] != b[topic]
             else:
                 assert a[topic] == b[topic], f'{topic} of {k} differs from the solo run'
@@ -149,7 +150,7 @@ def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     # live run is never taken for dead on a loaded host (4 s failed once at load ~6 on 2
     # cores: a plant stalled 4 s at its second step, before the kill)
     proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report',
-                 '--timeout', '20')
+                 '--timeout', '20', '--layout', 'distributed')
     prog = out / '.run' / 'progress' / 'sc_a__navigation.json'
     deadline = time.monotonic() + 180
     pid = None
@@ -180,7 +181,7 @@ def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     assert 0 < len(bag.history('/sc_a/navigation/solution')) <= len(h)
 
 
-@pytest.mark.parametrize('layout', ['distributed', 'composed'])
+@pytest.mark.parametrize('layout', ['distributed', 'spacecraft'])
 def test_sigint_ends_every_process_and_finalizes_the_bag(tmp_path, layout):
     """SIGINT to run.sh: every node stops on it (each closes its own shard: none needs
     recovery), run.sh exits 130 and the bag holds every step up to the interruption."""
@@ -263,7 +264,7 @@ def test_composed_layout_still_publishes_to_subscribers_outside_it(tmp_path):
         assert o[:len(d)] == d and o[len(d):] == bytes(len(o) - len(d)) and len(o) - len(d) < 4
 
 
-@pytest.mark.parametrize('name,scenario,seed', [('dist', 'smoke', 1),
+@pytest.mark.parametrize('name,scenario,seed', [('ref', 'smoke', 1),
                                                 ('dispersed_distributed', 'paper_dispersed', 3)])
 def test_kernel_without_middleware_gives_the_same_bytes(runs, name, scenario, seed):
     """The numeric kernel (every module in one loop, no ROS) reproduces the recorded
@@ -347,7 +348,7 @@ def test_a_bad_parameter_stops_before_anything_starts(tmp_path, args, message):
 
 def test_replay_refuses_a_misspelt_parameter(runs, tmp_path):
     """replay.sh with a misspelt -p would otherwise replay unchanged and report 'identical'."""
-    r = run(tmp_path / 'rep', str(runs['dist'].bag_dir), '--nodes', 'navigation',
+    r = run(tmp_path / 'rep', str(runs['ref'].bag_dir), '--nodes', 'navigation',
             '-p', 'navigation.estimatr:=st_kf', script='replay.sh', timeout=120)
     assert r.returncode == 2, r.stderr[-2000:]
     assert 'unknown parameter navigation.estimatr; did you mean navigation.estimator?' in r.stderr
@@ -362,7 +363,7 @@ def test_a_report_on_a_damaged_bag_says_so(runs, tmp_path, damage):
     import subprocess
     from gwtest.runner import REPO
     run_dir = tmp_path / 'run'
-    shutil.copytree(runs['dist'].dir, run_dir)
+    shutil.copytree(runs['ref'].dir, run_dir)
     f = run_dir / 'bag' / 'bag_0.mcap'
     size = f.stat().st_size
     f.write_bytes(f.read_bytes()[:size // 2] if damage == 'half' else os.urandom(size))

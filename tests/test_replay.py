@@ -134,7 +134,11 @@ def test_replay_rejects_bad_usage(recorded, tmp_path):
 def test_killed_run_is_recovered_and_replayable(tmp_path):
     out = tmp_path / 'killed'
     t0 = time.monotonic()
-    proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report')
+    # paced to wall time: the progress files (rewritten every 0.5 s of wall time) then lag
+    # the nodes by ~5 steps, so the kill lands within the 100-step bound below however fast
+    # the layout and however loaded the host (at full speed a node does hundreds of steps
+    # between two progress files)
+    proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report', '--realtime')
     deadline = time.monotonic() + 600                   # a hang guard (a slow, loaded host)
     progress = out / '.run' / 'progress'
     pids = {}

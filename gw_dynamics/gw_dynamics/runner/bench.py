@@ -1,6 +1,8 @@
 """``scripts/bench.sh``: the real-time factor, CPU time and memory of one scenario run in
 each layout:
 
+- ``spacecraft``: one process per spacecraft, the link delay and the recorder in their own
+  (``scripts/run.sh``'s default layout);
 - ``distributed``: one process per node (``scripts/run.sh --layout distributed``);
 - ``composed``: every node in one process on one executor (``scripts/run.sh --layout composed``);
 - ``kernel``: the numeric kernel without middleware (:class:`gw_dynamics.runner.kernel.Kernel`, run
@@ -40,15 +42,15 @@ from gw_dynamics.framework.constants import spacecraft_list
 
 LAYOUTS = ('distributed', 'composed', 'spacecraft', 'kernel')
 ROS_LAYOUTS = ('distributed', 'composed', 'spacecraft')
-DEFAULT_LAYOUTS = ('distributed', 'composed', 'kernel')
+DEFAULT_LAYOUTS = ('spacecraft', 'distributed', 'composed', 'kernel')
 DEFAULT_DURATION_S = 200.0
 ROLES = ('plant', 'sensors', 'navigation', 'dfacs', 'link_delay')
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = cli.parser('bench', 'Real-time factor, CPU time and peak memory of one scenario in the '
-                    'distributed and composed ROS 2 layouts and in the middleware-free numeric '
-                    'kernel. The table (or --json) goes to stdout.',
+                    'ROS 2 layouts (one process per spacecraft, per node, one for all) and in '
+                    'the middleware-free numeric kernel. The table (or --json) goes to stdout.',
                     'scripts/bench.sh --mcap-writer [--help]: the MCAP writer benchmark instead.\n'
                     'Here exit status 1 means: a layout did not run to the end (the table says which).')
     ap.add_argument('--duration', type=float, default=DEFAULT_DURATION_S, metavar='S',

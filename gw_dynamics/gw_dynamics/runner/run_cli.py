@@ -47,10 +47,12 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
     ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/SCENARIO_TIME_sSEED)')
     ap.add_argument('--layout', choices=('distributed', 'composed', 'spacecraft'),
-                    default='distributed',
-                    help='distributed: one process per node (default); composed: every node in '
-                    'one process on one executor; spacecraft: one process per spacecraft (its '
-                    'four nodes), the link delay and the recorder in their own')
+                    default='spacecraft',
+                    help='spacecraft: one process per spacecraft (its four nodes), the link '
+                    'delay and the recorder in their own (default: the unit a host carries, '
+                    'the fastest); distributed: one process per node (fault isolation: a '
+                    'crashed node is named alone); composed: every node in one process on one '
+                    'executor')
     ap.add_argument('--realtime', action='store_true',
                     help='pace simulated time to wall time (hardware-in-the-loop style)')
     ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
