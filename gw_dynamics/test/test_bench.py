@@ -90,3 +90,61 @@ def test_the_null_mode_runs_are_reported_beside_the_layouts():
     assert rep['null_distributed_loop_rtf'] == 9.0 and rep['distributed_loop_rtf'] == 1.8
     assert rep['null_composed_loop_rtf'] is None
     assert 'null_distributed' in B.format_table(rep)
+
+
+def test_layout_ratios_against_the_kernel():
+    res = {'spacecraft': B.ros_result(fake_summary('spacecraft', 2.0, 2.5)),    # 25 s / 20 s
+           'composed': dict(B.ros_result(fake_summary('composed', 1.0, 1.0)), status='failed'),
+           'kernel': B.kernel_result(50.0, 500, 2.5, 10.0, 12.0, 1)}          # 12.5 s / 10 s
+    rep = B.assemble(res, 50.0, {})
+    assert rep['wall_over_kernel'] == {'spacecraft': {'total': 2.0, 'loop': 2.0}}
+    assert 'spacecraft 2.00x / 2.00x' in B.format_table(rep)
+    del res['kernel']                                   # nothing to compare with
+    assert 'wall_over_kernel' not in B.assemble(res, 50.0, {})
+
+
+def test_alternate_swaps_the_first_side_every_round():
+    order = []
+
+    def run(side):
+        order.append(side)
+        return {'loop_rtf': {'tree': 40.0, 'baseline': 10.0}[side] + len(order), 'cpu_s': 1.0}
+    rounds = B.alternate(run, 3)
+    assert order == ['tree', 'baseline', 'baseline', 'tree', 'tree', 'baseline']
+    c = B.compare(rounds, 'HEAD~1', 'a' * 40)
+    assert c['tree_loop_rtf'] == [41.0, 44.0, 45.0] and c['baseline_loop_rtf'] == [12.0, 13.0, 16.0]
+    assert c['tree_median_loop_rtf'] == 44.0 and c['baseline_median_loop_rtf'] == 13.0
+    assert c['ratio'] == round(44.0 / 13.0, 3)
+    assert c['ratio_per_round'] == [round(41 / 12, 3), round(44 / 13, 3), round(45 / 16, 3)]
+    text = '\n'.join(B.format_comparison(c))
+    assert 'HEAD~1 (aaaaaaaaaaaa): 3 alternating rounds' in text and 'ratio this tree / baseline: 3.38x' in text
+    assert B._median([3.0, 1.0]) == 2.0 and B._median([]) is None
+
+
+def test_clean_env_drops_this_tree(tmp_path):
+    repo = tmp_path / 'repo'
+    env = {'PATH': f'{repo}/.venv/bin:/usr/bin:{repo}/ros_ws/install/bin', 'HOME': '/root',
+           'AMENT_PREFIX_PATH': f'{repo}/.venv', 'PYTHONPATH': f'{repo}/x', 'GW_REPO': str(repo),
+           'NUMBA_CACHE_DIR': f'{repo}/.cache/numba', 'LD_LIBRARY_PATH': f'{repo}/lib',
+           '_ROS_WHEELS_BOOTSTRAP_COMPLETE': '1'}
+    out = B.clean_env(env, repo)
+    assert out == {'PATH': '/usr/bin', 'HOME': '/root'}
+
+
+def test_baseline_options_are_checked(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        B.parse(['--baseline', 'HEAD', '--baseline-dir', str(tmp_path)])
+    with pytest.raises(SystemExit):
+        B.parse(['--baseline-dir', str(tmp_path)])                 # not a gw-pointing tree
+    with pytest.raises(SystemExit):
+        B.parse(['--baseline', 'HEAD', '--repeat', '0'])
+    assert 'not a gw-pointing tree' in capsys.readouterr().err
+    a = B.parse(['--baseline', 'HEAD~2', '--repeat', '5', '--layouts', 'kernel'])
+    assert a.baseline == 'HEAD~2' and a.repeat == 5 and a.baseline_dir is None
+
+
+def test_export_revision_refuses_what_is_not_a_commit(tmp_path):
+    import subprocess
+    subprocess.run(['git', 'init', '-q', str(tmp_path)], check=True)
+    with pytest.raises(ValueError, match='is not a commit'):
+        B.export_revision(tmp_path, 'no-such-rev', quiet=True)

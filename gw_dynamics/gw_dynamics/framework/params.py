@@ -23,9 +23,10 @@ class ConfigError(ValueError):
     """A parameter file or value is malformed or non-physical."""
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads floats as YAML 1.2 (and rcl) do: ``3.0e9`` and ``1e-5`` are
-    floats, not the strings PyYAML's YAML 1.1 rules make of them."""
+class _Loader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
+    """SafeLoader (libyaml's parser where PyYAML has it: ~6x faster, the same documents)
+    that reads floats as YAML 1.2 (and rcl) do: ``3.0e9`` and ``1e-5`` are floats, not the
+    strings PyYAML's YAML 1.1 rules make of them."""
 
 
 _Loader.add_implicit_resolver(

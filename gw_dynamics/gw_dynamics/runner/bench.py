@@ -20,6 +20,17 @@ With ``--null`` the ROS layouts run once more with ``run.null_modules`` (every m
 with default records, no numeric work): ``null_distributed`` / ``null_composed`` are the
 ceiling the middleware, the lockstep and the recording leave, whatever the models cost.
 
+With ``--baseline REV`` the kernel of git revision REV runs beside the working tree's:
+REV is exported (``git archive``) into ``.cache/baseline/<sha>/`` and set up there by its own
+``scripts/bootstrap.sh`` (once: its venv from the shared uv cache, its colcon build, its
+numba cache), then the two kernels run alternately (``--repeat`` rounds, the first in each
+round swapped from one round to the next), each in a fresh interpreter started from its own
+tree's ``scripts/env.sh`` in an environment cleared of this tree's, after one short warm-up
+run each. The ratio of their loop real-time factors (this tree / REV, median over the
+rounds, and per round) is printed: a speed-up measured side by side in one run, as the
+machine's speed drifts from hour to hour. ``--baseline-dir DIR`` does the same with a tree
+that is already set up.
+
 With ``--no-split`` unset the kernel also reports the time spent in each module role (the
 modules' ``step`` methods wrapped with a timer on the instances; about two clock reads per
 module call, well under 0.1 % of a step).
@@ -69,6 +80,14 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='keep the ROS runs in DIR/LAYOUT (default: a temporary directory, removed)')
     ap.add_argument('--no-split', action='store_true',
                     help='do not time the kernel per module role')
+    ap.add_argument('--baseline', metavar='REV',
+                    help='also run the kernel of git revision REV (exported and set up in '
+                    '.cache/baseline/SHA the first time), alternating with this tree\'s, and '
+                    'print the ratio of their real-time factors')
+    ap.add_argument('--baseline-dir', type=Path, metavar='DIR',
+                    help='as --baseline, with a gw-pointing tree already set up in DIR')
+    ap.add_argument('--repeat', type=int, default=3, metavar='N',
+                    help='alternating rounds of the baseline comparison (default 3)')
     ap.add_argument('--null', action='store_true',
                     help='also run the ROS layouts with run.null_modules (modules answer with '
                     'default records): the ceiling of middleware, lockstep and recording')
@@ -79,6 +98,15 @@ def parse(argv: list[str]) -> argparse.Namespace:
         ap.error(f'--layouts: unknown {bad}; expected a subset of {",".join(LAYOUTS)}')
     if a.duration <= 0:
         ap.error('--duration must be > 0')
+    if a.baseline and a.baseline_dir:
+        ap.error('--baseline and --baseline-dir exclude each other')
+    if a.repeat < 1:
+        ap.error('--repeat must be >= 1')
+    if a.baseline_dir is not None:
+        a.baseline_dir = a.baseline_dir.resolve()
+        if not (a.baseline_dir / 'scripts' / 'env.sh').is_file():
+            ap.error(f'--baseline-dir: {a.baseline_dir} is not a gw-pointing tree '
+                     '(no scripts/env.sh)')
     try:
         a.spacecraft = spacecraft_list(a.spacecraft) if a.spacecraft else None
     except ValueError as exc:
@@ -212,6 +240,9 @@ def assemble(results: dict[str, dict], duration_s: float, machine: dict, *,
         'machine': machine,
         'layouts': results,
     }
+    ratios = layout_ratios(results)
+    if ratios:
+        out['wall_over_kernel'] = ratios
     if 'kernel' in results and results['kernel'].get('step_split'):
         out['kernel_step_split'] = results['kernel']['step_split']
     return out
@@ -260,6 +291,12 @@ def format_table(report: dict) -> str:
         for role, v in split.items():
             out.append(f'  {role:<12} {_f(v.get("us_per_step"), "10.1f")} us/step  '
                        f'{_f(100 * v["fraction"] if v.get("fraction") is not None else None, "5.1f")} %')
+    ratios = report.get('wall_over_kernel')
+    if ratios:
+        out += ['', 'wall time over the kernel\'s (total / loop): ' + '; '.join(
+            f'{n} {_f(v["total"], ".2f")}x / {_f(v["loop"], ".2f")}x' for n, v in ratios.items())]
+    if report.get('baseline'):
+        out += format_comparison(report['baseline'])
     errs = [(n, e) for n, r in res.items() for e in r.get('errors', [])]
     if errs:
         out += ['', 'errors:'] + [f'  {n}: {e}' for n, e in errs]
@@ -351,8 +388,174 @@ def run_kernel(duration_s: float, scenario: str, seed: int, spacecraft, split: b
                          split).result()
 
 
+# ------------------------------------------------------------------------------ baseline
+# The kernel run of one tree, in a fresh interpreter of that tree's environment. It uses only
+# the kernel's long-standing interface (Kernel, run_loop, spec.config_files/scenario_file/
+# scenario_settings), so it runs against earlier revisions as well.
+DRIVER = r"""
+import json, resource, sys, time
+c0, t0 = time.process_time(), time.perf_counter()
+from gw_dynamics.runner.kernel import Kernel
+from gw_dynamics.runner.spec import config_files, scenario_file, scenario_settings
+scenario, duration_s, seed, sc = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+files = config_files() + [scenario_file(scenario)]
+sc = sc.split(',') if sc else scenario_settings(files)['spacecraft']
+k = Kernel(files, {'sim.duration_s': duration_s, 'sim.seed': seed}, sc)
+setup = time.perf_counter() - t0
+res = k.run_loop()
+print('GW_BENCH_RESULT ' + json.dumps({
+    'sim_s': res.n_steps * k.run.clock.dt_s, 'n_steps': res.n_steps, 'setup_s': setup,
+    'loop_wall_s': res.wall_s, 'cpu_s': time.process_time() - c0,
+    'peak_rss_kb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}), flush=True)
+"""
+RESULT_MARK = 'GW_BENCH_RESULT '
+_ENV_KEYS = ('AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'PYTHONPATH',
+             'VIRTUAL_ENV', 'GW_REPO', 'NUMBA_CACHE_DIR', 'ROS_LOG_DIR', 'ROS_DISTRO',
+             'ROS_VERSION', 'ROS_PYTHON_VERSION', 'PYTHONHOME')
+
+
+def clean_env(env: dict, repo: Path) -> dict:
+    """``env`` without what this tree's scripts/env.sh set: the variables it exports and every
+    PATH-like entry inside ``repo`` (another tree's env.sh then sets up its own alone)."""
+    # (and the ROS wheels' re-exec guard: a child that has it but not their LD_LIBRARY_PATH
+    # cannot import rclpy)
+    out = {k: v for k, v in env.items()
+           if k not in _ENV_KEYS and not k.startswith('_ROS_WHEELS')}
+    root = str(repo.resolve())
+    for key in ('PATH', 'LD_LIBRARY_PATH'):
+        if key in out:
+            kept = [x for x in out[key].split(':') if x and not x.startswith(root)]
+            if kept:
+                out[key] = ':'.join(kept)
+            else:
+                del out[key]
+    return out
+
+
+def resolve_revision(repo: Path, rev: str) -> str:
+    """The commit sha of ``rev`` in ``repo`` (ValueError: not a commit there)."""
+    try:
+        return subprocess.run(['git', '-C', str(repo), 'rev-parse', '--verify', '--quiet',
+                               f'{rev}^{{commit}}'], check=True, capture_output=True,
+                              text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        raise ValueError(f'--baseline: {rev!r} is not a commit of {repo}') from None
+
+
+def export_revision(repo: Path, rev: str, quiet: bool) -> tuple[Path, str]:
+    """(tree, sha) of git revision ``rev`` exported into ``repo/.cache/baseline/SHA`` and set
+    up by its own bootstrap, once; a partial export or set-up is redone."""
+    sha = resolve_revision(repo, rev)
+    tree = repo / '.cache' / 'baseline' / sha[:12]
+    ready = tree / '.gw_baseline_ready'
+    if ready.is_file():
+        return tree, sha
+    import shutil
+    shutil.rmtree(tree, ignore_errors=True)
+    tree.mkdir(parents=True)
+    cli.progress(quiet, 'bench', f'exporting {rev} ({sha[:12]}) into {tree}')
+    archive = subprocess.Popen(['git', '-C', str(repo), 'archive', sha], stdout=subprocess.PIPE)
+    untar = subprocess.run(['tar', '-x', '-C', str(tree)], stdin=archive.stdout)
+    archive.stdout.close()
+    if archive.wait() != 0 or untar.returncode != 0:
+        raise RuntimeError(f'--baseline: git archive {sha[:12]} | tar failed')
+    cli.progress(quiet, 'bench', f'setting up {sha[:12]} with its own scripts/bootstrap.sh '
+                 '(once; a few minutes)')
+    env = clean_env(dict(os.environ), repo)
+    log = tree / '.gw_baseline_bootstrap.log'
+    with open(log, 'w') as f:
+        r = subprocess.run(['bash', str(tree / 'scripts' / 'bootstrap.sh')], env=env,
+                           stdin=subprocess.DEVNULL, stdout=f, stderr=subprocess.STDOUT)
+    if r.returncode != 0:
+        raise RuntimeError(f'--baseline: the set-up of {sha[:12]} failed (log: {log})')
+    ready.write_text(sha + '\n')
+    return tree, sha
+
+
+def run_tree_kernel(tree: Path, duration_s: float, scenario: str, seed: int, spacecraft,
+                    env: dict) -> dict:
+    """One kernel run of ``tree`` in a fresh interpreter of that tree's own environment."""
+    cmd = ['bash', '-c', '. "$0/scripts/env.sh" -q >&2 && exec python -c "$1" "${@:2}"',
+           str(tree), DRIVER, scenario, repr(float(duration_s)), str(seed),
+           ','.join(spacecraft or [])]
+    proc = subprocess.run(cmd, env=dict(env, GW_SKIP_BOOTSTRAP='1'), stdin=subprocess.DEVNULL,
+                          capture_output=True, text=True)
+    for line in reversed(proc.stdout.splitlines()):
+        if line.startswith(RESULT_MARK):
+            d = json.loads(line[len(RESULT_MARK):])
+            return kernel_result(d['sim_s'], d['n_steps'], d['setup_s'], d['loop_wall_s'],
+                                 d['cpu_s'], d['peak_rss_kb'])
+    tail = '\n'.join((proc.stderr or proc.stdout).splitlines()[-10:])
+    raise RuntimeError(f'the kernel of {tree} exited {proc.returncode} without a result: {tail}')
+
+
+def alternate(run_side, repeat: int) -> dict:
+    """``run_side('tree' | 'baseline') -> kernel result``, ``repeat`` rounds, the side that
+    goes first swapped every round; returns both sides' results in round order."""
+    out = {'tree': [], 'baseline': []}
+    for i in range(repeat):
+        for side in (('tree', 'baseline') if i % 2 == 0 else ('baseline', 'tree')):
+            out[side].append(run_side(side))
+    return out
+
+
+def _median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return None if n == 0 else xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+
+
+def compare(rounds: dict, label: str, sha: str | None) -> dict:
+    """The comparison of ``alternate``'s results: loop real-time factors per round and side,
+    their medians, the ratio of the medians (this tree / baseline) and the ratio per round."""
+    t = [r['loop_rtf'] for r in rounds['tree']]
+    b = [r['loop_rtf'] for r in rounds['baseline']]
+    mt, mb = _median(t), _median(b)
+    return {'baseline': label, 'sha': sha, 'rounds': len(t),
+            'tree_loop_rtf': t, 'baseline_loop_rtf': b,
+            'tree_cpu_s': [r['cpu_s'] for r in rounds['tree']],
+            'baseline_cpu_s': [r['cpu_s'] for r in rounds['baseline']],
+            'tree_median_loop_rtf': mt, 'baseline_median_loop_rtf': mb,
+            'ratio': round(mt / mb, 3) if mt and mb else None,
+            'ratio_per_round': [round(x / y, 3) if x and y else None for x, y in zip(t, b)]}
+
+
+def format_comparison(c: dict) -> list[str]:
+    fx = ' '.join(_f(x, '.1f') + 'x' for x in c['tree_loop_rtf'])
+    fb = ' '.join(_f(x, '.1f') + 'x' for x in c['baseline_loop_rtf'])
+    sha = f' ({c["sha"][:12]})' if c.get('sha') else ''
+    return ['', f'kernel against the baseline {c["baseline"]}{sha}: {c["rounds"]} alternating '
+                'rounds, loop real-time factor',
+            f'  this tree: {fx}  (median {_f(c["tree_median_loop_rtf"], ".1f")}x)',
+            f'  baseline : {fb}  (median {_f(c["baseline_median_loop_rtf"], ".1f")}x)',
+            f'  ratio this tree / baseline: {_f(c["ratio"], ".2f")}x (per round: '
+            + ' '.join(_f(x, '.2f') for x in c['ratio_per_round']) + ')']
+
+
+def layout_ratios(results: dict) -> dict:
+    """Each ROS layout's wall time over the kernel's, total and loop (the issue's targets:
+    spacecraft <= 1.5x, composed <= 2x, distributed <= 4x)."""
+    k = results.get('kernel') or {}
+    out = {}
+    for name, r in results.items():
+        if name == 'kernel' or r.get('status') != 'ok' or k.get('status') != 'ok':
+            continue
+        tot = r['wall_s'] / k['wall_s'] if r.get('wall_s') and k.get('wall_s') else None
+        loop = (r['loop_wall_s'] / k['loop_wall_s']
+                if r.get('loop_wall_s') and k.get('loop_wall_s') else None)
+        out[name] = {'total': None if tot is None else round(tot, 3),
+                     'loop': None if loop is None else round(loop, 3)}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     a = parse(sys.argv[1:] if argv is None else argv)
+    if a.baseline:                              # a bad revision stops before anything runs
+        try:
+            resolve_revision(repo_dir(), a.baseline)
+        except ValueError as exc:
+            print(f'bench: {exc}', file=sys.stderr)
+            return 2
     machine = machine_info()
     results: dict[str, dict] = {}
     keep = a.keep.resolve() if a.keep else None
@@ -381,12 +584,21 @@ def main(argv: list[str] | None = None) -> int:
             results[layout] = r
             cli.progress(a.quiet, 'bench', f'{layout}: {r.get("status")}, RTF {r.get("rtf")} '
                          f'(loop {r.get("loop_rtf")})')
+    comparison = None
+    if a.baseline or a.baseline_dir:
+        try:
+            comparison = run_baseline(a)
+        except (ValueError, RuntimeError) as exc:
+            print(f'bench: {exc}', file=sys.stderr)
+            return 2 if isinstance(exc, ValueError) else 1
     try:
         machine['loadavg_at_end'] = [round(x, 2) for x in os.getloadavg()]
     except OSError:
         pass
     report = assemble(results, a.duration, machine, scenario=a.scenario, seed=a.seed,
                       spacecraft=a.spacecraft)
+    if comparison is not None:
+        report['baseline'] = comparison
     if a.json is None:
         print(format_table(report))
     else:
@@ -397,6 +609,27 @@ def main(argv: list[str] | None = None) -> int:
             out.write_text(json.dumps(report, indent=1) + '\n')
             print(f'bench: results in {out}', file=sys.stderr)
     return 0 if all(r.get('status') == 'ok' for r in results.values()) else 1
+
+
+def run_baseline(a) -> dict:
+    """The alternating kernel comparison of --baseline / --baseline-dir."""
+    repo = repo_dir()
+    if a.baseline:
+        tree, sha = export_revision(repo, a.baseline, a.quiet)
+        label = a.baseline
+    else:
+        tree, sha, label = a.baseline_dir, None, str(a.baseline_dir)
+    env = clean_env(dict(os.environ), repo)
+    trees = {'tree': repo, 'baseline': tree}
+    for side, t in trees.items():              # warm-up: page cache, numba cache loads
+        cli.progress(a.quiet, 'bench', f'baseline comparison: warm-up of {side} ({t})')
+        run_tree_kernel(t, min(a.duration, 10.0), a.scenario, a.seed, a.spacecraft, env)
+
+    def side_run(side):
+        r = run_tree_kernel(trees[side], a.duration, a.scenario, a.seed, a.spacecraft, env)
+        cli.progress(a.quiet, 'bench', f'baseline comparison: {side}: loop RTF {r["loop_rtf"]}')
+        return r
+    return compare(alternate(side_run, a.repeat), label, sha)
 
 
 if __name__ == '__main__':
