@@ -123,12 +123,12 @@ def test_alternate_swaps_the_first_side_every_round():
 
 def test_clean_env_drops_this_tree(tmp_path):
     repo = tmp_path / 'repo'
-    env = {'PATH': f'{repo}/.venv/bin:/usr/bin:{repo}/ros_ws/install/bin', 'HOME': '/root',
+    env = {'PATH': f'{repo}/.venv/bin:/usr/bin:{repo}/ros_ws/install/bin:{repo}2/bin', 'HOME': '/root',
            'AMENT_PREFIX_PATH': f'{repo}/.venv', 'PYTHONPATH': f'{repo}/x', 'GW_REPO': str(repo),
            'NUMBA_CACHE_DIR': f'{repo}/.cache/numba', 'LD_LIBRARY_PATH': f'{repo}/lib',
            '_ROS_WHEELS_BOOTSTRAP_COMPLETE': '1'}
     out = B.clean_env(env, repo)
-    assert out == {'PATH': '/usr/bin', 'HOME': '/root'}
+    assert out == {'PATH': f'/usr/bin:{repo}2/bin', 'HOME': '/root'}     # another tree's stays
 
 
 def test_baseline_options_are_checked(tmp_path, capsys):

@@ -424,7 +424,8 @@ def clean_env(env: dict, repo: Path) -> dict:
     root = str(repo.resolve())
     for key in ('PATH', 'LD_LIBRARY_PATH'):
         if key in out:
-            kept = [x for x in out[key].split(':') if x and not x.startswith(root)]
+            kept = [x for x in out[key].split(':')
+                    if x and x != root and not x.startswith(root + os.sep)]
             if kept:
                 out[key] = ':'.join(kept)
             else:
