@@ -170,3 +170,30 @@ def test_checks_count_nees_and_the_baselines_axis_by_axis():
     assert c['ahead'] == {'small_angle': 1, 'st_kf': 2}
     assert c['ahead_fraction']['small_angle'] == pytest.approx(1 / 3)
     assert 'star_tracker' not in c['ahead']
+
+
+def test_nees_ensemble_pools_the_runs_and_compares_their_spread():
+    import math
+    stats = [{'mean': 3.0, 'n_effective': 10.0}, {'mean': 1.5, 'n_effective': 30.0},
+             {'mean': 6.0, 'n_effective': 10.0}, {}]          # a run without NEES is left out
+    e = M.nees_ensemble(stats)
+    assert e['runs'] == 3 and e['mean_of_means'] == pytest.approx(3.5)
+    assert e['median_of_means'] == 3.0
+    assert e['pooled_mean'] == pytest.approx((30 + 45 + 60) / 50)          # weighted by n_eff
+    lo, hi = e['pooled_band_95']
+    assert lo < 3.0 < hi and hi - lo < 1.5 and e['pooled_n_effective'] == 50.0
+    assert e['pooled_within_band'] == (lo <= 2.7 <= hi)
+    logs = [math.log(3.0), math.log(1.5), math.log(6.0)]
+    mu = sum(logs) / 3
+    assert e['log_spread'] == pytest.approx(math.sqrt(sum((x - mu) ** 2 for x in logs) / 2))
+    assert e['log_spread_assumed'] == pytest.approx(
+        (2 * math.sqrt(2 / 30) + math.sqrt(2 / 90)) / 3)
+    assert M.nees_ensemble([{}, {'mean': None}]) == {}
+    # consistent runs: chi-square means of their effective samples land near 3, inside the
+    # pooled band (a 95 % band: 1 draw in 20 falls outside; this seed's does not) and with
+    # the spread the per-run bands assume
+    import numpy as np
+    rng = np.random.default_rng(9)
+    runs = [{'mean': float(rng.chisquare(3 * 12) / 12), 'n_effective': 12.0} for _ in range(200)]
+    e = M.nees_ensemble(runs)
+    assert e['pooled_within_band'] and e['log_spread'] == pytest.approx(e['log_spread_assumed'], rel=0.2)

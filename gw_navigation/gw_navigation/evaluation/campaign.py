@@ -633,6 +633,23 @@ def to_markdown(doc: dict, figs: list[str]) -> str:
                       f'({_pct(c["nees_within_band_fraction"])}) | '
                       + ' | '.join(f'{a[b]} ({_pct(c["ahead_fraction"][b])})' if b in a else '—'
                                    for b in ('st_kf', 'small_angle')) + ' |')
+        ens = {sc: c.get('nees_ensemble') for sc, c in doc['checks'].items() if c.get('nees_ensemble')}
+        if ens:
+            md += ['', 'The runs\' attitude NEES taken together: a consistent filter\'s pooled mean '
+                   '(weighted by each run\'s effective sample count) lies inside the pooled band; '
+                   'the spread of the runs\' means (std of their logarithm) is the one the per-run '
+                   'bands assume when those bands are right.', '',
+                   '| SC | runs | mean / median of the runs\' means | pooled mean | pooled 95 % band '
+                   '| spread of the means: measured / assumed by the bands |',
+                   '|---|---|---|---|---|---|']
+            for sc, e in ens.items():
+                lo, hi = e['pooled_band_95']
+                spread = (f'{e["log_spread"]:.3f} / {e["log_spread_assumed"]:.3f}'
+                          if 'log_spread' in e else '—')
+                md.append(f'| {sc.upper()} | {e["runs"]} | {e["mean_of_means"]:.2f} / '
+                          f'{e["median_of_means"]:.2f} | {e["pooled_mean"]:.2f} '
+                          f'({"inside" if e["pooled_within_band"] else "outside"}) | '
+                          f'{lo:.2f}-{hi:.2f} | {spread} |')
     md += ['', f'## The {N_WORST} worst runs (lowest ERR on any axis)', '',
            'Each command reruns it as a full ROS run; its per-step records are the ones this '
            'campaign computed, byte for byte.', '']

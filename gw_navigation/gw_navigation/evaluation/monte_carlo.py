@@ -275,7 +275,42 @@ def checks(per_seed: list[dict]) -> dict:
         n = max(1, c['n'])
         c['nees_within_band_fraction'] = c['nees_within_band'] / n
         c['ahead_fraction'] = {b: v / n for b, v in c['ahead'].items()}
+    for sc, c in out.items():
+        c['nees_ensemble'] = nees_ensemble(
+            [(r.get('spacecraft', {}).get(sc) or {}).get('nees_attitude') or {} for r in per_seed])
     return dict(sorted(out.items()))
+
+
+def nees_ensemble(stats: list[dict]) -> dict:
+    """The runs' time-averaged attitude NEES taken together (analysis.nees_stats of each):
+    the mean and median of their means; the pooled mean (weighted by each run's effective
+    sample count) with its 95 % chi-square band over all the runs' effective samples (a
+    consistent filter's pooled mean is inside it: Bar-Shalom's Monte Carlo NEES test); and
+    the spread of the runs' means, std of their logarithm, beside the spread the per-run
+    bands assume (sqrt(2 / (3 n_eff)), averaged). A measured spread well above the assumed
+    one means the per-run bands are too narrow for these runs (an effective sample count
+    estimated too high, or runs that differ in truth), so fewer runs fall inside their band
+    than their 95 % says."""
+    got = [(float(x['mean']), float(x['n_effective'])) for x in stats
+           if x and x.get('mean') is not None and x.get('n_effective')]
+    if not got:
+        return {}
+    means = np.array([m for m, _ in got])
+    neff = np.array([n for _, n in got])
+    total = float(neff.sum())
+    pooled = float((means * neff).sum() / total)
+    from scipy import stats as st        # here, not at import: --help stays instant
+    dof = 3
+    out = {'runs': len(got), 'mean_of_means': float(means.mean()),
+           'median_of_means': float(np.median(means)), 'pooled_mean': pooled,
+           'pooled_n_effective': round(total, 1),
+           'pooled_band_95': [float(st.chi2.ppf(0.025, dof * total) / total),
+                              float(st.chi2.ppf(0.975, dof * total) / total)]}
+    out['pooled_within_band'] = bool(out['pooled_band_95'][0] <= pooled <= out['pooled_band_95'][1])
+    if len(got) > 1 and (means > 0).all():
+        out['log_spread'] = float(np.log(means).std(ddof=1))
+        out['log_spread_assumed'] = float(np.mean(np.sqrt(2.0 / (dof * neff))))
+    return out
 
 
 def aggregate(per_seed: list[dict]) -> dict:
