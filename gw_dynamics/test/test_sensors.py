@@ -777,3 +777,59 @@ def test_a_misaligned_star_tracker_reports_its_own_frame():
                                    rtol=0, atol=1e-15)
     np.testing.assert_allclose(Q.to_rotvec(Q.mul(Q.conj(q), c)), m, rtol=1e-9)
     np.testing.assert_allclose(np.mean(errs, axis=0), m, atol=4 * 6.27e-6 / math.sqrt(2000))
+
+
+def test_the_fault_schedule_strikes_its_sensor_in_its_window_only(scene):
+    """The sensors module under a schedule (gw_dynamics.framework.faults), against the same
+    seed without one: outside the windows every value is bit-identical (the noise streams
+    draw every step either way); an outage reports invalid (STATUS_FAULT); a frozen tracker
+    repeats the output before the fault as valid; a bias rotates the output in the tracker's
+    frame; noise x10 scales the same draws; a MOSA angle dropout flags the value invalid."""
+    def fault(kind, t0, value=None, unit='star_tracker'):
+        d = {f'faults.{kind}.spacecraft': 'a', f'faults.{kind}.unit': unit,
+             f'faults.{kind}.kind': kind, f'faults.{kind}.start_s': t0,
+             f'faults.{kind}.duration_s': 0.5}
+        if value is not None:
+            d[f'faults.{kind}.value'] = value
+        return d
+    ov = {'sim.duration_s': 20.0, 'sim.seed': SEED, 'faults.enabled': True}
+    for d in (fault('outage', 1.0), fault('frozen', 2.0), fault('bias', 3.0, [1e-4, 0.0, 0.0]),
+              fault('noise', 4.0, 10.0), fault('dropout', 5.0, unit='mosa_angle')):
+        ov.update(d)
+    p = params(ov)
+    faulty = run_module(SensorsModule(p, 0, RunInfo(p)), scene, 60)
+    nominal = run_module(make_module(), scene, 60)
+
+    def st(fr, k):
+        s = fr[k][0]['star_tracker']
+        q = s['q_bi_meas']
+        return np.array([q['w'], q['x'], q['y'], q['z']]), bool(s['valid']), int(s['status'])
+    windows = {range(10, 15), range(20, 25), range(30, 35), range(40, 45)}
+    struck = set().union(*windows)
+    for k in range(60):
+        if k not in struck:
+            assert faulty[k][0]['star_tracker'].tobytes() == nominal[k][0]['star_tracker'].tobytes(), k
+        mo_f, mo_n = faulty[k][0]['mosa_angle'], nominal[k][0]['mosa_angle']
+        assert float(mo_f['alpha_mosa2_rad']) == float(mo_n['alpha_mosa2_rad'])
+        assert bool(mo_f['valid']) == (k not in range(50, 55)), k
+    for k in range(10, 15):
+        q, valid, status = st(faulty, k)
+        assert not valid and status == 3
+    q19 = st(nominal, 19)[0]
+    for k in range(20, 25):
+        q, valid, status = st(faulty, k)
+        np.testing.assert_array_equal(q, q19)
+        assert valid and status == 0
+    for k in range(30, 35):
+        q_n, q_f = st(nominal, k)[0], st(faulty, k)[0]
+        np.testing.assert_allclose(q_f, Q.mul(q_n, Q.from_rotvec(np.array([1e-4, 0.0, 0.0]))),
+                                   rtol=0, atol=1e-15)
+    q_true = scene['q']
+    for k in range(40, 45):
+        e_n = Q.to_rotvec(Q.mul(Q.conj(q_true), st(nominal, k)[0]))
+        e_f = Q.to_rotvec(Q.mul(Q.conj(q_true), st(faulty, k)[0]))
+        np.testing.assert_allclose(e_f, 10.0 * e_n, rtol=1e-6, atol=1e-13)
+    # another spacecraft's sensors are not struck by A's schedule
+    other = run_module(SensorsModule(p, 1, RunInfo(p)), scene, 60)
+    other_nominal = run_module(make_module(sc=1), scene, 60)
+    assert all(a[0].tobytes() == b[0].tobytes() for a, b in zip(other, other_nominal))

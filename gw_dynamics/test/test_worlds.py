@@ -33,7 +33,7 @@ def test_roles_belong_to_their_worlds():
 
 
 @pytest.mark.parametrize('scenario', ['paper', 'paper_dispersed', 'acquisition', 'large_angle',
-                                      'smoke'])
+                                      'smoke', 'faults'])
 def test_each_node_sees_its_own_world_only(scenario):
     files = config_files() + [scenario_file(scenario)]
     for fqn in FLIGHT:
@@ -46,8 +46,11 @@ def test_each_node_sees_its_own_world_only(scenario):
         assert 'spacecraft' in p and 'orbit' in p
         # the dispersion table is truth: the truth's nodes have it, the flight's never
         assert ('dispersions' in p) == (scenario == 'paper_dispersed'), fqn
+        # so is the fault schedule
+        assert ('faults' in p) == (scenario == 'faults'), fqn
     for fqn in FLIGHT:
         assert 'dispersions' not in load_node_params(files, fqn)
+        assert 'faults' not in load_node_params(files, fqn)
     # the package files each hold one world (sim.yaml: the run-wide settings)
     for pkg, names in config_file_names().items():
         for f in (x for x in config_files() if x.parent.parent.name == pkg):

@@ -167,7 +167,7 @@ def validate_params_file(path: str | Path) -> None:
 # :func:`world_view`) of its own world only, so the flight software cannot read the truth.
 RUN_GROUPS = frozenset({'sim', 'run', 'scenario', 'replay', 'spacecraft_id'})
 TRUTH_GROUPS = frozenset({'spacecraft', 'payload', 'plant', 'sensors', 'link', 'orbit',
-                          'dispersions'})
+                          'dispersions', 'faults'})
 FLIGHT_GROUPS = frozenset({'onboard', 'navigation', 'dfacs'})
 WORLDS = {'run': RUN_GROUPS, 'truth': RUN_GROUPS | TRUTH_GROUPS,
           'flight': RUN_GROUPS | FLIGHT_GROUPS,
@@ -189,7 +189,8 @@ def group_of(name: str, where: str = '<params>') -> str:
 
 # Parameters no package config file declares, set by the launchers (run.dir, run.id, the
 # start gate...), by a scenario (its name, spacecraft and metrics settings) or by replay.sh;
-# the dispersion table (dispersions.*) is checked entry by entry by framework.dispersions.
+# the dispersion table (dispersions.*) is checked entry by entry by framework.dispersions,
+# the fault schedule (faults.*) by framework.faults.
 LAUNCHER_PARAMS: dict[str, str] = {
     'run.dir': 'the run directory (scripts/run.sh --out)',
     'run.id': "the run's identity, drawn per run: a node that sees another run's stops",
@@ -210,7 +211,7 @@ LAUNCHER_PARAMS: dict[str, str] = {
     'replay.monitor': "the replayed nodes' per-step outputs (the player's flow control)",
     'replay.window_steps': 'how many steps the player may run ahead (replay.sh --window)',
 }
-CHECKED_ELSEWHERE = ('dispersions.',)
+CHECKED_ELSEWHERE = ('dispersions.', 'faults.')
 
 
 def declared_names(files: Iterable[str | Path]) -> frozenset[str]:

@@ -74,10 +74,11 @@ class StarTrackerParams:
 
 
 class StarTracker:
-    STATUS_OK, STATUS_SUN, STATUS_BODY = 0, 1, 2
+    STATUS_OK, STATUS_SUN, STATUS_BODY, STATUS_FAULT = 0, 1, 2, 3
 
     def __init__(self, params: StarTrackerParams):
         self.p = params
+        self.noise_scale = 1.0          # a degraded detector (a fault of the schedule): > 1
 
     def reset(self, seed: int, sc: int) -> None:
         self.rng = stream(seed, sc, 'star_tracker')
@@ -103,6 +104,8 @@ class StarTracker:
                 return Q.IDENTITY.copy(), False, self.STATUS_BODY
         if self._q_mis is not None:
             q_bi = Q.mul(q_bi, self._q_mis)
+        if self.noise_scale != 1.0:
+            noise = noise * self.noise_scale
         return Q.mul(q_bi, Q.from_rotvec(noise)), True, self.STATUS_OK
 
 

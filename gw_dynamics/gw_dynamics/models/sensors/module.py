@@ -6,9 +6,12 @@ plant or from a bag (replay).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from gw_dynamics.framework import dispersions, quaternion as Q
+from gw_dynamics.framework import dispersions, faults, quaternion as Q
+from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.module import Module, Port, quat
 from gw_dynamics.framework.params import get_float
 from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout,
@@ -49,6 +52,12 @@ class SensorsModule(Module):
         self.qpd = AoaSensor(AoaParams.from_params(params, 'qpd'), 'qpd')
         for s in (self.st, self.grs, self.mosa, self.ccd, self.qpd):
             s.reset(run.seed, self.sc)
+        # the faults the schedule injects into this spacecraft's sensors (truth world)
+        sched = faults.schedule(params, SPACECRAFT[self.sc])
+        self._st_faults = faults.Injector(sched, 'star_tracker')
+        self._mosa_faults = faults.Injector(sched, 'mosa_angle')
+        self._st_prev = None                # the tracker's last output (q_m, valid, status)
+        self._st_frozen = None              # the output a frozen tracker repeats
 
     def prepare(self) -> None:
         self._earth_m(0)           # imports the ephemeris models (erfa, scipy) once
@@ -87,7 +96,16 @@ class SensorsModule(Module):
         q = quat(t['q_bi'])
         r_i = np.asarray(t['r_i_m'], dtype=float)
         to_earth = self._earth_m(k) - r_i
+        t_ns = self.clock.t_ns(k)
+        st_faults = self._st_faults.active(t_ns)
+        if st_faults:
+            self.st.noise_scale = math.prod(f.value[0] for f in st_faults if f.kind == 'noise')
         q_m, valid, status = self.st.measure(q, -r_i / Q.norm3(r_i), [to_earth / Q.norm3(to_earth)])
+        if st_faults:
+            q_m, valid, status = self._st_fault(st_faults, q_m, valid, status)
+        else:
+            self._st_frozen = None
+        self._st_prev = (q_m, valid, status)
         w, x, y, z = q_m.tolist()
         st = (hdr['star_tracker'], k, (x, y, z, w), valid, status, self.st_sigma_datasheet)
 
@@ -97,7 +115,8 @@ class SensorsModule(Module):
         grs = (hdr['grs'], k, [(meas[0, :3], meas[0, 3:]), (meas[1, :3], meas[1, 3:])], True)
 
         alpha = float(t['alpha_mosa2_rad'])
-        mosa = (hdr['mosa_angle'], k, self.mosa.measure(alpha), True)
+        mosa = (hdr['mosa_angle'], k, self.mosa.measure(alpha),
+                not self._mosa_faults.active(t_ns))
 
         b = bm['bench']
         beams = [(bool(b[i]['present']), np.asarray(b[i]['k_from_i'], dtype=float),
@@ -108,3 +127,21 @@ class SensorsModule(Module):
         return {'frame': self.record('frame', {'step': k, 'star_tracker': st, 'grs': grs,
                                                'mosa_angle': mosa, 'ccd': aoa[0],
                                                'qpd': aoa[1]})}
+
+    def _st_fault(self, active, q_m, valid, status):
+        """The star tracker's output under the active faults of the schedule (its noise is
+        already scaled): frozen repeats the output before the fault began; a bias rotates the
+        output in the tracker's frame; an outage reports no solution."""
+        kinds = {f.kind: f for f in active}
+        self.st.noise_scale = 1.0
+        if 'frozen' in kinds:
+            if self._st_frozen is None:
+                self._st_frozen = self._st_prev or (q_m, valid, status)
+            q_m, valid, status = self._st_frozen
+        else:
+            self._st_frozen = None
+            if 'bias' in kinds and valid:
+                q_m = Q.mul(q_m, Q.from_rotvec(np.array(kinds['bias'].value)))
+        if 'outage' in kinds:
+            q_m, valid, status = Q.IDENTITY.copy(), False, StarTracker.STATUS_FAULT
+        return q_m, valid, status

@@ -1,0 +1,184 @@
+"""The fault schedule of a run (truth world only): faults injected on purpose by the truth's
+modules, deterministically, the same in every layout, the kernel and a replay.
+
+A scenario (or ``scripts/run.sh --faults FILE``) declares them under ``faults`` (a truth
+group: the flight software never sees the schedule, it has to find the faults itself)::
+
+    faults:
+      enabled: true
+      st_bias_a:                  # a fault's name (any identifier)
+        spacecraft: a
+        unit: star_tracker        # the unit it strikes (UNITS)
+        kind: bias                # what happens to it (KINDS[unit])
+        start_s: 600.0            # simulated time it begins
+        duration_s: 120.0         # how long it lasts (0: to the end of the run)
+        value: [2.0e-5, 0.0, 0.0] # bias: rotation vector in the tracker's frame [rad];
+                                  # noise: the factor on its noise; other kinds: none
+
+Kinds:
+
+- star tracker ``outage``: the unit reports no solution (valid false, status STATUS_FAULT);
+  ``frozen``: it repeats its last output as valid (a stuck image pipeline); ``bias``: its
+  output rotated by ``value`` (a jump of its mounting or of its catalogue solution);
+  ``noise``: its noise multiplied by ``value`` (a degraded detector);
+- MOSA angle sensor ``dropout``: the sensor reports invalid.
+
+A fault strikes the steps k with start <= k dt < start + duration, on the step grid of the
+run's clock (integer nanoseconds: a start between two steps strikes from the next one).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from gw_dynamics.framework.constants import SPACECRAFT
+from gw_dynamics.framework.params import ConfigError, get_bool
+
+UNITS = ('star_tracker', 'mosa_angle')
+KINDS = {'star_tracker': ('outage', 'frozen', 'bias', 'noise'),
+         'mosa_angle': ('dropout',)}
+_KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value'}
+_SETTINGS = ('enabled',)
+
+
+@dataclass(frozen=True)
+class Fault:
+    name: str
+    spacecraft: str                 # 'a', 'b' or 'c'
+    unit: str
+    kind: str
+    start_ns: int
+    end_ns: int | None              # None: to the end of the run
+    value: tuple[float, ...] = ()
+
+    def active(self, t_ns: int) -> bool:
+        return self.start_ns <= t_ns and (self.end_ns is None or t_ns < self.end_ns)
+
+    def describe(self) -> dict:
+        """The fault as summary.json and the bag's metadata report it."""
+        return {'name': self.name, 'spacecraft': self.spacecraft, 'unit': self.unit,
+                'kind': self.kind, 'start_s': self.start_ns / 1e9,
+                'end_s': None if self.end_ns is None else self.end_ns / 1e9,
+                'value': list(self.value)}
+
+
+def _number(x, where: str, min_value: float | None = None) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise ConfigError(f'{where} must be a finite number, got {x!r}')
+    if min_value is not None and x < min_value:
+        raise ConfigError(f'{where} must be >= {min_value:g}, got {x!r}')
+    return float(x)
+
+
+def _fault(name: str, d: Any) -> Fault:
+    where = f'faults.{name}'
+    if not isinstance(d, Mapping):
+        raise ConfigError(f'{where} must be a mapping ({", ".join(sorted(_KEYS))})')
+    unknown = set(d) - _KEYS
+    if unknown:
+        raise ConfigError(f'{where}: unknown keys {sorted(unknown)}; known: {sorted(_KEYS)}')
+    sc = d.get('spacecraft')
+    if sc not in SPACECRAFT:
+        raise ConfigError(f'{where}.spacecraft must be one of {list(SPACECRAFT)}, got {sc!r}')
+    unit = d.get('unit')
+    if unit not in UNITS:
+        raise ConfigError(f'{where}.unit must be one of {list(UNITS)}, got {unit!r}')
+    kind = d.get('kind')
+    if kind not in KINDS[unit]:
+        raise ConfigError(f'{where}.kind: a {unit} fault is one of {list(KINDS[unit])}, '
+                          f'got {kind!r}')
+    start = _number(d.get('start_s'), f'{where}.start_s', 0.0)
+    dur = _number(d.get('duration_s', 0.0), f'{where}.duration_s', 0.0)
+    v = d.get('value')
+    if kind == 'bias':
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            raise ConfigError(f'{where}.value: a bias is a rotation vector [rad] of 3 numbers, '
+                              f'got {v!r}')
+        value = tuple(_number(x, f'{where}.value') for x in v)
+    elif kind == 'noise':
+        value = (_number(v, f'{where}.value', 0.0),)
+    else:
+        if v is not None:
+            raise ConfigError(f'{where}.value: a {kind} fault takes no value')
+        value = ()
+    start_ns = int(round(start * 1e9))
+    return Fault(name, sc, unit, kind, start_ns,
+                 None if dur == 0 else start_ns + int(round(dur * 1e9)), value)
+
+
+def table(params: Mapping) -> list[Fault]:
+    """Every declared fault (enabled or not), in name order; ConfigError names a bad one."""
+    d = params.get('faults', {}) if isinstance(params, Mapping) else {}
+    if not isinstance(d, Mapping):
+        raise ConfigError('faults must be a mapping of named faults')
+    return [_fault(n, d[n]) for n in sorted(d) if n not in _SETTINGS]
+
+
+def schedule(params: Mapping, spacecraft: str | None = None) -> list[Fault]:
+    """The faults of this run (none unless ``faults.enabled``), those of ``spacecraft`` if
+    given, by start time (then name)."""
+    faults = table(params)
+    if not get_bool(params, 'faults.enabled', False):
+        return []
+    if spacecraft is not None:
+        faults = [f for f in faults if f.spacecraft == spacecraft]
+    return sorted(faults, key=lambda f: (f.start_ns, f.name))
+
+
+class Injector:
+    """The faults of one unit of one spacecraft, looked up by step time."""
+
+    def __init__(self, faults: list[Fault], unit: str):
+        self.faults = [f for f in faults if f.unit == unit]
+
+    def active(self, t_ns: int) -> list[Fault]:
+        return [f for f in self.faults if f.active(t_ns)] if self.faults else []
+
+
+def report(files, overrides: Mapping | None, spacecraft) -> list[dict]:
+    """The faults of a run for its summary and its bag, as the spacecraft's sensors read
+    them from these parameter files (ConfigError on a malformed schedule, before anything
+    starts)."""
+    from gw_dynamics.framework.params import load_node_params
+    out = []
+    for sc in spacecraft:
+        out += [f.describe() for f in schedule(load_node_params(files, f'/sc_{sc}/sensors',
+                                                                overrides), sc)]
+    return sorted(out, key=lambda f: (f['start_s'], f['spacecraft'], f['name']))
+
+
+META = 'gw_pointing.faults'           # the bag's metadata record of the schedule (JSON)
+
+
+def file_overrides(path) -> dict[str, Any]:
+    """The parameters of a faults file (``scripts/run.sh --faults FILE``): a YAML mapping
+    ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value}, ...}`` (the block a
+    scenario holds), as flat ``faults.*`` overrides with ``faults.enabled`` true unless the
+    file says otherwise; each entry checked (ConfigError names the file and the entry)."""
+    from pathlib import Path
+
+    import yaml
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ConfigError(f'cannot read the faults file {p}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'the faults file {p} is not valid YAML: {exc}') from None
+    if not isinstance(doc, Mapping) or set(doc) != {'faults'} or not isinstance(doc['faults'], Mapping):
+        raise ConfigError(f'the faults file {p} must hold one mapping, faults: {{NAME: {{...}}}}')
+    body = dict(doc['faults'])
+    body.setdefault('enabled', True)
+    try:
+        table({'faults': body})
+    except ConfigError as exc:
+        raise ConfigError(f'{p}: {exc}') from None
+    out = {}
+    for name, entry in body.items():
+        if name in _SETTINGS:
+            out[f'faults.{name}'] = entry
+        else:
+            for key, v in entry.items():
+                out[f'faults.{name}.{key}'] = v
+    return out

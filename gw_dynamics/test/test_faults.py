@@ -1,0 +1,63 @@
+"""The fault schedule (gw_dynamics.framework.faults): parsed and checked, entry by entry,
+on the step grid; and what the sensors module does with each star tracker and MOSA angle
+fault."""
+import re
+
+import pytest
+
+from gw_dynamics.framework import faults as F
+from gw_dynamics.framework.params import ConfigError
+
+
+def table(**entries):
+    return {'faults': dict({'enabled': True}, **entries)}
+
+
+BIAS = {'spacecraft': 'a', 'unit': 'star_tracker', 'kind': 'bias', 'start_s': 10.0,
+        'duration_s': 5.0, 'value': [1e-5, 0.0, 0.0]}
+
+
+def test_a_schedule_in_start_order_per_spacecraft():
+    p = table(z_out={'spacecraft': 'b', 'unit': 'star_tracker', 'kind': 'outage', 'start_s': 1.0},
+              bias=BIAS,
+              noise={'spacecraft': 'a', 'unit': 'star_tracker', 'kind': 'noise', 'start_s': 2.0,
+                     'duration_s': 1.0, 'value': 10},
+              drop={'spacecraft': 'a', 'unit': 'mosa_angle', 'kind': 'dropout', 'start_s': 10.0,
+                    'duration_s': 0.5})
+    s = F.schedule(p, 'a')
+    assert [f.name for f in s] == ['noise', 'bias', 'drop']
+    assert s[0].value == (10.0,) and s[1].value == (1e-5, 0.0, 0.0) and s[2].value == ()
+    assert s[1].start_ns == 10_000_000_000 and s[1].end_ns == 15_000_000_000
+    assert [f.name for f in F.schedule(p)] == ['z_out', 'noise', 'bias', 'drop']
+    assert F.schedule(p, 'b')[0].end_ns is None                        # to the end of the run
+    assert F.schedule(dict(p, faults=dict(p['faults'], enabled=False))) == []
+    assert F.schedule({}) == []
+    assert s[1].describe() == {'name': 'bias', 'spacecraft': 'a', 'unit': 'star_tracker',
+                               'kind': 'bias', 'start_s': 10.0, 'end_s': 15.0,
+                               'value': [1e-5, 0.0, 0.0]}
+
+
+def test_active_on_the_step_grid():
+    f = F.schedule(table(bias=BIAS))[0]
+    assert not f.active(9_900_000_000) and f.active(10_000_000_000)
+    assert f.active(14_900_000_000) and not f.active(15_000_000_000)
+    inj = F.Injector([f], 'star_tracker')
+    assert inj.active(12_000_000_000) == [f] and inj.active(0) == []
+    assert F.Injector([f], 'mosa_angle').active(12_000_000_000) == []
+
+
+@pytest.mark.parametrize('entry,message', [
+    (dict(BIAS, spacecraft='d'), 'spacecraft must be one of'),
+    (dict(BIAS, unit='gyro'), 'unit must be one of'),
+    (dict(BIAS, kind='dropout'), 'a star_tracker fault is one of'),
+    (dict(BIAS, value=[1.0, 2.0]), 'rotation vector'),
+    (dict(BIAS, start_s=-1.0), 'start_s must be >= 0'),
+    (dict(BIAS, duration_s=float('nan')), 'must be a finite number'),
+    (dict(BIAS, kind='outage'), 'takes no value'),
+    (dict(BIAS, kind='noise', value=[1.0]), 'must be a finite number'),
+    (dict(BIAS, colour='red'), "unknown keys ['colour']"),
+    ('bias', 'must be a mapping')])
+def test_a_bad_entry_is_named(entry, message):
+    with pytest.raises(ConfigError, match=re.escape(message)) as exc:
+        F.schedule(table(st1=entry))
+    assert 'faults.st1' in str(exc.value)
