@@ -104,3 +104,14 @@ def test_large_angle_mekf_converges_small_angle_does_not(gw_run):
     # ... the small-angle filter, linearised about the desired attitude, does not
     assert min(x['baselines']['small_angle']['e_e_rad']) > 1e-3, x['baselines']['small_angle']
     assert x['baselines']['st_kf']['e_e_rad'][0] < 2e-6
+
+
+def test_no_fault_is_detected_in_the_nominal_paper_loop(paper):
+    """The on-board FDIR's tests run from 200 s on (navigation.fdir): in the nominal loop
+    they never fire, on any spacecraft (no event recorded, no sample excluded)."""
+    s = paper.summary
+    assert s['faults'] == {'injected': []}
+    bag = paper.bag()
+    for sc in 'abc':
+        t = f'/sc_{sc}/fdir/events'
+        assert t not in bag.topics() or len(bag.history(t)) == 0, t

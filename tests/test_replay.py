@@ -26,13 +26,15 @@ def recorded(gw_run):
 @pytest.mark.parametrize('nodes,spacecraft,outputs', [
     ('plant', 'a,b,c', ['/sc_a/plant/truth', '/sc_b/plant/truth', '/sc_c/plant/truth']),
     ('sensors', 'b', ['/sc_b/sensors/frame']),
-    ('navigation', 'a', ['/sc_a/navigation/solution', '/sc_a/navigation/acquisition']),
+    ('navigation', 'a', ['/sc_a/navigation/solution', '/sc_a/navigation/acquisition',
+                         '/sc_a/fdir/events']),
     ('dfacs', 'c', ['/sc_c/dfacs/cmd']),
     ('link_delay', 'a', ['/clock', '/sc_a/link/beams_in', '/sc_b/link/beams_in',
                          '/sc_c/link/beams_in']),
     ('navigation,dfacs', 'a,b', ['/sc_a/navigation/solution', '/sc_a/navigation/acquisition',
-                                 '/sc_a/dfacs/cmd', '/sc_b/navigation/solution',
-                                 '/sc_b/navigation/acquisition', '/sc_b/dfacs/cmd']),
+                                 '/sc_a/fdir/events', '/sc_a/dfacs/cmd',
+                                 '/sc_b/navigation/solution', '/sc_b/navigation/acquisition',
+                                 '/sc_b/fdir/events', '/sc_b/dfacs/cmd']),
 ])
 def test_replay_is_bit_identical(recorded, tmp_path, nodes, spacecraft, outputs):
     r = replay(tmp_path / 'rp', recorded.bag_dir, '--nodes', nodes, '--spacecraft', spacecraft,

@@ -25,6 +25,16 @@
           force_n: 5.0e-6          # unknown force and torque at the start (thruster gains, SRP)
           torque_nm: 5.0e-6
           grs_drift_rad: 1.0e-9    # the GRS angle readout's drift at the start
+      fdir:                        # on-board FDIR of the attitude sensors (gw_navigation.fdir)
+        enabled: true
+        star_tracker:              # tests on the innovation against the predicted attitude
+          window: 100              # samples per test (10 s)
+          mean_sigma: 8.0          # |mean| beyond this many datasheet sigma / sqrt(window) on an axis: isolated (a bias)
+          var_ratio: 9.0           # mean square beyond this many datasheet sigma^2: isolated (noise >= 3x the datasheet's)
+          frozen_after: 3          # this many bit-identical samples in a row: isolated (frozen)
+          arm_after_s: 200.0       # the innovation tests start this long after the start (the estimate converges) ...
+          rearm_s: 60.0            # ... and this long after a readmission
+          max_isolation_s: 600.0   # an inconsistent tracker is readmitted after this anyway
       tracker:                     # alpha-beta trackers of the baselines (TM poses, MOSA2 angle)
         alpha: 0.2                 # critically damped: beta = alpha^2 / (2 - alpha)
         beta: 0.022

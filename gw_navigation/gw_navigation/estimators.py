@@ -62,6 +62,7 @@ class Samples:
     q_bi_st: np.ndarray | None = None      # star tracker quaternion (w, x, y, z)
     tm: np.ndarray | None = None           # GRS readout (12): TM1 r [m], phi [rad], TM2 r, phi
     alpha_mosa2_rad: float | None = None   # MOSA2 angle sensor
+    st_excluded: bool = False              # the star tracker's sample withheld by the FDIR
 
 
 def measurements(samples: Samples):
@@ -168,6 +169,8 @@ class _Base:
         absent sample, not bad data: counted in ``absent``, logged once when the outage
         begins and once when it ends (not at 10 Hz)."""
         if self._blank:
+            return
+        if samples.st_excluded:                # withheld by the FDIR (it logs that itself)
             return
         if samples.q_bi_st is None:
             self.absent['star_tracker'] = self.absent.get('star_tracker', 0) + 1

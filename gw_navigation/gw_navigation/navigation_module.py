@@ -7,9 +7,13 @@ tracker flagged invalid (bright body, no solution) is an absent sample, logged w
 outage begins and ends. Either way the estimator propagates on the other sensors and never
 outputs a non-finite or non-unit estimate. After ``navigation.mekf.reinit_after_rejections``
 star tracker samples in a row beyond the innovation gate the attitude is re-initialised from
-the star tracker (logged).
+the star tracker (logged). Before the estimator, the on-board FDIR (gw_navigation.fdir)
+checks the star tracker sample against the predicted attitude and withholds it while the
+tracker is isolated; its detections, isolations and recoveries are the ``fdir`` events.
 """
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -21,6 +25,7 @@ from gw_dynamics.models.orbits.core import ephemeris_for
 from gw_dynamics.models.plant.core import Command
 
 from gw_navigation import acquisition as ACQ
+from gw_navigation import fdir as FD
 from gw_navigation.estimators import Samples, make_estimator
 from gw_navigation.guidance import Guidance, OffsetShaper, reference_derivatives
 
@@ -50,7 +55,8 @@ class NavigationModule(Module):
     INPUTS = (Port('sensors', 'sensors/frame', 'gw_msgs/SensorFrame'),
               Port('cmd', 'dfacs/cmd', 'gw_msgs/ActuatorCommand', offset=-1))
     OUTPUTS = (Port('nav', 'navigation/solution', 'gw_msgs/NavSolution', frame_id='J2000'),
-               Port('acq', 'navigation/acquisition', 'gw_msgs/AcquisitionStatus', event=True))
+               Port('acq', 'navigation/acquisition', 'gw_msgs/AcquisitionStatus', event=True),
+               Port('fdir', 'fdir/events', 'gw_msgs/FdirEvent', event=True))
     EPHEMERIS = 'onboard.orbit'
 
     def __init__(self, params, sc, run, ephemeris=None):
@@ -61,6 +67,8 @@ class NavigationModule(Module):
         self.anchor_s = get_float(params, 'navigation.guidance.anchor_s', positive=True)
         self.use_aoa = get_bool(params, 'navigation.pointing.use_aoa')
         self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
+        self.fdir_on = get_bool(params, 'navigation.fdir.enabled')
+        self.st_monitor_params = FD.StMonitorParams.from_params(params)
         self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
             self.acq_params = ACQ.AcqParams.from_params(params)
@@ -72,6 +80,10 @@ class NavigationModule(Module):
         super().reset(run)
         self.est = make_estimator(self.params, self.dt)
         self.guid = Guidance(self.sc, self.eph, self.anchor_s)
+        # on-board FDIR of the attitude sensors, from what navigation sees
+        self.st_monitor = FD.StarTrackerMonitor(self.st_monitor_params, self.dt)
+        self.flag_monitors = (FD.FlagMonitor('grs'), FD.FlagMonitor('mosa_angle'))
+        self._prev_est = None
         self.acq = None
         if self.acq_params is not None:
             self.acq = [ACQ.LinkEnd(self.acq_params, self.sc, b, run.seed) for b in (1, 2)]
@@ -98,8 +110,10 @@ class NavigationModule(Module):
         ref = self.guid.reference(t_s)
         if self.acq is not None:
             ref = self._acquisition_reference(t_s, ref)
-        e = self.est.step(k, samples_of(frame), command_of(inputs['cmd']), r_i, self.log,
-                          ref['q'])
+        samples, fdir_events = self._fdir(k, samples_of(frame))
+        e = self.est.step(k, samples, command_of(inputs['cmd']), r_i, self.log, ref['q'])
+        if e is not None:
+            self._prev_est = e
         for name, n in self.est.rejected.items():
             self.counters[f'rejected_{name}'] = n
         for name, n in self.est.absent.items():
@@ -137,7 +151,40 @@ class NavigationModule(Module):
         out = {'nav': arr}
         if events:
             out['acq'] = events
+        if fdir_events:
+            out['fdir'] = fdir_events
         return out
+
+    # ------------------------------------------------------------------ FDIR
+    def _fdir(self, k, samples: Samples):
+        """The star tracker sample checked against the attitude predicted from the last
+        estimate (gw_navigation.fdir), withheld from the estimator while the tracker is
+        isolated; the GRS and MOSA2 sensors' own invalid flags watched. Returns the samples
+        the estimator gets and the event records."""
+        if not self.fdir_on:
+            return samples, []
+        prev = self._prev_est
+        q_pred = None if prev is None else FD.predicted(prev.q, prev.omega, self.dt)
+        use, events = self.st_monitor.check(k, samples.q_bi_st, q_pred)
+        grs, mosa = self.flag_monitors
+        events += grs.check(k, samples.tm is not None)
+        events += mosa.check(k, samples.alpha_mosa2_rad is not None)
+        if not use and samples.q_bi_st is not None:
+            samples = dataclasses.replace(samples, q_bi_st=None, st_excluded=True)
+            self.counters['excluded_star_tracker'] = \
+                self.counters.get('excluded_star_tracker', 0) + 1
+        out = []
+        for ev in events:
+            self.log.append(f'FDIR: {ev.unit} {ev.kind} at step {ev.step} by {ev.check} '
+                            f'({ev.value:.3g}): {ev.action}')
+            self.counters[f'fdir_{ev.unit}_{ev.kind}'] = \
+                self.counters.get(f'fdir_{ev.unit}_{ev.kind}', 0) + 1
+            arr = self.new('fdir', {'unit': ev.unit, 'kind': ev.kind, 'check': ev.check,
+                                    'action': ev.action})
+            arr[0]['step'] = ev.step
+            arr[0]['value'] = float(ev.value)
+            out.append(arr)
+        return samples, out
 
     # ------------------------------------------------------------------ acquisition
     def _acquisition_reference(self, t_s, ref):

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from gw_dynamics.framework import cli, dispersions, registry
+from gw_dynamics.framework import cli, dispersions, faults, registry
 from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
@@ -64,6 +64,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                     help='override one parameter on every node, ROS syntax (may repeat)')
     ap.add_argument('--spacecraft', default=None, help='subset of spacecraft, e.g. a,b (default: the scenario\'s)')
+    ap.add_argument('--faults', type=Path, metavar='FILE',
+                    help='inject the faults FILE lists (YAML: faults: {NAME: {spacecraft, unit, '
+                    'kind, start_s, duration_s, value}}, the block a scenario holds; README, '
+                    '"Faults"), in addition to the scenario\'s')
     ap.add_argument('--no-report', action='store_true',
                     help='skip the metrics and the report at the end (scripts/report.sh RUN_DIR '
                     '--recompute makes them later)')
@@ -82,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             world_view(f, 'all')                  # every parameter in a known group
         overrides: dict[str, object] = dict(parse_override(s) for s in args.param)
         in_world(overrides, 'all', '-p')
+        if args.faults is not None:
+            overrides = {**faults.file_overrides(args.faults), **overrides}
         S.check_parameters(files, overrides)      # every name declared, every section a node
         overrides['sim.seed'] = args.seed
         if args.duration is not None:
@@ -111,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         # the truth's dispersed values (what the plants and sensors will draw), for the summary
         # and the bag; a malformed table stops here
         drawn = dispersions.report(files, overrides, sc, args.seed)
+        injected = faults.report(files, overrides, sc)      # the fault schedule (truth)
         # every value, as each node will check it: the modules built (not prepared) here
         from gw_dynamics.runner.kernel import Kernel
         Kernel(files, overrides, list(sc), prepare=False)
@@ -171,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
               'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
     meta = {dispersions.META: {'json': json.dumps(drawn, sort_keys=True)}} if any(drawn.values()) else {}
+    if injected:
+        meta[faults.META] = {'json': json.dumps(injected, sort_keys=True)}
     bag = close_run_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'], outcome,
                         args.keep_shards, meta)
 
@@ -210,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
                        'log': str(c.log.relative_to(run_dir))} for c in sup.children],
         'bag': bag,
         'dispersions': drawn,
+        'faults': {'injected': injected},
         'metrics': {},
     }
     summary_path = run_dir / 'summary.json'
@@ -244,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
             summary['metrics'] = _metrics(run_dir, summary, args.quiet)
             if 'links' in summary['metrics']:
                 summary['links'] = summary['metrics'].pop('links')
+            if 'faults' in summary['metrics']:
+                summary['faults'].update(summary['metrics'].pop('faults'))
             atomic_write_text(summary_path, json.dumps(summary, indent=1) + '\n')
             saved = True
             _report(run_dir, args.quiet)

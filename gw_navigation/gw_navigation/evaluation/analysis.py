@@ -748,6 +748,13 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loo
     if has_acq:
         prog('laser link acquisition: reading the events, frames and arriving beams')
         out['links'] = link_metrics(bag, scs, step_s)
+    injected = (summary.get('faults') or {}).get('injected') or []
+    fdir = [f'/sc_{sc}/fdir/events' for sc in scs]
+    has_fdir = any(counts.get(t, 0) > 0 for t in fdir) if counts is not None else True
+    if injected or has_fdir:
+        from gw_navigation.evaluation.faults import fault_metrics
+        prog('faults: matching the injected faults with the on-board FDIR events')
+        out['faults'] = fault_metrics(bag, scs, step_s, injected)
     for est in compare:
         out.setdefault('loops', {})[est] = res[f'loop {est}']
     prog('metrics done')

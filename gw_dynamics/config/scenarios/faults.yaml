@@ -1,0 +1,54 @@
+# The paper's closed loop with faults injected on purpose into spacecraft A's attitude
+# sensors, one after the other (gw_dynamics.framework.faults: the truth's schedule), and the
+# on-board FDIR (gw_navigation.fdir) finding them from what navigation sees. B and C run
+# without faults: nothing may be detected there. 1100 s; summary.json's "faults" says when
+# each fault was detected, by which check, and when navigation recovered.
+/**:
+  ros__parameters:
+    scenario:
+      name: faults
+      description: "the paper's closed loop with star tracker and MOSA angle faults on A, and the on-board FDIR"
+      spacecraft: [a, b, c]
+      metrics:
+        settle_s: 100.0
+        control_settle_s: 200.0
+        baselines: false
+    sim:
+      duration_s: 1100.0
+    navigation:
+      pointing:
+        use_aoa: false
+    faults:
+      enabled: true
+      st_outage:                  # the tracker reports no solution for 30 s
+        spacecraft: a
+        unit: star_tracker
+        kind: outage
+        start_s: 300.0
+        duration_s: 30.0
+      st_frozen:                  # it repeats its last quaternion as valid for 30 s
+        spacecraft: a
+        unit: star_tracker
+        kind: frozen
+        start_s: 450.0
+        duration_s: 30.0
+      st_bias:                    # its solution jumps by 30 urad about x for 60 s
+        spacecraft: a
+        unit: star_tracker
+        kind: bias
+        start_s: 600.0
+        duration_s: 60.0
+        value: [3.0e-5, 0.0, 0.0]
+      st_noise:                   # its noise ten times the datasheet's for 60 s
+        spacecraft: a
+        unit: star_tracker
+        kind: noise
+        start_s: 800.0
+        duration_s: 60.0
+        value: 10.0
+      mosa_dropout:               # the MOSA angle sensor reports invalid for 20 s
+        spacecraft: a
+        unit: mosa_angle
+        kind: dropout
+        start_s: 950.0
+        duration_s: 20.0

@@ -1,0 +1,128 @@
+"""What the flight software made of the faults injected on purpose (ground-side evaluation,
+from the bag): each fault of the schedule (gw_dynamics.framework.faults, as summary.json's
+``faults.injected`` lists it) matched with the on-board FDIR events navigation published
+(``/sc_X/fdir/events``, gw_navigation.fdir), and the attitude estimation error around it.
+
+Per fault: ``detected_s`` (the first detection or isolation of its unit at or after its
+start, before its end plus ``match_s``) with the check that saw it and the latency;
+``recovered_s`` (the first recovery of that unit after the detection) and how long after
+the fault's end; the estimation error's peak over the fault and ``settle_s`` after it, the
+nominal level before it (median |error| over the ``settle_s`` before the start) and the
+time after the end until the error is back within twice that level and stays so for
+``hold_s``. Events matched to no fault are ``unexpected`` (false detections, or outages the
+truth had of its own: a bright body in the tracker's baffle is flagged invalid as well).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from gw_dynamics.framework.module import quat
+from gw_navigation.evaluation.analysis import load_topics, rotvec_errors
+
+ONSET = ('detected', 'isolated')
+
+
+def _s(x) -> str:
+    return x.decode() if isinstance(x, bytes) else str(x)
+
+
+def events_of(records, step_s: float) -> list[dict]:
+    return [{'t_s': round(int(r['step']) * step_s, 3), 'step': int(r['step']),
+             'unit': _s(r['unit']), 'kind': _s(r['kind']), 'check': _s(r['check']),
+             'action': _s(r['action']), 'value': float(r['value'])} for r in records]
+
+
+def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tuple[list, list]:
+    """(per fault: its detection and recovery events or None, the unmatched onsets).
+    ``events`` of one spacecraft in time order."""
+    used = set()
+    out = []
+    for f in sorted(injected, key=lambda f: f['start_s']):
+        end = f['end_s']
+        det = next((i for i, e in enumerate(events)
+                    if i not in used and e['unit'] == f['unit'] and e['kind'] in ONSET
+                    and e['t_s'] >= f['start_s'] - 1e-9
+                    and (end is None or e['t_s'] <= end + match_s)), None)
+        rec = None
+        if det is not None:
+            used.add(det)
+            rec = next((i for i in range(det + 1, len(events))
+                        if events[i]['unit'] == f['unit'] and events[i]['kind'] == 'recovered'), None)
+            # an isolation that follows the detection in the same fault (a frozen tracker
+            # first excluded, say) belongs to it as well
+            for i in range(det + 1, rec if rec is not None else len(events)):
+                if events[i]['unit'] == f['unit'] and events[i]['kind'] in ONSET:
+                    used.add(i)
+        out.append((f, None if det is None else events[det], None if rec is None else events[rec]))
+    unmatched = [e for i, e in enumerate(events) if e['kind'] in ONSET and i not in used]
+    return out, unmatched
+
+
+def error_around(t_s: np.ndarray, err: np.ndarray, start: float, end: float | None,
+                 settle_s: float, hold_s: float) -> dict:
+    """The estimation error |e| around one fault: its nominal level before, its peak over the
+    fault and ``settle_s`` after, and when it is back within twice the nominal level."""
+    before = (t_s >= start - settle_s) & (t_s < start)
+    nominal = float(np.median(err[before])) if before.any() else None
+    stop = (end if end is not None else t_s[-1]) + settle_s
+    during = (t_s >= start) & (t_s <= stop)
+    out = {'nominal_rad': nominal,
+           'peak_rad': float(err[during].max()) if during.any() else None,
+           'back_within_s': None}
+    if nominal is None or end is None:
+        return out
+    after = t_s >= end
+    ok = err <= 2.0 * nominal
+    idx = np.nonzero(after)[0]
+    n_hold = max(1, int(round(hold_s / max(1e-9, t_s[1] - t_s[0])))) if len(t_s) > 1 else 1
+    run = 0
+    for i in idx:
+        run = run + 1 if ok[i] else 0
+        if run >= n_hold:
+            out['back_within_s'] = round(float(t_s[i - n_hold + 1] - end), 3)
+            break
+    return out
+
+
+def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: list[dict],
+                  settle_s: float = 60.0, hold_s: float = 10.0) -> dict:
+    """summary.json's ``faults`` evaluation: ``per_fault`` (the module's text) and
+    ``unexpected`` onsets per spacecraft."""
+    topics = []
+    for sc in spacecraft:
+        topics += [f'/sc_{sc}/fdir/events', f'/sc_{sc}/plant/truth', f'/sc_{sc}/navigation/solution']
+    d = load_topics(bag, topics, copy=False)
+    per_fault, unexpected = [], {}
+    for sc in spacecraft:
+        events = events_of(d.get(f'/sc_{sc}/fdir/events', []), step_s)
+        mine = [f for f in injected if f['spacecraft'] == sc]
+        matched, rest = match(mine, events)
+        if rest:
+            unexpected[sc] = rest
+        if not matched:
+            continue
+        truth = {int(r['step']): quat(r['q_bi']) for r in d.get(f'/sc_{sc}/plant/truth', [])}
+        nav = [(int(r['step']), quat(r['q_bi_est'])) for r in d.get(f'/sc_{sc}/navigation/solution', [])
+               if bool(r['valid']) and int(r['step']) in truth]
+        if nav:
+            steps = np.array([k for k, _ in nav])
+            err = np.linalg.norm(rotvec_errors(np.array([truth[k] for k in steps]),
+                                               np.array([q for _, q in nav])), axis=1)
+            t = steps * step_s
+        for f, det, rec in matched:
+            row = {'fault': f, 'detected_s': None, 'latency_s': None, 'check': None,
+                   'action': None, 'recovered_s': None, 'recovery_after_end_s': None}
+            if det is not None:
+                row.update(detected_s=det['t_s'], latency_s=round(det['t_s'] - f['start_s'], 3),
+                           check=det['check'], action=det['action'])
+            if rec is not None:
+                row['recovered_s'] = rec['t_s']
+                if f['end_s'] is not None:
+                    row['recovery_after_end_s'] = round(rec['t_s'] - f['end_s'], 3)
+            if nav:
+                row['estimation_error'] = error_around(t, err, f['start_s'], f['end_s'],
+                                                       settle_s, hold_s)
+            per_fault.append(row)
+    return {'per_fault': per_fault, 'unexpected': unexpected}

@@ -1,0 +1,127 @@
+"""The on-board FDIR monitors (gw_navigation.fdir) on crafted sample streams: each fault
+kind detected within its latency and recovered; nominal noise (and noise at the top of the
+dispersed range) never raises anything."""
+import math
+
+import numpy as np
+import pytest
+
+from gw_dynamics.framework import quaternion as Q
+from gw_navigation import fdir as F
+
+DT = 0.1
+SIGMA = 6.3e-6
+
+
+def params(**kw):
+    d = dict(sigma_rad=SIGMA, window=100, mean_sigma=8.0, var_ratio=9.0, frozen_after=3,
+             arm_after_s=20.0, rearm_s=10.0, max_isolation_s=120.0)
+    d.update(kw)
+    return F.StMonitorParams(**d)
+
+
+Q0 = Q.normalize(np.array([0.9, 0.1, -0.3, 0.2]))
+
+
+def stream(n, rng, scale=1.0, bias=None, frozen=None, invalid=None, k0=0):
+    """Star tracker samples about Q0 (which the estimate predicts exactly)."""
+    out = []
+    for k in range(k0, k0 + n):
+        q = Q.mul(Q0, Q.from_rotvec(rng.normal(0.0, SIGMA * scale(k) if callable(scale)
+                                               else SIGMA * scale, 3)))
+        if bias is not None and bias[0] <= k < bias[1]:
+            q = Q.mul(q, Q.from_rotvec(np.asarray(bias[2])))
+        if frozen is not None and frozen[0] <= k < frozen[1]:
+            q = out[frozen[0] - k0 - 1]
+        if invalid is not None and invalid[0] <= k < invalid[1]:
+            q = None
+        out.append(q)
+    return out
+
+
+def run(samples, p=None):
+    m = F.StarTrackerMonitor(p or params(), DT)
+    used, events = [], []
+    for k, q in enumerate(samples):
+        use, ev = m.check(k, q, Q0)
+        used.append(use)
+        events += ev
+    return used, events
+
+
+@pytest.mark.parametrize('scale', [1.0, 1.6])
+def test_nominal_noise_raises_nothing(scale):
+    """An hour of samples at the datasheet's noise, and at 1.6x it (3 sigma of the 20 %
+    noise dispersion): no event, every sample used."""
+    used, events = run(stream(36000, np.random.default_rng(1), scale=scale))
+    assert events == [] and all(used)
+
+
+def test_a_bias_jump_is_isolated_within_seconds_and_readmitted_after_it():
+    b = [30e-6, 0.0, 0.0]                                   # 30 urad, ~5 sigma of one sample
+    used, events = run(stream(3000, np.random.default_rng(2), bias=(1000, 1600, b)))
+    iso = [e for e in events if e.kind == F.ISOLATED]
+    rec = [e for e in events if e.kind == F.RECOVERED]
+    assert len(iso) == 1 and iso[0].check == 'innovation_mean' and iso[0].action == 'exclude'
+    assert 1000 <= iso[0].step <= 1000 + 30                     # within 3 s
+    assert len(rec) == 1 and rec[0].check == 'consistent' and 1600 <= rec[0].step <= 1600 + 110
+    assert not any(used[iso[0].step:1600]) and all(used[rec[0].step:])
+    assert all(used[:iso[0].step])
+
+
+def test_noise_ten_times_the_datasheet_is_isolated_by_the_variance_check():
+    used, events = run(stream(3000, np.random.default_rng(3),
+                              scale=lambda k: 10.0 if 1000 <= k < 1500 else 1.0))
+    iso = [e for e in events if e.kind == F.ISOLATED]
+    assert len(iso) == 1 and iso[0].check == 'innovation_variance' and iso[0].value > 9.0
+    assert 1000 <= iso[0].step <= 1000 + 20
+    rec = [e for e in events if e.kind == F.RECOVERED]
+    assert len(rec) == 1 and 1500 <= rec[0].step <= 1500 + 110
+
+
+def test_a_frozen_tracker_is_isolated_at_its_third_repeat_and_readmitted_when_it_moves():
+    used, events = run(stream(1200, np.random.default_rng(4), frozen=(500, 700)))
+    assert [(e.step, e.kind, e.check) for e in events] == [
+        (501, F.ISOLATED, 'frozen'), (700, F.RECOVERED, 'frozen')]
+    assert all(used[:501]) and not any(used[501:700]) and all(used[700:])
+
+
+def test_an_outage_is_detected_at_once_and_recovered_at_the_first_valid_sample():
+    used, events = run(stream(1000, np.random.default_rng(5), invalid=(300, 400)))
+    assert [(e.step, e.kind, e.check, e.action) for e in events] == [
+        (300, F.DETECTED, 'flagged_invalid', 'coast'), (400, F.RECOVERED, 'flagged_invalid', 'readmit')]
+    assert not any(used[300:400]) and all(used[400:])
+
+
+def test_nothing_is_tested_before_it_is_armed():
+    """A converging estimate (large innovations in the first seconds) raises nothing before
+    arm_after_s; a bias present from the start is caught once armed."""
+    b = [1e-4, 0.0, 0.0]
+    used, events = run(stream(600, np.random.default_rng(6), bias=(0, 600, b)), params(arm_after_s=20.0))
+    assert all(used[:299])
+    iso = [e for e in events if e.kind == F.ISOLATED]
+    assert len(iso) == 1 and iso[0].step == 299              # armed at 200, its first full window
+
+
+def test_a_lasting_inconsistency_is_readmitted_after_the_timeout():
+    b = [5e-5, 0.0, 0.0]
+    used, events = run(stream(3000, np.random.default_rng(7), bias=(300, 3000, b)),
+                       params(max_isolation_s=60.0, rearm_s=1000.0))
+    rec = [e for e in events if e.kind == F.RECOVERED]
+    iso = [e for e in events if e.kind == F.ISOLATED]
+    assert rec and rec[0].check == 'timeout' and rec[0].step - iso[0].step == pytest.approx(600, abs=1)
+
+
+def test_innovation_and_prediction():
+    w = np.array([1e-3, -2e-3, 5e-4])
+    q1 = F.predicted(Q0, w, 0.1)
+    # 2 sin(a/2) n = a n (1 - a^2/24): 2e-9 relative at these angles
+    np.testing.assert_allclose(F.innovation(Q0, q1), w * 0.1, rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(F.innovation(q1, -q1), 0.0, atol=1e-15)      # q and -q
+
+
+def test_flag_monitor():
+    m = F.FlagMonitor('mosa_angle')
+    got = [e for k, v in enumerate([True, False, False, True, True, False]) for e in m.check(k, v)]
+    assert [(e.step, e.kind) for e in got] == [(1, F.DETECTED), (3, F.RECOVERED), (5, F.DETECTED)]
+    assert all(e.unit == 'mosa_angle' and e.check == 'flagged_invalid' for e in got)

@@ -1,0 +1,123 @@
+"""Faults on purpose, end to end through scripts/run.sh: the `faults` scenario injects star
+tracker faults (outage, frozen, bias jump, noise x10) and a MOSA angle sensor dropout into
+spacecraft A, one after the other (the truth's schedule); the on-board FDIR finds each from
+what navigation sees, within its detection latency, excludes what it must, and recovers;
+the attitude estimate never follows the faulty tracker; B and C, without faults, raise
+nothing; the bag holds the events and the schedule; the kernel gives the same bytes.
+`--faults FILE` adds a schedule to any scenario, a bad one is exit 2 before anything
+starts."""
+import json
+import subprocess
+
+import pytest
+
+from gwtest.checks import per_step_topics
+from gwtest.kernel import kernel_payloads
+from gwtest.runner import REPO, replay, run
+
+DURATION_S = 1100.0
+# the check that finds each kind, its latency bound (from the fault's start) and the action
+EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
+            'frozen': ('frozen', 0.2, 'exclude'),          # its third identical sample
+            'bias': ('innovation_mean', 3.0, 'exclude'),   # 30 urad: ~17 samples of the window
+            'noise': ('innovation_variance', 2.0, 'exclude'),
+            'dropout': ('flagged_invalid', 0.0, 'coast')}
+
+
+def text(v) -> str:
+    if isinstance(v, (bytes, bytearray)) or hasattr(v, 'tobytes'):
+        v = bytes(v).split(b'\0', 1)[0].decode()
+    return str(v)
+
+
+@pytest.fixture(scope='module')
+def faults_run(gw_run):
+    return gw_run('--scenario', 'faults', timeout=900)
+
+
+def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
+    f = faults_run.summary['faults']
+    assert [x['name'] for x in f['injected']] == ['st_outage', 'st_frozen', 'st_bias', 'st_noise',
+                                                  'mosa_dropout']
+    assert len(f['per_fault']) == 5
+    for r in f['per_fault']:
+        kind = r['fault']['kind']
+        check, latency, action = EXPECTED[kind]
+        assert r['check'] == check and r['action'] == action, r
+        assert 0.0 <= r['latency_s'] <= latency + 1e-9, r
+        # recovered at the end of an outage, within a test window (10 s) after the others
+        assert r['recovered_s'] is not None and 0.0 <= r['recovery_after_end_s'] <= 11.0, r
+        # the estimate coasts on the inertial sensors: never near the faulty tracker's error
+        # (its noise alone is 5 urad per axis; without FDIR a frozen tracker takes the
+        # estimate to ~3.5 urad and the bias to ~9.5 urad)
+        e = r['estimation_error']
+        assert e['peak_rad'] < 1.5e-6 and e['back_within_s'] is not None, r
+    assert f['unexpected'] == {}
+
+
+def test_the_events_are_recorded_in_order_on_a_only(faults_run):
+    bag = faults_run.bag()
+    ev = bag.history('/sc_a/fdir/events')
+    got = [(text(r['unit']), text(r['kind']), text(r['check'])) for r in ev.records]
+    assert got == [('star_tracker', 'detected', 'flagged_invalid'),
+                   ('star_tracker', 'recovered', 'flagged_invalid'),
+                   ('star_tracker', 'isolated', 'frozen'),
+                   ('star_tracker', 'recovered', 'frozen'),
+                   ('star_tracker', 'isolated', 'innovation_mean'),
+                   ('star_tracker', 'recovered', 'consistent'),
+                   ('star_tracker', 'isolated', 'innovation_variance'),
+                   ('star_tracker', 'recovered', 'consistent'),
+                   ('mosa_angle', 'detected', 'flagged_invalid'),
+                   ('mosa_angle', 'recovered', 'flagged_invalid')]
+    assert ev.steps == sorted(ev.steps)
+    # stamped with their step's simulated time
+    assert all(s == k * 100_000_000 for s, k in zip(ev.stamp_ns, ev.steps))
+    for sc in 'bc':
+        assert f'/sc_{sc}/fdir/events' not in bag.topics() or len(bag.history(f'/sc_{sc}/fdir/events')) == 0
+    # the excluded samples are counted by navigation; the schedule is in the bag
+    from gw_dynamics.bag.shards import read_metadata
+    from gw_dynamics.framework.faults import META
+    assert json.loads(read_metadata(faults_run.bag_dir, META)['json']) == \
+        faults_run.summary['faults']['injected']
+
+
+def test_the_kernel_gives_the_same_bytes(faults_run):
+    got = kernel_payloads('faults', DURATION_S, 1)
+    bag = faults_run.bag().payloads()
+    for topic in per_step_topics('abc') + ['/sc_a/fdir/events']:
+        assert got[topic] == bag[topic], f'{topic}: kernel and nodes differ'
+
+
+def test_navigation_replayed_on_the_faulty_frames_finds_the_same_faults(faults_run, tmp_path):
+    """The FDIR is navigation's own: fed the recorded frames and commands, a replayed
+    navigation of A publishes the same events and solutions, bit for bit."""
+    r = replay(tmp_path / 'rp', faults_run.bag_dir, '--nodes', 'navigation', '--spacecraft', 'a',
+               '--no-metrics', timeout=600).check_ok()
+    c = r.summary['compare']
+    assert r.summary['identical'] is True, c
+    assert c['/sc_a/fdir/events']['identical'] and c['/sc_a/navigation/solution']['identical']
+    assert len(r.bag().history('/sc_a/fdir/events')) == 10
+
+
+def test_a_faults_file_adds_a_schedule_and_a_bad_one_is_refused(tmp_path):
+    good = tmp_path / 'faults.yaml'
+    good.write_text('faults:\n  b_out:\n    spacecraft: b\n    unit: star_tracker\n'
+                    '    kind: outage\n    start_s: 10.0\n    duration_s: 5.0\n')
+    r = run(tmp_path / 'good', '--scenario', 'smoke', '--faults', str(good), '--no-report',
+            timeout=300).check_ok()
+    assert r.summary['faults']['injected'] == [
+        {'name': 'b_out', 'spacecraft': 'b', 'unit': 'star_tracker', 'kind': 'outage',
+         'start_s': 10.0, 'end_s': 15.0, 'value': []}]
+    ev = r.bag().history('/sc_b/fdir/events')
+    assert [(k, text(x['kind'])) for k, x in zip(ev.steps, ev.records)] == [(100, 'detected'), (150, 'recovered')]
+    # the tracker really reported nothing valid in between (the truth side applied it)
+    st = r.bag().history('/sc_b/sensors/frame')
+    assert [bool(x['star_tracker']['valid']) for x in st.records[95:155]] == \
+        [True] * 5 + [False] * 50 + [True] * 5
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('faults:\n  x:\n    spacecraft: a\n    unit: star_tracker\n    kind: melt\n'
+                   '    start_s: 1.0\n')
+    r = subprocess.run([str(REPO / 'scripts' / 'run.sh'), '--scenario', 'smoke', '--faults', str(bad),
+                        '--out', str(tmp_path / 'bad')], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and 'faults.x.kind' in r.stderr, r.stderr[-2000:]
+    assert not (tmp_path / 'bad').exists()
