@@ -28,12 +28,10 @@ Each transition is an :class:`Event` (navigation publishes it on ``fdir/events``
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import get_float, get_int
 
 DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
@@ -75,15 +73,89 @@ class StMonitorParams:
                    max_isolation_s=get_float(p, f + 'max_isolation_s', positive=True))
 
 
-def predicted(q_bi: np.ndarray, omega_b_radps: np.ndarray, dt_s: float) -> np.ndarray:
-    """The attitude ``dt_s`` after q_bi at the body rate omega."""
-    return Q.normalize(Q.mul(q_bi, Q.from_rotvec(np.asarray(omega_b_radps, float) * dt_s)))
+def _floats(v):
+    return v.tolist() if isinstance(v, np.ndarray) else v
 
 
-def innovation(q_pred: np.ndarray, q_st: np.ndarray) -> np.ndarray:
-    """nu = 2 vec(q_pred* (x) q_st), the small rotation from the prediction to the sample."""
-    dq = Q.mul(Q.conj(q_pred), q_st)
-    return 2.0 * (dq if dq[0] >= 0 else -dq)[1:]
+def predicted(q_bi, omega_b_radps, dt_s: float) -> tuple[float, float, float, float]:
+    """The attitude ``dt_s`` after q_bi at the body rate omega: q (x) exp(omega dt),
+    normalised (quaternion.from_rotvec's rotation, in scalar arithmetic: it runs every step)."""
+    o0, o1, o2 = _floats(omega_b_radps)
+    p0, p1, p2 = o0 * dt_s, o1 * dt_s, o2 * dt_s
+    a = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    if a < 1e-8:
+        c, s = 1.0 - a * a / 8.0, 0.5 - a * a / 48.0
+    else:
+        c, s = math.cos(0.5 * a), math.sin(0.5 * a) / a
+    rw, rx, ry, rz = c, s * p0, s * p1, s * p2
+    qw, qx, qy, qz = _floats(q_bi)
+    w = qw * rw - qx * rx - qy * ry - qz * rz
+    x = qw * rx + qx * rw + qy * rz - qz * ry
+    y = qw * ry - qx * rz + qy * rw + qz * rx
+    z = qw * rz + qx * ry - qy * rx + qz * rw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return w / n, x / n, y / n, z / n
+
+
+def innovation(q_pred, q_st) -> tuple[float, float, float]:
+    """nu = 2 vec(q_pred* (x) q_st), the small rotation from the prediction to the sample
+    (scalar arithmetic: it runs every step)."""
+    pw, px, py, pz = _floats(q_pred)
+    qw, qx, qy, qz = _floats(q_st)
+    w = pw * qw + px * qx + py * qy + pz * qz
+    x = pw * qx - px * qw - py * qz + pz * qy
+    y = pw * qy + px * qz - py * qw - pz * qx
+    z = pw * qz - px * qy + py * qx - pz * qw
+    s = 2.0 if w >= 0 else -2.0
+    return s * x, s * y, s * z
+
+
+class _Window:
+    """The last ``n`` innovations with their running sums (recomputed exactly from the
+    samples at every wrap, so no rounding accumulates)."""
+
+    def __init__(self, n: int):
+        self.cap = n
+        self.clear()
+
+    def clear(self) -> None:
+        self.buf: list = [None] * self.cap
+        self.n = 0
+        self.i = 0
+        self.sx = self.sy = self.sz = self.sq = 0.0
+
+    def __len__(self) -> int:
+        return self.n
+
+    def append(self, nu) -> None:
+        x, y, z = nu
+        if self.n == self.cap:
+            ox, oy, oz = self.buf[self.i]
+            self.sx -= ox
+            self.sy -= oy
+            self.sz -= oz
+            self.sq -= ox * ox + oy * oy + oz * oz
+        else:
+            self.n += 1
+        self.buf[self.i] = nu
+        self.sx += x
+        self.sy += y
+        self.sz += z
+        self.sq += x * x + y * y + z * z
+        self.i += 1
+        if self.i == self.cap:
+            self.i = 0
+            if self.n == self.cap:
+                self.sx = math.fsum(b[0] for b in self.buf)
+                self.sy = math.fsum(b[1] for b in self.buf)
+                self.sz = math.fsum(b[2] for b in self.buf)
+                self.sq = math.fsum(b[0] * b[0] + b[1] * b[1] + b[2] * b[2] for b in self.buf)
+
+    def stats(self, sigma: float) -> tuple[float, float]:
+        """(max |mean| / (sigma / sqrt(n)) over the axes, mean square / sigma^2)."""
+        n = self.n
+        m = max(abs(self.sx), abs(self.sy), abs(self.sz)) / n
+        return m / (sigma / math.sqrt(n)), max(0.0, self.sq) / (3 * n) / (sigma * sigma)
 
 
 class StarTrackerMonitor:
@@ -96,7 +168,7 @@ class StarTrackerMonitor:
 
     def reset(self) -> None:
         self.state = self.NOMINAL
-        self._nu: deque = deque(maxlen=self.p.window)
+        self._nu = _Window(self.p.window)
         self._last = None                 # the previous sample (w, x, y, z) as floats
         self._same = 0                    # samples in a row equal to the one before
         self._armed_at = self.p.arm_after_s
@@ -104,11 +176,7 @@ class StarTrackerMonitor:
 
     def _stats(self) -> tuple[float, float]:
         """(max |mean nu| / (sigma / sqrt(n)) over the axes, mean nu^2 / sigma^2)."""
-        a = np.asarray(self._nu)
-        n = len(a)
-        s = self.p.sigma_rad
-        return (float(np.max(np.abs(a.mean(axis=0)))) / (s / math.sqrt(n)),
-                float((a * a).mean()) / (s * s))
+        return self._nu.stats(self.p.sigma_rad)
 
     def check(self, k: int, q_st: np.ndarray | None, q_pred: np.ndarray | None
               ) -> tuple[bool, list[Event]]:
@@ -124,7 +192,7 @@ class StarTrackerMonitor:
                 self.state = self.OUTAGE
                 ev.append(Event(k, 'star_tracker', DETECTED, 'flagged_invalid', 'coast'))
             return False, ev
-        cur = tuple(float(x) for x in q_st)
+        cur = tuple(_floats(q_st))
         same = self._last is not None and cur == self._last
         self._same = self._same + 1 if same else 0
         self._last = cur
@@ -147,7 +215,7 @@ class StarTrackerMonitor:
         if q_pred is None or t < self._armed_at:
             self._nu.clear()
             return self.state == self.NOMINAL, ev
-        self._nu.append(innovation(q_pred, np.asarray(q_st, float)))
+        self._nu.append(innovation(q_pred, cur))
         full = len(self._nu) == self.p.window
         if self.state == self.NOMINAL:
             if full:

@@ -114,10 +114,32 @@ def test_a_lasting_inconsistency_is_readmitted_after_the_timeout():
 
 def test_innovation_and_prediction():
     w = np.array([1e-3, -2e-3, 5e-4])
-    q1 = F.predicted(Q0, w, 0.1)
+    q1 = np.array(F.predicted(Q0, w, 0.1))
+    np.testing.assert_allclose(q1, Q.normalize(Q.mul(Q0, Q.from_rotvec(w * 0.1))), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(F.predicted(Q0, w * 1e-9, 0.1),          # the small-angle series
+                               Q.normalize(Q.mul(Q0, Q.from_rotvec(w * 1e-10))), rtol=0, atol=1e-15)
     # 2 sin(a/2) n = a n (1 - a^2/24): 2e-9 relative at these angles
     np.testing.assert_allclose(F.innovation(Q0, q1), w * 0.1, rtol=1e-8, atol=1e-15)
     np.testing.assert_allclose(F.innovation(q1, -q1), 0.0, atol=1e-15)      # q and -q
+    # against the quaternion helpers
+    q2 = Q.mul(q1, Q.from_rotvec(np.array([3e-5, -1e-5, 2e-5])))
+    dq = Q.mul(Q.conj(q1), q2)
+    np.testing.assert_allclose(F.innovation(q1, q2), 2.0 * dq[1:], rtol=1e-12, atol=1e-18)
+
+
+def test_the_running_window_is_the_plain_statistics():
+    rng = np.random.default_rng(11)
+    w = F._Window(50)
+    xs = rng.normal(0.0, 1e-5, (437, 3)) + np.array([2e-6, 0.0, -1e-6])
+    for i, x in enumerate(xs):
+        w.append(tuple(x))
+        a = xs[max(0, i - 49):i + 1]
+        m, v = w.stats(1e-5)
+        assert len(w) == len(a)
+        assert m == pytest.approx(np.max(np.abs(a.mean(axis=0))) / (1e-5 / math.sqrt(len(a))), rel=1e-9)
+        assert v == pytest.approx((a * a).mean() / 1e-10, rel=1e-9)
+    w.clear()
+    assert len(w) == 0
 
 
 def test_flag_monitor():
