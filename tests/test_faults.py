@@ -92,11 +92,17 @@ def test_navigation_replayed_on_the_faulty_frames_finds_the_same_faults(faults_r
     """The FDIR is navigation's own: fed the recorded frames and commands, a replayed
     navigation of A publishes the same events and solutions, bit for bit."""
     r = replay(tmp_path / 'rp', faults_run.bag_dir, '--nodes', 'navigation', '--spacecraft', 'a',
-               '--no-metrics', timeout=600).check_ok()
+               timeout=600).check_ok()
     c = r.summary['compare']
     assert r.summary['identical'] is True, c
     assert c['/sc_a/fdir/events']['identical'] and c['/sc_a/navigation/solution']['identical']
     assert len(r.bag().history('/sc_a/fdir/events')) == 10
+    # its metrics match the events with the run's schedule (from the bag), as the run's did
+    f = r.summary['faults']
+    assert f['injected'] == faults_run.summary['faults']['injected']
+    assert [x['detected_s'] for x in f['per_fault']] == \
+        [x['detected_s'] for x in faults_run.summary['faults']['per_fault']]
+    assert f['unexpected'] == {}
 
 
 def test_a_faults_file_adds_a_schedule_and_a_bad_one_is_refused(tmp_path):

@@ -409,6 +409,7 @@ def main(argv=None) -> int:
         'cpu_s': round(outcome.cpu_s + cpu_self, 3), 'peak_rss_kb': max(outcome.peak_rss_kb, rss_self),
         'sum_rss_kb': outcome.sum_rss_kb + rss_self,
         'bag': bag_info, 'compare': {}, 'identical': None, 'metrics': {},
+        'faults': {'injected': _injected_faults(bag)},
     }
     if outcome.status == 'ok':
         from gw_dynamics.bag.diff import compare_bags
@@ -425,6 +426,8 @@ def main(argv=None) -> int:
             summary['metric_changes'] = ch = m.get('changes', {})
             if 'links' in summary['metrics']:
                 summary['links'] = summary['metrics'].pop('links')
+            if 'faults' in summary['metrics']:
+                summary['faults'] = dict(summary.get('faults') or {}, **summary['metrics'].pop('faults'))
             if ch:
                 print(f'gw_replay: metrics changed ({len(ch)} values; all in summary.json):',
                       file=sys.stderr)
@@ -468,6 +471,20 @@ def _recovered(bag: Path) -> bool:
         text = rec['serialized_metadata']
     info = yaml.safe_load(text)['rosbag2_bagfile_information']
     return (info.get('custom_data') or {}).get('gw_pointing.recovered') == 'true'
+
+
+def _injected_faults(bag: Path) -> list:
+    """The fault schedule the replayed run's truth applied (its bag's metadata; the replay
+    feeds the frames that carry the faults): what the replayed FDIR's events are matched
+    with."""
+    import json
+
+    from gw_dynamics.framework.faults import META
+    try:
+        rec = read_metadata(bag, META)
+        return json.loads(rec['json']) if rec else []
+    except (OSError, ValueError, KeyError):
+        return []
 
 
 def _metrics(src_bag: Path, out: Path, summary: dict, n: int, baselines: bool,

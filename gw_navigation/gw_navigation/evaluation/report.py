@@ -871,6 +871,8 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
                                            f'{recomputed_error}'}
         if 'links' in summary['metrics']:
             summary['links'] = summary['metrics'].pop('links')
+        if 'faults' in summary['metrics']:
+            summary['faults'] = dict(summary.get('faults') or {}, **summary['metrics'].pop('faults'))
     metrics = summary['metrics']
     out = run_dir / 'report'
     out.mkdir(exist_ok=True)
