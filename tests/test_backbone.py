@@ -181,7 +181,7 @@ def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
     assert 0 < len(bag.history('/sc_a/navigation/solution')) <= len(h)
 
 
-@pytest.mark.parametrize('layout', ['distributed', 'spacecraft'])
+@pytest.mark.parametrize('layout', ['distributed', 'composed'])
 def test_sigint_ends_every_process_and_finalizes_the_bag(tmp_path, layout):
     """SIGINT to run.sh: every node stops on it (each closes its own shard: none needs
     recovery), run.sh exits 130 and the bag holds every step up to the interruption."""
