@@ -11,6 +11,7 @@ import subprocess
 
 import pytest
 
+from gwtest.bagview import text
 from gwtest.checks import per_step_topics
 from gwtest.kernel import kernel_payloads
 from gwtest.runner import REPO, replay, run
@@ -22,12 +23,6 @@ EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             'bias': ('innovation_mean', 3.0, 'exclude'),   # 30 urad: ~17 samples of the window
             'noise': ('innovation_variance', 2.0, 'exclude'),
             'dropout': ('flagged_invalid', 0.0, 'coast')}
-
-
-def text(v) -> str:
-    if isinstance(v, (bytes, bytearray)) or hasattr(v, 'tobytes'):
-        v = bytes(v).split(b'\0', 1)[0].decode()
-    return str(v)
 
 
 @pytest.fixture(scope='module')

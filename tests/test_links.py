@@ -4,7 +4,7 @@ summary's ``links`` block."""
 import numpy as np
 import pytest
 
-from gwtest import assert_always, assert_no_reorder_no_drop, wait_for
+from gwtest import assert_always, assert_no_reorder_no_drop, text, wait_for
 
 # the sequence A-B, B-C, C-A completes in ~2100 s with the default cone (10 µrad); 2400 s
 # leaves every arm established for a while, so "held" means something
@@ -14,13 +14,6 @@ STEP_NS = 100_000_000
 # a hang guard, not a speed check: the 2400 s run takes ~2 min on 2 idle cores, but over
 # 15 min on a slow host beside other jobs (measured), and its first test pays for it
 pytestmark = pytest.mark.timeout(3000)
-
-
-def text(v) -> str:
-    """A decoded string field (bytes from the fast codec, str from rclpy)."""
-    if isinstance(v, (bytes, bytearray)) or hasattr(v, 'tobytes'):
-        v = bytes(v).split(b'\0', 1)[0].decode()
-    return str(v)
 
 
 @pytest.fixture(scope='module')

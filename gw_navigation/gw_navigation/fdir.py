@@ -34,6 +34,8 @@ import numpy as np
 
 from gw_dynamics.framework.params import get_float, get_int
 
+from gw_navigation.mekf import star_tracker_sigma_rad
+
 DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 
 
@@ -62,8 +64,7 @@ class StMonitorParams:
     @classmethod
     def from_params(cls, p) -> 'StMonitorParams':
         f = 'navigation.fdir.star_tracker.'
-        mean_abs = get_float(p, 'onboard.sensors.star_tracker.mean_abs_error_rad', positive=True)
-        return cls(sigma_rad=mean_abs * math.sqrt(math.pi / 2.0),   # mean |N(0, s)| = s sqrt(2/pi)
+        return cls(sigma_rad=star_tracker_sigma_rad(p),
                    window=get_int(p, f + 'window', min=10),
                    mean_sigma=get_float(p, f + 'mean_sigma', positive=True),
                    var_ratio=get_float(p, f + 'var_ratio', min=1.0),

@@ -93,6 +93,13 @@ def _h_full() -> np.ndarray:
 H_FULL = _h_full()
 
 
+def star_tracker_sigma_rad(p) -> float:
+    """The star tracker's per-axis 1-sigma of one sample as the flight software knows it:
+    from the datasheet's mean |error| (mean |N(0, s)| = s sqrt(2/pi))."""
+    mean_abs = get_float(p, 'onboard.sensors.star_tracker.mean_abs_error_rad', positive=True)
+    return mean_abs * math.sqrt(math.pi / 2.0)
+
+
 @dataclass
 class MekfConfig:
     sigma_grs_pos_m: np.ndarray        # per-sample GRS noise, per axis (3)
@@ -136,12 +143,11 @@ class MekfConfig:
                               'tail (1) or none (0), not 2')
         drift_q = ang ** 2 * (2.0 * math.pi * corner) ** 2 / 2.0 if corner > 0 and slope == 1 \
             else np.zeros(3)
-        st_mean_abs = get_float(p, 'onboard.sensors.star_tracker.mean_abs_error_rad', positive=True)
         m = 'navigation.mekf.'
         return cls(
             sigma_grs_pos_m=pos * math.sqrt(fs / 2.0),
             sigma_grs_ang_rad=ang * math.sqrt(fs / 2.0),
-            sigma_st_rad=st_mean_abs * math.sqrt(math.pi / 2.0),   # mean |N(0, s)| = s sqrt(2/pi)
+            sigma_st_rad=star_tracker_sigma_rad(p),
             sigma_mosa_rad=get_float(p, 'onboard.sensors.mosa_angle.asd_rad', positive=True)
             * math.sqrt(fs / 2.0),
             gate_chi2=get_float(p, m + 'gate_chi2', positive=True),

@@ -10,6 +10,13 @@ from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.bag.shards import ShardContents, bag_types, read_bag
 
 
+def text(v) -> str:
+    """A decoded string field (bytes from the fast codec, str from rclpy)."""
+    if isinstance(v, (bytes, bytearray)) or hasattr(v, 'tobytes'):
+        v = bytes(v).split(b'\0', 1)[0].decode()
+    return str(v)
+
+
 @dataclass
 class History:
     """Messages of one topic in bag order: log times, header stamps and decoded records."""

@@ -19,13 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from gw_dynamics.framework.module import quat
-from gw_navigation.evaluation.analysis import load_topics, rotvec_errors
+from gw_navigation.evaluation.analysis import _s, load_topics, rotvec_errors
 
 ONSET = ('detected', 'isolated')
-
-
-def _s(x) -> str:
-    return x.decode() if isinstance(x, bytes) else str(x)
 
 
 def events_of(records, step_s: float) -> list[dict]:

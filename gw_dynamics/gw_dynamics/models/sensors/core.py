@@ -78,7 +78,6 @@ class StarTracker:
 
     def __init__(self, params: StarTrackerParams):
         self.p = params
-        self.noise_scale = 1.0          # a degraded detector (a fault of the schedule): > 1
 
     def reset(self, seed: int, sc: int) -> None:
         self.rng = stream(seed, sc, 'star_tracker')
@@ -86,13 +85,16 @@ class StarTracker:
         self._q_mis = None if m is None else Q.from_rotvec(m)
 
     def measure(self, q_bi: np.ndarray, sun_dir_i: np.ndarray | None = None,
-                bright_dirs_i: list[np.ndarray] = ()) -> tuple[np.ndarray, bool, int]:
+                bright_dirs_i: list[np.ndarray] = (), noise_scale: float = 1.0
+                ) -> tuple[np.ndarray, bool, int]:
         """(q_bi_meas, valid, status). ``sun_dir_i``: unit vector SC -> Sun (inertial);
         ``bright_dirs_i``: unit vectors SC -> bright bodies (the Earth-Moon system). Invalid
         (identity quaternion) when the Sun or a body is inside its exclusion cone about the
         boresight, which contains the field of view. A misaligned tracker (its mounting
         rotation ``misalignment_rad`` from b) reports the attitude of its own frame,
-        q_bi (x) q_mis (x) q_noise: a constant error the flight software does not know."""
+        q_bi (x) q_mis (x) q_noise: a constant error the flight software does not know.
+        ``noise_scale`` multiplies the noise (a degraded detector: a fault of the schedule);
+        the stream draws the same numbers either way."""
         noise = self.rng.normal(0.0, self.p.sigma_rad, 3)      # drawn every step: the stream
         r_ib = Q.dcm(q_bi)                                      # does not depend on validity
         bore_i = r_ib @ self.p.boresight_b
@@ -104,8 +106,8 @@ class StarTracker:
                 return Q.IDENTITY.copy(), False, self.STATUS_BODY
         if self._q_mis is not None:
             q_bi = Q.mul(q_bi, self._q_mis)
-        if self.noise_scale != 1.0:
-            noise = noise * self.noise_scale
+        if noise_scale != 1.0:                                 # a degraded detector (a fault)
+            noise = noise * noise_scale
         return Q.mul(q_bi, Q.from_rotvec(noise)), True, self.STATUS_OK
 
 

@@ -98,9 +98,9 @@ class SensorsModule(Module):
         to_earth = self._earth_m(k) - r_i
         t_ns = self.clock.t_ns(k)
         st_faults = self._st_faults.active(t_ns)
-        if st_faults:
-            self.st.noise_scale = math.prod(f.value[0] for f in st_faults if f.kind == 'noise')
-        q_m, valid, status = self.st.measure(q, -r_i / Q.norm3(r_i), [to_earth / Q.norm3(to_earth)])
+        scale = math.prod(f.value[0] for f in st_faults if f.kind == 'noise') if st_faults else 1.0
+        q_m, valid, status = self.st.measure(q, -r_i / Q.norm3(r_i), [to_earth / Q.norm3(to_earth)],
+                                             scale)
         if st_faults:
             q_m, valid, status = self._st_fault(st_faults, q_m, valid, status)
         else:
@@ -133,7 +133,6 @@ class SensorsModule(Module):
         already scaled): frozen repeats the output before the fault began; a bias rotates the
         output in the tracker's frame; an outage reports no solution."""
         kinds = {f.kind: f for f in active}
-        self.st.noise_scale = 1.0
         if 'frozen' in kinds:
             if self._st_frozen is None:
                 self._st_frozen = self._st_prev or (q_m, valid, status)
