@@ -117,3 +117,18 @@ def test_a_spacecraft_list_names_each_spacecraft_once():
         spacecraft_list('a,b,a')
     with pytest.raises(ValueError, match="unknown spacecraft 'd'"):
         spacecraft_list('a,d')
+
+
+def test_written_params_read_back_as_written(tmp_path):
+    """A string that YAML 1.2 (our loader, and rcl) would read as a number is quoted when
+    written: a random hex run id such as 272e80107489 once came back as inf and stopped a
+    run."""
+    from gw_dynamics.framework.params import dump_params
+    vals = {'run': {'id': '272e80107489', 'other': '1e5', 'hex': 'ab12', 'n': 3, 'x': 1e-5,
+                    'flag': True, 'word': 'yes_no'}}
+    f = tmp_path / 'p.yaml'
+    f.write_text(dump_params({'/**': {'ros__parameters': vals}}))
+    got = read_params_file(f)['/**']
+    assert got['run.id'] == '272e80107489' and got['run.other'] == '1e5'
+    assert got['run.hex'] == 'ab12' and got['run.n'] == 3 and got['run.x'] == 1e-5
+    assert got['run.flag'] is True and got['run.word'] == 'yes_no'

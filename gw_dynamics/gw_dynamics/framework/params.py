@@ -39,6 +39,24 @@ _Loader.add_implicit_resolver(
     list('-+0123456789.'))
 
 
+class _Dumper(yaml.SafeDumper):
+    """SafeDumper that quotes every string :class:`_Loader` would read as something else
+    (a hex run id such as ``272e80107489`` is a float to YAML 1.2's rules, and to rcl)."""
+
+
+_Dumper.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeDumper.yaml_implicit_resolvers.items()}
+for _first, _res in _Loader.yaml_implicit_resolvers.items():
+    for _tag, _regexp in _res:
+        if _tag == 'tag:yaml.org,2002:float' and (_tag, _regexp) not in _Dumper.yaml_implicit_resolvers.get(_first, []):
+            _Dumper.yaml_implicit_resolvers.setdefault(_first, []).insert(0, (_tag, _regexp))
+
+
+def dump_params(doc, sort_keys: bool = False) -> str:
+    """YAML text of a params document that :func:`read_params_file` (and rcl) read back as
+    written: strings that look like numbers are quoted."""
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=sort_keys)
+
+
 def _pattern_to_regex(pattern: str) -> re.Pattern:
     if not pattern.startswith('/'):
         pattern = '/' + pattern
@@ -281,7 +299,7 @@ def write_params(path: Path, doc: Mapping[str, Mapping[str, Any]], header: str =
     """Write {section: flat parameters} as a ROS 2 params file (floats exactly: repr)."""
     body = {s: {'ros__parameters': unflatten(p)} for s, p in doc.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header + yaml.safe_dump(body, sort_keys=False))
+    path.write_text(header + dump_params(body))
     return path
 
 

@@ -20,7 +20,7 @@ from gw_dynamics.bag.shards import (BAG_FILE, PARAMS_META, ShardContents, bag_to
                                     read_metadata)
 from gw_dynamics.framework import cli, registry
 from gw_dynamics.framework.constants import spacecraft_list
-from gw_dynamics.framework.params import (ConfigError, get_float, get_int, load_node_params,
+from gw_dynamics.framework.params import (ConfigError, dump_params, get_float, get_int, load_node_params,
                                           parse_override, read_params_file, unflatten,
                                           world_view)
 from gw_dynamics.framework.simtime import StepClock
@@ -356,8 +356,8 @@ def main(argv=None) -> int:
     flat['run.start_gate'] = [s.fqn for s in specs]
     overrides_file.parent.mkdir(parents=True, exist_ok=True)
     overrides_file.write_text('# Written by gw_replay: loaded after the recorded run\'s files.\n'
-                              + yaml.safe_dump({'/**': {'ros__parameters': unflatten(flat)}},
-                                               sort_keys=True))
+                              + dump_params({'/**': {'ros__parameters': unflatten(flat)}},
+                                            sort_keys=True))
     try:
         read_params_file(overrides_file)
         S.set_ros_args(specs, list(files) + [overrides_file], overrides_file.parent / 'params')

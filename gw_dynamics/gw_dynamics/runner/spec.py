@@ -12,12 +12,11 @@ import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import yaml
 
 from gw_dynamics.framework import params as P, registry
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.outdir import atomic_write_text
-from gw_dynamics.framework.params import (ConfigError, get_str, get_str_list, load_node_params,
+from gw_dynamics.framework.params import (ConfigError, dump_params, get_str, get_str_list, load_node_params,
                                           read_params_file, unflatten, world_view, write_params)
 
 # Parameter files, in load order (later files override earlier ones): each registered
@@ -158,7 +157,7 @@ def build_specs(param_files: list[Path], overrides: dict[str, object],
     overrides_file.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(overrides_file,
         '# Written by gw_run: the launcher options of this run, loaded after every other file.\n'
-        + yaml.safe_dump({'/**': {'ros__parameters': unflatten(flat)}}, sort_keys=True))
+        + dump_params({'/**': {'ros__parameters': unflatten(flat)}}, sort_keys=True))
     read_params_file(overrides_file)
     set_ros_args(specs, list(param_files) + [overrides_file], overrides_file.parent / 'params')
     return specs
