@@ -61,3 +61,56 @@ def test_a_bad_entry_is_named(entry, message):
     with pytest.raises(ConfigError, match=re.escape(message)) as exc:
         F.schedule(table(st1=entry))
     assert 'faults.st1' in str(exc.value)
+
+
+THRUSTER = {'spacecraft': 'b', 'unit': 'thruster', 'thruster': 3, 'kind': 'stuck_on',
+            'start_s': 400.0, 'duration_s': 30.0, 'value': 8e-5}
+
+
+def test_a_thruster_fault_names_its_thruster():
+    f = F.schedule(table(t=THRUSTER), 'b')[0]
+    assert (f.unit, f.kind, f.channel, f.value) == ('thruster', 'stuck_on', 3, (8e-5,))
+    assert f.describe()['thruster'] == 3 and 'thruster' not in F.schedule(table(b=BIAS))[0].describe()
+    assert F.schedule(table(t=dict(THRUSTER, kind='gain', value=0.5)))[0].value == (0.5,)
+    assert F.schedule(table(t=dict(THRUSTER, kind='stuck_off', value=None)))[0].value == ()
+
+
+@pytest.mark.parametrize('entry,message', [
+    (dict(THRUSTER, thruster=13), 'which thruster, 1-12'),
+    (dict(THRUSTER, thruster=0), 'which thruster, 1-12'),
+    (dict(THRUSTER, thruster=True), 'which thruster, 1-12'),
+    ({k: v for k, v in THRUSTER.items() if k != 'thruster'}, 'which thruster, 1-12'),
+    (dict(THRUSTER, value=-1e-6), 'must be >= 0'),
+    (dict(THRUSTER, kind='gain', value=[0.5]), 'must be a finite number'),
+    (dict(THRUSTER, kind='stuck_off'), 'takes no value'),
+    (dict(THRUSTER, kind='frozen'), 'a thruster fault is one of'),
+    (dict(BIAS, thruster=2), 'a star_tracker fault has no thruster key')])
+def test_a_bad_thruster_entry_is_named(entry, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        F.schedule(table(t1=entry))
+
+
+def test_the_plant_delivers_what_a_faulty_thruster_gives():
+    """stuck off: nothing; stuck on: its level whatever the command; gain: the command scaled;
+    the other thrusters untouched, the caller's command never changed."""
+    import numpy as np
+
+    from gw_dynamics.models.plant.core import Command
+    from plantkit import make, plant_params
+    pl = make(plant_params(noise=False, thr_gain=None))
+    t = np.full(12, 5e-5)
+    t[2] = 4e-5
+    cmd = Command(thrust_n=t.copy())
+    f0, t0 = pl._thrust(cmd)
+    col = pl._bthr[:, 2]
+    for kind, value, delivered in (('stuck_off', None, 0.0), ('stuck_on', 9e-5, 9e-5),
+                                   ('gain', 0.25, 1e-5)):
+        entry = dict(THRUSTER, spacecraft='a', kind=kind, value=value)
+        pl.thruster_faults = F.schedule(table(t=entry), 'a')
+        f, tq = pl._thrust(cmd)
+        np.testing.assert_allclose(np.concatenate([f - f0, tq - t0]), col * (delivered - 4e-5),
+                                   rtol=1e-9, atol=1e-18)
+        assert (cmd.thrust_n == t).all()
+    pl.thruster_faults = ()
+    np.testing.assert_array_equal(pl._thrust(cmd)[0], f0)
+

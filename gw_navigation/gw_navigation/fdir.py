@@ -23,6 +23,11 @@ sigma is the tracker's datasheet accuracy (on-board knowledge). The tests arm
 converges first). A MOSA angle sensor or a GRS flagged invalid (:class:`FlagMonitor`) is
 detected at once and recovered when valid again.
 
+Thrusters (:class:`ThrusterMonitor`): a command/response check, the force the SC's
+acceleration relative to the free-falling TM1 shows against the force commanded; a change of
+it along one thruster's direction isolates that thruster and DFACS re-solves the allocation
+on the other eleven.
+
 Each transition is an :class:`Event` (navigation publishes it on ``fdir/events``).
 """
 from __future__ import annotations
@@ -42,11 +47,13 @@ DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 @dataclass(frozen=True)
 class Event:
     step: int
-    unit: str           # 'star_tracker', 'mosa_angle', 'grs'
+    unit: str           # 'star_tracker', 'mosa_angle', 'grs', 'thruster_N' (N: 1-12)
     kind: str           # DETECTED (seen, nothing to exclude), ISOLATED (excluded), RECOVERED
     check: str          # the check that saw it: flagged_invalid, frozen, innovation_mean,
-                        # innovation_variance, consistent, timeout
-    action: str         # what navigation does: coast, exclude, readmit
+                        # innovation_variance, consistent, timeout; force_residual,
+                        # output_estimate, force_consistent, no_redundancy (thrusters)
+    action: str         # what navigation does: coast, exclude, readmit; reallocate,
+                        # reallocated, none (thrusters)
     value: float = 0.0  # the check's statistic (sigmas, variance ratio, samples)
 
 
@@ -199,13 +206,13 @@ class StarTrackerMonitor:
         self._last = cur
         if self.state == self.OUTAGE:
             self.state = self.NOMINAL
-            self._rearm(t)
+            self.rearm(t)
             ev.append(Event(k, 'star_tracker', RECOVERED, 'flagged_invalid', 'readmit'))
         if self.state == self.FROZEN:
             if same:
                 return False, ev
             self.state = self.NOMINAL
-            self._rearm(t)
+            self.rearm(t)
             ev.append(Event(k, 'star_tracker', RECOVERED, 'frozen', 'readmit'))
             return True, ev
         if self._same >= self.p.frozen_after - 1 and self.state == self.NOMINAL:
@@ -236,18 +243,19 @@ class StarTrackerMonitor:
             m, v = self._stats()
             if m <= self.p.mean_sigma and v <= self.p.var_ratio:
                 self.state = self.NOMINAL
-                self._rearm(t)
+                self.rearm(t)
                 ev.append(Event(k, 'star_tracker', RECOVERED, 'consistent', 'readmit', m))
                 return True, ev
         if t - self._isolated_at >= self.p.max_isolation_s:
             self.state = self.NOMINAL
-            self._rearm(t)
+            self.rearm(t)
             ev.append(Event(k, 'star_tracker', RECOVERED, 'timeout', 'readmit',
                             t - self._isolated_at))
             return True, ev
         return False, ev
 
-    def _rearm(self, t: float) -> None:
+    def rearm(self, t: float) -> None:
+        """The innovation tests start again ``rearm_s`` after ``t`` (an empty window)."""
         self._nu.clear()
         self._armed_at = t + self.p.rearm_s
 
@@ -268,3 +276,212 @@ class FlagMonitor:
             self.out = False
             return [Event(k, self.unit, RECOVERED, 'flagged_invalid', 'readmit')]
         return []
+
+
+@dataclass(frozen=True)
+class ThrMonitorParams:
+    window: int = 100               # GRS samples per fit (10 s)
+    threshold_n: float = 3.0e-6     # a change of the residual force beyond this: a fault
+    persist: int = 20               # ... for this many samples in a row
+    ref_tau_s: float = 300.0        # the nominal residual: a running mean over this
+    arm_after_s: float = 200.0
+    settle_s: float = 20.0          # after a detection or an action, the change measured on
+                                    # a fresh window this long after it ...
+    match: float = 0.1              # ... blames the thruster it lies along within this
+                                    # (|off-axis part| / |change|)
+    hold_s: float = 30.0            # recovered: the residual within half the threshold this long
+    max_actions: int = 4            # isolations and corrections per fault at most
+
+    @classmethod
+    def from_params(cls, p) -> 'ThrMonitorParams':
+        f = 'navigation.fdir.thrusters.'
+        return cls(window=get_int(p, f + 'window', min=10),
+                   threshold_n=get_float(p, f + 'threshold_n', positive=True),
+                   persist=get_int(p, f + 'persist', min=1),
+                   ref_tau_s=get_float(p, f + 'ref_tau_s', positive=True),
+                   arm_after_s=get_float(p, f + 'arm_after_s', min=0.0),
+                   settle_s=get_float(p, f + 'settle_s', positive=True),
+                   match=get_float(p, f + 'match', positive=True),
+                   hold_s=get_float(p, f + 'hold_s', min=0.0),
+                   max_actions=get_int(p, f + 'max_actions', min=1))
+
+
+def curvature_weights(n: int, dt_s: float) -> np.ndarray:
+    """w such that w . y is the least-squares second derivative of n samples y, dt_s apart,
+    fitted with a quadratic (exact for any quadratic)."""
+    tau = (np.arange(n) - 0.5 * (n - 1)) * dt_s
+    v = np.column_stack([np.ones(n), tau, 0.5 * tau * tau])
+    return np.linalg.pinv(v)[2]
+
+
+def blame(columns: np.ndarray, change: np.ndarray) -> tuple[int, float, float]:
+    """(thruster j, its thrust change a [N], off-axis ratio) explaining ``change`` best as a
+    change of one thruster's thrust along its column: change ~ a columns[:, j]."""
+    C = np.asarray(columns, float)
+    a = (C.T @ change) / (C * C).sum(axis=0)
+    off = np.linalg.norm(change[:, None] - C * a[None, :], axis=0)
+    j = int(np.argmin(off))
+    size = float(np.linalg.norm(change))
+    return j, float(a[j]), float(off[j] / size) if size > 0 else math.inf
+
+
+class ThrusterMonitor:
+    """Thruster FDIR from what navigation sees: a command/response check.
+
+    The SC's acceleration relative to the free-falling TM1 (its GRS readout twice
+    differentiated by a quadratic fit over ``window`` samples) against the acceleration the
+    commanded force (``f_thr_b_n`` of the command: the force the allocation intends, the
+    isolated thrusters' believed output included) should give on the on-board mass: their
+    difference as a force is the *residual*, the solar pressure and what the on-board model
+    misses, which change slowly (its running mean over ``ref_tau_s`` is the nominal
+    residual), plus a faulty thruster's error, which jumps.
+
+    - *Detected*: the residual's change beyond ``threshold_n`` for ``persist`` samples.
+    - *Isolated*: ``settle_s`` later (the attitude loop has taken the fault's torque, whose
+      angular acceleration moves TM1 relative to the centre of mass) the change, measured on
+      a window that began after the detection, lies along one thruster's direction within
+      ``match`` (the 12 directions are 13 degrees apart at least): DFACS switches that
+      thruster off and re-solves the allocation on the others with its believed output (a
+      state navigation publishes with the solution: ``ok``, ``out_n``). Switched off, it is
+      believed to deliver nothing; ``settle_s`` later a change still along it corrects the
+      belief (a valve stuck open goes on delivering its level: ``output_estimate``), one
+      along another thruster isolates that one too.
+    - *Recovered*: the residual back within half the threshold for ``hold_s``.
+
+    A thruster whose loss would leave the others unable to give every force and torque is
+    not isolated (``no_redundancy``); a change along no thruster is ``unexplained``.
+    """
+
+    NOMINAL, SETTLING, WATCHING = range(3)
+
+    def __init__(self, p: ThrMonitorParams, dt_s: float, b_matrix: np.ndarray,
+                 mass_kg: float, f_max_n: float, r_b_h1: np.ndarray):
+        self.p = p
+        self.dt = dt_s
+        self.B = np.asarray(b_matrix, float)
+        self.m = float(mass_kg)
+        self.f_max = float(f_max_n)
+        self.r_b_h1 = np.asarray(r_b_h1, float)
+        self.w2 = curvature_weights(p.window, dt_s)
+        self.n = self.B.shape[1]
+        self.reset()
+
+    def reset(self) -> None:
+        W = self.p.window
+        self.ok = np.ones(self.n, dtype=bool)
+        self.out_n = np.zeros(self.n)         # believed output of an isolated thruster
+        self.state = self.NOMINAL
+        self._buf = np.zeros((2 * W, 3))      # each sample twice: a time-ordered slice
+        self._i = 0
+        self._filled = 0
+        self._p = np.zeros(3)                 # the commanded acceleration, integrated twice
+        self._v = np.zeros(3)
+        self._ref = None
+        self._count = 0
+        self._quiet = 0
+        self._t_act = 0.0
+        self._acted: list[int] = []           # thrusters acted on in this fault
+        self._actions = 0
+
+    def _clear(self) -> None:
+        self._filled = 0
+        self._p[:] = 0.0
+        self._v[:] = 0.0
+        self._count = 0
+
+    def residual(self) -> np.ndarray | None:
+        """The residual force over the last window [N], frame b (None: window not full)."""
+        if self._filled < self.p.window:
+            return None
+        W = self.p.window
+        return -self.m * (self.w2 @ self._buf[self._i:self._i + W])
+
+    def _push(self, tm1_r_h_m, f_cmd_b_n) -> np.ndarray | None:
+        a = np.asarray(f_cmd_b_n, float) / self.m
+        h = self.dt
+        self._p += self._v * h + 0.5 * h * h * a
+        self._v += a * h
+        y = self.r_b_h1 @ np.asarray(tm1_r_h_m, float) + self._p
+        W = self.p.window
+        i = self._i
+        self._buf[i] = y
+        self._buf[i + W] = y
+        self._i = i + 1 if i + 1 < W else 0
+        self._filled = min(self._filled + 1, W)
+        return self.residual()
+
+    def check(self, k: int, tm1_r_h_m, f_cmd_b_n) -> list[Event]:
+        """Events for step k from TM1's GRS position (housing-1 frame; None: no valid
+        readout) and the intended force of the command applied over the step before (frame
+        b; None: no command yet)."""
+        if f_cmd_b_n is None or tm1_r_h_m is None:
+            self._clear()
+            return []
+        r = self._push(tm1_r_h_m, f_cmd_b_n)
+        if r is None:
+            return []
+        if self._ref is None:
+            self._ref = r.copy()
+            return []
+        t = k * self.dt
+        delta = r - self._ref
+        size = float(np.linalg.norm(delta))
+        h, thr = self.dt, self.p.threshold_n
+        if t < self.p.arm_after_s:
+            self._ref += (h / min(self.p.ref_tau_s, max(t, h))) * delta
+            return []
+        if self.state == self.SETTLING:
+            return self._isolate(k, t, delta, size) if t - self._t_act >= self.p.settle_s else []
+        if size <= 0.5 * thr:
+            self._count = 0
+            if self.state == self.NOMINAL:
+                self._ref += (h / self.p.ref_tau_s) * delta
+                return []
+            self._quiet += 1
+            if self._quiet * h < self.p.hold_s:
+                return []
+            self.state = self.NOMINAL
+            units = [f'thruster_{j + 1}' for j in self._acted] or ['thrusters']
+            return [Event(k, u, RECOVERED, 'force_consistent',
+                          'reallocated' if self._acted else 'none', size) for u in units]
+        self._quiet = 0
+        self._count = self._count + 1 if size > thr else 0
+        if self._count < self.p.persist:
+            return []
+        if self.state == self.NOMINAL:
+            self._acted = []
+            self._actions = 0
+        self._settle(t)
+        return [Event(k, 'thrusters', DETECTED, 'force_residual', 'isolate', size)]
+
+    def _settle(self, t: float) -> None:
+        self.state = self.SETTLING
+        self._t_act = t
+        self._quiet = 0
+        self._clear()                  # the next window begins after the change
+
+    def _isolate(self, k: int, t: float, delta: np.ndarray, size: float) -> list[Event]:
+        """settle_s after a detection or an action: the thruster the change points at."""
+        self.state = self.WATCHING
+        if size <= 0.5 * self.p.threshold_n:
+            return []                  # nothing left to blame: the residual is watched
+        j, a, off = blame(self.B[:3], delta)
+        unit = f'thruster_{j + 1}'
+        if off > self.p.match or self._actions >= self.p.max_actions:
+            return [Event(k, 'thrusters', DETECTED, 'unexplained', 'none', off)]
+        self._actions += 1
+        if self.ok[j]:
+            rest = self.ok.copy()
+            rest[j] = False
+            if np.linalg.matrix_rank(self.B[:, rest]) < 6:
+                return [Event(k, unit, DETECTED, 'no_redundancy', 'none', a)]
+            self.ok[j] = False
+            self.out_n[j] = 0.0        # switched off: believed to deliver nothing until seen
+            ev = Event(k, unit, ISOLATED, 'force_direction', 'reallocate', a)
+        else:
+            self.out_n[j] = min(self.f_max, max(0.0, self.out_n[j] + a))
+            ev = Event(k, unit, ISOLATED, 'output_estimate', 'reallocate', a)
+        if j not in self._acted:
+            self._acted.append(j)
+        self._settle(t)
+        return [ev]

@@ -69,6 +69,7 @@ class NavigationModule(Module):
         self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
         self.fdir_on = get_bool(params, 'navigation.fdir.enabled')
         self.st_monitor_params = FD.StMonitorParams.from_params(params)
+        self.thr_monitor_params = FD.ThrMonitorParams.from_params(params)
         self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
             self.acq_params = ACQ.AcqParams.from_params(params)
@@ -83,6 +84,7 @@ class NavigationModule(Module):
         # on-board FDIR of the attitude sensors, from what navigation sees
         self.st_monitor = FD.StarTrackerMonitor(self.st_monitor_params, self.dt)
         self.flag_monitors = (FD.FlagMonitor('grs'), FD.FlagMonitor('mosa_angle'))
+        self.thr_monitor = self._thruster_monitor()
         self._prev_est = None
         self.acq = None
         if self.acq_params is not None:
@@ -110,7 +112,7 @@ class NavigationModule(Module):
         ref = self.guid.reference(t_s)
         if self.acq is not None:
             ref = self._acquisition_reference(t_s, ref)
-        samples, fdir_events = self._fdir(k, samples_of(frame))
+        samples, fdir_events = self._fdir(k, samples_of(frame), inputs['cmd'])
         e = self.est.step(k, samples, command_of(inputs['cmd']), r_i, self.log, ref['q'])
         if e is not None:
             self._prev_est = e
@@ -130,6 +132,9 @@ class NavigationModule(Module):
             m['domega_mosa2_ref_radps2'] = ref['alpha_ddot']
         if self.paam_on:
             m['paam_cmd_rad'] = ref['paam']
+        if self.fdir_on:
+            m['thruster_isolated'] = ~self.thr_monitor.ok
+            m['thruster_out_n'] = self.thr_monitor.out_n
         events = []
         if self.acq is not None:
             if e is not None:
@@ -156,11 +161,21 @@ class NavigationModule(Module):
         return out
 
     # ------------------------------------------------------------------ FDIR
-    def _fdir(self, k, samples: Samples):
+    def _thruster_monitor(self):
+        """The thrusters' command/response check, on the on-board database's layout and
+        mass (the platform with MOSA2 and the suspended TM2: what the thrusters move when
+        TM1 floats free)."""
+        from gw_dynamics.models.plant.core import model_params
+        pp = model_params(self.params)
+        return FD.ThrusterMonitor(self.thr_monitor_params, self.dt, pp.thruster_matrix, pp.m_platform_kg + pp.m_mosa2_kg + pp.m_tm_kg,
+                                  pp.thr_max_n, G.r_b_t(1))
+
+    def _fdir(self, k, samples: Samples, cmd):
         """The star tracker sample checked against the attitude predicted from the last
         estimate (gw_navigation.fdir), withheld from the estimator while the tracker is
-        isolated; the GRS and MOSA2 sensors' own invalid flags watched. Returns the samples
-        the estimator gets and the event records."""
+        isolated; the GRS and MOSA2 sensors' own invalid flags watched; the thrusters'
+        response to the command of the step before checked on TM1's readout. Returns the
+        samples the estimator gets and the event records."""
         if not self.fdir_on:
             return samples, []
         prev = self._prev_est
@@ -169,6 +184,14 @@ class NavigationModule(Module):
         grs, mosa = self.flag_monitors
         events += grs.check(k, samples.tm is not None)
         events += mosa.check(k, samples.alpha_mosa2_rad is not None)
+        thr = self.thr_monitor.check(k, None if samples.tm is None else samples.tm[0:3],
+                                     None if cmd is None else cmd['f_thr_b_n'])
+        if thr:
+            # a thruster's error has moved the attitude away from what the estimator
+            # predicts (until the allocation is re-solved and the loops have settled): the
+            # tracker's consistency tests wait as after a readmission, not to blame it
+            self.st_monitor.rearm(k * self.dt)
+            events += thr
         if not use and samples.q_bi_st is not None:
             samples = dataclasses.replace(samples, q_bi_st=None, st_excluded=True)
             self.counters['excluded_star_tracker'] = \

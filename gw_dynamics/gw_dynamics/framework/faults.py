@@ -14,6 +14,13 @@ group: the flight software never sees the schedule, it has to find the faults it
         duration_s: 120.0         # how long it lasts (0: to the end of the run)
         value: [2.0e-5, 0.0, 0.0] # bias: rotation vector in the tracker's frame [rad];
                                   # noise: the factor on its noise; other kinds: none
+      stuck_a3:
+        spacecraft: a
+        unit: thruster
+        thruster: 3               # which one, 1-12 (thrust_n[2] of the command)
+        kind: stuck_on
+        start_s: 500.0
+        value: 8.0e-5             # the thrust it delivers whatever it is commanded [N]
 
 Kinds:
 
@@ -21,7 +28,10 @@ Kinds:
   ``frozen``: it repeats its last output as valid (a stuck image pipeline); ``bias``: its
   output rotated by ``value`` (a jump of its mounting or of its catalogue solution);
   ``noise``: its noise multiplied by ``value`` (a degraded detector);
-- MOSA angle sensor ``dropout``: the sensor reports invalid.
+- MOSA angle sensor ``dropout``: the sensor reports invalid;
+- thruster (``thruster``: 1-12) ``stuck_off``: it delivers nothing (a closed valve);
+  ``stuck_on``: it delivers ``value`` [N] whatever it is commanded (a valve stuck open);
+  ``gain``: it delivers ``value`` times its command (a partial blockage: 0.5 halves it).
 
 A fault strikes the steps k with start <= k dt < start + duration, on the step grid of the
 run's clock (integer nanoseconds: a start between two steps strikes from the next one).
@@ -35,10 +45,14 @@ from typing import Any, Mapping
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import ConfigError, get_bool
 
-UNITS = ('star_tracker', 'mosa_angle')
+UNITS = ('star_tracker', 'mosa_angle', 'thruster')
 KINDS = {'star_tracker': ('outage', 'frozen', 'bias', 'noise'),
-         'mosa_angle': ('dropout',)}
-_KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value'}
+         'mosa_angle': ('dropout',),
+         'thruster': ('stuck_off', 'stuck_on', 'gain')}
+N_THRUSTERS = 12
+# the key naming the unit's channel (1-based), for units that have several
+CHANNEL_KEY = {'thruster': 'thruster'}
+_KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value', *CHANNEL_KEY.values()}
 _SETTINGS = ('enabled',)
 
 
@@ -51,16 +65,20 @@ class Fault:
     start_ns: int
     end_ns: int | None              # None: to the end of the run
     value: tuple[float, ...] = ()
+    channel: int = 0                # the thruster (1-12); 0: the unit has one channel
 
     def active(self, t_ns: int) -> bool:
         return self.start_ns <= t_ns and (self.end_ns is None or t_ns < self.end_ns)
 
     def describe(self) -> dict:
         """The fault as summary.json and the bag's metadata report it."""
-        return {'name': self.name, 'spacecraft': self.spacecraft, 'unit': self.unit,
-                'kind': self.kind, 'start_s': self.start_ns / 1e9,
-                'end_s': None if self.end_ns is None else self.end_ns / 1e9,
-                'value': list(self.value)}
+        out = {'name': self.name, 'spacecraft': self.spacecraft, 'unit': self.unit,
+               'kind': self.kind, 'start_s': self.start_ns / 1e9,
+               'end_s': None if self.end_ns is None else self.end_ns / 1e9,
+               'value': list(self.value)}
+        if self.unit in CHANNEL_KEY:
+            out[CHANNEL_KEY[self.unit]] = self.channel
+        return out
 
 
 def _number(x, where: str, min_value: float | None = None) -> float:
@@ -88,6 +106,17 @@ def _fault(name: str, d: Any) -> Fault:
     if kind not in KINDS[unit]:
         raise ConfigError(f'{where}.kind: a {unit} fault is one of {list(KINDS[unit])}, '
                           f'got {kind!r}')
+    channel = 0
+    if unit in CHANNEL_KEY:
+        key = CHANNEL_KEY[unit]
+        channel = d.get(key)
+        if isinstance(channel, bool) or not isinstance(channel, int) or \
+                not 1 <= channel <= N_THRUSTERS:
+            raise ConfigError(f'{where}.{key}: which {unit}, 1-{N_THRUSTERS}, got {channel!r}')
+    else:
+        extra = set(d) & set(CHANNEL_KEY.values())
+        if extra:
+            raise ConfigError(f'{where}: a {unit} fault has no {sorted(extra)[0]} key')
     start = _number(d.get('start_s'), f'{where}.start_s', 0.0)
     dur = _number(d.get('duration_s', 0.0), f'{where}.duration_s', 0.0)
     v = d.get('value')
@@ -96,15 +125,17 @@ def _fault(name: str, d: Any) -> Fault:
             raise ConfigError(f'{where}.value: a bias is a rotation vector [rad] of 3 numbers, '
                               f'got {v!r}')
         value = tuple(_number(x, f'{where}.value') for x in v)
-    elif kind == 'noise':
+    elif kind in ('noise', 'gain'):
         value = (_number(v, f'{where}.value', 0.0),)
+    elif kind == 'stuck_on':
+        value = (_number(v, f'{where}.value (the thrust [N])', 0.0),)
     else:
         if v is not None:
             raise ConfigError(f'{where}.value: a {kind} fault takes no value')
         value = ()
     start_ns = int(round(start * 1e9))
     return Fault(name, sc, unit, kind, start_ns,
-                 None if dur == 0 else start_ns + int(round(dur * 1e9)), value)
+                 None if dur == 0 else start_ns + int(round(dur * 1e9)), value, channel)
 
 
 def table(params: Mapping) -> list[Fault]:
@@ -153,9 +184,9 @@ META = 'gw_pointing.faults'           # the bag's metadata record of the schedul
 
 def file_overrides(path) -> dict[str, Any]:
     """The parameters of a faults file (``scripts/run.sh --faults FILE``): a YAML mapping
-    ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value}, ...}`` (the block a
-    scenario holds), as flat ``faults.*`` overrides with ``faults.enabled`` true unless the
-    file says otherwise; each entry checked (ConfigError names the file and the entry)."""
+    ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value[, thruster]}, ...}``
+    (the block a scenario holds), as flat ``faults.*`` overrides with ``faults.enabled`` true
+    unless the file says otherwise; each entry checked (ConfigError names the file and the entry)."""
     from pathlib import Path
 
     import yaml

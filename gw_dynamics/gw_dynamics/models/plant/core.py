@@ -38,7 +38,9 @@ evaluated at every RK4 stage while MOSA2 turns or a TM moves fast and the step i
 Disturbances (all from the run seed, per spacecraft): solar radiation pressure with a
 fluctuating intensity (force and torque through a centre-of-pressure offset), thruster force
 noise per thruster, GRS actuation force/torque noise, MOSA2 drive torque noise. Thruster
-commands are quantised to the thruster resolution.
+commands are quantised to the thruster resolution. The thruster faults of the run's schedule
+(``Plant.thruster_faults``, set by the plant module for each step) change what the struck
+thrusters deliver (per-thruster commands only).
 """
 from __future__ import annotations
 
@@ -335,6 +337,7 @@ class Plant:
         self.rng_thr = stream(self.seed, self.sc, 'thrusters')
         self.rng_grs = stream(self.seed, self.sc, 'grs_actuation')
         self.rng_mosa = stream(self.seed, self.sc, 'mosa_actuation')
+        self.thruster_faults = ()       # the schedule's thruster faults active over the step
         self.last = {'f_srp_b_n': np.zeros(3), 't_srp_b_nm': np.zeros(3),
                      'f_thr_b_n': np.zeros(3), 't_thr_b_nm': np.zeros(3)}
 
@@ -479,6 +482,16 @@ class Plant:
             thrust = thrust * p.thr_gain
         if p.noise and self._sig_thr > 0:
             thrust = thrust + self.rng_thr.normal(0.0, self._sig_thr, len(thrust))
+        if self.thruster_faults:
+            thrust = np.array(thrust)              # never the caller's command itself
+        for f in self.thruster_faults:             # the schedule's (truth) faults
+            i = f.channel - 1
+            if f.kind == 'stuck_off':
+                thrust[i] = 0.0
+            elif f.kind == 'stuck_on':
+                thrust[i] = f.value[0]
+            else:                                  # gain
+                thrust[i] *= f.value[0]
         w = self._bthr @ thrust
         return w[:3], w[3:]
 

@@ -10,13 +10,15 @@ the first valid one: thrusters on their balanced bias, everything else idle); th
 never touched by it.
 
 The plant's parameters are the truth's with the run's dispersions drawn for its spacecraft
-(gw_dynamics.framework.dispersions; ``dispersed`` holds the draws).
+(gw_dynamics.framework.dispersions; ``dispersed`` holds the draws). The thruster faults of
+the run's schedule (gw_dynamics.framework.faults) strike over the steps they are active.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from gw_dynamics.framework import dispersions, quaternion as Q
+from gw_dynamics.framework import dispersions, faults, quaternion as Q
+from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.module import Module, Port
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.orbits.core import ephemeris_for
@@ -35,6 +37,8 @@ class PlantModule(Module):
         self.nominal = params       # the truth's nominal values; reset draws the dispersions
         self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
         self._check_layout()
+        self._thr_faults = faults.Injector(faults.schedule(params, SPACECRAFT[sc]),
+                                           'thruster')
         self.reset(run)
 
     def reset(self, run) -> None:
@@ -68,6 +72,8 @@ class PlantModule(Module):
 
     def step(self, k: int, inputs: dict) -> dict:
         cmd = self._command(k, inputs['cmd'])
+        if self._thr_faults.faults:
+            self.plant.thruster_faults = self._thr_faults.active(self.clock.t_ns(k))
         self.plant.step(cmd, r_i=self._r_now)       # the position the truth of step k has
         if k + 1 >= self.clock.n_steps:
             return {}
