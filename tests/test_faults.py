@@ -122,3 +122,45 @@ def test_a_faults_file_adds_a_schedule_and_a_bad_one_is_refused(tmp_path):
                         '--out', str(tmp_path / 'bad')], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and 'faults.x.kind' in r.stderr, r.stderr[-2000:]
     assert not (tmp_path / 'bad').exists()
+
+
+def test_a_thruster_fault_is_applied_by_the_plant_and_detected_on_board(tmp_path):
+    """A thruster delivering half its command from 400 s (truth: the plant), through
+    `run.sh --faults`: the SC's delivered force moves by that thruster's lost half along its
+    direction; navigation's command/response check on TM1 detects it within 10 s, on A only,
+    and sees its end (recovered) once the residual has been quiet for its hold time (the
+    loop takes minutes to settle: the estimator was pulled off by the fault); the kernel
+    gives the same bytes."""
+    import numpy as np
+    sched = tmp_path / 'thruster.yaml'
+    sched.write_text('faults:\n  a_half:\n    spacecraft: a\n    unit: thruster\n    thruster: 3\n'
+                     '    kind: gain\n    value: 0.5\n    start_s: 400.0\n    duration_s: 20.0\n')
+    r = run(tmp_path / 'thr', '--scenario', 'paper', '--duration', '680', '--faults', str(sched),
+            '-p', 'scenario.metrics.baselines:=false', timeout=600).check_ok()
+    injected = r.summary['faults']['injected']
+    assert injected == [{'name': 'a_half', 'spacecraft': 'a', 'unit': 'thruster', 'kind': 'gain',
+                         'start_s': 400.0, 'end_s': 420.0, 'value': [0.5], 'thruster': 3}]
+    bag = r.bag()
+    truth, cmd = bag.history('/sc_a/plant/truth'), bag.history('/sc_a/dfacs/cmd')
+    by_step = dict(zip(cmd.steps, cmd.records))
+    d3 = np.array([-0.2032, -0.2032, -0.9578])          # thruster 3's direction (nominal)
+    for k in (4100, 4150):                               # the truth of step k: the command of k-1
+        lost = np.array(truth.records[k]['f_thr_b_n']) - np.array(by_step[k - 1]['f_thr_b_n'])
+        half = 0.5 * float(by_step[k - 1]['thrust_n'][2])
+        assert abs(lost @ d3 / np.linalg.norm(d3) + half) < 0.1 * half, (k, lost, half)
+    ev = bag.history('/sc_a/fdir/events')
+    got = [(k / 10.0, text(x['unit']), text(x['kind']), text(x['check']))
+           for k, x in zip(ev.steps, ev.records)]
+    assert [g[1:] for g in got] == [('thrusters', 'detected', 'force_residual'),
+                                    ('thrusters', 'recovered', 'force_consistent')], got
+    assert 400.0 < got[0][0] <= 410.0 and got[1][0] > 420.0 + 30.0
+    for sc in 'bc':                             # no event: not even a channel in the bag
+        assert f'/sc_{sc}/fdir/events' not in bag.types, sc
+    per_fault = r.summary['faults']['per_fault']
+    assert per_fault[0]['check'] == 'force_residual' and per_fault[0]['latency_s'] <= 10.0
+    assert r.summary['faults']['unexpected'] == {}
+    from gw_dynamics.framework.faults import file_overrides
+    got = kernel_payloads('paper', 680.0, 1, overrides=file_overrides(sched))
+    payloads = bag.payloads()
+    for topic in ('/sc_a/plant/truth', '/sc_a/fdir/events', '/sc_a/navigation/solution'):
+        assert got[topic] == payloads[topic], f'{topic}: kernel and nodes differ'

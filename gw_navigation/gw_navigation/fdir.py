@@ -24,9 +24,8 @@ converges first). A MOSA angle sensor or a GRS flagged invalid (:class:`FlagMoni
 detected at once and recovered when valid again.
 
 Thrusters (:class:`ThrusterMonitor`): a command/response check, the force the SC's
-acceleration relative to the free-falling TM1 shows against the force commanded; a change of
-it along one thruster's direction isolates that thruster and DFACS re-solves the allocation
-on the other eleven.
+acceleration relative to the free-falling TM1 shows against the force commanded; a jump of
+it is a thruster fault (detected only: no isolation or re-allocation yet).
 
 Each transition is an :class:`Event` (navigation publishes it on ``fdir/events``).
 """
@@ -47,13 +46,12 @@ DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 @dataclass(frozen=True)
 class Event:
     step: int
-    unit: str           # 'star_tracker', 'mosa_angle', 'grs', 'thruster_N' (N: 1-12)
+    unit: str           # 'star_tracker', 'mosa_angle', 'grs', 'thrusters'
     kind: str           # DETECTED (seen, nothing to exclude), ISOLATED (excluded), RECOVERED
     check: str          # the check that saw it: flagged_invalid, frozen, innovation_mean,
                         # innovation_variance, consistent, timeout; force_residual,
-                        # output_estimate, force_consistent, no_redundancy (thrusters)
-    action: str         # what navigation does: coast, exclude, readmit; reallocate,
-                        # reallocated, none (thrusters)
+                        # force_consistent (thrusters)
+    action: str         # what navigation does: coast, exclude, readmit, none
     value: float = 0.0  # the check's statistic (sigmas, variance ratio, samples)
 
 
@@ -285,12 +283,7 @@ class ThrMonitorParams:
     persist: int = 20               # ... for this many samples in a row
     ref_tau_s: float = 300.0        # the nominal residual: a running mean over this
     arm_after_s: float = 200.0
-    settle_s: float = 20.0          # after a detection or an action, the change measured on
-                                    # a fresh window this long after it ...
-    match: float = 0.1              # ... blames the thruster it lies along within this
-                                    # (|off-axis part| / |change|)
     hold_s: float = 30.0            # recovered: the residual within half the threshold this long
-    max_actions: int = 4            # isolations and corrections per fault at most
 
     @classmethod
     def from_params(cls, p) -> 'ThrMonitorParams':
@@ -300,10 +293,7 @@ class ThrMonitorParams:
                    persist=get_int(p, f + 'persist', min=1),
                    ref_tau_s=get_float(p, f + 'ref_tau_s', positive=True),
                    arm_after_s=get_float(p, f + 'arm_after_s', min=0.0),
-                   settle_s=get_float(p, f + 'settle_s', positive=True),
-                   match=get_float(p, f + 'match', positive=True),
-                   hold_s=get_float(p, f + 'hold_s', min=0.0),
-                   max_actions=get_int(p, f + 'max_actions', min=1))
+                   hold_s=get_float(p, f + 'hold_s', min=0.0))
 
 
 def curvature_weights(n: int, dt_s: float) -> np.ndarray:
@@ -314,62 +304,36 @@ def curvature_weights(n: int, dt_s: float) -> np.ndarray:
     return np.linalg.pinv(v)[2]
 
 
-def blame(columns: np.ndarray, change: np.ndarray) -> tuple[int, float, float]:
-    """(thruster j, its thrust change a [N], off-axis ratio) explaining ``change`` best as a
-    change of one thruster's thrust along its column: change ~ a columns[:, j]."""
-    C = np.asarray(columns, float)
-    a = (C.T @ change) / (C * C).sum(axis=0)
-    off = np.linalg.norm(change[:, None] - C * a[None, :], axis=0)
-    j = int(np.argmin(off))
-    size = float(np.linalg.norm(change))
-    return j, float(a[j]), float(off[j] / size) if size > 0 else math.inf
-
-
 class ThrusterMonitor:
-    """Thruster FDIR from what navigation sees: a command/response check.
+    """Thruster fault detection from what navigation sees: a command/response check.
 
     The SC's acceleration relative to the free-falling TM1 (its GRS readout twice
     differentiated by a quadratic fit over ``window`` samples) against the acceleration the
-    commanded force (``f_thr_b_n`` of the command: the force the allocation intends, the
-    isolated thrusters' believed output included) should give on the on-board mass: their
-    difference as a force is the *residual*, the solar pressure and what the on-board model
-    misses, which change slowly (its running mean over ``ref_tau_s`` is the nominal
-    residual), plus a faulty thruster's error, which jumps.
+    commanded force (``f_thr_b_n`` of the command: the force the allocation intends) should
+    give on the on-board mass: their difference as a force is the *residual*, the solar
+    pressure and what the on-board model misses, which change slowly (its running mean over
+    ``ref_tau_s`` is the nominal residual), plus a faulty thruster's error, which jumps.
+    Detected: the residual's change beyond ``threshold_n`` for ``persist`` samples (the
+    nominal residual then held); recovered: back within half the threshold for ``hold_s``.
 
-    - *Detected*: the residual's change beyond ``threshold_n`` for ``persist`` samples.
-    - *Isolated*: ``settle_s`` later (the attitude loop has taken the fault's torque, whose
-      angular acceleration moves TM1 relative to the centre of mass) the change, measured on
-      a window that began after the detection, lies along one thruster's direction within
-      ``match`` (the 12 directions are 13 degrees apart at least): DFACS switches that
-      thruster off and re-solves the allocation on the others with its believed output (a
-      state navigation publishes with the solution: ``ok``, ``out_n``). Switched off, it is
-      believed to deliver nothing; ``settle_s`` later a change still along it corrects the
-      belief (a valve stuck open goes on delivering its level: ``output_estimate``), one
-      along another thruster isolates that one too.
-    - *Recovered*: the residual back within half the threshold for ``hold_s``.
-
-    A thruster whose loss would leave the others unable to give every force and torque is
-    not isolated (``no_redundancy``); a change along no thruster is ``unexplained``.
+    Detection only: which thruster it is and the allocation re-solved without it are not
+    done (the change's direction is that of the faulty thruster only once the attitude loop
+    has taken the fault's torque, and the estimator, whose unknown force and torque are slow
+    random walks, is pulled off by the fault meanwhile).
     """
 
-    NOMINAL, SETTLING, WATCHING = range(3)
+    NOMINAL, FAULTY = 0, 1
 
-    def __init__(self, p: ThrMonitorParams, dt_s: float, b_matrix: np.ndarray,
-                 mass_kg: float, f_max_n: float, r_b_h1: np.ndarray):
+    def __init__(self, p: ThrMonitorParams, dt_s: float, mass_kg: float, r_b_h1: np.ndarray):
         self.p = p
         self.dt = dt_s
-        self.B = np.asarray(b_matrix, float)
         self.m = float(mass_kg)
-        self.f_max = float(f_max_n)
         self.r_b_h1 = np.asarray(r_b_h1, float)
         self.w2 = curvature_weights(p.window, dt_s)
-        self.n = self.B.shape[1]
         self.reset()
 
     def reset(self) -> None:
         W = self.p.window
-        self.ok = np.ones(self.n, dtype=bool)
-        self.out_n = np.zeros(self.n)         # believed output of an isolated thruster
         self.state = self.NOMINAL
         self._buf = np.zeros((2 * W, 3))      # each sample twice: a time-ordered slice
         self._i = 0
@@ -379,9 +343,6 @@ class ThrusterMonitor:
         self._ref = None
         self._count = 0
         self._quiet = 0
-        self._t_act = 0.0
-        self._acted: list[int] = []           # thrusters acted on in this fault
-        self._actions = 0
 
     def _clear(self) -> None:
         self._filled = 0
@@ -424,14 +385,12 @@ class ThrusterMonitor:
             self._ref = r.copy()
             return []
         t = k * self.dt
+        if t < self.p.arm_after_s:
+            self._ref = r.copy()        # the start's transients: the reference is the latest
+            return []
         delta = r - self._ref
         size = float(np.linalg.norm(delta))
         h, thr = self.dt, self.p.threshold_n
-        if t < self.p.arm_after_s:
-            self._ref += (h / min(self.p.ref_tau_s, max(t, h))) * delta
-            return []
-        if self.state == self.SETTLING:
-            return self._isolate(k, t, delta, size) if t - self._t_act >= self.p.settle_s else []
         if size <= 0.5 * thr:
             self._count = 0
             if self.state == self.NOMINAL:
@@ -441,47 +400,12 @@ class ThrusterMonitor:
             if self._quiet * h < self.p.hold_s:
                 return []
             self.state = self.NOMINAL
-            units = [f'thruster_{j + 1}' for j in self._acted] or ['thrusters']
-            return [Event(k, u, RECOVERED, 'force_consistent',
-                          'reallocated' if self._acted else 'none', size) for u in units]
+            return [Event(k, 'thrusters', RECOVERED, 'force_consistent', 'none', size)]
         self._quiet = 0
+        if self.state == self.FAULTY:
+            return []
         self._count = self._count + 1 if size > thr else 0
         if self._count < self.p.persist:
             return []
-        if self.state == self.NOMINAL:
-            self._acted = []
-            self._actions = 0
-        self._settle(t)
-        return [Event(k, 'thrusters', DETECTED, 'force_residual', 'isolate', size)]
-
-    def _settle(self, t: float) -> None:
-        self.state = self.SETTLING
-        self._t_act = t
-        self._quiet = 0
-        self._clear()                  # the next window begins after the change
-
-    def _isolate(self, k: int, t: float, delta: np.ndarray, size: float) -> list[Event]:
-        """settle_s after a detection or an action: the thruster the change points at."""
-        self.state = self.WATCHING
-        if size <= 0.5 * self.p.threshold_n:
-            return []                  # nothing left to blame: the residual is watched
-        j, a, off = blame(self.B[:3], delta)
-        unit = f'thruster_{j + 1}'
-        if off > self.p.match or self._actions >= self.p.max_actions:
-            return [Event(k, 'thrusters', DETECTED, 'unexplained', 'none', off)]
-        self._actions += 1
-        if self.ok[j]:
-            rest = self.ok.copy()
-            rest[j] = False
-            if np.linalg.matrix_rank(self.B[:, rest]) < 6:
-                return [Event(k, unit, DETECTED, 'no_redundancy', 'none', a)]
-            self.ok[j] = False
-            self.out_n[j] = 0.0        # switched off: believed to deliver nothing until seen
-            ev = Event(k, unit, ISOLATED, 'force_direction', 'reallocate', a)
-        else:
-            self.out_n[j] = min(self.f_max, max(0.0, self.out_n[j] + a))
-            ev = Event(k, unit, ISOLATED, 'output_estimate', 'reallocate', a)
-        if j not in self._acted:
-            self._acted.append(j)
-        self._settle(t)
-        return [ev]
+        self.state = self.FAULTY
+        return [Event(k, 'thrusters', DETECTED, 'force_residual', 'none', size)]

@@ -132,9 +132,6 @@ class NavigationModule(Module):
             m['domega_mosa2_ref_radps2'] = ref['alpha_ddot']
         if self.paam_on:
             m['paam_cmd_rad'] = ref['paam']
-        if self.fdir_on:
-            m['thruster_isolated'] = ~self.thr_monitor.ok
-            m['thruster_out_n'] = self.thr_monitor.out_n
         events = []
         if self.acq is not None:
             if e is not None:
@@ -162,13 +159,12 @@ class NavigationModule(Module):
 
     # ------------------------------------------------------------------ FDIR
     def _thruster_monitor(self):
-        """The thrusters' command/response check, on the on-board database's layout and
-        mass (the platform with MOSA2 and the suspended TM2: what the thrusters move when
-        TM1 floats free)."""
+        """The thrusters' command/response check, on the on-board mass (the platform with
+        MOSA2 and the suspended TM2: what the thrusters move while TM1 floats free)."""
         from gw_dynamics.models.plant.core import model_params
         pp = model_params(self.params)
-        return FD.ThrusterMonitor(self.thr_monitor_params, self.dt, pp.thruster_matrix, pp.m_platform_kg + pp.m_mosa2_kg + pp.m_tm_kg,
-                                  pp.thr_max_n, G.r_b_t(1))
+        return FD.ThrusterMonitor(self.thr_monitor_params, self.dt,
+                                  pp.m_platform_kg + pp.m_mosa2_kg + pp.m_tm_kg, G.r_b_t(1))
 
     def _fdir(self, k, samples: Samples, cmd):
         """The star tracker sample checked against the attitude predicted from the last
@@ -186,12 +182,12 @@ class NavigationModule(Module):
         events += mosa.check(k, samples.alpha_mosa2_rad is not None)
         thr = self.thr_monitor.check(k, None if samples.tm is None else samples.tm[0:3],
                                      None if cmd is None else cmd['f_thr_b_n'])
-        if thr:
-            # a thruster's error has moved the attitude away from what the estimator
-            # predicts (until the allocation is re-solved and the loops have settled): the
-            # tracker's consistency tests wait as after a readmission, not to blame it
+        events += thr
+        if self.thr_monitor.state == FD.ThrusterMonitor.FAULTY:
+            # a thruster's error moves the attitude away from what the estimator predicts:
+            # the tracker's consistency tests are held (as after a readmission) while it
+            # lasts, not to blame the tracker for the estimator's model
             self.st_monitor.rearm(k * self.dt)
-            events += thr
         if not use and samples.q_bi_st is not None:
             samples = dataclasses.replace(samples, q_bi_st=None, st_excluded=True)
             self.counters['excluded_star_tracker'] = \

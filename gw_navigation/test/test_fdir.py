@@ -147,3 +147,73 @@ def test_flag_monitor():
     got = [e for k, v in enumerate([True, False, False, True, True, False]) for e in m.check(k, v)]
     assert [(e.step, e.kind) for e in got] == [(1, F.DETECTED), (3, F.RECOVERED), (5, F.DETECTED)]
     assert all(e.unit == 'mosa_angle' and e.check == 'flagged_invalid' for e in got)
+
+
+# ---------------------------------------------------------------- thrusters
+
+def test_curvature_weights_give_the_second_derivative_of_any_quadratic():
+    w = F.curvature_weights(100, 0.1)
+    t = np.arange(100) * 0.1
+    for c0, c1, c2 in ((0.0, 0.0, 1.0), (3.0, -2.0, 0.5), (1e3, 1e2, -7e-9)):
+        assert abs(w @ (c0 + c1 * t + 0.5 * c2 * t * t) - c2) <= 1e-9 * max(1.0, abs(c0), abs(c1))
+
+
+def _thruster_run(fault_n, fault_from_s=None, fault_to_s=None, duration_s=1500.0, seed=3,
+                  srp_ramp_n=0.0, gap=None, sigma_m=4e-9):
+    """A spacecraft's acceleration relative to a free-falling TM1 under the commanded force
+    (a balancing mean plus a slow wobble), the solar pressure (``srp_ramp_n``: its change
+    over the run) and a thruster fault's force ``fault_n`` (frame b) over [from, to), read
+    through a GRS with white noise ``sigma_m``; the monitor's events."""
+    dt, m = 0.1, 600.0
+    p = F.ThrMonitorParams()
+    mon = F.ThrusterMonitor(p, dt, m, np.eye(3))
+    rng = np.random.default_rng(seed)
+    x, v = np.zeros(3), np.zeros(3)
+    srp0 = np.array([4e-5, -1e-5, 2e-6])
+    events = []
+    n = int(duration_s / dt)
+    for k in range(n):
+        t = k * dt
+        srp = srp0 * (1.0 + srp_ramp_n / np.linalg.norm(srp0) * t / duration_s)
+        f_cmd = -srp0 + 2e-7 * np.array([np.sin(t / 30.0), np.cos(t / 50.0), 0.0])
+        fault = np.asarray(fault_n) if fault_from_s is not None and \
+            fault_from_s <= t < (fault_to_s if fault_to_s is not None else np.inf) else 0.0
+        a = (f_cmd + srp + fault) / m              # the SC's; TM1 floats: x'' = -a
+        x = x + v * dt - 0.5 * a * dt * dt
+        v = v - a * dt
+        readout = None if gap is not None and gap[0] <= t < gap[1] else \
+            x + rng.normal(0.0, sigma_m, 3)
+        events += mon.check(k + 1, readout, f_cmd)
+    return [(round(e.step * dt, 1), e.unit, e.kind, e.check, e.value) for e in events], mon
+
+
+def test_a_thruster_fault_is_detected_within_seconds_and_its_end_seen():
+    fault = 1e-5 * np.array([-0.2032, -0.2032, -0.9578])
+    events, mon = _thruster_run(fault, 700.0, 900.0)
+    (t_det, unit, kind, check, value), (t_rec, *rec) = events
+    assert (unit, kind, check) == ('thrusters', 'detected', 'force_residual')
+    assert 700.0 < t_det <= 708.0                       # persist 2 s, half a window
+    assert 0.5e-5 < value < 1.5e-5
+    assert tuple(rec[:3]) == ('thrusters', 'recovered', 'force_consistent')
+    hold = F.ThrMonitorParams().hold_s
+    assert 900.0 + hold < t_rec <= 900.0 + hold + 12.0
+    assert mon.state == mon.NOMINAL
+
+
+def test_a_thruster_fault_to_the_end_is_never_recovered():
+    events, mon = _thruster_run([0.0, 3e-5, 0.0], 600.0)
+    assert [e[2] for e in events] == ['detected'] and mon.state == mon.FAULTY
+
+
+def test_noise_and_a_slowly_changing_solar_pressure_raise_nothing():
+    """The thruster check must not fire on the GRS noise (one sample's 4 nm) nor on the
+    solar pressure changing by 2 uN over the run (the nominal residual follows it); nor
+    across a GRS outage, nor before it is armed on a start transient."""
+    for seed in (1, 2, 3):
+        assert _thruster_run(0.0, seed=seed, srp_ramp_n=2e-6)[0] == []
+    assert _thruster_run(0.0, gap=(500.0, 520.0))[0] == []
+    assert _thruster_run([5e-5, 0, 0], 50.0, 150.0, duration_s=400.0)[0] == []   # unarmed
+
+
+def test_a_fault_below_the_threshold_is_not_detected():
+    assert _thruster_run([1.5e-6, 0.0, 0.0], 600.0)[0] == []

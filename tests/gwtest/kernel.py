@@ -4,14 +4,15 @@ from __future__ import annotations
 
 
 def kernel_payloads(scenario: str, duration_s: float, seed: int, spacecraft=None,
-                    n_steps: int | None = None) -> dict[str, list[bytes]]:
+                    n_steps: int | None = None, overrides=None) -> dict[str, list[bytes]]:
     """topic -> the CDR bytes of every record the kernel's modules publish, in order, as
-    ``Bag.payloads()`` returns a recorded bag's (``spacecraft``: the scenario's by default)."""
+    ``Bag.payloads()`` returns a recorded bag's (``spacecraft``: the scenario's by default;
+    ``overrides``: more flat parameters, e.g. a faults file's)."""
     from gw_dynamics.bag.codec import codec_for
     from gw_dynamics.runner.kernel import Kernel
     from gw_dynamics.runner.spec import config_files, scenario_file
     k = Kernel(config_files() + [scenario_file(scenario)],
-               {'sim.duration_s': duration_s, 'sim.seed': seed}, spacecraft)
+               {**(overrides or {}), 'sim.duration_s': duration_s, 'sim.seed': seed}, spacecraft)
     got: dict[str, list[bytes]] = {}
 
     def record(topic, t_ns, arr, typ):

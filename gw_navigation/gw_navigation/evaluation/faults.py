@@ -30,6 +30,12 @@ def events_of(records, step_s: float) -> list[dict]:
              'action': _s(r['action']), 'value': float(r['value'])} for r in records]
 
 
+def fdir_unit(fault: dict) -> str:
+    """The unit whose FDIR events answer an injected fault: a thruster's fault is seen as
+    one of the thrusters (detection only: which one is not isolated on board)."""
+    return 'thrusters' if fault['unit'] == 'thruster' else fault['unit']
+
+
 def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tuple[list, list]:
     """(per fault: its detection and recovery events or None, the unmatched onsets).
     ``events`` of one spacecraft in time order."""
@@ -37,19 +43,20 @@ def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tu
     out = []
     for f in sorted(injected, key=lambda f: f['start_s']):
         end = f['end_s']
+        unit = fdir_unit(f)
         det = next((i for i, e in enumerate(events)
-                    if i not in used and e['unit'] == f['unit'] and e['kind'] in ONSET
+                    if i not in used and e['unit'] == unit and e['kind'] in ONSET
                     and e['t_s'] >= f['start_s'] - 1e-9
                     and (end is None or e['t_s'] <= end + match_s)), None)
         rec = None
         if det is not None:
             used.add(det)
             rec = next((i for i in range(det + 1, len(events))
-                        if events[i]['unit'] == f['unit'] and events[i]['kind'] == 'recovered'), None)
+                        if events[i]['unit'] == unit and events[i]['kind'] == 'recovered'), None)
             # an isolation that follows the detection in the same fault (a frozen tracker
             # first excluded, say) belongs to it as well
             for i in range(det + 1, rec if rec is not None else len(events)):
-                if events[i]['unit'] == f['unit'] and events[i]['kind'] in ONSET:
+                if events[i]['unit'] == unit and events[i]['kind'] in ONSET:
                     used.add(i)
         out.append((f, None if det is None else events[det], None if rec is None else events[rec]))
     unmatched = [e for i, e in enumerate(events) if e['kind'] in ONSET and i not in used]
