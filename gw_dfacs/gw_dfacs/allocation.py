@@ -7,6 +7,13 @@ is a common bias (mid-range by default) plus the minimum-norm solution B+ w of B
 [min, max] range, the requested wrench is scaled down as a whole (its direction kept) to the
 largest feasible fraction and the saturation is reported. Commands are rounded to the
 thruster resolution (Table 1: 0.1 uN).
+
+With thrusters isolated by the on-board FDIR (navigation's ``thruster_isolated``), those are
+commanded 0 (switched off) and the wrench is solved on the others, less the wrench the
+isolated ones are believed to deliver anyway (``thruster_out_n``: a valve stuck open): the
+thrusts closest to the bias that give it, f = bias + B_h+ (w - B_iso f_iso - B_h bias), with
+the request scaled down as a whole when that leaves the range. The reported wrench is what
+all of them are believed to deliver (navigation's model propagates with it).
 """
 from __future__ import annotations
 
@@ -40,6 +47,7 @@ class ThrusterAllocator:
         self.pinv = np.linalg.pinv(self.B)
         self.f_min, self.f_max, self.res, self.bias = f_min_n, f_max_n, resolution_n, bias_n
         self.n = len(d)
+        self._reduced = {}          # isolated set -> (healthy mask, B_h+, B_h+ B_h bias)
 
     @classmethod
     def from_params(cls, p) -> 'ThrusterAllocator':
@@ -54,7 +62,11 @@ class ThrusterAllocator:
                    get_float(p, 'onboard.spacecraft.thrusters.resolution_n', min=0.0),
                    get_float(p, 'dfacs.thrusters.bias_n', positive=True))
 
-    def allocate(self, force_b_n, torque_b_nm) -> Allocation:
+    def allocate(self, force_b_n, torque_b_nm, isolated=None, out_n=None) -> Allocation:
+        """``isolated`` (bool per thruster, or None) and their believed output ``out_n``."""
+        if isolated is not None and np.any(isolated):
+            return self._allocate_reduced(force_b_n, torque_b_nm, np.asarray(isolated, bool),
+                                          np.asarray(out_n, float))
         w = np.concatenate([force_b_n, torque_b_nm])
         delta = self.pinv @ w
         scale = 1.0
@@ -74,3 +86,35 @@ class ThrusterAllocator:
             f = np.round(f / self.res) * self.res
         f = np.minimum(np.maximum(f, self.f_min), self.f_max)
         return Allocation(f, self.B @ f, scale)
+
+    def _allocate_reduced(self, force_b_n, torque_b_nm, iso, out_n) -> Allocation:
+        key = tuple(np.nonzero(iso)[0].tolist())
+        if key not in self._reduced:
+            ok = ~iso
+            bh = self.B[:, ok]
+            if np.linalg.matrix_rank(bh) < 6:
+                raise ConfigError(f'thrusters {[i + 1 for i in key]} isolated: the others cannot '
+                                  'produce every force and torque (rank < 6)')
+            ph = np.linalg.pinv(bh)
+            self._reduced[key] = (ok, ph, ph @ (bh @ np.full(int(ok.sum()), self.bias)))
+        ok, ph, c_bias = self._reduced[key]
+        w = np.concatenate([force_b_n, torque_b_nm])
+        f_iso = np.where(iso, out_n, 0.0)
+        g = ph @ w                               # the part that scales with the request
+        c = self.bias - c_bias - ph @ (self.B @ f_iso)
+        # the largest s <= 1 keeping c + s g within range (0 if even c is not)
+        lim = 1.0
+        hi = (self.f_max - c)[g > 0] / g[g > 0]
+        lo = (self.f_min - c)[g < 0] / g[g < 0]
+        if hi.size:
+            lim = min(lim, float(hi.min()))
+        if lo.size:
+            lim = min(lim, float(lo.min()))
+        scale = max(0.0, lim)
+        fh = c + scale * g
+        if self.res > 0:
+            fh = np.round(fh / self.res) * self.res
+        fh = np.minimum(np.maximum(fh, self.f_min), self.f_max)
+        f = np.zeros(self.n)
+        f[ok] = fh
+        return Allocation(f, self.B @ (f + f_iso), scale)

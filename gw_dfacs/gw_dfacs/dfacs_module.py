@@ -8,7 +8,8 @@ acceleration, whose reaction the SC torque also carries).
 
 Loops (gw_dfacs.controllers): SC attitude and MOSA2 pointing, drag-free on TM1 (thrusters),
 suspension of TM2 and of both TMs' attitude (GRS); the thruster wrench goes through the
-allocation (gw_dfacs.allocation) to 12 thrust commands within range and resolution. The PAAM
+allocation (gw_dfacs.allocation) to 12 thrust commands within range and resolution, re-solved
+on the others when navigation's FDIR has isolated thrusters (they are switched off). The PAAM
 angles and laser switches requested by navigation and guidance are forwarded.
 """
 from __future__ import annotations
@@ -86,7 +87,9 @@ class DfacsModule(Module):
                          np.concatenate([tm1['omega_h_radps'], tm2['omega_h_radps']]))
             t = self._sat('grs_torque', t, self.t_grs_max_nm)
             t_tm1_nm, t_tm2_nm = t[:3], t[3:]
-        a = self.alloc.allocate(force_b, torque_b)
+        iso = nav['thruster_isolated']
+        a = self.alloc.allocate(force_b, torque_b, iso, nav['thruster_out_n']) if iso.any() \
+            else self.alloc.allocate(force_b, torque_b)
         if a.scale < 1.0:
             self.counters['saturated_thrusters'] = self.counters.get('saturated_thrusters', 0) + 1
         paam = self._sat('paam', np.asarray(nav['paam_cmd_rad']), self.paam_max)

@@ -69,6 +69,50 @@ def test_allocation_zero_request_is_the_bias(alloc):
     assert np.allclose(a.wrench, 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize('isolated,out_n', [((2,), (0.0,)), ((2,), (9e-5,)), ((0, 7), (0.0, 3e-5))])
+def test_allocation_on_the_healthy_thrusters_gives_the_wrench_with_the_believed_output(
+        alloc, isolated, out_n):
+    """Isolated thrusters are commanded off (0) and the others give the request less what the
+    isolated ones are believed to deliver; the reported wrench counts that output."""
+    iso = np.zeros(12, dtype=bool)
+    iso[list(isolated)] = True
+    out = np.zeros(12)
+    out[list(isolated)] = out_n
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        w = np.concatenate([rng.normal(0, 1e-5, 3), rng.normal(0, 5e-6, 3)])
+        a = alloc.allocate(w[:3], w[3:], iso, out)
+        assert a.scale == 1.0
+        assert (a.thrust_n[iso] == 0.0).all()
+        h = a.thrust_n[~iso]
+        assert (h >= alloc.f_min).all() and (h <= alloc.f_max).all()
+        bound = np.abs(alloc.B).sum(axis=1) * alloc.res / 2
+        assert np.all(np.abs(a.wrench - w) <= bound + 1e-15)
+        np.testing.assert_allclose(a.wrench, alloc.B @ (a.thrust_n + out), rtol=0, atol=1e-15)
+    # none isolated: exactly the full allocation
+    w = rng.normal(0, 1e-5, 6)
+    full = alloc.allocate(w[:3], w[3:])
+    same = alloc.allocate(w[:3], w[3:], np.zeros(12, bool), np.zeros(12))
+    assert (full.thrust_n == same.thrust_n).all()
+
+
+def test_allocation_on_the_healthy_thrusters_scales_an_infeasible_request(alloc):
+    iso = np.zeros(12, dtype=bool)
+    iso[4] = True
+    w = np.array([1e-3, -2e-3, 5e-4, 1e-3, 0.0, -1e-3])
+    a = alloc.allocate(w[:3], w[3:], iso, np.zeros(12))
+    assert 0 <= a.scale < 1 and a.thrust_n[4] == 0.0
+    h = a.thrust_n[~iso]
+    assert (h >= alloc.f_min - 1e-15).all() and (h <= alloc.f_max + 1e-15).all()
+
+
+def test_allocation_refuses_an_isolated_set_without_redundancy(alloc):
+    iso = np.ones(12, dtype=bool)
+    iso[:5] = False                               # 5 thrusters cannot give 6 components
+    with pytest.raises(ConfigError, match='rank < 6'):
+        alloc.allocate(np.zeros(3), np.zeros(3), iso, np.zeros(12))
+
+
 def test_allocation_rejects_bad_layouts():
     pos = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
     d = np.array([[0, 1.0, 0], [0, 1.0, 0]])

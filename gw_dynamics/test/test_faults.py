@@ -114,3 +114,30 @@ def test_the_plant_delivers_what_a_faulty_thruster_gives():
     pl.thruster_faults = ()
     np.testing.assert_array_equal(pl._thrust(cmd)[0], f0)
 
+
+
+def test_a_thruster_commanded_zero_is_off_and_a_wrench_only_command_refuses_faults():
+    """0 is the FDIR's "off" (accepted, no thrust, no noise); below the range otherwise is
+    refused; thruster faults need per-thruster commands."""
+    import numpy as np
+
+    from gw_dynamics.models.plant.core import Command, CommandError
+    from plantkit import make, plant_params
+    pl = make(plant_params(noise=True))
+    t = np.full(12, 5e-5)
+    t[4] = 0.0
+    cmd = Command(thrust_n=t)
+    pl.check_command(cmd)
+    on = Command(thrust_n=np.where(np.arange(12) == 4, 5e-5, t))
+    f_off, t_off = pl._thrust(cmd)
+    pl.reset(0.0, np.array([1.0, 0.0, 0.0, 0.0]))      # the same noise draws
+    f_on, t_on = pl._thrust(on)
+    np.testing.assert_allclose(np.concatenate([f_on - f_off, t_on - t_off]),
+                               pl._bthr[:, 4] * (5e-5 * pl.p.thr_gain[4] if pl.p.thr_gain is not None
+                                                 else 5e-5), rtol=0, atol=5e-7)
+    t[4] = 5e-7
+    with pytest.raises(CommandError, match='or 0: off'):
+        pl.check_command(Command(thrust_n=t))
+    pl.thruster_faults = F.schedule(table(t=dict(THRUSTER, spacecraft='a')), 'a')
+    with pytest.raises(ValueError, match='per-thruster commands'):
+        pl._thrust(Command())

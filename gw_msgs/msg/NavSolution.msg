@@ -40,4 +40,6 @@ float64[2] paa_inplane_rad            # in-plane component (eq 10), signed [rad]
 float64[2] paa_outplane_rad           # out-of-plane component (eq 11), signed [rad]
 float64[4] paam_cmd_rad               # PAAM command [b1 in, b1 out, b2 in, b2 out] [rad]
 bool[2] laser_cmd                     # laser on/off request per bench
+bool[12] thruster_isolated            # on-board FDIR: thruster switched off, the allocation re-solved on the others
+float64[12] thruster_out_n            # believed thrust of an isolated thruster [N] (one stuck open delivers it anyway)
 uint8[2] link_state                   # acquisition state of the link at bench 1 / 2 (AcquisitionStatus.STATE_*)

@@ -38,9 +38,11 @@ evaluated at every RK4 stage while MOSA2 turns or a TM moves fast and the step i
 Disturbances (all from the run seed, per spacecraft): solar radiation pressure with a
 fluctuating intensity (force and torque through a centre-of-pressure offset), thruster force
 noise per thruster, GRS actuation force/torque noise, MOSA2 drive torque noise. Thruster
-commands are quantised to the thruster resolution. The thruster faults of the run's schedule
-(``Plant.thruster_faults``, set by the plant module for each step) change what the struck
-thrusters deliver (per-thruster commands only).
+commands are quantised to the thruster resolution; a thruster commanded exactly 0 is off (its
+valve closed: the on-board FDIR switches off a thruster it isolated). The thruster faults of
+the run's schedule (``Plant.thruster_faults``, set by the plant module for each step) change
+what the struck thrusters deliver (per-thruster commands only: a wrench-only command with
+faults active is refused).
 """
 from __future__ import annotations
 
@@ -452,10 +454,10 @@ class Plant:
             t = np.asarray(cmd.thrust_n)
             if t.shape != (len(p.thr_dir_b),):
                 raise CommandError(f'thrust_n must have {len(p.thr_dir_b)} elements')
-            bad = np.where((t < p.thr_min_n - tol) | (t > p.thr_max_n + tol))[0]
+            bad = np.where(((t < p.thr_min_n - tol) | (t > p.thr_max_n + tol)) & (t != 0.0))[0]
             if len(bad):
                 raise CommandError(f'thrusters {bad.tolist()} commanded {t[bad].tolist()} N, '
-                                   f'outside [{p.thr_min_n}, {p.thr_max_n}] N')
+                                   f'outside [{p.thr_min_n}, {p.thr_max_n}] N (or 0: off)')
         if (np.abs(cmd.f_tm_n) > p.grs_force_max_n * (1 + 1e-9)).any():
             raise CommandError(f'GRS force {np.abs(cmd.f_tm_n).max():.3e} N exceeds {p.grs_force_max_n} N')
         if (np.abs(cmd.t_tm_nm) > p.grs_torque_max_nm * (1 + 1e-9)).any():
@@ -469,6 +471,8 @@ class Plant:
         """Net force and torque the thrusters deliver over the step (quantised, noisy)."""
         p = self.p
         if cmd.thrust_n is None:
+            if self.thruster_faults:
+                raise ValueError('thruster faults need per-thruster commands (thrust_n)')
             f, t = np.asarray(cmd.f_thr_b_n, float), np.asarray(cmd.t_thr_b_nm, float)
             if p.noise and self._sig_thr > 0:
                 n = self.rng_thr.normal(0.0, self._sig_thr, len(p.thr_dir_b))
@@ -476,12 +480,15 @@ class Plant:
                 f, t = f + w[:3], t + w[3:]
             return f, t
         thrust = np.asarray(cmd.thrust_n, float)
+        off = thrust == 0.0
         if p.thr_resolution_n > 0:
             thrust = np.round(thrust / p.thr_resolution_n) * p.thr_resolution_n
         if p.thr_gain is not None:                 # each thruster's true scale factor
             thrust = thrust * p.thr_gain
         if p.noise and self._sig_thr > 0:
             thrust = thrust + self.rng_thr.normal(0.0, self._sig_thr, len(thrust))
+        if off.any():                              # switched off: no thrust, no noise
+            thrust = np.where(off, 0.0, thrust)
         if self.thruster_faults:
             thrust = np.array(thrust)              # never the caller's command itself
         for f in self.thruster_faults:             # the schedule's (truth) faults
