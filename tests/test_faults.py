@@ -1,9 +1,11 @@
 """Faults on purpose, end to end through scripts/run.sh: the `faults` scenario injects star
-tracker faults (outage, frozen, bias jump, noise x10) and a MOSA angle sensor dropout into
-spacecraft A, one after the other (the truth's schedule); the on-board FDIR finds each from
-what navigation sees, within its detection latency, excludes what it must, and recovers;
-the attitude estimate never follows the faulty tracker; B and C, without faults, raise
-nothing; the bag holds the events and the schedule; the kernel gives the same bytes.
+tracker faults (outage, frozen, bias jump, noise x10), a MOSA angle sensor dropout and two
+thruster faults (one stuck off, one stuck on at 20 uN) into spacecraft A, one after the
+other (the truth's schedule); the on-board FDIR finds each from what navigation sees, within
+its detection latency, excludes or isolates what it must (DFACS re-allocating on the other
+thrusters), and recovers; the attitude estimate never follows the faulty tracker; B and C,
+without faults, raise nothing; the bag holds the events and the schedule; the kernel gives
+the same bytes.
 `--faults FILE` adds a schedule to any scenario, a bad one is exit 2 before anything
 starts."""
 import json
@@ -16,13 +18,16 @@ from gwtest.checks import per_step_topics
 from gwtest.kernel import kernel_payloads
 from gwtest.runner import REPO, replay, run
 
-DURATION_S = 1100.0
+DURATION_S = 1250.0
 # the check that finds each kind, its latency bound (from the fault's start) and the action
 EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             'frozen': ('frozen', 0.2, 'exclude'),          # its third identical sample
             'bias': ('innovation_mean', 3.0, 'exclude'),   # 30 urad: ~17 samples of the window
             'noise': ('innovation_variance', 2.0, 'exclude'),
-            'dropout': ('flagged_invalid', 0.0, 'coast')}
+            'dropout': ('flagged_invalid', 0.0, 'coast'),
+            # the residual's jump for 2 s, the window half past the fault
+            'stuck_off': ('force_signature', 6.0, 'reallocate'),
+            'stuck_on': ('force_signature', 6.0, 'reallocate')}
 
 
 @pytest.fixture(scope='module')
@@ -33,19 +38,26 @@ def faults_run(gw_run):
 def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
     f = faults_run.summary['faults']
     assert [x['name'] for x in f['injected']] == ['st_outage', 'st_frozen', 'st_bias', 'st_noise',
-                                                  'mosa_dropout']
-    assert len(f['per_fault']) == 5
+                                                  'mosa_dropout', 'thr_stuck_off', 'thr_stuck_on']
+    assert len(f['per_fault']) == 7
     for r in f['per_fault']:
         kind = r['fault']['kind']
         check, latency, action = EXPECTED[kind]
         assert r['check'] == check and r['action'] == action, r
         assert 0.0 <= r['latency_s'] <= latency + 1e-9, r
+        e = r['estimation_error']
+        if r['fault']['unit'] == 'thruster':
+            # a thruster fault lasts: recovered once the re-allocated loop is consistent for
+            # the hold time (30 s) after the last correction; the estimate, pulled off for
+            # the seconds before the isolation, comes back
+            assert r['recovered_s'] is not None and r['recovered_s'] - r['detected_s'] <= 60.0, r
+            assert e['peak_rad'] < 20e-6, r
+            continue
         # recovered at the end of an outage, within a test window (10 s) after the others
         assert r['recovered_s'] is not None and 0.0 <= r['recovery_after_end_s'] <= 11.0, r
         # the estimate coasts on the inertial sensors: never near the faulty tracker's error
         # (its noise alone is 5 urad per axis; without FDIR a frozen tracker takes the
         # estimate to ~3.5 urad and the bias to ~9.5 urad)
-        e = r['estimation_error']
         assert e['peak_rad'] < 1.5e-6 and e['back_within_s'] is not None, r
     assert f['unexpected'] == {}
 
@@ -63,8 +75,22 @@ def test_the_events_are_recorded_in_order_on_a_only(faults_run):
                    ('star_tracker', 'isolated', 'innovation_variance'),
                    ('star_tracker', 'recovered', 'consistent'),
                    ('mosa_angle', 'detected', 'flagged_invalid'),
-                   ('mosa_angle', 'recovered', 'flagged_invalid')]
+                   ('mosa_angle', 'recovered', 'flagged_invalid'),
+                   ('thruster_3', 'isolated', 'force_signature'),
+                   ('thruster_3', 'recovered', 'force_consistent'),
+                   ('thruster_11', 'isolated', 'force_signature'),
+                   ('thruster_11', 'isolated', 'output_estimate'),     # it gives 20 uN anyway
+                   ('thruster_11', 'recovered', 'force_consistent')]
     assert ev.steps == sorted(ev.steps)
+    # DFACS switched the isolated thrusters off; navigation believes 11 still gives ~20 uN
+    cmd = bag.history('/sc_a/dfacs/cmd')
+    nav = bag.history('/sc_a/navigation/solution')
+    iso = {text(r['unit']): k for k, r in zip(ev.steps, ev.records) if text(r['kind']) == 'isolated'}
+    last = cmd.records[-1]
+    assert last['thrust_n'][2] == 0.0 and last['thrust_n'][10] == 0.0
+    assert cmd.records[iso['thruster_3'] - 1]['thrust_n'][2] > 0.0
+    assert list(nav.records[-1]['thruster_isolated']) == [i in (2, 10) for i in range(12)]
+    assert abs(nav.records[-1]['thruster_out_n'][10] - 2e-5) < 1e-6
     # stamped with their step's simulated time
     assert all(s == k * 100_000_000 for s, k in zip(ev.stamp_ns, ev.steps))
     for sc in 'bc':
@@ -91,7 +117,7 @@ def test_navigation_replayed_on_the_faulty_frames_finds_the_same_faults(faults_r
     c = r.summary['compare']
     assert r.summary['identical'] is True, c
     assert c['/sc_a/fdir/events']['identical'] and c['/sc_a/navigation/solution']['identical']
-    assert len(r.bag().history('/sc_a/fdir/events')) == 10
+    assert len(r.bag().history('/sc_a/fdir/events')) == 15
     # its metrics match the events with the run's schedule (from the bag), as the run's did
     f = r.summary['faults']
     assert f['injected'] == faults_run.summary['faults']['injected']
@@ -124,43 +150,55 @@ def test_a_faults_file_adds_a_schedule_and_a_bad_one_is_refused(tmp_path):
     assert not (tmp_path / 'bad').exists()
 
 
-def test_a_thruster_fault_is_applied_by_the_plant_and_detected_on_board(tmp_path):
+def test_a_thruster_fault_is_isolated_and_the_allocation_re_solved(tmp_path):
     """A thruster delivering half its command from 400 s (truth: the plant), through
     `run.sh --faults`: the SC's delivered force moves by that thruster's lost half along its
-    direction; navigation's command/response check on TM1 detects it within 10 s, on A only,
-    and sees its end (recovered) once the residual has been quiet for its hold time (the
-    loop takes minutes to settle: the estimator was pulled off by the fault); the kernel
-    gives the same bytes."""
+    direction; navigation's command/response check isolates that thruster within 6 s, on A
+    only; DFACS switches it off and the others give the wrench (delivered = intended again),
+    navigation publishes it isolated; recovered once the loop has been consistent for the
+    hold time; the kernel gives the same bytes."""
     import numpy as np
     sched = tmp_path / 'thruster.yaml'
     sched.write_text('faults:\n  a_half:\n    spacecraft: a\n    unit: thruster\n    thruster: 3\n'
                      '    kind: gain\n    value: 0.5\n    start_s: 400.0\n    duration_s: 20.0\n')
-    r = run(tmp_path / 'thr', '--scenario', 'paper', '--duration', '680', '--faults', str(sched),
+    r = run(tmp_path / 'thr', '--scenario', 'paper', '--duration', '480', '--faults', str(sched),
             '-p', 'scenario.metrics.baselines:=false', timeout=600).check_ok()
     injected = r.summary['faults']['injected']
     assert injected == [{'name': 'a_half', 'spacecraft': 'a', 'unit': 'thruster', 'kind': 'gain',
                          'start_s': 400.0, 'end_s': 420.0, 'value': [0.5], 'thruster': 3}]
     bag = r.bag()
+    ev = bag.history('/sc_a/fdir/events')
+    got = [(k, text(x['unit']), text(x['kind']), text(x['check']))
+           for k, x in zip(ev.steps, ev.records)]
+    assert [g[1:] for g in got] == [('thruster_3', 'isolated', 'force_signature'),
+                                    ('thruster_3', 'recovered', 'force_consistent')], got
+    k_iso = got[0][0]
+    assert 4000 < k_iso <= 4060 and got[1][0] > k_iso + 300
     truth, cmd = bag.history('/sc_a/plant/truth'), bag.history('/sc_a/dfacs/cmd')
+    nav = bag.history('/sc_a/navigation/solution')
     by_step = dict(zip(cmd.steps, cmd.records))
     d3 = np.array([-0.2032, -0.2032, -0.9578])          # thruster 3's direction (nominal)
-    for k in (4100, 4150):                               # the truth of step k: the command of k-1
-        lost = np.array(truth.records[k]['f_thr_b_n']) - np.array(by_step[k - 1]['f_thr_b_n'])
-        half = 0.5 * float(by_step[k - 1]['thrust_n'][2])
-        assert abs(lost @ d3 / np.linalg.norm(d3) + half) < 0.1 * half, (k, lost, half)
-    ev = bag.history('/sc_a/fdir/events')
-    got = [(k / 10.0, text(x['unit']), text(x['kind']), text(x['check']))
-           for k, x in zip(ev.steps, ev.records)]
-    assert [g[1:] for g in got] == [('thrusters', 'detected', 'force_residual'),
-                                    ('thrusters', 'recovered', 'force_consistent')], got
-    assert 400.0 < got[0][0] <= 410.0 and got[1][0] > 420.0 + 30.0
+    d3 /= np.linalg.norm(d3)
+    k = 4005                                             # faulty, not yet isolated
+    lost = np.array(truth.records[k]['f_thr_b_n']) - np.array(by_step[k - 1]['f_thr_b_n'])
+    half = 0.5 * float(by_step[k - 1]['thrust_n'][2])
+    assert abs(lost @ d3 + half) < 0.1 * half, (lost, half)
+    for k in (k_iso + 1, k_iso + 100, 4500):             # isolated: off, the others give it
+        c = by_step[k]
+        assert c['thrust_n'][2] == 0.0 and all(1e-6 <= x <= 1e-4 for i, x in enumerate(c['thrust_n'])
+                                                if i != 2)
+        err = np.array(truth.records[k + 1]['f_thr_b_n']) - np.array(c['f_thr_b_n'])
+        assert np.linalg.norm(err) < 2e-6, (k, err)      # thruster noise and gains only
+        assert list(nav.records[k]['thruster_isolated']).index(True) == 2
+    assert not any(nav.records[k_iso - 1]['thruster_isolated'])
     for sc in 'bc':                             # no event: not even a channel in the bag
         assert f'/sc_{sc}/fdir/events' not in bag.types, sc
     per_fault = r.summary['faults']['per_fault']
-    assert per_fault[0]['check'] == 'force_residual' and per_fault[0]['latency_s'] <= 10.0
+    assert per_fault[0]['check'] == 'force_signature' and per_fault[0]['latency_s'] <= 6.0
     assert r.summary['faults']['unexpected'] == {}
     from gw_dynamics.framework.faults import file_overrides
-    got = kernel_payloads('paper', 680.0, 1, overrides=file_overrides(sched))
+    got = kernel_payloads('paper', 480.0, 1, overrides=file_overrides(sched))
     payloads = bag.payloads()
-    for topic in ('/sc_a/plant/truth', '/sc_a/fdir/events', '/sc_a/navigation/solution'):
+    for topic in ('/sc_a/plant/truth', '/sc_a/fdir/events', '/sc_a/navigation/solution',
+                  '/sc_a/dfacs/cmd'):
         assert got[topic] == payloads[topic], f'{topic}: kernel and nodes differ'

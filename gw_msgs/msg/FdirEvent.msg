@@ -3,9 +3,9 @@
 std_msgs/Header header
 uint64 step
 
-string unit                   # the unit: star_tracker, mosa_angle, grs, thrusters
-string kind                   # detected (it reports itself out), isolated (its samples excluded), recovered
+string unit                   # the unit: star_tracker, mosa_angle, grs, thruster_N (N: 1-12), thrusters (a thruster fault no thruster explains)
+string kind                   # detected (it reports itself out, or seen but not pinned), isolated (its samples excluded; a thruster switched off), recovered
 string check                  # what saw it: flagged_invalid, frozen, innovation_mean, innovation_variance, consistent, timeout;
-                              # thrusters: force_residual, force_consistent
-string action                 # what navigation does about it: coast, exclude, readmit, none (thrusters: detected only)
-float64 value                 # the check's statistic: sigmas, variance ratio, repeated samples, seconds; thrusters: the residual force's change [N]
+                              # thrusters: force_signature, output_estimate, unexplained, no_redundancy, force_consistent
+string action                 # what navigation does about it: coast, exclude, readmit; thrusters: reallocate (DFACS), reallocated, none
+float64 value                 # the check's statistic: sigmas, variance ratio, repeated samples, seconds; thrusters: the thrust change along it [N] (unexplained: the residual force's change [N])

@@ -35,13 +35,15 @@
           arm_after_s: 200.0       # the innovation tests start this long after the start (the estimate converges) ...
           rearm_s: 60.0            # ... and this long after a readmission
           max_isolation_s: 600.0   # an inconsistent tracker is readmitted after this anyway
-        thrusters:                 # command/response check: TM1's readout against the commanded force (detection only)
+        thrusters:                 # command/response check: TM1's readout against the commanded wrench
           window: 100              # GRS samples per fit of the relative acceleration (10 s)
           threshold_n: 3.0e-6      # a change of the residual force beyond this ...
-          persist: 20              # ... for this many samples in a row (2 s) is a thruster fault
+          persist: 20              # ... for this many samples in a row (2 s) is a thruster fault, ...
+          match: 0.1               # ... isolated on the thruster whose signature it lies along (|off-axis| / |change|)
           ref_tau_s: 300.0         # the nominal residual (solar pressure, model errors): its running mean over this
           arm_after_s: 200.0       # the check starts this long after the start
           hold_s: 30.0             # recovered: the residual within half the threshold this long
+          max_actions: 4           # isolations and output corrections per fault at most
       tracker:                     # alpha-beta trackers of the baselines (TM poses, MOSA2 angle)
         alpha: 0.2                 # critically damped: beta = alpha^2 / (2 - alpha)
         beta: 0.022

@@ -124,7 +124,9 @@ class _Base:
         self._st_invalid_from = None            # step the star tracker's outage began
         self.reinit_after = get_int(params, 'navigation.mekf.reinit_after_rejections', min=1)
         self._st_gated = 0                      # consecutive star tracker gate rejections
+        self._grs_gated = 0                     # ... and GRS ones
         self.reinits = 0
+        self.tm_reinits = 0
         self._k_last = None
         self._last = None
         self._blank = False
@@ -196,6 +198,22 @@ class _Base:
             return True
         return False
 
+    def _grs_lost(self, rejected: bool, log) -> bool:
+        """Count consecutive GRS gate rejections; True when there were ``reinit_after`` in
+        a row: the test masses' estimate has lost the readout and must be re-initialised
+        from it."""
+        self._grs_gated = self._grs_gated + 1 if rejected else 0
+        if self._grs_gated >= self.reinit_after:
+            self._grs_gated = 0
+            log.append(f'grs rejected {self.reinit_after} times in a row: test masses '
+                       're-initialised from the readout')
+            return True
+        return False
+
+    def accommodate(self, tm, log) -> None:
+        """The FDIR has removed an unmodelled wrench (a thruster isolated): the states it
+        moved start again (mekf.Mekf.accommodate); nothing for an estimator without them."""
+
     def _aux(self, tm, alpha):
         self.tm.update(tm)
         self.mosa.update(None if alpha is None else [alpha])
@@ -209,6 +227,13 @@ class MekfEstimator(_Base):
         self._model = SpacecraftModel(model_params(params), dt)
         self._cfg = MekfConfig.from_params(params, dt)
         self.f = self._make_filter(None)
+
+    def accommodate(self, tm, log) -> None:
+        if self.f.initialised and tm is not None:
+            self.f.accommodate(tm)
+            self.tm_reinits += 1
+            log.append('test masses re-initialised from the readout, attitude and rate '
+                       'uncertainty reset (FDIR: a thruster isolated)')
 
     def _make_filter(self, q_ref):
         """The filter, made at the first complete set of measurements (``q_ref``: the
@@ -230,6 +255,11 @@ class MekfEstimator(_Base):
                 self._st_gated = 0             # an outage ends a run of rejections
             elif self._gated('star_tracker' in gated, log):
                 f.reset_attitude(q_m)
+            if tm is None:
+                self._grs_gated = 0
+            elif self._grs_lost('grs' in gated, log):
+                f.reset_test_masses(tm)
+                self.tm_reinits += 1
         if not f.state_ok():
             raise FloatingPointError('MEKF state became non-finite')
         x1, x2 = f.x1, f.x2

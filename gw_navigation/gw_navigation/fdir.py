@@ -23,9 +23,9 @@ sigma is the tracker's datasheet accuracy (on-board knowledge). The tests arm
 converges first). A MOSA angle sensor or a GRS flagged invalid (:class:`FlagMonitor`) is
 detected at once and recovered when valid again.
 
-Thrusters (:class:`ThrusterMonitor`): a command/response check, the force the SC's
-acceleration relative to the free-falling TM1 shows against the force commanded; a jump of
-it is a thruster fault (detected only: no isolation or re-allocation yet).
+Thrusters (:class:`ThrusterMonitor`): a command/response check, the force TM1's motion in
+its housing shows against the wrench commanded; a jump of it along one thruster's signature
+isolates that thruster, and DFACS re-solves the allocation on the other eleven.
 
 Each transition is an :class:`Event` (navigation publishes it on ``fdir/events``).
 """
@@ -46,12 +46,14 @@ DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 @dataclass(frozen=True)
 class Event:
     step: int
-    unit: str           # 'star_tracker', 'mosa_angle', 'grs', 'thrusters'
+    unit: str           # 'star_tracker', 'mosa_angle', 'grs', 'thruster_N' (1-12), 'thrusters'
     kind: str           # DETECTED (seen, nothing to exclude), ISOLATED (excluded), RECOVERED
     check: str          # the check that saw it: flagged_invalid, frozen, innovation_mean,
-                        # innovation_variance, consistent, timeout; force_residual,
-                        # force_consistent (thrusters)
-    action: str         # what navigation does: coast, exclude, readmit, none
+                        # innovation_variance, consistent, timeout; thrusters:
+                        # force_signature, output_estimate, unexplained, no_redundancy,
+                        # force_consistent
+    action: str         # what navigation does: coast, exclude, readmit; reallocate,
+                        # reallocated, none (thrusters)
     value: float = 0.0  # the check's statistic (sigmas, variance ratio, samples)
 
 
@@ -252,6 +254,13 @@ class StarTrackerMonitor:
             return True, ev
         return False, ev
 
+    def hold(self, t: float) -> None:
+        """Another unit's fault makes the predicted attitude unreliable: a tracker in use is
+        not tested until ``rearm_s`` after ``t``; an isolated one goes on being tested for
+        readmission (and timed out)."""
+        if self.state == self.NOMINAL:
+            self.rearm(t)
+
     def rearm(self, t: float) -> None:
         """The innovation tests start again ``rearm_s`` after ``t`` (an empty window)."""
         self._nu.clear()
@@ -283,7 +292,10 @@ class ThrMonitorParams:
     persist: int = 20               # ... for this many samples in a row
     ref_tau_s: float = 300.0        # the nominal residual: a running mean over this
     arm_after_s: float = 200.0
+    match: float = 0.1              # isolated: the change lies along one thruster's
+                                    # signature within this (|off-axis part| / |change|)
     hold_s: float = 30.0            # recovered: the residual within half the threshold this long
+    max_actions: int = 4            # isolations and output corrections per fault at most
 
     @classmethod
     def from_params(cls, p) -> 'ThrMonitorParams':
@@ -293,7 +305,9 @@ class ThrMonitorParams:
                    persist=get_int(p, f + 'persist', min=1),
                    ref_tau_s=get_float(p, f + 'ref_tau_s', positive=True),
                    arm_after_s=get_float(p, f + 'arm_after_s', min=0.0),
-                   hold_s=get_float(p, f + 'hold_s', min=0.0))
+                   match=get_float(p, f + 'match', positive=True),
+                   hold_s=get_float(p, f + 'hold_s', min=0.0),
+                   max_actions=get_int(p, f + 'max_actions', min=1))
 
 
 def curvature_weights(n: int, dt_s: float) -> np.ndarray:
@@ -304,51 +318,104 @@ def curvature_weights(n: int, dt_s: float) -> np.ndarray:
     return np.linalg.pinv(v)[2]
 
 
+def blame(columns: np.ndarray, change: np.ndarray) -> tuple[int, float, float]:
+    """(thruster j, its thrust change a [N], off-axis ratio) explaining ``change`` best as a
+    change of one thruster's thrust along its column: change ~ a columns[:, j]."""
+    C = np.asarray(columns, float)
+    a = (C.T @ change) / (C * C).sum(axis=0)
+    off = np.linalg.norm(change[:, None] - C * a[None, :], axis=0)
+    j = int(np.argmin(off))
+    size = float(np.linalg.norm(change))
+    return j, float(a[j]), float(off[j] / size) if size > 0 else math.inf
+
+
 class ThrusterMonitor:
-    """Thruster fault detection from what navigation sees: a command/response check.
+    """Thruster FDIR from what navigation sees: a command/response check.
 
-    The SC's acceleration relative to the free-falling TM1 (its GRS readout twice
-    differentiated by a quadratic fit over ``window`` samples) against the acceleration the
-    commanded force (``f_thr_b_n`` of the command: the force the allocation intends) should
-    give on the on-board mass: their difference as a force is the *residual*, the solar
-    pressure and what the on-board model misses, which change slowly (its running mean over
-    ``ref_tau_s`` is the nominal residual), plus a faulty thruster's error, which jumps.
-    Detected: the residual's change beyond ``threshold_n`` for ``persist`` samples (the
-    nominal residual then held); recovered: back within half the threshold for ``hold_s``.
+    TM1 floats free in its housing, so its GRS position, twice differentiated, is minus the
+    housing's acceleration: the SC's, plus its angular acceleration times the housing's
+    offset from the centre of mass. The command (``f_thr_b_n``, ``t_thr_b_nm``: the wrench
+    the allocation intends, the isolated thrusters' believed output included) predicts it
+    on the on-board mass and inertia. Their difference, as a force (the quadratic fit's
+    second derivative over ``window`` samples of TM1's position plus the prediction
+    integrated twice), is the *residual*: the solar pressure and what the on-board model
+    misses, which change slowly (its running mean over ``ref_tau_s`` is the nominal
+    residual), plus a faulty thruster's error da, which jumps, along that thruster's
+    *signature* c_j = d_j + m (J^-1 (r_j x d_j)) x r_h1 (direction, lever arm and housing
+    offset, all on-board; the 12 signatures are 13 degrees apart at least).
 
-    Detection only: which thruster it is and the allocation re-solved without it are not
-    done (the change's direction is that of the faulty thruster only once the attitude loop
-    has taken the fault's torque, and the estimator, whose unknown force and torque are slow
-    random walks, is pulled off by the fault meanwhile).
+    - A change beyond ``threshold_n`` for ``persist`` samples along one signature within
+      ``match``: that thruster is *isolated*: DFACS switches it off and re-solves the
+      allocation on the others with its believed output (``ok``, ``out_n``, published with
+      the solution). Switched off, it is believed to deliver nothing; a change along it
+      afterwards (on a window begun after the switch) corrects the belief (a valve stuck
+      open goes on delivering its level: ``output_estimate``); one along another isolates
+      that one too. A change along no signature is *detected* only (``unexplained``),
+      tried again on each fresh window.
+    - *Recovered*: the residual back within half the threshold for ``hold_s``.
+
+    A thruster whose loss would leave the others unable to give every force and torque is
+    not isolated (``no_redundancy``).
     """
 
     NOMINAL, FAULTY = 0, 1
 
-    def __init__(self, p: ThrMonitorParams, dt_s: float, mass_kg: float, r_b_h1: np.ndarray):
+    @classmethod
+    def from_params(cls, params, dt_s: float) -> 'ThrusterMonitor':
+        """On the on-board database (``onboard.*``): the thruster layout, the mass and inertia
+        the thrusters move while TM1 floats free (the platform with MOSA2 at its nominal
+        angle and the suspended TM2), TM1's housing."""
+        from gw_dynamics.models import geometry as G
+        from gw_dynamics.models.plant.core import model_params
+        pp = model_params(params)
+        r2 = G.r_b_t(2)
+        c2 = pp.pivot_b_m + r2 @ pp.mosa2_com_t2_m          # MOSA2's centre of mass
+        j = pp.j_platform_b + r2 @ pp.j_mosa2_t2 @ r2.T + \
+            pp.m_mosa2_kg * (float(c2 @ c2) * np.eye(3) - np.outer(c2, c2))
+        return cls(ThrMonitorParams.from_params(params), dt_s, pp.thruster_matrix,
+                   pp.m_platform_kg + pp.m_mosa2_kg + pp.m_tm_kg, j, pp.housing1_b_m,
+                   G.r_b_t(1))
+
+    def __init__(self, p: ThrMonitorParams, dt_s: float, b_matrix: np.ndarray, mass_kg: float,
+                 inertia_b: np.ndarray, housing1_b_m: np.ndarray, r_b_h1: np.ndarray):
         self.p = p
         self.dt = dt_s
+        self.B = np.asarray(b_matrix, float)
         self.m = float(mass_kg)
+        self.j_inv = np.linalg.inv(np.asarray(inertia_b, float))
+        self.h1 = np.asarray(housing1_b_m, float)
         self.r_b_h1 = np.asarray(r_b_h1, float)
         self.w2 = curvature_weights(p.window, dt_s)
+        self.n = self.B.shape[1]
+        # the residual force a unit thrust change of each thruster makes (3 x n)
+        self.signatures = self.B[:3] + self.m * np.cross(
+            (self.j_inv @ self.B[3:]).T, self.h1).T
         self.reset()
 
     def reset(self) -> None:
         W = self.p.window
+        self.ok = np.ones(self.n, dtype=bool)
+        self.out_n = np.zeros(self.n)         # believed output of an isolated thruster
         self.state = self.NOMINAL
         self._buf = np.zeros((2 * W, 3))      # each sample twice: a time-ordered slice
         self._i = 0
         self._filled = 0
-        self._p = np.zeros(3)                 # the commanded acceleration, integrated twice
+        self._p = np.zeros(3)                 # the predicted acceleration, integrated twice
         self._v = np.zeros(3)
         self._ref = None
         self._count = 0
         self._quiet = 0
+        self._acted: list[int] = []           # thrusters acted on in this fault
+        self._actions = 0
+        self._tried = False                   # blame tried on the current window
+        self._no_redundancy: set[int] = set()
 
     def _clear(self) -> None:
         self._filled = 0
         self._p[:] = 0.0
         self._v[:] = 0.0
         self._count = 0
+        self._tried = False
 
     def residual(self) -> np.ndarray | None:
         """The residual force over the last window [N], frame b (None: window not full)."""
@@ -357,8 +424,11 @@ class ThrusterMonitor:
         W = self.p.window
         return -self.m * (self.w2 @ self._buf[self._i:self._i + W])
 
-    def _push(self, tm1_r_h_m, f_cmd_b_n) -> np.ndarray | None:
-        a = np.asarray(f_cmd_b_n, float) / self.m
+    def _push(self, tm1_r_h_m, f_cmd_b_n, t_cmd_b_nm) -> np.ndarray | None:
+        # the housing's acceleration the command predicts: the SC's, plus the angular
+        # acceleration's at the housing's offset
+        alpha = self.j_inv @ np.asarray(t_cmd_b_nm, float)
+        a = np.asarray(f_cmd_b_n, float) / self.m + np.cross(alpha, self.h1)
         h = self.dt
         self._p += self._v * h + 0.5 * h * h * a
         self._v += a * h
@@ -371,41 +441,76 @@ class ThrusterMonitor:
         self._filled = min(self._filled + 1, W)
         return self.residual()
 
-    def check(self, k: int, tm1_r_h_m, f_cmd_b_n) -> list[Event]:
+    def check(self, k: int, tm1_r_h_m, f_cmd_b_n, t_cmd_b_nm) -> list[Event]:
         """Events for step k from TM1's GRS position (housing-1 frame; None: no valid
-        readout) and the intended force of the command applied over the step before (frame
-        b; None: no command yet)."""
-        if f_cmd_b_n is None or tm1_r_h_m is None:
-            self._clear()
+        readout) and the intended force and torque of the command applied over the step
+        before (frame b; None: no command yet)."""
+        if f_cmd_b_n is None or tm1_r_h_m is None or \
+                not math.isfinite(float(np.sum(tm1_r_h_m))):
+            self._clear()               # no readout (or a non-finite one): a fresh window
             return []
-        r = self._push(tm1_r_h_m, f_cmd_b_n)
+        r = self._push(tm1_r_h_m, f_cmd_b_n, t_cmd_b_nm)
         if r is None:
             return []
-        if self._ref is None:
-            self._ref = r.copy()
-            return []
         t = k * self.dt
-        if t < self.p.arm_after_s:
+        if self._ref is None or t < self.p.arm_after_s:
             self._ref = r.copy()        # the start's transients: the reference is the latest
             return []
         delta = r - self._ref
         size = float(np.linalg.norm(delta))
         h, thr = self.dt, self.p.threshold_n
-        if size <= 0.5 * thr:
-            self._count = 0
-            if self.state == self.NOMINAL:
+        if self.state == self.NOMINAL:
+            if size <= thr:
+                self._count = 0
                 self._ref += (h / self.p.ref_tau_s) * delta
                 return []
+            self._count += 1
+            if self._count < self.p.persist:
+                return []
+            self.state = self.FAULTY
+            self._acted, self._actions, self._quiet = [], 0, 0
+            ev = self._diagnose(k, delta, size)
+            return ev or [Event(k, 'thrusters', DETECTED, 'unexplained', 'none', size)]
+        # FAULTY: watch the residual; on each fresh window still off, diagnose again
+        if size <= 0.5 * thr:
             self._quiet += 1
             if self._quiet * h < self.p.hold_s:
                 return []
             self.state = self.NOMINAL
-            return [Event(k, 'thrusters', RECOVERED, 'force_consistent', 'none', size)]
+            units = [f'thruster_{j + 1}' for j in self._acted] or ['thrusters']
+            return [Event(k, u, RECOVERED, 'force_consistent',
+                          'reallocated' if self._acted else 'none', size) for u in units]
         self._quiet = 0
-        if self.state == self.FAULTY:
+        if size <= thr or self._tried:
             return []
-        self._count = self._count + 1 if size > thr else 0
-        if self._count < self.p.persist:
+        return self._diagnose(k, delta, size)
+
+    def _diagnose(self, k: int, delta: np.ndarray, size: float) -> list[Event]:
+        """The thruster the change points at, isolated or its belief corrected (events);
+        [] when no thruster explains it (tried again on the next fresh window)."""
+        self._tried = True
+        if self._actions >= self.p.max_actions:
             return []
-        self.state = self.FAULTY
-        return [Event(k, 'thrusters', DETECTED, 'force_residual', 'none', size)]
+        j, a, off = blame(self.signatures, delta)
+        if off > self.p.match:
+            return []
+        unit = f'thruster_{j + 1}'
+        if self.ok[j]:
+            rest = self.ok.copy()
+            rest[j] = False
+            if np.linalg.matrix_rank(self.B[:, rest]) < 6:
+                if j in self._no_redundancy:
+                    return []
+                self._no_redundancy.add(j)
+                return [Event(k, unit, DETECTED, 'no_redundancy', 'none', a)]
+            self.ok[j] = False
+            self.out_n[j] = 0.0        # switched off: believed to deliver nothing until seen
+            ev = Event(k, unit, ISOLATED, 'force_signature', 'reallocate', a)
+        else:
+            self.out_n[j] = max(0.0, self.out_n[j] + a)
+            ev = Event(k, unit, ISOLATED, 'output_estimate', 'reallocate', a)
+        self._actions += 1
+        if j not in self._acted:
+            self._acted.append(j)
+        self._clear()                  # the next window begins after the re-allocation
+        return [ev]

@@ -310,6 +310,35 @@ class Mekf:
             self.P[idx, idx] = np.eye(3) * var
         self._vel_jac = None
 
+    def reset_test_masses(self, tm_pose) -> None:
+        """Re-initialise the test masses' states from a GRS readout (poses set, velocities
+        zero, both given their initial covariance, uncorrelated with the rest): after the
+        estimate has lost the GRS (an unmodelled force moved them beyond the gate) or an
+        unmodelled force the FDIR has since removed."""
+        cfg = self.cfg
+        self.x1[:12] = tm_pose
+        self.x2[:12] = 0.0
+        var = np.zeros(12)
+        var[0:3] = var[6:9] = cfg.sigma_grs_pos_m ** 2
+        var[3:6] = var[9:12] = cfg.sigma_grs_ang_rad ** 2
+        for idx, v in ((I_XIM, var), (I_VIM, np.full(12, cfg.init_tm_vel_mps ** 2))):
+            self.P[idx, :] = 0.0
+            self.P[:, idx] = 0.0
+            self.P[idx, idx] = np.diag(v)
+        self._vel_jac = None
+
+    def accommodate(self, tm_pose) -> None:
+        """An unmodelled wrench (a thruster fault) has acted until the FDIR removed it: the
+        test masses restarted from the readout and the attitude and rate given their
+        initial uncertainty again (estimates kept), so that the sensors pull back what the
+        wrench moved; the filter's own confidence in its rate would take minutes."""
+        self.reset_test_masses(tm_pose)
+        cfg = self.cfg
+        for idx, var in ((I_QV, (cfg.init_att_rad / 2.0) ** 2), (I_W, cfg.init_rate_radps ** 2)):
+            self.P[idx, :] = 0.0
+            self.P[:, idx] = 0.0
+            self.P[idx, idx] = np.eye(3) * var
+
     @property
     def q(self) -> np.ndarray:
         return self.x1[QUAT]

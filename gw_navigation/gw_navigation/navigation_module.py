@@ -9,7 +9,10 @@ outputs a non-finite or non-unit estimate. After ``navigation.mekf.reinit_after_
 star tracker samples in a row beyond the innovation gate the attitude is re-initialised from
 the star tracker (logged). Before the estimator, the on-board FDIR (gw_navigation.fdir)
 checks the star tracker sample against the predicted attitude and withholds it while the
-tracker is isolated; its detections, isolations and recoveries are the ``fdir`` events.
+tracker is isolated, and checks the thrusters' response to the command on TM1's readout: an
+isolated thruster goes out with the solution (``thruster_isolated``, ``thruster_out_n``; DFACS
+re-allocates) and the estimator restarts the states its wrench moved. The detections,
+isolations and recoveries are the ``fdir`` events.
 """
 from __future__ import annotations
 
@@ -69,7 +72,7 @@ class NavigationModule(Module):
         self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
         self.fdir_on = get_bool(params, 'navigation.fdir.enabled')
         self.st_monitor_params = FD.StMonitorParams.from_params(params)
-        self.thr_monitor_params = FD.ThrMonitorParams.from_params(params)
+        FD.ThrMonitorParams.from_params(params)       # checked before anything starts
         self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
             self.acq_params = ACQ.AcqParams.from_params(params)
@@ -84,7 +87,7 @@ class NavigationModule(Module):
         # on-board FDIR of the attitude sensors, from what navigation sees
         self.st_monitor = FD.StarTrackerMonitor(self.st_monitor_params, self.dt)
         self.flag_monitors = (FD.FlagMonitor('grs'), FD.FlagMonitor('mosa_angle'))
-        self.thr_monitor = self._thruster_monitor()
+        self.thr_monitor = FD.ThrusterMonitor.from_params(self.params, self.dt)
         self._prev_est = None
         self.acq = None
         if self.acq_params is not None:
@@ -121,6 +124,7 @@ class NavigationModule(Module):
         for name, n in self.est.absent.items():
             self.counters[f'absent_{name}'] = n
         self.counters['attitude_reinits'] = self.est.reinits
+        self.counters['test_mass_reinits'] = self.est.tm_reinits
         paa = ref['paa']
         m = {'step': k, 'estimator': self.est.code, 'q_bi_ref': Q.to_xyzw(ref['q']),
              'omega_b_ref_radps': ref['omega_b'], 'alpha_mosa2_ref_rad': ref['alpha'],
@@ -132,6 +136,9 @@ class NavigationModule(Module):
             m['domega_mosa2_ref_radps2'] = ref['alpha_ddot']
         if self.paam_on:
             m['paam_cmd_rad'] = ref['paam']
+        if self.fdir_on and not self.thr_monitor.ok.all():
+            m['thruster_isolated'] = ~self.thr_monitor.ok
+            m['thruster_out_n'] = self.thr_monitor.out_n
         events = []
         if self.acq is not None:
             if e is not None:
@@ -158,14 +165,6 @@ class NavigationModule(Module):
         return out
 
     # ------------------------------------------------------------------ FDIR
-    def _thruster_monitor(self):
-        """The thrusters' command/response check, on the on-board mass (the platform with
-        MOSA2 and the suspended TM2: what the thrusters move while TM1 floats free)."""
-        from gw_dynamics.models.plant.core import model_params
-        pp = model_params(self.params)
-        return FD.ThrusterMonitor(self.thr_monitor_params, self.dt,
-                                  pp.m_platform_kg + pp.m_mosa2_kg + pp.m_tm_kg, G.r_b_t(1))
-
     def _fdir(self, k, samples: Samples, cmd):
         """The star tracker sample checked against the attitude predicted from the last
         estimate (gw_navigation.fdir), withheld from the estimator while the tracker is
@@ -181,13 +180,18 @@ class NavigationModule(Module):
         events += grs.check(k, samples.tm is not None)
         events += mosa.check(k, samples.alpha_mosa2_rad is not None)
         thr = self.thr_monitor.check(k, None if samples.tm is None else samples.tm[0:3],
-                                     None if cmd is None else cmd['f_thr_b_n'])
+                                     None if cmd is None else cmd['f_thr_b_n'],
+                                     None if cmd is None else cmd['t_thr_b_nm'])
         events += thr
+        if any(e.kind == FD.ISOLATED for e in thr):
+            # the allocation changes at this step: the wrench that pulled the estimate off
+            # is gone; the states it moved start again (mekf.Mekf.accommodate)
+            self.est.accommodate(samples.tm, self.log)
         if self.thr_monitor.state == FD.ThrusterMonitor.FAULTY:
             # a thruster's error moves the attitude away from what the estimator predicts:
-            # the tracker's consistency tests are held (as after a readmission) while it
-            # lasts, not to blame the tracker for the estimator's model
-            self.st_monitor.rearm(k * self.dt)
+            # a tracker in use is not tested while it lasts (not to blame it for the
+            # estimator's model); an isolated one is still tested for readmission
+            self.st_monitor.hold(k * self.dt)
         if not use and samples.q_bi_st is not None:
             samples = dataclasses.replace(samples, q_bi_st=None, st_excluded=True)
             self.counters['excluded_star_tracker'] = \

@@ -158,62 +158,143 @@ def test_curvature_weights_give_the_second_derivative_of_any_quadratic():
         assert abs(w @ (c0 + c1 * t + 0.5 * c2 * t * t) - c2) <= 1e-9 * max(1.0, abs(c0), abs(c1))
 
 
-def _thruster_run(fault_n, fault_from_s=None, fault_to_s=None, duration_s=1500.0, seed=3,
-                  srp_ramp_n=0.0, gap=None, sigma_m=4e-9):
-    """A spacecraft's acceleration relative to a free-falling TM1 under the commanded force
-    (a balancing mean plus a slow wobble), the solar pressure (``srp_ramp_n``: its change
-    over the run) and a thruster fault's force ``fault_n`` (frame b) over [from, to), read
-    through a GRS with white noise ``sigma_m``; the monitor's events."""
-    dt, m = 0.1, 600.0
-    p = F.ThrMonitorParams()
-    mon = F.ThrusterMonitor(p, dt, m, np.eye(3))
+def _onboard_thrusters():
+    """The monitor on the on-board layout, mass, inertia and TM1 housing."""
+    from gw_dynamics.framework.params import load_node_params
+    from gw_dynamics.runner.spec import config_files
+    return F.ThrusterMonitor.from_params(
+        load_node_params(config_files(), '/sc_a/navigation', {}), 0.1)
+
+
+def _thruster_run(fault=None, duration_s=1500.0, seed=3, srp_ramp_n=0.0, gap=None,
+                  sigma_m=4e-9, cmd_step=None, nan_at=None, push=None):
+    """TM1 in its housing under the wrench the thrusters really give (the command's, with a
+    thruster fault ``fault`` = (thruster 0-11, kind, value, from_s, to_s)), the solar
+    pressure (``srp_ramp_n``: its change over the run) and the SC's rotation at the housing's
+    offset, read through a GRS with white noise; the monitor sees the readout and the
+    wrench the command intends, and acts as DFACS would (an isolated thruster commanded off,
+    the intended wrench counting its believed output). ``cmd_step``: (t_s, force, torque)
+    added to the command from t_s (the SC follows it); ``push``: (t_s, force) an external
+    force from t_s no thruster gives. Returns the events and the monitor."""
+    dt = 0.1
+    mon = _onboard_thrusters()
+    B, m, h1 = mon.B, mon.m, mon.h1
     rng = np.random.default_rng(seed)
     x, v = np.zeros(3), np.zeros(3)
     srp0 = np.array([4e-5, -1e-5, 2e-6])
+    bias = np.full(12, 5e-5)
+    pinv = np.linalg.pinv(B)
     events = []
-    n = int(duration_s / dt)
-    for k in range(n):
+    for k in range(int(duration_s / dt)):
         t = k * dt
         srp = srp0 * (1.0 + srp_ramp_n / np.linalg.norm(srp0) * t / duration_s)
-        f_cmd = -srp0 + 2e-7 * np.array([np.sin(t / 30.0), np.cos(t / 50.0), 0.0])
-        fault = np.asarray(fault_n) if fault_from_s is not None and \
-            fault_from_s <= t < (fault_to_s if fault_to_s is not None else np.inf) else 0.0
-        a = (f_cmd + srp + fault) / m              # the SC's; TM1 floats: x'' = -a
-        x = x + v * dt - 0.5 * a * dt * dt
+        w = np.concatenate([-srp0 + 2e-7 * np.array([np.sin(t / 30.0), np.cos(t / 50.0), 0.0]),
+                            1e-7 * np.array([0.0, np.sin(t / 40.0), 0.0])])
+        if cmd_step is not None and t >= cmd_step[0]:
+            w = w + np.concatenate([cmd_step[1], cmd_step[2]])
+        if mon.ok.all():
+            cmd = bias + pinv @ w
+        else:                                        # DFACS: isolated thrusters off, the
+            ok = mon.ok                              # others give the rest of the request
+            fixed = B[:, ~ok] @ mon.out_n[~ok]
+            cmd = np.zeros(12)
+            cmd[ok] = bias[ok] + np.linalg.pinv(B[:, ok]) @ (w - fixed - B[:, ok] @ bias[ok])
+        intended = B @ np.where(mon.ok, cmd, mon.out_n)
+        true = cmd.copy()
+        if fault is not None and fault[3] <= t < (fault[4] if fault[4] is not None else np.inf):
+            j, kind, value = fault[:3]
+            true[j] = {'stuck_off': 0.0, 'stuck_on': value, 'gain': cmd[j] * (value or 0)}[kind]
+        wrench = B @ true
+        if push is not None and t >= push[0]:
+            srp = srp + push[1]
+        a = (wrench[:3] + srp) / m + np.cross(mon.j_inv @ wrench[3:], h1)   # the housing's
+        x = x + v * dt - 0.5 * a * dt * dt           # TM1 floats: x'' = -a
         v = v - a * dt
         readout = None if gap is not None and gap[0] <= t < gap[1] else \
-            x + rng.normal(0.0, sigma_m, 3)
-        events += mon.check(k + 1, readout, f_cmd)
+            mon.r_b_h1.T @ x + rng.normal(0.0, sigma_m, 3)       # housing-1 frame
+        if nan_at is not None and abs(t - nan_at) < 1e-9:
+            readout = np.array([np.nan, 0.0, 0.0])
+        events += mon.check(k + 1, readout, intended[:3], intended[3:])
     return [(round(e.step * dt, 1), e.unit, e.kind, e.check, e.value) for e in events], mon
 
 
-def test_a_thruster_fault_is_detected_within_seconds_and_its_end_seen():
-    fault = 1e-5 * np.array([-0.2032, -0.2032, -0.9578])
-    events, mon = _thruster_run(fault, 700.0, 900.0)
-    (t_det, unit, kind, check, value), (t_rec, *rec) = events
-    assert (unit, kind, check) == ('thrusters', 'detected', 'force_residual')
-    assert 700.0 < t_det <= 708.0                       # persist 2 s, half a window
-    assert 0.5e-5 < value < 1.5e-5
-    assert tuple(rec[:3]) == ('thrusters', 'recovered', 'force_consistent')
+@pytest.mark.parametrize('j', [2, 6, 10, 11])
+def test_a_thruster_stuck_off_is_isolated_and_the_loop_consistent_again(j):
+    events, mon = _thruster_run((j, 'stuck_off', None, 700.0, None))
+    (t_iso, unit, kind, check, value), (t_rec, *rec) = events
+    assert (unit, kind, check) == (f'thruster_{j + 1}', 'isolated', 'force_signature')
+    assert 700.0 < t_iso <= 706.0                       # persist 2 s into the window
+    assert value < 0                                    # it gives less than commanded
+    assert tuple(rec[:3]) == (f'thruster_{j + 1}', 'recovered', 'force_consistent')
     hold = F.ThrMonitorParams().hold_s
-    assert 900.0 + hold < t_rec <= 900.0 + hold + 12.0
+    assert t_iso + hold < t_rec <= t_iso + hold + 12.0
+    assert list(np.nonzero(~mon.ok)[0]) == [j] and mon.out_n[j] == 0.0
     assert mon.state == mon.NOMINAL
 
 
-def test_a_thruster_fault_to_the_end_is_never_recovered():
-    events, mon = _thruster_run([0.0, 3e-5, 0.0], 600.0)
-    assert [e[2] for e in events] == ['detected'] and mon.state == mon.FAULTY
+def test_a_thruster_stuck_on_is_isolated_and_its_level_learnt():
+    events, mon = _thruster_run((2, 'stuck_on', 9e-5, 700.0, None))
+    kinds = [(e[1], e[2], e[3]) for e in events]
+    assert kinds == [('thruster_3', 'isolated', 'force_signature'),
+                     ('thruster_3', 'isolated', 'output_estimate'),
+                     ('thruster_3', 'recovered', 'force_consistent')], events
+    assert abs(mon.out_n[2] - 9e-5) < 1e-6
+    # a partial blockage: switched off, it gives nothing, as believed at once
+    events, mon = _thruster_run((5, 'gain', 0.4, 700.0, None))
+    assert [e[2] for e in events] == ['isolated', 'recovered'] and mon.out_n[5] == 0.0
+
+
+def test_the_command_and_its_torque_are_predicted_not_detected():
+    """A 20 uN force step and a 5 uN m torque step the command asks for (and the SC follows)
+    raise nothing: the prediction carries the force and the angular acceleration at TM1's
+    housing."""
+    assert _thruster_run(cmd_step=(600.0, np.array([0.0, 2e-5, 0.0]), np.zeros(3)))[0] == []
+    assert _thruster_run(cmd_step=(600.0, np.zeros(3), np.array([0.0, 0.0, 5e-6])))[0] == []
 
 
 def test_noise_and_a_slowly_changing_solar_pressure_raise_nothing():
     """The thruster check must not fire on the GRS noise (one sample's 4 nm) nor on the
     solar pressure changing by 2 uN over the run (the nominal residual follows it); nor
-    across a GRS outage, nor before it is armed on a start transient."""
+    across a GRS outage or a non-finite readout, nor before it is armed on a start transient."""
     for seed in (1, 2, 3):
-        assert _thruster_run(0.0, seed=seed, srp_ramp_n=2e-6)[0] == []
-    assert _thruster_run(0.0, gap=(500.0, 520.0))[0] == []
-    assert _thruster_run([5e-5, 0, 0], 50.0, 150.0, duration_s=400.0)[0] == []   # unarmed
+        assert _thruster_run(seed=seed, srp_ramp_n=2e-6)[0] == []
+    assert _thruster_run(gap=(500.0, 520.0))[0] == []
+    assert _thruster_run(nan_at=510.0)[0] == []
+    assert _thruster_run((0, 'stuck_off', None, 50.0, 150.0), duration_s=400.0)[0] == []
 
 
-def test_a_fault_below_the_threshold_is_not_detected():
-    assert _thruster_run([1.5e-6, 0.0, 0.0], 600.0)[0] == []
+def test_a_fault_below_the_threshold_is_not_seen():
+    # thruster 1 at 0.97 of its command: a 1.5 uN error
+    assert _thruster_run((0, 'gain', 0.97, 600.0, None))[0] == []
+
+
+def test_a_change_along_no_thruster_is_detected_unexplained():
+    """A force no single thruster's fault gives (between two signatures) is detected and
+    reported unexplained; nothing is isolated; its end is seen."""
+    mon = _onboard_thrusters()
+    C = mon.signatures / np.linalg.norm(mon.signatures, axis=0)
+    push = C[:, 0] - C[:, 4]
+    events, mon = _thruster_run(push=(600.0, 1e-5 * push / np.linalg.norm(push)), duration_s=900.0)
+    assert [e[1:4] for e in events] == [('thrusters', 'detected', 'unexplained')], events
+    assert 600.0 < events[0][0] <= 606.0 and mon.ok.all()
+
+
+def test_a_non_finite_readout_is_no_readout():
+    """A NaN in the GRS readout neither poisons the reference nor hides a later fault."""
+    mon = _onboard_thrusters()
+    assert mon.check(1, np.array([np.nan, 0.0, 0.0]), np.zeros(3), np.zeros(3)) == []
+    assert mon.residual() is None
+    events, _ = _thruster_run((2, 'stuck_off', None, 700.0, None), nan_at=300.0)
+    assert events[0][1:3] == ('thruster_3', 'isolated')
+
+
+def test_holding_the_tracker_tests_does_not_keep_an_isolated_tracker_out():
+    p = F.StMonitorParams(sigma_rad=1e-6, arm_after_s=0.0, rearm_s=60.0)
+    m = F.StarTrackerMonitor(p, 0.1)
+    m.state = m.INCONSISTENT
+    m._isolated_at = 0.0
+    m.hold(10.0)
+    assert m._armed_at == p.arm_after_s           # an isolated tracker: tests go on
+    m.state = m.NOMINAL
+    m.hold(10.0)
+    assert m._armed_at == 70.0                    # a tracker in use: tests held

@@ -1,20 +1,20 @@
 # The paper's closed loop with faults injected on purpose into spacecraft A's attitude
-# sensors, one after the other (gw_dynamics.framework.faults: the truth's schedule), and the
-# on-board FDIR (gw_navigation.fdir) finding them from what navigation sees. B and C run
-# without faults: nothing may be detected there. 1100 s; summary.json's "faults" says when
-# each fault was detected, by which check, and when navigation recovered.
+# sensors and thrusters, one after the other (gw_dynamics.framework.faults: the truth's
+# schedule), and the on-board FDIR (gw_navigation.fdir) finding them from what navigation
+# sees. B and C run without faults: nothing may be detected there. 1250 s; summary.json's
+# "faults" says when each fault was detected, by which check, and when navigation recovered.
 /**:
   ros__parameters:
     scenario:
       name: faults
-      description: "the paper's closed loop with star tracker and MOSA angle faults on A, and the on-board FDIR"
+      description: "the paper's closed loop with star tracker, MOSA angle and thruster faults on A, and the on-board FDIR"
       spacecraft: [a, b, c]
       metrics:
         settle_s: 100.0
         control_settle_s: 200.0
         baselines: false
     sim:
-      duration_s: 1100.0
+      duration_s: 1250.0
     navigation:
       pointing:
         use_aoa: false
@@ -52,3 +52,16 @@
         kind: dropout
         start_s: 950.0
         duration_s: 20.0
+      thr_stuck_off:              # thruster 3 delivers nothing from 1000 s on (a closed valve)
+        spacecraft: a
+        unit: thruster
+        thruster: 3
+        kind: stuck_off
+        start_s: 1000.0
+      thr_stuck_on:               # thruster 11 delivers 20 uN whatever it is commanded from 1100 s on
+        spacecraft: a
+        unit: thruster
+        thruster: 11
+        kind: stuck_on
+        start_s: 1100.0
+        value: 2.0e-5

@@ -6,9 +6,10 @@ from the bag): each fault of the schedule (gw_dynamics.framework.faults, as summ
 Per fault: ``detected_s`` (the first detection or isolation of its unit at or after its
 start, before its end plus ``match_s``) with the check that saw it and the latency;
 ``recovered_s`` (the first recovery of that unit after the detection) and how long after
-the fault's end; the estimation error's peak over the fault and ``settle_s`` after it, the
-nominal level before it (median |error| over the ``settle_s`` before the start) and the
-time after the end until the error is back within twice that level and stays so for
+the fault's end; the estimation error's peak over the fault and ``settle_s`` after it (not
+past the next fault's start on that spacecraft), the nominal level before it (median |error|
+over the ``settle_s`` before the start) and the time after the end (a lasting fault: after
+its recovery) until the error is back within twice that level and stays so for
 ``hold_s``. Events matched to no fault are ``unexpected`` (false detections, or outages the
 truth had of its own: a bright body in the tracker's baffle is flagged invalid as well).
 """
@@ -30,10 +31,12 @@ def events_of(records, step_s: float) -> list[dict]:
              'action': _s(r['action']), 'value': float(r['value'])} for r in records]
 
 
-def fdir_unit(fault: dict) -> str:
-    """The unit whose FDIR events answer an injected fault: a thruster's fault is seen as
-    one of the thrusters (detection only: which one is not isolated on board)."""
-    return 'thrusters' if fault['unit'] == 'thruster' else fault['unit']
+def fdir_units(fault: dict) -> tuple[str, ...]:
+    """The units whose FDIR events answer an injected fault: a thruster's fault is answered
+    by that thruster's isolation, or by a detection no thruster explained."""
+    if fault['unit'] == 'thruster':
+        return (f"thruster_{fault['thruster']}", 'thrusters')
+    return (fault['unit'],)
 
 
 def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tuple[list, list]:
@@ -43,20 +46,20 @@ def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tu
     out = []
     for f in sorted(injected, key=lambda f: f['start_s']):
         end = f['end_s']
-        unit = fdir_unit(f)
+        units = fdir_units(f)
         det = next((i for i, e in enumerate(events)
-                    if i not in used and e['unit'] == unit and e['kind'] in ONSET
+                    if i not in used and e['unit'] in units and e['kind'] in ONSET
                     and e['t_s'] >= f['start_s'] - 1e-9
                     and (end is None or e['t_s'] <= end + match_s)), None)
         rec = None
         if det is not None:
             used.add(det)
             rec = next((i for i in range(det + 1, len(events))
-                        if events[i]['unit'] == unit and events[i]['kind'] == 'recovered'), None)
+                        if events[i]['unit'] in units and events[i]['kind'] == 'recovered'), None)
             # an isolation that follows the detection in the same fault (a frozen tracker
             # first excluded, say) belongs to it as well
             for i in range(det + 1, rec if rec is not None else len(events)):
-                if events[i]['unit'] == unit and events[i]['kind'] in ONSET:
+                if events[i]['unit'] in units and events[i]['kind'] in ONSET:
                     used.add(i)
         out.append((f, None if det is None else events[det], None if rec is None else events[rec]))
     unmatched = [e for i, e in enumerate(events) if e['kind'] in ONSET and i not in used]
@@ -64,19 +67,25 @@ def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tu
 
 
 def error_around(t_s: np.ndarray, err: np.ndarray, start: float, end: float | None,
-                 settle_s: float, hold_s: float) -> dict:
+                 settle_s: float, hold_s: float, limit_s: float | None = None,
+                 back_from_s: float | None = None) -> dict:
     """The estimation error |e| around one fault: its nominal level before, its peak over the
-    fault and ``settle_s`` after, and when it is back within twice the nominal level."""
+    fault and ``settle_s`` after (not past ``limit_s``: the next fault's start), and how long
+    after ``back_from_s`` (default: the fault's end; a lasting fault's recovery) it is back
+    within twice the nominal level for ``hold_s``."""
     before = (t_s >= start - settle_s) & (t_s < start)
     nominal = float(np.median(err[before])) if before.any() else None
     stop = (end if end is not None else t_s[-1]) + settle_s
-    during = (t_s >= start) & (t_s <= stop)
+    if limit_s is not None:
+        stop = min(stop, limit_s)
+    during = (t_s >= start) & (t_s < stop)
     out = {'nominal_rad': nominal,
            'peak_rad': float(err[during].max()) if during.any() else None,
            'back_within_s': None}
-    if nominal is None or end is None:
+    ref = end if back_from_s is None else back_from_s
+    if nominal is None or ref is None:
         return out
-    after = t_s >= end
+    after = (t_s >= ref) & (t_s < (limit_s if limit_s is not None else np.inf))
     ok = err <= 2.0 * nominal
     idx = np.nonzero(after)[0]
     n_hold = max(1, int(round(hold_s / max(1e-9, t_s[1] - t_s[0])))) if len(t_s) > 1 else 1
@@ -84,7 +93,7 @@ def error_around(t_s: np.ndarray, err: np.ndarray, start: float, end: float | No
     for i in idx:
         run = run + 1 if ok[i] else 0
         if run >= n_hold:
-            out['back_within_s'] = round(float(t_s[i - n_hold + 1] - end), 3)
+            out['back_within_s'] = round(float(t_s[i - n_hold + 1] - ref), 3)
             break
     return out
 
@@ -114,7 +123,9 @@ def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: lis
             err = np.linalg.norm(rotvec_errors(np.array([truth[k] for k in steps]),
                                                np.array([q for _, q in nav])), axis=1)
             t = steps * step_s
+        starts = sorted(x['start_s'] for x in mine)
         for f, det, rec in matched:
+            later = [x for x in starts if x > f['start_s'] + 1e-9]
             row = {'fault': f, 'detected_s': None, 'latency_s': None, 'check': None,
                    'action': None, 'recovered_s': None, 'recovery_after_end_s': None}
             if det is not None:
@@ -125,7 +136,9 @@ def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: lis
                 if f['end_s'] is not None:
                     row['recovery_after_end_s'] = round(rec['t_s'] - f['end_s'], 3)
             if nav:
-                row['estimation_error'] = error_around(t, err, f['start_s'], f['end_s'],
-                                                       settle_s, hold_s)
+                row['estimation_error'] = error_around(
+                    t, err, f['start_s'], f['end_s'], settle_s, hold_s,
+                    limit_s=later[0] if later else None,
+                    back_from_s=None if f['end_s'] is not None else row['recovered_s'])
             per_fault.append(row)
     return {'per_fault': per_fault, 'unexpected': unexpected}

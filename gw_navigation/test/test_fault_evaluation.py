@@ -1,0 +1,45 @@
+"""The ground-side evaluation of the faults (gw_navigation.evaluation.faults): the schedule
+matched with the on-board events, the estimation error around each fault."""
+import numpy as np
+
+from gw_navigation.evaluation.faults import error_around, match
+
+
+def ev(t, unit, kind, check='c'):
+    return {'t_s': t, 'step': int(t * 10), 'unit': unit, 'kind': kind, 'check': check,
+            'action': 'a', 'value': 0.0}
+
+
+def fault(name, unit, start, end, **kw):
+    return dict({'name': name, 'spacecraft': 'a', 'unit': unit, 'kind': 'k', 'start_s': start,
+                 'end_s': end, 'value': []}, **kw)
+
+
+def test_a_thruster_fault_is_answered_by_its_thruster_or_an_unexplained_detection():
+    inj = [fault('st', 'star_tracker', 100.0, 130.0),
+           fault('t3', 'thruster', 200.0, None, thruster=3),
+           fault('t5', 'thruster', 400.0, None, thruster=5)]
+    events = [ev(100.0, 'star_tracker', 'detected'), ev(130.0, 'star_tracker', 'recovered'),
+              ev(203.6, 'thruster_3', 'isolated'), ev(213.6, 'thruster_3', 'isolated'),
+              ev(243.5, 'thruster_3', 'recovered'),
+              ev(300.0, 'thruster_7', 'isolated'),                  # no fault: unexpected
+              ev(404.0, 'thrusters', 'detected'), ev(450.0, 'thrusters', 'recovered')]
+    got, rest = match(inj, events)
+    assert [(f['name'], d and d['t_s'], r and r['t_s']) for f, d, r in got] == \
+        [('st', 100.0, 130.0), ('t3', 203.6, 243.5), ('t5', 404.0, 450.0)]
+    assert [(e['t_s'], e['unit']) for e in rest] == [(300.0, 'thruster_7')]
+
+
+def test_the_error_around_a_fault_stops_at_the_next_one_and_a_lasting_one_counts_from_its_recovery():
+    t = np.arange(0.0, 400.0, 0.1)
+    err = np.full(t.size, 1e-7)
+    err[(t >= 100) & (t < 120)] = 5e-6            # this fault's effect
+    err[(t >= 200) & (t < 230)] = 9e-6            # the next fault's
+    out = error_around(t, err, 100.0, None, 60.0, 10.0, limit_s=200.0, back_from_s=110.0)
+    assert out['peak_rad'] == 5e-6 and out['nominal_rad'] == 1e-7
+    assert abs(out['back_within_s'] - 10.0) < 0.05           # from its recovery at 110 s
+    # without the limit the next fault's error would be taken for this one's
+    assert error_around(t, err, 100.0, None, 60.0, 10.0)['peak_rad'] == 9e-6
+    # a fault with an end: back within counted from the end
+    out = error_around(t, err, 100.0, 115.0, 60.0, 10.0, limit_s=200.0)
+    assert abs(out['back_within_s'] - 5.0) < 0.05
