@@ -11,9 +11,11 @@ thruster resolution (Table 1: 0.1 uN).
 With thrusters isolated by the on-board FDIR (navigation's ``thruster_isolated``), those are
 commanded 0 (switched off) and the wrench is solved on the others, less the wrench the
 isolated ones are believed to deliver anyway (``thruster_out_n``: a valve stuck open): the
-thrusts closest to the bias that give it, f = bias + B_h+ (w - B_iso f_iso - B_h bias), with
-the request scaled down as a whole when that leaves the range. The reported wrench is what
-all of them are believed to deliver (navigation's model propagates with it).
+thrusts closest to the bias that give it, f = bias + B_h+ (w - B_iso f_iso - B_h bias); when
+that leaves the range (eleven or fewer thrusters have less room to balance), the bounded
+least-squares thrusts instead (scipy's lsq_linear: the wrench first, the bias second), which
+meet the wrench whenever the range allows it. The reported wrench is what all of them are
+believed to deliver (navigation's model propagates with it).
 """
 from __future__ import annotations
 
@@ -96,25 +98,38 @@ class ThrusterAllocator:
                 raise ConfigError(f'thrusters {[i + 1 for i in key]} isolated: the others cannot '
                                   'produce every force and torque (rank < 6)')
             ph = np.linalg.pinv(bh)
-            self._reduced[key] = (ok, ph, ph @ (bh @ np.full(int(ok.sum()), self.bias)))
-        ok, ph, c_bias = self._reduced[key]
+            self._reduced[key] = (ok, bh, ph, ph @ (bh @ np.full(int(ok.sum()), self.bias)))
+        ok, bh, ph, c_bias = self._reduced[key]
         w = np.concatenate([force_b_n, torque_b_nm])
         f_iso = np.where(iso, out_n, 0.0)
-        g = ph @ w                               # the part that scales with the request
-        c = self.bias - c_bias - ph @ (self.B @ f_iso)
-        # the largest s <= 1 keeping c + s g within range (0 if even c is not)
-        lim = 1.0
-        hi = (self.f_max - c)[g > 0] / g[g > 0]
-        lo = (self.f_min - c)[g < 0] / g[g < 0]
-        if hi.size:
-            lim = min(lim, float(hi.min()))
-        if lo.size:
-            lim = min(lim, float(lo.min()))
-        scale = max(0.0, lim)
-        fh = c + scale * g
+        w_h = w - self.B @ f_iso                 # what the healthy thrusters must give
+        fh = self.bias - c_bias + ph @ w_h       # the thrusts closest to the bias that give it
+        scale = 1.0
+        if fh.min() < self.f_min or fh.max() > self.f_max:
+            # out of range: the bounded least-squares thrusts (the wrench first, then the
+            # bias), which give the wrench exactly whenever the range allows it at all
+            fh, scale = self._bounded(bh, w_h, ~iso)
         if self.res > 0:
             fh = np.round(fh / self.res) * self.res
         fh = np.minimum(np.maximum(fh, self.f_min), self.f_max)
         f = np.zeros(self.n)
         f[ok] = fh
         return Allocation(f, self.B @ (f + f_iso), scale)
+
+    def _bounded(self, bh, w_h, ok) -> tuple[np.ndarray, float]:
+        """min |B_h f - w_h|^2 + eps^2 |f - bias|^2 over f_min <= f <= f_max (scipy's bounded
+        least squares, eps = 1e-4: the wrench first, the bias only among the thrusts that give
+        it); scale 1 when the wrench is met (to 1e-10 N, N m, before the rounding to the
+        resolution), else the achieved fraction along the request."""
+        from scipy.optimize import lsq_linear
+        n = bh.shape[1]
+        eps = 1e-4
+        a = np.vstack([bh, eps * np.eye(n)])
+        b = np.concatenate([w_h, eps * np.full(n, self.bias)])
+        sol = lsq_linear(a, b, bounds=(self.f_min, self.f_max), method='bvls')
+        fh = np.clip(sol.x, self.f_min, self.f_max)
+        got = bh @ fh
+        if np.all(np.abs(got - w_h) <= 1e-10):
+            return fh, 1.0
+        nw = float(w_h @ w_h)
+        return fh, (min(1.0 - 1e-12, max(0.0, float(got @ w_h) / nw)) if nw > 0 else 0.0)

@@ -106,6 +106,38 @@ def test_allocation_on_the_healthy_thrusters_scales_an_infeasible_request(alloc)
     assert (h >= alloc.f_min - 1e-15).all() and (h <= alloc.f_max + 1e-15).all()
 
 
+def test_allocation_beyond_the_minimum_norm_range_uses_the_bounded_solution(alloc):
+    """Two thrusters out, one of them stuck open at 20 uN: where the minimum-norm thrusts
+    leave the range, the bounded least-squares ones give the wrench within it whenever they
+    can (scale 1), else the best they can (scale < 1, counted by DFACS)."""
+    iso = np.zeros(12, dtype=bool)
+    iso[[2, 10]] = True
+    out = np.zeros(12)
+    out[10] = 2e-5
+    ok = ~iso
+    bh = alloc.B[:, ok]
+    ph = np.linalg.pinv(bh)
+    rng = np.random.default_rng(11)
+    rescued = 0
+    for _ in range(200):
+        w = np.concatenate([rng.normal(0, 3e-5, 3), rng.normal(0, 1.5e-5, 3)])
+        w_h = w - alloc.B @ out
+        minnorm = alloc.bias - ph @ (bh @ np.full(10, alloc.bias)) + ph @ w_h
+        a = alloc.allocate(w[:3], w[3:], iso, out)
+        h = a.thrust_n[ok]
+        assert (h >= alloc.f_min - 1e-15).all() and (h <= alloc.f_max + 1e-15).all()
+        assert a.thrust_n[2] == 0.0 and a.thrust_n[10] == 0.0
+        if minnorm.min() >= alloc.f_min and minnorm.max() <= alloc.f_max:
+            continue
+        if a.scale == 1.0:
+            rescued += 1
+            bound = np.abs(alloc.B).sum(axis=1) * alloc.res
+            assert np.all(np.abs(a.wrench - w) <= bound + 1e-12), (a.wrench - w)
+        else:
+            assert 0.0 <= a.scale < 1.0
+    assert rescued >= 5                       # the bounded solution met what min-norm could not
+
+
 def test_allocation_refuses_an_isolated_set_without_redundancy(alloc):
     iso = np.ones(12, dtype=bool)
     iso[:5] = False                               # 5 thrusters cannot give 6 components
