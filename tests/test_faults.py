@@ -1,6 +1,6 @@
 """Faults on purpose, end to end through scripts/run.sh: the `faults` scenario injects star
-tracker faults (outage, frozen, bias jump, noise x10), a MOSA angle sensor dropout and two
-thruster faults (one stuck off, one stuck on at 20 uN) into spacecraft A, one after the
+tracker faults (outage, frozen, bias jump, noise x10), GRS channel faults (TM2 dropout, TM1
+saturated), a MOSA angle sensor dropout and two thruster faults (one stuck off, one stuck on at 20 uN) into spacecraft A, one after the
 other (the truth's schedule); the on-board FDIR finds each from what navigation sees, within
 its detection latency, excludes or isolates what it must (DFACS re-allocating on the other
 thrusters), and recovers; the attitude estimate never follows the faulty tracker; B and C,
@@ -24,7 +24,8 @@ EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             'frozen': ('frozen', 0.2, 'exclude'),          # its third identical sample
             'bias': ('innovation_mean', 3.0, 'exclude'),   # 30 urad: ~17 samples of the window
             'noise': ('innovation_variance', 2.0, 'exclude'),
-            'dropout': ('flagged_invalid', 0.0, 'coast'),
+            'dropout': ('flagged_invalid', 0.0, 'coast'),        # MOSA angle, GRS channel
+            'saturation': ('at_range_limit', 0.0, 'exclude'),    # a GRS channel at full scale
             # the residual's jump for 2 s, the window half past the fault
             'stuck_off': ('force_signature', 6.0, 'reallocate'),
             'stuck_on': ('force_signature', 6.0, 'reallocate')}
@@ -37,9 +38,10 @@ def faults_run(gw_run):
 
 def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
     f = faults_run.summary['faults']
-    assert [x['name'] for x in f['injected']] == ['st_outage', 'st_frozen', 'st_bias', 'st_noise',
-                                                  'mosa_dropout', 'thr_stuck_off', 'thr_stuck_on']
-    assert len(f['per_fault']) == 7
+    assert [x['name'] for x in f['injected']] == [
+        'grs_tm2_dropout', 'st_outage', 'st_frozen', 'st_bias', 'st_noise', 'grs_tm1_saturation',
+        'mosa_dropout', 'thr_stuck_off', 'thr_stuck_on']
+    assert len(f['per_fault']) == 9
     for r in f['per_fault']:
         kind = r['fault']['kind']
         check, latency, action = EXPECTED[kind]
@@ -66,7 +68,9 @@ def test_the_events_are_recorded_in_order_on_a_only(faults_run):
     bag = faults_run.bag()
     ev = bag.history('/sc_a/fdir/events')
     got = [(text(r['unit']), text(r['kind']), text(r['check'])) for r in ev.records]
-    assert got == [('star_tracker', 'detected', 'flagged_invalid'),
+    assert got == [('grs_tm2', 'detected', 'flagged_invalid'),
+                   ('grs_tm2', 'recovered', 'flagged_invalid'),
+                   ('star_tracker', 'detected', 'flagged_invalid'),
                    ('star_tracker', 'recovered', 'flagged_invalid'),
                    ('star_tracker', 'isolated', 'frozen'),
                    ('star_tracker', 'recovered', 'frozen'),
@@ -74,6 +78,8 @@ def test_the_events_are_recorded_in_order_on_a_only(faults_run):
                    ('star_tracker', 'recovered', 'consistent'),
                    ('star_tracker', 'isolated', 'innovation_variance'),
                    ('star_tracker', 'recovered', 'consistent'),
+                   ('grs_tm1', 'isolated', 'at_range_limit'),
+                   ('grs_tm1', 'recovered', 'in_range'),
                    ('mosa_angle', 'detected', 'flagged_invalid'),
                    ('mosa_angle', 'recovered', 'flagged_invalid'),
                    ('thruster_3', 'isolated', 'force_signature'),
@@ -117,7 +123,7 @@ def test_navigation_replayed_on_the_faulty_frames_finds_the_same_faults(faults_r
     c = r.summary['compare']
     assert r.summary['identical'] is True, c
     assert c['/sc_a/fdir/events']['identical'] and c['/sc_a/navigation/solution']['identical']
-    assert len(r.bag().history('/sc_a/fdir/events')) == 15
+    assert len(r.bag().history('/sc_a/fdir/events')) == 19
     # its metrics match the events with the run's schedule (from the bag), as the run's did
     f = r.summary['faults']
     assert f['injected'] == faults_run.summary['faults']['injected']

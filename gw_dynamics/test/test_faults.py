@@ -141,3 +141,19 @@ def test_a_thruster_commanded_zero_is_off_and_a_wrench_only_command_refuses_faul
     pl.thruster_faults = F.schedule(table(t=dict(THRUSTER, spacecraft='a')), 'a')
     with pytest.raises(ValueError, match='per-thruster commands'):
         pl._thrust(Command())
+
+
+def test_a_grs_fault_names_its_test_mass():
+    g = {'spacecraft': 'a', 'unit': 'grs', 'test_mass': 2, 'kind': 'dropout', 'start_s': 5.0,
+         'duration_s': 1.0}
+    f = F.schedule(table(g=g))[0]
+    assert (f.unit, f.kind, f.channel, f.value) == ('grs', 'dropout', 2, ())
+    assert f.describe()['test_mass'] == 2
+    assert F.schedule(table(g=dict(g, kind='saturation')))[0].kind == 'saturation'
+    for bad, msg in ((dict(g, test_mass=3), 'which test mass, 1-2'),
+                     (dict(g, value=1.0), 'takes no value'),
+                     (dict(g, kind='stuck_on'), 'a grs fault is one of'),
+                     (dict(g, test_mass=None), 'which test mass'),
+                     (dict(g, thruster=1), 'a grs fault has no thruster key')):
+        with pytest.raises(ConfigError, match=re.escape(msg)):
+            F.schedule(table(g=bad))

@@ -833,3 +833,32 @@ def test_the_fault_schedule_strikes_its_sensor_in_its_window_only(scene):
     other = run_module(SensorsModule(p, 1, RunInfo(p)), scene, 60)
     other_nominal = run_module(make_module(sc=1), scene, 60)
     assert all(a[0].tobytes() == b[0].tobytes() for a, b in zip(other, other_nominal))
+
+
+def test_grs_channel_faults_strike_their_test_mass_only(scene):
+    """A dropout of TM2's channel flags it out (zeros; the unit still valid, TM1 untouched);
+    a saturation of TM1's puts its position channels at the full scale (nothing flags it),
+    its angles and TM2 untouched; outside the windows every GRS byte is the nominal run's."""
+    ov = {'sim.duration_s': 20.0, 'sim.seed': SEED, 'faults.enabled': True}
+    for name, tm, kind, t0 in (('d2', 2, 'dropout', 1.0), ('s1', 1, 'saturation', 2.0)):
+        ov.update({f'faults.{name}.spacecraft': 'a', f'faults.{name}.unit': 'grs',
+                   f'faults.{name}.test_mass': tm, f'faults.{name}.kind': kind,
+                   f'faults.{name}.start_s': t0, f'faults.{name}.duration_s': 0.5})
+    p = params(ov)
+    faulty = run_module(SensorsModule(p, 0, RunInfo(p)), scene, 40)
+    nominal = run_module(make_module(), scene, 40)
+    rng = p['sensors']['grs']['range_m']
+    for k in range(40):
+        g_f, g_n = faulty[k][0]['grs'], nominal[k][0]['grs']
+        assert bool(g_f['valid'])
+        if k in range(10, 15):
+            assert list(g_f['tm_out']) == [False, True]
+            assert g_f['tm'][0].tobytes() == g_n['tm'][0].tobytes()
+            assert np.all(np.array(g_f['tm'][1]['r_h_m']) == 0.0)
+        elif k in range(20, 25):
+            assert list(g_f['tm_out']) == [False, False]
+            assert np.all(np.array(g_f['tm'][0]['r_h_m']) == rng)
+            assert g_f['tm'][0]['phi_h_rad'].tobytes() == g_n['tm'][0]['phi_h_rad'].tobytes()
+            assert g_f['tm'][1].tobytes() == g_n['tm'][1].tobytes()
+        else:
+            assert g_f.tobytes() == g_n.tobytes(), k

@@ -63,12 +63,19 @@ class Samples:
     tm: np.ndarray | None = None           # GRS readout (12): TM1 r [m], phi [rad], TM2 r, phi
     alpha_mosa2_rad: float | None = None   # MOSA2 angle sensor
     st_excluded: bool = False              # the star tracker's sample withheld by the FDIR
+    tm_out: tuple = (False, False)         # per test mass: its channel out (flagged, or
+                                           # excluded by the FDIR); its 6 values unused
+
+    def tm_available(self, i: int) -> bool:
+        """Test mass i's (0, 1) readout is there to be used."""
+        return self.tm is not None and not self.tm_out[i]
 
 
 def measurements(samples: Samples):
     """(q_meas or None, tm_pose or None, alpha or None, rejection reasons) of a step's samples:
     a star tracker quaternion must be finite and unit (then normalised), the GRS readout and
-    the MOSA2 angle finite."""
+    the MOSA2 angle finite. With one test mass's channel out, tm_pose holds NaN in its six
+    rows (the estimators use the other's)."""
     reasons = {}
     q_meas = None
     if samples.q_bi_st is not None:
@@ -77,9 +84,20 @@ def measurements(samples: Samples):
         except Q.QuaternionError as exc:
             reasons['star_tracker'] = str(exc)
     tm = samples.tm
-    if tm is not None and not np.isfinite(tm).all():
-        reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
-        tm = None
+    if tm is not None:
+        out = samples.tm_out
+        used = tm if not any(out) else tm[6:12] if out[0] else tm[0:6]
+        if not np.isfinite(used).all():
+            reasons['grs'] = f'GRS readout not finite: {tm.tolist()}'
+            tm = None
+        elif out[0] and out[1]:
+            tm = None
+        elif any(out):                     # one test mass's channel out: its rows NaN
+            tm = tm.copy()
+            if out[0]:
+                tm[0:6] = np.nan
+            if out[1]:
+                tm[6:12] = np.nan
     alpha = samples.alpha_mosa2_rad
     if alpha is not None and not math.isfinite(alpha):
         reasons['mosa_angle'] = f'MOSA2 angle not finite: {alpha}'
@@ -102,10 +120,14 @@ class Tracker:
             return
         z = np.asarray(z, dtype=float)
         if self.x is None:
+            if np.isnan(z).any():                  # not started on a partial readout
+                return
             self.x = z.copy()
             return
         pred = self.x + self.v * self.dt
         r = z - pred
+        if np.isnan(r).any():                      # rows without a sample coast
+            r = np.where(np.isnan(r), 0.0, r)
         self.x = pred + self.a * r
         self.v = self.v + self.b * r / self.dt
 
@@ -243,7 +265,7 @@ class MekfEstimator(_Base):
     def _step(self, k, q_m, tm, alpha, cmd, r_i, log, q_ref=None) -> Estimate | None:
         f = self.f
         if not f.initialised:
-            if q_m is None or tm is None or alpha is None:
+            if q_m is None or tm is None or alpha is None or np.isnan(tm).any():
                 return None
             f = self.f = self._make_filter(q_ref)
             f.initialise(q_m, tm, alpha)

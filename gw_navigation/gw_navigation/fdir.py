@@ -20,8 +20,9 @@ predicts for its time (the last estimate moved on by its rate over the step):
 
 sigma is the tracker's datasheet accuracy (on-board knowledge). The tests arm
 ``arm_after_s`` after the start and ``rearm_s`` after every readmission (the estimate
-converges first). A MOSA angle sensor or a GRS flagged invalid (:class:`FlagMonitor`) is
-detected at once and recovered when valid again.
+converges first). A MOSA angle sensor or a GRS test mass channel flagged invalid
+(:class:`FlagMonitor`) is detected at once and recovered when valid again; a GRS channel at
+its full scale (:class:`RangeMonitor`: saturated, railed) is isolated until back in range.
 
 Thrusters (:class:`ThrusterMonitor`): a command/response check, the force TM1's motion in
 its housing shows against the wrench commanded; a jump of it along one thruster's signature
@@ -46,10 +47,12 @@ DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 @dataclass(frozen=True)
 class Event:
     step: int
-    unit: str           # 'star_tracker', 'mosa_angle', 'grs', 'thruster_N' (1-12), 'thrusters'
+    unit: str           # 'star_tracker', 'mosa_angle', 'grs_tm1', 'grs_tm2', 'thruster_N'
+                        # (1-12), 'thrusters'
     kind: str           # DETECTED (seen, nothing to exclude), ISOLATED (excluded), RECOVERED
     check: str          # the check that saw it: flagged_invalid, frozen, innovation_mean,
-                        # innovation_variance, consistent, timeout; thrusters:
+                        # innovation_variance, consistent, timeout; at_range_limit,
+                        # in_range (GRS); thrusters:
                         # force_signature, output_estimate, unexplained, no_redundancy,
                         # force_consistent
     action: str         # what navigation does: coast, exclude, readmit; reallocate,
@@ -283,6 +286,33 @@ class FlagMonitor:
             self.out = False
             return [Event(k, self.unit, RECOVERED, 'flagged_invalid', 'readmit')]
         return []
+
+
+class RangeMonitor:
+    """A GRS test mass channel at its full scale (a saturated or railed readout: nothing
+    else flags it): any position channel at ``0.999 range_m`` or angle channel at
+    ``0.999 range_rad`` (on-board knowledge of the readout's range) isolates the channel
+    (its samples excluded) until a sample is within range again."""
+
+    def __init__(self, unit: str, range_m: float, range_rad: float):
+        self.unit = unit
+        self.lim_m, self.lim_rad = 0.999 * range_m, 0.999 * range_rad
+        self.out = False
+
+    def check(self, k: int, pose) -> tuple[bool, list[Event]]:
+        """(use the sample, events) for one test mass's 6 readout values (None: none)."""
+        if pose is None:
+            return False, []
+        r = max(abs(pose[0]), abs(pose[1]), abs(pose[2])) / self.lim_m
+        a = max(abs(pose[3]), abs(pose[4]), abs(pose[5])) / self.lim_rad
+        at_limit = r >= 1.0 or a >= 1.0
+        if at_limit and not self.out:
+            self.out = True
+            return False, [Event(k, self.unit, ISOLATED, 'at_range_limit', 'exclude', max(r, a))]
+        if not at_limit and self.out:
+            self.out = False
+            return True, [Event(k, self.unit, RECOVERED, 'in_range', 'readmit', max(r, a))]
+        return not at_limit, []
 
 
 @dataclass(frozen=True)

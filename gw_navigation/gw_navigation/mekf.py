@@ -78,7 +78,8 @@ I_DF, I_DT, I_DG = slice(32, 35), slice(35, 38), slice(38, 44)
 SPEEDS16 = np.r_[0:12, 15:19]          # x2 indices kept (V_b removed)
 MEAS_TM, MEAS_QV, MEAS_ALPHA = slice(0, 12), slice(12, 15), 15
 GRS_ANGLE_ROWS = np.r_[3:6, 9:12]      # the GRS rows the readout drift adds to
-SENSOR_ROWS = {'grs': np.arange(0, 12), 'star_tracker': np.arange(12, 15),
+SENSOR_ROWS = {'grs': np.arange(0, 12), 'grs_tm1': np.arange(0, 6), 'grs_tm2': np.arange(6, 12),
+               'star_tracker': np.arange(12, 15),
                'mosa_angle': np.arange(15, 16)}
 
 
@@ -470,7 +471,12 @@ class Mekf:
         if tm_pose is not None:
             e = np.asarray(tm_pose, float) - x1[:12]
             e[GRS_ANGLE_ROWS] -= self.xd[6:12]
-            sensors.append(('grs', e))
+            if not np.isnan(e).any():
+                sensors.append(('grs', e))
+            elif not np.isnan(e[0:6]).any():      # one test mass's channel out: the other's
+                sensors.append(('grs_tm1', e[0:6]))
+            elif not np.isnan(e[6:12]).any():
+                sensors.append(('grs_tm2', e[6:12]))
         if q_meas is not None:
             sensors.append(('star_tracker', self._attitude_innovation(q_meas)))
         if alpha_meas is not None:
@@ -482,7 +488,7 @@ class Mekf:
             d2 = self._guard(J.gate_d2, P, h, r, e)
             n = len(e)
             if d2 > self.cfg.gate_chi2 * n:
-                self.rejected[name] += 1
+                self.rejected[name] = self.rejected.get(name, 0) + 1
                 rejected[name] = f'innovation {math.sqrt(d2 / n):.1f} sigma beyond the gate'
             else:
                 kept.append((name, e))

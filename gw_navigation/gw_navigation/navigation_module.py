@@ -40,11 +40,14 @@ def samples_of(frame) -> Samples:
     """The estimators' samples of a gw_msgs/SensorFrame record (a sensor flagged invalid
     gives None; values as measured, checked by the estimator)."""
     st, g, mo = frame['star_tracker'], frame['grs'], frame['mosa_angle']
+    out = (bool(g['tm_out'][0]), bool(g['tm_out'][1]))
     return Samples(
         step=int(frame['step']),
         q_bi_st=quat(st['q_bi_meas']) if st['valid'] else None,
         # TM1 r, phi, TM2 r, phi (the order of the record's fields)
-        tm=np.array(g['tm'].tolist(), dtype=float).reshape(12) if g['valid'] else None,
+        tm=np.array(g['tm'].tolist(), dtype=float).reshape(12)
+        if g['valid'] and not all(out) else None,
+        tm_out=out,
         alpha_mosa2_rad=float(mo['alpha_mosa2_rad']) if mo['valid'] else None)
 
 
@@ -73,6 +76,8 @@ class NavigationModule(Module):
         self.fdir_on = get_bool(params, 'navigation.fdir.enabled')
         self.st_monitor_params = FD.StMonitorParams.from_params(params)
         FD.ThrMonitorParams.from_params(params)       # checked before anything starts
+        self.grs_range = (get_float(params, 'onboard.sensors.grs.range_m', positive=True),
+                          get_float(params, 'onboard.sensors.grs.range_rad', positive=True))
         self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
             self.acq_params = ACQ.AcqParams.from_params(params)
@@ -86,7 +91,9 @@ class NavigationModule(Module):
         self.guid = Guidance(self.sc, self.eph, self.anchor_s)
         # on-board FDIR of the attitude sensors, from what navigation sees
         self.st_monitor = FD.StarTrackerMonitor(self.st_monitor_params, self.dt)
-        self.flag_monitors = (FD.FlagMonitor('grs'), FD.FlagMonitor('mosa_angle'))
+        self.flag_monitors = (FD.FlagMonitor('grs_tm1'), FD.FlagMonitor('grs_tm2'),
+                              FD.FlagMonitor('mosa_angle'))
+        self.range_monitors = tuple(FD.RangeMonitor(f'grs_tm{i}', *self.grs_range) for i in (1, 2))
         self.thr_monitor = FD.ThrusterMonitor.from_params(self.params, self.dt)
         self._prev_est = None
         self.acq = None
@@ -176,17 +183,27 @@ class NavigationModule(Module):
         prev = self._prev_est
         q_pred = None if prev is None else FD.predicted(prev.q, prev.omega, self.dt)
         use, events = self.st_monitor.check(k, samples.q_bi_st, q_pred)
-        grs, mosa = self.flag_monitors
-        events += grs.check(k, samples.tm is not None)
+        grs1, grs2, mosa = self.flag_monitors
+        events += grs1.check(k, samples.tm_available(0))
+        events += grs2.check(k, samples.tm_available(1))
         events += mosa.check(k, samples.alpha_mosa2_rad is not None)
-        thr = self.thr_monitor.check(k, None if samples.tm is None else samples.tm[0:3],
+        out = list(samples.tm_out)
+        for i, mon in enumerate(self.range_monitors):
+            pose = samples.tm[6 * i:6 * i + 6] if samples.tm_available(i) else None
+            ok, ev = mon.check(k, pose)
+            events += ev
+            if not ok and samples.tm_available(i):
+                out[i] = True                   # withheld from the estimator
+        if tuple(out) != samples.tm_out:
+            samples = dataclasses.replace(samples, tm_out=tuple(out))
+        thr = self.thr_monitor.check(k, samples.tm[0:3] if samples.tm_available(0) else None,
                                      None if cmd is None else cmd['f_thr_b_n'],
                                      None if cmd is None else cmd['t_thr_b_nm'])
         events += thr
         if any(e.kind == FD.ISOLATED for e in thr):
             # the allocation changes at this step: the wrench that pulled the estimate off
             # is gone; the states it moved start again (mekf.Mekf.accommodate)
-            self.est.accommodate(samples.tm, self.log)
+            self.est.accommodate(samples.tm if not any(samples.tm_out) else None, self.log)
         if self.thr_monitor.state == FD.ThrusterMonitor.FAULTY:
             # a thruster's error moves the attitude away from what the estimator predicts:
             # a tracker in use is not tested while it lasts (not to blame it for the

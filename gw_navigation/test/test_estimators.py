@@ -463,3 +463,38 @@ def test_the_mekf_re_initialises_test_masses_that_lost_the_readout(nominal):
     est.accommodate(np.array(data[-1][1][0]['grs']['tm'].tolist(), dtype=float).reshape(12), log)
     assert est.tm_reinits == 2 and f.P[12, 12] == (est._cfg.init_att_rad / 2.0) ** 2
     assert f.P[0, 12] == 0.0 and f.P[28, 28] == est._cfg.init_rate_radps ** 2
+
+
+@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('out', [0, 1])
+def test_one_test_mass_channel_out_the_other_is_used(nominal, name, out):
+    """A test mass's GRS channel flagged out (a dropout) for 100 steps: no rejection, its
+    estimate coasts on the model (MEKF) or its tracker (baselines), finite, the other's
+    rows fused as usual; the attitude stays within the nominal's accuracy; its values in
+    the frame (whatever the channel left there) are never used."""
+    p, data = nominal
+
+    def tweak(k, fr):
+        if k in OUTAGE:
+            fr['grs']['tm_out'][out] = True
+            fr['grs']['tm'][out]['r_h_m'] = (np.nan, 1.0, -1.0)     # garbage: not looked at
+    ests, err, log, est = feed(p, data, name, tweak)
+    sane(ests)
+    assert sum(est.rejected.values()) == 0, est.rejected
+    _, err0, _, _ = feed(p, data, name)
+    assert np.max(np.linalg.norm(err[250:], axis=1)) < 2 * np.max(np.linalg.norm(err0[250:], axis=1)) + 1e-7
+    if name in ('mekf', 'small_angle'):
+        # the channel's estimate moved on the model alone: still near the truth it left
+        tm_true = np.array(data[199][1][0]['grs']['tm'][out]['r_h_m'])
+        assert np.max(np.abs(ests[199].tm_x[6 * out:6 * out + 3] - tm_true)) < 1e-7
+
+
+def test_measurements_with_one_test_mass_out():
+    from gw_navigation.estimators import Samples, measurements
+    tm = np.arange(12, dtype=float)
+    tm[2] = np.nan                                # in TM1's rows: out, so not looked at
+    _, got, _, why = measurements(Samples(4, None, tm, None, tm_out=(True, False)))
+    assert why == {} and np.isnan(got[0:6]).all() and (got[6:12] == tm[6:12]).all()
+    assert measurements(Samples(4, None, tm, None, tm_out=(False, True)))[3] == \
+        {'grs': measurements(Samples(4, None, tm, None))[3]['grs']}   # NaN in a used row
+    assert measurements(Samples(4, None, np.zeros(12), None, tm_out=(True, True)))[1] is None

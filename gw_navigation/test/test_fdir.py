@@ -298,3 +298,23 @@ def test_holding_the_tracker_tests_does_not_keep_an_isolated_tracker_out():
     m.state = m.NOMINAL
     m.hold(10.0)
     assert m._armed_at == 70.0                    # a tracker in use: tests held
+
+
+def test_a_grs_channel_at_its_full_scale_is_isolated_until_back_in_range():
+    m = F.RangeMonitor('grs_tm1', 1e-4, 1e-3)
+    ok = np.array([1e-9, -2e-9, 0.0, 1e-7, 0.0, -1e-7])
+    assert m.check(1, ok) == (True, [])
+    railed = ok.copy()
+    railed[0] = 1e-4
+    use, ev = m.check(2, railed)
+    assert not use and [(e.unit, e.kind, e.check, e.action) for e in ev] == \
+        [('grs_tm1', 'isolated', 'at_range_limit', 'exclude')]
+    assert m.check(3, railed) == (False, [])            # still out, nothing new
+    assert m.check(4, None) == (False, [])              # no readout: nothing to judge
+    angle = ok.copy()
+    angle[4] = -1e-3
+    assert m.check(5, angle)[0] is False
+    use, ev = m.check(6, ok)
+    assert use and [(e.kind, e.check) for e in ev] == [('recovered', 'in_range')]
+    # a large but in-range displacement (90 % of the range) is no saturation
+    assert m.check(7, ok + np.array([9e-5, 0, 0, 0, 0, 0])) == (True, [])

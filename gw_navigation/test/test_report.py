@@ -527,3 +527,31 @@ def test_run_tasks_ends_its_workers_when_interrupted():
     mine = [line for line in out.splitlines() if A.WORKER_CODE in line
             and line.split()[1] == str(os.getpid())]          # this test's own workers
     assert not mine, mine
+
+
+def test_fault_timeline_and_table_say_what_the_fdir_did(tmp_path, texts):
+    inj = [{'name': 'st', 'spacecraft': 'a', 'unit': 'star_tracker', 'kind': 'outage',
+            'start_s': 100.0, 'end_s': 130.0, 'value': []},
+           {'name': 't3', 'spacecraft': 'a', 'unit': 'thruster', 'kind': 'stuck_off',
+            'start_s': 300.0, 'end_s': None, 'value': [], 'thruster': 3},
+           {'name': 'g', 'spacecraft': 'b', 'unit': 'grs', 'kind': 'dropout', 'start_s': 50.0,
+            'end_s': 60.0, 'value': [], 'test_mass': 2}]
+    per = [{'fault': inj[0], 'detected_s': 100.0, 'latency_s': 0.0, 'check': 'flagged_invalid',
+            'recovered_s': 130.0, 'estimation_error': {'peak_rad': 5e-7, 'nominal_rad': 4e-7}},
+           {'fault': inj[1], 'detected_s': 303.6, 'latency_s': 3.6, 'check': 'force_signature',
+            'recovered_s': 343.5, 'estimation_error': {'peak_rad': 1.01e-5, 'nominal_rad': 2e-7}},
+           {'fault': inj[2], 'detected_s': None, 'latency_s': None, 'check': None,
+            'recovered_s': None}]
+    faults = {'injected': inj, 'per_fault': per,
+              'unexpected': {'c': [{'t_s': 200.0, 'unit': 'thruster_7', 'kind': 'isolated',
+                                    'check': 'force_signature'}]}}
+    t = np.arange(0, 400, 0.1)
+    assert R.fig_faults(faults, {'a': (t, np.full(t.size, 3e-7))}, 400.0, tmp_path / 'f.png')
+    labels = texts['f.png']
+    assert 'A: thruster 3 stuck off' in labels and 'B: GRS TM2 dropout' in labels
+    assert 'unexpected detection' in labels and 'attitude estimation error [µrad]' in labels
+    rows = R.faults_table(faults)
+    assert len(rows) == 2 + 3 + 1
+    assert '| A: thruster 3 stuck off | 300–end | force signature | 3.6 | 343.5 | 10.1 (0.2) |' in rows
+    assert '**not detected**' in rows[4] and '**unexpected** thruster_7 isolated' in rows[5]
+    assert not R.fig_faults({'per_fault': []}, {}, 400.0, tmp_path / 'none.png')

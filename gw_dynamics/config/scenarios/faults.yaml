@@ -1,5 +1,5 @@
 # The paper's closed loop with faults injected on purpose into spacecraft A's attitude
-# sensors and thrusters, one after the other (gw_dynamics.framework.faults: the truth's
+# sensors, GRS channels and thrusters, one after the other (gw_dynamics.framework.faults: the truth's
 # schedule), and the on-board FDIR (gw_navigation.fdir) finding them from what navigation
 # sees. B and C run without faults: nothing may be detected there. 1250 s; summary.json's
 # "faults" says when each fault was detected, by which check, and when navigation recovered.
@@ -7,7 +7,7 @@
   ros__parameters:
     scenario:
       name: faults
-      description: "the paper's closed loop with star tracker, MOSA angle and thruster faults on A, and the on-board FDIR"
+      description: "the paper's closed loop with star tracker, GRS, MOSA angle and thruster faults on A, and the on-board FDIR"
       spacecraft: [a, b, c]
       metrics:
         settle_s: 100.0
@@ -20,6 +20,13 @@
         use_aoa: false
     faults:
       enabled: true
+      grs_tm2_dropout:            # TM2's readout channel reports nothing for 20 s
+        spacecraft: a
+        unit: grs
+        test_mass: 2
+        kind: dropout
+        start_s: 150.0
+        duration_s: 20.0
       st_outage:                  # the tracker reports no solution for 30 s
         spacecraft: a
         unit: star_tracker
@@ -46,6 +53,13 @@
         start_s: 800.0
         duration_s: 60.0
         value: 10.0
+      grs_tm1_saturation:         # TM1's position readout sits at its full scale for 10 s
+        spacecraft: a
+        unit: grs
+        test_mass: 1
+        kind: saturation
+        start_s: 900.0
+        duration_s: 10.0
       mosa_dropout:               # the MOSA angle sensor reports invalid for 20 s
         spacecraft: a
         unit: mosa_angle

@@ -31,7 +31,10 @@ Kinds:
 - MOSA angle sensor ``dropout``: the sensor reports invalid;
 - thruster (``thruster``: 1-12) ``stuck_off``: it delivers nothing (a closed valve);
   ``stuck_on``: it delivers ``value`` [N] whatever it is commanded (a valve stuck open);
-  ``gain``: it delivers ``value`` times its command (a partial blockage: 0.5 halves it).
+  ``gain``: it delivers ``value`` times its command (a partial blockage: 0.5 halves it);
+- GRS channel of one test mass (``test_mass``: 1-2) ``dropout``: that test mass's readout
+  reports nothing (the unit's other channel goes on); ``saturation``: its position readout
+  sits at the full scale (``sensors.grs.range_m``, a railed channel, still flagged valid).
 
 A fault strikes the steps k with start <= k dt < start + duration, on the step grid of the
 run's clock (integer nanoseconds: a start between two steps strikes from the next one).
@@ -45,13 +48,14 @@ from typing import Any, Mapping
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import ConfigError, get_bool
 
-UNITS = ('star_tracker', 'mosa_angle', 'thruster')
+UNITS = ('star_tracker', 'mosa_angle', 'thruster', 'grs')
 KINDS = {'star_tracker': ('outage', 'frozen', 'bias', 'noise'),
          'mosa_angle': ('dropout',),
-         'thruster': ('stuck_off', 'stuck_on', 'gain')}
-N_THRUSTERS = 12
-# the key naming the unit's channel (1-based), for units that have several
-CHANNEL_KEY = {'thruster': 'thruster'}
+         'thruster': ('stuck_off', 'stuck_on', 'gain'),
+         'grs': ('dropout', 'saturation')}
+# the key naming the unit's channel (1-based), for units that have several, and how many
+CHANNEL_KEY = {'thruster': 'thruster', 'grs': 'test_mass'}
+CHANNELS = {'thruster': 12, 'grs': 2}
 _KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value', *CHANNEL_KEY.values()}
 _SETTINGS = ('enabled',)
 
@@ -65,7 +69,7 @@ class Fault:
     start_ns: int
     end_ns: int | None              # None: to the end of the run
     value: tuple[float, ...] = ()
-    channel: int = 0                # the thruster (1-12); 0: the unit has one channel
+    channel: int = 0                # the thruster (1-12), the test mass (1-2); 0: one channel
 
     def active(self, t_ns: int) -> bool:
         return self.start_ns <= t_ns and (self.end_ns is None or t_ns < self.end_ns)
@@ -107,16 +111,16 @@ def _fault(name: str, d: Any) -> Fault:
         raise ConfigError(f'{where}.kind: a {unit} fault is one of {list(KINDS[unit])}, '
                           f'got {kind!r}')
     channel = 0
+    extra = set(d) & (set(CHANNEL_KEY.values()) - {CHANNEL_KEY.get(unit)})
+    if extra:
+        raise ConfigError(f'{where}: a {unit} fault has no {sorted(extra)[0]} key')
     if unit in CHANNEL_KEY:
         key = CHANNEL_KEY[unit]
         channel = d.get(key)
         if isinstance(channel, bool) or not isinstance(channel, int) or \
-                not 1 <= channel <= N_THRUSTERS:
-            raise ConfigError(f'{where}.{key}: which {unit}, 1-{N_THRUSTERS}, got {channel!r}')
-    else:
-        extra = set(d) & set(CHANNEL_KEY.values())
-        if extra:
-            raise ConfigError(f'{where}: a {unit} fault has no {sorted(extra)[0]} key')
+                not 1 <= channel <= CHANNELS[unit]:
+            raise ConfigError(f'{where}.{key}: which {key.replace("_", " ")}, '
+                              f'1-{CHANNELS[unit]}, got {channel!r}')
     start = _number(d.get('start_s'), f'{where}.start_s', 0.0)
     dur = _number(d.get('duration_s', 0.0), f'{where}.duration_s', 0.0)
     v = d.get('value')
@@ -184,7 +188,8 @@ META = 'gw_pointing.faults'           # the bag's metadata record of the schedul
 
 def file_overrides(path) -> dict[str, Any]:
     """The parameters of a faults file (``scripts/run.sh --faults FILE``): a YAML mapping
-    ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value[, thruster]}, ...}``
+    ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value[, thruster |
+    test_mass]}, ...}``
     (the block a scenario holds), as flat ``faults.*`` overrides with ``faults.enabled`` true
     unless the file says otherwise; each entry checked (ConfigError names the file and the entry)."""
     from pathlib import Path

@@ -33,9 +33,12 @@ def events_of(records, step_s: float) -> list[dict]:
 
 def fdir_units(fault: dict) -> tuple[str, ...]:
     """The units whose FDIR events answer an injected fault: a thruster's fault is answered
-    by that thruster's isolation, or by a detection no thruster explained."""
+    by that thruster's isolation, or by a detection no thruster explained; a GRS fault by its
+    test mass's channel."""
     if fault['unit'] == 'thruster':
         return (f"thruster_{fault['thruster']}", 'thrusters')
+    if fault['unit'] == 'grs':
+        return (f"grs_tm{fault['test_mass']}",)
     return (fault['unit'],)
 
 

@@ -445,6 +445,92 @@ def fig_acquisition(links: dict, path: Path) -> bool:
     return True
 
 
+def _fault_label(f: dict) -> str:
+    unit = {'mosa_angle': 'MOSA angle'}.get(f['unit'], f['unit'].replace('_', ' '))
+    if 'thruster' in f:
+        unit = f"thruster {f['thruster']}"
+    if 'test_mass' in f:
+        unit = f"GRS TM{f['test_mass']}"
+    return f"{f['spacecraft'].upper()}: {unit} {f['kind'].replace('_', ' ')}"
+
+
+def faults_table(faults: dict) -> list[str]:
+    """The injected faults and what the on-board FDIR made of them (summary.json faults)."""
+    rows = faults.get('per_fault') or []
+    if not rows:
+        return []
+    out = ['| fault | window [s] | detected by | latency [s] | recovered at [s] | '
+           'peak estimation error (before) [µrad] |', '|---|---|---|---|---|---|']
+    for r in rows:
+        f = r['fault']
+        end = '' if f['end_s'] is None else f'{f["end_s"]:g}'
+        e = r.get('estimation_error') or {}
+        peak = '' if e.get('peak_rad') is None else f'{e["peak_rad"] * 1e6:.3g}'
+        nom = '' if e.get('nominal_rad') is None else f' ({e["nominal_rad"] * 1e6:.2g})'
+        out.append(f'| {_fault_label(f)} | {f["start_s"]:g}–{end or "end"} | '
+                   f'{(r.get("check") or "**not detected**").replace("_", " ")} | '
+                   f'{"" if r.get("latency_s") is None else r["latency_s"]} | '
+                   f'{"" if r.get("recovered_s") is None else r["recovered_s"]} | {peak}{nom} |')
+    for sc, evs in (faults.get('unexpected') or {}).items():
+        for e in evs:
+            out.append(f'| {sc.upper()}: **unexpected** {e["unit"]} {e["kind"]} | {e["t_s"]} | '
+                       f'{e["check"]} | | | |')
+    return out
+
+
+def fig_faults(faults: dict, errors: dict, end_s: float, path: Path) -> bool:
+    """Fault timeline: each injected fault's window with its detection (triangle) and
+    recovery (circle), unexpected onsets (crosses); below, the attitude estimation error
+    of each faulted spacecraft with the windows shaded."""
+    rows = faults.get('per_fault') or []
+    if not rows:
+        return False
+    plt = _plt()
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(12, 0.45 * len(rows) + 4.2), sharex=True,
+                                  gridspec_kw={'height_ratios': [max(1.0, 0.3 * len(rows)), 1.6]})
+    for y, r in enumerate(reversed(rows)):
+        f = r['fault']
+        t1 = f['end_s'] if f['end_s'] is not None else end_s
+        ax.barh(y, max(t1 - f['start_s'], end_s * 2e-3), left=f['start_s'], height=0.6,
+                color='#f4a261', edgecolor='none')
+        if r.get('detected_s') is not None:
+            ax.plot(r['detected_s'], y, 'v', color='#c0392b', ms=8)
+        if r.get('recovered_s') is not None:
+            ax.plot(r['recovered_s'], y, 'o', color='#2a9d8f', ms=6)
+    extra = [e for evs in (faults.get('unexpected') or {}).values() for e in evs]
+    for e in extra:
+        ax.plot(e['t_s'], -0.8, 'x', color='k', ms=7)
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels([_fault_label(r['fault']) for r in reversed(rows)], fontsize=8)
+    ax.set_ylim(-1.3 if extra else -0.6, len(rows) - 0.4)
+    handles = [plt.Rectangle((0, 0), 1, 1, color='#f4a261'),
+               plt.Line2D([], [], marker='v', color='#c0392b', ls=''),
+               plt.Line2D([], [], marker='o', color='#2a9d8f', ls='')]
+    names = ['fault active (truth)', 'detected / isolated on board', 'recovered']
+    if extra:
+        handles.append(plt.Line2D([], [], marker='x', color='k', ls=''))
+        names.append('unexpected detection')
+    ax.legend(handles, names, fontsize=8, loc='upper left', ncol=len(names))
+    ax.set_title('faults injected and the on-board FDIR')
+    ax.grid(alpha=0.3, axis='x')
+    for sc, (t, err) in errors.items():
+        ax2.semilogy(t, np.maximum(err, 1e-10) * 1e6, lw=0.7, label=f'SC {sc.upper()}')
+    for r in rows:
+        f = r['fault']
+        ax2.axvspan(f['start_s'], f['end_s'] if f['end_s'] is not None else end_s,
+                    color='#f4a261', alpha=0.15, lw=0)
+    ax2.set_ylabel('attitude estimation error [µrad]')
+    ax2.set_xlabel('t [s]')
+    ax2.set_xlim(0, end_s)
+    ax2.grid(alpha=0.3, which='both')
+    if errors:
+        ax2.legend(fontsize=8, loc='upper left')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
 def is_replay(summary: dict) -> bool:
     """Whether a summary is a replay's (gw_replay writes ``kind: replay``): its estimators
     ran open loop on the recorded inputs, its plant truth (and so its control error) is the
@@ -998,6 +1084,22 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
                '(the start values in the legends): both ends of an arm see the same in-plane '
                'angle and opposite out-of-plane ones; the two ends differ in line style and '
                'marker.*', '']
+    faults = summary.get('faults') or {}
+    if faults.get('per_fault'):
+        prog('fault timeline')
+        errors = {}
+        for sc in sorted({r['fault']['spacecraft'] for r in faults['per_fault']}):
+            cached = A.load_series_cache(run_dir, sc, bag, min_steps)
+            ser = cached[0] if cached is not None else A.spacecraft_series(bag, sc, step_s)
+            if ser is not None:
+                ok = np.asarray(ser.est_valid, bool)
+                errors[sc] = (ser.t_s[ok], np.linalg.norm(
+                    A.rotvec_errors(ser.q_true[ok], ser.q_est[ok]), axis=1))
+        fig_faults(faults, errors, run_s, out / 'fault_timeline.png')
+        md += ['## Faults and on-board FDIR', '',
+               'Faults injected by the truth (the schedule in summary.json `faults.injected`), '
+               'matched with the events navigation published on `/sc_X/fdir/events`.', ''] + \
+            faults_table(faults) + ['', '![fault timeline](fault_timeline.png)', '']
     links = summary.get('links')
     if links:
         fig_acquisition(links, out / 'acquisition_timeline.png')

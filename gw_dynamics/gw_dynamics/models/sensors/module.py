@@ -56,6 +56,8 @@ class SensorsModule(Module):
         sched = faults.schedule(params, SPACECRAFT[self.sc])
         self._st_faults = faults.Injector(sched, 'star_tracker')
         self._mosa_faults = faults.Injector(sched, 'mosa_angle')
+        self._grs_faults = faults.Injector(sched, 'grs')
+        self._grs_range_m = get_float(params, 'sensors.grs.range_m', positive=True)
         self._st_prev = None                # the tracker's last output (q_m, valid, status)
         self._st_frozen = None              # the output a frozen tracker repeats
 
@@ -72,7 +74,7 @@ class SensorsModule(Module):
     # the members of gw_msgs/SensorFrame, each in definition order: step writes them as
     # tuples (Module.record takes the frame's own fields by name)
     LAYOUT = (('header', 'step', 'q_bi_meas', 'valid', 'status', 'sigma_rad'),
-              ('header', 'step', 'tm', 'valid'),
+              ('header', 'step', 'tm', 'valid', 'tm_out'),
               ('header', 'step', 'alpha_mosa2_rad', 'valid'),
               ('header', 'step', 'sensor', 'detected', 'lambda_rad', 'eta_rad', 'power_w'))
 
@@ -112,7 +114,10 @@ class SensorsModule(Module):
         tm = t['tm']
         pose = np.array([np.concatenate([tm[i]['r_h_m'], tm[i]['phi_h_rad']]) for i in range(2)])
         meas = self.grs.measure(pose)
-        grs = (hdr['grs'], k, [(meas[0, :3], meas[0, 3:]), (meas[1, :3], meas[1, 3:])], True)
+        out = (False, False)
+        if self._grs_faults.faults:
+            meas, out = self._grs_fault(self._grs_faults.active(t_ns), meas)
+        grs = (hdr['grs'], k, [(meas[0, :3], meas[0, 3:]), (meas[1, :3], meas[1, 3:])], True, out)
 
         alpha = float(t['alpha_mosa2_rad'])
         mosa = (hdr['mosa_angle'], k, self.mosa.measure(alpha),
@@ -127,6 +132,22 @@ class SensorsModule(Module):
         return {'frame': self.record('frame', {'step': k, 'star_tracker': st, 'grs': grs,
                                                'mosa_angle': mosa, 'ccd': aoa[0],
                                                'qpd': aoa[1]})}
+
+    def _grs_fault(self, active, meas):
+        """The GRS readout under the schedule's faults: a test mass's channel dropped out
+        reports nothing (zeros, its flag out); a saturated one reads its full scale on its
+        position channels (a railed converter: nothing flags it)."""
+        out = [False, False]
+        if active:
+            meas = meas.copy()
+            for f in active:
+                i = f.channel - 1
+                if f.kind == 'dropout':
+                    meas[i] = 0.0
+                    out[i] = True
+                else:                                   # saturation
+                    meas[i, :3] = self._grs_range_m
+        return meas, (out[0], out[1])
 
     def _st_fault(self, active, q_m, valid, status):
         """The star tracker's output under the active faults of the schedule (its noise is
