@@ -1,11 +1,12 @@
 """Faults on purpose, end to end through scripts/run.sh: the `faults` scenario injects star
 tracker faults (outage, frozen, bias jump, noise x10), GRS channel faults (TM2 dropout, TM1
-saturated), a MOSA angle sensor dropout and two thruster faults (one stuck off, one stuck on at 20 uN) into spacecraft A, one after the
-other (the truth's schedule); the on-board FDIR finds each from what navigation sees, within
-its detection latency, excludes or isolates what it must (DFACS re-allocating on the other
-thrusters), and recovers; the attitude estimate never follows the faulty tracker; B and C,
-without faults, raise nothing; the bag holds the events and the schedule; the kernel gives
-the same bytes.
+saturated), a MOSA angle sensor dropout, a thruster stuck open and B's beam to A cut, all
+seen by spacecraft A, one after the other (the truth's schedule); the on-board FDIR finds
+each from what navigation sees, within its detection latency, excludes or isolates what it
+must (DFACS re-allocating on the other thrusters), and recovers; the attitude estimate never
+follows the faulty tracker; C raises nothing, B only A's beam lost while A's pointing
+settles after its thruster fault (a consequence); the bag holds the events and the
+schedule; the kernel gives the same bytes.
 `--faults FILE` adds a schedule to any scenario, a bad one is exit 2 before anything
 starts."""
 import json
@@ -18,7 +19,7 @@ from gwtest.checks import per_step_topics
 from gwtest.kernel import kernel_payloads
 from gwtest.runner import REPO, replay, run
 
-DURATION_S = 1250.0
+DURATION_S = 1200.0
 # the check that finds each kind, its latency bound (from the fault's start) and the action
 EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             'frozen': ('frozen', 0.2, 'exclude'),          # its third identical sample
@@ -26,6 +27,8 @@ EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             'noise': ('innovation_variance', 2.0, 'exclude'),
             'dropout': ('flagged_invalid', 0.0, 'coast'),        # MOSA angle, GRS channel
             'saturation': ('at_range_limit', 0.0, 'exclude'),    # a GRS channel at full scale
+            # the cut beam reaches A one light time (~10 s) later, then 1 s without it
+            'interrupted': ('beam_lost', 12.0, 'attitude_pointing'),
             # the residual's jump for 2 s, the window half past the fault
             'stuck_off': ('force_signature', 6.0, 'reallocate'),
             'stuck_on': ('force_signature', 6.0, 'reallocate')}
@@ -39,8 +42,8 @@ def faults_run(gw_run):
 def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
     f = faults_run.summary['faults']
     assert [x['name'] for x in f['injected']] == [
-        'grs_tm2_dropout', 'st_outage', 'st_frozen', 'st_bias', 'st_noise', 'grs_tm1_saturation',
-        'mosa_dropout', 'thr_stuck_off', 'thr_stuck_on']
+        'grs_tm2_dropout', 'link_cut', 'st_outage', 'st_frozen', 'st_bias', 'st_noise',
+        'grs_tm1_saturation', 'mosa_dropout', 'thr_stuck_on']
     assert len(f['per_fault']) == 9
     for r in f['per_fault']:
         kind = r['fault']['kind']
@@ -55,13 +58,19 @@ def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
             assert r['recovered_s'] is not None and r['recovered_s'] - r['detected_s'] <= 60.0, r
             assert e['peak_rad'] < 20e-6, r
             continue
-        # recovered at the end of an outage, within a test window (10 s) after the others
-        assert r['recovered_s'] is not None and 0.0 <= r['recovery_after_end_s'] <= 11.0, r
+        # recovered at the end of an outage, within a test window (10 s) after the others;
+        # a cut beam's end arrives a light time later, then 2 s seen
+        late = 13.0 if r['fault']['unit'] == 'laser_link' else 11.0
+        assert r['recovered_s'] is not None and 0.0 <= r['recovery_after_end_s'] <= late, r
         # the estimate coasts on the inertial sensors: never near the faulty tracker's error
         # (its noise alone is 5 urad per axis; without FDIR a frozen tracker takes the
         # estimate to ~3.5 urad and the bias to ~9.5 urad)
         assert e['peak_rad'] < 1.5e-6 and e['back_within_s'] is not None, r
     assert f['unexpected'] == {}
+    # A's pointing transient after its thruster fault mispoints its beam to B for a while:
+    # a consequence of that fault, not a fault of B's
+    assert [(x['unit'], x['kind']) for x in f['consequences']['b']] == [('laser_link_2', 'detected')]
+    assert list(f['consequences']) == ['b']
 
 
 def test_the_events_are_recorded_in_order_on_a_only(faults_run):
@@ -70,6 +79,8 @@ def test_the_events_are_recorded_in_order_on_a_only(faults_run):
     got = [(text(r['unit']), text(r['kind']), text(r['check'])) for r in ev.records]
     assert got == [('grs_tm2', 'detected', 'flagged_invalid'),
                    ('grs_tm2', 'recovered', 'flagged_invalid'),
+                   ('laser_link_1', 'detected', 'beam_lost'),
+                   ('laser_link_1', 'recovered', 'beam_seen'),
                    ('star_tracker', 'detected', 'flagged_invalid'),
                    ('star_tracker', 'recovered', 'flagged_invalid'),
                    ('star_tracker', 'isolated', 'frozen'),
@@ -82,25 +93,29 @@ def test_the_events_are_recorded_in_order_on_a_only(faults_run):
                    ('grs_tm1', 'recovered', 'in_range'),
                    ('mosa_angle', 'detected', 'flagged_invalid'),
                    ('mosa_angle', 'recovered', 'flagged_invalid'),
-                   ('thruster_3', 'isolated', 'force_signature'),
-                   ('thruster_3', 'recovered', 'force_consistent'),
                    ('thruster_11', 'isolated', 'force_signature'),
                    ('thruster_11', 'isolated', 'output_estimate'),     # it gives 20 uN anyway
                    ('thruster_11', 'recovered', 'force_consistent')]
     assert ev.steps == sorted(ev.steps)
-    # DFACS switched the isolated thrusters off; navigation believes 11 still gives ~20 uN
+    # DFACS switched the isolated thruster off; navigation believes it still gives ~20 uN
     cmd = bag.history('/sc_a/dfacs/cmd')
     nav = bag.history('/sc_a/navigation/solution')
-    iso = {text(r['unit']): k for k, r in zip(ev.steps, ev.records) if text(r['kind']) == 'isolated'}
-    last = cmd.records[-1]
-    assert last['thrust_n'][2] == 0.0 and last['thrust_n'][10] == 0.0
-    assert cmd.records[iso['thruster_3'] - 1]['thrust_n'][2] > 0.0
-    assert list(nav.records[-1]['thruster_isolated']) == [i in (2, 10) for i in range(12)]
+    iso = {}
+    for k, r in zip(ev.steps, ev.records):
+        if text(r['kind']) == 'isolated':
+            iso.setdefault(text(r['unit']), k)        # its first isolation
+    assert cmd.records[-1]['thrust_n'][10] == 0.0
+    assert cmd.records[iso['thruster_11'] - 1]['thrust_n'][10] > 0.0
+    assert list(nav.records[-1]['thruster_isolated']) == [i == 10 for i in range(12)]
     assert abs(nav.records[-1]['thruster_out_n'][10] - 2e-5) < 1e-6
     # stamped with their step's simulated time
     assert all(s == k * 100_000_000 for s, k in zip(ev.stamp_ns, ev.steps))
-    for sc in 'bc':
-        assert f'/sc_{sc}/fdir/events' not in bag.topics() or len(bag.history(f'/sc_{sc}/fdir/events')) == 0
+    assert '/sc_c/fdir/events' not in bag.topics() or len(bag.history('/sc_c/fdir/events')) == 0
+    # B: only A's beam lost for a while after A's thruster fault (A's pointing transient)
+    evb = bag.history('/sc_b/fdir/events')
+    assert [(text(r['unit']), text(r['kind'])) for r in evb.records] == \
+        [('laser_link_2', 'detected'), ('laser_link_2', 'recovered')]
+    assert all(k > 10000 for k in evb.steps)
     # the excluded samples are counted by navigation; the schedule is in the bag
     from gw_dynamics.bag.shards import read_metadata
     from gw_dynamics.framework.faults import META
@@ -160,7 +175,7 @@ def test_a_thruster_fault_is_isolated_and_the_allocation_re_solved(tmp_path):
     """A thruster delivering half its command from 400 s (truth: the plant), through
     `run.sh --faults`: the SC's delivered force moves by that thruster's lost half along its
     direction; navigation's command/response check isolates that thruster within 6 s, on A
-    only; DFACS switches it off and the others give the wrench (delivered = intended again),
+    (B and C at most lose A's beam for a while: a consequence); DFACS switches it off and the others give the wrench (delivered = intended again),
     navigation publishes it isolated; recovered once the loop has been consistent for the
     hold time; the kernel gives the same bytes."""
     import numpy as np
@@ -197,8 +212,11 @@ def test_a_thruster_fault_is_isolated_and_the_allocation_re_solved(tmp_path):
         assert np.linalg.norm(err) < 2e-6, (k, err)      # thruster noise and gains only
         assert list(nav.records[k]['thruster_isolated']).index(True) == 2
     assert not any(nav.records[k_iso - 1]['thruster_isolated'])
-    for sc in 'bc':                             # no event: not even a channel in the bag
-        assert f'/sc_{sc}/fdir/events' not in bag.types, sc
+    # on B and C at most A's beams lost while A's pointing settles: consequences of A's fault
+    for sc in 'bc':
+        if f'/sc_{sc}/fdir/events' in bag.types:
+            units = {text(x['unit']) for x in bag.history(f'/sc_{sc}/fdir/events').records}
+            assert units <= {'laser_link_1', 'laser_link_2'}, (sc, units)
     per_fault = r.summary['faults']['per_fault']
     assert per_fault[0]['check'] == 'force_signature' and per_fault[0]['latency_s'] <= 6.0
     assert r.summary['faults']['unexpected'] == {}

@@ -16,8 +16,7 @@
         angle_asd_rad: [1.0e-7, 1.0e-7, 1.0e-7]      # A: 100 nrad/rtHz (paper Fig. 3 level; LPF 83-170)
         corner_hz: 1.0e-3              # f_c: "white noise above 1 mHz" (paper sec. 2.2)
         low_slope: 1                   # n: ASD ~ 1/f below f_c, the tail LPF measured (Armano 2017)
-        range_m: 1.0e-4                # readout full scale, position channels [m] (assumed)
-        range_rad: 1.0e-3              # ... angle channels [rad] (assumed)
+        range_m: 1.0e-4                # readout full scale, position channels [m] (assumed): where a saturated channel sits
       mosa_angle:
         asd_rad: 1.0e-7                # MOSA2 angle sensor noise [rad/rtHz] (assumed)
       ccd:

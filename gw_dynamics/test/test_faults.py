@@ -128,13 +128,15 @@ def test_a_thruster_commanded_zero_is_off_and_a_wrench_only_command_refuses_faul
     t[4] = 0.0
     cmd = Command(thrust_n=t)
     pl.check_command(cmd)
-    on = Command(thrust_n=np.where(np.arange(12) == 4, 5e-5, t))
+    pl.reset(0.0, np.array([1.0, 0.0, 0.0, 0.0]))
     f_off, t_off = pl._thrust(cmd)
-    pl.reset(0.0, np.array([1.0, 0.0, 0.0, 0.0]))      # the same noise draws
-    f_on, t_on = pl._thrust(on)
-    np.testing.assert_allclose(np.concatenate([f_on - f_off, t_on - t_off]),
-                               pl._bthr[:, 4] * (5e-5 * pl.p.thr_gain[4] if pl.p.thr_gain is not None
-                                                 else 5e-5), rtol=0, atol=5e-7)
+    # the same noise draws by hand: thruster 5's command, its noise and its gain all gone
+    pl.reset(0.0, np.array([1.0, 0.0, 0.0, 0.0]))
+    n = pl.rng_thr.normal(0.0, pl._sig_thr, 12)
+    gain = pl.p.thr_gain if pl.p.thr_gain is not None else np.ones(12)
+    want = pl._bthr @ np.where(np.arange(12) == 4, 0.0, t * gain + n)
+    assert pl._sig_thr > 0
+    np.testing.assert_allclose(np.concatenate([f_off, t_off]), want, rtol=0, atol=1e-18)
     t[4] = 5e-7
     with pytest.raises(CommandError, match='or 0: off'):
         pl.check_command(Command(thrust_n=t))

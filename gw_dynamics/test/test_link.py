@@ -356,7 +356,11 @@ def link_run(eph):
     produce) with synthetic emissions: each bench aims at its remote spacecraft with the
     exact point-ahead (boost of the emission-time ray), tilted by D0 + D1 k about a fixed axis
     normal to the ray. Returns the module, the emitted directions and the produced records."""
-    p = params({'sim.duration_s': N_STEPS * DT})
+    return drive_link(params({'sim.duration_s': N_STEPS * DT}), eph)
+
+
+def drive_link(p, eph):
+    """link_run's drive with the parameters ``p``."""
     mod = LinkModule(p, None, RunInfo(p), ephemeris=eph)
     codec = codec_for('gw_msgs/SpacecraftTruth')
     k_emit = {}                                  # (e, bench, step) -> k_i
@@ -524,3 +528,31 @@ def test_link_module_rejects_out_of_order_emissions(eph):
     assert mod.step(0, {'truth_a': rec}) == {}       # repeated
     assert mod.counters['rejected_emissions'] == 2
     assert mod.waiting_for()[0] == ('truth_b', 0)
+
+
+def test_a_cut_beam_never_arrives_and_the_others_are_untouched(link_run, eph):
+    """A laser link fault of the schedule (C's bench 2, towards B, cut for emissions in
+    [2 s, 2.5 s): the truth's): B's bench 1 misses exactly the beams emitted in that window,
+    one light time later; every other beam record is the nominal run's, value for value."""
+    _, _, nominal, _ = link_run
+    p = params({'sim.duration_s': N_STEPS * DT, 'faults.enabled': True,
+                'faults.cut.spacecraft': 'c', 'faults.cut.unit': 'laser_link',
+                'faults.cut.bench': 2, 'faults.cut.kind': 'interrupted',
+                'faults.cut.start_s': 2.0, 'faults.cut.duration_s': 0.5})
+    _, _, beams, _ = drive_link(p, eph)
+    missed = []
+    for r in range(3):
+        for k in range(N_STEPS):
+            a, b = beams[r][k], nominal[r][k]
+            if r == 1:
+                x = a['bench'][0]
+                t_e = int(x['t_emit']['sec']) * 1_000_000_000 + int(x['t_emit']['nanosec'])
+                if 2_000_000_000 <= t_e < 2_500_000_000:
+                    assert not x['present'] and x['intensity_w_m2'] == 0.0
+                    assert bool(b['bench'][0]['present'])
+                    missed.append(k)
+                    continue
+            assert a['step'] == b['step'], (r, k)
+            for f in a['bench'].dtype.names:
+                np.testing.assert_array_equal(a['bench'][f], b['bench'][f], err_msg=f'{r} {k} {f}')
+    assert len(missed) == 5 and missed[0] > 100            # ~10 s later, 5 steps of 0.1 s

@@ -25,6 +25,8 @@
           force_n: 5.0e-6          # unknown force and torque at the start (thruster gains, SRP)
           torque_nm: 5.0e-6
           grs_drift_rad: 1.0e-9    # the GRS angle readout's drift at the start
+        accommodation:             # after the FDIR removed a thruster fault's wrench (Mekf.accommodate)
+          tm_velocity: 1.0e-5      # the test masses' relative rates uncertain by this [m/s, rad/s]
       fdir:                        # on-board FDIR of the attitude sensors (gw_navigation.fdir)
         enabled: true
         star_tracker:              # tests on the innovation against the predicted attitude
@@ -44,6 +46,11 @@
           arm_after_s: 200.0       # the check starts this long after the start
           hold_s: 30.0             # recovered: the residual within half the threshold this long
           max_actions: 4           # isolations and output corrections per fault at most
+        links:                     # each bench's incoming beam (its QPD)
+          arm_after_s: 200.0       # nothing judged before (the start's pointing transient)
+          arm_s: 10.0              # a link counts as established once seen this long ...
+          lost_s: 1.0              # ... and as lost once not seen this long
+          hold_s: 2.0              # recovered: seen again this long (with acquisition: and tracking)
       tracker:                     # alpha-beta trackers of the baselines (TM poses, MOSA2 angle)
         alpha: 0.2                 # critically damped: beta = alpha^2 / (2 - alpha)
         beta: 0.022

@@ -69,8 +69,7 @@
           angle_asd_rad: [1.0e-7, 1.0e-7, 1.0e-7]
           corner_hz: 1.0e-3
           low_slope: 1
-          range_m: 1.0e-4                            # readout full scale (a readout there is saturated)
-          range_rad: 1.0e-3
+          range_m: 1.0e-4                            # readout full scale, position [m] (a readout there is saturated)
         mosa_angle:
           asd_rad: 1.0e-7
       orbit:                                         # the ground's ephemeris of the constellation

@@ -146,7 +146,6 @@ class _Base:
         self._st_invalid_from = None            # step the star tracker's outage began
         self.reinit_after = get_int(params, 'navigation.mekf.reinit_after_rejections', min=1)
         self._st_gated = 0                      # consecutive star tracker gate rejections
-        self._grs_gated = 0                     # ... and GRS ones
         self.reinits = 0
         self.tm_reinits = 0
         self._k_last = None
@@ -220,21 +219,10 @@ class _Base:
             return True
         return False
 
-    def _grs_lost(self, rejected: bool, log) -> bool:
-        """Count consecutive GRS gate rejections; True when there were ``reinit_after`` in
-        a row: the test masses' estimate has lost the readout and must be re-initialised
-        from it."""
-        self._grs_gated = self._grs_gated + 1 if rejected else 0
-        if self._grs_gated >= self.reinit_after:
-            self._grs_gated = 0
-            log.append(f'grs rejected {self.reinit_after} times in a row: test masses '
-                       're-initialised from the readout')
-            return True
-        return False
-
     def accommodate(self, tm, log) -> None:
         """The FDIR has removed an unmodelled wrench (a thruster isolated): the states it
-        moved start again (mekf.Mekf.accommodate); nothing for an estimator without them."""
+        moved start again (mekf.Mekf.accommodate; ``tm``: the checked readout, NaN rows for a
+        channel out, None for none); nothing for an estimator without them."""
 
     def _aux(self, tm, alpha):
         self.tm.update(tm)
@@ -249,13 +237,57 @@ class MekfEstimator(_Base):
         self._model = SpacecraftModel(model_params(params), dt)
         self._cfg = MekfConfig.from_params(params, dt)
         self.f = self._make_filter(None)
+        self._tm_was_out = [False, False]     # a test mass channel out at the last step
+        self._tm_gated = [0, 0]               # consecutive gate rejections per channel
+        self._grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
+
+    def _readmit_channels(self, tm, log) -> None:
+        """A test mass channel back after an outage (its flag, or the FDIR's exclusion):
+        its states, coasted on the model meanwhile, start again from its readout (their rates
+        uncertain by ``accommodation.tm_velocity``), as the readout's own flag says it is
+        good again; a readout the gate refuses is never adopted."""
+        for i in (0, 1):
+            out = bool(np.isnan(tm[6 * i]))
+            if self._tm_was_out[i] and not out:
+                part = np.full(12, np.nan)
+                part[6 * i:6 * i + 6] = tm[6 * i:6 * i + 6]
+                self.f.reset_test_masses(part, self._cfg.accommodate_tm_vel)
+                self.tm_reinits += 1
+                log.append(f'TM{i + 1} re-initialised from its readout: its channel is back')
+            self._tm_was_out[i] = out
+
+    def _lost_channels(self, tm, gated, log) -> None:
+        """A test mass channel whose samples the gate refused ``reinit_after`` times in a
+        row: its estimate has lost the readout (an unmodelled force moved it); it starts
+        again from the readout, unless the readout sits at its full scale (a saturated
+        channel is refused, not adopted)."""
+        lim_m = 0.999 * self._grs_range_m
+        for i in (0, 1):
+            pose = tm[6 * i:6 * i + 6]
+            refused = 'grs' in gated or f'grs_tm{i + 1}' in gated
+            self._tm_gated[i] = self._tm_gated[i] + 1 if refused and not np.isnan(pose[0]) else 0
+            if self._tm_gated[i] < self.reinit_after:
+                continue
+            self._tm_gated[i] = 0
+            if np.abs(pose[:3]).max() >= lim_m:
+                log.append(f'TM{i + 1} readout refused {self.reinit_after} times in a row at '
+                           'its full scale: not adopted')
+                continue
+            part = np.full(12, np.nan)
+            part[6 * i:6 * i + 6] = pose
+            self.f.reset_test_masses(part, self._cfg.accommodate_tm_vel)
+            self.tm_reinits += 1
+            log.append(f'TM{i + 1} readout refused {self.reinit_after} times in a row: '
+                       'its estimate re-initialised from it')
 
     def accommodate(self, tm, log) -> None:
-        if self.f.initialised and tm is not None:
+        if self.f.initialised:
             self.f.accommodate(tm)
             self.tm_reinits += 1
-            log.append('test masses re-initialised from the readout, attitude and rate '
-                       'uncertainty reset (FDIR: a thruster isolated)')
+            which = 'none' if tm is None else ', '.join(
+                f'TM{i + 1}' for i in (0, 1) if not np.isnan(tm[6 * i:6 * i + 6]).any())
+            log.append(f'test masses re-initialised from the readout ({which}), attitude and '
+                       'rate uncertainty reset (FDIR: a thruster isolated)')
 
     def _make_filter(self, q_ref):
         """The filter, made at the first complete set of measurements (``q_ref``: the
@@ -271,17 +303,16 @@ class MekfEstimator(_Base):
             f.initialise(q_m, tm, alpha)
         else:
             f.predict(cmd, r_i)
+            if tm is not None:
+                self._readmit_channels(tm, log)
             gated = f.update(tm, q_m, alpha)
             self._reject(gated, log)
             if q_m is None:
                 self._st_gated = 0             # an outage ends a run of rejections
             elif self._gated('star_tracker' in gated, log):
                 f.reset_attitude(q_m)
-            if tm is None:
-                self._grs_gated = 0
-            elif self._grs_lost('grs' in gated, log):
-                f.reset_test_masses(tm)
-                self.tm_reinits += 1
+            if tm is not None:
+                self._lost_channels(tm, gated, log)
         if not f.state_ok():
             raise FloatingPointError('MEKF state became non-finite')
         x1, x2 = f.x1, f.x2

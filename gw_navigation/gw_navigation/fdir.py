@@ -28,6 +28,9 @@ Thrusters (:class:`ThrusterMonitor`): a command/response check, the force TM1's 
 its housing shows against the wrench commanded; a jump of it along one thruster's signature
 isolates that thruster, and DFACS re-solves the allocation on the other eleven.
 
+The incoming beam of each bench (:class:`BeamMonitor`): an established link's loss is
+detected and its return recovered (with acquisition: once the link end tracks again).
+
 Each transition is an :class:`Event` (navigation publishes it on ``fdir/events``).
 """
 from __future__ import annotations
@@ -48,15 +51,15 @@ DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 class Event:
     step: int
     unit: str           # 'star_tracker', 'mosa_angle', 'grs_tm1', 'grs_tm2', 'thruster_N'
-                        # (1-12), 'thrusters'
+                        # (1-12), 'thrusters', 'laser_link_1', 'laser_link_2' (the bench)
     kind: str           # DETECTED (seen, nothing to exclude), ISOLATED (excluded), RECOVERED
     check: str          # the check that saw it: flagged_invalid, frozen, innovation_mean,
                         # innovation_variance, consistent, timeout; at_range_limit,
-                        # in_range (GRS); thrusters:
+                        # in_range (GRS); beam_lost, beam_seen (links); thrusters:
                         # force_signature, output_estimate, unexplained, no_redundancy,
                         # force_consistent
     action: str         # what navigation does: coast, exclude, readmit; reallocate,
-                        # reallocated, none (thrusters)
+                        # reallocated, none (thrusters); reacquire, attitude_pointing (links)
     value: float = 0.0  # the check's statistic (sigmas, variance ratio, samples)
 
 
@@ -290,13 +293,13 @@ class FlagMonitor:
 
 class RangeMonitor:
     """A GRS test mass channel at its full scale (a saturated or railed readout: nothing
-    else flags it): any position channel at ``0.999 range_m`` or angle channel at
-    ``0.999 range_rad`` (on-board knowledge of the readout's range) isolates the channel
-    (its samples excluded) until a sample is within range again."""
+    else flags it): any position channel at ``0.999 range_m`` (on-board knowledge of the
+    readout's range) isolates the channel (its samples excluded) until a sample is within
+    range again."""
 
-    def __init__(self, unit: str, range_m: float, range_rad: float):
+    def __init__(self, unit: str, range_m: float):
         self.unit = unit
-        self.lim_m, self.lim_rad = 0.999 * range_m, 0.999 * range_rad
+        self.lim_m = 0.999 * range_m
         self.out = False
 
     def check(self, k: int, pose) -> tuple[bool, list[Event]]:
@@ -304,15 +307,73 @@ class RangeMonitor:
         if pose is None:
             return False, []
         r = max(abs(pose[0]), abs(pose[1]), abs(pose[2])) / self.lim_m
-        a = max(abs(pose[3]), abs(pose[4]), abs(pose[5])) / self.lim_rad
-        at_limit = r >= 1.0 or a >= 1.0
+        at_limit = r >= 1.0
         if at_limit and not self.out:
             self.out = True
-            return False, [Event(k, self.unit, ISOLATED, 'at_range_limit', 'exclude', max(r, a))]
+            return False, [Event(k, self.unit, ISOLATED, 'at_range_limit', 'exclude', r)]
         if not at_limit and self.out:
             self.out = False
-            return True, [Event(k, self.unit, RECOVERED, 'in_range', 'readmit', max(r, a))]
+            return True, [Event(k, self.unit, RECOVERED, 'in_range', 'readmit', r)]
         return not at_limit, []
+
+
+@dataclass(frozen=True)
+class BeamMonitorParams:
+    arm_after_s: float = 200.0      # nothing judged before (the start's pointing transient)
+    arm_s: float = 10.0             # the link counts as established once seen this long
+    lost_s: float = 1.0             # ... and as lost once not seen this long
+    hold_s: float = 2.0             # recovered: seen again this long
+
+    @classmethod
+    def from_params(cls, p) -> 'BeamMonitorParams':
+        f = 'navigation.fdir.links.'
+        return cls(**{n: get_float(p, f + n, min=0.0) for n in
+                      ('arm_after_s', 'arm_s', 'lost_s', 'hold_s')})
+
+
+class BeamMonitor:
+    """The incoming beam of one bench (its QPD's detection): once the link has been seen
+    for ``arm_s`` in a row (after ``arm_after_s``; with acquisition, while its link end is
+    TRACKING: the acquisition's own comings and goings are not losses), a loss of ``lost_s``
+    is detected (the
+    remote's laser off or the path blocked: the bench falls back on attitude pointing, or
+    the acquisition state machine takes the link back through its stages); recovered when
+    the beam is seen again for ``hold_s`` and, with acquisition, the link end is tracking
+    again."""
+
+    def __init__(self, unit: str, p: BeamMonitorParams, dt_s: float):
+        self.unit = unit
+        self.dt = dt_s
+        self.arm_after_s = p.arm_after_s
+        self.n_arm, self.n_lost, self.n_hold = (max(1, int(round(x / dt_s)))
+                                                for x in (p.arm_s, p.lost_s, p.hold_s))
+        self.seen_run = 0            # samples in a row with the beam
+        self.lost_run = 0            # ... without it
+        self.armed = False
+        self.out = False
+
+    def check(self, k: int, seen: bool, tracking: bool = True, reacquire: bool = False
+              ) -> list[Event]:
+        if seen:
+            self.seen_run += 1
+            self.lost_run = 0
+        else:
+            self.lost_run += 1
+            self.seen_run = 0
+        if not self.out:
+            # armed on an established link: seen for arm_s (with acquisition: tracking)
+            if self.seen_run >= self.n_arm and k * self.dt >= self.arm_after_s and tracking:
+                self.armed = True
+            if self.armed and self.lost_run >= self.n_lost:
+                self.out = True
+                return [Event(k, self.unit, DETECTED, 'beam_lost',
+                              'reacquire' if reacquire else 'attitude_pointing',
+                              self.lost_run * self.dt)]
+            return []
+        if self.seen_run >= self.n_hold and tracking:
+            self.out = False
+            return [Event(k, self.unit, RECOVERED, 'beam_seen', 'none', self.seen_run * self.dt)]
+        return []
 
 
 @dataclass(frozen=True)
@@ -382,7 +443,10 @@ class ThrusterMonitor:
       open goes on delivering its level: ``output_estimate``); one along another isolates
       that one too. A change along no signature is *detected* only (``unexplained``),
       tried again on each fresh window.
-    - *Recovered*: the residual back within half the threshold for ``hold_s``.
+    - *Recovered*: the residual back within half the threshold for ``hold_s``; or, after a
+      change no thruster explains, steady at a new level for ``hold_s``: that level becomes
+      the reference (``new_reference``: a force the model misses, e.g. the solar pressure's
+      model error, from which later faults are judged).
 
     A thruster whose loss would leave the others unable to give every force and torque is
     not isolated (``no_redundancy``).
@@ -437,7 +501,9 @@ class ThrusterMonitor:
         self._quiet = 0
         self._acted: list[int] = []           # thrusters acted on in this fault
         self._actions = 0
-        self._tried = False                   # blame tried on the current window
+        self._level = None                    # an unexplained change's level (then steady
+        self._steady = 0                      # for this many samples: the new reference)
+        self._next_try = 0                    # no new diagnosis before this step (a window on)
         self._no_redundancy: set[int] = set()
 
     def _clear(self) -> None:
@@ -445,7 +511,7 @@ class ThrusterMonitor:
         self._p[:] = 0.0
         self._v[:] = 0.0
         self._count = 0
-        self._tried = False
+        self._next_try = 0
 
     def residual(self) -> np.ndarray | None:
         """The residual force over the last window [N], frame b (None: window not full)."""
@@ -500,6 +566,8 @@ class ThrusterMonitor:
             self.state = self.FAULTY
             self._acted, self._actions, self._quiet = [], 0, 0
             ev = self._diagnose(k, delta, size)
+            if not ev:
+                self._level, self._steady = r.copy(), 0
             return ev or [Event(k, 'thrusters', DETECTED, 'unexplained', 'none', size)]
         # FAULTY: watch the residual; on each fresh window still off, diagnose again
         if size <= 0.5 * thr:
@@ -511,14 +579,29 @@ class ThrusterMonitor:
             return [Event(k, u, RECOVERED, 'force_consistent',
                           'reallocated' if self._acted else 'none', size) for u in units]
         self._quiet = 0
-        if size <= thr or self._tried:
+        if self._level is not None:
+            # a change no thruster explains: once the residual holds a new level for
+            # hold_s, that level is the reference (later changes are judged from it)
+            if float(np.linalg.norm(r - self._level)) <= 0.5 * thr:
+                self._steady += 1
+                if self._steady * h >= self.p.hold_s:
+                    self._ref = r.copy()
+                    self._level = None
+                    self.state = self.NOMINAL
+                    return [Event(k, 'thrusters', RECOVERED, 'new_reference', 'none', size)]
+            else:
+                self._level, self._steady = r.copy(), 0
+        if size <= thr or k < self._next_try:
             return []
-        return self._diagnose(k, delta, size)
+        ev = self._diagnose(k, delta, size)
+        if not ev and not self._acted and self._level is None:
+            self._level, self._steady = r.copy(), 0
+        return ev
 
     def _diagnose(self, k: int, delta: np.ndarray, size: float) -> list[Event]:
         """The thruster the change points at, isolated or its belief corrected (events);
         [] when no thruster explains it (tried again on the next fresh window)."""
-        self._tried = True
+        self._next_try = k + self.p.window    # tried again a whole window later
         if self._actions >= self.p.max_actions:
             return []
         j, a, off = blame(self.signatures, delta)

@@ -126,6 +126,8 @@ class MekfConfig:
     # GRS angle readout drift: random-walk intensity [rad^2/s] per channel (the 1/f tail)
     grs_drift_q: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     init_grs_drift_rad: float = 0.0
+    # the test masses' relative rates after an unmodelled wrench (accommodate) [m/s, rad/s]
+    accommodate_tm_vel: float = 1.0e-5
 
     @classmethod
     def from_params(cls, p, dt_s: float) -> 'MekfConfig':
@@ -165,6 +167,7 @@ class MekfConfig:
             init_dist_torque_nm=get_float(p, m + 'initial_sigma.torque_nm', min=0.0),
             grs_drift_q=drift_q,
             init_grs_drift_rad=get_float(p, m + 'initial_sigma.grs_drift_rad', min=0.0),
+            accommodate_tm_vel=get_float(p, m + 'accommodation.tm_velocity', positive=True),
         )
 
     def direct_noise(self, dt: float) -> np.ndarray:
@@ -311,34 +314,42 @@ class Mekf:
             self.P[idx, idx] = np.eye(3) * var
         self._vel_jac = None
 
-    def reset_test_masses(self, tm_pose) -> None:
-        """Re-initialise the test masses' states from a GRS readout (poses set, velocities
-        zero, both given their initial covariance, uncorrelated with the rest): after the
-        estimate has lost the GRS (an unmodelled force moved them beyond the gate) or an
-        unmodelled force the FDIR has since removed."""
+    def reset_test_masses(self, tm_pose, sigma_vel: float) -> None:
+        """Re-initialise the test masses' states from a GRS readout: poses set (readout
+        variance), relative rates kept with an uncertainty ``sigma_vel`` (the wrench that
+        acted gave them an unknown rate: the readout's next samples measure it), both
+        uncorrelated with the rest. A test mass whose rows are NaN (its channel out) keeps
+        its states."""
         cfg = self.cfg
-        self.x1[:12] = tm_pose
-        self.x2[:12] = 0.0
-        var = np.zeros(12)
-        var[0:3] = var[6:9] = cfg.sigma_grs_pos_m ** 2
-        var[3:6] = var[9:12] = cfg.sigma_grs_ang_rad ** 2
-        for idx, v in ((I_XIM, var), (I_VIM, np.full(12, cfg.init_tm_vel_mps ** 2))):
-            self.P[idx, :] = 0.0
-            self.P[:, idx] = 0.0
-            self.P[idx, idx] = np.diag(v)
+        tm_pose = np.asarray(tm_pose, float)
+        for i in (0, 1):
+            pose = tm_pose[6 * i:6 * i + 6]
+            if np.isnan(pose).any():
+                continue
+            rows = np.arange(6 * i, 6 * i + 6)
+            self.x1[rows] = pose
+            var = np.r_[np.full(3, cfg.sigma_grs_pos_m ** 2), np.full(3, cfg.sigma_grs_ang_rad ** 2)]
+            for idx, v in ((rows, var), (rows + 16, np.full(6, sigma_vel ** 2))):
+                self.P[idx, :] = 0.0
+                self.P[:, idx] = 0.0
+                self.P[idx, idx] = v
         self._vel_jac = None
 
     def accommodate(self, tm_pose) -> None:
         """An unmodelled wrench (a thruster fault) has acted until the FDIR removed it: the
-        test masses restarted from the readout and the attitude and rate given their
-        initial uncertainty again (estimates kept), so that the sensors pull back what the
-        wrench moved; the filter's own confidence in its rate would take minutes."""
-        self.reset_test_masses(tm_pose)
+        test masses restarted from the readout (those it has: ``tm_pose`` NaN rows or None
+        keep theirs) with their rates uncertain by ``accommodation.tm_velocity``, and the
+        attitude and rate given their initial uncertainty again (estimates kept), so that the
+        sensors pull back what the wrench moved; the filter's own confidence in its rates
+        would take minutes."""
+        if tm_pose is not None:
+            self.reset_test_masses(tm_pose, self.cfg.accommodate_tm_vel)
         cfg = self.cfg
         for idx, var in ((I_QV, (cfg.init_att_rad / 2.0) ** 2), (I_W, cfg.init_rate_radps ** 2)):
             self.P[idx, :] = 0.0
             self.P[:, idx] = 0.0
             self.P[idx, idx] = np.eye(3) * var
+        self._vel_jac = None
 
     @property
     def q(self) -> np.ndarray:
@@ -483,13 +494,32 @@ class Mekf:
             sensors.append(('mosa_angle', np.array([alpha_meas - x1[ALPHA]])))
         rejected = {}
         kept = []
-        for name, e in sensors:                        # gate each sensor on its own innovation
+
+        def gate(name, e):
             h, r = self._rows((name,))
             d2 = self._guard(J.gate_d2, P, h, r, e)
             n = len(e)
-            if d2 > self.cfg.gate_chi2 * n:
+            return None if d2 <= self.cfg.gate_chi2 * n else \
+                f'innovation {math.sqrt(d2 / n):.1f} sigma beyond the gate'
+
+        for name, e in sensors:                        # gate each sensor on its own innovation
+            why = gate(name, e)
+            if why is not None and name == 'grs':
+                # the whole readout refused: each test mass's channel on its own (one whose
+                # estimate has drifted must not take the other's good samples with it)
+                parts = [(f'grs_tm{i + 1}', e[6 * i:6 * i + 6]) for i in (0, 1)]
+                whys = [gate(n_, e_) for n_, e_ in parts]
+                if any(w is None for w in whys):
+                    for (n_, e_), w in zip(parts, whys):
+                        if w is None:
+                            kept.append((n_, e_))
+                        else:
+                            self.rejected[n_] = self.rejected.get(n_, 0) + 1
+                            rejected[n_] = w
+                    continue
+            if why is not None:
                 self.rejected[name] = self.rejected.get(name, 0) + 1
-                rejected[name] = f'innovation {math.sqrt(d2 / n):.1f} sigma beyond the gate'
+                rejected[name] = why
             else:
                 kept.append((name, e))
         if not kept:

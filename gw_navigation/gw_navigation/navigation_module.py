@@ -29,7 +29,7 @@ from gw_dynamics.models.plant.core import Command
 
 from gw_navigation import acquisition as ACQ
 from gw_navigation import fdir as FD
-from gw_navigation.estimators import Samples, make_estimator
+from gw_navigation.estimators import Samples, make_estimator, measurements
 from gw_navigation.guidance import Guidance, OffsetShaper, reference_derivatives
 
 
@@ -76,8 +76,8 @@ class NavigationModule(Module):
         self.fdir_on = get_bool(params, 'navigation.fdir.enabled')
         self.st_monitor_params = FD.StMonitorParams.from_params(params)
         FD.ThrMonitorParams.from_params(params)       # checked before anything starts
-        self.grs_range = (get_float(params, 'onboard.sensors.grs.range_m', positive=True),
-                          get_float(params, 'onboard.sensors.grs.range_rad', positive=True))
+        self.beam_params = FD.BeamMonitorParams.from_params(params)
+        self.grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
         self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
             self.acq_params = ACQ.AcqParams.from_params(params)
@@ -93,8 +93,10 @@ class NavigationModule(Module):
         self.st_monitor = FD.StarTrackerMonitor(self.st_monitor_params, self.dt)
         self.flag_monitors = (FD.FlagMonitor('grs_tm1'), FD.FlagMonitor('grs_tm2'),
                               FD.FlagMonitor('mosa_angle'))
-        self.range_monitors = tuple(FD.RangeMonitor(f'grs_tm{i}', *self.grs_range) for i in (1, 2))
+        self.range_monitors = tuple(FD.RangeMonitor(f'grs_tm{i}', self.grs_range_m) for i in (1, 2))
         self.thr_monitor = FD.ThrusterMonitor.from_params(self.params, self.dt)
+        self.beam_monitors = tuple(FD.BeamMonitor(f'laser_link_{b}', self.beam_params, self.dt)
+                                   for b in (1, 2))
         self._prev_est = None
         self.acq = None
         if self.acq_params is not None:
@@ -152,6 +154,8 @@ class NavigationModule(Module):
                 events = self._acquisition_step(k, t_s, frame, ref, e, m)
             for sh in self.shapers:
                 sh.advance()
+        if self.fdir_on:
+            fdir_events += self._beam_fdir(k, frame)
         if e is not None:
             tx, tv = e.tm_x, e.tm_v
             err, a_err, source = self.pointing_error(frame, ref, e)
@@ -172,6 +176,17 @@ class NavigationModule(Module):
         return out
 
     # ------------------------------------------------------------------ FDIR
+    def _beam_fdir(self, k, frame) -> list:
+        """Each bench's incoming beam as its QPD sees it (gw_navigation.fdir.BeamMonitor):
+        an established link lost, and back (with acquisition: back to TRACKING)."""
+        qpd = frame['qpd']['detected']
+        out = []
+        for i, mon in enumerate(self.beam_monitors):
+            tracking = self.acq is None or self.acq[i].tracking()
+            out += self._fdir_records(mon.check(k, bool(qpd[i]), tracking,
+                                                reacquire=self.acq is not None))
+        return out
+
     def _fdir(self, k, samples: Samples, cmd):
         """The star tracker sample checked against the attitude predicted from the last
         estimate (gw_navigation.fdir), withheld from the estimator while the tracker is
@@ -202,17 +217,22 @@ class NavigationModule(Module):
         events += thr
         if any(e.kind == FD.ISOLATED for e in thr):
             # the allocation changes at this step: the wrench that pulled the estimate off
-            # is gone; the states it moved start again (mekf.Mekf.accommodate)
-            self.est.accommodate(samples.tm if not any(samples.tm_out) else None, self.log)
-        if self.thr_monitor.state == FD.ThrusterMonitor.FAULTY:
+            # is gone; the states it moved start again (mekf.Mekf.accommodate), from the
+            # readout as checked (a channel out: the other's)
+            self.est.accommodate(measurements(samples)[1], self.log)
+        if thr:
             # a thruster's error moves the attitude away from what the estimator predicts:
-            # a tracker in use is not tested while it lasts (not to blame it for the
+            # a tracker in use is not tested for rearm_s (not to blame it for the
             # estimator's model); an isolated one is still tested for readmission
             self.st_monitor.hold(k * self.dt)
         if not use and samples.q_bi_st is not None:
             samples = dataclasses.replace(samples, q_bi_st=None, st_excluded=True)
             self.counters['excluded_star_tracker'] = \
                 self.counters.get('excluded_star_tracker', 0) + 1
+        return samples, self._fdir_records(events)
+
+    def _fdir_records(self, events) -> list:
+        """The fdir/events records of FDIR events (logged and counted)."""
         out = []
         for ev in events:
             self.log.append(f'FDIR: {ev.unit} {ev.kind} at step {ev.step} by {ev.check} '
@@ -224,7 +244,7 @@ class NavigationModule(Module):
             arr[0]['step'] = ev.step
             arr[0]['value'] = float(ev.value)
             out.append(arr)
-        return samples, out
+        return out
 
     # ------------------------------------------------------------------ acquisition
     def _acquisition_reference(self, t_s, ref):

@@ -437,32 +437,48 @@ def test_samples_of_a_frame_record_follow_the_valid_flags(nominal):
     assert samples_of(fr) == type(s)(30)
 
 
-def test_the_mekf_re_initialises_test_masses_that_lost_the_readout(nominal):
+def test_the_mekf_re_initialises_a_test_mass_that_lost_the_readout(nominal):
     """A test mass estimate pulled beyond the gate (an unmodelled force acted: a thruster
-    fault before its isolation) rejects every GRS sample and would never come back; after
-    ``reinit_after_rejections`` in a row it is started again from the readout (logged,
-    counted) and the attitude stays fine. ``accommodate`` (what the FDIR calls when it
-    isolates a thruster) does the same at once and reopens the attitude and rate."""
+    fault before its isolation): its channel's samples are refused on their own (the other
+    test mass's still fused); after ``reinit_after_rejections`` in a row it starts again
+    from the readout (logged, counted) and the attitude stays fine, unless the readout sits
+    at its full scale (a saturated channel is never adopted). ``accommodate`` (what the FDIR
+    calls when it isolates a thruster) restarts the test masses at once and reopens the
+    attitude and rate."""
     p, data = nominal
-    est = make_estimator(p, DT, 'mekf')
-    log = []
-    for k, (q_true, arr, cmd) in enumerate(data):
-        if k == 150:
-            est.f.x1[0] += 2e-6                        # TM1 x off by 2 um (readout: ~4 nm)
-        e = est.step(k, samples_of(arr[0]), None if cmd is None else command_of(cmd[0]),
-                     R_I, log, Q0)
     n = p['navigation']['mekf']['reinit_after_rejections']
-    assert est.tm_reinits == 1 and est.rejected['grs'] == n
-    assert any('test masses re-initialised from the readout' in m for m in log)
-    tm1 = np.array(data[-1][1][0]['grs']['tm'][0]['r_h_m'])
-    assert abs(e.tm_x[0] - tm1[0]) < 1e-7
-    assert np.linalg.norm(Q.to_rotvec(Q.mul(Q.conj(data[-1][0]), e.q))) < 1e-5
-    # the FDIR's accommodation: the same restart, and the attitude and rate reopened
+    for railed in (False, True):
+        est = make_estimator(p, DT, 'mekf')
+        log = []
+        for k, (q_true, arr, cmd) in enumerate(data):
+            fr = arr.copy()[0]
+            if k == 150:
+                est.f.x1[0] += 2e-6                    # TM1 x off by 2 um (readout: ~4 nm)
+            if railed and k >= 150:
+                fr['grs']['tm'][0]['r_h_m'] = (1e-4, 0.0, 0.0)   # at the 100 um full scale
+            e = est.step(k, samples_of(fr), None if cmd is None else command_of(cmd[0]),
+                         R_I, log, Q0)
+        assert 'grs' not in est.rejected and 'grs_tm2' not in est.rejected
+        if not railed:
+            assert est.tm_reinits == 1 and est.rejected['grs_tm1'] == n
+            assert any('its estimate re-initialised from it' in m for m in log)
+            tm1 = np.array(data[-1][1][0]['grs']['tm'][0]['r_h_m'])
+            assert abs(e.tm_x[0] - tm1[0]) < 1e-7
+        else:
+            assert est.tm_reinits == 0 and est.rejected['grs_tm1'] == len(data) - 150
+            assert any('at its full scale: not adopted' in m for m in log)
+        assert np.linalg.norm(Q.to_rotvec(Q.mul(Q.conj(data[-1][0]), e.q))) < 1e-5
+    # the FDIR's accommodation: the test masses restarted, the attitude and rate reopened
     f = est.f
     f.P[12:15, 12:15] = np.eye(3) * 1e-20
-    est.accommodate(np.array(data[-1][1][0]['grs']['tm'].tolist(), dtype=float).reshape(12), log)
-    assert est.tm_reinits == 2 and f.P[12, 12] == (est._cfg.init_att_rad / 2.0) ** 2
+    tm = np.array(data[-1][1][0]['grs']['tm'].tolist(), dtype=float).reshape(12)
+    tm[0:6] = np.nan                                # TM1's channel out: TM2 only
+    x_tm1 = f.x1[0:6].copy()
+    est.accommodate(tm, log)
+    assert f.P[12, 12] == (est._cfg.init_att_rad / 2.0) ** 2
     assert f.P[0, 12] == 0.0 and f.P[28, 28] == est._cfg.init_rate_radps ** 2
+    assert (f.x1[0:6] == x_tm1).all() and (f.x1[6:12] == tm[6:12]).all()
+    assert f.P[22, 22] == est._cfg.accommodate_tm_vel ** 2
 
 
 @pytest.mark.parametrize('name', NAMES)

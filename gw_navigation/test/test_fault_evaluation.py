@@ -2,7 +2,7 @@
 matched with the on-board events, the estimation error around each fault."""
 import numpy as np
 
-from gw_navigation.evaluation.faults import error_around, match
+from gw_navigation.evaluation.faults import error_around, match, remote_fault
 
 
 def ev(t, unit, kind, check='c'):
@@ -43,3 +43,13 @@ def test_the_error_around_a_fault_stops_at_the_next_one_and_a_lasting_one_counts
     # a fault with an end: back within counted from the end
     out = error_around(t, err, 100.0, 115.0, 60.0, 10.0, limit_s=200.0)
     assert abs(out['back_within_s'] - 5.0) < 0.05
+
+
+def test_a_link_lost_while_the_remote_spacecraft_has_a_fault_is_its_consequence():
+    thr = fault('t11', 'thruster', 1000.0, None, thruster=11)          # on A
+    lost_b = ev(1081.7, 'laser_link_2', 'detected')                      # B2 receives from A
+    assert remote_fault(lost_b, 'b', [thr], 200.0) is thr
+    assert remote_fault(lost_b, 'b', [thr], 50.0) is None                # too long after
+    assert remote_fault(ev(1081.7, 'laser_link_1', 'detected'), 'b', [thr], 200.0) is None  # B1 <- C
+    assert remote_fault(ev(990.0, 'laser_link_2', 'detected'), 'b', [thr], 200.0) is None   # before
+    assert remote_fault(ev(1081.7, 'star_tracker', 'isolated'), 'b', [thr], 200.0) is None

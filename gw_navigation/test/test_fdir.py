@@ -175,7 +175,8 @@ def _thruster_run(fault=None, duration_s=1500.0, seed=3, srp_ramp_n=0.0, gap=Non
     wrench the command intends, and acts as DFACS would (an isolated thruster commanded off,
     the intended wrench counting its believed output). ``cmd_step``: (t_s, force, torque)
     added to the command from t_s (the SC follows it); ``push``: (t_s, force) an external
-    force from t_s no thruster gives. Returns the events and the monitor."""
+    force from t_s (to an optional third element) no thruster gives. Returns the events and
+    the monitor."""
     dt = 0.1
     mon = _onboard_thrusters()
     B, m, h1 = mon.B, mon.m, mon.h1
@@ -205,7 +206,7 @@ def _thruster_run(fault=None, duration_s=1500.0, seed=3, srp_ramp_n=0.0, gap=Non
             j, kind, value = fault[:3]
             true[j] = {'stuck_off': 0.0, 'stuck_on': value, 'gain': cmd[j] * (value or 0)}[kind]
         wrench = B @ true
-        if push is not None and t >= push[0]:
+        if push is not None and push[0] <= t < (push[2] if len(push) > 2 else np.inf):
             srp = srp + push[1]
         a = (wrench[:3] + srp) / m + np.cross(mon.j_inv @ wrench[3:], h1)   # the housing's
         x = x + v * dt - 0.5 * a * dt * dt           # TM1 floats: x'' = -a
@@ -270,13 +271,32 @@ def test_a_fault_below_the_threshold_is_not_seen():
 
 def test_a_change_along_no_thruster_is_detected_unexplained():
     """A force no single thruster's fault gives (between two signatures) is detected and
-    reported unexplained; nothing is isolated; its end is seen."""
+    reported unexplained, nothing isolated; once steady for hold_s its level is the new
+    reference; its end is the same (a change, then a new level); a thruster fault after it,
+    or on top of it, is isolated as usual."""
     mon = _onboard_thrusters()
     C = mon.signatures / np.linalg.norm(mon.signatures, axis=0)
     push = C[:, 0] - C[:, 4]
-    events, mon = _thruster_run(push=(600.0, 1e-5 * push / np.linalg.norm(push)), duration_s=900.0)
-    assert [e[1:4] for e in events] == [('thrusters', 'detected', 'unexplained')], events
-    assert 600.0 < events[0][0] <= 606.0 and mon.ok.all()
+    push = 1e-5 * push / np.linalg.norm(push)
+    hold = F.ThrMonitorParams().hold_s
+    events, mon = _thruster_run(push=(600.0, push), duration_s=900.0)
+    assert [e[1:4] for e in events] == [('thrusters', 'detected', 'unexplained'),
+                                        ('thrusters', 'recovered', 'new_reference')], events
+    assert 600.0 < events[0][0] <= 606.0 and 605.0 + hold <= events[1][0] <= 620.0 + hold
+    assert mon.ok.all() and mon.state == mon.NOMINAL
+    # the push ends at 700 s, thruster 3 sticks off at 800 s
+    events, mon = _thruster_run((2, 'stuck_off', None, 800.0, None), push=(600.0, push, 700.0),
+                                duration_s=1000.0)
+    assert [e[1:4] for e in events] == [
+        ('thrusters', 'detected', 'unexplained'), ('thrusters', 'recovered', 'new_reference'),
+        ('thrusters', 'detected', 'unexplained'), ('thrusters', 'recovered', 'new_reference'),
+        ('thruster_3', 'isolated', 'force_signature'),
+        ('thruster_3', 'recovered', 'force_consistent')], events
+    # a lasting push and the thruster fault on top of it: still found
+    events, mon = _thruster_run((2, 'stuck_off', None, 700.0, None), push=(600.0, push),
+                                duration_s=900.0)
+    assert [e[1:4] for e in events][2:] == [('thruster_3', 'isolated', 'force_signature'),
+                                            ('thruster_3', 'recovered', 'force_consistent')]
 
 
 def test_a_non_finite_readout_is_no_readout():
@@ -301,7 +321,7 @@ def test_holding_the_tracker_tests_does_not_keep_an_isolated_tracker_out():
 
 
 def test_a_grs_channel_at_its_full_scale_is_isolated_until_back_in_range():
-    m = F.RangeMonitor('grs_tm1', 1e-4, 1e-3)
+    m = F.RangeMonitor('grs_tm1', 1e-4)
     ok = np.array([1e-9, -2e-9, 0.0, 1e-7, 0.0, -1e-7])
     assert m.check(1, ok) == (True, [])
     railed = ok.copy()
@@ -311,10 +331,38 @@ def test_a_grs_channel_at_its_full_scale_is_isolated_until_back_in_range():
         [('grs_tm1', 'isolated', 'at_range_limit', 'exclude')]
     assert m.check(3, railed) == (False, [])            # still out, nothing new
     assert m.check(4, None) == (False, [])              # no readout: nothing to judge
-    angle = ok.copy()
-    angle[4] = -1e-3
-    assert m.check(5, angle)[0] is False
+    neg = ok.copy()
+    neg[1] = -1e-4
+    assert m.check(5, neg)[0] is False                  # either rail
     use, ev = m.check(6, ok)
     assert use and [(e.kind, e.check) for e in ev] == [('recovered', 'in_range')]
     # a large but in-range displacement (90 % of the range) is no saturation
     assert m.check(7, ok + np.array([9e-5, 0, 0, 0, 0, 0])) == (True, [])
+
+
+def test_an_established_link_lost_is_detected_and_its_return_recovered():
+    p = F.BeamMonitorParams(arm_after_s=5.0, arm_s=10.0, lost_s=1.0, hold_s=2.0)
+    m = F.BeamMonitor('laser_link_1', p, 0.1)
+    seen = [k < 150 or k >= 260 for k in range(400)]     # seen, lost 15-26 s, back
+    seen[100:105] = [False] * 5                           # a 0.5 s blink: not a loss
+    ev = []
+    for k, s in enumerate(seen):
+        ev += m.check(k, s)
+    assert [(e.step, e.kind, e.check, e.action) for e in ev] == [
+        (159, 'detected', 'beam_lost', 'attitude_pointing'), (279, 'recovered', 'beam_seen', 'none')]
+    # before arm_after_s, or never established: nothing
+    late = F.BeamMonitorParams(arm_after_s=20.0)
+    m = F.BeamMonitor('laser_link_2', late, 0.1)
+    assert sum((m.check(k, k < 150) for k in range(400)), []) == []   # lost at 15 s < 20 s
+    m = F.BeamMonitor('laser_link_2', p, 0.1)
+    assert sum((m.check(k, (k // 50) % 2 == 0) for k in range(400)), []) == []  # never 10 s
+    # with acquisition: armed only while the link end tracks (the acquisition's own
+    # comings and goings are no loss), recovered only once it tracks again
+    m = F.BeamMonitor('laser_link_1', p, 0.1)
+    ev = []
+    for k, s in enumerate(seen):
+        ev += m.check(k, s, tracking=k < 150 or k >= 320, reacquire=True)
+    assert [(e.step, e.kind, e.action) for e in ev] == [(159, 'detected', 'reacquire'),
+                                                        (320, 'recovered', 'none')]
+    m = F.BeamMonitor('laser_link_1', p, 0.1)
+    assert sum((m.check(k, s, tracking=False, reacquire=True) for k, s in enumerate(seen)), []) == []

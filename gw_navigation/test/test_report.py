@@ -544,14 +544,18 @@ def test_fault_timeline_and_table_say_what_the_fdir_did(tmp_path, texts):
             'recovered_s': None}]
     faults = {'injected': inj, 'per_fault': per,
               'unexpected': {'c': [{'t_s': 200.0, 'unit': 'thruster_7', 'kind': 'isolated',
-                                    'check': 'force_signature'}]}}
+                                    'check': 'force_signature'}]},
+              'consequences': {'b': [{'t_s': 320.0, 'unit': 'laser_link_2', 'kind': 'detected',
+                                      'check': 'beam_lost'}]}}
     t = np.arange(0, 400, 0.1)
     assert R.fig_faults(faults, {'a': (t, np.full(t.size, 3e-7))}, 400.0, tmp_path / 'f.png')
     labels = texts['f.png']
     assert 'A: thruster 3 stuck off' in labels and 'B: GRS TM2 dropout' in labels
     assert 'unexpected detection' in labels and 'attitude estimation error [µrad]' in labels
+    assert 'consequence of a remote fault' in labels
     rows = R.faults_table(faults)
-    assert len(rows) == 2 + 3 + 1
+    assert len(rows) == 2 + 3 + 2
     assert '| A: thruster 3 stuck off | 300–end | force signature | 3.6 | 343.5 | 10.1 (0.2) |' in rows
-    assert '**not detected**' in rows[4] and '**unexpected** thruster_7 isolated' in rows[5]
+    assert '**not detected**' in rows[4] and 'laser link 2 detected (a consequence' in rows[5]
+    assert '**unexpected** thruster_7 isolated' in rows[6]
     assert not R.fig_faults({'per_fault': []}, {}, 400.0, tmp_path / 'none.png')

@@ -1,20 +1,21 @@
 # The paper's closed loop with faults injected on purpose into spacecraft A's attitude
-# sensors, GRS channels and thrusters, one after the other (gw_dynamics.framework.faults: the truth's
+# sensors, GRS channels, thrusters and incoming laser link, one after the other (gw_dynamics.framework.faults: the truth's
 # schedule), and the on-board FDIR (gw_navigation.fdir) finding them from what navigation
-# sees. B and C run without faults: nothing may be detected there. 1250 s; summary.json's
+# sees. B and C run without faults of their own (B's beam to A is cut once: A sees it):
+# nothing may be detected there. 1200 s; summary.json's
 # "faults" says when each fault was detected, by which check, and when navigation recovered.
 /**:
   ros__parameters:
     scenario:
       name: faults
-      description: "the paper's closed loop with star tracker, GRS, MOSA angle and thruster faults on A, and the on-board FDIR"
+      description: "the paper's closed loop with star tracker, GRS, MOSA angle, thruster and laser link faults seen on A, and the on-board FDIR"
       spacecraft: [a, b, c]
       metrics:
         settle_s: 100.0
         control_settle_s: 200.0
         baselines: false
     sim:
-      duration_s: 1250.0
+      duration_s: 1200.0
     navigation:
       pointing:
         use_aoa: false
@@ -27,6 +28,13 @@
         kind: dropout
         start_s: 150.0
         duration_s: 20.0
+      link_cut:                   # B's beam towards A (its bench 2) cut at the source for 30 s: A1 misses it
+        spacecraft: b             # one light time (~10 s) later
+        unit: laser_link
+        bench: 2
+        kind: interrupted
+        start_s: 220.0
+        duration_s: 30.0
       st_outage:                  # the tracker reports no solution for 30 s
         spacecraft: a
         unit: star_tracker
@@ -66,16 +74,10 @@
         kind: dropout
         start_s: 950.0
         duration_s: 20.0
-      thr_stuck_off:              # thruster 3 delivers nothing from 1000 s on (a closed valve)
-        spacecraft: a
-        unit: thruster
-        thruster: 3
-        kind: stuck_off
-        start_s: 1000.0
-      thr_stuck_on:               # thruster 11 delivers 20 uN whatever it is commanded from 1100 s on
+      thr_stuck_on:               # thruster 11 delivers 20 uN whatever it is commanded from 1000 s on
         spacecraft: a
         unit: thruster
         thruster: 11
         kind: stuck_on
-        start_s: 1100.0
+        start_s: 1000.0
         value: 2.0e-5

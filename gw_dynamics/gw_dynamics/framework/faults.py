@@ -34,7 +34,11 @@ Kinds:
   ``gain``: it delivers ``value`` times its command (a partial blockage: 0.5 halves it);
 - GRS channel of one test mass (``test_mass``: 1-2) ``dropout``: that test mass's readout
   reports nothing (the unit's other channel goes on); ``saturation``: its position readout
-  sits at the full scale (``sensors.grs.range_m``, a railed channel, still flagged valid).
+  sits at the full scale (``sensors.grs.range_m``, a railed channel, still flagged valid);
+- laser link (``bench``: 1-2, the emitting bench of ``spacecraft``) ``interrupted``: the
+  beam it emits over the window never arrives (its laser off, or the path blocked at the
+  source: applied by the link at emission time, so the remote bench misses it one light
+  time later).
 
 A fault strikes the steps k with start <= k dt < start + duration, on the step grid of the
 run's clock (integer nanoseconds: a start between two steps strikes from the next one).
@@ -48,14 +52,15 @@ from typing import Any, Mapping
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import ConfigError, get_bool
 
-UNITS = ('star_tracker', 'mosa_angle', 'thruster', 'grs')
+UNITS = ('star_tracker', 'mosa_angle', 'thruster', 'grs', 'laser_link')
 KINDS = {'star_tracker': ('outage', 'frozen', 'bias', 'noise'),
          'mosa_angle': ('dropout',),
          'thruster': ('stuck_off', 'stuck_on', 'gain'),
-         'grs': ('dropout', 'saturation')}
+         'grs': ('dropout', 'saturation'),
+         'laser_link': ('interrupted',)}
 # the key naming the unit's channel (1-based), for units that have several, and how many
-CHANNEL_KEY = {'thruster': 'thruster', 'grs': 'test_mass'}
-CHANNELS = {'thruster': 12, 'grs': 2}
+CHANNEL_KEY = {'thruster': 'thruster', 'grs': 'test_mass', 'laser_link': 'bench'}
+CHANNELS = {'thruster': 12, 'grs': 2, 'laser_link': 2}
 _KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value', *CHANNEL_KEY.values()}
 _SETTINGS = ('enabled',)
 
@@ -189,7 +194,7 @@ META = 'gw_pointing.faults'           # the bag's metadata record of the schedul
 def file_overrides(path) -> dict[str, Any]:
     """The parameters of a faults file (``scripts/run.sh --faults FILE``): a YAML mapping
     ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value[, thruster |
-    test_mass]}, ...}``
+    test_mass | bench]}, ...}``
     (the block a scenario holds), as flat ``faults.*`` overrides with ``faults.enabled`` true
     unless the file says otherwise; each entry checked (ConfigError names the file and the entry)."""
     from pathlib import Path

@@ -10,8 +10,10 @@ the fault's end; the estimation error's peak over the fault and ``settle_s`` aft
 past the next fault's start on that spacecraft), the nominal level before it (median |error|
 over the ``settle_s`` before the start) and the time after the end (a lasting fault: after
 its recovery) until the error is back within twice that level and stays so for
-``hold_s``. Events matched to no fault are ``unexpected`` (false detections, or outages the
-truth had of its own: a bright body in the tracker's baffle is flagged invalid as well).
+``hold_s``. A link lost on a spacecraft while the remote spacecraft's fault mispointed
+its beam is a ``consequence`` of that fault. Other events matched to no fault are
+``unexpected`` (false detections, or outages the truth had of its own: a bright body in the
+tracker's baffle is flagged invalid as well).
 """
 from __future__ import annotations
 
@@ -34,12 +36,28 @@ def events_of(records, step_s: float) -> list[dict]:
 def fdir_units(fault: dict) -> tuple[str, ...]:
     """The units whose FDIR events answer an injected fault: a thruster's fault is answered
     by that thruster's isolation, or by a detection no thruster explained; a GRS fault by its
-    test mass's channel."""
+    test mass's channel; a cut beam by the receiving bench's link."""
     if fault['unit'] == 'thruster':
         return (f"thruster_{fault['thruster']}", 'thrusters')
     if fault['unit'] == 'grs':
         return (f"grs_tm{fault['test_mass']}",)
+    if fault['unit'] == 'laser_link':
+        return (f"laser_link_{receiver(fault)[1]}",)
     return (fault['unit'],)
+
+
+def receiver(fault: dict) -> tuple[str, int]:
+    """(spacecraft, bench) that receives the beam a laser link fault cuts."""
+    from gw_dynamics.framework.constants import SPACECRAFT
+    from gw_dynamics.models import geometry as G
+    sc = SPACECRAFT.index(fault['spacecraft'])
+    r = G.remote_of(sc, int(fault['bench']))
+    return SPACECRAFT[r], G.bench_towards(r, sc)
+
+
+def seen_on(fault: dict) -> str:
+    """The spacecraft whose FDIR sees a fault: a cut beam's receiver, else the one struck."""
+    return receiver(fault)[0] if fault['unit'] == 'laser_link' else fault['spacecraft']
 
 
 def match(injected: list[dict], events: list[dict], match_s: float = 30.0) -> tuple[list, list]:
@@ -101,19 +119,42 @@ def error_around(t_s: np.ndarray, err: np.ndarray, start: float, end: float | No
     return out
 
 
+def remote_fault(event: dict, sc: str, injected: list[dict], within_s: float):
+    """The fault of the remote spacecraft that explains a link's loss on ``sc`` (its beam
+    mispointed while that spacecraft's fault lasted or settled: ``within_s`` after its end,
+    or its start for a lasting one), else None."""
+    if not event['unit'].startswith('laser_link_'):
+        return None
+    from gw_dynamics.framework.constants import SPACECRAFT
+    from gw_dynamics.models import geometry as G
+    bench = int(event['unit'].rsplit('_', 1)[1])
+    remote = SPACECRAFT[G.remote_of(SPACECRAFT.index(sc), bench)]
+    for f in injected:
+        end = f['end_s'] if f['end_s'] is not None else f['start_s']
+        if f['spacecraft'] == remote and f['start_s'] <= event['t_s'] <= end + within_s:
+            return f
+    return None
+
+
 def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: list[dict],
-                  settle_s: float = 60.0, hold_s: float = 10.0) -> dict:
-    """summary.json's ``faults`` evaluation: ``per_fault`` (the module's text) and
-    ``unexpected`` onsets per spacecraft."""
+                  settle_s: float = 60.0, hold_s: float = 10.0,
+                  consequence_s: float = 200.0) -> dict:
+    """summary.json's ``faults`` evaluation: ``per_fault`` (the module's text),
+    ``consequences`` (per spacecraft: a link lost while the remote spacecraft's fault
+    mispointed its beam, up to ``consequence_s`` after it) and ``unexpected`` onsets."""
     topics = []
     for sc in spacecraft:
         topics += [f'/sc_{sc}/fdir/events', f'/sc_{sc}/plant/truth', f'/sc_{sc}/navigation/solution']
     d = load_topics(bag, topics, copy=False)
-    per_fault, unexpected = [], {}
+    per_fault, unexpected, consequences = [], {}, {}
     for sc in spacecraft:
         events = events_of(d.get(f'/sc_{sc}/fdir/events', []), step_s)
-        mine = [f for f in injected if f['spacecraft'] == sc]
+        mine = [f for f in injected if seen_on(f) == sc]
         matched, rest = match(mine, events)
+        knock_on = [e for e in rest if remote_fault(e, sc, injected, consequence_s)]
+        if knock_on:
+            consequences[sc] = knock_on
+        rest = [e for e in rest if e not in knock_on]
         if rest:
             unexpected[sc] = rest
         if not matched:
@@ -144,4 +185,4 @@ def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: lis
                     limit_s=later[0] if later else None,
                     back_from_s=None if f['end_s'] is not None else row['recovered_s'])
             per_fault.append(row)
-    return {'per_fault': per_fault, 'unexpected': unexpected}
+    return {'per_fault': per_fault, 'consequences': consequences, 'unexpected': unexpected}

@@ -451,6 +451,10 @@ def _fault_label(f: dict) -> str:
         unit = f"thruster {f['thruster']}"
     if 'test_mass' in f:
         unit = f"GRS TM{f['test_mass']}"
+    if f['unit'] == 'laser_link':
+        from gw_navigation.evaluation.faults import receiver
+        r = receiver(f)
+        return f"{f['spacecraft'].upper()}{f['bench']}: beam cut (seen by {r[0].upper()}{r[1]})"
     return f"{f['spacecraft'].upper()}: {unit} {f['kind'].replace('_', ' ')}"
 
 
@@ -471,6 +475,10 @@ def faults_table(faults: dict) -> list[str]:
                    f'{(r.get("check") or "**not detected**").replace("_", " ")} | '
                    f'{"" if r.get("latency_s") is None else r["latency_s"]} | '
                    f'{"" if r.get("recovered_s") is None else r["recovered_s"]} | {peak}{nom} |')
+    for sc, evs in (faults.get('consequences') or {}).items():
+        for e in evs:
+            out.append(f'| {sc.upper()}: {e["unit"].replace("_", " ")} {e["kind"]} '
+                       f'(a consequence of a remote fault) | {e["t_s"]} | {e["check"]} | | | |')
     for sc, evs in (faults.get('unexpected') or {}).items():
         for e in evs:
             out.append(f'| {sc.upper()}: **unexpected** {e["unit"]} {e["kind"]} | {e["t_s"]} | '
@@ -500,6 +508,10 @@ def fig_faults(faults: dict, errors: dict, end_s: float, path: Path) -> bool:
     extra = [e for evs in (faults.get('unexpected') or {}).values() for e in evs]
     for e in extra:
         ax.plot(e['t_s'], -0.8, 'x', color='k', ms=7)
+    knock = [e for evs in (faults.get('consequences') or {}).values() for e in evs]
+    for e in knock:
+        ax.plot(e['t_s'], -0.8, 'o', mfc='none', color='#6c757d', ms=7)
+    extra = extra + knock
     ax.set_yticks(range(len(rows)))
     ax.set_yticklabels([_fault_label(r['fault']) for r in reversed(rows)], fontsize=8)
     ax.set_ylim(-1.3 if extra else -0.6, len(rows) - 0.4)
@@ -507,9 +519,12 @@ def fig_faults(faults: dict, errors: dict, end_s: float, path: Path) -> bool:
                plt.Line2D([], [], marker='v', color='#c0392b', ls=''),
                plt.Line2D([], [], marker='o', color='#2a9d8f', ls='')]
     names = ['fault active (truth)', 'detected / isolated on board', 'recovered']
-    if extra:
+    if any(e not in knock for e in extra):
         handles.append(plt.Line2D([], [], marker='x', color='k', ls=''))
         names.append('unexpected detection')
+    if knock:
+        handles.append(plt.Line2D([], [], marker='o', mfc='none', color='#6c757d', ls=''))
+        names.append('consequence of a remote fault')
     ax.legend(handles, names, fontsize=8, loc='upper left', ncol=len(names))
     ax.set_title('faults injected and the on-board FDIR')
     ax.grid(alpha=0.3, axis='x')
@@ -1088,7 +1103,8 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
     if faults.get('per_fault'):
         prog('fault timeline')
         errors = {}
-        for sc in sorted({r['fault']['spacecraft'] for r in faults['per_fault']}):
+        from gw_navigation.evaluation.faults import seen_on
+        for sc in sorted({seen_on(r['fault']) for r in faults['per_fault']}):
             cached = A.load_series_cache(run_dir, sc, bag, min_steps)
             ser = cached[0] if cached is not None else A.spacecraft_series(bag, sc, step_s)
             if ser is not None:
