@@ -4,7 +4,7 @@ saturated), a MOSA angle sensor dropout, a thruster stuck open and B's beam to A
 seen by spacecraft A, one after the other (the truth's schedule); the on-board FDIR finds
 each from what navigation sees, within its detection latency, excludes or isolates what it
 must (DFACS re-allocating on the other thrusters), and recovers; the attitude estimate never
-follows the faulty tracker; C raises nothing, B only A's beam lost while A's pointing
+follows the faulty tracker; B and C raise nothing but A's beam lost while A's pointing
 settles after its thruster fault (a consequence); the bag holds the events and the
 schedule; the kernel gives the same bytes.
 `--faults FILE` adds a schedule to any scenario, a bad one is exit 2 before anything
@@ -30,7 +30,6 @@ EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             # the cut beam reaches A one light time (~10 s) later, then 1 s without it
             'interrupted': ('beam_lost', 12.0, 'attitude_pointing'),
             # the residual's jump for 2 s, the window half past the fault
-            'stuck_off': ('force_signature', 6.0, 'reallocate'),
             'stuck_on': ('force_signature', 6.0, 'reallocate')}
 
 
@@ -67,13 +66,15 @@ def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
         # estimate to ~3.5 urad and the bias to ~9.5 urad)
         assert e['peak_rad'] < 1.5e-6 and e['back_within_s'] is not None, r
     assert f['unexpected'] == {}
-    # A's pointing transient after its thruster fault mispoints its beam to B for a while:
-    # a consequence of that fault, not a fault of B's
+    # A's pointing transient after its thruster fault mispoints its beams to B and C for a
+    # while: a consequence of that fault, not a fault of theirs
+    assert sorted(f['consequences']) == ['b', 'c']
     assert [(x['unit'], x['kind']) for x in f['consequences']['b']] == [('laser_link_2', 'detected')]
-    assert list(f['consequences']) == ['b']
+    assert [(x['unit'], x['kind']) for x in f['consequences']['c']] == [('laser_link_1', 'detected')]
+    assert all(x['t_s'] > 1000.0 for v in f['consequences'].values() for x in v)
 
 
-def test_the_events_are_recorded_in_order_on_a_only(faults_run):
+def test_the_events_are_recorded_in_order_on_a_and_the_consequences_on_b_and_c(faults_run):
     bag = faults_run.bag()
     ev = bag.history('/sc_a/fdir/events')
     got = [(text(r['unit']), text(r['kind']), text(r['check'])) for r in ev.records]
@@ -110,12 +111,13 @@ def test_the_events_are_recorded_in_order_on_a_only(faults_run):
     assert abs(nav.records[-1]['thruster_out_n'][10] - 2e-5) < 1e-6
     # stamped with their step's simulated time
     assert all(s == k * 100_000_000 for s, k in zip(ev.stamp_ns, ev.steps))
-    assert '/sc_c/fdir/events' not in bag.topics() or len(bag.history('/sc_c/fdir/events')) == 0
-    # B: only A's beam lost for a while after A's thruster fault (A's pointing transient)
-    evb = bag.history('/sc_b/fdir/events')
-    assert [(text(r['unit']), text(r['kind'])) for r in evb.records] == \
-        [('laser_link_2', 'detected'), ('laser_link_2', 'recovered')]
-    assert all(k > 10000 for k in evb.steps)
+    # B and C: only A's beam lost for a while after A's thruster fault (A's pointing
+    # transient), and back
+    for sc, bench in (('b', 2), ('c', 1)):
+        e = bag.history(f'/sc_{sc}/fdir/events')
+        assert [(text(r['unit']), text(r['kind'])) for r in e.records] == \
+            [(f'laser_link_{bench}', 'detected'), (f'laser_link_{bench}', 'recovered')], sc
+        assert all(k > 10000 for k in e.steps)
     # the excluded samples are counted by navigation; the schedule is in the bag
     from gw_dynamics.bag.shards import read_metadata
     from gw_dynamics.framework.faults import META

@@ -175,6 +175,10 @@ class _Base:
             samples = Samples(fk)
         try:
             q_m, tm, alpha, reasons = measurements(samples)
+            # each test mass channel out by its flag (the whole unit's too), for the restart
+            # when it is back
+            self._channels_out = None if self._blank else \
+                (samples.tm is None or samples.tm_out[0], samples.tm is None or samples.tm_out[1])
             self._flags(k, samples, log)
             self._reject(reasons, log)
             self._last = self._step(k, q_m, tm, alpha, cmd, r_i, log, q_ref)
@@ -242,19 +246,22 @@ class MekfEstimator(_Base):
         self._grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
 
     def _readmit_channels(self, tm, log) -> None:
-        """A test mass channel back after an outage (its flag, or the FDIR's exclusion):
-        its states, coasted on the model meanwhile, start again from its readout (their rates
-        uncertain by ``accommodation.tm_velocity``), as the readout's own flag says it is
-        good again; a readout the gate refuses is never adopted."""
+        """A test mass channel back after an outage its flag reported (or the FDIR's
+        exclusion; the whole unit's outage counts for both): its states, coasted on the
+        model meanwhile, start again from its readout (their rates uncertain by
+        ``accommodation.tm_velocity``), since the channel's own flag says it is good again;
+        a channel the gate keeps refusing without a flag is :meth:`_lost_channels`'."""
+        if self._channels_out is None:       # a frame of another step: no news of them
+            return
         for i in (0, 1):
-            out = bool(np.isnan(tm[6 * i]))
-            if self._tm_was_out[i] and not out:
+            out = bool(self._channels_out[i]) or tm is None
+            if self._tm_was_out[i] and not out and not np.isnan(tm[6 * i]):
                 part = np.full(12, np.nan)
                 part[6 * i:6 * i + 6] = tm[6 * i:6 * i + 6]
                 self.f.reset_test_masses(part, self._cfg.accommodate_tm_vel)
                 self.tm_reinits += 1
                 log.append(f'TM{i + 1} re-initialised from its readout: its channel is back')
-            self._tm_was_out[i] = out
+            self._tm_was_out[i] = bool(self._channels_out[i])
 
     def _lost_channels(self, tm, gated, log) -> None:
         """A test mass channel whose samples the gate refused ``reinit_after`` times in a
@@ -303,8 +310,7 @@ class MekfEstimator(_Base):
             f.initialise(q_m, tm, alpha)
         else:
             f.predict(cmd, r_i)
-            if tm is not None:
-                self._readmit_channels(tm, log)
+            self._readmit_channels(tm, log)
             gated = f.update(tm, q_m, alpha)
             self._reject(gated, log)
             if q_m is None:

@@ -503,6 +503,7 @@ class ThrusterMonitor:
         self._actions = 0
         self._level = None                    # an unexplained change's level (then steady
         self._steady = 0                      # for this many samples: the new reference)
+        self._hist: list = []                 # the last persist residuals (steadiness)
         self._next_try = 0                    # no new diagnosis before this step (a window on)
         self._no_redundancy: set[int] = set()
 
@@ -512,6 +513,7 @@ class ThrusterMonitor:
         self._v[:] = 0.0
         self._count = 0
         self._next_try = 0
+        self._hist = []
 
     def residual(self) -> np.ndarray | None:
         """The residual force over the last window [N], frame b (None: window not full)."""
@@ -547,7 +549,11 @@ class ThrusterMonitor:
             return []
         r = self._push(tm1_r_h_m, f_cmd_b_n, t_cmd_b_nm)
         if r is None:
+            self._hist = []
             return []
+        self._hist.append(r)
+        if len(self._hist) > self.p.persist:
+            self._hist.pop(0)
         t = k * self.dt
         if self._ref is None or t < self.p.arm_after_s:
             self._ref = r.copy()        # the start's transients: the reference is the latest
@@ -565,38 +571,63 @@ class ThrusterMonitor:
                 return []
             self.state = self.FAULTY
             self._acted, self._actions, self._quiet = [], 0, 0
+            self._level, self._steady, self._count = None, 0, 0
             ev = self._diagnose(k, delta, size)
-            if not ev:
-                self._level, self._steady = r.copy(), 0
+            # unexplained: judged again a whole window later (the change fully in it), and
+            # then, still unexplained, held as a level new jumps are judged from
             return ev or [Event(k, 'thrusters', DETECTED, 'unexplained', 'none', size)]
-        # FAULTY: watch the residual; on each fresh window still off, diagnose again
+        # FAULTY: back to the reference (recovered), or at a level no thruster explains
+        # (unexplained: steady for hold_s it becomes the reference), or a new jump from it
+        # (diagnosed as a jump from that level)
+        units = [f'thruster_{j + 1}' for j in self._acted] or ['thrusters']
         if size <= 0.5 * thr:
             self._quiet += 1
+            self._level = None
             if self._quiet * h < self.p.hold_s:
                 return []
             self.state = self.NOMINAL
-            units = [f'thruster_{j + 1}' for j in self._acted] or ['thrusters']
             return [Event(k, u, RECOVERED, 'force_consistent',
                           'reallocated' if self._acted else 'none', size) for u in units]
         self._quiet = 0
-        if self._level is not None:
-            # a change no thruster explains: once the residual holds a new level for
-            # hold_s, that level is the reference (later changes are judged from it)
-            if float(np.linalg.norm(r - self._level)) <= 0.5 * thr:
-                self._steady += 1
-                if self._steady * h >= self.p.hold_s:
-                    self._ref = r.copy()
-                    self._level = None
-                    self.state = self.NOMINAL
-                    return [Event(k, 'thrusters', RECOVERED, 'new_reference', 'none', size)]
-            else:
-                self._level, self._steady = r.copy(), 0
-        if size <= thr or k < self._next_try:
+        if self._level is None:
+            if size <= thr or k < self._next_try or not self._settled():
+                return []
+            ev = self._diagnose(k, delta, size)
+            if not ev:                  # nothing explains it: watch it as a level
+                self._level, self._steady, self._count = r.copy(), 0, 0
+            return ev
+        jump = r - self._level
+        d = float(np.linalg.norm(jump))
+        if d <= 0.5 * thr:
+            self._steady += 1
+            self._count = 0
+            if self._steady * h < self.p.hold_s:
+                return []
+            self._ref = r.copy()        # the new reference: later changes judged from it
+            self._level = None
+            self.state = self.NOMINAL
+            return [Event(k, u, RECOVERED, 'new_reference',
+                          'reallocated' if self._acted else 'none', size) for u in units]
+        self._steady = 0
+        if d <= thr:                    # moving, not (yet) a jump: the level stays
+            self._count = 0
             return []
-        ev = self._diagnose(k, delta, size)
-        if not ev and not self._acted and self._level is None:
-            self._level, self._steady = r.copy(), 0
+        self._count += 1
+        if self._count < self.p.persist or k < self._next_try or not self._settled():
+            return []
+        ev = self._diagnose(k, jump, d)
+        if ev:
+            self._level = None          # re-judged on a fresh window, from the reference
+        else:
+            self._level, self._count = r.copy(), 0
         return ev
+
+    def _settled(self) -> bool:
+        """The residual has moved less than a quarter of the threshold over the last
+        persist samples (a change judged again while a fault is being handled must be
+        whole: a mixture caught half-way may look like another thruster's)."""
+        return len(self._hist) == self.p.persist and \
+            float(np.linalg.norm(self._hist[-1] - self._hist[0])) <= 0.25 * self.p.threshold_n
 
     def _diagnose(self, k: int, delta: np.ndarray, size: float) -> list[Event]:
         """The thruster the change points at, isolated or its belief corrected (events);

@@ -328,6 +328,7 @@ class Mekf:
                 continue
             rows = np.arange(6 * i, 6 * i + 6)
             self.x1[rows] = pose
+            self.x1[rows[3:]] -= self.xd[6 + 3 * i:9 + 3 * i]    # the angle readout's drift
             var = np.r_[np.full(3, cfg.sigma_grs_pos_m ** 2), np.full(3, cfg.sigma_grs_ang_rad ** 2)]
             for idx, v in ((rows, var), (rows + 16, np.full(6, sigma_vel ** 2))):
                 self.P[idx, :] = 0.0
@@ -509,7 +510,7 @@ class Mekf:
                 # estimate has drifted must not take the other's good samples with it)
                 parts = [(f'grs_tm{i + 1}', e[6 * i:6 * i + 6]) for i in (0, 1)]
                 whys = [gate(n_, e_) for n_, e_ in parts]
-                if any(w is None for w in whys):
+                if sum(w is None for w in whys) == 1:      # one channel is the culprit
                     for (n_, e_), w in zip(parts, whys):
                         if w is None:
                             kept.append((n_, e_))

@@ -477,7 +477,8 @@ def test_the_mekf_re_initialises_a_test_mass_that_lost_the_readout(nominal):
     est.accommodate(tm, log)
     assert f.P[12, 12] == (est._cfg.init_att_rad / 2.0) ** 2
     assert f.P[0, 12] == 0.0 and f.P[28, 28] == est._cfg.init_rate_radps ** 2
-    assert (f.x1[0:6] == x_tm1).all() and (f.x1[6:12] == tm[6:12]).all()
+    assert (f.x1[0:6] == x_tm1).all() and (f.x1[6:9] == tm[6:9]).all()
+    np.testing.assert_array_equal(f.x1[9:12], tm[9:12] - f.xd[9:12])   # less the drift
     assert f.P[22, 22] == est._cfg.accommodate_tm_vel ** 2
 
 
@@ -514,3 +515,20 @@ def test_measurements_with_one_test_mass_out():
     assert measurements(Samples(4, None, tm, None, tm_out=(False, True)))[3] == \
         {'grs': measurements(Samples(4, None, tm, None))[3]['grs']}   # NaN in a used row
     assert measurements(Samples(4, None, np.zeros(12), None, tm_out=(True, True)))[1] is None
+
+
+def test_a_channel_back_after_the_whole_unit_was_out_restarts_too(nominal):
+    """Both channels out together (the unit flagged invalid): when they are back each
+    restarts from its readout, as after one channel's outage."""
+    p, data = nominal
+    for whole in (True, False):
+        def tweak(k, fr):
+            if 100 <= k < 150:
+                if whole:
+                    fr['grs']['valid'] = False
+                else:
+                    fr['grs']['tm_out'][0] = True
+        _, err, log, est = feed(p, data, 'mekf', tweak)
+        assert est.tm_reinits == (2 if whole else 1), (whole, log)
+        assert sum('re-initialised from its readout: its channel is back' in m for m in log) == \
+            (2 if whole else 1)

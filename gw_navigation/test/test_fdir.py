@@ -297,6 +297,15 @@ def test_a_change_along_no_thruster_is_detected_unexplained():
                                 duration_s=900.0)
     assert [e[1:4] for e in events][2:] == [('thruster_3', 'isolated', 'force_signature'),
                                             ('thruster_3', 'recovered', 'force_consistent')]
+    # ... and one that starts while the push is still being watched (inside its hold):
+    # judged as a jump from the push's level, once whole, not mixed with it
+    for amp in (0.4, 1.0):
+        events, mon = _thruster_run((2, 'stuck_off', None, 615.0, None),
+                                    push=(600.0, amp * push), duration_s=800.0)
+        assert [e[1:4] for e in events] == [
+            ('thrusters', 'detected', 'unexplained'), ('thruster_3', 'isolated', 'force_signature'),
+            ('thruster_3', 'recovered', 'new_reference')], (amp, events)
+        assert list(np.nonzero(~mon.ok)[0]) == [2] and mon.state == mon.NOMINAL
 
 
 def test_a_non_finite_readout_is_no_readout():

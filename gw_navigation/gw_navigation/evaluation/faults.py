@@ -120,9 +120,9 @@ def error_around(t_s: np.ndarray, err: np.ndarray, start: float, end: float | No
 
 
 def remote_fault(event: dict, sc: str, injected: list[dict], within_s: float):
-    """The fault of the remote spacecraft that explains a link's loss on ``sc`` (its beam
-    mispointed while that spacecraft's fault lasted or settled: ``within_s`` after its end,
-    or its start for a lasting one), else None."""
+    """The fault of the remote spacecraft that explains a link's loss on ``sc``: one that
+    moves its pointing (POINTING_UNITS: its beam mispointed while the fault lasted or
+    settled, ``within_s`` after its end, or its start for a lasting one), else None."""
     if not event['unit'].startswith('laser_link_'):
         return None
     from gw_dynamics.framework.constants import SPACECRAFT
@@ -131,9 +131,14 @@ def remote_fault(event: dict, sc: str, injected: list[dict], within_s: float):
     remote = SPACECRAFT[G.remote_of(SPACECRAFT.index(sc), bench)]
     for f in injected:
         end = f['end_s'] if f['end_s'] is not None else f['start_s']
-        if f['spacecraft'] == remote and f['start_s'] <= event['t_s'] <= end + within_s:
+        if f['spacecraft'] == remote and f['unit'] in POINTING_UNITS and \
+                f['start_s'] <= event['t_s'] <= end + within_s:
             return f
     return None
+
+
+# the units whose faults move a spacecraft's pointing (and so its beams at the others)
+POINTING_UNITS = ('thruster', 'star_tracker')
 
 
 def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: list[dict],
