@@ -35,6 +35,7 @@ from gw_dynamics.framework.params import ConfigError, get_float, get_int, get_st
 from gw_dynamics.models.plant.core import Command, QUAT, WB, model_params, srp_force
 
 from gw_navigation import stkf_jit as SJ
+from gw_navigation.fdir import at_full_scale
 from gw_navigation.mekf import Mekf, MekfConfig, N_ERR, SmallAngleFilter, SpacecraftModel
 
 ESTIMATORS = {'mekf': 0, 'star_tracker': 1, 'st_kf': 2, 'small_angle': 3}
@@ -245,30 +246,35 @@ class MekfEstimator(_Base):
         self._tm_gated = [0, 0]               # consecutive gate rejections per channel
         self._grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
 
+    def _restart_channel(self, i: int, pose, log, why: str) -> None:
+        """Test mass i's states from its readout ``pose`` (6), rates uncertain by
+        ``accommodation.tm_velocity`` (logged, counted)."""
+        part = np.full(12, np.nan)
+        part[6 * i:6 * i + 6] = pose
+        self.f.reset_test_masses(part, self._cfg.accommodate_tm_vel)
+        self.tm_reinits += 1
+        log.append(f'TM{i + 1} {why}')
+
     def _readmit_channels(self, tm, log) -> None:
         """A test mass channel back after an outage its flag reported (or the FDIR's
         exclusion; the whole unit's outage counts for both): its states, coasted on the
-        model meanwhile, start again from its readout (their rates uncertain by
-        ``accommodation.tm_velocity``), since the channel's own flag says it is good again;
-        a channel the gate keeps refusing without a flag is :meth:`_lost_channels`'."""
+        model meanwhile, start again from its readout, since the channel's own flag says it
+        is good again; a channel the gate keeps refusing without a flag is
+        :meth:`_lost_channels`'."""
         if self._channels_out is None:       # a frame of another step: no news of them
             return
         for i in (0, 1):
             out = bool(self._channels_out[i]) or tm is None
             if self._tm_was_out[i] and not out and not np.isnan(tm[6 * i]):
-                part = np.full(12, np.nan)
-                part[6 * i:6 * i + 6] = tm[6 * i:6 * i + 6]
-                self.f.reset_test_masses(part, self._cfg.accommodate_tm_vel)
-                self.tm_reinits += 1
-                log.append(f'TM{i + 1} re-initialised from its readout: its channel is back')
+                self._restart_channel(i, tm[6 * i:6 * i + 6], log,
+                                      're-initialised from its readout: its channel is back')
             self._tm_was_out[i] = bool(self._channels_out[i])
 
     def _lost_channels(self, tm, gated, log) -> None:
         """A test mass channel whose samples the gate refused ``reinit_after`` times in a
         row: its estimate has lost the readout (an unmodelled force moved it); it starts
         again from the readout, unless the readout sits at its full scale (a saturated
-        channel is refused, not adopted)."""
-        lim_m = 0.999 * self._grs_range_m
+        channel is refused, not adopted: fdir.at_full_scale on the on-board range)."""
         for i in (0, 1):
             pose = tm[6 * i:6 * i + 6]
             refused = 'grs' in gated or f'grs_tm{i + 1}' in gated
@@ -276,16 +282,12 @@ class MekfEstimator(_Base):
             if self._tm_gated[i] < self.reinit_after:
                 continue
             self._tm_gated[i] = 0
-            if np.abs(pose[:3]).max() >= lim_m:
+            if at_full_scale(pose, self._grs_range_m) >= 1.0:
                 log.append(f'TM{i + 1} readout refused {self.reinit_after} times in a row at '
                            'its full scale: not adopted')
                 continue
-            part = np.full(12, np.nan)
-            part[6 * i:6 * i + 6] = pose
-            self.f.reset_test_masses(part, self._cfg.accommodate_tm_vel)
-            self.tm_reinits += 1
-            log.append(f'TM{i + 1} readout refused {self.reinit_after} times in a row: '
-                       'its estimate re-initialised from it')
+            self._restart_channel(i, pose, log, f'readout refused {self.reinit_after} times in '
+                                  'a row: its estimate re-initialised from it')
 
     def accommodate(self, tm, log) -> None:
         if self.f.initialised:

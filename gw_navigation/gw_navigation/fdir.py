@@ -291,22 +291,27 @@ class FlagMonitor:
         return []
 
 
+def at_full_scale(pose, range_m: float) -> float:
+    """A test mass's readout (6: r, phi) against its position full scale: the largest
+    position channel over 0.999 range_m (>= 1: at the rail, a saturated channel)."""
+    return max(abs(pose[0]), abs(pose[1]), abs(pose[2])) / (0.999 * range_m)
+
+
 class RangeMonitor:
     """A GRS test mass channel at its full scale (a saturated or railed readout: nothing
-    else flags it): any position channel at ``0.999 range_m`` (on-board knowledge of the
-    readout's range) isolates the channel (its samples excluded) until a sample is within
-    range again."""
+    else flags it, :func:`at_full_scale` on the on-board range) isolates the channel (its
+    samples excluded) until a sample is within range again."""
 
     def __init__(self, unit: str, range_m: float):
         self.unit = unit
-        self.lim_m = 0.999 * range_m
+        self.range_m = range_m
         self.out = False
 
     def check(self, k: int, pose) -> tuple[bool, list[Event]]:
         """(use the sample, events) for one test mass's 6 readout values (None: none)."""
         if pose is None:
             return False, []
-        r = max(abs(pose[0]), abs(pose[1]), abs(pose[2])) / self.lim_m
+        r = at_full_scale(pose, self.range_m)
         at_limit = r >= 1.0
         if at_limit and not self.out:
             self.out = True

@@ -302,17 +302,26 @@ class Mekf:
     def _set_attitude(self, q) -> None:
         self.x1[QUAT] = q
 
+    def _restart_cov(self, idx, var) -> None:
+        """Error states ``idx`` given the variances ``var`` again, uncorrelated with the rest."""
+        idx = np.arange(N_ERR)[idx]          # a slice too: P[idx, idx] is then the diagonal
+        self.P[idx, :] = 0.0
+        self.P[:, idx] = 0.0
+        self.P[idx, idx] = var
+
+    def _reopen_attitude(self) -> None:
+        """The attitude and rate errors given their initial covariance again."""
+        cfg = self.cfg
+        self._restart_cov(I_QV, np.full(3, (cfg.init_att_rad / 2.0) ** 2))
+        self._restart_cov(I_W, np.full(3, cfg.init_rate_radps ** 2))
+        self._vel_jac = None
+
     def reset_attitude(self, q_meas) -> None:
         """Re-initialise the attitude from a star tracker sample: the quaternion set, the
         attitude and rate errors given their initial covariance, uncorrelated with the rest
         (the TM, MOSA2 and uncertainty states are kept)."""
-        cfg = self.cfg
         self._set_attitude(Q.normalize(q_meas))
-        for idx, var in ((I_QV, (cfg.init_att_rad / 2.0) ** 2), (I_W, cfg.init_rate_radps ** 2)):
-            self.P[idx, :] = 0.0
-            self.P[:, idx] = 0.0
-            self.P[idx, idx] = np.eye(3) * var
-        self._vel_jac = None
+        self._reopen_attitude()
 
     def reset_test_masses(self, tm_pose, sigma_vel: float) -> None:
         """Re-initialise the test masses' states from a GRS readout: poses set (readout
@@ -322,6 +331,7 @@ class Mekf:
         its states."""
         cfg = self.cfg
         tm_pose = np.asarray(tm_pose, float)
+        var = np.r_[np.full(3, cfg.sigma_grs_pos_m ** 2), np.full(3, cfg.sigma_grs_ang_rad ** 2)]
         for i in (0, 1):
             pose = tm_pose[6 * i:6 * i + 6]
             if np.isnan(pose).any():
@@ -329,11 +339,8 @@ class Mekf:
             rows = np.arange(6 * i, 6 * i + 6)
             self.x1[rows] = pose
             self.x1[rows[3:]] -= self.xd[6 + 3 * i:9 + 3 * i]    # the angle readout's drift
-            var = np.r_[np.full(3, cfg.sigma_grs_pos_m ** 2), np.full(3, cfg.sigma_grs_ang_rad ** 2)]
-            for idx, v in ((rows, var), (rows + 16, np.full(6, sigma_vel ** 2))):
-                self.P[idx, :] = 0.0
-                self.P[:, idx] = 0.0
-                self.P[idx, idx] = v
+            self._restart_cov(rows, var)
+            self._restart_cov(rows + 16, np.full(6, sigma_vel ** 2))
         self._vel_jac = None
 
     def accommodate(self, tm_pose) -> None:
@@ -345,12 +352,7 @@ class Mekf:
         would take minutes."""
         if tm_pose is not None:
             self.reset_test_masses(tm_pose, self.cfg.accommodate_tm_vel)
-        cfg = self.cfg
-        for idx, var in ((I_QV, (cfg.init_att_rad / 2.0) ** 2), (I_W, cfg.init_rate_radps ** 2)):
-            self.P[idx, :] = 0.0
-            self.P[:, idx] = 0.0
-            self.P[idx, idx] = np.eye(3) * var
-        self._vel_jac = None
+        self._reopen_attitude()
 
     @property
     def q(self) -> np.ndarray:

@@ -477,6 +477,7 @@ def test_the_mekf_re_initialises_a_test_mass_that_lost_the_readout(nominal):
     est.accommodate(tm, log)
     assert f.P[12, 12] == (est._cfg.init_att_rad / 2.0) ** 2
     assert f.P[0, 12] == 0.0 and f.P[28, 28] == est._cfg.init_rate_radps ** 2
+    assert f.P[12, 13] == 0.0 and f.P[28, 29] == 0.0          # a diagonal block, no more
     assert (f.x1[0:6] == x_tm1).all() and (f.x1[6:9] == tm[6:9]).all()
     np.testing.assert_array_equal(f.x1[9:12], tm[9:12] - f.xd[9:12])   # less the drift
     assert f.P[22, 22] == est._cfg.accommodate_tm_vel ** 2
