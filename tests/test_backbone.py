@@ -143,42 +143,57 @@ def test_concurrent_runs_do_not_cross_talk(runs):
     assert runs['twin1'].summary['domain_id'] != runs['twin2'].summary['domain_id']
 
 
-def test_killed_navigation_stops_the_run_and_names_it(tmp_path):
+def _pid_past(prog, step: int, not_pid=None, timeout_s: float = 180.0):
+    """The pid of a node's process once its progress file says it passed ``step`` (a pid
+    other than ``not_pid``: its restarted life)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            p = json.loads(prog.read_text())
+            if p['started'] and p['next_step'] > step and p['pid'] != not_pid:
+                return p['pid']
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.2)
+    return None
+
+
+def test_killed_navigation_twice_stops_the_run_and_names_it(tmp_path):
+    """A killed flight process is restarted (test_faults: its rebuild); killed again within
+    run.restart_window_s of its restart point, it stops the run, named."""
     out = tmp_path / 'killed'
     t0 = time.monotonic()
     # a watchdog short enough to name the killed node quickly, long enough that a node of a
     # live run is never taken for dead on a loaded host (4 s failed once at load ~6 on 2
     # cores: a plant stalled 4 s at its second step, before the kill)
     proc = start(out, '--scenario', 'smoke', '--duration', '3000', '--no-report',
-                 '--timeout', '20', '--layout', 'distributed')
+                 '--timeout', '20', '--layout', 'distributed', '-p', 'run.restart_window_s:=600.0')
     prog = out / '.run' / 'progress' / 'sc_a__navigation.json'
-    deadline = time.monotonic() + 180
-    pid = None
-    while time.monotonic() < deadline:
-        try:
-            p = json.loads(prog.read_text())
-            # past 300 steps: its shard (flushed every 64 kB, ~90 solutions) has data on disk
-            if p['started'] and p['next_step'] > 300:
-                pid = p['pid']
-                break
-        except (OSError, ValueError):
-            pass
-        time.sleep(0.2)
+    # past 300 steps: its shard (flushed every 64 kB, ~90 solutions) has data on disk
+    pid = _pid_past(prog, 300)
     assert pid, 'navigation never made progress'
     os.kill(pid, signal.SIGKILL)
+    pid2 = _pid_past(prog, 0, not_pid=pid)
+    assert pid2, 'navigation was not restarted'
+    os.kill(pid2, signal.SIGKILL)
     r = finish(proc, out, t0, timeout=180)
     assert r.returncode == 1, r.stderr[-3000:]
     assert '/sc_a/navigation' in r.stderr and 'SIGKILL' in r.stderr
-    assert '/sc_a/navigation/solution' in r.stderr           # the topic /sc_a/dfacs waited on
     s = r.summary
     assert s['status'] == 'failed'
-    assert any('/sc_a/dfacs' in e and '/sc_a/navigation/solution' in e for e in s['errors'])
-    # the bag is closed and readable; the killed node's shard is recovered up to its last chunk
+    assert any('/sc_a/navigation' in e and 'killed again' in e for e in s['errors']), s['errors']
+    first, second = s['faults']['restarts']
+    assert first['node'] == second['node'] == '/sc_a/navigation'
+    assert first['restarted'] and not second['restarted']
+    assert first['died_at_step'] > 300
+    # the bag is closed and readable; the killed lives' shards are recovered up to their cut
     bag = Bag(r.bag_dir)
     h = bag.history('/sc_a/plant/truth')
     assert len(h) > 50 and h.steps == list(range(len(h)))
-    assert s['bag']['truncated_shards'] == ['.shards/sc_a__navigation.mcap']
-    assert 0 < len(bag.history('/sc_a/navigation/solution')) <= len(h)
+    assert s['bag']['truncated_shards'] == ['.shards/sc_a__navigation.mcap',
+                                            '.shards/sc_a__navigation.r1.mcap']
+    sol = bag.history('/sc_a/navigation/solution')
+    assert 0 < len(sol) <= len(h) and sol.steps == list(range(len(sol)))
 
 
 @pytest.mark.parametrize('layout', ['distributed', 'composed'])

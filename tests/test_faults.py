@@ -228,3 +228,79 @@ def test_a_thruster_fault_is_isolated_and_the_allocation_re_solved(tmp_path):
     for topic in ('/sc_a/plant/truth', '/sc_a/fdir/events', '/sc_a/navigation/solution',
                   '/sc_a/dfacs/cmd'):
         assert got[topic] == payloads[topic], f'{topic}: kernel and nodes differ'
+
+
+KILLS = '''faults:
+  kill_nav_a:
+    spacecraft: a
+    unit: flight_software
+    node: navigation
+    kind: killed
+    start_s: 25.0
+  kill_dfacs_b:
+    spacecraft: b
+    unit: flight_software
+    node: dfacs
+    kind: killed
+    start_s: 41.0
+'''
+
+
+def test_killed_flight_processes_restart_and_the_bag_is_the_unkilled_runs(tmp_path):
+    """The schedule kills A's navigation and B's DFACS (SIGKILL, one process per node); the
+    supervisor restarts each, it rebuilds its state from its last checkpoint on the inputs
+    its publishers' shards hold, checks what it recomputes against its earlier life's shard,
+    and rejoins: the bag is the unkilled run's, message for message and in the same order,
+    but for the status records that report the restarts."""
+    import time
+
+    from gwtest.bagview import Bag
+    from gwtest.runner import finish, start
+    kills = tmp_path / 'kills.yaml'
+    kills.write_text(KILLS)
+    common = ('--scenario', 'smoke', '--duration', '60', '--layout', 'distributed', '--no-report')
+    t0 = time.monotonic()
+    p_nominal = start(tmp_path / 'nominal', *common)
+    p_killed = start(tmp_path / 'killed', *common, '--faults', str(kills))
+    nominal = finish(p_nominal, tmp_path / 'nominal', t0, timeout=600).check_ok()
+    killed = finish(p_killed, tmp_path / 'killed', t0, timeout=600).check_ok()
+    s = killed.summary
+    restarts = s['faults']['restarts']
+    assert [(r['node'], r['signal'], r['restarted']) for r in restarts] == [
+        ('/sc_a/navigation', 'SIGKILL', True), ('/sc_b/dfacs', 'SIGKILL', True)], restarts
+    for r, start_step in zip(restarts, (250, 410)):
+        assert r['died_at_step'] >= start_step
+        # from its last checkpoint (every 10 s: 100 steps), to where its earlier life's
+        # records end
+        assert r['rebuilt_from_step'] % 100 == 0 and r['rebuilt_from_step'] <= r['died_at_step']
+        assert r['rejoined_at_step'] >= r['rebuilt_from_step']
+    assert s['bag']['lost'] == {} and s['bag']['truncated_shards'] == []
+    assert s['bag']['restarted_shards'] == ['.shards/sc_a__navigation.mcap',
+                                            '.shards/sc_b__dfacs.mcap']
+    assert all(t['published'] == t['recorded'] for t in s['bag']['topics'].values())
+
+    def messages(run):
+        from gw_dynamics.bag.shards import read_bag
+        return [(t, ts, data) for t, ts, data in read_bag(run.bag_dir) if t != '/gw/status']
+    a, b = messages(nominal), messages(killed)
+    assert len(a) == len(b) and len(a) > 9000
+    first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    assert first is None, f'the bags differ from message {first}: {a[first][:2]} / {b[first][:2]}'
+    status = Bag(killed.bag_dir).history('/gw/status')
+    restarted = [(text(x['node']), int(x['step'])) for x in status.records if int(x['state']) == 4]
+    assert restarted == [('/sc_a/navigation', 1), ('/sc_b/dfacs', 1)]
+
+
+def test_a_process_kill_needs_one_process_per_node(tmp_path):
+    kills = tmp_path / 'kills.yaml'
+    kills.write_text(KILLS)
+    r = subprocess.run([str(REPO / 'scripts' / 'run.sh'), '--scenario', 'smoke', '--faults',
+                        str(kills), '--out', str(tmp_path / 'x')], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and '--layout distributed' in r.stderr, r.stderr[-2000:]
+    assert not (tmp_path / 'x').exists()
+    kills.write_text(KILLS.replace('node: dfacs', 'node: plant'))
+    r = subprocess.run([str(REPO / 'scripts' / 'run.sh'), '--scenario', 'smoke', '--faults',
+                        str(kills), '--layout', 'distributed', '--out', str(tmp_path / 'y')],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and 'faults.kill_dfacs_b.node' in r.stderr, r.stderr[-2000:]

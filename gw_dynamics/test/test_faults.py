@@ -159,3 +159,23 @@ def test_a_grs_fault_names_its_test_mass():
                      (dict(g, thruster=1), 'a grs fault has no thruster key')):
         with pytest.raises(ConfigError, match=re.escape(msg)):
             F.schedule(table(g=bad))
+
+
+def test_a_process_kill_names_a_flight_node():
+    p = {'faults': {'enabled': True,
+                    'k': {'spacecraft': 'b', 'unit': 'flight_software', 'node': 'dfacs',
+                          'kind': 'killed', 'start_s': 12.0}}}
+    (f,) = F.schedule(p)
+    assert (f.unit, f.kind, f.node, f.fqn, f.end_ns) == ('flight_software', 'killed', 'dfacs',
+                                                         '/sc_b/dfacs', None)
+    assert f.describe()['node'] == 'dfacs'
+    for entry, message in (({'node': 'plant'}, r'faults\.k\.node: the flight node'),
+                           ({'node': 'navigation', 'duration_s': 5.0}, 'has no duration_s'),
+                           ({'node': None}, r'faults\.k\.node')):
+        bad = {'faults': {'k': {**p['faults']['k'], **entry}}}
+        with pytest.raises(ConfigError, match=message):
+            F.table(bad)
+    bad = {'faults': {'k': {'spacecraft': 'a', 'unit': 'star_tracker', 'kind': 'outage',
+                            'start_s': 1.0, 'node': 'navigation'}}}
+    with pytest.raises(ConfigError, match='a star_tracker fault has no node key'):
+        F.table(bad)

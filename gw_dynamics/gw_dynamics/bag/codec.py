@@ -182,6 +182,11 @@ class _Layout:
 class Codec:
     """Encoder/decoder of one message type. Obtain through :func:`codec_for`."""
 
+    def __reduce__(self):
+        # a pickled module (a checkpoint) gets the process's own codec back: the record
+        # layouts it makes are the ones the node's outputs know
+        return codec_for, (self.type,)
+
     def __init__(self, typename: str, reg: MsgRegistry | None = None):
         self.reg = reg or MsgRegistry()
         self.type = normalize_type(typename)

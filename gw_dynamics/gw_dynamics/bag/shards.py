@@ -11,9 +11,9 @@ full definition, ``cdr`` channels with ``offered_qos_profiles`` and ``topic_type
 metadata, a ``rosbag2`` metadata record, zstd chunks, message indexes and a summary with
 statistics.
 
-Log and publish times are simulated nanoseconds. Each shard is written in log-time order
-(the writer holds back messages until its node declares, with :meth:`ShardWriter.advance`,
-that nothing earlier will follow), so the merge is a streaming k-way merge with the key
+Log and publish times are simulated nanoseconds. Each shard is written in log-time order,
+topics in name order at equal times (the writer holds back messages until its node
+declares, with :meth:`ShardWriter.advance`, that nothing earlier will follow), so the merge is a streaming k-way merge with the key
 (log_time, node name, position in the shard): the same run gives the same bag bytes in any
 process layout.
 """
@@ -35,6 +35,7 @@ from mcap.records import Channel, Metadata, Schema
 
 from gw_dynamics.bag.mcapio import McapWriter, Msg, ReadReport, iter_records
 from gw_dynamics.bag.msgdefs import MsgRegistry, full_type
+from gw_dynamics.framework.checkpoint import shard_key
 from gw_dynamics.framework.outdir import OutputWriteError, as_write_error, fsync_dir
 
 BAG_FILE = 'bag_0.mcap'
@@ -69,7 +70,9 @@ class ShardWriter:
 
     def __init__(self, path: str | Path, node: str, registry: MsgRegistry | None = None,
                  flush_bytes: int = 64 * 1024, flush_sim_ns: int = FLUSH_SIM_NS,
-                 flush_wall_s: float = FLUSH_WALL_S):
+                 flush_wall_s: float = FLUSH_WALL_S, base_counts: dict[str, int] | None = None):
+        """``base_counts``: messages per topic an earlier life of the node published (a
+        restarted node's shard declares the node's totals)."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.node = node
@@ -88,7 +91,8 @@ class ShardWriter:
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         self.counts: dict[str, int] = {}
-        self._pending: list = []      # heap of (log_time, order, channel_id, data, seq)
+        self._base_counts = dict(base_counts or {})
+        self._pending: list = []      # heap of (log_time, topic, order, channel_id, data, seq)
         self._order = 0
         self._watermark = -1
         self._closed = False
@@ -103,7 +107,12 @@ class ShardWriter:
                 'topic_type_hash': self.reg.type_hash(t)}
         self._channels[topic] = self._w.add_channel(topic, 'cdr', self._schemas[t], meta)
         self._seq[topic] = 0
-        self.counts[topic] = 0
+        self.counts[topic] = self._base_counts.get(topic, 0)
+
+    def count_only(self, topic: str) -> None:
+        """A message the node published that an earlier life's shard already holds (a
+        restarted node's rebuild): counted in the totals, not written again."""
+        self.counts[topic] += 1
 
     def write(self, topic: str, log_time_ns: int, data: bytes) -> None:
         if self._w.failed is not None:
@@ -119,7 +128,10 @@ class ShardWriter:
             if log_time_ns < self._watermark:
                 raise ValueError(f'{self.node}: message on {topic} at {log_time_ns} ns is '
                                  f'earlier than the declared watermark {self._watermark} ns')
-        heapq.heappush(self._pending, (log_time_ns, self._order, cid, data, self._seq[topic]))
+        # at equal times, by topic (then in publication order): a streaming node (the link
+        # delay) publishes its topics in the order its inputs arrive, the shard does not
+        heapq.heappush(self._pending, (log_time_ns, topic, self._order, cid, data,
+                                       self._seq[topic]))
         self._order += 1
 
     @property
@@ -128,18 +140,26 @@ class ShardWriter:
 
     def advance(self, watermark_ns: int) -> None:
         """Declare that no later write will have log_time < ``watermark_ns``; writes what can
-        be written."""
-        self._watermark = max(self._watermark, watermark_ns)
+        be written: every message before the watermark (one *at* it may still be followed by
+        another of that time on a topic that sorts before it)."""
+        self._watermark = wm = max(self._watermark, watermark_ns)
         p = self._pending
         w = self._w
-        while p and p[0][0] <= watermark_ns:
-            t, _, cid, data, seq = heapq.heappop(p)
+        while p and p[0][0] < wm:
+            t, _, _, cid, data, seq = heapq.heappop(p)
             w.add_message(cid, t, data, t, seq)
         now = time.monotonic()
         if self._watermark - self._flushed_sim_ns >= self.flush_sim_ns or \
                 now - self._flushed_wall >= self.flush_wall_s:
             w.flush()
             self._flushed_sim_ns, self._flushed_wall = self._watermark, now
+
+    def flush(self) -> None:
+        """Hand every message before the watermark to the OS now (a checkpoint, a restarted
+        node reading this shard): a killed process loses none of them."""
+        self.advance(self._watermark)
+        self._w.flush()
+        self._flushed_sim_ns, self._flushed_wall = self._watermark, time.monotonic()
 
     def close(self, extra: dict | None = None) -> None:
         if self._closed:
@@ -170,6 +190,8 @@ class ShardContents:
     truncated: bool = False
     error: str = ''
     topics: set = field(default_factory=set)
+    continues: list[str] = field(default_factory=list)   # earlier lives' shards (file names)
+    continued: bool = False        # a later life of its node continues it (see checkpoint)
 
 
 def iter_mcap_tolerant(path: str | Path, report: ShardContents | None = None,
@@ -197,6 +219,7 @@ def iter_mcap_tolerant(path: str | Path, report: ShardContents | None = None,
             info = json.loads(rec.metadata['json'])
             report.node = info.get('node')
             report.published = info.get('published')
+            report.continues = list(info.get('continues', []))
     if report is not None and rr.truncated:
         report.truncated = True
         report.error = rr.error
@@ -213,7 +236,13 @@ class MergeResult:
 
     @property
     def truncated(self) -> list[str]:
-        return [str(s.path) for s in self.shards if s.truncated]
+        """Shards cut short, but for a killed node's that its restarted life continues."""
+        return [str(s.path) for s in self.shards if s.truncated and not s.continued]
+
+    @property
+    def restarted(self) -> list[str]:
+        """The shards of node lives that ended in a kill and were continued."""
+        return [str(s.path) for s in self.shards if s.continued]
 
 
 PARTIAL_PREFIX = '.partial-'       # RUN/.bag.partial-XXXX: a merge in progress (or killed)
@@ -273,11 +302,12 @@ def _merge_into(shard_paths, bag_dir: Path, custom_data, metadata, chunk_size):
     reports = [ShardContents(p) for p in shard_paths]
     streams = []
     for i, (p, rep) in enumerate(zip(shard_paths, reports)):
-        node = p.stem
+        # a node's restarted lives (<node>.r<g>.mcap) follow its earlier ones at equal times
+        node, life = shard_key(p)
 
-        def gen(p=p, rep=rep, node=node, i=i):
+        def gen(p=p, rep=rep, node=node, life=life):
             for pos, (schema, ch, msg) in enumerate(iter_mcap_tolerant(p, rep)):
-                yield (msg.log_time, node, pos), schema, ch, msg
+                yield (msg.log_time, node, life, pos), schema, ch, msg
         streams.append(gen())
 
     out_path = bag_dir / BAG_FILE
@@ -292,7 +322,7 @@ def _merge_into(shard_paths, bag_dir: Path, custom_data, metadata, chunk_size):
         seq: dict[str, int] = {}
         start_ns, end_ns, count = None, 0, 0
         merged = heapq.merge(*streams, key=lambda x: x[0])
-        for (t, _, _), schema, ch, msg in merged:
+        for (t, _, _, _), schema, ch, msg in merged:
             topic = ch.topic
             if topic not in channel_ids:
                 sname = schema.name if schema else ''
@@ -313,11 +343,19 @@ def _merge_into(shard_paths, bag_dir: Path, custom_data, metadata, chunk_size):
             end_ns = t
         start_ns = start_ns or 0
         # Published counts, from the shards that were closed properly; a shard whose writer
-        # was killed has no count, so its topics' published totals are marked incomplete.
+        # was killed has no count, so its topics' published totals are marked incomplete,
+        # unless the node's restarted life continued it (its shard declares the node's totals)
         for topic in topics:
             topics[topic]['published'] = 0
             topics[topic]['published_complete'] = True
+        names = {rep.path.name: rep for rep in reports}
         for rep in reports:
+            for name in rep.continues:
+                if name in names:
+                    names[name].continued = True
+        for rep in reports:
+            if rep.continued:
+                continue
             for topic in rep.topics:
                 topics.setdefault(topic, {'type': '', 'recorded': 0, 'qos': '', 'hash': '',
                                           'published': 0, 'published_complete': True})

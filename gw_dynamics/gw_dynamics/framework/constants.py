@@ -42,3 +42,15 @@ def spacecraft_list(text: str) -> list[str]:
     if twice:
         raise ValueError(f'spacecraft {", ".join(twice)} named twice in {text!r}')
     return out
+
+
+def publisher_of(topic: str) -> str | None:
+    """The node that publishes a run topic (topic naming of docs/architecture.md)."""
+    parts = topic.strip('/').split('/')
+    if not topic:
+        return None
+    if topic == '/clock' or (len(parts) >= 2 and parts[1] == 'link'):
+        return '/link_delay'
+    if len(parts) >= 3 and parts[0].startswith('sc_'):
+        return f'/{parts[0]}/{parts[1]}'
+    return None

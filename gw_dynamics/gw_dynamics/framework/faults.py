@@ -40,6 +40,14 @@ Kinds:
   source: applied by the link at emission time, so the remote bench misses it one light
   time later).
 
+- flight software (``node``: a flight role, ``navigation`` or ``dfacs``) ``killed``: the
+  process of that node of ``spacecraft`` is killed (SIGKILL) once it reaches ``start_s``
+  (no duration, no value). Carried out by the supervisor of ``scripts/run.sh``, in the
+  layout where each node has its own process (``--layout distributed``); the supervisor
+  restarts it and it rebuilds its state from its last checkpoint
+  (:mod:`gw_dynamics.framework.checkpoint`), so the run's data are those of the run without
+  the kill. The kernel and a replay have no processes: there the fault changes nothing.
+
 A fault strikes the steps k with start <= k dt < start + duration, on the step grid of the
 run's clock (integer nanoseconds: a start between two steps strikes from the next one).
 """
@@ -52,16 +60,18 @@ from typing import Any, Mapping
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import ConfigError, get_bool
 
-UNITS = ('star_tracker', 'mosa_angle', 'thruster', 'grs', 'laser_link')
+UNITS = ('star_tracker', 'mosa_angle', 'thruster', 'grs', 'laser_link', 'flight_software')
 KINDS = {'star_tracker': ('outage', 'frozen', 'bias', 'noise'),
          'mosa_angle': ('dropout',),
          'thruster': ('stuck_off', 'stuck_on', 'gain'),
          'grs': ('dropout', 'saturation'),
-         'laser_link': ('interrupted',)}
+         'laser_link': ('interrupted',),
+         'flight_software': ('killed',)}
 # the key naming the unit's channel (1-based), for units that have several, and how many
 CHANNEL_KEY = {'thruster': 'thruster', 'grs': 'test_mass', 'laser_link': 'bench'}
 CHANNELS = {'thruster': 12, 'grs': 2, 'laser_link': 2}
-_KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value', *CHANNEL_KEY.values()}
+_KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value', 'node',
+         *CHANNEL_KEY.values()}
 _SETTINGS = ('enabled',)
 
 
@@ -75,6 +85,7 @@ class Fault:
     end_ns: int | None              # None: to the end of the run
     value: tuple[float, ...] = ()
     channel: int = 0                # the thruster (1-12), the test mass (1-2); 0: one channel
+    node: str = ''                  # flight_software: the role whose process is killed
 
     def active(self, t_ns: int) -> bool:
         return self.start_ns <= t_ns and (self.end_ns is None or t_ns < self.end_ns)
@@ -87,7 +98,14 @@ class Fault:
                'value': list(self.value)}
         if self.unit in CHANNEL_KEY:
             out[CHANNEL_KEY[self.unit]] = self.channel
+        if self.node:
+            out['node'] = self.node
         return out
+
+    @property
+    def fqn(self) -> str:
+        """flight_software: the full name of the node it kills."""
+        return f'/sc_{self.spacecraft}/{self.node}'
 
 
 def _number(x, where: str, min_value: float | None = None) -> float:
@@ -126,6 +144,19 @@ def _fault(name: str, d: Any) -> Fault:
                 not 1 <= channel <= CHANNELS[unit]:
             raise ConfigError(f'{where}.{key}: which {key.replace("_", " ")}, '
                               f'1-{CHANNELS[unit]}, got {channel!r}')
+    node = ''
+    if unit == 'flight_software':
+        from gw_dynamics.framework import registry
+        flight = sorted(r.name for r in registry.roles().values()
+                        if r.world == 'flight' and r.per_spacecraft)
+        node = d.get('node')
+        if node not in flight:
+            raise ConfigError(f'{where}.node: the flight node whose process is killed, one of '
+                              f'{flight}, got {node!r}')
+        if d.get('duration_s', 0.0) not in (0, 0.0):
+            raise ConfigError(f'{where}: a killed process has no duration_s')
+    elif 'node' in d:
+        raise ConfigError(f'{where}: a {unit} fault has no node key')
     start = _number(d.get('start_s'), f'{where}.start_s', 0.0)
     dur = _number(d.get('duration_s', 0.0), f'{where}.duration_s', 0.0)
     v = d.get('value')
@@ -144,7 +175,7 @@ def _fault(name: str, d: Any) -> Fault:
         value = ()
     start_ns = int(round(start * 1e9))
     return Fault(name, sc, unit, kind, start_ns,
-                 None if dur == 0 else start_ns + int(round(dur * 1e9)), value, channel)
+                 None if dur == 0 else start_ns + int(round(dur * 1e9)), value, channel, node)
 
 
 def table(params: Mapping) -> list[Fault]:

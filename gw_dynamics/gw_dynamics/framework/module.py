@@ -55,6 +55,15 @@ class RunInfo:
         # composed layout: per-step messages between the process's nodes handed over in it
         self.intra_process = P.get_bool(p, 'run.intra_process', True)
         self.start_gate = [g for g in P.get_str_list(p, 'run.start_gate', ['']) if g]
+        # flight nodes: a checkpoint of the module every checkpoint_s of simulated time (0:
+        # none; a restarted node then rebuilds from step 0); the supervisor restarts a killed
+        # flight process with restart_generation 1, 2, ... (framework.checkpoint)
+        self.checkpoint_s = P.get_float(p, 'run.checkpoint_s', 10.0, min=0.0)
+        self.checkpoint_steps = int(round(self.checkpoint_s / self.clock.dt_s)) \
+            if self.checkpoint_s > 0 else 0
+        self.generation = P.get_int(p, 'run.restart_generation', 0, min=0)
+        self.restart = P.get_bool(p, 'run.restart', True)
+        self.restart_window_s = P.get_float(p, 'run.restart_window_s', 60.0, min=0.0)
 
 
 class Module:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 import traceback
 
-from gw_dynamics.framework import params as P
+from gw_dynamics.framework import checkpoint as CK, params as P, registry
 from gw_dynamics.framework.constants import sc_index
 from gw_dynamics.framework.module import Module, null_step
 from gw_dynamics.ros.step_node import NodeFault, StepNode
@@ -53,12 +53,38 @@ class ModuleNode(StepNode):
         self.TIME_MASTER = self.MODULE.TIME_MASTER
         super().__init__(self.MODULE.ROLE, cli_args=cli_args)
         self.module = build_module(self, self.NEEDS_SPACECRAFT)
+        # the flight software's nodes checkpoint their module (a killed one is restarted
+        # from there); the truth's stand for physics, never restarted
+        if self._flight_role() and self.shard is not None:
+            self._ckpt_every = self.ctx.checkpoint_steps
+        if self._ckpt is not None:
+            self._restore(self._ckpt)
         for port in self.module.inputs():
             self.add_input(port.topic, port.type, name=port.name, offset=port.offset)
         self.outs = {port.name: self.add_output(port.topic, port.type, frame_id=port.frame_id,
                                                 event=port.event, required=port.required)
                      for port in self.module.outputs()}
         self._t_wall0 = None
+
+    def _flight_role(self) -> bool:
+        try:
+            return registry.role_world(self.MODULE.ROLE) == 'flight'
+        except Exception:  # noqa: BLE001 - a module of no registered role: not flight
+            return False
+
+    def _state(self) -> bytes:
+        return CK.snapshot(self.module)
+
+    def _restore(self, ck: CK.Checkpoint) -> None:
+        try:
+            module = ck.module()
+        except CK.CheckpointError as exc:
+            raise NodeFault(self.fqn, f'cannot restart: {exc}') from None
+        if type(module) is not type(self.module):
+            raise NodeFault(self.fqn, f'cannot restart: its checkpoint holds a '
+                            f'{type(module).__name__}, not a {type(self.module).__name__}')
+        self.module = module
+        self.next_step = ck.next_step
 
     def begin(self) -> None:
         self._t_wall0 = time.monotonic()

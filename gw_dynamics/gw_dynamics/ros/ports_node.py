@@ -63,12 +63,22 @@ class Output:
 
     def publish(self, stamp_ns: int, arr) -> bytes:
         data = self.codec.encode(stamp_ns, arr, self.frame_id)
+        node = self.node
         # on DDS unless every subscriber is in this process (then only for those outside it)
         with UNINTERRUPTED:
-            if not self.local or self.observed or self.event:
-                self.pub.publish(data)
-            if self.node.shard:
-                self.node.shard.write(self.topic, stamp_ns, data)
+            if node._rebuild is not None:
+                # a restarted node's rebuild: what its earlier life recorded (and so
+                # published) is checked and counted, neither published nor written again
+                if not node._record(self.topic, stamp_ns, data):
+                    self.count += 1
+                    return data
+                if not self.local or self.observed or self.event:
+                    self.pub.publish(data)
+            else:
+                if not self.local or self.observed or self.event:
+                    self.pub.publish(data)
+                if node.shard:
+                    node.shard.write(self.topic, stamp_ns, data)
             self.count += 1
         if self.local:
             # the record itself, read-only as a decoded one is (the values the bytes carry)
@@ -154,6 +164,10 @@ class Input:
         self.name = name or topic.rsplit('/', 1)[-1]
         self.received = 0
         self.rejected = 0
+        # a restart in the run (ours, or of this topic's publisher): a message of a step we
+        # have had already is a repeat of the rebuild, dropped and counted
+        self.repeats_expected = False
+        self.repeated = 0
         self.local = False                  # fed in the process by IntraProcess, not DDS
         INTRA.inputs.setdefault(self.topic, []).append(self)
 
@@ -182,6 +196,9 @@ class Input:
         self.received += 1
         if self.callback is not None:
             self.callback(k, rec)
+            return
+        if self.repeats_expected and (k + (-self.offset) < node.next_step or k in self.buffer):
+            self.repeated += 1
             return
         if k + (-self.offset) < node.next_step:
             self.rejected += 1

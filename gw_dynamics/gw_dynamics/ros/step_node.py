@@ -26,8 +26,9 @@ from rclpy.node import Node
 
 from gw_msgs.msg import NodeStatus
 
-from gw_dynamics.bag.shards import ShardWriter
-from gw_dynamics.framework import params as P
+from gw_dynamics.bag.shards import ShardWriter, iter_mcap_tolerant
+from gw_dynamics.framework import checkpoint as CK, params as P
+from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.simtime import ns_to_s
 from gw_dynamics.ros.ports_node import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
@@ -63,10 +64,24 @@ class StepNode(Node):
             self.ctx = RunInfo(self.params)
         except (P.ConfigError, ValueError) as exc:
             raise NodeFault(self.fqn, f'bad parameters: {exc}') from None
+        # a restarted life (framework.checkpoint): the last checkpoint, and what the earlier
+        # lives recorded after it (the rebuild checks its outputs against that)
+        self.generation = self.ctx.generation
+        self._ckpt: CK.Checkpoint | None = None
+        self._rebuild: CK.Rebuild | None = None
+        self._rebuild_wait: set[str] | None = None  # publishers whose flush it waits for
+        self._rebuild_from = 0
+        self._ckpt_every = 0                        # set by nodes that checkpoint
         self.shard = None
+        base_counts = None
+        if self.generation:
+            if not (self.ctx.record and self.ctx.run_dir is not None):
+                raise NodeFault(self.fqn, 'a restarted node needs the run\'s recording '
+                                '(its inputs and its earlier life are read from the shards)')
+            base_counts = self._prepare_rebuild()
         if self.ctx.record and self.ctx.run_dir is not None:
-            self.shard = ShardWriter(self.ctx.run_dir / '.shards' / f'{_file_name(self.fqn)}.mcap',
-                                     self.fqn)
+            self.shard = ShardWriter(CK.shard_path(self.ctx.run_dir, self.fqn, self.generation),
+                                     self.fqn, base_counts=base_counts)
         self.inputs: list[Input] = []
         self.outputs: list[Output] = []
         self.next_step = 0
@@ -92,6 +107,134 @@ class StepNode(Node):
         self._status_sub = self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status,
                                                     QOS_STATUS)
         self._timer = self.create_timer(0.05, self._on_timer)
+
+    # ------------------------------------------------------------------ restart
+    def _prepare_rebuild(self) -> dict[str, int]:
+        """A restarted life: load the last checkpoint and read the earlier lives' shards;
+        returns the published totals the new shard starts from."""
+        run_dir = self.ctx.run_dir
+        try:
+            self._ckpt = CK.read(CK.checkpoint_path(run_dir, self.fqn), self.fqn, self.ctx.run_id)
+        except CK.CheckpointError as exc:
+            raise NodeFault(self.fqn, f'cannot restart: {exc}') from None
+        before = dict(self._ckpt.published) if self._ckpt else {}
+        self._rebuild_from = self._ckpt.next_step if self._ckpt else 0
+        # per topic, the messages the earlier lives recorded (their shards in order: each
+        # life wrote what its predecessors' lacked); the first `before` of them precede the
+        # checkpoint
+        recorded: dict[str, list] = {}
+        for path in CK.node_shards(run_dir, self.fqn):
+            if CK.shard_key(path)[1] >= self.generation:
+                continue
+            for _, ch, msg in iter_mcap_tolerant(path):
+                recorded.setdefault(ch.topic, []).append((msg.log_time, bytes(msg.data)))
+        counts = dict(before)
+        after = {}
+        for topic, msgs in recorded.items():
+            rest = msgs[before.get(topic, 0):]
+            if topic == STATUS_TOPIC:     # the earlier life's own status records: kept
+                counts[topic] = counts.get(topic, 0) + len(rest)
+            else:
+                after[topic] = rest
+        self._rebuild = CK.Rebuild(after, self.ctx.clock.t_ns(self._rebuild_from))
+        return counts
+
+    def _restore(self, ck: CK.Checkpoint) -> None:
+        """Subclasses that checkpoint: take the checkpoint's state."""
+        raise NodeFault(self.fqn, f'{type(self).__name__} cannot restore a checkpoint')
+
+    def _state(self) -> bytes:
+        """Subclasses that checkpoint: their state's bytes (CK.snapshot of the module)."""
+        raise NotImplementedError
+
+    def _checkpoint(self) -> None:
+        """Every message of the steps before next_step to the disk, then the checkpoint."""
+        if self.shard is None:
+            return
+        try:
+            self.shard.advance(self.watermark_ns())
+            self.shard.flush()
+            CK.write(CK.checkpoint_path(self.ctx.run_dir, self.fqn),
+                     CK.Checkpoint(self.fqn, self.ctx.run_id, self.next_step, self.generation,
+                                   dict(self.shard.counts), self._state()))
+        except OSError as exc:        # a full disk: the run goes on, a restart would rebuild
+            self.get_logger().warning(  # from the previous checkpoint (its shard says more)
+                f'checkpoint at step {self.next_step} not written: {exc}')
+
+    def _record(self, topic: str, stamp_ns: int, data: bytes) -> bool:
+        """A published message into the shard; during a rebuild, one the earlier lives
+        recorded is checked and counted instead (False: it is there already)."""
+        rb = self._rebuild
+        if rb is not None and topic != STATUS_TOPIC:
+            try:
+                seen = rb.match(topic, stamp_ns, data)
+            except CK.CheckpointError as exc:
+                self._raise_fault(f'failed rebuild after a restart: {exc}', topic=topic)
+            if seen:
+                self.shard.count_only(topic)
+                return False
+        if self.shard:
+            self.shard.write(topic, stamp_ns, data)
+        return True
+
+    def _rebuild_progress(self) -> None:
+        rb = self._rebuild
+        if rb is not None and self._rebuild_wait is not None and not self._rebuild_wait \
+                and rb.pending() == 0:
+            self._rebuild = None
+            msg = (f'restarted (life {self.generation}): rebuilt steps {self._rebuild_from}-'
+                   f'{self.next_step - 1} from the checkpoint of step {self._rebuild_from}, '
+                   f'{rb.matched} outputs identical to its earlier life\'s; rejoined the lockstep')
+            self.get_logger().info(msg)
+            self._note_restart({'rebuilt_from_step': self._rebuild_from,
+                                'rejoined_at_step': self.next_step, 'identical': rb.matched,
+                                'wall_rejoined': time.time()})
+
+    def _note_restart(self, info: dict) -> None:
+        """The restart's record (RUN/.run/restarts/<node>.json, the supervisor's), updated."""
+        p = self.ctx.run_dir / '.run' / 'restarts' / f'{_file_name(self.fqn)}.json'
+        try:
+            d = json.loads(p.read_text())
+            d.setdefault('lives', [{}])
+            d['lives'][-1].update(info)
+            tmp = p.with_name(f'.{p.name}.tmp')
+            tmp.write_text(json.dumps(d, indent=1))
+            os.replace(tmp, p)
+        except (OSError, ValueError):
+            pass
+
+    def _load_inputs(self) -> None:
+        """A restarted life: the inputs of the steps from the checkpoint on, read from their
+        publishers' shards (flushed on our request), in step order."""
+        for inp in self.inputs:
+            pub = publisher_of(inp.topic)
+            first = self.next_step + inp.offset
+            t0 = self.ctx.clock.t_ns(max(first, 0))
+            for path in CK.node_shards(self.ctx.run_dir, pub) if pub else []:
+                for _, ch, msg in iter_mcap_tolerant(path):
+                    if ch.topic == inp.topic and msg.log_time >= t0:
+                        inp._on_raw(bytes(msg.data))
+        self._pump()
+
+    def _restarting_somewhere(self) -> bool:
+        """A node of the run is being restarted (a supervisor's restart record, younger than
+        the start-up timeout, of a life that has not rejoined yet): waits then are the
+        restart's, not a stall."""
+        d = self.ctx.run_dir / '.run' / 'restarts' if self.ctx.run_dir else None
+        if d is None or not d.is_dir():
+            return False
+        now = time.time()
+        for p in d.glob('*.json'):
+            try:
+                info = json.loads(p.read_text())
+                last = info['lives'][-1]
+            except (OSError, ValueError, KeyError, IndexError, TypeError):
+                continue
+            if info.get('stopped') or 'rejoined_at_step' in last:
+                continue
+            if now - last.get('wall_restarted', 0.0) < self.ctx.startup_s:
+                return True
+        return False
 
     # ------------------------------------------------------------------ declarations
     def add_output(self, topic, typename, **kw) -> Output:
@@ -145,7 +288,12 @@ class StepNode(Node):
                                   step=k)
             self.next_step = k + 1
             progressed = True
+            if self._ckpt_every and self.next_step % self._ckpt_every == 0 \
+                    and self._rebuild is None:
+                self._checkpoint()
         if progressed:
+            if self._rebuild is not None:
+                self._rebuild_progress()
             self._progress()
 
     def _progress(self) -> None:
@@ -163,14 +311,18 @@ class StepNode(Node):
         self._send_status(NodeStatus.STATE_DONE, 'processed the final step')
         self._write_progress(force=True)
 
-    def _send_status(self, state: int, message: str = '', topic: str = '') -> None:
+    def _status_stamp(self) -> int:
         k_last = max(min(self.next_step, self.ctx.clock.n_steps) - 1, 0)
         stamp = self.ctx.clock.t_ns(k_last)
         if self.shard:
             stamp = max(stamp, self.shard.watermark_ns)
-        self._status.publish(stamp, {'node': self.fqn, 'run_id': self.ctx.run_id, 'topic': topic,
-                                     'message': message},
-                             {'state': state, 'step': self.next_step})
+        return stamp
+
+    def _send_status(self, state: int, message: str = '', topic: str = '',
+                     step: int | None = None) -> None:
+        self._status.publish(self._status_stamp(), {'node': self.fqn, 'run_id': self.ctx.run_id,
+                                                    'topic': topic, 'message': message},
+                             {'state': state, 'step': self.next_step if step is None else step})
 
     def _on_status(self, msg: NodeStatus) -> None:
         if self.ctx.run_id and msg.run_id != self.ctx.run_id:
@@ -184,6 +336,24 @@ class StepNode(Node):
             return
         if self.TIME_MASTER and msg.state == NodeStatus.STATE_READY:
             self._gate_seen[msg.node] = 1
+        elif msg.state == NodeStatus.STATE_RESTARTED and msg.node != self.fqn:
+            # a restarted node rebuilds from the shards: ours to the disk, then say so; its
+            # rebuilt messages may repeat what we have (dropped without a word)
+            for i in self.inputs:
+                if publisher_of(i.topic) == msg.node:
+                    i.repeats_expected = True
+            if self.shard and not self.closed:
+                self.shard.advance(self.watermark_ns())
+                self.shard.flush()
+            self._status.publish(self._status_stamp(), {
+                'node': self.fqn, 'run_id': self.ctx.run_id, 'topic': msg.node,
+                'message': f'shard flushed for the restart of {msg.node}'},
+                {'state': NodeStatus.STATE_FLUSHED, 'step': msg.step})
+        elif msg.state == NodeStatus.STATE_FLUSHED and msg.topic == self.fqn and \
+                self._rebuild_wait is not None and msg.step == self.generation:
+            self._rebuild_wait.discard(msg.node)
+            if not self._rebuild_wait:
+                self._load_inputs()
 
     def _matched(self) -> bool:
         return not self._unmatched()
@@ -204,7 +374,19 @@ class StepNode(Node):
         now = time.monotonic()
         if not self.ready_sent and self._matched():
             self.ready_sent = True
-            self._send_status(NodeStatus.STATE_READY, 'connected')
+            if self.generation:
+                # every input's publisher flushes its shard, then we read our inputs there
+                for i in self.inputs:
+                    i.repeats_expected = True
+                self._rebuild_wait = {publisher_of(i.topic) for i in self.inputs} - {None}
+                self._send_status(NodeStatus.STATE_RESTARTED,
+                                  f'restarted (life {self.generation}): rebuilding from the '
+                                  f'checkpoint of step {self._rebuild_from}',
+                                  step=self.generation)
+                if not self._rebuild_wait:
+                    self._load_inputs()
+            else:
+                self._send_status(NodeStatus.STATE_READY, 'connected')
         if not self.started:
             missing = [g for g in self.ctx.start_gate if g not in self._gate_seen]
             # what the start-up waits for, in the progress file (the launcher prints it)
@@ -234,9 +416,10 @@ class StepNode(Node):
         # waits on the others' step 0, the step that loads what nothing loaded before (a
         # compiled kernel missing from the cache compiles there): the start-up timeout
         # applies, never the watchdog
-        first = self.next_step <= 1
+        first = self.next_step <= 1 or self._rebuild is not None
         limit = self.ctx.startup_s if first else self.ctx.watchdog_s
-        if now - self._t_progress > limit and not self._paced():
+        if now - self._t_progress > limit and not self._paced() and \
+                not (now - self._t_progress < self.ctx.startup_s and self._restarting_somewhere()):
             waits = self.waiting_for()
             if waits:
                 topic, k = waits[0]
@@ -292,6 +475,10 @@ class StepNode(Node):
         """Flush and close the shard (after the executor stopped)."""
         if self.shard:
             extra = {'done': self.done, 'next_step': self.next_step}
+            if self.generation:     # a restarted life: its shard continues the earlier ones'
+                extra['generation'] = self.generation
+                extra['continues'] = [p.name for p in CK.node_shards(self.ctx.run_dir, self.fqn)
+                                      if CK.shard_key(p)[1] < self.generation]
             if reason:
                 extra['stopped'] = reason
             self.shard.close(extra)

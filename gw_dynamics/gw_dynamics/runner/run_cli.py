@@ -13,6 +13,7 @@ from gw_dynamics.framework import cli, dispersions, faults, registry
 from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
+from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.simtime import StepClock
 from gw_dynamics.runner import spec as S
 from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
@@ -126,6 +127,19 @@ def main(argv: list[str] | None = None) -> int:
             S.executable(role)
         if args.layout != 'distributed':
             S.executable_in('gw_dynamics', 'gw_composed')
+        # the schedule's process kills (the supervisor's to carry out) and the restarts
+        kills = [f for f in injected if f['unit'] == 'flight_software']
+        if kills and args.layout != 'distributed':
+            raise ConfigError(
+                f'fault {kills[0]["name"]} kills the process of /sc_{kills[0]["spacecraft"]}/'
+                f'{kills[0]["node"]}: that needs --layout distributed (one process per node); '
+                f'in the {args.layout} layout the flight nodes share their process with the plant')
+        run_info = RunInfo(base)
+        restart = run_info.restart and recorded and args.layout == 'distributed'
+        window_steps = int(round(run_info.restart_window_s / clock.dt_s))
+        if run_info.generation:
+            raise ConfigError('run.restart_generation is the supervisor\'s to set (a restarted '
+                              'node\'s life), not a run\'s')
     except (ConfigError, ValueError) as exc:
         print(f'gw_run: configuration error: {exc}', file=sys.stderr)
         return 2
@@ -161,7 +175,13 @@ def main(argv: list[str] | None = None) -> int:
             indent=1))
         sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
                          n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
-                         quiet=args.quiet)
+                         quiet=args.quiet,
+                         restartable={s.fqn for s in specs
+                                      if registry.role_world(s.role) == 'flight'} if restart else set(),
+                         restart_window_steps=window_steps,
+                         kills=[{'name': f['name'], 'node': f'/sc_{f["spacecraft"]}/{f["node"]}',
+                                 'step': -(-int(round(f['start_s'] * 1e9)) // clock.step_ns)}
+                                for f in kills])
         sup.start()
     except (OSError, RunDirInUse) as exc:
         if lock_fd is not None:
@@ -219,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
                        'log': str(c.log.relative_to(run_dir))} for c in sup.children],
         'bag': bag,
         'dispersions': drawn,
-        'faults': {'injected': injected},
+        'faults': {'injected': injected, 'restarts': sup.restart_report()},
         'metrics': {},
     }
     summary_path = run_dir / 'summary.json'

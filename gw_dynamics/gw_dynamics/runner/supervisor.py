@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gw_dynamics.bag.shards import PARAMS_META, merge_shards, params_metadata
+from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.framework.simtime import s_to_ns
 from gw_dynamics.framework.outdir import atomic_write_text
@@ -50,6 +51,9 @@ class Child:
     t_end: float = 0.0
     t_done: float | None = None       # when all its nodes reported done
     hung_at_exit: bool = False        # killed by us after finishing (data complete)
+    lives: int = 1                    # started this many times (restarts + 1)
+    restart_refused: bool = False     # died and is not restarted (the run stops)
+    restart_step: int | None = None   # the step its last life was restarted at
 
     @property
     def alive(self) -> bool:
@@ -218,7 +222,13 @@ class Supervisor:
 
     def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
                  n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False,
-                 lock_fd: int | None = None):
+                 lock_fd: int | None = None, restartable: set[str] | None = None,
+                 restart_window_steps: int = 0, kills: list[dict] | None = None):
+        """``restartable``: the nodes (flight software, each alone in its process) the
+        supervisor restarts when their process is killed, unless it was killed again within
+        ``restart_window_steps`` of its restart point; ``kills``: the fault schedule's
+        process kills ({'name', 'node', 'step'}), carried out once the node's progress
+        reaches the step."""
         self.run_dir = run_dir
         self.specs = specs
         self.layout = layout
@@ -235,6 +245,12 @@ class Supervisor:
         self._alive_at_failure: dict[str, bool] = {}
         self._our_signals: set[int] = set()
         self.t0 = 0.0
+        self.restartable = set(restartable or ())
+        self.restart_window_steps = int(restart_window_steps)
+        self.kills = [dict(k) for k in (kills or [])]
+        self.restarts: list[dict] = []   # each kill or death of a flight process, and its fate
+        self.env: dict[str, str] = {}
+        self._last_kill_check = 0.0
 
     # --------------------------------------------------------------------- start
     def _env(self) -> dict[str, str]:
@@ -273,7 +289,7 @@ class Supervisor:
             self.children = [Child(s.label, [s.fqn], s.command(),
                                    logs / f'{s.label.replace("[", "_").rstrip("]")}.log')
                              for s in self.specs]
-        env = self._env()
+        env = self.env = self._env()
         # every log opened before any process is started: a full or read-only disk is an
         # OSError here, with nothing running yet
         handles = []
@@ -410,6 +426,9 @@ class Supervisor:
         while True:
             self._reap()
             now = time.monotonic()
+            if first_failure is None:
+                self._inject_kills(now)
+                self._restart_killed()
             if not any(c.alive for c in self.children):
                 break
             failed = [c for c in self.children if not c.alive and not c.hung_at_exit and
@@ -447,7 +466,8 @@ class Supervisor:
             if bad or self.faults():
                 status = 'failed'
         if status == 'failed':
-            errors = self.diagnose() + errors
+            errors = [f'{e["node"]}: {e["why"]}; not restarted' for e in self.restarts
+                      if e.get('restarted') is False] + self.diagnose() + errors
             full = self.disk_full()
             if full:
                 errors.insert(0, full)
@@ -474,6 +494,125 @@ class Supervisor:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         return outcome
+
+    # --------------------------------------------------------------------- restarts
+    def _inject_kills(self, now: float) -> None:
+        """The schedule's process kills: SIGKILL to a node's process once its progress
+        file says it reached the fault's step (the run's data do not depend on when)."""
+        if not self.kills or now - self._last_kill_check < 0.1:
+            return
+        self._last_kill_check = now
+        prog = self.progress()
+        for kill in self.kills:
+            if kill.get('done'):
+                continue
+            c = next((c for c in self.children if kill['node'] in c.fqns), None)
+            p = prog.get(kill['node'], {})
+            if c is None or not c.alive or p.get('pid') != c.proc.pid or \
+                    p.get('next_step', -1) < kill['step']:
+                continue
+            try:
+                os.kill(c.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            kill['done'] = True
+            kill['killed_at_step'] = p['next_step']
+            if not self.quiet:
+                print(f'[{self.LABEL}] fault {kill["name"]}: killed {kill["node"]} (pid '
+                      f'{c.proc.pid}) at step {p["next_step"]}', file=sys.stderr, flush=True)
+
+    def _restart_killed(self) -> None:
+        """A flight process killed (by a signal, with no fault report of its own) is
+        started again as its node's next life, unless it is not restartable or was killed
+        again within the window: then the run stops as for any other death."""
+        for c in self.children:
+            if c.alive or c.proc is None or c.hung_at_exit or c.signal is None or \
+                    c.signal in self._our_signals or c.restart_refused:
+                continue
+            if len(c.fqns) != 1 or c.fqns[0] not in self.restartable:
+                continue
+            fqn = c.fqns[0]
+            step = self.progress().get(fqn, {}).get('next_step', 0)
+            event = {'node': fqn, 'signal': signal.Signals(c.signal).name,
+                     'died_at_step': step, 'life': c.lives - 1, 'wall_s': time.monotonic() - self.t0}
+            if fqn in self.faults():
+                c.restart_refused = True
+                continue
+            if c.restart_step is not None and step - c.restart_step < self.restart_window_steps:
+                event['restarted'] = False
+                event['why'] = (f'killed again {(step - c.restart_step) * self.step_ns / 1e9:.1f} s '
+                                f'(simulated) after its restart at step {c.restart_step}, within '
+                                f'the restart window of {self.restart_window_steps * self.step_ns / 1e9:.0f} s')
+                self.restarts.append(event)
+                c.restart_refused = True
+                self._stop_restart_record(fqn)
+                continue
+            self._restart(c, fqn, step, event)
+
+    def _stop_restart_record(self, fqn: str) -> None:
+        """The node is not restarted again: the others' watchdogs no longer wait for it."""
+        rec = self.run_dir / '.run' / 'restarts' / f'{fqn.strip("/").replace("/", "__")}.json'
+        try:
+            info = json.loads(rec.read_text())
+        except (OSError, ValueError):
+            return
+        info['stopped'] = True
+        atomic_write_text(rec, json.dumps(info, indent=1))
+
+    def _restart(self, c: Child, fqn: str, step: int, event: dict) -> None:
+        life = c.lives
+        d = self.run_dir / '.run' / 'restarts'
+        d.mkdir(parents=True, exist_ok=True)
+        rec = d / f'{fqn.strip("/").replace("/", "__")}.json'
+        try:
+            info = json.loads(rec.read_text())
+        except (OSError, ValueError):
+            info = {'node': fqn, 'lives': []}
+        info['lives'].append({'life': life, 'died_at_step': step, 'signal': event['signal'],
+                              'wall_restarted': time.time()})
+        atomic_write_text(rec, json.dumps(info, indent=1))
+        with open(c.log, 'ab') as fh:
+            fh.write(f'\n[{self.LABEL}] {fqn} ended by {event["signal"]} at step {step}: '
+                     f'restarted as life {life}\n'.encode())
+            fh.flush()
+            c.proc = subprocess.Popen(c.cmd + ['-p', f'run.restart_generation:={life}'],
+                                      stdout=fh, stderr=subprocess.STDOUT, env=self.env,
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
+        c.signal = c.exit_code = None
+        c.lives += 1
+        c.restart_step = step
+        event['restarted'] = True
+        event['restarted_as_life'] = life
+        self.restarts.append(event)
+        self._write_processes()
+        if not self.quiet:
+            print(f'[{self.LABEL}] {fqn} was killed ({event["signal"]}) at step {step}: '
+                  f'restarted (life {life}); it rebuilds from its last checkpoint',
+                  file=sys.stderr, flush=True)
+
+    def restart_report(self) -> list[dict]:
+        """Each death of a restartable process: killed when, restarted or not (and why), and
+        (from the restarted node's record) the steps it rebuilt and where it rejoined."""
+        out = []
+        lives: dict[str, list] = {}
+        for e in self.restarts:
+            e = {k: v for k, v in e.items() if k != 'wall_s'}
+            rec = self.run_dir / '.run' / 'restarts' / f'{e["node"].strip("/").replace("/", "__")}.json'
+            if e.get('restarted'):
+                if e['node'] not in lives:
+                    try:
+                        lives[e['node']] = json.loads(rec.read_text()).get('lives', [])
+                    except (OSError, ValueError):
+                        lives[e['node']] = []
+                life = next((x for x in lives[e['node']]
+                             if x.get('life') == e['restarted_as_life']), {})
+                for k in ('rebuilt_from_step', 'rejoined_at_step', 'identical'):
+                    if k in life:
+                        e[k] = life[k]
+                if 'wall_rejoined' in life and 'wall_restarted' in life:
+                    e['restart_wall_s'] = round(life['wall_rejoined'] - life['wall_restarted'], 2)
+            out.append(e)
+        return out
 
     def _kill_hung_at_exit(self, now: float) -> None:
         """A process whose nodes all reported done (shards closed) but that does not exit
@@ -608,18 +747,6 @@ class Supervisor:
         return lines
 
 
-def publisher_of(topic: str) -> str | None:
-    """The node that publishes a run topic (topic naming of docs/architecture.md)."""
-    parts = topic.strip('/').split('/')
-    if not topic:
-        return None
-    if topic == '/clock' or (len(parts) >= 2 and parts[1] == 'link'):
-        return '/link_delay'
-    if len(parts) >= 3 and parts[0].startswith('sc_'):
-        return f'/{parts[0]}/{parts[1]}'
-    return None
-
-
 def finalize_bag(run_dir: Path, custom: dict[str, str],
                  param_files: list[Path] | None = None,
                  metadata: dict[str, dict[str, str]] | None = None) -> dict:
@@ -645,6 +772,8 @@ def finalize_bag(run_dir: Path, custom: dict[str, str],
                        'recorded': i['recorded']} for t, i in sorted(res.topics.items())},
         'lost': lost,
         'truncated_shards': [str(Path(p).relative_to(run_dir)) for p in res.truncated],
+        # the shards of killed flight processes that their restarted lives continued
+        'restarted_shards': [str(Path(p).relative_to(run_dir)) for p in res.restarted],
         'shards': len(shards),
     }
 

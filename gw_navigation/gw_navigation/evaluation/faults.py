@@ -154,7 +154,8 @@ def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: lis
     per_fault, unexpected, consequences = [], {}, {}
     for sc in spacecraft:
         events = events_of(d.get(f'/sc_{sc}/fdir/events', []), step_s)
-        mine = [f for f in injected if seen_on(f) == sc]
+        # a killed flight process is the supervisor's to see (summary.json faults.restarts)
+        mine = [f for f in injected if seen_on(f) == sc and f['unit'] != 'flight_software']
         matched, rest = match(mine, events)
         knock_on = [e for e in rest if remote_fault(e, sc, injected, consequence_s)]
         if knock_on:
