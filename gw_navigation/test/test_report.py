@@ -559,3 +559,14 @@ def test_fault_timeline_and_table_say_what_the_fdir_did(tmp_path, texts):
     assert '**not detected**' in rows[4] and 'laser link 2 detected (a consequence' in rows[5]
     assert '**unexpected** thruster_7 isolated' in rows[6]
     assert not R.fig_faults({'per_fault': []}, {}, 400.0, tmp_path / 'none.png')
+
+
+def test_the_restarts_table_says_what_became_of_each_killed_process():
+    rows = R.restarts_table([
+        {'node': '/sc_a/navigation', 'signal': 'SIGKILL', 'died_at_step': 263, 'life': 0,
+         'restarted': True, 'restarted_as_life': 1, 'rebuilt_from_step': 200,
+         'rejoined_at_step': 260, 'identical': 60, 'restart_wall_s': 5.11},
+        {'node': '/sc_a/navigation', 'signal': 'SIGKILL', 'died_at_step': 280, 'life': 1,
+         'restarted': False, 'why': 'killed again 1.7 s (simulated) after its restart'}])
+    assert rows[2] == '| /sc_a/navigation | SIGKILL | 263 | yes | 200 | 260 | 60 | 5.11 |'
+    assert rows[3].startswith('| /sc_a/navigation | SIGKILL | 280 | **no**: killed again 1.7 s')

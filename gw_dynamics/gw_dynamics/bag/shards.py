@@ -140,12 +140,13 @@ class ShardWriter:
 
     def advance(self, watermark_ns: int) -> None:
         """Declare that no later write will have log_time < ``watermark_ns``; writes what can
-        be written: every message before the watermark (one *at* it may still be followed by
-        another of that time on a topic that sorts before it)."""
+        be written: every message up to the watermark. (A node that may still publish at its
+        watermark's time on a topic that sorts first, the link delay, declares a watermark
+        1 ns before it.)"""
         self._watermark = wm = max(self._watermark, watermark_ns)
         p = self._pending
         w = self._w
-        while p and p[0][0] < wm:
+        while p and p[0][0] <= wm:
             t, _, _, cid, data, seq = heapq.heappop(p)
             w.add_message(cid, t, data, t, seq)
         now = time.monotonic()
@@ -155,7 +156,7 @@ class ShardWriter:
             self._flushed_sim_ns, self._flushed_wall = self._watermark, now
 
     def flush(self) -> None:
-        """Hand every message before the watermark to the OS now (a checkpoint, a restarted
+        """Hand every message up to the watermark to the OS now (a checkpoint, a restarted
         node reading this shard): a killed process loses none of them."""
         self.advance(self._watermark)
         self._w.flush()

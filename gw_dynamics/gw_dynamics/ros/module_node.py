@@ -161,6 +161,11 @@ class StreamModuleNode(StepNode):
     def finished(self) -> bool:
         return self.module.finished()
 
+    def _shard_watermark(self) -> int:
+        # outputs of the watermark's step may still come, on any topic, in arrival order:
+        # the shard writes only what precedes them (its topics then stay in name order)
+        return self.watermark_ns() - 1
+
     def watermark_ns(self) -> int:
         return self.ctx.clock.t_ns(self.module.watermark_step())
 

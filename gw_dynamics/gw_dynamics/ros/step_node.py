@@ -152,7 +152,7 @@ class StepNode(Node):
         if self.shard is None:
             return
         try:
-            self.shard.advance(self.watermark_ns())
+            self.shard.advance(self._shard_watermark())
             self.shard.flush()
             CK.write(CK.checkpoint_path(self.ctx.run_dir, self.fqn),
                      CK.Checkpoint(self.fqn, self.ctx.run_id, self.next_step, self.generation,
@@ -301,7 +301,11 @@ class StepNode(Node):
         if self.finished() and not self.done:
             self._set_done()
         if self.shard:
-            self.shard.advance(self.watermark_ns())
+            self.shard.advance(self._shard_watermark())
+
+    def _shard_watermark(self) -> int:
+        """What the shard may write up to: every message up to the watermark."""
+        return self.watermark_ns()
 
     def _set_done(self) -> None:
         self.done = True
@@ -343,7 +347,7 @@ class StepNode(Node):
                 if publisher_of(i.topic) == msg.node:
                     i.repeats_expected = True
             if self.shard and not self.closed:
-                self.shard.advance(self.watermark_ns())
+                self.shard.advance(self._shard_watermark())
                 self.shard.flush()
             self._status.publish(self._status_stamp(), {
                 'node': self.fqn, 'run_id': self.ctx.run_id, 'topic': msg.node,
@@ -378,7 +382,10 @@ class StepNode(Node):
                 # every input's publisher flushes its shard, then we read our inputs there
                 for i in self.inputs:
                     i.repeats_expected = True
-                self._rebuild_wait = {publisher_of(i.topic) for i in self.inputs} - {None}
+                # from every node of the run (all of them then drop repeats of our rebuilt
+                # messages without a word), its inputs' publishers first of all
+                self._rebuild_wait = ({publisher_of(i.topic) for i in self.inputs} |
+                                      set(self.ctx.start_gate)) - {None, self.fqn}
                 self._send_status(NodeStatus.STATE_RESTARTED,
                                   f'restarted (life {self.generation}): rebuilding from the '
                                   f'checkpoint of step {self._rebuild_from}',
@@ -411,6 +418,10 @@ class StepNode(Node):
                     self.ctx.startup_s, '; '.join(self._unmatched())))
             return
         self._write_progress()
+        if self._rebuild_wait and now - self._t_created > self.ctx.startup_s:
+            self._raise_fault(
+                f'restart: no answer to its RESTARTED status after {self.ctx.startup_s:.0f} s '
+                f'from {", ".join(sorted(self._rebuild_wait))}', topic=STATUS_TOPIC)
         # until this node has done the run's first two steps, the wait is the start-up: the
         # other nodes open their start gates at slightly different times, and a node's step 1
         # waits on the others' step 0, the step that loads what nothing loaded before (a
@@ -475,7 +486,9 @@ class StepNode(Node):
         """Flush and close the shard (after the executor stopped)."""
         if self.shard:
             extra = {'done': self.done, 'next_step': self.next_step}
-            if self.generation:     # a restarted life: its shard continues the earlier ones'
+            if self.generation and self._rebuild is None:
+                # a restarted life that rebuilt: its shard continues the earlier ones' (one
+                # stopped mid-rebuild does not: the earlier shards then count as cut)
                 extra['generation'] = self.generation
                 extra['continues'] = [p.name for p in CK.node_shards(self.ctx.run_dir, self.fqn)
                                       if CK.shard_key(p)[1] < self.generation]

@@ -53,6 +53,7 @@ class Child:
     hung_at_exit: bool = False        # killed by us after finishing (data complete)
     lives: int = 1                    # started this many times (restarts + 1)
     restart_refused: bool = False     # died and is not restarted (the run stops)
+    cpu_prev: float = 0.0             # CPU seconds of its earlier lives
     restart_step: int | None = None   # the step its last life was restarted at
 
     @property
@@ -341,8 +342,8 @@ class Supervisor:
             else:
                 c.exit_code = os.WEXITSTATUS(status)
             if ru is not None:
-                c.cpu_s = ru.ru_utime + ru.ru_stime
-                c.maxrss_kb = ru.ru_maxrss
+                c.cpu_s = c.cpu_prev + ru.ru_utime + ru.ru_stime
+                c.maxrss_kb = max(c.maxrss_kb, ru.ru_maxrss)
             c.t_end = time.monotonic()
 
     def _node_files(self, kind: str) -> dict[str, dict]:
@@ -511,6 +512,10 @@ class Supervisor:
             if c is None or not c.alive or p.get('pid') != c.proc.pid or \
                     p.get('next_step', -1) < kill['step']:
                 continue
+            if p.get('done'):           # the node got to the end first: nothing to kill
+                kill['done'] = True
+                kill['skipped'] = 'the node had finished'
+                continue
             try:
                 os.kill(c.proc.pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -532,17 +537,31 @@ class Supervisor:
             if len(c.fqns) != 1 or c.fqns[0] not in self.restartable:
                 continue
             fqn = c.fqns[0]
-            step = self.progress().get(fqn, {}).get('next_step', 0)
+            prog = self.progress().get(fqn, {})
+            step = prog.get('next_step', 0)
             event = {'node': fqn, 'signal': signal.Signals(c.signal).name,
                      'died_at_step': step, 'life': c.lives - 1, 'wall_s': time.monotonic() - self.t0}
             if fqn in self.faults():
                 c.restart_refused = True
                 continue
-            if c.restart_step is not None and step - c.restart_step < self.restart_window_steps:
+            if prog.get('done') and prog.get('closed'):
+                c.hung_at_exit = True      # killed after its last step: its data are complete
+                continue
+            why = ''
+            if c.signal != signal.SIGKILL:
+                # a crash (SIGSEGV, SIGABRT...) would crash again: only a kill is restarted
+                why = f'ended by {event["signal"]}, not killed: a crash is not restarted'
+            elif step < 1:
+                why = 'killed before the run\'s first step (the start gate waits for it)'
+            elif any(o.exit_code == 0 for o in self.children if o is not c):
+                why = 'killed while the run ends (other processes have finished)'
+            elif c.restart_step is not None and step - c.restart_step < self.restart_window_steps:
+                why = (f'killed again {(step - c.restart_step) * self.step_ns / 1e9:.1f} s '
+                       f'(simulated) after its restart at step {c.restart_step}, within '
+                       f'the restart window of {self.restart_window_steps * self.step_ns / 1e9:.0f} s')
+            if why:
                 event['restarted'] = False
-                event['why'] = (f'killed again {(step - c.restart_step) * self.step_ns / 1e9:.1f} s '
-                                f'(simulated) after its restart at step {c.restart_step}, within '
-                                f'the restart window of {self.restart_window_steps * self.step_ns / 1e9:.0f} s')
+                event['why'] = why
                 self.restarts.append(event)
                 c.restart_refused = True
                 self._stop_restart_record(fqn)
@@ -570,14 +589,25 @@ class Supervisor:
             info = {'node': fqn, 'lives': []}
         info['lives'].append({'life': life, 'died_at_step': step, 'signal': event['signal'],
                               'wall_restarted': time.time()})
-        atomic_write_text(rec, json.dumps(info, indent=1))
-        with open(c.log, 'ab') as fh:
-            fh.write(f'\n[{self.LABEL}] {fqn} ended by {event["signal"]} at step {step}: '
-                     f'restarted as life {life}\n'.encode())
-            fh.flush()
-            c.proc = subprocess.Popen(c.cmd + ['-p', f'run.restart_generation:={life}'],
-                                      stdout=fh, stderr=subprocess.STDOUT, env=self.env,
-                                      stdin=subprocess.DEVNULL, start_new_session=True)
+        try:
+            atomic_write_text(rec, json.dumps(info, indent=1))
+            with open(c.log, 'ab') as fh:
+                fh.write(f'\n[{self.LABEL}] {fqn} ended by {event["signal"]} at step {step}: '
+                         f'restarted as life {life}\n'.encode())
+                fh.flush()
+                proc = subprocess.Popen(c.cmd + ['-p', f'run.restart_generation:={life}'],
+                                        stdout=fh, stderr=subprocess.STDOUT, env=self.env,
+                                        stdin=subprocess.DEVNULL, start_new_session=True)
+        except OSError as exc:           # a full disk, no more processes: the run stops
+            event['restarted'] = False
+            event['why'] = f'could not be restarted: {exc}'
+            self.restarts.append(event)
+            c.restart_refused = True
+            self._stop_restart_record(fqn)
+            return
+        c.proc = proc
+        c.cpu_prev = c.cpu_s
+        c.t_done = None
         c.signal = c.exit_code = None
         c.lives += 1
         c.restart_step = step

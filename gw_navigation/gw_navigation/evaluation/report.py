@@ -458,6 +458,19 @@ def _fault_label(f: dict) -> str:
     return f"{f['spacecraft'].upper()}: {unit} {f['kind'].replace('_', ' ')}"
 
 
+def restarts_table(restarts: list[dict]) -> list[str]:
+    """The killed flight processes: when, restarted or not, the rebuild."""
+    out = ['| node | ended by | at step | restarted | rebuilt from step | rejoined at step | '
+           'outputs checked identical | wall time to rejoin [s] |',
+           '|---|---|---|---|---|---|---|---|']
+    for r in restarts:
+        done = 'yes' if r.get('restarted') else f'**no**: {r.get("why", "")}'
+        out.append(f'| {r["node"]} | {r["signal"]} | {r["died_at_step"]} | {done} | '
+                   f'{r.get("rebuilt_from_step", "")} | {r.get("rejoined_at_step", "")} | '
+                   f'{r.get("identical", "")} | {r.get("restart_wall_s", "")} |')
+    return out
+
+
 def faults_table(faults: dict) -> list[str]:
     """The injected faults and what the on-board FDIR made of them (summary.json faults)."""
     rows = faults.get('per_fault') or []
@@ -1116,6 +1129,12 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
                'Faults injected by the truth (the schedule in summary.json `faults.injected`), '
                'matched with the events navigation published on `/sc_X/fdir/events`.', ''] + \
             faults_table(faults) + ['', '![fault timeline](fault_timeline.png)', '']
+    if faults.get('restarts'):
+        md += ['## Flight processes killed and restarted', '',
+               'Each death of a navigation or DFACS process (summary.json `faults.restarts`): '
+               'the supervisor restarted it and it rebuilt its state from its last checkpoint, '
+               'its recomputed outputs checked against what its earlier life recorded.', ''] + \
+            restarts_table(faults['restarts']) + ['']
     links = summary.get('links')
     if links:
         fig_acquisition(links, out / 'acquisition_timeline.png')
