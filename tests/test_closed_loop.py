@@ -110,7 +110,7 @@ def test_no_fault_is_detected_in_the_nominal_paper_loop(paper):
     """The on-board FDIR's tests run from 200 s on (navigation.fdir): in the nominal loop
     they never fire, on any spacecraft (no event recorded, no sample excluded)."""
     s = paper.summary
-    assert s['faults'] == {'injected': []}
+    assert s['faults'] == {'injected': [], 'restarts': []}
     bag = paper.bag()
     for sc in 'abc':
         t = f'/sc_{sc}/fdir/events'

@@ -8,7 +8,8 @@ follows the faulty tracker; B and C raise nothing but A's beam lost while A's po
 settles after its thruster fault (a consequence); the bag holds the events and the
 schedule; the kernel gives the same bytes.
 `--faults FILE` adds a schedule to any scenario, a bad one is exit 2 before anything
-starts."""
+starts. A killed navigation or DFACS process (one process per node) is restarted, rebuilds
+its state from its checkpoint and the bag is the unkilled run's."""
 import json
 import subprocess
 
