@@ -49,7 +49,7 @@ class ThrusterAllocator:
         self.pinv = np.linalg.pinv(self.B)
         self.f_min, self.f_max, self.res, self.bias = f_min_n, f_max_n, resolution_n, bias_n
         self.n = len(d)
-        self._reduced = {}          # isolated set -> (healthy mask, B_h+, B_h+ B_h bias)
+        self._reduced = {}          # isolated set -> (healthy mask, B_h, B_h+, B_h+ B_h bias)
 
     @classmethod
     def from_params(cls, p) -> 'ThrusterAllocator':
@@ -108,7 +108,7 @@ class ThrusterAllocator:
         if fh.min() < self.f_min or fh.max() > self.f_max:
             # out of range: the bounded least-squares thrusts (the wrench first, then the
             # bias), which give the wrench exactly whenever the range allows it at all
-            fh, scale = self._bounded(bh, w_h, ~iso)
+            fh, scale = self._bounded(bh, w_h)
         if self.res > 0:
             fh = np.round(fh / self.res) * self.res
         fh = np.minimum(np.maximum(fh, self.f_min), self.f_max)
@@ -116,7 +116,7 @@ class ThrusterAllocator:
         f[ok] = fh
         return Allocation(f, self.B @ (f + f_iso), scale)
 
-    def _bounded(self, bh, w_h, ok) -> tuple[np.ndarray, float]:
+    def _bounded(self, bh, w_h) -> tuple[np.ndarray, float]:
         """min |B_h f - w_h|^2 + eps^2 |f - bias|^2 over f_min <= f <= f_max (scipy's bounded
         least squares, eps = 1e-4: the wrench first, the bias only among the thrusts that give
         it); scale 1 when the wrench is met (to 1e-10 N, N m, before the rounding to the

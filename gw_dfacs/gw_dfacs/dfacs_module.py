@@ -88,8 +88,7 @@ class DfacsModule(Module):
             t = self._sat('grs_torque', t, self.t_grs_max_nm)
             t_tm1_nm, t_tm2_nm = t[:3], t[3:]
         iso = nav['thruster_isolated']
-        a = self.alloc.allocate(force_b, torque_b, iso, nav['thruster_out_n']) if iso.any() \
-            else self.alloc.allocate(force_b, torque_b)
+        a = self.alloc.allocate(force_b, torque_b, iso, nav['thruster_out_n'])
         if a.scale < 1.0:
             self.counters['saturated_thrusters'] = self.counters.get('saturated_thrusters', 0) + 1
         paam = self._sat('paam', np.asarray(nav['paam_cmd_rad']), self.paam_max)

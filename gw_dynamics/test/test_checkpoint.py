@@ -42,7 +42,7 @@ def test_the_lives_of_a_node_are_its_shards_in_order(tmp_path):
 
 
 def test_a_rebuild_matches_what_the_earlier_life_recorded_and_names_a_difference():
-    rb = CK.Rebuild({'/t': [(100, b'a'), (200, b'b')]}, 100)
+    rb = CK.Rebuild({'/t': [(100, b'a'), (200, b'b')]})
     assert rb.pending() == 2
     assert rb.match('/t', 100, b'a') is True
     assert rb.match('/other', 100, b'z') is False        # never recorded: new

@@ -329,9 +329,8 @@ class Mekf:
         acted gave them an unknown rate: the readout's next samples measure it), both
         uncorrelated with the rest. A test mass whose rows are NaN (its channel out) keeps
         its states."""
-        cfg = self.cfg
         tm_pose = np.asarray(tm_pose, float)
-        var = np.r_[np.full(3, cfg.sigma_grs_pos_m ** 2), np.full(3, cfg.sigma_grs_ang_rad ** 2)]
+        var = self.r_diag[:6]                   # a test mass's readout variances
         for i in (0, 1):
             pose = tm_pose[6 * i:6 * i + 6]
             if np.isnan(pose).any():
@@ -340,7 +339,7 @@ class Mekf:
             self.x1[rows] = pose
             self.x1[rows[3:]] -= self.xd[6 + 3 * i:9 + 3 * i]    # the angle readout's drift
             self._restart_cov(rows, var)
-            self._restart_cov(rows + 16, np.full(6, sigma_vel ** 2))
+            self._restart_cov(rows + I_VIM.start, np.full(6, sigma_vel ** 2))
         self._vel_jac = None
 
     def accommodate(self, tm_pose) -> None:

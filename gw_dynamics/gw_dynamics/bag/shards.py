@@ -155,10 +155,11 @@ class ShardWriter:
             w.flush()
             self._flushed_sim_ns, self._flushed_wall = self._watermark, now
 
-    def flush(self) -> None:
-        """Hand every message up to the watermark to the OS now (a checkpoint, a restarted
-        node reading this shard): a killed process loses none of them."""
-        self.advance(self._watermark)
+    def flush(self, watermark_ns: int | None = None) -> None:
+        """:meth:`advance` to ``watermark_ns`` (default: where it is) and hand every message
+        up to it to the OS now (a checkpoint, a restarted node reading this shard): a killed
+        process loses none of them."""
+        self.advance(self._watermark if watermark_ns is None else watermark_ns)
         self._w.flush()
         self._flushed_sim_ns, self._flushed_wall = self._watermark, time.monotonic()
 

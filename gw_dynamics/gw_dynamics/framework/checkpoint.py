@@ -18,7 +18,6 @@ rebuilt outputs are the unkilled run's, bit for bit.
 """
 from __future__ import annotations
 
-import os
 import pickle
 import re
 import struct
@@ -26,6 +25,8 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
+
+from gw_dynamics.framework.outdir import atomic_write_bytes
 
 MAGIC = b'GWCKPT1\n'
 _GEN = re.compile(r'^(?P<base>.+)\.r(?P<gen>[0-9]+)$')
@@ -67,6 +68,12 @@ def checkpoint_path(run_dir: Path, fqn: str) -> Path:
     return Path(run_dir) / '.run' / 'checkpoints' / f'{file_name(fqn)}.ckpt'
 
 
+def restart_record_path(run_dir: Path, fqn: str) -> Path:
+    """The supervisor's record of a node's restarts (its lives), which the restarted node
+    completes when it rejoins."""
+    return Path(run_dir) / '.run' / 'restarts' / f'{file_name(fqn)}.json'
+
+
 def shard_path(run_dir: Path, fqn: str, generation: int = 0) -> Path:
     """The shard of a node's life ``generation`` (0: ``<node>.mcap``; then
     ``<node>.r<g>.mcap``)."""
@@ -95,10 +102,7 @@ def write(path: Path, ck: Checkpoint) -> None:
     head = pickle.dumps({'node': ck.node, 'run_id': ck.run_id, 'next_step': ck.next_step,
                          'generation': ck.generation, 'published': dict(ck.published)},
                         protocol=5)
-    tmp = path.with_name(f'.{path.name}.tmp')
-    with open(tmp, 'wb') as fh:
-        fh.write(MAGIC + struct.pack('<QQ', len(head), len(ck.state)) + head + ck.state)
-    os.replace(tmp, path)
+    atomic_write_bytes(path, MAGIC + struct.pack('<QQ', len(head), len(ck.state)) + head + ck.state)
 
 
 def read(path: Path, node: str, run_id: str) -> Checkpoint | None:
@@ -135,8 +139,7 @@ class Rebuild:
     :meth:`match`-ed against it: equal (already in the bag: counted, not written again),
     beyond it (written into the new shard), or different (the rebuild failed)."""
 
-    def __init__(self, recorded: dict[str, Iterable[tuple[int, bytes]]], from_ns: int):
-        self.from_ns = from_ns
+    def __init__(self, recorded: dict[str, Iterable[tuple[int, bytes]]]):
         self.expected = {t: deque(m) for t, m in recorded.items()}
         self.matched = 0
 
@@ -162,4 +165,4 @@ class Rebuild:
 
 
 __all__ = ['Checkpoint', 'CheckpointError', 'Rebuild', 'snapshot', 'write', 'read',
-           'checkpoint_path', 'shard_path', 'shard_key', 'node_shards', 'file_name']
+           'checkpoint_path', 'restart_record_path', 'shard_path', 'shard_key', 'node_shards', 'file_name']

@@ -147,8 +147,7 @@ def _fault(name: str, d: Any) -> Fault:
     node = ''
     if unit == 'flight_software':
         from gw_dynamics.framework import registry
-        flight = sorted(r.name for r in registry.roles().values()
-                        if r.world == 'flight' and r.per_spacecraft)
+        flight = sorted(registry.flight_roles())
         node = d.get('node')
         if node not in flight:
             raise ConfigError(f'{where}.node: the flight node whose process is killed, one of '

@@ -98,6 +98,13 @@ def run_roles() -> tuple[str, ...]:
                  if not r.per_spacecraft and r.in_run)
 
 
+def flight_roles() -> tuple[str, ...]:
+    """The per-spacecraft roles of the flight software (world 'flight': navigation, DFACS):
+    the nodes that checkpoint, and that the supervisor restarts when killed."""
+    return tuple(r.name for r in sorted(roles().values(), key=lambda r: r.sequence)
+                 if r.world == 'flight' and r.per_spacecraft)
+
+
 def role_world(role: str) -> str:
     """The world of a role's parameters; 'run' for anything else (the launcher, a tool)."""
     r = roles().get(role)

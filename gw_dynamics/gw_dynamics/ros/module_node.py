@@ -55,7 +55,7 @@ class ModuleNode(StepNode):
         self.module = build_module(self, self.NEEDS_SPACECRAFT)
         # the flight software's nodes checkpoint their module (a killed one is restarted
         # from there); the truth's stand for physics, never restarted
-        if self._flight_role() and self.shard is not None:
+        if self.MODULE.ROLE in registry.flight_roles() and self.shard is not None:
             self._ckpt_every = self.ctx.checkpoint_steps
         if self._ckpt is not None:
             self._restore(self._ckpt)
@@ -65,12 +65,6 @@ class ModuleNode(StepNode):
                                                 event=port.event, required=port.required)
                      for port in self.module.outputs()}
         self._t_wall0 = None
-
-    def _flight_role(self) -> bool:
-        try:
-            return registry.role_world(self.MODULE.ROLE) == 'flight'
-        except Exception:  # noqa: BLE001 - a module of no registered role: not flight
-            return False
 
     def _state(self) -> bytes:
         return CK.snapshot(self.module)

@@ -66,19 +66,15 @@ class Output:
         node = self.node
         # on DDS unless every subscriber is in this process (then only for those outside it)
         with UNINTERRUPTED:
-            if node._rebuild is not None:
-                # a restarted node's rebuild: what its earlier life recorded (and so
-                # published) is checked and counted, neither published nor written again
-                if not node._record(self.topic, stamp_ns, data):
-                    self.count += 1
-                    return data
-                if not self.local or self.observed or self.event:
-                    self.pub.publish(data)
-            else:
-                if not self.local or self.observed or self.event:
-                    self.pub.publish(data)
-                if node.shard:
-                    node.shard.write(self.topic, stamp_ns, data)
+            # a restarted node's rebuild: what its earlier life recorded (and so published)
+            # is checked and counted, neither published nor written again
+            if node._rebuild is not None and node._rebuilt_already(self.topic, stamp_ns, data):
+                self.count += 1
+                return data
+            if not self.local or self.observed or self.event:
+                self.pub.publish(data)
+            if node.shard:
+                node.shard.write(self.topic, stamp_ns, data)
             self.count += 1
         if self.local:
             # the record itself, read-only as a decoded one is (the values the bytes carry)

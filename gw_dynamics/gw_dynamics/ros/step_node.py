@@ -30,6 +30,7 @@ from gw_dynamics.bag.shards import ShardWriter, iter_mcap_tolerant
 from gw_dynamics.framework import checkpoint as CK, params as P
 from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.module import RunInfo
+from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.simtime import ns_to_s
 from gw_dynamics.ros.ports_node import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
 
@@ -69,7 +70,7 @@ class StepNode(Node):
         self.generation = self.ctx.generation
         self._ckpt: CK.Checkpoint | None = None
         self._rebuild: CK.Rebuild | None = None
-        self._rebuild_wait: set[str] | None = None  # publishers whose flush it waits for
+        self._rebuild_wait: set[str] | None = None  # nodes whose FLUSHED answer it awaits
         self._rebuild_from = 0
         self._ckpt_every = 0                        # set by nodes that checkpoint
         self.shard = None
@@ -122,21 +123,21 @@ class StepNode(Node):
         # per topic, the messages the earlier lives recorded (their shards in order: each
         # life wrote what its predecessors' lacked); the first `before` of them precede the
         # checkpoint
-        recorded: dict[str, list] = {}
+        seen: dict[str, int] = {}
+        after: dict[str, list] = {}
         for path in CK.node_shards(run_dir, self.fqn):
             if CK.shard_key(path)[1] >= self.generation:
                 continue
             for _, ch, msg in iter_mcap_tolerant(path):
-                recorded.setdefault(ch.topic, []).append((msg.log_time, bytes(msg.data)))
+                n = seen[ch.topic] = seen.get(ch.topic, 0) + 1
+                if n > before.get(ch.topic, 0):
+                    after.setdefault(ch.topic, []).append((msg.log_time, bytes(msg.data)))
         counts = dict(before)
-        after = {}
-        for topic, msgs in recorded.items():
-            rest = msgs[before.get(topic, 0):]
-            if topic == STATUS_TOPIC:     # the earlier life's own status records: kept
-                counts[topic] = counts.get(topic, 0) + len(rest)
-            else:
-                after[topic] = rest
-        self._rebuild = CK.Rebuild(after, self.ctx.clock.t_ns(self._rebuild_from))
+        # the earlier lives' own status records after the checkpoint are kept as they are
+        status = after.pop(STATUS_TOPIC, [])
+        if status:
+            counts[STATUS_TOPIC] = counts.get(STATUS_TOPIC, 0) + len(status)
+        self._rebuild = CK.Rebuild(after)
         return counts
 
     def _restore(self, ck: CK.Checkpoint) -> None:
@@ -152,8 +153,7 @@ class StepNode(Node):
         if self.shard is None:
             return
         try:
-            self.shard.advance(self._shard_watermark())
-            self.shard.flush()
+            self.shard.flush(self._shard_watermark())
             CK.write(CK.checkpoint_path(self.ctx.run_dir, self.fqn),
                      CK.Checkpoint(self.fqn, self.ctx.run_id, self.next_step, self.generation,
                                    dict(self.shard.counts), self._state()))
@@ -161,21 +161,18 @@ class StepNode(Node):
             self.get_logger().warning(  # from the previous checkpoint (its shard says more)
                 f'checkpoint at step {self.next_step} not written: {exc}')
 
-    def _record(self, topic: str, stamp_ns: int, data: bytes) -> bool:
-        """A published message into the shard; during a rebuild, one the earlier lives
-        recorded is checked and counted instead (False: it is there already)."""
-        rb = self._rebuild
-        if rb is not None and topic != STATUS_TOPIC:
-            try:
-                seen = rb.match(topic, stamp_ns, data)
-            except CK.CheckpointError as exc:
-                self._raise_fault(f'failed rebuild after a restart: {exc}', topic=topic)
-            if seen:
-                self.shard.count_only(topic)
-                return False
-        if self.shard:
-            self.shard.write(topic, stamp_ns, data)
-        return True
+    def _rebuilt_already(self, topic: str, stamp_ns: int, data: bytes) -> bool:
+        """During a rebuild: True for a message the earlier lives recorded (checked, and
+        counted: neither published nor written again); a different one fails the rebuild."""
+        if topic == STATUS_TOPIC:
+            return False
+        try:
+            seen = self._rebuild.match(topic, stamp_ns, data)
+        except CK.CheckpointError as exc:
+            self._raise_fault(f'failed rebuild after a restart: {exc}', topic=topic)
+        if seen:
+            self.shard.count_only(topic)
+        return seen
 
     def _rebuild_progress(self) -> None:
         rb = self._rebuild
@@ -192,14 +189,12 @@ class StepNode(Node):
 
     def _note_restart(self, info: dict) -> None:
         """The restart's record (RUN/.run/restarts/<node>.json, the supervisor's), updated."""
-        p = self.ctx.run_dir / '.run' / 'restarts' / f'{_file_name(self.fqn)}.json'
+        p = CK.restart_record_path(self.ctx.run_dir, self.fqn)
         try:
             d = json.loads(p.read_text())
             d.setdefault('lives', [{}])
             d['lives'][-1].update(info)
-            tmp = p.with_name(f'.{p.name}.tmp')
-            tmp.write_text(json.dumps(d, indent=1))
-            os.replace(tmp, p)
+            atomic_write_text(p, json.dumps(d, indent=1))
         except (OSError, ValueError):
             pass
 
@@ -347,8 +342,7 @@ class StepNode(Node):
                 if publisher_of(i.topic) == msg.node:
                     i.repeats_expected = True
             if self.shard and not self.closed:
-                self.shard.advance(self._shard_watermark())
-                self.shard.flush()
+                self.shard.flush(self._shard_watermark())
             self._status.publish(self._status_stamp(), {
                 'node': self.fqn, 'run_id': self.ctx.run_id, 'topic': msg.node,
                 'message': f'shard flushed for the restart of {msg.node}'},
@@ -461,7 +455,7 @@ class StepNode(Node):
             return
         self._t_progress_file = now
         d = self.ctx.run_dir / '.run' / 'progress'
-        tmp = d / f'.{_file_name(self.fqn)}.tmp'
+        tmp = d / f'.{CK.file_name(self.fqn)}.tmp'
         phase = ('done' if self.done else 'running' if self.started else
                  'gate' if self.ready_sent else 'connecting')
         try:
@@ -475,7 +469,7 @@ class StepNode(Node):
                                        'wall_started': self.wall_started,
                                        'wall_done': self.wall_done,
                                        'closed': self.closed}))
-            os.replace(tmp, d / f'{_file_name(self.fqn)}.json')
+            os.replace(tmp, d / f'{CK.file_name(self.fqn)}.json')
         except OSError:           # a full disk: the launcher's view lags, the run goes on
             try:                  # (its shard says what failed); no 0-byte file is left
                 tmp.unlink()
@@ -502,17 +496,13 @@ class StepNode(Node):
 
 
 
-def _file_name(fqn: str) -> str:
-    return fqn.strip('/').replace('/', '__') or 'root'
-
-
 def write_fault(run_dir: Path | None, node: str, message: str, topic: str = '',
                 step: int = -1) -> None:
     if run_dir is None:
         return
     d = Path(run_dir) / '.run' / 'faults'
     d.mkdir(parents=True, exist_ok=True)
-    tmp = d / f'.{_file_name(node)}.tmp'
+    tmp = d / f'.{CK.file_name(node)}.tmp'
     tmp.write_text(json.dumps({'node': node, 'message': message, 'topic': topic, 'step': step,
                                'wall_time': time.time()}))
-    os.replace(tmp, d / f'{_file_name(node)}.json')
+    os.replace(tmp, d / f'{CK.file_name(node)}.json')

@@ -14,7 +14,7 @@ from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
 from gw_dynamics.framework.module import RunInfo
-from gw_dynamics.framework.simtime import StepClock
+from gw_dynamics.framework.simtime import StepClock, s_to_ns
 from gw_dynamics.runner import spec as S
 from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
 from gw_dynamics.runner.supervisor import (DomainInUse, RunDirInUse, Supervisor, acquire_domain_id,
@@ -177,10 +177,10 @@ def main(argv: list[str] | None = None) -> int:
                          n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
                          quiet=args.quiet,
                          restartable={s.fqn for s in specs
-                                      if registry.role_world(s.role) == 'flight'} if restart else set(),
+                                      if s.role in registry.flight_roles()} if restart else set(),
                          restart_window_steps=window_steps,
                          kills=[{'name': f['name'], 'node': f'/sc_{f["spacecraft"]}/{f["node"]}',
-                                 'step': -(-int(round(f['start_s'] * 1e9)) // clock.step_ns)}
+                                 'step': -(-s_to_ns(f['start_s']) // clock.step_ns)}
                                 for f in kills])
         sup.start()
     except (OSError, RunDirInUse) as exc:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gw_dynamics.bag.shards import PARAMS_META, merge_shards, params_metadata
+from gw_dynamics.framework import checkpoint as CK
 from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.framework.simtime import s_to_ns
@@ -570,7 +571,7 @@ class Supervisor:
 
     def _stop_restart_record(self, fqn: str) -> None:
         """The node is not restarted again: the others' watchdogs no longer wait for it."""
-        rec = self.run_dir / '.run' / 'restarts' / f'{fqn.strip("/").replace("/", "__")}.json'
+        rec = CK.restart_record_path(self.run_dir, fqn)
         try:
             info = json.loads(rec.read_text())
         except (OSError, ValueError):
@@ -580,9 +581,8 @@ class Supervisor:
 
     def _restart(self, c: Child, fqn: str, step: int, event: dict) -> None:
         life = c.lives
-        d = self.run_dir / '.run' / 'restarts'
-        d.mkdir(parents=True, exist_ok=True)
-        rec = d / f'{fqn.strip("/").replace("/", "__")}.json'
+        rec = CK.restart_record_path(self.run_dir, fqn)
+        rec.parent.mkdir(parents=True, exist_ok=True)
         try:
             info = json.loads(rec.read_text())
         except (OSError, ValueError):
@@ -627,7 +627,7 @@ class Supervisor:
         lives: dict[str, list] = {}
         for e in self.restarts:
             e = {k: v for k, v in e.items() if k != 'wall_s'}
-            rec = self.run_dir / '.run' / 'restarts' / f'{e["node"].strip("/").replace("/", "__")}.json'
+            rec = CK.restart_record_path(self.run_dir, e['node'])
             if e.get('restarted'):
                 if e['node'] not in lives:
                     try:

@@ -17,6 +17,7 @@ import numpy as np
 from gw_dynamics.framework.constants import SPACECRAFT, sc_index
 from gw_dynamics.framework.module import Module, Port
 from gw_dynamics.framework.params import get_str_list
+from gw_dynamics.framework.simtime import s_to_ns
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.link.core import LinkDelay, LinkParams, interpolate_direction
 from gw_dynamics.models.orbits.core import ephemeris_for
@@ -58,8 +59,8 @@ class LinkModule(Module):
         super().reset(run)
         from gw_dynamics.framework import faults
         from gw_dynamics.models.orbits.core import light_time_receive
-        # the schedule's laser link faults: (emitter index, bench, start ns, end ns or None)
-        self._cut = [(SPACECRAFT.index(f.spacecraft), f.channel, f.start_ns, f.end_ns)
+        # the schedule's laser link faults, by (emitter index, bench)
+        self._cut = [((SPACECRAFT.index(f.spacecraft), f.channel), f)
                      for f in faults.schedule(self.params) if f.unit == 'laser_link']
         self.link = LinkDelay(self.lp, self.eph, light_time_receive)
         self.emitted: dict[int, dict[int, tuple]] = {s: {} for s in self.scs}
@@ -185,21 +186,17 @@ class LinkModule(Module):
             st0 = self.emitted[e][s0][eb - 1]
             k_i = interpolate_direction(st0[1], self.emitted[e][s0 + 1][eb - 1][1], f) if f > 0 else st0[1]
             res = self.link.arriving(e, r, t_r, t_e, st0[0], k_i, st0[2])
-            if self._cut and self._interrupted(e, eb, t_e):
+            t_e_ns = s_to_ns(t_e)
+            if self._cut and any(key == (e, eb) and f.active(t_e_ns) for key, f in self._cut):
+                # the beam bench eb of spacecraft e emitted at t_e was cut (a schedule fault)
                 res = dict(res, present=False, intensity_w_m2=0.0)
             # before the run's start the emission time is negative (the beam left the emitter
             # on its initial state): builtin_interfaces/Time holds it as sec < 0, 0 <= nanosec
             # (gw_msgs/ArrivingBeam's fields in definition order)
-            benches.append((res['present'], e, eb, divmod(int(round(t_e * 1e9)), 1_000_000_000),
+            benches.append((res['present'], e, eb, divmod(t_e_ns, 1_000_000_000),
                             res['light_time_s'], res['k_from_i'], res['offset_rad'],
                             res['intensity_w_m2']))
         return self.record(port, {'step': k, 'bench': benches})
-
-    def _interrupted(self, e: int, eb: int, t_e_s: float) -> bool:
-        """The beam bench eb of spacecraft e emitted at t_e was cut (a fault of the schedule)."""
-        t = int(round(t_e_s * 1e9))
-        return any(c[0] == e and c[1] == eb and c[2] <= t and (c[3] is None or t < c[3])
-                   for c in self._cut)
 
     def _prune(self) -> None:
         """Forget emissions no later reception can need (they are stored in step order:
