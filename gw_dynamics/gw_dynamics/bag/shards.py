@@ -37,6 +37,7 @@ from gw_dynamics.bag.mcapio import McapWriter, Msg, ReadReport, iter_records
 from gw_dynamics.bag.msgdefs import MsgRegistry, full_type
 from gw_dynamics.framework.checkpoint import shard_key
 from gw_dynamics.framework.outdir import OutputWriteError, as_write_error, fsync_dir
+from gw_dynamics.framework.process import UNINTERRUPTED
 
 BAG_FILE = 'bag_0.mcap'
 SHARD_META = 'gw_shard'
@@ -143,24 +144,26 @@ class ShardWriter:
         be written: every message up to the watermark. (A node that may still publish at its
         watermark's time on a topic that sorts first, the link delay, declares a watermark
         1 ns before it.)"""
-        self._watermark = wm = max(self._watermark, watermark_ns)
-        p = self._pending
-        w = self._w
-        while p and p[0][0] <= wm:
-            t, _, _, cid, data, seq = heapq.heappop(p)
-            w.add_message(cid, t, data, t, seq)
-        now = time.monotonic()
-        if self._watermark - self._flushed_sim_ns >= self.flush_sim_ns or \
-                now - self._flushed_wall >= self.flush_wall_s:
-            w.flush()
-            self._flushed_sim_ns, self._flushed_wall = self._watermark, now
+        with UNINTERRUPTED:
+            self._watermark = wm = max(self._watermark, watermark_ns)
+            p = self._pending
+            w = self._w
+            while p and p[0][0] <= wm:
+                t, _, _, cid, data, seq = heapq.heappop(p)
+                w.add_message(cid, t, data, t, seq)
+            now = time.monotonic()
+            if self._watermark - self._flushed_sim_ns >= self.flush_sim_ns or \
+                    now - self._flushed_wall >= self.flush_wall_s:
+                w.flush()
+                self._flushed_sim_ns, self._flushed_wall = self._watermark, now
 
     def flush(self, watermark_ns: int | None = None) -> None:
         """:meth:`advance` to ``watermark_ns`` (default: where it is) and hand every message
         up to it to the OS now (a checkpoint, a restarted node reading this shard): a killed
         process loses none of them."""
-        self.advance(self._watermark if watermark_ns is None else watermark_ns)
-        self._w.flush()
+        with UNINTERRUPTED:
+            self.advance(self._watermark if watermark_ns is None else watermark_ns)
+            self._w.flush()
         self._flushed_sim_ns, self._flushed_wall = self._watermark, time.monotonic()
 
     def close(self, extra: dict | None = None) -> None:
@@ -169,13 +172,14 @@ class ShardWriter:
         if self._w.failed is not None:
             self.abandon()
             raise self._w.failed
-        self.advance(2**63 - 1)
-        info = {'node': self.node, 'published': self.counts}
-        if extra:
-            info.update(extra)
-        self._w.add_metadata(SHARD_META, {'json': json.dumps(info, sort_keys=True)})
-        self._w.close()
-        self._closed = True
+        with UNINTERRUPTED:
+            self.advance(2**63 - 1)
+            info = {'node': self.node, 'published': self.counts}
+            if extra:
+                info.update(extra)
+            self._w.add_metadata(SHARD_META, {'json': json.dumps(info, sort_keys=True)})
+            self._w.close()
+            self._closed = True
 
     def abandon(self) -> None:
         """Stop writing as a killed process would (tests of crash recovery)."""

@@ -13,3 +13,36 @@ def set_parent_death_signal() -> None:
         libc.prctl(1, signal.SIGTERM)       # PR_SET_PDEATHSIG
     except OSError:
         pass
+
+
+class _Uninterrupted:
+    """``with UNINTERRUPTED:`` defers a SIGINT (KeyboardInterrupt) to the end of the block, so
+    a message is published and written to the shard both or neither (ports_node), and a
+    shard's bytes are handed to the OS whole and once (bag.shards: an interrupt between a
+    write and the buffer's reset would write the buffer twice): an interrupted run's bag
+    then has every message its nodes published, once. Active once
+    ``gw_dynamics.ros.executor_node.run_nodes`` installed :func:`on_sigint`."""
+    __slots__ = ('depth', 'pending')
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending = False
+
+    def __enter__(self) -> None:
+        self.depth += 1
+
+    def __exit__(self, *exc) -> None:
+        self.depth -= 1
+        if self.pending and self.depth == 0:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
+UNINTERRUPTED = _Uninterrupted()
+
+
+def on_sigint(signum, frame) -> None:
+    if UNINTERRUPTED.depth:
+        UNINTERRUPTED.pending = True
+    else:
+        raise KeyboardInterrupt

@@ -18,7 +18,7 @@ from rclpy.task import Future
 from gw_dynamics.framework import params as P
 from gw_dynamics.framework.process import set_parent_death_signal
 from gw_dynamics.ros.handover import INTRA
-from gw_dynamics.ros.ports_node import on_sigint
+from gw_dynamics.framework.process import on_sigint
 from gw_dynamics.ros.step_node import NodeFault, StepNode, write_fault
 
 EXIT_FAULT = 3

@@ -11,6 +11,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.bag.msgdefs import full_type
 from gw_dynamics.bag.shards import qos_profile
+from gw_dynamics.framework.process import UNINTERRUPTED
 from gw_dynamics.framework.simtime import ns_to_s
 from gw_dynamics.ros.handover import INTRA
 
@@ -83,35 +84,6 @@ class Output:
         return data
 
 
-class _Uninterrupted:
-    """``with UNINTERRUPTED:`` defers a SIGINT (KeyboardInterrupt) to the end of the block, so
-    a message is published and written to the shard both or neither: an interrupted run's
-    bag then has every message its nodes published (the shard's published count matches).
-    Active once :func:`run_nodes` installed :func:`on_sigint`."""
-    __slots__ = ('depth', 'pending')
-
-    def __init__(self) -> None:
-        self.depth = 0
-        self.pending = False
-
-    def __enter__(self) -> None:
-        self.depth += 1
-
-    def __exit__(self, *exc) -> None:
-        self.depth -= 1
-        if self.pending and self.depth == 0:
-            self.pending = False
-            raise KeyboardInterrupt
-
-
-UNINTERRUPTED = _Uninterrupted()
-
-
-def on_sigint(signum, frame) -> None:
-    if UNINTERRUPTED.depth:
-        UNINTERRUPTED.pending = True
-    else:
-        raise KeyboardInterrupt
 
 
 
