@@ -75,7 +75,8 @@ class NavigationModule(Module):
         self.paam_on = get_bool(params, 'navigation.pointing.compensate_paa')
         self.fdir_on = get_bool(params, 'navigation.fdir.enabled')
         self.st_monitor_params = FD.StMonitorParams.from_params(params)
-        FD.ThrMonitorParams.from_params(params)       # checked before anything starts
+        # the thruster check's model, from the on-board database once (reset clears its state)
+        self.thr_monitor = FD.ThrusterMonitor.from_params(params, run.clock.dt_s)
         self.beam_params = FD.BeamMonitorParams.from_params(params)
         self.grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
         self.acq_params = None
@@ -94,7 +95,7 @@ class NavigationModule(Module):
         self.flag_monitors = (FD.FlagMonitor('grs_tm1'), FD.FlagMonitor('grs_tm2'),
                               FD.FlagMonitor('mosa_angle'))
         self.range_monitors = tuple(FD.RangeMonitor(f'grs_tm{i}', self.grs_range_m) for i in (1, 2))
-        self.thr_monitor = FD.ThrusterMonitor.from_params(self.params, self.dt)
+        self.thr_monitor.reset()
         self.beam_monitors = tuple(FD.BeamMonitor(f'laser_link_{b}', self.beam_params, self.dt)
                                    for b in (1, 2))
         self._prev_est = None
