@@ -305,3 +305,50 @@ def test_a_process_kill_needs_one_process_per_node(tmp_path):
                         str(kills), '--layout', 'distributed', '--out', str(tmp_path / 'y')],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and 'faults.kill_dfacs_b.node' in r.stderr, r.stderr[-2000:]
+
+
+def test_a_cut_link_goes_back_through_acquisition_to_tracking_the_other_arms_held():
+    """The acquisition scenario (section 3.1), A's bench-1 beam to B cut at the source for
+    60 s once the A-B arm tracks (~1110 s), while B-C and C-A are still being acquired: B2
+    loses it one light time later and its state machine takes it TRACKING -> FINE -> ROUGH
+    -> FINE -> TRACKING, recovered; A1 keeps tracking B2's beam and the other arms' ends go
+    on with their acquisition, none restarted. (The middleware-free kernel: the same
+    records as a ROS run, test_the_kernel_gives_the_same_bytes.)"""
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    cut_s = 1200.0
+    ov = {'sim.duration_s': 1450.0, 'faults.enabled': True, 'faults.cut.spacecraft': 'a',
+          'faults.cut.unit': 'laser_link', 'faults.cut.bench': 1,
+          'faults.cut.kind': 'interrupted', 'faults.cut.start_s': cut_s,
+          'faults.cut.duration_s': 60.0}
+    k = Kernel(config_files() + [scenario_file('acquisition')], ov, ['a', 'b', 'c'])
+    states, fdir = {}, []
+
+    def record(topic, t_ns, arr, typ):
+        r = arr[0]
+        if topic.endswith('/navigation/acquisition'):
+            end = f'{topic.split("/")[1][3:].upper()}{int(r["bench"])}'
+            states.setdefault(end, []).append((t_ns / 1e9, text(r['state_name']),
+                                               int(r['attempt'])))
+        elif topic.endswith('/fdir/events'):
+            fdir.append((t_ns / 1e9, topic.split('/')[1], text(r['unit']), text(r['kind']),
+                         text(r['check']), text(r['action'])))
+    k.run_loop(None, record=record)
+    b2 = [s for t, s, _ in states['B2'] if t >= cut_s]
+    assert b2 == ['FINE', 'ROUGH', 'FINE', 'TRACKING'], states['B2']
+    back_s = states['B2'][-1][0]
+    (det, rec), = [fdir[i:i + 2] for i in range(0, len(fdir), 2)]
+    assert det[1:] == ('sc_b', 'laser_link_2', 'detected', 'beam_lost', 'reacquire'), fdir
+    # the cut beam reaches B one light time (~10 s) later, then 1 s without it
+    assert cut_s + 9.0 < det[0] < cut_s + 13.0
+    assert rec[1:4] == ('sc_b', 'laser_link_2', 'recovered') and rec[0] == back_s
+    # A-B was established before the cut: A1 never left TRACKING
+    a1 = states['A1']
+    assert a1[-1][1] == 'TRACKING' and a1[-1][0] < cut_s
+    # the arms still being acquired go on: no end fails or starts again
+    order = ['IDLE', 'PRE_POINTING', 'SCANNING', 'STARING', 'CCD_ALIGN', 'ROUGH', 'FINE',
+             'TRACKING']
+    for end in ('B1', 'C2'):
+        seq = [order.index(s) for _, s, _ in states[end]]
+        assert seq == sorted(seq) and all(a == 1 for _, _, a in states[end]), states[end]
+    assert not any(s == 'FAILED' for v in states.values() for _, s, _ in v)
