@@ -1,6 +1,6 @@
 """Faults on purpose, end to end through scripts/run.sh: the `faults` scenario injects star
 tracker faults (outage, frozen, bias jump, noise x10), GRS channel faults (TM2 dropout, TM1
-saturated), a MOSA angle sensor dropout, a thruster stuck open and B's beam to A cut, all
+saturated), a MOSA angle sensor dropout, a PAAM jammed, a thruster stuck open and B's beam to A cut, all
 seen by spacecraft A, one after the other (the truth's schedule); the on-board FDIR finds
 each from what navigation sees, within its detection latency, excludes or isolates what it
 must (DFACS re-allocating on the other thrusters), and recovers; the attitude estimate never
@@ -31,7 +31,9 @@ EXPECTED = {'outage': ('flagged_invalid', 0.0, 'coast'),
             # the cut beam reaches A one light time (~10 s) later, then 1 s without it
             'interrupted': ('beam_lost', 12.0, 'attitude_pointing'),
             # the residual's jump for 2 s, the window half past the fault
-            'stuck_on': ('force_signature', 6.0, 'reallocate')}
+            'stuck_on': ('force_signature', 6.0, 'reallocate'),
+            # its readback off its command for 3 samples (6 sigma: ~90 sigma here)
+            'stuck': ('command_response', 0.3, 'none')}
 
 
 @pytest.fixture(scope='module')
@@ -42,14 +44,23 @@ def faults_run(gw_run):
 def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
     f = faults_run.summary['faults']
     assert [x['name'] for x in f['injected']] == [
-        'grs_tm2_dropout', 'link_cut', 'st_outage', 'st_frozen', 'st_bias', 'st_noise',
-        'grs_tm1_saturation', 'mosa_dropout', 'thr_stuck_on']
-    assert len(f['per_fault']) == 9
+        'grs_tm2_dropout', 'link_cut', 'st_outage', 'st_frozen', 'st_bias', 'paam_stuck',
+        'st_noise', 'grs_tm1_saturation', 'mosa_dropout', 'thr_stuck_on']
+    assert len(f['per_fault']) == 10
     for r in f['per_fault']:
         kind = r['fault']['kind']
         check, latency, action = EXPECTED[kind]
         assert r['check'] == check and r['action'] == action, r
         assert 0.0 <= r['latency_s'] <= latency + 1e-9, r
+        # isolated when something is excluded, switched off or pinned; a flag or a lost beam
+        # is only detected
+        if action in ('exclude', 'reallocate', 'none'):
+            assert r['detected_s'] <= r['isolated_s'] <= r['detected_s'] + 15.0, r
+        else:
+            assert r['isolated_s'] is None, r
+        # the true pointing: a few urad at most (the start's transient before 300 s; A's
+        # thruster fault: ~6 urad while the loop settles on eleven thrusters)
+        assert r['pointing_error']['peak_rad'] < (10e-6 if r['fault']['unit'] == 'thruster' else 5e-6), r
         e = r['estimation_error']
         if r['fault']['unit'] == 'thruster':
             # a thruster fault lasts: recovered once the re-allocated loop is consistent for
@@ -58,6 +69,10 @@ def test_every_fault_is_detected_within_its_latency_and_recovered(faults_run):
             assert r['recovered_s'] is not None and r['recovered_s'] - r['detected_s'] <= 60.0, r
             assert e['peak_rad'] < 20e-6, r
             continue
+        if r['fault']['unit'] == 'paam':
+            # jammed at its zero: the beam to B goes out mispointed by the point-ahead angle
+            # (~2.6 urad) and the pointing never notices (the attitude holds the incoming beam)
+            assert 2.0e-6 < r['emission_error']['peak_rad'] < 3.5e-6, r
         # recovered at the end of an outage, within a test window (10 s) after the others;
         # a cut beam's end arrives a light time later, then 2 s seen
         late = 13.0 if r['fault']['unit'] == 'laser_link' else 11.0
@@ -89,6 +104,8 @@ def test_the_events_are_recorded_in_order_on_a_and_the_consequences_on_b_and_c(f
                    ('star_tracker', 'recovered', 'frozen'),
                    ('star_tracker', 'isolated', 'innovation_mean'),
                    ('star_tracker', 'recovered', 'consistent'),
+                   ('paam_1', 'isolated', 'command_response'),
+                   ('paam_1', 'recovered', 'command_followed'),
                    ('star_tracker', 'isolated', 'innovation_variance'),
                    ('star_tracker', 'recovered', 'consistent'),
                    ('grs_tm1', 'isolated', 'at_range_limit'),
@@ -141,7 +158,7 @@ def test_navigation_replayed_on_the_faulty_frames_finds_the_same_faults(faults_r
     c = r.summary['compare']
     assert r.summary['identical'] is True, c
     assert c['/sc_a/fdir/events']['identical'] and c['/sc_a/navigation/solution']['identical']
-    assert len(r.bag().history('/sc_a/fdir/events')) == 19
+    assert len(r.bag().history('/sc_a/fdir/events')) == 21
     # its metrics match the events with the run's schedule (from the bag), as the run's did
     f = r.summary['faults']
     assert f['injected'] == faults_run.summary['faults']['injected']

@@ -19,6 +19,9 @@
         range_m: 1.0e-4                # readout full scale, position channels [m] (assumed): where a saturated channel sits
       mosa_angle:
         asd_rad: 1.0e-7                # MOSA2 angle sensor noise [rad/rtHz] (assumed)
+      paam:
+        asd_rad: 1.0e-8                # PAAM position readback noise, each axis [rad/rtHz] (assumed;
+                                       # 22 nrad per 10 Hz sample, ~1 % of the point-ahead angle)
       ccd:
         fov_half_rad: 1.0e-3           # acquisition sensor field of view, +-1 mrad (assumed)
         noise_rad: 5.0e-7              # 1-sigma per axis per sample

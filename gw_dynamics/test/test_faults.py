@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from gw_dynamics.framework import faults as F
+from gw_dynamics.framework import faults as F, quaternion as Q
 from gw_dynamics.framework.params import ConfigError
 
 
@@ -159,6 +159,54 @@ def test_a_grs_fault_names_its_test_mass():
                      (dict(g, thruster=1), 'a grs fault has no thruster key')):
         with pytest.raises(ConfigError, match=re.escape(msg)):
             F.schedule(table(g=bad))
+
+
+PAAM = {'spacecraft': 'b', 'unit': 'paam', 'bench': 2, 'kind': 'stuck', 'start_s': 5.0,
+        'duration_s': 1.0, 'value': [0.0, -4.0e-6]}
+
+
+def test_a_paam_fault_names_its_bench_and_its_angles():
+    f = F.schedule(table(p=PAAM))[0]
+    assert (f.unit, f.kind, f.channel, f.value) == ('paam', 'stuck', 2, (0.0, -4.0e-6))
+    assert f.describe()['bench'] == 2
+    in_range = {'payload': {'paam_range_rad': 5e-5}}
+    assert F.schedule(dict(table(p=dict(PAAM, value=[5e-5, -5e-5])), **in_range))[0].value == \
+        (5e-5, -5e-5)
+    for bad, msg in ((dict(PAAM, bench=0), 'which bench, 1-2'),
+                     (dict(PAAM, value=None), 'sits at [in-plane, out-of-plane]'),
+                     (dict(PAAM, value=[1e-6]), '2 numbers'),
+                     (dict(PAAM, value=[1e-6, float('nan')]), 'finite number'),
+                     (dict(PAAM, kind='dropout'), 'a paam fault is one of'),
+                     (dict(PAAM, test_mass=1), 'a paam fault has no test_mass key')):
+        with pytest.raises(ConfigError, match=re.escape(msg)):
+            F.schedule(table(p=bad))
+    # beyond the mechanism's range (payload.paam_range_rad, when the parameters hold it)
+    with pytest.raises(ConfigError, match=re.escape('faults.p.value: a PAAM sits within its range')):
+        F.schedule(dict(table(p=dict(PAAM, value=[0.0, 6e-5])), **in_range))
+
+
+def test_the_plant_holds_a_stuck_paam_at_its_angles():
+    """A stuck bench's mechanism sits at the fault's angles whatever it is commanded (its
+    emitted beam with it), the other bench's follows its command; unstuck, both follow."""
+    import numpy as np
+
+    from gw_dynamics.models import geometry as G
+    from gw_dynamics.models.plant.core import Command
+    from plantkit import make, quiet_params
+    pl = make(quiet_params())
+    pl.reset(0.0, np.array([1.0, 0.0, 0.0, 0.0]))
+    want = np.array([2.0e-6, 1.7e-6, 2.1e-6, -1.6e-6])
+    cmd = Command(thrust_n=np.full(12, 5e-5), paam_rad=want.copy())
+    pl.paam_faults = F.schedule(table(p=dict(PAAM, spacecraft='a')), 'a')
+    pl.step(cmd)
+    np.testing.assert_array_equal(pl.paam, [2.0e-6, 1.7e-6, 0.0, -4.0e-6])
+    np.testing.assert_array_equal(cmd.paam_rad, want)
+    k2 = pl.emissions()[1][1]
+    ref = Q.dcm(pl.q_bi) @ G.emission_direction_b(2, pl.alpha, 0.0, -4.0e-6)
+    np.testing.assert_allclose(k2, ref, rtol=0, atol=1e-15)
+    pl.paam_faults = ()
+    pl.step(cmd)
+    np.testing.assert_array_equal(pl.paam, want)
 
 
 def test_a_process_kill_names_a_flight_node():

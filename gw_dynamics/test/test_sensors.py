@@ -22,8 +22,8 @@ from gw_dynamics.framework.params import ConfigError, load_node_params
 from gw_dynamics.framework.seeds import stream
 from gw_dynamics.runner.spec import config_files
 from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout,
-                                             MosaAngleSensor, StarTracker, StarTrackerParams,
-                                             white_sigma)
+                                             MosaAngleSensor, PaamSensor, StarTracker,
+                                             StarTrackerParams, white_sigma)
 from gw_dynamics.models.sensors.module import SensorsModule
 
 FS = 10.0                      # sim.step_ns = 0.1 s (reference paper Table 1)
@@ -429,6 +429,33 @@ def test_grs_and_mosa_configured_levels():
         MosaAngleSensor(-1e-7, FS)
 
 
+def test_paam_readback_noise_level_and_stream():
+    """The PAAM readback: the angles set plus white noise of the configured ASD on each of
+    the four axes (std asd sqrt(fs/2) within 4 standard errors, unbiased, the axes
+    uncorrelated), from a stream of its own; a negative ASD is refused."""
+    n = 16_384
+    asd = P0['sensors']['paam']['asd_rad']
+    m = PaamSensor(asd, FS)
+    m.reset(SEED, 0)
+    set_rad = np.array([2.0e-6, 1.7e-6, -3.0e-6, 0.0])
+    e = np.array([m.measure(set_rad) for _ in range(n)]) - set_rad
+    sigma = asd * math.sqrt(FS / 2)
+    for i in range(4):
+        assert e[:, i].std() == near(sigma, 4 / math.sqrt(2 * n))
+        assert abs(e[:, i].mean()) < 4 * sigma / math.sqrt(n)
+    c = np.corrcoef(e.T)[np.triu_indices(4, 1)]
+    assert np.all(np.abs(c) < 4 / math.sqrt(n))
+    level, _, _ = psd_stats(e[:, 0], FS)
+    assert math.sqrt(level) == near(asd, 0.03)
+    m2 = PaamSensor(asd, FS)
+    m2.reset(SEED, 0)
+    np.testing.assert_array_equal(m2.measure(set_rad) - set_rad, e[0])
+    m2.reset(SEED, 1)
+    assert np.all(m2.measure(set_rad) - set_rad != e[0])
+    with pytest.raises(ConfigError, match='sensors.paam.asd_rad'):
+        PaamSensor(-1e-9, FS)
+
+
 def test_mosa_angle_sensor_noise_level():
     """Eq 7: alpha_m = alpha + white noise of the configured ASD: std = asd sqrt(fs/2)
     (4 standard errors 1/sqrt(2N) = 2.2 %), Welch ASD within 3 %, unbiased."""
@@ -611,7 +638,7 @@ def make_module(sc=0, seed=SEED, duration_s=20.0):
     return SensorsModule(p, sc, RunInfo(p))
 
 
-def truth_record(k, q_bi, r_i, alpha, tm_pose):
+def truth_record(k, q_bi, r_i, alpha, tm_pose, paam_rad=(2.0e-6, 1.7e-6, 2.0e-6, -1.7e-6)):
     arr = codec_for('gw_msgs/SpacecraftTruth').template('')
     m = arr[0]
     m['step'] = k
@@ -621,6 +648,7 @@ def truth_record(k, q_bi, r_i, alpha, tm_pose):
     for i in range(2):
         m['tm'][i]['r_h_m'] = tm_pose[i, :3]
         m['tm'][i]['phi_h_rad'] = tm_pose[i, 3:]
+    m['paam_rad'] = paam_rad
     return m
 
 
@@ -656,7 +684,8 @@ def scene():
     # the link's nominal intensity: 2 P / (pi (theta L)^2), P = 2 W, theta 2 µrad, L 3e9 m
     inten = 2 * 2.0 / (math.pi * (2e-6 * 3e9) ** 2)
     return dict(q=q, r_i=r_i, alpha=alpha, pose=pose, lam_eta=lam_eta,
-                beams=[(True, kf, inten), (False, np.zeros(3), 0.0)])
+                beams=[(True, kf, inten), (False, np.zeros(3), 0.0)],
+                paam=np.array([2.0e-6, 1.7e-6, 2.0e-6, -1.7e-6]))
 
 
 def run_module(mod, scene, n, r_i=None):
@@ -683,7 +712,7 @@ def test_sensors_module_frame_per_step(scene):
         m = arr[0]
         assert m['step'] == k
         t_ns = k * 100_000_000
-        for part in ('star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd'):
+        for part in ('star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd', 'paam'):
             assert m[part]['step'] == k
             assert (int(m[part]['header']['stamp']['sec']), int(m[part]['header']['stamp']['nanosec'])) \
                 == divmod(t_ns, 1_000_000_000)
@@ -700,6 +729,10 @@ def test_sensors_module_frame_per_step(scene):
         assert np.all(np.abs(meas - scene['pose']) < 5 * sig_grs)
         assert m['mosa_angle']['valid']
         assert abs(m['mosa_angle']['alpha_mosa2_rad'] - scene['alpha']) < 5 * sig_mosa
+        # the PAAM readback: the angles the truth's mechanisms sit at, within its noise
+        sig_paam = p['paam']['asd_rad'] * math.sqrt(FS / 2)
+        assert m['paam']['valid']
+        assert np.all(np.abs(np.asarray(m['paam']['paam_meas_rad']) - scene['paam']) < 5 * sig_paam)
         for part, code in (('ccd', 0), ('qpd', 1)):
             a = m[part]
             noise = p[part]['noise_rad']

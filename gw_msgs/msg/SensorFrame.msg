@@ -8,3 +8,4 @@ GrsReadout grs                  # eq 6, both test masses
 MosaAngle mosa_angle            # eq 7
 AngleOfArrival ccd              # wide field, coarse (eq 15)
 AngleOfArrival qpd              # narrow field, fine: QPD / DWS (eq 15)
+PaamReadback paam               # PAAM position readback of both benches

@@ -46,6 +46,10 @@
           arm_after_s: 200.0       # the check starts this long after the start
           hold_s: 30.0             # recovered: the residual within half the threshold this long
           max_actions: 4           # isolations and output corrections per fault at most
+        paam:                      # command/response check of each bench's PAAM: its readback against its command
+          n_sigma: 6.0             # off by more than this many readback sigma on an axis ...
+          persist: 3               # ... this many samples in a row (0.3 s): stuck, isolated
+          hold: 10                 # recovered: following its command again this many samples (1 s)
         links:                     # each bench's incoming beam (its QPD)
           arm_after_s: 200.0       # nothing judged before (the start's pointing transient)
           arm_s: 10.0              # a link counts as established once seen this long ...

@@ -72,6 +72,8 @@
           range_m: 1.0e-4                            # readout full scale, position [m] (a readout there is saturated)
         mosa_angle:
           asd_rad: 1.0e-7
+        paam:
+          asd_rad: 1.0e-8                            # PAAM position readback (the mechanism's datasheet)
       orbit:                                         # the ground's ephemeris of the constellation
         epoch_tdb_jd: 2464042.5
         arm_m: 3.0e+9

@@ -28,6 +28,9 @@ Thrusters (:class:`ThrusterMonitor`): a command/response check, the force TM1's 
 its housing shows against the wrench commanded; a jump of it along one thruster's signature
 isolates that thruster, and DFACS re-solves the allocation on the other eleven.
 
+The PAAM of each bench (:class:`PaamMonitor`): a command/response check of its position
+readback; a mechanism that does not follow its command is isolated (stuck).
+
 The incoming beam of each bench (:class:`BeamMonitor`): an established link's loss is
 detected and its return recovered (with acquisition: once the link end tracks again).
 
@@ -51,15 +54,18 @@ DETECTED, ISOLATED, RECOVERED = 'detected', 'isolated', 'recovered'
 class Event:
     step: int
     unit: str           # 'star_tracker', 'mosa_angle', 'grs_tm1', 'grs_tm2', 'thruster_N'
-                        # (1-12), 'thrusters', 'laser_link_1', 'laser_link_2' (the bench)
+                        # (1-12), 'thrusters', 'laser_link_1', 'laser_link_2', 'paam_1',
+                        # 'paam_2' (the bench)
     kind: str           # DETECTED (seen, nothing to exclude), ISOLATED (excluded), RECOVERED
     check: str          # the check that saw it: flagged_invalid, frozen, innovation_mean,
                         # innovation_variance, consistent, timeout; at_range_limit,
-                        # in_range (GRS); beam_lost, beam_seen (links); thrusters:
+                        # in_range (GRS); beam_lost, beam_seen (links); command_response,
+                        # command_followed (PAAM); thrusters:
                         # force_signature, output_estimate, unexplained, no_redundancy,
                         # force_consistent
     action: str         # what navigation does: coast, exclude, readmit; reallocate,
-                        # reallocated, none (thrusters); reacquire, attitude_pointing (links)
+                        # reallocated, none (thrusters, PAAM); reacquire, attitude_pointing
+                        # (links)
     value: float = 0.0  # the check's statistic (sigmas, variance ratio, samples)
 
 
@@ -320,6 +326,61 @@ class RangeMonitor:
             self.out = False
             return True, [Event(k, self.unit, RECOVERED, 'in_range', 'readmit', r)]
         return not at_limit, []
+
+
+@dataclass(frozen=True)
+class PaamMonitorParams:
+    sigma_rad: float            # the readback's noise per sample and axis (datasheet)
+    n_sigma: float = 6.0        # readback off its command by more than this many sigma ...
+    persist: int = 3            # ... this many samples in a row: the mechanism is stuck
+    hold: int = 10              # recovered: following its command again this many samples
+
+    @classmethod
+    def from_params(cls, p, dt_s: float) -> 'PaamMonitorParams':
+        f = 'navigation.fdir.paam.'
+        asd = get_float(p, 'onboard.sensors.paam.asd_rad', positive=True)
+        return cls(sigma_rad=asd * math.sqrt(0.5 / dt_s),
+                   n_sigma=get_float(p, f + 'n_sigma', positive=True),
+                   persist=get_int(p, f + 'persist', min=1),
+                   hold=get_int(p, f + 'hold', min=1))
+
+
+class PaamMonitor:
+    """Command/response check of one bench's PAAM: its position readback against the angles
+    DFACS commanded for the step before (the mechanism settles within a step, so a working
+    one reads its command plus the readback's noise). Off by more than ``n_sigma`` sigma on
+    an axis for ``persist`` samples in a row: isolated (stuck; its value the deviation in
+    sigma). Nothing on board can take over a PAAM's job (the attitude and MOSA2 pointing
+    hold the incoming beam, the PAAM alone sets the outgoing one), so the action is ``none``
+    and the beam goes out mispointed by the deviation; recovered once the readback follows
+    the command again for ``hold`` samples."""
+
+    def __init__(self, unit: str, p: PaamMonitorParams):
+        self.unit = unit
+        self.p = p
+        self.stuck = False
+        self.run = 0
+
+    def check(self, k: int, meas_rad, cmd_rad) -> list[Event]:
+        """Events for one readback (2 angles, None: no readback) and the command it answers
+        (None: none yet)."""
+        if meas_rad is None or cmd_rad is None:
+            return []
+        p = self.p
+        m0, m1 = _floats(meas_rad)
+        c0, c1 = _floats(cmd_rad)
+        dev = max(abs(m0 - c0), abs(m1 - c1)) / p.sigma_rad
+        off = dev > p.n_sigma
+        if off != self.stuck:
+            self.run += 1
+            if self.run >= (p.hold if self.stuck else p.persist):
+                self.stuck, self.run = off, 0
+                if off:
+                    return [Event(k, self.unit, ISOLATED, 'command_response', 'none', dev)]
+                return [Event(k, self.unit, RECOVERED, 'command_followed', 'none', dev)]
+        else:
+            self.run = 0
+        return []
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ outputs a non-finite or non-unit estimate. After ``navigation.mekf.reinit_after_
 star tracker samples in a row beyond the innovation gate the attitude is re-initialised from
 the star tracker (logged). Before the estimator, the on-board FDIR (gw_navigation.fdir)
 checks the star tracker sample against the predicted attitude and withholds it while the
-tracker is isolated, and checks the thrusters' response to the command on TM1's readout: an
+tracker is isolated, checks each PAAM's readback against its command (a stuck mechanism),
+and checks the thrusters' response to the command on TM1's readout: an
 isolated thruster goes out with the solution (``thruster_isolated``, ``thruster_out_n``; DFACS
 re-allocates) and the estimator restarts the states its wrench moved. The detections,
 isolations and recoveries are the ``fdir`` events.
@@ -78,6 +79,7 @@ class NavigationModule(Module):
         # the thruster check's model, from the on-board database once (reset clears its state)
         self.thr_monitor = FD.ThrusterMonitor.from_params(params, run.clock.dt_s)
         self.beam_params = FD.BeamMonitorParams.from_params(params)
+        self.paam_params = FD.PaamMonitorParams.from_params(params, run.clock.dt_s)
         self.grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
         self.acq_params = None
         if get_bool(params, 'navigation.acquisition.enabled'):
@@ -98,6 +100,7 @@ class NavigationModule(Module):
         self.thr_monitor.reset()
         self.beam_monitors = tuple(FD.BeamMonitor(f'laser_link_{b}', self.beam_params, self.dt)
                                    for b in (1, 2))
+        self.paam_monitors = tuple(FD.PaamMonitor(f'paam_{b}', self.paam_params) for b in (1, 2))
         self._prev_est = None
         self.acq = None
         if self.acq_params is not None:
@@ -126,6 +129,8 @@ class NavigationModule(Module):
         if self.acq is not None:
             ref = self._acquisition_reference(t_s, ref)
         samples, fdir_events = self._fdir(k, samples_of(frame), inputs['cmd'])
+        if self.fdir_on:
+            fdir_events += self._paam_fdir(k, frame, inputs['cmd'])
         e = self.est.step(k, samples, command_of(inputs['cmd']), r_i, self.log, ref['q'])
         if e is not None:
             self._prev_est = e
@@ -186,6 +191,18 @@ class NavigationModule(Module):
             tracking = self.acq is None or self.acq[i].tracking()
             out += self._fdir_records(mon.check(k, bool(qpd[i]), tracking,
                                                 reacquire=self.acq is not None))
+        return out
+
+    def _paam_fdir(self, k, frame, cmd) -> list:
+        """Each bench's PAAM readback against the command of the step before
+        (gw_navigation.fdir.PaamMonitor): a mechanism that does not follow it is stuck."""
+        rb = frame['paam']
+        meas = rb['paam_meas_rad'] if rb['valid'] else None
+        out = []
+        for i, mon in enumerate(self.paam_monitors):
+            out += self._fdir_records(mon.check(
+                k, None if meas is None else meas[2 * i:2 * i + 2],
+                None if cmd is None else cmd['paam_rad'][2 * i:2 * i + 2]))
         return out
 
     def _fdir(self, k, samples: Samples, cmd):

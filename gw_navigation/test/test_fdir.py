@@ -149,6 +149,57 @@ def test_flag_monitor():
     assert all(e.unit == 'mosa_angle' and e.check == 'flagged_invalid' for e in got)
 
 
+# ---------------------------------------------------------------- PAAM
+PAAM_SIGMA = 2.2e-8
+
+
+def _paam_monitor(**kw):
+    return F.PaamMonitor('paam_1', F.PaamMonitorParams(**dict(dict(sigma_rad=PAAM_SIGMA), **kw)))
+
+
+def test_a_stuck_paam_is_isolated_at_its_third_sample_off_and_recovered_once_it_follows():
+    rng = np.random.default_rng(3)
+    mon = _paam_monitor()
+    cmd = np.array([2.0e-6, 1.7e-6])
+    got = []
+    for k in range(400):
+        sits = np.zeros(2) if 100 <= k < 200 else cmd          # jammed at its zero
+        meas = sits + rng.normal(0.0, PAAM_SIGMA, 2)
+        got += mon.check(k, meas, cmd)
+    assert [(e.step, e.kind, e.check, e.action) for e in got] == [
+        (102, F.ISOLATED, 'command_response', 'none'), (209, F.RECOVERED, 'command_followed', 'none')]
+    assert got[0].value == pytest.approx(2.0e-6 / PAAM_SIGMA, rel=0.05)    # in sigma
+    assert got[1].value < 6.0
+    # no readback or no command yet: nothing to judge
+    assert mon.check(400, None, cmd) == [] and mon.check(401, cmd, None) == []
+
+
+def test_paam_readback_noise_and_a_few_outliers_raise_nothing():
+    """Readback noise of the datasheet's level, and up to twice it (an off-nominal unit),
+    over a whole 4000 s run of one bench's two axes at 10 Hz: never isolated; two samples
+    off in a row (a glitch) are not a stuck mechanism either."""
+    rng = np.random.default_rng(4)
+    cmd = np.array([2.0e-6, -1.7e-6])
+    for scale in (1.0, 2.0):
+        mon = _paam_monitor(n_sigma=12.0 if scale == 2.0 else 6.0)
+        for k in range(40_000):
+            assert mon.check(k, cmd + rng.normal(0.0, scale * PAAM_SIGMA, 2), cmd) == [], (scale, k)
+    mon = _paam_monitor()
+    seq = [cmd, cmd + 1e-6, cmd + 1e-6, cmd, cmd + 1e-6, cmd]
+    assert [e for k, m in enumerate(seq) for e in mon.check(k, m, cmd)] == []
+
+
+def test_a_paam_command_that_moves_is_followed_not_detected():
+    """The check compares with the command whatever it is: a command sweeping the whole
+    range (acquisition offsets, a new point-ahead angle) raises nothing while the mechanism
+    follows."""
+    rng = np.random.default_rng(5)
+    mon = _paam_monitor()
+    for k in range(2000):
+        cmd = 5e-5 * np.array([math.sin(k / 50.0), math.cos(k / 70.0)])
+        assert mon.check(k, cmd + rng.normal(0.0, PAAM_SIGMA, 2), cmd) == []
+
+
 # ---------------------------------------------------------------- thrusters
 
 def test_curvature_weights_give_the_second_derivative_of_any_quadratic():

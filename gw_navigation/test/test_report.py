@@ -535,11 +535,17 @@ def test_fault_timeline_and_table_say_what_the_fdir_did(tmp_path, texts):
            {'name': 't3', 'spacecraft': 'a', 'unit': 'thruster', 'kind': 'stuck_off',
             'start_s': 300.0, 'end_s': None, 'value': [], 'thruster': 3},
            {'name': 'g', 'spacecraft': 'b', 'unit': 'grs', 'kind': 'dropout', 'start_s': 50.0,
-            'end_s': 60.0, 'value': [], 'test_mass': 2}]
+            'end_s': 60.0, 'value': [], 'test_mass': 2},
+           {'name': 'p', 'spacecraft': 'a', 'unit': 'paam', 'kind': 'stuck', 'start_s': 500.0,
+            'end_s': 520.0, 'value': [0.0, -2e-6], 'bench': 1}]
     per = [{'fault': inj[0], 'detected_s': 100.0, 'latency_s': 0.0, 'check': 'flagged_invalid',
             'recovered_s': 130.0, 'estimation_error': {'peak_rad': 5e-7, 'nominal_rad': 4e-7}},
            {'fault': inj[1], 'detected_s': 303.6, 'latency_s': 3.6, 'check': 'force_signature',
-            'recovered_s': 343.5, 'estimation_error': {'peak_rad': 1.01e-5, 'nominal_rad': 2e-7}},
+            'isolated_s': 303.6, 'recovered_s': 343.5,
+            'estimation_error': {'peak_rad': 1.01e-5, 'nominal_rad': 2e-7},
+            'pointing_error': {'peak_rad': 6.0e-6, 'nominal_rad': 9e-8}},
+           {'fault': inj[3], 'detected_s': 500.3, 'latency_s': 0.3, 'check': 'command_response',
+            'isolated_s': 500.3, 'recovered_s': 521.0, 'emission_error': {'peak_rad': 2.64e-6}},
            {'fault': inj[2], 'detected_s': None, 'latency_s': None, 'check': None,
             'recovered_s': None}]
     faults = {'injected': inj, 'per_fault': per,
@@ -553,11 +559,16 @@ def test_fault_timeline_and_table_say_what_the_fdir_did(tmp_path, texts):
     assert 'A: thruster 3 stuck off' in labels and 'B: GRS TM2 dropout' in labels
     assert 'unexpected detection' in labels and 'attitude estimation error [µrad]' in labels
     assert 'consequence of a remote fault' in labels
+    assert 'A: PAAM 1 stuck at (0, -2) µrad' in labels
     rows = R.faults_table(faults)
-    assert len(rows) == 2 + 3 + 2
-    assert '| A: thruster 3 stuck off | 300–end | force signature | 3.6 | 343.5 | 10.1 (0.2) |' in rows
-    assert '**not detected**' in rows[4] and 'laser link 2 detected (a consequence' in rows[5]
-    assert '**unexpected** thruster_7 isolated' in rows[6]
+    assert len(rows) == 2 + 4 + 2
+    assert '| A: thruster 3 stuck off | 300–end | force signature | 3.6 | 303.6 | 343.5 | ' \
+        '10.1 (0.2) | 6 (0.09) |' in rows
+    assert '| A: PAAM 1 stuck at (0, -2) µrad (its beam mispointed by 2.64 µrad) | 500–520 | ' \
+        'command response | 0.3 | 500.3 | 521.0 |  |  |' in rows
+    assert '**not detected**' in rows[5] and 'laser link 2 detected (a consequence' in rows[6]
+    assert '**unexpected** thruster_7 isolated' in rows[7]
+    assert all(r.count('|') == rows[0].count('|') for r in rows)
     assert not R.fig_faults({'per_fault': []}, {}, 400.0, tmp_path / 'none.png')
 
 

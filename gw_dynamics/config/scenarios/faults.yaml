@@ -1,5 +1,5 @@
 # The paper's closed loop with faults injected on purpose into spacecraft A's attitude
-# sensors, GRS channels, thrusters and incoming laser link, one after the other (gw_dynamics.framework.faults: the truth's
+# sensors, GRS channels, PAAM, thrusters and incoming laser link, one after the other (gw_dynamics.framework.faults: the truth's
 # schedule), and the on-board FDIR (gw_navigation.fdir) finding them from what navigation
 # sees. B and C run without faults of their own (B's beam to A is cut once: A sees it):
 # nothing may be detected there. 1200 s; summary.json's
@@ -8,7 +8,7 @@
   ros__parameters:
     scenario:
       name: faults
-      description: "the paper's closed loop with star tracker, GRS, MOSA angle, thruster and laser link faults seen on A, and the on-board FDIR"
+      description: "the paper's closed loop with star tracker, GRS, MOSA angle, PAAM, thruster and laser link faults seen on A, and the on-board FDIR"
       spacecraft: [a, b, c]
       metrics:
         settle_s: 100.0
@@ -54,6 +54,14 @@
         start_s: 600.0
         duration_s: 60.0
         value: [3.0e-5, 0.0, 0.0]
+      paam_stuck:                 # bench 1's PAAM jams at its zero for 60 s (its command, the point-ahead
+        spacecraft: a             # angles, is ~2 urad in plane and out of plane): A's beam to B mispointed
+        unit: paam
+        bench: 1
+        kind: stuck
+        start_s: 700.0
+        duration_s: 60.0
+        value: [0.0, 0.0]
       st_noise:                   # its noise ten times the datasheet's for 60 s
         spacecraft: a
         unit: star_tracker

@@ -29,6 +29,11 @@ Kinds:
   output rotated by ``value`` (a jump of its mounting or of its catalogue solution);
   ``noise``: its noise multiplied by ``value`` (a degraded detector);
 - MOSA angle sensor ``dropout``: the sensor reports invalid;
+- PAAM of one bench (``bench``: 1-2) ``stuck``: the mechanism sits at ``value`` = [in-plane,
+  out-of-plane] [rad] whatever it is commanded (a jammed mechanism after a jump: a drive
+  reset to its zero, a runaway to its end stop); within its range
+  (``payload.paam_range_rad``). A PAAM stuck where it stands is not offered: the point-ahead
+  angle it follows changes by ~0.4 nrad in 10 minutes, so nothing would show it in a run;
 - thruster (``thruster``: 1-12) ``stuck_off``: it delivers nothing (a closed valve);
   ``stuck_on``: it delivers ``value`` [N] whatever it is commanded (a valve stuck open);
   ``gain``: it delivers ``value`` times its command (a partial blockage: 0.5 halves it);
@@ -60,16 +65,18 @@ from typing import Any, Mapping
 from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.params import ConfigError, get_bool
 
-UNITS = ('star_tracker', 'mosa_angle', 'thruster', 'grs', 'laser_link', 'flight_software')
+UNITS = ('star_tracker', 'mosa_angle', 'paam', 'thruster', 'grs', 'laser_link',
+         'flight_software')
 KINDS = {'star_tracker': ('outage', 'frozen', 'bias', 'noise'),
          'mosa_angle': ('dropout',),
+         'paam': ('stuck',),
          'thruster': ('stuck_off', 'stuck_on', 'gain'),
          'grs': ('dropout', 'saturation'),
          'laser_link': ('interrupted',),
          'flight_software': ('killed',)}
 # the key naming the unit's channel (1-based), for units that have several, and how many
-CHANNEL_KEY = {'thruster': 'thruster', 'grs': 'test_mass', 'laser_link': 'bench'}
-CHANNELS = {'thruster': 12, 'grs': 2, 'laser_link': 2}
+CHANNEL_KEY = {'thruster': 'thruster', 'grs': 'test_mass', 'laser_link': 'bench', 'paam': 'bench'}
+CHANNELS = {'thruster': 12, 'grs': 2, 'laser_link': 2, 'paam': 2}
 _KEYS = {'spacecraft', 'unit', 'kind', 'start_s', 'duration_s', 'value', 'node',
          *CHANNEL_KEY.values()}
 _SETTINGS = ('enabled',)
@@ -84,7 +91,7 @@ class Fault:
     start_ns: int
     end_ns: int | None              # None: to the end of the run
     value: tuple[float, ...] = ()
-    channel: int = 0                # the thruster (1-12), the test mass (1-2); 0: one channel
+    channel: int = 0                # the thruster (1-12), the test mass or bench (1-2); 0: one channel
     node: str = ''                  # flight_software: the role whose process is killed
 
     def active(self, t_ns: int) -> bool:
@@ -164,6 +171,11 @@ def _fault(name: str, d: Any) -> Fault:
             raise ConfigError(f'{where}.value: a bias is a rotation vector [rad] of 3 numbers, '
                               f'got {v!r}')
         value = tuple(_number(x, f'{where}.value') for x in v)
+    elif kind == 'stuck':
+        if not isinstance(v, (list, tuple)) or len(v) != 2:
+            raise ConfigError(f'{where}.value: a stuck PAAM sits at [in-plane, out-of-plane] '
+                              f'[rad], 2 numbers, got {v!r}')
+        value = tuple(_number(x, f'{where}.value') for x in v)
     elif kind in ('noise', 'gain'):
         value = (_number(v, f'{where}.value', 0.0),)
     elif kind == 'stuck_on':
@@ -182,7 +194,14 @@ def table(params: Mapping) -> list[Fault]:
     d = params.get('faults', {}) if isinstance(params, Mapping) else {}
     if not isinstance(d, Mapping):
         raise ConfigError('faults must be a mapping of named faults')
-    return [_fault(n, d[n]) for n in sorted(d) if n not in _SETTINGS]
+    out = [_fault(n, d[n]) for n in sorted(d) if n not in _SETTINGS]
+    paam_range = params.get('payload', {}).get('paam_range_rad') \
+        if isinstance(params.get('payload'), Mapping) else None
+    for f in out:
+        if f.unit == 'paam' and paam_range is not None and max(map(abs, f.value)) > paam_range:
+            raise ConfigError(f'faults.{f.name}.value: a PAAM sits within its range, '
+                              f'+-{paam_range:g} rad (payload.paam_range_rad), got {list(f.value)}')
+    return out
 
 
 def schedule(params: Mapping, spacecraft: str | None = None) -> list[Fault]:
@@ -224,7 +243,7 @@ META = 'gw_pointing.faults'           # the bag's metadata record of the schedul
 def file_overrides(path) -> dict[str, Any]:
     """The parameters of a faults file (``scripts/run.sh --faults FILE``): a YAML mapping
     ``faults: {NAME: {spacecraft, unit, kind, start_s, duration_s, value[, thruster |
-    test_mass | bench]}, ...}``
+    test_mass | bench | node]}, ...}``
     (the block a scenario holds), as flat ``faults.*`` overrides with ``faults.enabled`` true
     unless the file says otherwise; each entry checked (ConfigError names the file and the entry)."""
     from pathlib import Path

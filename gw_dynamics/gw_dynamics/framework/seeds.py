@@ -17,6 +17,7 @@ STREAM_IDS = {
     'mosa_angle': 3,
     'ccd': 4,
     'qpd': 5,
+    'paam': 6,
     'srp': 10,
     'thrusters': 11,
     'grs_actuation': 12,

@@ -5,12 +5,15 @@ from the bag): each fault of the schedule (gw_dynamics.framework.faults, as summ
 
 Per fault: ``detected_s`` (the first detection or isolation of its unit at or after its
 start, before its end plus ``match_s``) with the check that saw it and the latency;
+``isolated_s`` (its first isolation from then on, None if it was only detected);
 ``recovered_s`` (the first recovery of that unit after the detection) and how long after
-the fault's end; the estimation error's peak over the fault and ``settle_s`` after it (not
-past the next fault's start on that spacecraft), the nominal level before it (median |error|
-over the ``settle_s`` before the start) and the time after the end (a lasting fault: after
-its recovery) until the error is back within twice that level and stays so for
-``hold_s``. A link lost on a spacecraft while the remote spacecraft's fault mispointed
+the fault's end; for a PAAM fault the emitted beam's mispointing (``emission_error``); for
+the attitude estimation error (``estimation_error``) and the true pointing error against
+guidance's reference (``pointing_error``, the control error): the peak over the fault and
+``settle_s`` after it (not past the next fault's start on that spacecraft), the nominal
+level before it (median |error| over the ``settle_s`` before the start) and the time after
+the end (a lasting fault: after its recovery) until the error is back within its
+requirement, twice that level (the paper sets none), and stays so for ``hold_s``. A link lost on a spacecraft while the remote spacecraft's fault mispointed
 its beam is a ``consequence`` of that fault. Other events matched to no fault are
 ``unexpected`` (false detections, or outages the truth had of its own: a bright body in the
 tracker's baffle is flagged invalid as well).
@@ -36,13 +39,16 @@ def events_of(records, step_s: float) -> list[dict]:
 def fdir_units(fault: dict) -> tuple[str, ...]:
     """The units whose FDIR events answer an injected fault: a thruster's fault is answered
     by that thruster's isolation, or by a detection no thruster explained; a GRS fault by its
-    test mass's channel; a cut beam by the receiving bench's link."""
+    test mass's channel; a cut beam by the receiving bench's link; a PAAM's by that bench's
+    PAAM."""
     if fault['unit'] == 'thruster':
         return (f"thruster_{fault['thruster']}", 'thrusters')
     if fault['unit'] == 'grs':
         return (f"grs_tm{fault['test_mass']}",)
     if fault['unit'] == 'laser_link':
         return (f"laser_link_{receiver(fault)[1]}",)
+    if fault['unit'] == 'paam':
+        return (f"paam_{fault['bench']}",)
     return (fault['unit'],)
 
 
@@ -122,7 +128,8 @@ def error_around(t_s: np.ndarray, err: np.ndarray, start: float, end: float | No
 def remote_fault(event: dict, sc: str, injected: list[dict], within_s: float):
     """The fault of the remote spacecraft that explains a link's loss on ``sc``: one that
     moves its pointing (POINTING_UNITS: its beam mispointed while the fault lasted or
-    settled, ``within_s`` after its end, or its start for a lasting one), else None."""
+    settled, ``within_s`` after its end, or its start for a lasting one; a PAAM's: the
+    bench whose beam reaches ``sc``), else None."""
     if not event['unit'].startswith('laser_link_'):
         return None
     from gw_dynamics.framework.constants import SPACECRAFT
@@ -133,12 +140,34 @@ def remote_fault(event: dict, sc: str, injected: list[dict], within_s: float):
         end = f['end_s'] if f['end_s'] is not None else f['start_s']
         if f['spacecraft'] == remote and f['unit'] in POINTING_UNITS and \
                 f['start_s'] <= event['t_s'] <= end + within_s:
+            # a PAAM mispoints only its own bench's beam
+            if f['unit'] == 'paam' and \
+                    G.remote_of(SPACECRAFT.index(remote), int(f['bench'])) != SPACECRAFT.index(sc):
+                continue
             return f
     return None
 
 
-# the units whose faults move a spacecraft's pointing (and so its beams at the others)
-POINTING_UNITS = ('thruster', 'star_tracker')
+# the units whose faults move a spacecraft's pointing or its beams' (and so its beams at the
+# others)
+POINTING_UNITS = ('thruster', 'star_tracker', 'paam')
+
+
+def paam_error(d: dict, sc: str, bench: int, step_s: float, fault: dict) -> dict:
+    """A PAAM fault's cost: the largest angle between where the bench's mechanism sat (the
+    truth) and where DFACS commanded it for that step, over the fault's window: the emitted
+    beam's mispointing it caused (the PAAM turns the beam by its angles)."""
+    cmd = {int(r['step']): np.asarray(r['paam_rad'], dtype=float)
+           for r in d.get(f'/sc_{sc}/dfacs/cmd', [])}
+    i = slice(2 * bench - 2, 2 * bench)
+    end = fault['end_s'] if fault['end_s'] is not None else np.inf
+    peak = None
+    for r in d.get(f'/sc_{sc}/plant/truth', []):
+        k = int(r['step'])
+        if fault['start_s'] <= k * step_s <= end + 1e-9 and k - 1 in cmd:
+            e = float(np.hypot(*(np.asarray(r['paam_rad'], dtype=float)[i] - cmd[k - 1][i])))
+            peak = e if peak is None else max(peak, e)
+    return {'peak_rad': peak}
 
 
 def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: list[dict],
@@ -150,6 +179,8 @@ def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: lis
     topics = []
     for sc in spacecraft:
         topics += [f'/sc_{sc}/fdir/events', f'/sc_{sc}/plant/truth', f'/sc_{sc}/navigation/solution']
+        if any(f['unit'] == 'paam' and f['spacecraft'] == sc for f in injected):
+            topics.append(f'/sc_{sc}/dfacs/cmd')
     d = load_topics(bag, topics, copy=False)
     per_fault, unexpected, consequences = [], {}, {}
     for sc in spacecraft:
@@ -166,29 +197,40 @@ def fault_metrics(bag: Path, spacecraft: list[str], step_s: float, injected: lis
         if not matched:
             continue
         truth = {int(r['step']): quat(r['q_bi']) for r in d.get(f'/sc_{sc}/plant/truth', [])}
-        nav = [(int(r['step']), quat(r['q_bi_est'])) for r in d.get(f'/sc_{sc}/navigation/solution', [])
+        nav = [(int(r['step']), quat(r['q_bi_est']), quat(r['q_bi_ref']))
+               for r in d.get(f'/sc_{sc}/navigation/solution', [])
                if bool(r['valid']) and int(r['step']) in truth]
         if nav:
-            steps = np.array([k for k, _ in nav])
-            err = np.linalg.norm(rotvec_errors(np.array([truth[k] for k in steps]),
-                                               np.array([q for _, q in nav])), axis=1)
+            steps = np.array([x[0] for x in nav])
+            q_true = np.array([truth[k] for k in steps])
+            err = np.linalg.norm(rotvec_errors(q_true, np.array([x[1] for x in nav])), axis=1)
+            # the true pointing (control) error: the attitude against guidance's reference
+            point = np.linalg.norm(rotvec_errors(np.array([x[2] for x in nav]), q_true), axis=1)
             t = steps * step_s
         starts = sorted(x['start_s'] for x in mine)
         for f, det, rec in matched:
             later = [x for x in starts if x > f['start_s'] + 1e-9]
             row = {'fault': f, 'detected_s': None, 'latency_s': None, 'check': None,
-                   'action': None, 'recovered_s': None, 'recovery_after_end_s': None}
+                   'action': None, 'isolated_s': None, 'recovered_s': None,
+                   'recovery_after_end_s': None}
             if det is not None:
                 row.update(detected_s=det['t_s'], latency_s=round(det['t_s'] - f['start_s'], 3),
                            check=det['check'], action=det['action'])
+                units = fdir_units(f)
+                row['isolated_s'] = next(
+                    (e['t_s'] for e in events if e['unit'] in units and e['kind'] == 'isolated'
+                     and det['t_s'] <= e['t_s'] <= (rec['t_s'] if rec else np.inf)), None)
             if rec is not None:
                 row['recovered_s'] = rec['t_s']
                 if f['end_s'] is not None:
                     row['recovery_after_end_s'] = round(rec['t_s'] - f['end_s'], 3)
+            if f['unit'] == 'paam':
+                row['emission_error'] = paam_error(d, sc, int(f['bench']), step_s, f)
             if nav:
-                row['estimation_error'] = error_around(
-                    t, err, f['start_s'], f['end_s'], settle_s, hold_s,
-                    limit_s=later[0] if later else None,
-                    back_from_s=None if f['end_s'] is not None else row['recovered_s'])
+                for key, e in (('estimation_error', err), ('pointing_error', point)):
+                    row[key] = error_around(
+                        t, e, f['start_s'], f['end_s'], settle_s, hold_s,
+                        limit_s=later[0] if later else None,
+                        back_from_s=None if f['end_s'] is not None else row['recovered_s'])
             per_fault.append(row)
     return {'per_fault': per_fault, 'consequences': consequences, 'unexpected': unexpected}

@@ -451,6 +451,9 @@ def _fault_label(f: dict) -> str:
         unit = f"thruster {f['thruster']}"
     if 'test_mass' in f:
         unit = f"GRS TM{f['test_mass']}"
+    if f['unit'] == 'paam':
+        return (f"{f['spacecraft'].upper()}: PAAM {f['bench']} stuck at "
+                f"({f['value'][0] * 1e6:.3g}, {f['value'][1] * 1e6:.3g}) µrad")
     if f['unit'] == 'laser_link':
         from gw_navigation.evaluation.faults import receiver
         r = receiver(f)
@@ -476,26 +479,36 @@ def faults_table(faults: dict) -> list[str]:
     rows = faults.get('per_fault') or []
     if not rows:
         return []
-    out = ['| fault | window [s] | detected by | latency [s] | recovered at [s] | '
-           'peak estimation error (before) [µrad] |', '|---|---|---|---|---|---|']
+    out = ['| fault | window [s] | detected by | latency [s] | isolated at [s] | recovered at [s] | '
+           'peak estimation error (before) [µrad] | peak pointing error (before) [µrad] |',
+           '|---|---|---|---|---|---|---|---|']
     for r in rows:
         f = r['fault']
         end = '' if f['end_s'] is None else f'{f["end_s"]:g}'
-        e = r.get('estimation_error') or {}
-        peak = '' if e.get('peak_rad') is None else f'{e["peak_rad"] * 1e6:.3g}'
-        nom = '' if e.get('nominal_rad') is None else f' ({e["nominal_rad"] * 1e6:.2g})'
-        out.append(f'| {_fault_label(f)} | {f["start_s"]:g}–{end or "end"} | '
+        peaks = []
+        for key in ('estimation_error', 'pointing_error'):
+            e = r.get(key) or {}
+            peak = '' if e.get('peak_rad') is None else f'{e["peak_rad"] * 1e6:.3g}'
+            nom = '' if e.get('nominal_rad') is None else f' ({e["nominal_rad"] * 1e6:.2g})'
+            peaks.append(peak + nom)
+        label = _fault_label(f)
+        em = (r.get('emission_error') or {}).get('peak_rad')
+        if em is not None:
+            label += f' (its beam mispointed by {em * 1e6:.3g} µrad)'
+        out.append(f'| {label} | {f["start_s"]:g}–{end or "end"} | '
                    f'{(r.get("check") or "**not detected**").replace("_", " ")} | '
                    f'{"" if r.get("latency_s") is None else r["latency_s"]} | '
-                   f'{"" if r.get("recovered_s") is None else r["recovered_s"]} | {peak}{nom} |')
+                   f'{"" if r.get("isolated_s") is None else r["isolated_s"]} | '
+                   f'{"" if r.get("recovered_s") is None else r["recovered_s"]} | '
+                   f'{peaks[0]} | {peaks[1]} |')
     for sc, evs in (faults.get('consequences') or {}).items():
         for e in evs:
             out.append(f'| {sc.upper()}: {e["unit"].replace("_", " ")} {e["kind"]} '
-                       f'(a consequence of a remote fault) | {e["t_s"]} | {e["check"]} | | | |')
+                       f'(a consequence of a remote fault) | {e["t_s"]} | {e["check"]} | | | | | |')
     for sc, evs in (faults.get('unexpected') or {}).items():
         for e in evs:
             out.append(f'| {sc.upper()}: **unexpected** {e["unit"]} {e["kind"]} | {e["t_s"]} | '
-                       f'{e["check"]} | | | |')
+                       f'{e["check"]} | | | | | |')
     return out
 
 

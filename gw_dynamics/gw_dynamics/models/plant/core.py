@@ -42,7 +42,9 @@ commands are quantised to the thruster resolution; a thruster commanded exactly 
 valve closed: the on-board FDIR switches off a thruster it isolated). The thruster faults of
 the run's schedule (``Plant.thruster_faults``, set by the plant module for each step) change
 what the struck thrusters deliver (per-thruster commands only: a wrench-only command with
-faults active is refused).
+faults active is refused); its PAAM faults (``Plant.paam_faults``) hold a bench's mechanism
+at the fault's angles whatever it is commanded. The PAAM otherwise sits at the angles
+commanded for the step (its settling, milliseconds, is far inside a step).
 """
 from __future__ import annotations
 
@@ -340,6 +342,7 @@ class Plant:
         self.rng_grs = stream(self.seed, self.sc, 'grs_actuation')
         self.rng_mosa = stream(self.seed, self.sc, 'mosa_actuation')
         self.thruster_faults = ()       # the schedule's thruster faults active over the step
+        self.paam_faults = ()           # the schedule's PAAM faults active over the step
         self.last = {'f_srp_b_n': np.zeros(3), 't_srp_b_nm': np.zeros(3),
                      'f_thr_b_n': np.zeros(3), 't_thr_b_nm': np.zeros(3)}
 
@@ -545,6 +548,8 @@ class Plant:
             raise FloatingPointError(f'plant state became non-finite at t={self.t_s + dt:.1f} s')
         self.x1, self.x2 = x1, x2
         self.paam = np.asarray(cmd.paam_rad, dtype=float).copy()
+        for f in self.paam_faults:                  # a jammed mechanism (the schedule's)
+            self.paam[2 * f.channel - 2:2 * f.channel] = f.value
         self.laser_on = [bool(cmd.laser_on[0]), bool(cmd.laser_on[1])]
         self.last = {'f_srp_b_n': f_srp_n, 't_srp_b_nm': t_srp_nm, 'f_thr_b_n': f_thr_n,
                      't_thr_b_nm': t_thr_nm}

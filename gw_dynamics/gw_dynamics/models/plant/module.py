@@ -10,8 +10,9 @@ the first valid one: thrusters on their balanced bias, everything else idle); th
 never touched by it.
 
 The plant's parameters are the truth's with the run's dispersions drawn for its spacecraft
-(gw_dynamics.framework.dispersions; ``dispersed`` holds the draws). The thruster faults of
-the run's schedule (gw_dynamics.framework.faults) strike over the steps they are active.
+(gw_dynamics.framework.dispersions; ``dispersed`` holds the draws). The thruster and PAAM
+faults of the run's schedule (gw_dynamics.framework.faults) strike over the steps they are
+active.
 """
 from __future__ import annotations
 
@@ -37,8 +38,9 @@ class PlantModule(Module):
         self.nominal = params       # the truth's nominal values; reset draws the dispersions
         self.eph = ephemeris if ephemeris is not None else ephemeris_for(params, run.clock)
         self._check_layout()
-        self._thr_faults = faults.Injector(faults.schedule(params, SPACECRAFT[sc]),
-                                           'thruster')
+        sched = faults.schedule(params, SPACECRAFT[sc])
+        self._thr_faults = faults.Injector(sched, 'thruster')
+        self._paam_faults = faults.Injector(sched, 'paam')
         self.reset(run)
 
     def reset(self, run) -> None:
@@ -74,6 +76,8 @@ class PlantModule(Module):
         cmd = self._command(k, inputs['cmd'])
         if self._thr_faults.faults:
             self.plant.thruster_faults = self._thr_faults.active(self.clock.t_ns(k))
+        if self._paam_faults.faults:
+            self.plant.paam_faults = self._paam_faults.active(self.clock.t_ns(k))
         self.plant.step(cmd, r_i=self._r_now)       # the position the truth of step k has
         if k + 1 >= self.clock.n_steps:
             return {}

@@ -1,5 +1,5 @@
 """Sensor models (no middleware): star tracker (eqs 4-5), GRS readout (eq 6), MOSA2 angle
-(eq 7), CCD and QPD/DWS angle of arrival (eq 15).
+(eq 7), CCD and QPD/DWS angle of arrival (eq 15), PAAM position readback.
 
 Each model is built from the nested parameters and seeded at ``reset`` from
 (run seed, spacecraft, sensor) through :mod:`gw_dynamics.framework.seeds`; ``measure`` maps the truth
@@ -200,6 +200,24 @@ class MosaAngleSensor:
         return float(alpha_rad + self.rng.normal(0.0, self.sigma))
 
 
+# ---------------------------------------------------------------------------- PAAM readback
+class PaamSensor:
+    """The PAAM's own position sensor (both benches, in-plane and out-of-plane): the angles
+    the mechanisms sit at plus white noise of ASD ``asd_rad`` (not in the paper: the on-board
+    command/response check of the mechanism reads it)."""
+
+    def __init__(self, asd_rad: float, fs_hz: float):
+        if not asd_rad >= 0:
+            raise ConfigError('sensors.paam.asd_rad must be >= 0')
+        self.sigma = white_sigma(asd_rad, fs_hz)
+
+    def reset(self, seed: int, sc: int) -> None:
+        self.rng = stream(seed, sc, 'paam')
+
+    def measure(self, paam_rad) -> np.ndarray:
+        return np.asarray(paam_rad, dtype=float) + self.rng.normal(0.0, self.sigma, 4)
+
+
 # ---------------------------------------------------------------------------- angle of arrival
 @dataclass
 class AoaParams:
@@ -262,4 +280,4 @@ class AoaSensor:
 
 
 __all__ = ['StarTracker', 'StarTrackerParams', 'GrsReadout', 'GrsParams', 'MosaAngleSensor',
-           'AoaSensor', 'AoaParams', 'white_sigma', 'get_bool']
+           'PaamSensor', 'AoaSensor', 'AoaParams', 'white_sigma', 'get_bool']

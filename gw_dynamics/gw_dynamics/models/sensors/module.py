@@ -1,4 +1,4 @@
-"""Sensors module: star tracker, GRS, MOSA angle, CCD and QPD of one spacecraft.
+"""Sensors module: star tracker, GRS, MOSA angle, CCD, QPD and PAAM readback of one spacecraft.
 
 Step k needs the truth and the arriving beams of step k and returns the sensor frame of
 step k. The models (gw_dynamics.models.sensors.core) do not know whether the truth comes from the live
@@ -15,9 +15,10 @@ from gw_dynamics.framework.constants import SPACECRAFT
 from gw_dynamics.framework.module import Module, Port, quat
 from gw_dynamics.framework.params import get_float
 from gw_dynamics.models.sensors.core import (AoaParams, AoaSensor, GrsParams, GrsReadout,
-                                             MosaAngleSensor, StarTracker, StarTrackerParams)
+                                             MosaAngleSensor, PaamSensor, StarTracker,
+                                             StarTrackerParams)
 
-PARTS = ('star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd')
+PARTS = ('star_tracker', 'grs', 'mosa_angle', 'ccd', 'qpd', 'paam')
 
 
 class SensorsModule(Module):
@@ -50,7 +51,8 @@ class SensorsModule(Module):
         self.mosa = MosaAngleSensor(get_float(params, 'sensors.mosa_angle.asd_rad'), fs)
         self.ccd = AoaSensor(AoaParams.from_params(params, 'ccd'), 'ccd')
         self.qpd = AoaSensor(AoaParams.from_params(params, 'qpd'), 'qpd')
-        for s in (self.st, self.grs, self.mosa, self.ccd, self.qpd):
+        self.paam = PaamSensor(get_float(params, 'sensors.paam.asd_rad', min=0.0), fs)
+        for s in (self.st, self.grs, self.mosa, self.ccd, self.qpd, self.paam):
             s.reset(run.seed, self.sc)
         # the faults the schedule injects into this spacecraft's sensors (truth world)
         sched = faults.schedule(params, SPACECRAFT[self.sc])
@@ -76,12 +78,13 @@ class SensorsModule(Module):
     LAYOUT = (('header', 'step', 'q_bi_meas', 'valid', 'status', 'sigma_rad'),
               ('header', 'step', 'tm', 'valid', 'tm_out'),
               ('header', 'step', 'alpha_mosa2_rad', 'valid'),
-              ('header', 'step', 'sensor', 'detected', 'lambda_rad', 'eta_rad', 'power_w'))
+              ('header', 'step', 'sensor', 'detected', 'lambda_rad', 'eta_rad', 'power_w'),
+              ('header', 'step', 'paam_meas_rad', 'valid'))
 
     def _check_layout(self) -> None:
         dt = self.new('frame').dtype
         got = (dt['star_tracker'].names, dt['grs'].names, dt['mosa_angle'].names,
-               dt['ccd'].names)
+               dt['ccd'].names, dt['paam'].names)
         if got != self.LAYOUT or dt['qpd'].names != self.LAYOUT[3] or \
                 dt['grs']['tm'].base.names != ('r_h_m', 'phi_h_rad') or \
                 dt['star_tracker']['q_bi_meas'].names != ('x', 'y', 'z', 'w'):
@@ -129,9 +132,10 @@ class SensorsModule(Module):
         geo = AoaSensor.geometry(q, alpha, beams)
         aoa = [(hdr[part], k, code) + tuple(sensor.measure(q, alpha, beams, geo))
                for sensor, part, code in ((self.ccd, 'ccd', 0), (self.qpd, 'qpd', 1))]
+        paam = (hdr['paam'], k, self.paam.measure(t['paam_rad']), True)
         return {'frame': self.record('frame', {'step': k, 'star_tracker': st, 'grs': grs,
                                                'mosa_angle': mosa, 'ccd': aoa[0],
-                                               'qpd': aoa[1]})}
+                                               'qpd': aoa[1], 'paam': paam})}
 
     def _grs_fault(self, active, meas):
         """The GRS readout under the schedule's faults: a test mass's channel dropped out
