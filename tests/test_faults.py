@@ -369,3 +369,37 @@ def test_a_cut_link_goes_back_through_acquisition_to_tracking_the_other_arms_hel
         seq = [order.index(s) for _, s, _ in states[end]]
         assert seq == sorted(seq) and all(a == 1 for _, _, a in states[end]), states[end]
     assert not any(s == 'FAILED' for v in states.values() for _, s, _ in v)
+
+
+def test_a_thruster_stuck_off_is_isolated_and_the_others_take_its_share():
+    """Thruster 7 of A closed from 400 s (truth: the plant delivers nothing), in the paper
+    loop of A alone: navigation's command/response check isolates thruster 7 (no other)
+    within 6 s of the fault, DFACS commands it 0 from the next step on and the other eleven
+    deliver the intended force again; nothing is raised before the fault. (The
+    middleware-free kernel: the same records as a ROS run, test_the_kernel_gives_the_same_bytes.)"""
+    import numpy as np
+
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    ov = {'sim.duration_s': 480.0, 'faults.enabled': True, 'faults.off.spacecraft': 'a',
+          'faults.off.unit': 'thruster', 'faults.off.thruster': 7, 'faults.off.kind': 'stuck_off',
+          'faults.off.start_s': 400.0, 'scenario.metrics.baselines': False}
+    k = Kernel(config_files() + [scenario_file('paper')], ov, ['a'])
+    fdir, cmd, truth = [], {}, {}
+
+    def record(topic, t_ns, arr, typ):
+        r = arr[0]
+        if topic == '/sc_a/fdir/events':
+            fdir.append((int(r['step']), text(r['unit']), text(r['kind']), text(r['check'])))
+        elif topic == '/sc_a/dfacs/cmd':
+            cmd[int(r['step'])] = (np.array(r['thrust_n']), np.array(r['f_thr_b_n']))
+        elif topic == '/sc_a/plant/truth':
+            truth[int(r['step'])] = np.array(r['f_thr_b_n'])
+    k.run_loop(None, record=record)
+    assert [f[1:3] for f in fdir][:1] == [('thruster_7', 'isolated')], fdir
+    assert all(f[1] == 'thruster_7' for f in fdir), fdir
+    k_iso = fdir[0][0]
+    assert 4000 < k_iso <= 4060, fdir
+    assert cmd[k_iso - 1][0][6] > 0.0 and all(cmd[k][0][6] == 0.0 for k in range(k_iso, 4800))
+    for k in (k_iso + 50, 4500, 4790):
+        assert np.linalg.norm(truth[k + 1] - cmd[k][1]) < 2e-6, k     # noise and gains only
