@@ -73,6 +73,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='skip the metrics and the report at the end (scripts/report.sh RUN_DIR '
                     '--recompute makes them later)')
     ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
+    ap.add_argument('--hosts', type=Path, metavar='FILE',
+                    help='split the run over hosts (YAML: hosts: {NAME: {address, runs: [a | b '
+                    '| c | universe], launcher: local | {netns: NAME} | {ssh: HOST}}}; README, '
+                    '"Over several hosts"): each spacecraft process on its host, discovery by '
+                    'unicast peers (a Fast DDS profile per host, in the run directory and the bag)')
     return ap.parse_args(argv)
 
 
@@ -140,6 +145,15 @@ def main(argv: list[str] | None = None) -> int:
         if run_info.generation:
             raise ConfigError('run.restart_generation is the supervisor\'s to set (a restarted '
                               'node\'s life), not a run\'s')
+        plan = None
+        if args.hosts is not None:
+            from gw_dynamics.runner.hosts import load_plan
+            plan = load_plan(args.hosts, list(sc))
+            if args.layout == 'composed':
+                raise ConfigError('--hosts places each spacecraft\'s process on its host: '
+                                  'the composed layout has one process for all')
+            if plan.domain_id is not None and args.domain_id is None:
+                args.domain_id = plan.domain_id
     except (ConfigError, ValueError) as exc:
         print(f'gw_run: configuration error: {exc}', file=sys.stderr)
         return 2
@@ -181,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
                          restart_window_steps=window_steps,
                          kills=[{'name': f['name'], 'node': f'/sc_{f["spacecraft"]}/{f["node"]}',
                                  'step': -(-s_to_ns(f['start_s']) // clock.step_ns)}
-                                for f in kills])
+                                for f in kills], hosts=plan)
         sup.start()
     except (OSError, RunDirInUse) as exc:
         if lock_fd is not None:
@@ -200,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     meta = {dispersions.META: {'json': json.dumps(drawn, sort_keys=True)}} if any(drawn.values()) else {}
     if injected:
         meta[faults.META] = {'json': json.dumps(injected, sort_keys=True)}
+    if plan is not None:
+        from gw_dynamics.runner.hosts import META as HOSTS_META
+        meta[HOSTS_META] = plan.metadata()
     bag = close_run_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'], outcome,
                         args.keep_shards, meta)
 
@@ -242,6 +259,10 @@ def main(argv: list[str] | None = None) -> int:
         'faults': {'injected': injected, 'restarts': sup.restart_report()},
         'metrics': {},
     }
+    if plan is not None:
+        summary['hosts'] = plan.describe()
+        for n in summary['nodes']:
+            n['host'] = plan.host_of(n['spacecraft']).name
     summary_path = run_dir / 'summary.json'
     # the run's own record first: an interrupted evaluation loses nothing of the run; written
     # whole or not at all (a full disk leaves no 0-byte summary.json)

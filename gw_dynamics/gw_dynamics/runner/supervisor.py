@@ -56,6 +56,8 @@ class Child:
     restart_refused: bool = False     # died and is not restarted (the run stops)
     cpu_prev: float = 0.0             # CPU seconds of its earlier lives
     restart_step: int | None = None   # the step its last life was restarted at
+    host: object = None               # its host (runner.hosts.Host) in a run over hosts
+    env: dict | None = None           # its environment (the supervisor's, or its host's)
 
     @property
     def alive(self) -> bool:
@@ -225,12 +227,15 @@ class Supervisor:
     def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
                  n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False,
                  lock_fd: int | None = None, restartable: set[str] | None = None,
-                 restart_window_steps: int = 0, kills: list[dict] | None = None):
+                 restart_window_steps: int = 0, kills: list[dict] | None = None,
+                 hosts=None):
         """``restartable``: the nodes (flight software, each alone in its process) the
         supervisor restarts when their process is killed, unless it was killed again within
         ``restart_window_steps`` of its restart point; ``kills``: the fault schedule's
         process kills ({'name', 'node', 'step'}), carried out once the node's progress
-        reaches the step."""
+        reaches the step; ``hosts``: a runner.hosts.HostPlan, each process started on the
+        host that carries its spacecraft (or the universe) with that host's discovery
+        profile."""
         self.run_dir = run_dir
         self.specs = specs
         self.layout = layout
@@ -253,6 +258,7 @@ class Supervisor:
         self.restarts: list[dict] = []   # each kill or death of a flight process, and its fate
         self.env: dict[str, str] = {}
         self._last_kill_check = 0.0
+        self.hosts = hosts
 
     # --------------------------------------------------------------------- start
     def _env(self) -> dict[str, str]:
@@ -292,6 +298,7 @@ class Supervisor:
                                    logs / f'{s.label.replace("[", "_").rstrip("]")}.log')
                              for s in self.specs]
         env = self.env = self._env()
+        self._place(env)
         # every log opened before any process is started: a full or read-only disk is an
         # OSError here, with nothing running yet
         handles = []
@@ -304,10 +311,49 @@ class Supervisor:
             raise
         self.t0 = time.monotonic()
         for c, fh in zip(self.children, handles):
-            c.proc = subprocess.Popen(c.cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                      stdin=subprocess.DEVNULL, start_new_session=True)
+            c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh, stderr=subprocess.STDOUT,
+                                      env=c.env or env, stdin=subprocess.DEVNULL,
+                                      start_new_session=True)
             fh.close()
         self._write_processes()
+
+    def _place(self, env: dict[str, str]) -> None:
+        """In a run over hosts: each process on the host of its spacecraft (the universe's:
+        link delay, recorder), with that host's Fast DDS profile (discovery by unicast
+        initial peers, no shared memory) and the RMW told to take it as it is."""
+        if self.hosts is None:
+            return
+        from gw_dynamics.runner import hosts as H
+        profiles = self.hosts.write_profiles(self.run_dir)
+        by_fqn = {sp.fqn: sp for sp in self.specs}
+        for c in self.children:
+            c.host = self.hosts.host_of(by_fqn[c.fqns[0]].sc)
+            c.env = {**env, **{k: str(profiles[c.host.name]) for k in H.PROFILE_ENVS},
+                     'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}
+            c.env.pop('ROS_STATIC_PEERS', None)
+
+    def _command(self, c: Child, cmd: list[str]) -> list[str]:
+        """The command line that starts ``cmd`` for ``c`` (on its host, if it has one)."""
+        return cmd if c.host is None else c.host.command(cmd, c.env, self.env)
+
+    def _lost_hosts(self) -> list[str]:
+        """In a run over hosts: each host that cannot be reached now, with its nodes (the
+        others' watchdogs only see that their inputs stopped)."""
+        if self.hosts is None:
+            return []
+        out = []
+        for h in self.hosts.hosts:
+            why = h.unreachable()
+            if why:
+                nodes = [f for c in self.children if c.host is h for f in c.fqns]
+                out.append(f'host {h.name} ({h.address}) is lost: {why}; its nodes '
+                           f'{_names(nodes)} are cut off from the run')
+        return out
+
+    def where(self, fqn: str) -> str:
+        """' (host NAME, ADDRESS)' for a node of a run over hosts, else ''."""
+        c = next((c for c in self.children if fqn in c.fqns), None)
+        return '' if c is None or c.host is None else f' (host {c.host.name}, {c.host.address})'
 
     def _write_processes(self) -> None:
         me = os.getpid()
@@ -595,8 +641,8 @@ class Supervisor:
                 fh.write(f'\n[{self.LABEL}] {fqn} ended by {event["signal"]} at step {step}: '
                          f'restarted as life {life}\n'.encode())
                 fh.flush()
-                proc = subprocess.Popen(c.cmd + ['-p', f'run.restart_generation:={life}'],
-                                        stdout=fh, stderr=subprocess.STDOUT, env=self.env,
+                proc = subprocess.Popen(self._command(c, c.cmd + ['-p', f'run.restart_generation:={life}']),
+                                        stdout=fh, stderr=subprocess.STDOUT, env=c.env or self.env,
                                         stdin=subprocess.DEVNULL, start_new_session=True)
         except OSError as exc:           # a full disk, no more processes: the run stops
             event['restarted'] = False
@@ -760,14 +806,14 @@ class Supervisor:
                 seen.add(pub)
                 pub = self.publisher_of(faults[pub].get('topic', ''))
             if pub and pub not in faults:
-                roots.append(f'{pub} {state.get(pub, "did not answer")}')
+                roots.append(f'{pub}{self.where(pub)} {state.get(pub, "did not answer")}')
         for node, why in state.items():
             if node not in faults and not why.startswith('was still running') and \
                     not any(r.startswith(node + ' ') for r in roots):
-                roots.append(f'{node} {why}')
-        lines = list(dict.fromkeys(roots))
+                roots.append(f'{node}{self.where(node)} {why}')
+        lines = self._lost_hosts() + list(dict.fromkeys(roots))
         for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
-            lines.append(f'{node}: {f["message"]}')
+            lines.append(f'{node}{self.where(node)}: {f["message"]}')
         if not lines:
             for c in self.children:
                 if c.signal is not None or c.exit_code not in (0, None):

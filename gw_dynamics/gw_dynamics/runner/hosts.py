@@ -1,0 +1,261 @@
+"""A run split over hosts (``scripts/run.sh --hosts FILE``; no middleware): the host plan,
+the Fast DDS discovery configuration each host gets, and how its processes are started.
+
+The plan (YAML)::
+
+    domain_id: 17                  # optional: the ROS domain (default: a free one)
+    hosts:
+      universe:                    # a host's name (any identifier)
+        address: 10.231.7.1        # its IPv4 address on the network the run uses
+        runs: [universe]           # the link delay and the recorder
+        launcher: local            # started here
+      sc_a:
+        address: 10.231.7.2
+        runs: [a]                  # spacecraft A's plant, sensors, navigation and DFACS
+        launcher: {netns: gw_a}    # started with `ip netns exec gw_a ...`
+      sc_b:
+        address: 192.0.2.12
+        runs: [b]
+        launcher: {ssh: gw@bench-b}   # started with `ssh gw@bench-b ...` (same paths there)
+
+Every spacecraft of the run is on exactly one host, the universe on one. The unit a host
+carries is the spacecraft process (``--layout spacecraft``: its four nodes hand messages
+over inside it), so no per-step round trip crosses the network: a spacecraft hears the
+others only through the link delay, which sends its arriving beams one light time (~100
+steps) ahead.
+
+Discovery is configured explicitly, never by multicast: each host gets a Fast DDS profile
+(UDPv4 only, on its own address; the built-in shared-memory transport off, so that traffic
+between hosts really crosses their network even on one machine; the other hosts' addresses
+as initial peers, unicast) generated into the run directory (``.run/fastdds/HOST.xml``,
+recorded in the bag; ``FASTRTPS_DEFAULT_PROFILES_FILE``), and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT`` so that the RMW takes the profile as it is.
+"""
+from __future__ import annotations
+
+import ipaddress
+import json
+import shlex
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from gw_dynamics.framework.constants import SPACECRAFT
+from gw_dynamics.framework.params import ConfigError
+
+UNIVERSE = 'universe'
+META = 'gw_pointing.hosts'          # the bag's metadata record: the plan and every profile
+# where Fast DDS reads its default profile: 2.x (Jazzy's 2.14) reads the first, 3.x the second
+PROFILE_ENVS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+@dataclass(frozen=True)
+class Host:
+    name: str
+    address: str
+    runs: tuple[str, ...]           # spacecraft letters and/or 'universe'
+    launcher: str                   # 'local', 'netns' or 'ssh'
+    target: str = ''                # the namespace or the ssh destination
+
+    def prefix(self) -> list[str]:
+        """What a process of this host is started with, before its own command (netns:
+        ``ip netns exec``, which keeps the environment; ssh: see :meth:`command`)."""
+        if self.launcher == 'netns':
+            return ['ip', 'netns', 'exec', self.target]
+        return []
+
+    def command(self, cmd: list[str], env: Mapping[str, str], base_env: Mapping[str, str]) -> list[str]:
+        """The full command line that starts ``cmd`` on this host with ``env``: ssh passes
+        no environment, so what differs from the coordinator's is set with ``env`` there
+        (the same repository path and run directory on a shared file system)."""
+        if self.launcher != 'ssh':
+            return self.prefix() + list(cmd)
+        keep = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH', 'GW_REPO',
+                'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR', *PROFILE_ENVS,
+                'RMW_IMPLEMENTATION', 'PYTHONUNBUFFERED', 'RCUTILS_COLORIZED_OUTPUT')
+        sets = [f'{k}={env[k]}' for k in keep if k in env]
+        remote = 'exec env ' + ' '.join(shlex.quote(s) for s in sets + list(cmd))
+        return ['ssh', '-o', 'BatchMode=yes', '-tt', self.target, remote]
+
+    def unreachable(self, timeout_s: float = 5.0) -> str | None:
+        """Why this host cannot be reached now (None: it can): a namespace that is gone or
+        whose interface with the host's address is down; an ssh destination that does not
+        answer. A local host is always reachable."""
+        import subprocess
+        try:
+            if self.launcher == 'netns':
+                r = subprocess.run(['ip', '-n', self.target, '-o', 'addr', 'show', 'to',
+                                    f'{self.address}/32'], capture_output=True, text=True,
+                                   timeout=timeout_s)
+                if r.returncode != 0:
+                    return f'its namespace {self.target} is gone ({r.stderr.strip()})'
+                if not r.stdout.split():
+                    return f'no interface of namespace {self.target} has {self.address}'
+                dev = r.stdout.split()[1]
+                r = subprocess.run(['ip', '-n', self.target, '-o', 'link', 'show', 'dev', dev],
+                                   capture_output=True, text=True, timeout=timeout_s)
+                flags = r.stdout.split('<', 1)[-1].split('>', 1)[0].split(',')
+                if r.returncode != 0 or 'UP' not in flags or 'LOWER_UP' not in flags:
+                    return f'its network link {dev} ({self.address}) is down'
+            elif self.launcher == 'ssh':
+                r = subprocess.run(['ssh', '-o', 'BatchMode=yes', '-o',
+                                    f'ConnectTimeout={max(1, int(timeout_s))}', self.target, 'true'],
+                                   capture_output=True, text=True, timeout=timeout_s + 5)
+                if r.returncode != 0:
+                    return f'ssh {self.target} does not answer ({r.stderr.strip()[-200:]})'
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return f'cannot be checked ({exc})'
+        return None
+
+
+@dataclass
+class HostPlan:
+    hosts: list[Host]
+    domain_id: int | None = None
+    source: str = ''                # the file it came from
+    profiles: dict[str, str] = field(default_factory=dict)    # host -> profile XML
+
+    def host_of(self, sc: str | None) -> Host:
+        """The host that runs spacecraft ``sc`` (None: a universe node)."""
+        key = sc if sc else UNIVERSE
+        return next(h for h in self.hosts if key in h.runs)
+
+    def describe(self) -> dict:
+        return {'source': self.source, 'domain_id': self.domain_id,
+                'hosts': [{'name': h.name, 'address': h.address, 'runs': list(h.runs),
+                           'launcher': h.launcher, 'target': h.target} for h in self.hosts]}
+
+    def metadata(self) -> dict[str, str]:
+        """The bag's record of the split: the plan and each host's Fast DDS profile."""
+        return {'json': json.dumps({**self.describe(), 'fastdds_profiles': self.profiles},
+                                   sort_keys=True)}
+
+    def write_profiles(self, run_dir: Path) -> dict[str, Path]:
+        """Each host's Fast DDS profile into RUN/.run/fastdds/HOST.xml; host -> path."""
+        from gw_dynamics.framework.outdir import atomic_write_text
+        out = {}
+        for h in self.hosts:
+            xml = fastdds_profile(h, [o.address for o in self.hosts if o is not h])
+            self.profiles[h.name] = xml
+            p = run_dir / '.run' / 'fastdds' / f'{h.name}.xml'
+            p.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(p, xml)
+            out[h.name] = p
+        return out
+
+
+def _address(v: Any, where: str) -> str:
+    try:
+        a = ipaddress.IPv4Address(v)
+    except (ipaddress.AddressValueError, ValueError, TypeError):
+        raise ConfigError(f'{where}: an IPv4 address, got {v!r}') from None
+    if a.is_multicast or a.is_unspecified:
+        raise ConfigError(f'{where}: a unicast address of the host, got {v}')
+    return str(a)
+
+
+def _launcher(v: Any, where: str) -> tuple[str, str]:
+    if v in (None, 'local'):
+        return 'local', ''
+    if isinstance(v, Mapping) and len(v) == 1:
+        (kind, target), = v.items()
+        if kind in ('netns', 'ssh') and isinstance(target, str) and target.strip() and \
+                not any(c.isspace() for c in target):
+            return kind, target
+    raise ConfigError(f'{where}: local, {{netns: NAME}} or {{ssh: [USER@]HOST}}, got {v!r}')
+
+
+def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
+    """The plan of a YAML document, checked against the run's spacecraft (ConfigError
+    names what is wrong)."""
+    where = source or 'the host plan'
+    if not isinstance(doc, Mapping) or not isinstance(doc.get('hosts'), Mapping) or not doc['hosts']:
+        raise ConfigError(f'{where}: a mapping with hosts: {{NAME: {{address, runs, launcher}}}}')
+    unknown = set(doc) - {'hosts', 'domain_id'}
+    if unknown:
+        raise ConfigError(f'{where}: unknown keys {sorted(unknown)}; known: domain_id, hosts')
+    dom = doc.get('domain_id')
+    if dom is not None and (isinstance(dom, bool) or not isinstance(dom, int) or not 0 <= dom <= 232):
+        raise ConfigError(f'{where}: domain_id must be an integer 0-232, got {dom!r}')
+    hosts = []
+    for name, h in doc['hosts'].items():
+        w = f'{where}: hosts.{name}'
+        if not isinstance(name, str) or not name.replace('_', '').replace('-', '').isalnum():
+            raise ConfigError(f'{w}: a host name is letters, digits, _ and -')
+        if not isinstance(h, Mapping):
+            raise ConfigError(f'{w}: a mapping {{address, runs, launcher}}')
+        extra = set(h) - {'address', 'runs', 'launcher'}
+        if extra:
+            raise ConfigError(f'{w}: unknown keys {sorted(extra)}; known: address, launcher, runs')
+        runs = h.get('runs')
+        if not isinstance(runs, list) or not runs or \
+                any(r not in (*SPACECRAFT, UNIVERSE) for r in runs):
+            raise ConfigError(f'{w}.runs: a list of spacecraft (a, b, c) and/or universe, '
+                              f'got {runs!r}')
+        kind, target = _launcher(h.get('launcher'), f'{w}.launcher')
+        hosts.append(Host(name, _address(h.get('address'), f'{w}.address'), tuple(runs),
+                          kind, target))
+    addrs = [h.address for h in hosts]
+    if len(set(addrs)) != len(addrs):
+        raise ConfigError(f'{where}: two hosts share an address ({addrs})')
+    for key in [*spacecraft, UNIVERSE]:
+        on = [h.name for h in hosts if key in h.runs]
+        what = 'the universe (link delay, recorder)' if key == UNIVERSE else f'spacecraft {key}'
+        if len(on) != 1:
+            raise ConfigError(f'{where}: {what} must run on exactly one host, got '
+                              f'{on or "none"}')
+    extra = sorted({r for h in hosts for r in h.runs} - {*spacecraft, UNIVERSE})
+    if extra:
+        raise ConfigError(f'{where}: spacecraft {extra} are not in this run ({spacecraft})')
+    return HostPlan(hosts, dom, source)
+
+
+def load_plan(path: Path, spacecraft: list[str]) -> HostPlan:
+    import yaml
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ConfigError(f'cannot read the host plan {p}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'the host plan {p} is not valid YAML: {exc}') from None
+    return parse_plan(doc, spacecraft, str(p))
+
+
+def fastdds_profile(host: Host, peers: list[str]) -> str:
+    """The Fast DDS participant profile of one host (default profile of every participant
+    its processes create): UDPv4 on the host's own address only, no shared memory, unicast
+    discovery through the other hosts' addresses (and its own, for its other processes)."""
+    def loc(a: str, indent: str) -> str:
+        return (f'{indent}<locator><udpv4><address>{a}</address></udpv4></locator>\n')
+    peers_xml = ''.join(loc(a, '            ') for a in [host.address, *peers])
+    return f'''<?xml version="1.0" encoding="UTF-8" ?>
+<!-- gw-pointing: the Fast DDS profile of host {host.name} ({host.address}), generated by
+     gw_dynamics.runner.hosts for a run over hosts (run.sh with a host plan); every participant of its processes
+     uses it (FASTRTPS_DEFAULT_PROFILES_FILE, ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT). -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>gw_udp_{host.name}</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList><address>{host.address}</address></interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="gw_host_{host.name}" is_default_profile="true">
+      <rtps>
+        <userTransports><transport_id>gw_udp_{host.name}</transport_id></userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <metatrafficUnicastLocatorList>
+{loc(host.address, '            ')}          </metatrafficUnicastLocatorList>
+          <initialPeersList>
+{peers_xml}          </initialPeersList>
+        </builtin>
+        <defaultUnicastLocatorList>
+{loc(host.address, '          ')}        </defaultUnicastLocatorList>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+'''

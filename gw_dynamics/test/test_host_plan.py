@@ -1,0 +1,106 @@
+"""The host plan of a run split over hosts (gw_dynamics.runner.hosts): parsed and checked,
+each host's Fast DDS profile (unicast peers, its own address only, no shared memory) and
+the command that starts a process on it."""
+import re
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from gw_dynamics.framework.params import ConfigError
+from gw_dynamics.runner import hosts as H
+
+PLAN = {'domain_id': 17, 'hosts': {
+    'universe': {'address': '10.231.7.1', 'runs': ['universe']},
+    'sc_a': {'address': '10.231.7.2', 'runs': ['a'], 'launcher': {'netns': 'gw_a'}},
+    'sc_bc': {'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': {'ssh': 'gw@bench-b'}}}}
+
+
+def plan(**hosts):
+    return {'hosts': dict(PLAN['hosts'], **hosts)}
+
+
+def test_a_plan_places_every_spacecraft_and_the_universe_once():
+    p = H.parse_plan(PLAN, ['a', 'b', 'c'], 'hosts.yaml')
+    assert p.domain_id == 17
+    assert [(h.name, h.launcher, h.target) for h in p.hosts] == [
+        ('universe', 'local', ''), ('sc_a', 'netns', 'gw_a'), ('sc_bc', 'ssh', 'gw@bench-b')]
+    assert p.host_of('a').name == 'sc_a' and p.host_of('c').name == 'sc_bc'
+    assert p.host_of(None).name == 'universe'
+    assert p.describe()['hosts'][1] == {'name': 'sc_a', 'address': '10.231.7.2', 'runs': ['a'],
+                                        'launcher': 'netns', 'target': 'gw_a'}
+
+
+@pytest.mark.parametrize('doc, message', [
+    ({'hosts': {}}, 'a mapping with hosts'),
+    (dict(PLAN, extra=1), "unknown keys ['extra']"),
+    (dict(PLAN, domain_id=300), 'domain_id must be an integer 0-232'),
+    (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'], 'launcher': 'telnet'}),
+     'hosts.sc_a.launcher: local, {netns: NAME} or {ssh: [USER@]HOST}'),
+    (plan(sc_a={'address': '10.231.7.300', 'runs': ['a']}), 'hosts.sc_a.address: an IPv4 address'),
+    (plan(sc_a={'address': '239.255.0.1', 'runs': ['a']}), 'a unicast address'),
+    (plan(sc_a={'address': '10.231.7.1', 'runs': ['a']}), 'two hosts share an address'),
+    (plan(sc_a={'address': '10.231.7.2', 'runs': ['d']}), 'hosts.sc_a.runs: a list of spacecraft'),
+    (plan(sc_a={'address': '10.231.7.2', 'runs': ['a'], 'cpus': 2}), "unknown keys ['cpus']"),
+    (plan(sc_a={'address': '10.231.7.2', 'runs': ['b']}), 'spacecraft a must run on exactly one host'),
+    (plan(sc_x={'address': '10.231.7.4', 'runs': ['universe']}), 'the universe (link delay, recorder) '
+     "must run on exactly one host, got ['universe', 'sc_x']"),
+])
+def test_a_bad_plan_is_named(doc, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        H.parse_plan(doc, ['a', 'b', 'c'], 'hosts.yaml')
+
+
+def test_a_plan_with_spacecraft_the_run_does_not_have_is_refused():
+    with pytest.raises(ConfigError, match=re.escape("spacecraft ['b', 'c'] are not in this run")):
+        H.parse_plan(PLAN, ['a'], 'hosts.yaml')
+
+
+def test_the_profile_binds_the_host_and_discovers_by_unicast_peers_without_shared_memory():
+    p = H.parse_plan(PLAN, ['a', 'b', 'c'])
+    h = p.hosts[1]
+    root = ET.fromstring(H.fastdds_profile(h, ['10.231.7.1', '10.231.7.3']))
+    ns = {'d': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    part = root.find('d:profiles/d:participant', ns)
+    assert part.get('is_default_profile') == 'true'
+    rtps = part.find('d:rtps', ns)
+    assert rtps.find('d:useBuiltinTransports', ns).text == 'false'       # no shared memory
+    tid = rtps.find('d:userTransports/d:transport_id', ns).text
+    desc = root.find('d:profiles/d:transport_descriptors/d:transport_descriptor', ns)
+    assert desc.find('d:transport_id', ns).text == tid and desc.find('d:type', ns).text == 'UDPv4'
+    assert [a.text for a in desc.findall('d:interfaceWhiteList/d:address', ns)] == ['10.231.7.2']
+
+    def addresses(path):
+        return [a.text for a in rtps.findall(path + '/d:locator/d:udpv4/d:address', ns)]
+    assert addresses('d:builtin/d:initialPeersList') == ['10.231.7.2', '10.231.7.1', '10.231.7.3']
+    # its own unicast locators only: no multicast discovery locator
+    assert addresses('d:builtin/d:metatrafficUnicastLocatorList') == ['10.231.7.2']
+    assert rtps.find('d:builtin/d:metatrafficMulticastLocatorList', ns) is None
+    assert addresses('d:defaultUnicastLocatorList') == ['10.231.7.2']
+
+
+def test_profiles_are_written_per_host_and_recorded(tmp_path):
+    import json
+    p = H.parse_plan(PLAN, ['a', 'b', 'c'], 'hosts.yaml')
+    paths = p.write_profiles(tmp_path)
+    assert sorted(paths) == ['sc_a', 'sc_bc', 'universe']
+    assert paths['sc_a'] == tmp_path / '.run' / 'fastdds' / 'sc_a.xml'
+    assert '10.231.7.2' in paths['sc_a'].read_text()
+    meta = json.loads(p.metadata()['json'])
+    assert meta['fastdds_profiles']['sc_bc'] == paths['sc_bc'].read_text()
+    assert [h['name'] for h in meta['hosts']] == ['universe', 'sc_a', 'sc_bc']
+
+
+def test_each_launcher_starts_the_command_on_its_host():
+    p = H.parse_plan(PLAN, ['a', 'b', 'c'])
+    cmd = ['/repo/lib/gw_composed', '--spec', '/run/.run/launch_sc_a.json']
+    env = {'PATH': '/usr/bin', 'ROS_DOMAIN_ID': '17', 'FASTRTPS_DEFAULT_PROFILES_FILE': '/run/x y.xml',
+           'HOME': '/root'}
+    assert p.hosts[0].command(cmd, env, env) == cmd
+    assert p.hosts[1].command(cmd, env, env) == ['ip', 'netns', 'exec', 'gw_a', *cmd]
+    ssh = p.hosts[2].command(cmd, env, env)
+    assert ssh[:5] == ['ssh', '-o', 'BatchMode=yes', '-tt', 'gw@bench-b']
+    # ssh passes no environment: the run's is set there (quoted), the rest is not sent
+    assert ssh[5] == ("exec env PATH=/usr/bin ROS_DOMAIN_ID=17 "
+                      "'FASTRTPS_DEFAULT_PROFILES_FILE=/run/x y.xml' "
+                      "/repo/lib/gw_composed --spec /run/.run/launch_sc_a.json")
+    assert p.hosts[0].unreachable() is None
