@@ -172,7 +172,7 @@ PY
       grep -v "is ignored: it is neither a file nor a directory" >&2 || true
     [ $QUIET = 1 ] || kill "$hb" 2>/dev/null || true
   fi
-  "$VENV/bin/python" -c "import rclpy, numpy, scipy, mcap, control, slycot, erfa, rosbags, yaml, distributed" ||
+  "$VENV/bin/python" -c "import rclpy, numpy, scipy, mcap, control, slycot, erfa, rosbags, yaml, distributed, foxglove" ||
     die "the virtual environment is incomplete after the install (see messages above)"
   rm -f "$STAMPS/cmake" "$STAMPS/colcon"
   echo "$PIP_HASH" > "$STAMPS/pip"
@@ -262,5 +262,26 @@ if [ $FORCE = 1 ] || [ "$(cat "$STAMPS/jit" 2>/dev/null || true)" != "$JIT_HASH"
     exit "${PIPESTATUS[0]}"
   ) || { tail -n 30 "$REPO/.cache/jit_warmup.log" >&2; die "compiling the numeric kernels failed (log: .cache/jit_warmup.log)"; }
   echo "$JIT_HASH" > "$STAMPS/jit"
+fi
+# ---------------------------------------------------------------- test client (npm)
+# The Foxglove client the live-view test connects with is the protocol's own npm packages
+# (not gw-pointing's code), pinned in tests/foxglove_client/package-lock.json. Optional: with
+# no npm, or no registry, that test says what is missing.
+NPM_HASH="$(hash_files tests/foxglove_client/package.json tests/foxglove_client/package-lock.json)"
+if [ -f "$REPO/tests/foxglove_client/package-lock.json" ] &&
+   { [ $FORCE = 1 ] || [ "$(cat "$STAMPS/npm" 2>/dev/null || true)" != "$NPM_HASH" ] ||
+     [ ! -d "$REPO/tests/foxglove_client/node_modules" ]; }; then
+  if command -v npm > /dev/null 2>&1; then
+    DID=1
+    log "test client: npm ci in tests/foxglove_client (the Foxglove protocol's own client, a few s)"
+    if npm ci --prefix "$REPO/tests/foxglove_client" --no-audit --no-fund --loglevel=error \
+         > "$REPO/.cache/npm_ci.log" 2>&1; then
+      echo "$NPM_HASH" > "$STAMPS/npm"
+    else
+      log "  npm ci failed (log .cache/npm_ci.log): the live-view test cannot run its client"
+    fi
+  else
+    log "no npm here: the live-view test cannot run its Foxglove client (node + npm)"
+  fi
 fi
 [ $DID = 0 ] || log "ready: set up in $((SECONDS - T_START)) s"

@@ -8,7 +8,7 @@ import traceback
 from gw_dynamics.framework import checkpoint as CK, params as P, registry
 from gw_dynamics.framework.constants import sc_index
 from gw_dynamics.framework.module import Module, null_step
-from gw_dynamics.ros.step_node import NodeFault, StepNode
+from gw_dynamics.ros.step_node import NodeFault, StepNode, service_timers
 
 
 def spacecraft_of(node) -> int:
@@ -101,6 +101,9 @@ class ModuleNode(StepNode):
                 k = int(arr[0]['step'])
                 if self.ctx.realtime and self.TIME_MASTER and self._t_wall0 is not None:
                     wait = self._t_wall0 + k * self.ctx.clock.dt_s - time.monotonic()
+                    if wait > 0:
+                        service_timers()          # the process's nodes' periodic work first
+                        wait = self._t_wall0 + k * self.ctx.clock.dt_s - time.monotonic()
                     if wait > 0:
                         time.sleep(wait)          # pacing only: the data do not depend on it
                 self.outs[name].publish(self.ctx.clock.t_ns(k), arr)

@@ -4,6 +4,7 @@ the step their stamp names, and the QoS every one of them uses."""
 from __future__ import annotations
 
 import importlib
+import time
 from typing import TYPE_CHECKING, Any, Callable
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -54,6 +55,7 @@ class Output:
         self.count = 0
         self.local: list['Input'] = []      # subscribers in this process (IntraProcess.link)
         self.observed = False               # with local subscribers: any outside (on DDS)?
+        self._observed_next = 0.0           # when to look again (wall, monotonic)
         if node.shard:
             node.shard.add_topic(self.topic, typename, QOS_EVENT_REC if event else QOS_STEP_REC)
         INTRA.outputs.setdefault(self.topic, []).append(self)
@@ -72,6 +74,14 @@ class Output:
             if node._rebuild is not None and node._rebuilt_already(self.topic, stamp_ns, data):
                 self.count += 1
                 return data
+            if self.local and not self.event:
+                # a subscriber outside the process may come at any time (a live viewer): look
+                # every quarter second here, not only on the node's timer (which a paced run,
+                # sleeping in its callbacks, can hold off)
+                now = time.monotonic()
+                if now >= self._observed_next:
+                    self.observed = self.pub.get_subscription_count() > 0
+                    self._observed_next = now + 0.25
             if not self.local or self.observed or self.event:
                 self.pub.publish(data)
             if node.shard:

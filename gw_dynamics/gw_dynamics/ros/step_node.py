@@ -19,6 +19,7 @@ import json
 import os
 import time
 import traceback
+import weakref
 from pathlib import Path
 from typing import Any, Callable
 
@@ -35,6 +36,20 @@ from gw_dynamics.framework.simtime import ns_to_s
 from gw_dynamics.ros.ports_node import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
 
 STATUS_TOPIC = '/gw/status'
+# the step nodes of this process (service_timers)
+_PROCESS_NODES: 'weakref.WeakSet[StepNode]' = weakref.WeakSet()
+
+
+def service_timers() -> None:
+    """Run the periodic work (start gate, progress file, watchdog, outside subscribers) of
+    every step node of this process whose timer period has passed. A paced run (``--realtime``)
+    sleeps inside its time master's callback and keeps the process's chain of hand-overs busy,
+    so the executor would hold the nodes' timers off for the whole run."""
+    now = time.monotonic()
+    for n in list(_PROCESS_NODES):
+        # started ones only: opening the start gate (begin, the first steps) stays the timer's
+        if n.started and now - n._t_timer >= 0.05:
+            n._on_timer()
 
 
 class NodeFault(RuntimeError):
@@ -108,6 +123,8 @@ class StepNode(Node):
         self._status_sub = self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status,
                                                     QOS_STATUS)
         self._timer = self.create_timer(0.05, self._on_timer)
+        self._t_timer = 0.0
+        _PROCESS_NODES.add(self)
 
     # ------------------------------------------------------------------ restart
     def _prepare_rebuild(self) -> dict[str, int]:
@@ -364,6 +381,7 @@ class StepNode(Node):
         return out
 
     def _on_timer(self) -> None:
+        self._t_timer = time.monotonic()
         if self.fault or self.done:
             return
         for o in self.outputs:

@@ -78,6 +78,8 @@ def parse(argv):
                     help='wall-clock seconds a node may wait before the replay stops')
     ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
     ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
+    from gw_dynamics.runner.foxglove import add_arguments
+    add_arguments(ap)
     return ap.parse_args(argv)
 
 
@@ -314,6 +316,9 @@ def main(argv=None) -> int:
             raise ReplayError('the named nodes make all of their own inputs: nothing to play '
                               '(that is a run: scripts/run.sh)')
         n_avail, rep, breaks = scan_steps(bag, played, step_ns)
+        if args.foxglove is not None:
+            from gw_dynamics.runner.foxglove import check_server
+            check_server(args.foxglove_host, args.foxglove, args.foxglove_rate)
     except (ReplayError, ConfigError, ValueError, KeyError, OSError) as exc:
         print(f'gw_replay: {exc}', file=sys.stderr)
         if not existed and out.is_dir():
@@ -383,7 +388,17 @@ def main(argv=None) -> int:
     print(f'gw_replay: {bag} -> {out}: {", ".join(s.fqn for s in specs[:-1])} live, '
           f'{len(played)} topics played, {n} steps of {step_ns / 1e9} s, ROS domain {domain_id}',
           file=sys.stderr, flush=True)
+    viewer = None
+    if args.foxglove is not None:
+        from gw_dynamics.runner.foxglove import Viewer
+        sup.start()
+        viewer = Viewer(out, sup.env, args.foxglove_host, args.foxglove, args.foxglove_topics,
+                        args.foxglove_rate, label='gw_replay')
+        viewer.start()
     outcome = sup.run()
+    viewer_report = viewer.stop() if viewer is not None else None
+    if viewer_report and viewer_report.get('error'):
+        outcome.warnings.append(f'the Foxglove server: {viewer_report["error"]}')
 
     custom = {'gw_pointing.replay_of': str(bag), 'gw_pointing.step_ns': step_ns}
     bag_info = close_run_bag(out, custom, files + [overrides_file], outcome, args.keep_shards)
@@ -411,6 +426,8 @@ def main(argv=None) -> int:
         'bag': bag_info, 'compare': {}, 'identical': None, 'metrics': {},
         'faults': {'injected': _injected_faults(bag)},
     }
+    if viewer_report is not None:
+        summary['foxglove'] = viewer_report
     if outcome.status == 'ok':
         from gw_dynamics.bag.diff import compare_bags
         complete = not rep.truncated and n_avail >= clock0.n_steps and not _recovered(bag)

@@ -73,6 +73,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help='skip the metrics and the report at the end (scripts/report.sh RUN_DIR '
                     '--recompute makes them later)')
     ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
+    from gw_dynamics.runner.foxglove import add_arguments
+    add_arguments(ap)
     ap.add_argument('--hosts', type=Path, metavar='FILE',
                     help='split the run over hosts (YAML: hosts: {NAME: {address, runs: [a | b '
                     '| c | universe], launcher: local | {netns: NAME} | {ssh: HOST}}}; README, '
@@ -154,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
                                   'the composed layout has one process for all')
             if plan.domain_id is not None and args.domain_id is None:
                 args.domain_id = plan.domain_id
+            if args.foxglove is not None:
+                raise ConfigError('--foxglove serves from this host: not with --hosts yet')
+        if args.foxglove is not None:
+            from gw_dynamics.runner.foxglove import check_server
+            check_server(args.foxglove_host, args.foxglove, args.foxglove_rate)
     except (ConfigError, ValueError) as exc:
         print(f'gw_run: configuration error: {exc}', file=sys.stderr)
         return 2
@@ -207,7 +214,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
           f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
           file=sys.stderr, flush=True)
+    viewer = None
+    if args.foxglove is not None:
+        from gw_dynamics.runner.foxglove import Viewer
+        viewer = Viewer(run_dir, sup.env, args.foxglove_host, args.foxglove,
+                        args.foxglove_topics, args.foxglove_rate)
+        viewer.start()
     outcome = sup.run()
+    if viewer is not None:
+        viewer_report = viewer.stop()
+        if viewer_report.get('error'):
+            outcome.warnings.append(f'the Foxglove server: {viewer_report["error"]}')
 
     custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
               'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
@@ -259,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         'faults': {'injected': injected, 'restarts': sup.restart_report()},
         'metrics': {},
     }
+    if viewer is not None:
+        summary['foxglove'] = viewer_report
     if plan is not None:
         summary['hosts'] = plan.describe()
         for n in summary['nodes']:

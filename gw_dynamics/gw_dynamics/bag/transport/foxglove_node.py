@@ -1,0 +1,168 @@
+"""Foxglove bridge: a live Foxglove WebSocket server on a running simulation (``scripts/run.sh
+--foxglove [PORT]``), in a process of its own, subscribed over DDS.
+
+Every topic of the graph whose type it knows (discovered once a second, like the recorder)
+but the middleware's own (``/rosout``, ``/parameter_events``) is advertised with its ``ros2msg`` schema (the text a bag holds for it) and ``cdr`` encoding,
+and its messages are handed to the server as the bytes the nodes published (no
+re-encoding), with their simulated time as log time; ``/clock`` is the server's time
+(``time`` capability). It subscribes best effort: a reliable publisher never waits for it,
+so the run and its bag are those of a run without it. What it streams and drops is counted
+(:mod:`gw_dynamics.bag.live`): per topic received, sent, decimated (``--max-rate-hz`` per
+topic in wall time; an event topic, published transient local, is sent whole), written to ``--stats FILE`` at the end. A client too slow for what is
+sent loses the oldest messages of its own queue (the server's ``--backlog`` per client;
+the server says so in the log, ``client_queue_full`` in the stats); other clients and the
+run do not notice.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+
+from gw_dynamics.bag import live
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog='gw_foxglove')
+    ap.add_argument('--port', type=int, default=8765)
+    ap.add_argument('--host', default='127.0.0.1')
+    ap.add_argument('--topics', default='all', help='comma-separated shell patterns, or all')
+    ap.add_argument('--max-rate-hz', type=float, default=live.DEFAULT_RATE_HZ)
+    ap.add_argument('--backlog', type=int, default=4096)
+    ap.add_argument('--stats', type=Path, default=None)
+    ap.add_argument('--name', default='gw-pointing')
+    return ap.parse_args(argv)
+
+
+class _QueueFull(logging.Handler):
+    """Counts the server's 'outbox for client ... full' notices (a slow client's drops)."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.count = 0
+
+    def emit(self, record):
+        if 'full' in record.getMessage() and 'client' in record.getMessage():
+            self.count += 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    from gw_dynamics.framework.process import set_parent_death_signal
+    set_parent_death_signal()
+    import foxglove
+    from foxglove import Channel, Schema
+    from foxglove.websocket import Capability, ServerListener
+
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from gw_dynamics.bag.codec import codec_for
+    from gw_dynamics.bag.msgdefs import MsgRegistry, full_type
+    from gw_dynamics.ros.ports_node import msg_class
+
+    queue_full = _QueueFull()
+    logging.getLogger().addHandler(queue_full)
+    foxglove.set_log_level('INFO')
+    clients = {'subscriptions': 0}
+
+    class Listener(ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            clients['subscriptions'] += 1
+
+    server = foxglove.start_server(name=args.name, host=args.host, port=args.port,
+                                   capabilities=[Capability.Time], server_listener=Listener(),
+                                   message_backlog_size=args.backlog)
+    patterns = [p.strip() for p in args.topics.split(',') if p.strip()]
+    reg = MsgRegistry()
+    streams: dict[str, live.Stream] = {}
+    channels: dict = {}
+    state = {'clock_ns': 0, 'stop': False}
+    tick = live.TimeThrottle()
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                     reliability=ReliabilityPolicy.BEST_EFFORT,
+                     durability=DurabilityPolicy.VOLATILE)
+
+    def on_signal(signum, frame):
+        state['stop'] = True
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rclpy.init(args=['--ros-args'], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = Node('foxglove_bridge')
+    subs = {}
+
+    def on_message(data: bytes, topic: str) -> None:
+        now = time.monotonic()
+        if topic == live.CLOCK_TOPIC:
+            t = live.stamp_ns(data)
+            if t is not None:
+                state['clock_ns'] = max(state['clock_ns'], t)
+                if tick.due(now):
+                    server.broadcast_time(state['clock_ns'])
+        s = streams.get(topic)
+        if s is None:
+            return
+        t = s.offer(data, now, state['clock_ns'])
+        if t is not None:
+            channels[topic].log(data, log_time=t)
+
+    def discover() -> None:
+        for topic, types in node.get_topic_names_and_types():
+            if topic in subs or len(types) != 1:
+                continue
+            typ = types[0]
+            try:
+                cls = msg_class(typ)
+                schema = reg.schema_text(full_type(typ)).encode()
+                stamped = codec_for(typ).has_header or full_type(typ) == 'rosgraph_msgs/msg/Clock'
+            except Exception as exc:  # noqa: BLE001 - a type it cannot describe is left out
+                node.get_logger().warning(f'not streaming {topic} ({typ}): {exc}')
+                subs[topic] = None
+                continue
+            pubs = node.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue                         # look again once it has a publisher
+            if live.selected(topic, patterns):
+                channels[topic] = Channel(topic, schema=Schema(name=full_type(typ), encoding='ros2msg',
+                                                               data=schema),
+                                          message_encoding='cdr')
+                whole = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+                streams[topic] = live.Stream(topic, args.max_rate_hz, stamped, whole)
+            elif topic != live.CLOCK_TOPIC:
+                subs[topic] = None
+                continue
+            subs[topic] = node.create_subscription(cls, topic, lambda d, t=topic: on_message(d, t),
+                                                   qos, raw=True)
+    node.create_timer(1.0, discover)
+    discover()
+    url = f'ws://{args.host}:{server.port}'
+    print(f'gw_foxglove: Foxglove WebSocket server on {url}', flush=True)
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        while not state['stop'] and rclpy.ok():
+            ex.spin_once(timeout_sec=0.2)
+    finally:
+        server.stop()
+        stats = {'url': url, 'max_rate_hz': args.max_rate_hz,
+                 'backlog_per_client': args.backlog, 'topics': patterns or ['all'],
+                 'subscriptions': clients['subscriptions'],
+                 'client_queue_full': queue_full.count,
+                 'streams': {t: s.report() for t, s in sorted(streams.items())}}
+        if args.stats is not None:
+            args.stats.parent.mkdir(parents=True, exist_ok=True)
+            args.stats.write_text(json.dumps(stats, indent=1) + '\n')
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""What a live viewer gets (gw_dynamics.bag.live): topics selected by pattern, at most the
+rate asked per topic in wall time (event topics whole), each with its simulated time stamp,
+and counts of what was held back."""
+import struct
+
+from gw_dynamics.bag import live
+
+
+def cdr(sec, nsec, body=b'\x00' * 8):
+    return b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nsec) + body
+
+
+def test_the_stamp_is_the_header_or_time_first_in_the_cdr():
+    assert live.stamp_ns(cdr(12, 300_000_000)) == 12_300_000_000
+    assert live.stamp_ns(b'\x00\x01\x00\x00\x01') is None
+
+
+def test_topics_are_picked_by_shell_patterns_and_the_middlewares_own_never():
+    assert live.selected('/sc_a/plant/truth', ['all']) and live.selected('/clock', [])
+    assert live.selected('/sc_a/plant/truth', ['/sc_a/*'])
+    assert not live.selected('/sc_b/plant/truth', ['/sc_a/*', '/clock'])
+    assert live.selected('/sc_c/navigation/solution', ['*/navigation/*'])
+    assert not live.selected('/rosout', ['all']) and not live.selected('/parameter_events', ['*'])
+
+
+def test_a_topic_is_sent_at_most_at_its_rate_and_the_rest_is_counted():
+    s = live.Stream('/sc_a/navigation/solution', max_rate_hz=16.0)
+    # 1/64 s apart in wall time (exact in binary): one message in every four passes
+    got = [s.offer(cdr(k // 10, (k % 10) * 100_000_000), k / 64, 0) for k in range(100)]
+    sent = [t for t in got if t is not None]
+    assert len(sent) == 25 and s.received == 100 and s.sent == 25 and s.decimated == 75
+    assert sent[:3] == [0, 400_000_000, 800_000_000]             # their own simulated stamps
+    assert s.report() == {'received': 100, 'sent': 25, 'decimated': 75, 'whole': False}
+
+
+def test_rate_zero_and_event_topics_send_everything_and_an_unstamped_type_takes_the_clock():
+    every = live.Stream('/x', max_rate_hz=0.0)
+    assert all(every.offer(cdr(1, 0), 0.0, 0) is not None for _ in range(50))
+    events = live.Stream('/sc_a/fdir/events', max_rate_hz=1.0, whole=True)
+    assert all(events.offer(cdr(2, 0), 0.0, 0) == 2_000_000_000 for _ in range(50))
+    assert events.decimated == 0
+    plain = live.Stream('/y', max_rate_hz=0.0, stamped=False)
+    assert plain.offer(b'\x00\x01\x00\x00abcdefgh', 0.0, 7_000) == 7_000
+
+
+def test_the_time_is_told_at_most_every_period():
+    t = live.TimeThrottle(0.05)
+    assert [t.due(w) for w in (0.0, 0.01, 0.049, 0.05, 0.06, 0.2)] == [True, False, False, True,
+                                                                       False, True]

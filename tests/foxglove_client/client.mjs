@@ -1,0 +1,43 @@
+// A Foxglove WebSocket client built on the protocol's own npm packages (not gw-pointing's
+// code): connects, subscribes to one topic, decodes each message with the schema the server
+// advertised (ros2msg + CDR) and prints one JSON line with what it got.
+//   node client.mjs PORT TOPIC N [TIMEOUT_MS]
+import ws_protocol from "@foxglove/ws-protocol";      // CommonJS package: default import
+import rosmsg from "@foxglove/rosmsg";
+import serialization from "@foxglove/rosmsg2-serialization";
+import WebSocket from "ws";
+
+const { FoxgloveClient } = ws_protocol;
+const { parse } = rosmsg;
+const { MessageReader } = serialization;
+const [port, topic, nArg, timeoutArg] = process.argv.slice(2);
+const N = Number(nArg ?? 20);
+const ws = new WebSocket(`ws://127.0.0.1:${port}`, ["foxglove.sdk.v1"]);
+const client = new FoxgloveClient({ ws });
+const out = { topic, advertised: [], steps: [], log_time_ns: [], server_time_ns: null };
+let subId = null, reader = null;
+const done = (code) => { console.log(JSON.stringify(out)); client.close(); process.exit(code); };
+setTimeout(() => { out.error = "timeout"; done(1); }, Number(timeoutArg ?? 60000));
+
+client.on("serverInfo", (info) => { out.server = { name: info.name, capabilities: info.capabilities }; });
+client.on("advertise", (channels) => {
+  for (const ch of channels) {
+    out.advertised.push(ch.topic);
+    if (ch.topic === topic && subId === null) {
+      out.schemaName = ch.schemaName; out.encoding = ch.encoding; out.schemaEncoding = ch.schemaEncoding;
+      reader = new MessageReader(parse(ch.schema, { ros2: true }));
+      subId = client.subscribe(ch.id);
+    }
+  }
+});
+client.on("time", (t) => { out.server_time_ns = t.timestamp.toString(); });
+client.on("message", ({ subscriptionId, timestamp, data }) => {
+  if (subscriptionId !== subId) return;
+  const msg = reader.readMessage(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
+  out.steps.push(Number(msg.step));
+  out.log_time_ns.push(timestamp.toString());
+  if (out.steps.length === 1) out.first = { header_stamp_sec: msg.header.stamp.sec, valid: msg.valid };
+  if (out.steps.length >= N) done(0);
+});
+client.on("error", (e) => { out.error = String(e); });
+client.on("close", () => { out.closed = true; done(out.steps.length >= N ? 0 : 2); });

@@ -1,0 +1,182 @@
+"""Watching a run live: scripts/run.sh --foxglove PORT serves the run over the Foxglove
+WebSocket protocol. A client that is not gw-pointing's code (the protocol's own npm packages,
+tests/foxglove_client) subscribes to A's navigation solution, decodes each message with the
+schema the server advertised and sees the steps go up with their simulated time; a client
+that connects, subscribes to everything and never reads breaks nothing; the bag is the one
+of the same run without the server."""
+import base64
+import json
+import os
+import shutil
+import socket
+import struct
+import subprocess
+import time
+
+import pytest
+
+from gwtest.runner import REPO, finish, run, start
+
+CLIENT = REPO / 'tests' / 'foxglove_client'
+
+
+def _free_port() -> int:
+    s = socket.socket()
+    s.bind(('127.0.0.1', 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _wait_listening(port: int, proc, timeout_s: float = 120.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if proc.poll() is not None:
+            raise AssertionError(f'the run ended before its server listened: {proc.stderr.read()[-3000:]}')
+        try:
+            socket.create_connection(('127.0.0.1', port), timeout=1.0).close()
+            return
+        except OSError:
+            time.sleep(0.2)
+    raise AssertionError(f'nothing listens on {port} after {timeout_s} s')
+
+
+def _frames(s: socket.socket, buf: bytearray):
+    """The server's WebSocket frames (opcode, payload), read as they come."""
+    def need(n):
+        while len(buf) < n:
+            d = s.recv(65536)
+            if not d:
+                raise EOFError
+            buf.extend(d)
+        out = bytes(buf[:n])
+        del buf[:n]
+        return out
+    while True:
+        b0, b1 = need(2)
+        n = b1 & 0x7F
+        if n == 126:
+            n = struct.unpack('>H', need(2))[0]
+        elif n == 127:
+            n = struct.unpack('>Q', need(8))[0]
+        yield b0 & 0x0F, need(n)
+
+
+def _stalled_client(port: int, n_topics: int = 20) -> socket.socket:
+    """A WebSocket client that subscribes to every channel the server advertises (once it
+    has seen ``n_topics``) and then never reads again (its kernel receive buffer as small as
+    it goes)."""
+    s = socket.create_connection(('127.0.0.1', port), timeout=10.0)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    key = base64.b64encode(os.urandom(16)).decode()
+    s.sendall((f'GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n'
+               f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n'
+               'Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n').encode())
+    head = b''
+    while b'\r\n\r\n' not in head:
+        head += s.recv(1)
+    assert head.startswith(b'HTTP/1.1 101'), head
+    ids = []
+    for op, payload in _frames(s, bytearray()):
+        if op == 1:
+            m = json.loads(payload)
+            if m.get('op') == 'advertise':
+                ids += [c['id'] for c in m['channels']]
+        if len(ids) >= n_topics:
+            break
+    body = json.dumps({'op': 'subscribe',
+                       'subscriptions': [{'id': i, 'channelId': c} for i, c in enumerate(ids)]}).encode()
+    mask = os.urandom(4)
+    frame = bytes([0x81, 0x80 | 126]) + struct.pack('>H', len(body)) + mask + \
+        bytes(b ^ mask[i % 4] for i, b in enumerate(body))
+    s.sendall(frame)
+    return s
+
+
+@pytest.fixture(scope='module')
+def live_run(tmp_path_factory):
+    if shutil.which('node') is None or not (CLIENT / 'node_modules').is_dir():
+        pytest.fail('the Foxglove test client needs node and tests/foxglove_client/node_modules '
+                    '(scripts/bootstrap.sh installs it with npm ci)')
+    out = tmp_path_factory.mktemp('fox') / 'live'
+    port = _free_port()
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '20', '--realtime', '--no-report',
+                 '--foxglove', str(port))
+    _wait_listening(port, proc)
+    stalled = _stalled_client(port)
+    got = subprocess.run(['node', str(CLIENT / 'client.mjs'), str(port), '/sc_a/navigation/solution',
+                          '30', '60000'], capture_output=True, text=True, timeout=120, cwd=CLIENT)
+    # mid-run (paced: 20 s of wall time): the plant's progress file says how far it is
+    mid = json.loads((out / '.run' / 'progress' / 'sc_a__plant.json').read_text())
+    r = finish(proc, out, t0, timeout=600)
+    got.mid_progress = mid
+    stalled.close()
+    return r, got
+
+
+def test_a_foreign_client_decodes_the_navigation_solution_live(live_run):
+    r, got = live_run
+    assert got.returncode == 0, (got.stdout, got.stderr)
+    c = json.loads(got.stdout.strip().splitlines()[-1])
+    assert c['schemaName'] == 'gw_msgs/msg/NavSolution' and c['encoding'] == 'cdr'
+    assert c['schemaEncoding'] == 'ros2msg' and c['server']['capabilities'] == ['time']
+    assert {'/sc_a/plant/truth', '/sc_b/sensors/frame', '/clock', '/gw/status'} <= set(c['advertised'])
+    assert '/rosout' not in c['advertised']
+    steps = c['steps']
+    assert len(steps) == 30 and all(b > a for a, b in zip(steps, steps[1:])), steps
+    # each message carries its simulated time: step k at k * 0.1 s, as published
+    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
+    assert c['first']['valid'] is True and c['server_time_ns'] is not None
+    # a paced run reports its progress while it runs (its nodes' periodic work is not held
+    # off by the pacing)
+    assert got.mid_progress['started'] and got.mid_progress['next_step'] >= steps[-1] - 5, \
+        got.mid_progress
+
+
+def test_the_run_with_its_viewers_is_the_run_without(live_run, tmp_path):
+    r, _ = live_run
+    r.check_ok()
+    f = r.summary['foxglove']
+    assert f['subscriptions'] >= 2 and 'error' not in f, f
+    nav = f['streams']['/sc_a/navigation/solution']
+    assert nav['sent'] >= 30 and nav['received'] == nav['sent'] + nav['decimated']
+    assert f['streams']['/gw/status']['whole'] is True
+    plain = run(tmp_path / 'plain', '--scenario', 'smoke', '--duration', '20', '--no-report').check_ok()
+    a, b = r.bag().payloads(), plain.bag().payloads()
+    assert sorted(a) == sorted(b)
+    assert [t for t in b if t != '/gw/status' and a[t] != b[t]] == []
+
+
+def test_a_port_in_use_is_refused_before_anything_starts(tmp_path):
+    s = socket.socket()
+    s.bind(('127.0.0.1', 0))
+    s.listen(1)
+    port = s.getsockname()[1]
+    try:
+        r = subprocess.run([str(REPO / 'scripts' / 'run.sh'), '--scenario', 'smoke', '--foxglove',
+                            str(port), '--out', str(tmp_path / 'x')], capture_output=True, text=True,
+                           timeout=120)
+    finally:
+        s.close()
+    assert r.returncode == 2 and f'cannot listen on 127.0.0.1:{port} (in use)' in r.stderr, r.stderr
+    assert not (tmp_path / 'x').exists()
+
+
+def test_a_replay_is_served_live_too(live_run, tmp_path):
+    """replay.sh --foxglove: the replayed navigation's solution reaches the same foreign
+    client, decoded, and the replay still reproduces the recording."""
+    r, _ = live_run
+    port = _free_port()
+    t0 = time.monotonic()
+    proc = start(tmp_path / 'rp', str(r.bag_dir), '--nodes', 'navigation', '--spacecraft', 'a',
+                 '--realtime', '--duration', '12', '--no-metrics', '--foxglove', str(port),
+                 script='replay.sh')
+    _wait_listening(port, proc)
+    got = subprocess.run(['node', str(CLIENT / 'client.mjs'), str(port), '/sc_a/navigation/solution',
+                          '10', '60000'], capture_output=True, text=True, timeout=120, cwd=CLIENT)
+    rp = finish(proc, tmp_path / 'rp', t0, timeout=600).check_ok()
+    assert got.returncode == 0, got.stdout[-2000:]
+    c = json.loads(got.stdout.strip().splitlines()[-1])
+    assert len(c['steps']) == 10 and all(b > a for a, b in zip(c['steps'], c['steps'][1:]))
+    assert rp.summary['identical'] is True and rp.summary['foxglove']['subscriptions'] >= 1
