@@ -76,6 +76,7 @@ def _stalled_client(port: int, n_topics: int = 20) -> socket.socket:
     while b'\r\n\r\n' not in head:
         head += s.recv(1)
     assert head.startswith(b'HTTP/1.1 101'), head
+    s.settimeout(180.0)                 # the bridge advertises topics as their nodes come up
     ids = []
     for op, payload in _frames(s, bytearray()):
         if op == 1:

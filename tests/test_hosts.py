@@ -29,26 +29,29 @@ WHY = _why_not()
 pytestmark = pytest.mark.skipif(WHY is not None, reason=WHY or '')
 
 
-def _ours() -> tuple[set, set]:
-    """The network namespaces and links netns_run makes (gw<pid>_x, gw<pid>x, gw<pid>br)."""
+def _left_of(summary: dict) -> list[str]:
+    """What is left of the network a netns run made (its namespaces, their links and the
+    bridge, named after the run's tag), from the hosts its summary lists."""
+    names = [h['target'] for h in summary['hosts']['hosts']]
+    tag = names[0].split('_')[0]
     ns = {line.split()[0] for line in subprocess.run(['ip', 'netns', 'list'], capture_output=True,
                                                      text=True).stdout.splitlines() if line.strip()}
-    links = set(re.findall(r'^\d+: (gw\d+\w*)[@:]', subprocess.run(
+    links = set(re.findall(r'^\d+: ([\w-]+)[@:]', subprocess.run(
         ['ip', '-o', 'link', 'show'], capture_output=True, text=True).stdout, re.M))
-    return {n for n in ns if re.match(r'gw\d+_', n)}, links
+    return sorted((ns & set(names)) | {x for x in links if x.startswith(tag) and
+                                        re.fullmatch(rf'{tag}(u|a|b|c|br)', x)})
 
 
 @pytest.fixture(scope='module')
 def split_run(tmp_path_factory):
-    before = _ours()
     out = tmp_path_factory.mktemp('hosts') / 'run'
     r = run(out, '--scenario', 'smoke', '--duration', '30', '--no-report', script='netns_run.sh',
             timeout=600)
-    return r, before, _ours()
+    return r, _left_of(r.summary)
 
 
 def test_the_split_run_is_the_single_host_runs_bag(split_run, tmp_path):
-    r, before, after = split_run
+    r, left = split_run
     r.check_ok()
     one = run(tmp_path / 'one', '--scenario', 'smoke', '--duration', '30', '--no-report').check_ok()
     got, want = r.bag().payloads(), one.bag().payloads()
@@ -71,13 +74,13 @@ def test_the_split_run_is_the_single_host_runs_bag(split_run, tmp_path):
     assert xml == meta['fastdds_profiles']['sc_b']
     assert '<useBuiltinTransports>false</useBuiltinTransports>' in xml
     # nothing of the network is left
-    assert after == before
+    assert left == []
     assert not r.dir.with_name('run.netns.json').exists()
 
 
 def test_a_host_whose_link_goes_down_stops_the_run_named_and_the_bag_reads(tmp_path):
-    before = _ours()
-    r = run(tmp_path / 'cut', '--scenario', 'smoke', '--duration', '120', '--no-report',
+    # long enough that the run cannot end before the cut stalls it, whatever the machine's pace
+    r = run(tmp_path / 'cut', '--scenario', 'smoke', '--duration', '600', '--no-report',
             '--cut-host', 'b', '--cut-at-s', '30', script='netns_run.sh', timeout=600)
     assert r.returncode == 1, r.stderr[-3000:]
     s = r.summary
@@ -92,7 +95,7 @@ def test_a_host_whose_link_goes_down_stops_the_run_named_and_the_bag_reads(tmp_p
     assert max(bag.history('/sc_b/plant/truth').steps) >= 300
     assert max(bag.history('/sc_a/plant/truth').steps) >= 300
     assert s['bag']['truncated_shards'] == []
-    assert _ours() == before
+    assert _left_of(s) == []
 
 
 def test_added_latency_needs_netem_and_a_kernel_without_it_is_told(tmp_path):
@@ -106,15 +109,15 @@ def test_added_latency_needs_netem_and_a_kernel_without_it_is_told(tmp_path):
                                     'root', 'netem', 'delay', '5ms'], capture_output=True).returncode == 0
     finally:
         subprocess.run(['ip', 'netns', 'del', probe])
-    before = _ours()
     r = run(tmp_path / 'lat', '--scenario', 'smoke', '--duration', '20', '--no-report',
             '--latency-ms', '5', script='netns_run.sh', timeout=600)
-    assert _ours() == before
     if not has_netem:
+        # found out before any network is made
         assert r.returncode == 2 and 'no sch_netem' in r.stderr, r.stderr[-2000:]
-        assert not (tmp_path / 'lat').exists()
+        assert not (tmp_path / 'lat').exists() and not (tmp_path / 'lat.netns.json').exists()
         pytest.skip('this kernel has no sch_netem: the latency run itself cannot be tried here')
     r.check_ok()
+    assert _left_of(r.summary) == []
     plain = run(tmp_path / 'plain', '--scenario', 'smoke', '--duration', '20', '--no-report',
                 script='netns_run.sh', timeout=600).check_ok()
     a, b = r.bag().payloads(), plain.bag().payloads()

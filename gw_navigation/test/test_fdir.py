@@ -175,9 +175,10 @@ def test_a_stuck_paam_is_isolated_at_its_third_sample_off_and_recovered_once_it_
 
 
 def test_paam_readback_noise_and_a_few_outliers_raise_nothing():
-    """Readback noise of the datasheet's level, and up to twice it (an off-nominal unit),
-    over a whole 4000 s run of one bench's two axes at 10 Hz: never isolated; two samples
-    off in a row (a glitch) are not a stuck mechanism either."""
+    """Readback noise of the datasheet's level over a whole 4000 s run of one bench's two
+    axes at 10 Hz: never isolated at the default 6 sigma; twice that noise (an off-nominal
+    unit) needs the threshold doubled, and then is not isolated either; two samples off in a
+    row (a glitch) are not a stuck mechanism."""
     rng = np.random.default_rng(4)
     cmd = np.array([2.0e-6, -1.7e-6])
     for scale in (1.0, 2.0):

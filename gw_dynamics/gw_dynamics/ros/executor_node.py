@@ -19,7 +19,7 @@ from gw_dynamics.framework import params as P
 from gw_dynamics.framework.process import set_parent_death_signal
 from gw_dynamics.ros.handover import INTRA
 from gw_dynamics.framework.process import on_sigint
-from gw_dynamics.ros.step_node import NodeFault, StepNode, write_fault
+from gw_dynamics.ros.step_node import _PROCESS_NODES, NodeFault, StepNode, write_fault
 
 EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
@@ -57,6 +57,10 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
     # before rclpy.init, whose handler chains to this one: SIGINT still stops the executor,
     # but never between publishing a message and recording it
     signal.signal(signal.SIGINT, on_sigint)
+    # a hang-up (a node started over ssh whose connection the supervisor closes) ends the
+    # run as an interrupt does: the shard closed, nothing lost
+    signal.signal(signal.SIGHUP, on_sigint)
+    _PROCESS_NODES.clear()                  # this run's step nodes register anew
     rclpy.init(args=args if args is not None else sys.argv)
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor()

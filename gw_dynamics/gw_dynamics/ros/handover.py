@@ -19,7 +19,8 @@ class IntraProcess:
     drains a first batch; the rest continues in executor tasks, one per batch, so a chain of
     steps never nests and the nodes' timers (watchdog, progress) run between batches. The
     outputs still publish on DDS whenever anything outside the process subscribes (``ros2
-    topic echo``, a foreign recorder; looked up on the node's 20 Hz timer), and event
+    topic echo``, a foreign recorder, a live viewer; looked up on the node's 20 Hz timer and
+    every quarter second in ``Output.publish``), and event
     outputs always do. Inputs with no publisher in the process (a player, a node elsewhere)
     stay on DDS; a linked input no longer hears a publisher outside the process on the same
     topic (the composed layout has none). The lockstep keys every message by its step, so

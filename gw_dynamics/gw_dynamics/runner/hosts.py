@@ -240,6 +240,7 @@ def fastdds_profile(host: Host, peers: list[str]) -> str:
         <transport_id>gw_udp_{host.name}</transport_id>
         <type>UDPv4</type>
         <interfaceWhiteList><address>{host.address}</address></interfaceWhiteList>
+        <maxInitialPeersRange>16</maxInitialPeersRange>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="gw_host_{host.name}" is_default_profile="true">

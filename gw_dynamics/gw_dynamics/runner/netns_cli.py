@@ -165,7 +165,7 @@ class NetemMissing(RuntimeError):
     pass
 
 
-def _preflight() -> str | None:
+def _preflight(latency_ms: float = 0.0) -> str | None:
     if os.geteuid() != 0:
         return 'network namespaces need root (CI runs as root)'
     if shutil.which('ip') is None:
@@ -174,7 +174,16 @@ def _preflight() -> str | None:
     r = _sh('ip', 'netns', 'add', probe, check=False)
     if r.returncode != 0:
         return f'cannot create a network namespace here: {r.stderr.strip()}'
-    _sh('ip', 'netns', 'del', probe, check=False)
+    try:
+        if latency_ms > 0:
+            _sh('ip', '-n', probe, 'link', 'set', 'lo', 'up', check=False)
+            r = _sh('ip', 'netns', 'exec', probe, 'tc', 'qdisc', 'add', 'dev', 'lo', 'root',
+                    'netem', 'delay', f'{latency_ms:g}ms', check=False)
+            if r.returncode != 0:
+                return (f'tc netem is not available here ({r.stderr.strip()}): this kernel has '
+                        'no sch_netem, so no latency can be added')
+    finally:
+        _sh('ip', 'netns', 'del', probe, check=False)
     return None
 
 
@@ -194,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     if '--hosts' in rest:
         print('netns_run: --hosts is this script\'s to write (it makes the hosts)', file=sys.stderr)
         return cli.EXIT_USAGE
-    why = _preflight()
+    why = _preflight(args.latency_ms)
     if why:
         print(f'netns_run: {why}', file=sys.stderr)
         return cli.EXIT_USAGE
@@ -205,14 +214,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.spacecraft:
             sc = spacecraft_list(args.spacecraft)
         else:
-            scen = '--scenario'
-            name = rest[rest.index(scen) + 1] if scen in rest[:-1] else 'paper'
+            from gw_dynamics.runner import run_cli
+            name = run_cli.parse(['--out', str(args.out), *rest]).scenario
             sc = S.scenario_settings(S.config_files() + [S.scenario_file(name)])['spacecraft']
     except (ConfigError, ValueError) as exc:
         print(f'netns_run: configuration error: {exc}', file=sys.stderr)
         return cli.EXIT_USAGE
     net = Network(list(sc))
     state = Path(f'{args.out}.netns.json')
+    try:
+        state.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f'netns_run: cannot make {state.parent}: {exc.strerror}', file=sys.stderr)
+        return cli.EXIT_USAGE
     tmp = Path(tempfile.mkdtemp(prefix=f'{net.tag}_'))
     plan_file = tmp / 'hosts.yaml'
     proc = None
@@ -222,13 +236,15 @@ def main(argv: list[str] | None = None) -> int:
         stop['sig'] = signum
         if proc is not None and proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         try:
             net.create(args.latency_ms)
         except NetemMissing as exc:
             print(f'netns_run: {exc}', file=sys.stderr)
             return cli.EXIT_USAGE
+        if stop['sig'] is not None:          # interrupted while the network was being made
+            return cli.EXIT_INTERRUPTED
         import yaml
         plan_file.write_text(yaml.safe_dump(net.plan(), sort_keys=False))
         state.write_text(json.dumps({**net.describe(), 'plan': str(plan_file),

@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     from gw_dynamics.bag.msgdefs import MsgRegistry, full_type
     from gw_dynamics.ros.ports_node import msg_class
 
+    # the server's own log lines into this process's log (logs/foxglove.log), and counted
+    logging.basicConfig(level=logging.INFO, format='%(asctime)s %(levelname)s %(name)s: %(message)s')
     queue_full = _QueueFull()
     logging.getLogger().addHandler(queue_full)
     foxglove.set_log_level('INFO')
