@@ -243,6 +243,9 @@ def main(argv: list[str] | None = None) -> int:
         except NetemMissing as exc:
             print(f'netns_run: {exc}', file=sys.stderr)
             return cli.EXIT_USAGE
+        except RuntimeError as exc:          # an `ip` command refused (removed again below)
+            print(f'netns_run: cannot make the network: {exc}', file=sys.stderr)
+            return cli.EXIT_FAILED
         if stop['sig'] is not None:          # interrupted while the network was being made
             return cli.EXIT_INTERRUPTED
         import yaml
