@@ -108,6 +108,10 @@ def live_run(tmp_path_factory):
     stalled = _stalled_client(port)
     got = subprocess.run(['node', str(CLIENT / 'client.mjs'), str(port), '/sc_a/navigation/solution',
                           '30', '60000'], capture_output=True, text=True, timeout=120, cwd=CLIENT)
+    errors = subprocess.run(['node', str(CLIENT / 'client.mjs'), str(port),
+                             '/gw/live/sc_a/attitude_errors', '10', '60000'], capture_output=True,
+                            text=True, timeout=120, cwd=CLIENT)
+    got.errors = errors
     # mid-run (paced: 20 s of wall time): the plant's progress file says how far it is
     mid = json.loads((out / '.run' / 'progress' / 'sc_a__plant.json').read_text())
     r = finish(proc, out, t0, timeout=600)
@@ -133,6 +137,23 @@ def test_a_foreign_client_decodes_the_navigation_solution_live(live_run):
     # off by the pacing)
     assert got.mid_progress['started'] and got.mid_progress['next_step'] >= steps[-1] - 5, \
         got.mid_progress
+
+
+def test_the_viewer_gets_the_attitude_errors_against_the_truth(live_run):
+    """The bridge's ground-side channel: A's estimation and measurement errors per step,
+    JSON, as the report defines them (q_true* (x) q): finite, the estimate's far below the
+    star tracker's ~6 urad noise and both within a few tens of urad after the start."""
+    r, got = live_run
+    e = got.errors
+    assert e.returncode == 0, (e.stdout[-2000:], e.stderr[-2000:])
+    c = json.loads(e.stdout.strip().splitlines()[-1])
+    assert c['encoding'] == 'json' and c['schemaEncoding'] == 'jsonschema'
+    steps = c['steps']
+    assert len(steps) == 10 and all(b > a for a, b in zip(steps, steps[1:]))
+    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
+    for err in c['errors']:
+        assert len(err) == 3 and all(abs(x) < 5e-5 for x in err), err
+    assert r.summary['foxglove']['derived']['/gw/live/sc_a/attitude_errors']['sent'] >= 10
 
 
 def test_the_run_with_its_viewers_is_the_run_without(live_run, tmp_path):

@@ -10,7 +10,7 @@ from gw_dynamics.bag.msgdefs import MsgRegistry
 
 foxglove = pytest.importorskip('foxglove.layouts')
 
-from gw_dynamics.bag import foxglove_layouts as FL  # noqa: E402
+from gw_dynamics.bag import foxglove_layouts as FL, live  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 DOCS = Path(__file__).resolve().parents[2] / 'docs' / 'foxglove'
@@ -59,6 +59,12 @@ def test_every_plotted_path_is_a_field_of_its_topics_message():
             m = re.match(r'^(/[\w/]+?)(\{[^}]*\})?((?:\.\w+(?:\[\d+\])?)*)$', path)
             assert m, path
             topic, flt, fields = m.groups()
+            if topic.startswith(live.LIVE_PREFIX):          # the bridge's own (JSON) channel
+                assert topic in {live.errors_topic(sc) for sc in 'abc'}, (p.name, path)
+                name = re.match(r'^\.(\w+)\[[0-2]\]$', fields).group(1)
+                assert name in live.ERRORS_SCHEMA['properties'], (p.name, path)
+                seen += 1
+                continue
             assert topic in types, f'{p.name}: {topic} is no topic of the run'
             msg = reg.get(types[topic])
             if flt:

@@ -47,3 +47,29 @@ def test_the_time_is_told_at_most_every_period():
     t = live.TimeThrottle(0.05)
     assert [t.due(w) for w in (0.0, 0.01, 0.049, 0.05, 0.06, 0.2)] == [True, False, False, True,
                                                                        False, True]
+
+
+def test_the_errors_against_the_truth_are_the_reports():
+    """q_est = q_true (x) exp(e): the estimation error is e, the measurement error likewise,
+    once the estimate of that step arrives; a step without truth or without a valid estimate
+    gives nothing; old steps are let go."""
+    import numpy as np
+
+    from gw_dynamics.framework import quaternion as Q
+    pairs = live.ErrorPairs(keep=3)
+    q_true = Q.from_rotvec(np.array([0.3, -1.2, 2.0]))
+    e_est, e_meas = np.array([1e-7, -2e-7, 3e-7]), np.array([5e-6, 4e-6, -6e-6])
+    pairs.truth_at(7, q_true)
+    pairs.measured_at(7, Q.mul(q_true, Q.from_rotvec(e_meas)))
+    out = pairs.estimate_at(7, Q.mul(q_true, Q.from_rotvec(e_est)))
+    assert out['step'] == 7
+    np.testing.assert_allclose(out['estimation_error_rad'], e_est, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out['measurement_error_rad'], e_meas, rtol=0, atol=1e-15)
+    assert pairs.estimate_at(8, q_true) is None and pairs.estimate_at(7, None) is None
+    pairs.measured_at(7, None)                       # no sample: the one held stays
+    for k in range(8, 12):
+        pairs.truth_at(k, q_true)
+    assert sorted(pairs.truth) == [9, 10, 11] and pairs.estimate_at(7, q_true) is None
+    assert 'measurement_error_rad' not in pairs.estimate_at(10, q_true)
+    assert live.ErrorPairs.encode({'step': 1}) == b'{"step":1}'
+    assert live.errors_topic('b') == '/gw/live/sc_b/attitude_errors'

@@ -1,6 +1,6 @@
 // A Foxglove WebSocket client built on the protocol's own npm packages (not gw-pointing's
 // code): connects, subscribes to one topic, decodes each message with the schema the server
-// advertised (ros2msg + CDR) and prints one JSON line with what it got.
+// advertised (ros2msg + CDR, or JSON) and prints one JSON line with what it got.
 //   node client.mjs PORT TOPIC N [TIMEOUT_MS]
 import ws_protocol from "@foxglove/ws-protocol";      // CommonJS package: default import
 import rosmsg from "@foxglove/rosmsg";
@@ -25,7 +25,9 @@ client.on("advertise", (channels) => {
     out.advertised.push(ch.topic);
     if (ch.topic === topic && subId === null) {
       out.schemaName = ch.schemaName; out.encoding = ch.encoding; out.schemaEncoding = ch.schemaEncoding;
-      reader = new MessageReader(parse(ch.schema, { ros2: true }));
+      reader = ch.encoding === "json"
+        ? { readMessage: (u8) => JSON.parse(new TextDecoder().decode(u8)) }
+        : new MessageReader(parse(ch.schema, { ros2: true }));
       subId = client.subscribe(ch.id);
     }
   }
@@ -36,7 +38,8 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   const msg = reader.readMessage(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
   out.steps.push(Number(msg.step));
   out.log_time_ns.push(timestamp.toString());
-  if (out.steps.length === 1) out.first = { header_stamp_sec: msg.header.stamp.sec, valid: msg.valid };
+  if (out.steps.length === 1 && msg.header) out.first = { header_stamp_sec: msg.header.stamp.sec, valid: msg.valid };
+  if (msg.estimation_error_rad) (out.errors ??= []).push(msg.estimation_error_rad);
   if (out.steps.length >= N) done(0);
 });
 client.on("error", (e) => { out.error = String(e); });

@@ -4,8 +4,9 @@ publish, so that a layout and the messages cannot drift apart (a test regenerate
 
 ``python -m gw_dynamics.bag.foxglove_layouts DIR`` writes them. They open on a bag (Foxglove:
 Open local file) or a live run (``scripts/run.sh --foxglove``: Open connection). They plot
-what the flight software and the truth publish; the errors against the truth (the paper's
-Figs 9-11 as computed on the ground) are the report's figures (``scripts/report.sh``).
+what the flight software and the truth publish, and ``errors`` the live view's ground-side
+errors against the truth (``/gw/live/sc_X/attitude_errors``, the bridge's: not in a bag; for a
+bag the report's figures, ``scripts/report.sh``).
 """
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ BENCH_OF = {('a', 1): 'A-B', ('a', 2): 'C-A', ('b', 1): 'B-C', ('b', 2): 'A-B', 
 
 def _plot(fl, title: str, series: list[tuple[str, str]], y_label: str | None = None):
     return fl.PlotPanel(title=title, config=fl.PlotConfig(
-        paths=[fl.PlotSeries(value=v, label=lab, timestamp_method='headerStamp') for v, lab in series],
+        paths=[fl.PlotSeries(value=v, label=lab,
+                             timestamp_method='receiveTime' if v.startswith('/gw/live/') else 'headerStamp')
+               for v, lab in series],
         show_legend=True, legend_display='top', is_synced=True, x_axis_val='timestamp',
         **({'y_axis_label': y_label} if y_label else {})))
 
@@ -46,6 +49,16 @@ def layouts() -> dict[str, object]:
                 (f'/sc_{sc}/navigation/solution.q_bi_est.{ax}', 'estimated')])
             for ax, _ in AXES]))
     out['attitude'] = fl.Layout(content=_split(fl, 'column', per_sc))
+    # Fig 10: the estimation and measurement errors against the truth, per axis and spacecraft
+    # (the bridge's ground-side channel, gw_dynamics.bag.live.ErrorPairs: live views only)
+    from gw_dynamics.bag.live import errors_topic
+    out['errors'] = fl.Layout(content=_split(fl, 'column', [
+        _split(fl, 'row', [
+            _plot(fl, f'SC {sc.upper()} about {ax}_b: errors against the truth [rad]', [
+                (f'{errors_topic(sc)}.measurement_error_rad[{i}]', 'measurement (star tracker)'),
+                (f'{errors_topic(sc)}.estimation_error_rad[{i}]', 'estimation')])
+            for ax, i in AXES])
+        for sc in SPACECRAFT]))
     # Fig 11: the pointing error DFACS works on (attitude and MOSA2), per spacecraft
     out['pointing'] = fl.Layout(content=_split(fl, 'column', [
         _split(fl, 'row', [

@@ -82,6 +82,18 @@ def main(argv: list[str] | None = None) -> int:
                                    message_backlog_size=args.backlog)
     patterns = [p.strip() for p in args.topics.split(',') if p.strip()]
     reg = MsgRegistry()
+    # ground-side errors against the truth, per spacecraft (computed only while watched)
+    import json as _json
+    from gw_dynamics.framework.module import quat
+    err_schema = Schema(name='gw_live/AttitudeErrors', encoding='jsonschema',
+                        data=_json.dumps(live.ERRORS_SCHEMA).encode())
+    derived = {}
+    for sc in 'abc':
+        topic = live.errors_topic(sc)
+        if live.selected(topic, patterns):
+            derived[sc] = (Channel(topic, schema=err_schema, message_encoding='json'),
+                           live.ErrorPairs(), live.Stream(topic, args.max_rate_hz, stamped=False))
+    decoders = {}
     streams: dict[str, live.Stream] = {}
     channels: dict = {}
     state = {'clock_ns': 0, 'stop': False}
@@ -98,8 +110,35 @@ def main(argv: list[str] | None = None) -> int:
     node = Node('foxglove_bridge')
     subs = {}
 
+    def derive(data: bytes, topic: str, now: float) -> None:
+        parts = topic.split('/')
+        if len(parts) < 4 or not parts[1].startswith('sc_') or parts[1][3:] not in derived:
+            return
+        chan, pairs, stream = derived[parts[1][3:]]
+        if not chan.has_sinks():
+            return
+        what = '/'.join(parts[2:])
+        if what not in ('plant/truth', 'sensors/frame', 'navigation/solution'):
+            return
+        t_ns, _, rec = decoders[topic].decode(data)
+        k = int(rec['step'])
+        if what == 'plant/truth':
+            pairs.truth_at(k, quat(rec['q_bi']))
+        elif what == 'sensors/frame':
+            st = rec['star_tracker']
+            pairs.measured_at(k, quat(st['q_bi_meas']) if st['valid'] else None)
+        else:
+            e = pairs.estimate_at(k, quat(rec['q_bi_est']) if rec['valid'] else None)
+            if e is not None and stream.offer(b'', now, t_ns) is not None:
+                chan.log(pairs.encode(e), log_time=t_ns)
+
     def on_message(data: bytes, topic: str) -> None:
         now = time.monotonic()
+        if derived and topic in decoders:
+            try:
+                derive(data, topic, now)
+            except Exception as exc:  # noqa: BLE001 - a viewer's extra, never the run's
+                node.get_logger().warning(f'attitude errors from {topic}: {exc}')
         if topic == live.CLOCK_TOPIC:
             t = live.stamp_ns(data)
             if t is not None:
@@ -129,13 +168,15 @@ def main(argv: list[str] | None = None) -> int:
             pubs = node.get_publishers_info_by_topic(topic)
             if not pubs:
                 continue                         # look again once it has a publisher
+            if topic.endswith(('/plant/truth', '/sensors/frame', '/navigation/solution')):
+                decoders[topic] = codec_for(typ)
             if live.selected(topic, patterns):
                 channels[topic] = Channel(topic, schema=Schema(name=full_type(typ), encoding='ros2msg',
                                                                data=schema),
                                           message_encoding='cdr')
                 whole = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
                 streams[topic] = live.Stream(topic, args.max_rate_hz, stamped, whole)
-            elif topic != live.CLOCK_TOPIC:
+            elif topic != live.CLOCK_TOPIC and topic not in decoders:
                 subs[topic] = None
                 continue
             subs[topic] = node.create_subscription(cls, topic, lambda d, t=topic: on_message(d, t),
@@ -156,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
                  'backlog_per_client': args.backlog, 'topics': patterns or ['all'],
                  'subscriptions': clients['subscriptions'],
                  'client_queue_full': queue_full.count,
-                 'streams': {t: s.report() for t, s in sorted(streams.items())}}
+                 'streams': {t: s.report() for t, s in sorted(streams.items())},
+                 'derived': {d[2].topic: d[2].report() for d in derived.values()}}
         if args.stats is not None:
             args.stats.parent.mkdir(parents=True, exist_ok=True)
             args.stats.write_text(json.dumps(stats, indent=1) + '\n')
