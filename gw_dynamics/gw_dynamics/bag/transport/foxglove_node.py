@@ -6,7 +6,8 @@ but the middleware's own (``/rosout``, ``/parameter_events``) is advertised with
 and its messages are handed to the server as the bytes the nodes published (no
 re-encoding), with their simulated time as log time; ``/clock`` is the server's time
 (``time`` capability). It subscribes best effort: a reliable publisher never waits for it,
-so the run and its bag are those of a run without it. What it streams and drops is counted
+so the run and its bag are those of a run without it; and it subscribes to a topic only while
+a viewer watches it (an unwatched topic costs the run nothing). What it streams and drops is counted
 (:mod:`gw_dynamics.bag.live`): per topic received, sent, decimated (``--max-rate-hz`` per
 topic in wall time; an event topic, published transient local, is sent whole), written to ``--stats FILE`` at the end. A client too slow for what is
 sent loses the oldest messages of its own queue (the server's ``--backlog`` per client;
@@ -179,9 +180,36 @@ def main(argv: list[str] | None = None) -> int:
             elif topic != live.CLOCK_TOPIC and topic not in decoders:
                 subs[topic] = None
                 continue
-            subs[topic] = node.create_subscription(cls, topic, lambda d, t=topic: on_message(d, t),
-                                                   qos, raw=True)
+            subs[topic] = False                  # known; subscribed while watched (watch)
+            classes[topic] = cls
+        watch()
+
+    def wanted(topic: str) -> bool:
+        """A topic is subscribed only while a viewer watches it (or the errors derived from
+        it): an unwatched topic costs the run nothing (a handed-over one stays in its process)."""
+        if topic == live.CLOCK_TOPIC:
+            return True
+        ch = channels.get(topic)
+        if ch is not None and ch.has_sinks():
+            return True
+        parts = topic.split('/')
+        d = derived.get(parts[1][3:]) if topic in decoders and len(parts) > 1 else None
+        return d is not None and d[0].has_sinks()
+
+    def watch() -> None:
+        for topic, sub in list(subs.items()):
+            if sub is None:
+                continue
+            want = wanted(topic)
+            if want and sub is False:
+                subs[topic] = node.create_subscription(
+                    classes[topic], topic, lambda d, t=topic: on_message(d, t), qos, raw=True)
+            elif not want and sub is not False:
+                node.destroy_subscription(sub)
+                subs[topic] = False
+    classes = {}
     node.create_timer(1.0, discover)
+    node.create_timer(0.2, watch)
     discover()
     url = f'ws://{args.host}:{server.port}'
     print(f'gw_foxglove: Foxglove WebSocket server on {url}', flush=True)
