@@ -248,14 +248,9 @@ def file_overrides(path) -> dict[str, Any]:
     unless the file says otherwise; each entry checked (ConfigError names the file and the entry)."""
     from pathlib import Path
 
-    import yaml
+    from gw_dynamics.framework.params import load_yaml_file
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ConfigError(f'cannot read the faults file {p}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'the faults file {p} is not valid YAML: {exc}') from None
+    doc = load_yaml_file(p, 'the faults file')
     if not isinstance(doc, Mapping) or set(doc) != {'faults'} or not isinstance(doc['faults'], Mapping):
         raise ConfigError(f'the faults file {p} must hold one mapping, faults: {{NAME: {{...}}}}')
     body = dict(doc['faults'])

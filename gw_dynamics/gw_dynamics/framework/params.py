@@ -431,3 +431,16 @@ def get_str_list(params, name, default=_MISSING) -> list[str]:
     if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
         raise ConfigError(f'parameter {name} must be a list of strings, got {v!r}')
     return list(v)
+
+
+def load_yaml_file(path, what: str):
+    """The YAML document of a user's file (a host plan, a faults file), or ConfigError
+    naming ``what`` and the file: unreadable, or not YAML."""
+    import yaml
+    p = Path(path)
+    try:
+        return yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ConfigError(f'cannot read {what} {p}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{what} {p} is not valid YAML: {exc}') from None

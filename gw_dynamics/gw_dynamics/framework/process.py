@@ -46,3 +46,17 @@ def on_sigint(signum, frame) -> None:
         UNINTERRUPTED.pending = True
     else:
         raise KeyboardInterrupt
+
+
+def interrupt_and_wait(proc, timeout_s: float) -> None:
+    """A child still running gets SIGINT (it closes what it writes), then SIGKILL if it has
+    not ended within ``timeout_s``; returns once it has ended."""
+    import signal
+    import subprocess
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()

@@ -84,13 +84,8 @@ class Viewer:
         p = self.proc
         if p is None:
             return {'error': 'not started'}
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        from gw_dynamics.framework.process import interrupt_and_wait
+        interrupt_and_wait(p, 15)
         try:
             out = json.loads((self.run_dir / STATS).read_text())
         except (OSError, ValueError):

@@ -211,15 +211,8 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
 
 
 def load_plan(path: Path, spacecraft: list[str]) -> HostPlan:
-    import yaml
-    p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ConfigError(f'cannot read the host plan {p}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'the host plan {p} is not valid YAML: {exc}') from None
-    return parse_plan(doc, spacecraft, str(p))
+    from gw_dynamics.framework.params import load_yaml_file
+    return parse_plan(load_yaml_file(path, 'the host plan'), spacecraft, str(Path(path)))
 
 
 def fastdds_profile(host: Host, peers: list[str]) -> str:

@@ -282,13 +282,9 @@ def main(argv: list[str] | None = None) -> int:
             rc = cli.EXIT_INTERRUPTED
         return rc
     finally:
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=120)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        if proc is not None:
+            from gw_dynamics.framework.process import interrupt_and_wait
+            interrupt_and_wait(proc, 120)
         left = net.teardown()
         shutil.rmtree(tmp, ignore_errors=True)
         state.unlink(missing_ok=True)
