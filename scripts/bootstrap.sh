@@ -21,6 +21,9 @@
 #   4. colcon build of ros_ws/ (its src/ links to the top-level packages);
 #   5. the numeric kernels compiled by numba into .cache/numba (so that a first run's
 #      processes do not all compile them at once).
+# Then, for the tests only and optional (a missing one is said, and its test says why it
+# skips): the Foxglove protocol's npm client (npm ci in tests/foxglove_client) and, where no
+# sshd is installed, Debian's openssh-server unpacked into .cache/sshd (netns_run.sh --ssh).
 # Stamps live in .venv/.gw_stamps/. A lock serialises concurrent calls.
 set -euo pipefail
 
@@ -283,5 +286,26 @@ if [ -f "$REPO/tests/foxglove_client/package-lock.json" ] &&
   else
     log "no npm here: the live-view test cannot run its Foxglove client (node + npm)"
   fi
+fi
+# ---------------------------------------------------------------- test server (sshd)
+# The ssh launcher of a run over hosts is tested against a real OpenSSH server that
+# scripts/netns_run.sh --ssh HOST starts inside that host's network namespace. Where no sshd
+# is installed, Debian's openssh-server (and libwrap0, which it links) is unpacked into
+# .cache/sshd with `apt-get download` + `dpkg-deb -x`: no package is installed, no service
+# started. Optional: without apt, that test says what is missing.
+if ! command -v sshd > /dev/null 2>&1 && [ ! -x /usr/sbin/sshd ] &&
+   [ ! -x "$REPO/.cache/sshd/usr/sbin/sshd" ] && command -v apt-get > /dev/null 2>&1 &&
+   command -v dpkg-deb > /dev/null 2>&1; then
+  DID=1
+  log "test server: unpacking Debian's openssh-server into .cache/sshd (for the ssh launcher's test, a few s)"
+  SSHD_TMP="$(mktemp -d "$REPO/.cache/sshd.XXXXXX")"
+  if (cd "$SSHD_TMP" && apt-get download openssh-server libwrap0 > "$REPO/.cache/sshd_download.log" 2>&1 &&
+      for deb in ./*.deb; do dpkg-deb -x "$deb" root || exit 1; done) &&
+     [ -x "$SSHD_TMP/root/usr/sbin/sshd" ]; then
+    rm -rf "$REPO/.cache/sshd" && mv "$SSHD_TMP/root" "$REPO/.cache/sshd"
+  else
+    log "  could not fetch openssh-server (log .cache/sshd_download.log): the ssh launcher test cannot run"
+  fi
+  rm -rf "$SSHD_TMP"
 fi
 [ $DID = 0 ] || log "ready: set up in $((SECONDS - T_START)) s"

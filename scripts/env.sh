@@ -30,6 +30,13 @@ unset _gw_u
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$_gw_repo/.cache/ros_log}"
 # compiled numeric kernels (numba) are cached here; scripts/bootstrap.sh warms the cache
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$_gw_repo/.cache/numba}"
+# numpy's OpenBLAS picks its kernels by the CPU it runs on, and kernels round differently:
+# the same ones everywhere (Haswell's: any x86-64 CPU with AVX2 and FMA) keep runs on hosts of
+# different CPUs bit for bit the same (a user's own OPENBLAS_CORETYPE is kept)
+if [ -z "${OPENBLAS_CORETYPE:-}" ] && grep -qw avx2 /proc/cpuinfo 2>/dev/null &&
+   grep -qw fma /proc/cpuinfo 2>/dev/null; then
+  export OPENBLAS_CORETYPE=Haswell
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 unset _gw_repo

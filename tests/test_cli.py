@@ -9,7 +9,7 @@ import pytest
 from gwtest.runner import REPO
 
 PY_SCRIPTS = ['run', 'replay', 'report', 'bag_recover', 'paa_year', 'synthesize_hinf', 'bench',
-              'monte_carlo', 'campaign', 'error_budget', 'netns_run']
+              'monte_carlo', 'campaign', 'error_budget', 'netns_run', 'host']
 SHELL_SCRIPTS = ['bootstrap', 'test', 'dask']
 SCENARIO_CHOOSERS = ['run', 'monte_carlo', 'campaign', 'error_budget', 'bench']
 

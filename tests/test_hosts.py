@@ -1,6 +1,6 @@
 """A run split over hosts, for real, on one machine: scripts/netns_run.sh puts the universe
 (link delay, recorder) and each spacecraft in a network namespace of its own, joined by a
-bridge; the processes discover each other by unicast peers (Fast DDS profiles, no shared
+bridge (or a user-space wire that adds latency); the processes discover each other by unicast peers (Fast DDS profiles, no shared
 memory) and talk over that network only. The merged bag equals the single-host run's; a
 host whose link goes down stops the run with that host named, and its bag still reads;
 everything the script made is removed. Needs root (CI is root) and network namespaces."""
@@ -39,7 +39,7 @@ def _left_of(summary: dict) -> list[str]:
     links = set(re.findall(r'^\d+: ([\w-]+)[@:]', subprocess.run(
         ['ip', '-o', 'link', 'show'], capture_output=True, text=True).stdout, re.M))
     return sorted((ns & set(names)) | {x for x in links if x.startswith(tag) and
-                                        re.fullmatch(rf'{tag}(u|a|b|c|br)', x)})
+                                        re.fullmatch(rf'{tag}(u|a|b|c|o|br)', x)})
 
 
 @pytest.fixture(scope='module')
@@ -78,50 +78,130 @@ def test_the_split_run_is_the_single_host_runs_bag(split_run, tmp_path):
     assert not r.dir.with_name('run.netns.json').exists()
 
 
-def test_a_host_whose_link_goes_down_stops_the_run_named_and_the_bag_reads(tmp_path):
+@pytest.mark.parametrize('link', [[], ['--latency-ms', '5'], ['--ssh', 'b'], ['--join', 'b']],
+                         ids=['bridge', 'wire', 'ssh', 'join'])
+def test_a_host_whose_link_goes_down_stops_the_run_named_and_the_bag_reads(tmp_path, link):
+    if '--ssh' in link and _no_sshd():
+        pytest.skip(f'the ssh launcher test: {_no_sshd()}')
     # long enough that the run cannot end before the cut stalls it, whatever the machine's pace
     r = run(tmp_path / 'cut', '--scenario', 'smoke', '--duration', '600', '--no-report',
-            '--cut-host', 'b', '--cut-at-s', '30', script='netns_run.sh', timeout=600)
+            '--cut-host', 'b', '--cut-at-s', '30', *link, script='netns_run.sh', timeout=600)
     assert r.returncode == 1, r.stderr[-3000:]
     s = r.summary
     assert s['status'] == 'failed' and s['steps_done'] < s['n_steps']
     first = s['errors'][0]
-    assert re.match(r'host sc_b \(10\.231\.\d+\.3\) is lost: its network link eth0 ', first), s['errors']
+    why = (r'ssh root@10\.231\.\d+\.3 does not answer' if '--ssh' in link else
+           r'its agent was not heard for \d+ s' if '--join' in link else r'its network link eth0 ')
+    assert re.match(r'host sc_b \(10\.231\.\d+\.3\) is lost: ' + why, first), s['errors']
     assert '/sc_b/plant' in first
     # the other hosts' nodes are named with their host when they report what they waited on
     assert any(re.match(r'/sc_[ac]/\w+ \(host sc_[ac], 10\.231\.', e) for e in s['errors'][1:])
     # every host's shards merged into a bag that reads, B's own topics up to the cut at least
     bag = r.bag()
-    assert max(bag.history('/sc_b/plant/truth').steps) >= 300
+    if '--join' in link:
+        # B shares no file system: its shards stay on B, which says where, and the run says
+        # they are missing
+        assert 'host sc_b: its files could not be collected' in ' '.join(s['errors'])
+        assert 'this host\'s files are kept in' in r.stderr
+        assert '/sc_b/plant/truth' not in bag.topics()
+        assert sorted(p.name for p in (r.dir / '.shards').glob('sc_a*.mcap'))   # kept for it
+    else:
+        assert max(bag.history('/sc_b/plant/truth').steps) >= 300
     assert max(bag.history('/sc_a/plant/truth').steps) >= 300
     assert s['bag']['truncated_shards'] == []
     assert _left_of(s) == []
+    if '--latency-ms' in link:     # the wire dropped what the others sent to B, and counted it
+        assert json.loads((r.dir / '.run' / 'wire.json').read_text())['dropped_link_down'] > 0
 
 
-def test_added_latency_needs_netem_and_a_kernel_without_it_is_told(tmp_path):
-    """With `tc netem` (sch_netem) the run with 5 ms on every link gives the same bag as
-    without; on a kernel without it the script says so and starts nothing (exit 2)."""
-    probe = f'gwnetem{os.getpid()}'
-    subprocess.run(['ip', 'netns', 'add', probe], check=True)
-    try:
-        subprocess.run(['ip', '-n', probe, 'link', 'set', 'lo', 'up'], check=True)
-        has_netem = subprocess.run(['ip', 'netns', 'exec', probe, 'tc', 'qdisc', 'add', 'dev', 'lo',
-                                    'root', 'netem', 'delay', '5ms'], capture_output=True).returncode == 0
-    finally:
-        subprocess.run(['ip', 'netns', 'del', probe])
-    r = run(tmp_path / 'lat', '--scenario', 'smoke', '--duration', '20', '--no-report',
-            '--latency-ms', '5', script='netns_run.sh', timeout=600)
-    if not has_netem:
-        # found out before any network is made
-        assert r.returncode == 2 and 'no sch_netem' in r.stderr, r.stderr[-2000:]
-        assert not (tmp_path / 'lat').exists() and not (tmp_path / 'lat.netns.json').exists()
-        pytest.skip('this kernel has no sch_netem: the latency run itself cannot be tried here')
-    r.check_ok()
-    assert _left_of(r.summary) == []
-    plain = run(tmp_path / 'plain', '--scenario', 'smoke', '--duration', '20', '--no-report',
-                script='netns_run.sh', timeout=600).check_ok()
-    a, b = r.bag().payloads(), plain.bag().payloads()
+def test_hosts_joined_by_a_wire_with_5_ms_latency_give_the_same_bag(split_run, tmp_path):
+    """--latency-ms: the hosts talk through the user-space wire (a TUN device per namespace),
+    every packet held at least 5 ms one way; the run's bag is the bridge run's."""
+    r = run(tmp_path / 'lat', '--scenario', 'smoke', '--duration', '30', '--no-report',
+            '--latency-ms', '5', script='netns_run.sh', timeout=600).check_ok()
+    a, b = r.bag().payloads(), split_run[0].bag().payloads()
+    assert sorted(a) == sorted(b)
     assert [t for t in a if t != '/gw/status' and a[t] != b[t]] == []
+    w = json.loads((r.dir / '.run' / 'wire.json').read_text())
+    assert w['latency_ms'] == 5.0 and w['hold_min_ms'] >= 5.0 and w['error'] is None
+    # every host sent over the wire (DDS discovery and data), nothing was lost on it
+    assert set(w['packets_sent']) == {'universe', 'a', 'b', 'c'}
+    assert min(w['packets_sent'].values()) > 100
+    assert w['delivered'] == sum(w['packets_sent'].values())
+    assert w['dropped_link_down'] == w['dropped_unknown_address'] == 0
+    assert _left_of(r.summary) == []
+
+
+def _no_sshd() -> str | None:
+    from gw_dynamics.runner.netns_ssh import missing
+    return missing()
+
+
+@pytest.mark.skipif(_no_sshd() is not None, reason=f'the ssh launcher test: {_no_sshd()}')
+def test_a_host_reached_by_ssh_runs_its_part_there_and_the_bag_is_the_same(split_run, tmp_path):
+    """--ssh b: B's processes are started by the host plan's ssh launcher, through a real
+    OpenSSH server in B's namespace (one-run keys, strict host key check), as on a remote
+    host; they end at the run's end with their ssh sessions."""
+    r = run(tmp_path / 'ssh', '--scenario', 'smoke', '--duration', '30', '--no-report',
+            '--ssh', 'b', script='netns_run.sh', timeout=600).check_ok()
+    hosts = {h['name']: h for h in r.summary['hosts']['hosts']}
+    assert hosts['sc_b']['launcher'] == 'ssh' and hosts['sc_b']['target'].startswith('root@10.231.')
+    assert hosts['sc_b']['ssh_config'].endswith('/ssh_b/ssh_config')
+    assert hosts['sc_a']['launcher'] == 'netns'
+    a, b = r.bag().payloads(), split_run[0].bag().payloads()
+    assert sorted(a) == sorted(b)
+    assert [t for t in a if t != '/gw/status' and a[t] != b[t]] == []
+    # no server, session or node of the run is left, nor any of its network
+    assert _left_of(r.summary) == []
+    tag = hosts['sc_b']['ssh_config'].split('/')[-3].split('_')[0]
+    ps = subprocess.run(['ps', '-eo', 'args'], capture_output=True, text=True).stdout
+    assert [p for p in ps.splitlines() if f'/{tag}_' in p and 'sshd' in p] == []
+
+
+def test_a_host_that_joins_by_its_agent_shares_nothing_but_the_network(split_run, tmp_path):
+    """--join b: B's part is started by its own agent (scripts/host.sh --join) in B's
+    namespace, where the run directory is a private empty tmpfs: B's processes get the run's
+    inputs, send progress and logs over the network while they run, and their shards at the
+    end; the bag is the bridge run's."""
+    r = run(tmp_path / 'join', '--scenario', 'smoke', '--duration', '30', '--no-report',
+            '--join', 'b', script='netns_run.sh', timeout=600).check_ok()
+    hosts = {h['name']: h for h in r.summary['hosts']['hosts']}
+    assert hosts['sc_b']['launcher'] == 'join'
+    joined = r.summary['hosts']['joined']['sc_b']
+    assert joined['lost'] is None and joined['files_collected'] >= 1
+    # B's files were written where the coordinator cannot see them, and came back
+    assert joined['workdir'] == str(r.dir / 'agent_sc_b') and not (r.dir / 'agent_sc_b').exists()
+    assert '[sc_b.plant]: start gate open' in (r.dir / 'logs' / 'sc_b.log').read_text()
+    a, b = r.bag().payloads(), split_run[0].bag().payloads()
+    assert sorted(a) == sorted(b)
+    assert [t for t in a if t != '/gw/status' and a[t] != b[t]] == []
+    assert _left_of(r.summary) == []
+
+
+def test_a_joining_host_that_never_comes_is_named_and_nothing_starts(tmp_path):
+    from gw_dynamics.runner.join import make_key
+    make_key(tmp_path / 'join.key')
+    plan = tmp_path / 'hosts.yaml'
+    plan.write_text(f"""coordinator: {{address: 127.0.0.1, port: {_free_port()}, key_file: {tmp_path / 'join.key'},
+              timeout_s: 2}}
+hosts:
+  universe: {{address: 127.0.0.1, runs: [universe, a, c]}}
+  sc_b: {{address: 127.0.0.2, runs: [b], launcher: join}}
+""")
+    r = subprocess.run([str(REPO / 'scripts' / 'run.sh'), '--scenario', 'smoke', '--hosts', str(plan),
+                        '--out', str(tmp_path / 'x')], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert re.search(r'host sc_b did not join within 2 s \(start `scripts/host.sh --join '
+                     r'127\.0\.0\.1:\d+ --host NAME --key-file FILE` there\); nothing was started',
+                     r.stderr), r.stderr[-2000:]
+    assert not (tmp_path / 'x' / 'logs').exists() or not any((tmp_path / 'x' / 'logs').glob('*.log'))
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
 
 
 def test_a_host_plan_is_checked_before_anything_starts(tmp_path):

@@ -35,7 +35,12 @@ def test_a_plan_places_every_spacecraft_and_the_universe_once():
     (dict(PLAN, extra=1), "unknown keys ['extra']"),
     (dict(PLAN, domain_id=300), 'domain_id must be an integer 0-232'),
     (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'], 'launcher': 'telnet'}),
-     'hosts.sc_a.launcher: local, {netns: NAME} or {ssh: [USER@]HOST}'),
+     'hosts.sc_a.launcher: local, join, {netns: NAME} or {ssh: [USER@]HOST[, config: FILE]}'),
+    (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'], 'launcher': {'netns': 'x', 'config': 'y'}}),
+     'hosts.sc_a.launcher: local, join, {netns: NAME} or {ssh'),
+    (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'],
+                'launcher': {'ssh': 'gw@x', 'config': '/nonexistent/ssh_config'}}),
+     "hosts.sc_a.launcher.config: an ssh client configuration file, got '/nonexistent/ssh_config'"),
     (plan(sc_a={'address': '10.231.7.300', 'runs': ['a']}), 'hosts.sc_a.address: an IPv4 address'),
     (plan(sc_a={'address': '239.255.0.1', 'runs': ['a']}), 'a unicast address'),
     (plan(sc_a={'address': '10.231.7.1', 'runs': ['a']}), 'two hosts share an address'),
@@ -104,3 +109,36 @@ def test_each_launcher_starts_the_command_on_its_host():
                       "'FASTRTPS_DEFAULT_PROFILES_FILE=/run/x y.xml' "
                       "/repo/lib/gw_composed --spec /run/.run/launch_sc_a.json")
     assert p.hosts[0].unreachable() is None
+
+
+def test_an_ssh_host_may_name_its_client_configuration(tmp_path):
+    cfg = tmp_path / 'ssh_config'
+    cfg.write_text('Host bench-b\n  Port 2222\n')
+    doc = plan(sc_bc={'address': '10.231.7.3', 'runs': ['b', 'c'],
+                      'launcher': {'ssh': 'gw@bench-b', 'config': str(cfg)}})
+    h = H.parse_plan(doc, ['a', 'b', 'c']).hosts[2]
+    assert h.command(['true'], {}, {})[:6] == ['ssh', '-F', str(cfg), '-o', 'BatchMode=yes', '-tt']
+    assert H.parse_plan(doc, ['a', 'b', 'c']).describe()['hosts'][2]['ssh_config'] == str(cfg)
+
+
+def test_a_plan_with_joining_hosts_names_its_coordinator(tmp_path):
+    from gw_dynamics.runner.join import make_key
+    key = tmp_path / 'join.key'
+    make_key(key)
+    doc = plan(sc_bc={'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': 'join'})
+    with pytest.raises(ConfigError, match=re.escape("hosts ['sc_bc'] join the run (launcher: join): "
+                                                    'the plan needs coordinator')):
+        H.parse_plan(doc, ['a', 'b', 'c'])
+    coord = {'address': '10.231.7.1', 'port': 7447, 'key_file': str(key)}
+    p = H.parse_plan({**doc, 'coordinator': coord}, ['a', 'b', 'c'])
+    assert [h.name for h in p.joining()] == ['sc_bc']
+    assert p.coordinator == H.Coordinator('10.231.7.1', 7447, str(key.resolve()), 120.0)
+    assert p.describe()['coordinator'] == {'address': '10.231.7.1', 'port': 7447, 'timeout_s': 120.0}
+    with pytest.raises(ValueError, match='starts its processes itself'):
+        p.hosts[2].command(['true'], {}, {})
+    for bad, message in (({**coord, 'port': 0}, 'coordinator.port: a TCP port'),
+                         ({**coord, 'timeout_s': -1}, 'coordinator.timeout_s'),
+                         ({**coord, 'key_file': str(tmp_path / 'none')}, 'the join key file'),
+                         ({'address': '10.231.7.1'}, 'a mapping {address, port, key_file')):
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            H.parse_plan({**doc, 'coordinator': bad}, ['a', 'b', 'c'])

@@ -17,6 +17,14 @@ The plan (YAML)::
         address: 192.0.2.12
         runs: [b]
         launcher: {ssh: gw@bench-b}   # started with `ssh gw@bench-b ...` (same paths there)
+        # or {ssh: gw@bench-b, config: FILE}: `ssh -F FILE gw@bench-b ...` (keys, port, known hosts)
+
+A host that starts its part itself (``launcher: join``: its operator runs
+``scripts/host.sh --join ADDRESS:PORT --host NAME --key-file FILE`` there, with its own
+checkout; nothing shared but the network, see :mod:`gw_dynamics.runner.join`) needs the
+coordinator's address, its port and the shared key::
+
+    coordinator: {address: 10.231.7.1, port: 7447, key_file: /etc/gw/join.key}
 
 Every spacecraft of the run is on exactly one host, the universe on one. The unit a host
 carries is the spacecraft process (``--layout spacecraft``: its four nodes hand messages
@@ -45,6 +53,9 @@ from gw_dynamics.framework.params import ConfigError
 
 UNIVERSE = 'universe'
 META = 'gw_pointing.hosts'          # the bag's metadata record: the plan and every profile
+# what selects the numeric kernels (numpy's OpenBLAS picks them by CPU unless told; they
+# round differently): every host of a run gets the coordinator's
+NUMERIC_ENVS = ('OPENBLAS_CORETYPE', 'OPENBLAS_L2_SIZE', 'OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS')
 # where Fast DDS reads its default profile: 2.x (Jazzy's 2.14) reads the first, 3.x the second
 PROFILE_ENVS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
@@ -54,8 +65,9 @@ class Host:
     name: str
     address: str
     runs: tuple[str, ...]           # spacecraft letters and/or 'universe'
-    launcher: str                   # 'local', 'netns' or 'ssh'
+    launcher: str                   # 'local', 'netns', 'ssh' or 'join'
     target: str = ''                # the namespace or the ssh destination
+    ssh_config: str = ''            # ssh: the client configuration file (ssh -F), '' = ssh's own
 
     def prefix(self) -> list[str]:
         """What a process of this host is started with, before its own command (netns:
@@ -68,14 +80,23 @@ class Host:
         """The full command line that starts ``cmd`` on this host with ``env``: ssh passes
         no environment, so what differs from the coordinator's is set with ``env`` there
         (the same repository path and run directory on a shared file system)."""
+        if self.launcher == 'join':
+            raise ValueError(f'host {self.name} starts its processes itself (launcher: join)')
         if self.launcher != 'ssh':
             return self.prefix() + list(cmd)
         keep = ('PATH', 'PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH', 'GW_REPO',
+                'VIRTUAL_ENV', 'CMAKE_PREFIX_PATH', 'NUMBA_CACHE_DIR', 'PYTHONDONTWRITEBYTECODE',
+                *NUMERIC_ENVS,
+                'ROS_DISTRO', 'ROS_VERSION', 'ROS_PYTHON_VERSION', 'COLCON_PREFIX_PATH',
                 'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR', *PROFILE_ENVS,
                 'RMW_IMPLEMENTATION', 'PYTHONUNBUFFERED', 'RCUTILS_COLORIZED_OUTPUT')
         sets = [f'{k}={env[k]}' for k in keep if k in env]
         remote = 'exec env ' + ' '.join(shlex.quote(s) for s in sets + list(cmd))
-        return ['ssh', '-o', 'BatchMode=yes', '-tt', self.target, remote]
+        return [*self.ssh(), '-tt', self.target, remote]
+
+    def ssh(self) -> list[str]:
+        """The ssh client's command and options for this host (never asks for a password)."""
+        return ['ssh', *(['-F', self.ssh_config] if self.ssh_config else []), '-o', 'BatchMode=yes']
 
     def unreachable(self, timeout_s: float = 5.0) -> str | None:
         """Why this host cannot be reached now (None: it can): a namespace that is gone or
@@ -98,8 +119,8 @@ class Host:
                 if r.returncode != 0 or 'UP' not in flags or 'LOWER_UP' not in flags:
                     return f'its network link {dev} ({self.address}) is down'
             elif self.launcher == 'ssh':
-                r = subprocess.run(['ssh', '-o', 'BatchMode=yes', '-o',
-                                    f'ConnectTimeout={max(1, int(timeout_s))}', self.target, 'true'],
+                r = subprocess.run([*self.ssh(), '-o', f'ConnectTimeout={max(1, int(timeout_s))}',
+                                    self.target, 'true'],
                                    capture_output=True, text=True, timeout=timeout_s + 5)
                 if r.returncode != 0:
                     return f'ssh {self.target} does not answer ({r.stderr.strip()[-200:]})'
@@ -108,12 +129,25 @@ class Host:
         return None
 
 
+@dataclass(frozen=True)
+class Coordinator:
+    """Where joining hosts find the coordinator, and the key they must hold."""
+    address: str
+    port: int
+    key_file: str
+    timeout_s: float = 120.0        # how long the start waits for the joining hosts
+
+
 @dataclass
 class HostPlan:
     hosts: list[Host]
     domain_id: int | None = None
     source: str = ''                # the file it came from
     profiles: dict[str, str] = field(default_factory=dict)    # host -> profile XML
+    coordinator: Coordinator | None = None
+
+    def joining(self) -> list[Host]:
+        return [h for h in self.hosts if h.launcher == 'join']
 
     def host_of(self, sc: str | None) -> Host:
         """The host that runs spacecraft ``sc`` (None: a universe node)."""
@@ -122,8 +156,13 @@ class HostPlan:
 
     def describe(self) -> dict:
         return {'source': self.source, 'domain_id': self.domain_id,
+                'coordinator': None if self.coordinator is None else {
+                    'address': self.coordinator.address, 'port': self.coordinator.port,
+                    'timeout_s': self.coordinator.timeout_s},
                 'hosts': [{'name': h.name, 'address': h.address, 'runs': list(h.runs),
-                           'launcher': h.launcher, 'target': h.target} for h in self.hosts]}
+                           'launcher': h.launcher, 'target': h.target,
+                           **({'ssh_config': h.ssh_config} if h.ssh_config else {})}
+                          for h in self.hosts]}
 
     def metadata(self) -> dict[str, str]:
         """The bag's record of the split: the plan and each host's Fast DDS profile."""
@@ -154,15 +193,27 @@ def _address(v: Any, where: str) -> str:
     return str(a)
 
 
-def _launcher(v: Any, where: str) -> tuple[str, str]:
+def _launcher(v: Any, where: str) -> tuple[str, str, str]:
+    """(kind, target, ssh client config file)."""
     if v in (None, 'local'):
-        return 'local', ''
-    if isinstance(v, Mapping) and len(v) == 1:
-        (kind, target), = v.items()
-        if kind in ('netns', 'ssh') and isinstance(target, str) and target.strip() and \
-                not any(c.isspace() for c in target):
-            return kind, target
-    raise ConfigError(f'{where}: local, {{netns: NAME}} or {{ssh: [USER@]HOST}}, got {v!r}')
+        return 'local', '', ''
+    if v == 'join':
+        return 'join', '', ''
+    if isinstance(v, Mapping) and v:
+        kind = next(iter(v))
+        target = v[kind]
+        extra = set(v) - {kind} - ({'config'} if kind == 'ssh' else set())
+        if kind in ('netns', 'ssh') and not extra and isinstance(target, str) and \
+                target.strip() and not any(c.isspace() for c in target):
+            cfg = v.get('config', '')
+            if kind == 'ssh' and cfg:
+                if not isinstance(cfg, str) or not Path(cfg).is_file():
+                    raise ConfigError(f'{where}.config: an ssh client configuration file, '
+                                      f'got {cfg!r} (no such file)')
+                cfg = str(Path(cfg).resolve())
+            return kind, target, cfg or ''
+    raise ConfigError(f'{where}: local, join, {{netns: NAME}} or {{ssh: [USER@]HOST[, config: FILE]}}, '
+                      f'got {v!r}')
 
 
 def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
@@ -171,9 +222,10 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
     where = source or 'the host plan'
     if not isinstance(doc, Mapping) or not isinstance(doc.get('hosts'), Mapping) or not doc['hosts']:
         raise ConfigError(f'{where}: a mapping with hosts: {{NAME: {{address, runs, launcher}}}}')
-    unknown = set(doc) - {'hosts', 'domain_id'}
+    unknown = set(doc) - {'hosts', 'domain_id', 'coordinator'}
     if unknown:
-        raise ConfigError(f'{where}: unknown keys {sorted(unknown)}; known: domain_id, hosts')
+        raise ConfigError(f'{where}: unknown keys {sorted(unknown)}; known: coordinator, '
+                          'domain_id, hosts')
     dom = doc.get('domain_id')
     if dom is not None and (isinstance(dom, bool) or not isinstance(dom, int) or not 0 <= dom <= 232):
         raise ConfigError(f'{where}: domain_id must be an integer 0-232, got {dom!r}')
@@ -192,9 +244,9 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
                 any(r not in (*SPACECRAFT, UNIVERSE) for r in runs):
             raise ConfigError(f'{w}.runs: a list of spacecraft (a, b, c) and/or universe, '
                               f'got {runs!r}')
-        kind, target = _launcher(h.get('launcher'), f'{w}.launcher')
+        kind, target, cfg = _launcher(h.get('launcher'), f'{w}.launcher')
         hosts.append(Host(name, _address(h.get('address'), f'{w}.address'), tuple(runs),
-                          kind, target))
+                          kind, target, cfg))
     addrs = [h.address for h in hosts]
     if len(set(addrs)) != len(addrs):
         raise ConfigError(f'{where}: two hosts share an address ({addrs})')
@@ -207,7 +259,31 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
     extra = sorted({r for h in hosts for r in h.runs} - {*spacecraft, UNIVERSE})
     if extra:
         raise ConfigError(f'{where}: spacecraft {extra} are not in this run ({spacecraft})')
-    return HostPlan(hosts, dom, source)
+    coord = _coordinator(doc.get('coordinator'), f'{where}: coordinator')
+    joining = [h.name for h in hosts if h.launcher == 'join']
+    if joining and coord is None:
+        raise ConfigError(f'{where}: hosts {joining} join the run (launcher: join): the plan '
+                          'needs coordinator: {address, port, key_file}')
+    return HostPlan(hosts, dom, source, coordinator=coord)
+
+
+def _coordinator(v: Any, where: str) -> Coordinator | None:
+    if v is None:
+        return None
+    if not isinstance(v, Mapping) or not {'address', 'port', 'key_file'} <= set(v) <= \
+            {'address', 'port', 'key_file', 'timeout_s'}:
+        raise ConfigError(f'{where}: a mapping {{address, port, key_file[, timeout_s]}}, got {v!r}')
+    t = v.get('timeout_s', 120.0)
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t <= 86400:
+        raise ConfigError(f'{where}.timeout_s: seconds the start waits for joining hosts '
+                          f'(0-86400), got {t!r}')
+    port = v['port']
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ConfigError(f'{where}.port: a TCP port 1-65535, got {port!r}')
+    from gw_dynamics.runner.join import read_key
+    read_key(v['key_file'])              # readable and long enough, or a ConfigError
+    return Coordinator(_address(v['address'], f'{where}.address'), port,
+                       str(Path(v['key_file']).resolve()), float(t))
 
 
 def load_plan(path: Path, spacecraft: list[str]) -> HostPlan:

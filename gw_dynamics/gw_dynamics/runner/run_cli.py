@@ -17,6 +17,7 @@ from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.simtime import StepClock, s_to_ns
 from gw_dynamics.runner import spec as S
 from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
+from gw_dynamics.runner.join import JoinError
 from gw_dynamics.runner.supervisor import (DomainInUse, RunDirInUse, Supervisor, acquire_domain_id,
                                            close_run_bag, own_usage, run_identity)
 
@@ -204,11 +205,13 @@ def main(argv: list[str] | None = None) -> int:
                                  'step': -(-s_to_ns(f['start_s']) // clock.step_ns)}
                                 for f in kills], hosts=plan)
         sup.start()
-    except (OSError, RunDirInUse) as exc:
+    except (OSError, RunDirInUse, JoinError) as exc:
         if lock_fd is not None:
             os.close(lock_fd)
         print(f'gw_run: cannot start the run in {run_dir}: {exc}; nothing was started',
               file=sys.stderr)
+        if getattr(exc, 'interrupted', False):
+            return cli.EXIT_INTERRUPTED
         return 2 if isinstance(exc, RunDirInUse) else 1
 
     print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
@@ -234,8 +237,10 @@ def main(argv: list[str] | None = None) -> int:
     if plan is not None:
         from gw_dynamics.runner.hosts import META as HOSTS_META
         meta[HOSTS_META] = plan.metadata()
+    # a joined host whose files could not be collected keeps its shards: the others' stay
+    # here too, so that the bag can be rebuilt with them (bag_recover.sh --force)
     bag = close_run_bag(run_dir, custom, files + [run_dir / '.run' / 'overrides.yaml'], outcome,
-                        args.keep_shards, meta)
+                        args.keep_shards or bool(sup.join_problems), meta)
 
     k_done, wall_first, wall_last = sup.loop_times()
     sim_s = k_done * clock.step_ns / 1e9
@@ -280,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         summary['foxglove'] = viewer_report
     if plan is not None:
         summary['hosts'] = plan.describe()
+        if sup.join is not None:
+            summary['hosts']['joined'] = sup.join.describe()
         for n in summary['nodes']:
             n['host'] = plan.host_of(n['spacecraft']).name
     summary_path = run_dir / 'summary.json'

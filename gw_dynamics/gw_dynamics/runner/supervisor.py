@@ -27,6 +27,7 @@ from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.params import ConfigError
 from gw_dynamics.framework.simtime import s_to_ns
 from gw_dynamics.framework.outdir import atomic_write_text
+from gw_dynamics.runner.hosts import NUMERIC_ENVS, PROFILE_ENVS
 from gw_dynamics.runner.spec import NodeSpec, executable_in, write_spec
 
 GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
@@ -58,6 +59,12 @@ class Child:
     restart_step: int | None = None   # the step its last life was restarted at
     host: object = None               # its host (runner.hosts.Host) in a run over hosts
     env: dict | None = None           # its environment (the supervisor's, or its host's)
+    lost: bool = False                # on a joined host that was lost: its end is unknown
+
+    @property
+    def remote(self) -> bool:
+        """Started by the agent of a host that joined the run (runner.join)."""
+        return self.host is not None and self.host.launcher == 'join'
 
     @property
     def alive(self) -> bool:
@@ -259,6 +266,8 @@ class Supervisor:
         self.env: dict[str, str] = {}
         self._last_kill_check = 0.0
         self.hosts = hosts
+        self.join = None                 # runner.join.JoinServer when hosts join the run
+        self.join_problems: list[str] = []
 
     # --------------------------------------------------------------------- start
     def _env(self) -> dict[str, str]:
@@ -299,6 +308,7 @@ class Supervisor:
                              for s in self.specs]
         env = self.env = self._env()
         self._place(env)
+        self._wait_for_joining_hosts()
         # every log opened before any process is started: a full or read-only disk is an
         # OSError here, with nothing running yet
         handles = []
@@ -311,6 +321,10 @@ class Supervisor:
             raise
         self.t0 = time.monotonic()
         for c, fh in zip(self.children, handles):
+            if c.remote:
+                fh.close()
+                c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c), c.log)
+                continue
             c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh, stderr=subprocess.STDOUT,
                                       env=c.env or env, stdin=subprocess.DEVNULL,
                                       start_new_session=True)
@@ -332,6 +346,54 @@ class Supervisor:
                      'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}
             c.env.pop('ROS_STATIC_PEERS', None)
 
+    # what a joined host's process gets of the coordinator's environment (the rest is the
+    # agent's own: its paths, its checkout)
+    JOIN_ENV = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR', *PROFILE_ENVS,
+                'RMW_IMPLEMENTATION', 'PYTHONUNBUFFERED', 'RCUTILS_COLORIZED_OUTPUT', *NUMERIC_ENVS)
+
+    def _join_env(self, c: Child) -> dict[str, str]:
+        return {k: c.env[k] for k in self.JOIN_ENV if k in (c.env or {})}
+
+    def _wait_for_joining_hosts(self) -> None:
+        """In a run whose plan has hosts that join (launcher: join): listen for their agents
+        and wait until each has joined (JoinError names the missing ones)."""
+        if self.hosts is None or not self.hosts.joining():
+            return
+        from gw_dynamics.runner import join as J
+        co = self.hosts.coordinator
+        names = [h.name for h in self.hosts.joining()]
+        self.join = J.JoinServer(co.address, co.port, J.read_key(co.key_file), self.run_dir,
+                                 J.repo_root(), names, lost_after_s=self.watchdog_s)
+        for h in self.hosts.joining():
+            self.join.announce(h.name, [c.cmd for c in self.children if c.host is h])
+
+        def on_wait(missing):
+            if not self.quiet:
+                print(f'[{self.LABEL}] waiting for host {", ".join(missing)} to join '
+                      f'(scripts/host.sh --join {co.address}:{co.port} --host NAME --key-file '
+                      f'FILE there)', file=sys.stderr, flush=True)
+        try:
+            self.join.wait(co.timeout_s, on_wait)
+        except J.JoinError:
+            self.join.close()
+            raise
+        except KeyboardInterrupt:
+            self.join.close()
+            err = J.JoinError(f'interrupted while waiting for host {", ".join(self.join.missing())} '
+                              'to join')
+            err.interrupted = True
+            raise err from None
+
+    def _signal(self, c: Child, sig: int) -> None:
+        """Send ``sig`` to the child's process (through its host's agent if it joined)."""
+        if c.remote:
+            c.proc.send_signal(sig)
+            return
+        try:
+            os.kill(c.proc.pid, sig)
+        except ProcessLookupError:
+            pass
+
     def _command(self, c: Child, cmd: list[str]) -> list[str]:
         """The command line that starts ``cmd`` for ``c`` (on its host, if it has one)."""
         return cmd if c.host is None else c.host.command(cmd, c.env, self.env)
@@ -343,7 +405,7 @@ class Supervisor:
             return []
         out = []
         for h in self.hosts.hosts:
-            why = h.unreachable()
+            why = self.join.lost(h.name) if h.launcher == 'join' and self.join else h.unreachable()
             if why:
                 nodes = [f for c in self.children if c.host is h for f in c.fqns]
                 out.append(f'host {h.name} ({h.address}) is lost: {why}; its nodes '
@@ -358,7 +420,8 @@ class Supervisor:
     def _write_processes(self) -> None:
         me = os.getpid()
         procs = [{'process': c.label, 'pid': c.proc.pid,
-                  'start_time': process_start_time(c.proc.pid)} for c in self.children if c.proc]
+                  'start_time': process_start_time(c.proc.pid)} for c in self.children
+                 if c.proc and not c.remote]       # a joined host's pids are not this machine's
         try:
             atomic_write_text(self.run_dir / PROCESSES_FILE, json.dumps({
                 'launcher': {'pid': me, 'start_time': process_start_time(me)},
@@ -376,6 +439,18 @@ class Supervisor:
     def _reap(self) -> None:
         for c in self.children:
             if not c.alive:
+                continue
+            if c.remote:
+                end = c.proc.ended
+                if end is None and c.proc.lost:
+                    c.lost = True
+                    c.exit_code = -1                 # not known: its host is cut off
+                    c.t_end = time.monotonic()
+                elif end is not None:
+                    c.exit_code, c.signal = end['exit_code'], end['signal']
+                    c.cpu_s = c.cpu_prev + end['cpu_s']
+                    c.maxrss_kb = max(c.maxrss_kb, end['maxrss_kb'])
+                    c.t_end = time.monotonic()
                 continue
             try:
                 pid, status, ru = os.wait4(c.proc.pid, os.WNOHANG)
@@ -477,6 +552,8 @@ class Supervisor:
             if first_failure is None:
                 self._inject_kills(now)
                 self._restart_killed()
+            if self.join is not None:
+                self.join.check()
             if not any(c.alive for c in self.children):
                 break
             failed = [c for c in self.children if not c.alive and not c.hung_at_exit and
@@ -507,7 +584,18 @@ class Supervisor:
                 self._kill_hung_at_exit(now)
             time.sleep(0.05)
         self._stop_all()
+        if self.join is not None:
+            # every joined host's files (shards above all) into the run directory, before
+            # the bag is merged
+            if not self.quiet:
+                print(f'[{self.LABEL}] collecting the files of host '
+                      f'{", ".join(self.join.links)}', file=sys.stderr, flush=True)
+            self.join_problems = self.join.collect()
+            self.join.close()
         self._print_progress()
+        if self.join_problems:
+            status = 'failed' if status == 'ok' else status
+            errors.extend(self.join_problems)
         if status == 'ok':
             bad = [c for c in self.children if not c.hung_at_exit and
                    (c.signal is not None or c.exit_code != 0)]
@@ -564,7 +652,7 @@ class Supervisor:
                 kill['skipped'] = 'the node had finished'
                 continue
             try:
-                os.kill(c.proc.pid, signal.SIGKILL)
+                self._signal(c, signal.SIGKILL)
             except ProcessLookupError:
                 pass
             kill['done'] = True
@@ -600,6 +688,8 @@ class Supervisor:
                 why = f'ended by {event["signal"]}, not killed: a crash is not restarted'
             elif step < 1:
                 why = 'killed before the run\'s first step (the start gate waits for it)'
+            elif c.remote:
+                why = 'on a host that joined the run: its agent does not restart processes'
             elif any(o.exit_code == 0 for o in self.children if o is not c):
                 why = 'killed while the run ends (other processes have finished)'
             elif c.restart_step is not None and step - c.restart_step < self.restart_window_steps:
@@ -706,10 +796,7 @@ class Supervisor:
                     c.t_done = now
             elif now - c.t_done > EXIT_GRACE_S:
                 c.hung_at_exit = True
-                try:
-                    os.kill(c.proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
+                self._signal(c, signal.SIGKILL)
 
     def publisher_of(self, topic: str) -> str | None:
         return publisher_of(topic)
@@ -721,10 +808,7 @@ class Supervisor:
         def send(sig):
             for c in self.children:
                 if c.alive:
-                    try:
-                        os.kill(c.proc.pid, sig)
-                    except ProcessLookupError:
-                        pass
+                    self._signal(c, sig)
         for sig, grace in ((signal.SIGINT, GRACE_INT_S), (signal.SIGTERM, GRACE_TERM_S),
                            (signal.SIGKILL, 5.0)):
             if not any(c.alive for c in self.children):
@@ -785,6 +869,8 @@ class Supervisor:
         for c in self.children:
             if c.hung_at_exit:
                 why = None                       # finished, killed by us at exit
+            elif c.lost:
+                why = 'is cut off (its host is lost)'
             elif c.signal is not None and c.signal not in self._our_signals:
                 why = f'was killed by {signal.Signals(c.signal).name}'
             elif c.signal is not None:

@@ -1,0 +1,86 @@
+"""``scripts/host.sh --join ADDRESS:PORT --host NAME --key-file FILE``: this machine carries
+host NAME of a run over hosts whose coordinator (``scripts/run.sh --hosts PLAN``, where NAME
+has ``launcher: join``) listens on ADDRESS:PORT. See :mod:`gw_dynamics.runner.join`."""
+from __future__ import annotations
+
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from gw_dynamics.framework import cli
+
+
+def _parser():
+    ap = cli.parser(
+        'host', 'Carry one host of a run over hosts: join its coordinator, start the '
+        'processes it places here (with this checkout), send their progress while they run '
+        'and their files (shards, logs) back at the end. The coordinator is `scripts/run.sh '
+        '--hosts PLAN` on another machine, where this host has "launcher: join"; either may '
+        'be started first. Nothing is shared but the network: no file system, no ssh.',
+        'The key file holds the shared secret of the plan\'s coordinator.key_file (make one '
+        'with `scripts/host.sh --make-key FILE` and copy it to every host). This checkout must '
+        'be the coordinator\'s code (the same commit): another one is refused, named.')
+    ap.add_argument('--join', metavar='ADDRESS:PORT', help='the coordinator to join')
+    ap.add_argument('--host', metavar='NAME', help='which host of the plan this machine is')
+    ap.add_argument('--key-file', type=Path, metavar='FILE', help='the shared key')
+    ap.add_argument('--workdir', type=Path, metavar='DIR', default=None,
+                    help='where the processes\' files go here (default: a new temporary '
+                    'directory, removed once its files are collected)')
+    ap.add_argument('--keep', action='store_true',
+                    help='keep the work directory after the run')
+    ap.add_argument('--timeout', type=float, default=600.0, metavar='S',
+                    help='how long to keep trying to reach the coordinator (default 600 s)')
+    ap.add_argument('--make-key', type=Path, metavar='FILE', default=None,
+                    help='write a new random key file (mode 600) and exit')
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    from gw_dynamics.runner import join as J
+    if args.make_key is not None:
+        if args.make_key.exists():
+            return cli.usage_error(ap.prog, f'{args.make_key} exists (not overwritten)')
+        J.make_key(args.make_key)
+        print(args.make_key)
+        return cli.EXIT_OK
+    missing = [o for o, v in (('--join', args.join), ('--host', args.host),
+                              ('--key-file', args.key_file)) if v is None]
+    if missing:
+        return cli.usage_error(ap.prog, f'{", ".join(missing)} required (or --make-key FILE)')
+    addr, _, port = args.join.rpartition(':')
+    if not addr or not port.isdigit() or not 1 <= int(port) <= 65535:
+        return cli.usage_error(ap.prog, f'--join ADDRESS:PORT, got {args.join!r}')
+    if not args.timeout > 0:
+        return cli.usage_error(ap.prog, f'--timeout must be > 0, got {args.timeout}')
+    from gw_dynamics.framework.params import ConfigError
+    try:
+        key = J.read_key(args.key_file)
+    except ConfigError as exc:
+        return cli.usage_error(ap.prog, str(exc))
+    made = args.workdir is None
+    workdir = Path(tempfile.mkdtemp(prefix=f'gw_join_{args.host}_')) if made else args.workdir
+    if not made and workdir.exists() and any(workdir.iterdir()):
+        return cli.usage_error(ap.prog, f'--workdir {workdir} is not empty')
+    agent = J.Agent(addr, int(port), key, args.host, workdir.resolve(), J.repo_root(),
+                    timeout_s=args.timeout, quiet=args.quiet)
+    try:
+        rc = agent.run()
+    except J.JoinError as exc:
+        print(f'{ap.prog}: {exc}', file=sys.stderr)
+        rc = cli.EXIT_USAGE if 'refused' in str(exc) else cli.EXIT_FAILED
+    except KeyboardInterrupt:
+        agent._stop_all()
+        rc = cli.EXIT_INTERRUPTED
+    collected = agent.collected_ok
+    if made and collected and not args.keep:
+        shutil.rmtree(workdir, ignore_errors=True)
+    elif workdir.exists() and any(workdir.iterdir()):
+        print(f'{ap.prog}: this host\'s files are kept in {workdir}', file=sys.stderr)
+    return rc
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,237 @@
+"""A host that joins a run (gw_dynamics.runner.join), coordinator and agent on loopback:
+the agent gets the run's inputs with the coordinator's paths mapped to its own work
+directory, runs what it is given there (never in the coordinator's run directory), sends
+progress, logs and the end of each process while they run and every file they wrote at the
+end; a wrong key, other code or a host the plan does not have is refused, named; an agent
+that goes silent is lost."""
+import json
+import os
+import signal
+import socket
+import sys
+import textwrap
+import threading
+import time
+from multiprocessing.connection import Client
+from pathlib import Path
+
+import pytest
+
+from gw_dynamics.runner import join as J
+
+REPO = J.repo_root()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def until(cond, what: str, timeout_s: float = 60.0):
+    """Wait for cond() (a guard against a hang, not a speed requirement)."""
+    t_end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > t_end:
+            raise AssertionError(f'{what}: not within {timeout_s} s')
+        time.sleep(0.02)
+
+
+@pytest.fixture
+def pair(tmp_path):
+    """A coordinator's run directory and JoinServer, an agent thread joined to it."""
+    made = []
+
+    def make(lost_after_s=30.0):
+        run = tmp_path / 'coordinator' / 'run'
+        (run / '.run').mkdir(parents=True)
+        (run / 'logs').mkdir()
+        key = tmp_path / 'join.key'
+        J.make_key(key)
+        port = free_port()
+        server = J.JoinServer('127.0.0.1', port, J.read_key(key), run, REPO, ['sc_b'],
+                              lost_after_s=lost_after_s)
+        agent = J.Agent('127.0.0.1', port, J.read_key(key), 'sc_b', tmp_path / 'agent', REPO,
+                        timeout_s=30, quiet=True)
+        result = []
+        t = threading.Thread(target=lambda: result.append(agent.run()), daemon=True)
+        t.start()
+        server.wait(30)
+        made.append((server, t))
+        return run, server, agent, result, t
+    yield make
+    for server, t in made:
+        server.close()
+        t.join(30)
+
+
+CHILD = textwrap.dedent('''
+    import json, os, pathlib, sys
+    spec_path = pathlib.Path(sys.argv[1])
+    run = spec_path.parents[1]
+    spec = json.loads(spec_path.read_text())
+    print('running in', run, 'logs to', os.environ['ROS_LOG_DIR'], flush=True)
+    (run / '.run' / 'progress').mkdir(parents=True, exist_ok=True)
+    (run / '.run' / 'progress' / 'sc_b_plant.json').write_text(json.dumps(
+        {'node': '/sc_b/plant', 'next_step': 5, 'params': spec['params'],
+         'user': pathlib.Path(sys.argv[2]).read_text()}))
+    (run / '.shards').mkdir(exist_ok=True)
+    (run / '.shards' / 'sc_b_plant.mcap').write_bytes(bytes(range(256)) * (36 * 1024 + 3))
+    sys.exit(3)
+''')
+
+
+def test_a_joined_host_runs_its_part_in_its_own_directory_and_sends_its_files_back(pair, tmp_path):
+    run, server, agent, result, t = pair()
+    (run / '.run' / 'overrides.yaml').write_text('x: 1\n')
+    (run / '.run' / 'launch_sc_b.json').write_text(json.dumps(
+        {'params': str(run / '.run' / 'overrides.yaml')}))
+    outside = tmp_path / 'user params.yaml'
+    outside.write_text('y: 2\n')
+    argv = [sys.executable, '-c', CHILD, str(run / '.run' / 'launch_sc_b.json'), str(outside)]
+    server.announce('sc_b', [argv])
+    proc = server.start('sc_b', 'sc[b]', argv, {'ROS_LOG_DIR': str(run / 'logs' / 'ros')},
+                        run / 'logs' / 'sc_b.log')
+    until(lambda: proc.poll() is not None, 'the process ended')
+    assert proc.returncode == 3 and proc.ended['signal'] is None and proc.pid > 0
+    here = tmp_path / 'agent'
+    # it ran in the agent's directory, with the run's paths mapped there
+    log = (run / 'logs' / 'sc_b.log').read_text()
+    assert f'running in {here} logs to {here / "logs" / "ros"}' in log, log
+    # progress came back while it ran, with the agent's paths mapped back to the coordinator's
+    prog = json.loads((run / '.run' / 'progress' / 'sc_b_plant.json').read_text())
+    assert prog['params'] == str(run / '.run' / 'overrides.yaml')
+    assert prog['user'] == 'y: 2\n'            # a params file outside the run travelled with it
+    assert not (run / '.shards').exists()       # nothing but progress before the collection
+    assert server.collect(60) == []
+    shard = (run / '.shards' / 'sc_b_plant.mcap').read_bytes()
+    assert shard == (here / '.shards' / 'sc_b_plant.mcap').read_bytes()
+    assert len(shard) > J.CHUNK * 2            # sent in several pieces
+    d = server.describe()['sc_b']
+    assert d['lost'] is None and d['files_collected'] == 1 and d['workdir'] == str(here)
+    server.close()
+    t.join(30)
+    assert result == [1]                        # its process ended with 3
+    assert agent.collected_ok
+
+
+def test_a_signal_reaches_the_process_on_its_host(pair):
+    run, server, agent, result, t = pair()
+    proc = server.start('sc_b', 'p', [sys.executable, '-c', 'import time; time.sleep(120)'], {},
+                        run / 'logs' / 'p.log')
+    until(lambda: proc.pid is not None, 'started')
+    proc.send_signal(signal.SIGTERM)
+    until(lambda: proc.poll() is not None, 'the process ended')
+    assert proc.ended['signal'] == signal.SIGTERM and proc.ended['exit_code'] is None
+    assert proc.returncode == -signal.SIGTERM
+
+
+def test_a_command_that_cannot_start_is_an_ended_process_with_the_reason(pair):
+    run, server, agent, result, t = pair()
+    proc = server.start('sc_b', 'p', ['/nonexistent/gw_plant'], {}, run / 'logs' / 'p.log')
+    until(lambda: proc.poll() is not None, 'reported')
+    assert proc.returncode == 127
+    assert 'could not start on host sc_b' in (run / 'logs' / 'p.log').read_text()
+
+
+def test_who_may_join_is_checked(tmp_path):
+    key, other = tmp_path / 'k', tmp_path / 'other'
+    J.make_key(key)
+    J.make_key(other)
+    port = free_port()
+    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path / 'run', REPO, ['sc_b'])
+    try:
+        with pytest.raises(J.JoinError, match='refused the key'):
+            J.Agent('127.0.0.1', port, J.read_key(other), 'sc_b', tmp_path / 'a', REPO,
+                    timeout_s=5, quiet=True).connect()
+        for hello, why in (({'host': 'sc_c', 'code': server.code}, 'is not a joining host'),
+                           ({'host': 'sc_b', 'code': '0' * 16}, 'runs other code')):
+            c = Client(('127.0.0.1', port), authkey=J.read_key(key))
+            c.send({'op': 'hello', 'protocol': J.PROTOCOL, 'pid': 1, **hello})
+            answer = c.recv()
+            assert answer['op'] == 'refused' and why in answer['why'], answer
+            c.close()
+        with pytest.raises(J.JoinError, match=r'host sc_b did not join within 0.5 s \(start '
+                           r'`scripts/host.sh --join 127.0.0.1:\d+ --host NAME'):
+            server.wait(0.5)
+        assert any('does not hold the join key' in r for r in server.refused)
+    finally:
+        server.close()
+
+
+def test_an_agent_that_goes_silent_is_lost(tmp_path):
+    key = tmp_path / 'k'
+    J.make_key(key)
+    port = free_port()
+    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path / 'run', REPO, ['sc_b'],
+                          lost_after_s=0.3)
+    try:
+        c = Client(('127.0.0.1', port), authkey=J.read_key(key))
+        c.send({'op': 'hello', 'protocol': J.PROTOCOL, 'host': 'sc_b', 'code': server.code,
+                'pid': 1, 'workdir': '/w', 'repo': str(REPO)})
+        assert c.recv()['op'] == 'welcome'
+        server.wait(10)
+        assert server.lost('sc_b') is None
+        until(lambda: server.lost('sc_b') is not None, 'lost')   # it never syncs
+        assert server.lost('sc_b').startswith('its agent was not heard for')
+        assert server.collect(5) == [f'host sc_b: its files could not be collected '
+                                     f'({server.lost("sc_b")})']
+        c.close()
+    finally:
+        server.close()
+
+
+def test_paths_map_whole_names_only_and_back():
+    m = J.PathMap([('/tmp/run', '/w/agent'), ('/repo', '/home/gw/repo'),
+                   ('/tmp/run/sub', '/w/other')])
+    assert m('/tmp/run/.run/x.yaml') == '/w/agent/.run/x.yaml'
+    assert m('/tmp/run/sub/y') == '/w/other/y'                 # the longest prefix first
+    assert m('/tmp/run2/x') == '/tmp/run2/x'                   # not a prefix of a name
+    assert m('/x/tmp/run/y') == '/x/tmp/run/y'                 # not inside another path
+    assert m('"/repo/a", "/tmp/run"') == '"/home/gw/repo/a", "/w/agent"'
+    assert m('ROS=/tmp/run/logs') == 'ROS=/w/agent/logs'
+    assert m.back(m('/tmp/run/.run/p.json /repo/x')) == '/tmp/run/.run/p.json /repo/x'
+    assert m.data('shard.mcap', b'/tmp/run') == b'/tmp/run'    # binary files are not touched
+
+
+def test_files_stay_inside_the_directory():
+    for bad in ('../x', '/etc/passwd', 'a/../../b', ''):
+        with pytest.raises(J.JoinError, match='outside the run directory'):
+            J._write(Path('/nonexistent'), bad, b'')
+
+
+def test_a_key_file_is_checked(tmp_path):
+    from gw_dynamics.framework.params import ConfigError
+    (tmp_path / 'short').write_text('abc\n')
+    with pytest.raises(ConfigError, match='at least 16 bytes'):
+        J.read_key(tmp_path / 'short')
+    with pytest.raises(ConfigError, match='No such file'):
+        J.read_key(tmp_path / 'none')
+    J.make_key(tmp_path / 'k')
+    assert os.stat(tmp_path / 'k').st_mode & 0o777 == 0o600
+    assert len(J.read_key(tmp_path / 'k')) >= 32
+
+
+def test_an_agent_whose_coordinator_goes_silent_stops_its_processes_and_keeps_its_files(tmp_path):
+    from multiprocessing.connection import Listener
+    key = tmp_path / 'k'
+    J.make_key(key)
+    listener = Listener(('127.0.0.1', 0), authkey=J.read_key(key))
+    port = listener.address[1]
+    agent = J.Agent('127.0.0.1', port, J.read_key(key), 'sc_b', tmp_path / 'a', REPO,
+                    timeout_s=10, quiet=True)
+    result = []
+    t = threading.Thread(target=lambda: result.append(agent.run()), daemon=True)
+    t.start()
+    conn = listener.accept()
+    assert conn.recv()['op'] == 'hello'
+    conn.send({'op': 'welcome', 'run_dir': '/c/run', 'repo': str(REPO), 'lost_after_s': 0.5})
+    conn.send({'op': 'inputs', 'files': {}, 'paths': [['/c/run', str(tmp_path / 'a')]]})
+    conn.send({'op': 'start', 'id': 'p', 'argv': [sys.executable, '-c', 'import time; time.sleep(300)'],
+               'env': {}, 'log': 'logs/p.log'})
+    t.join(60)                               # then nothing more is heard from the coordinator
+    assert result == [1]
+    assert agent.ended['p']['signal'] == signal.SIGINT   # stopped in order
+    assert (tmp_path / 'a' / 'logs' / 'p.log').exists() and not agent.collected_ok
+    conn.close()
+    listener.close()
