@@ -112,6 +112,9 @@ def live_run(tmp_path_factory):
                              '/gw/live/sc_a/attitude_errors', '10', '60000'], capture_output=True,
                             text=True, timeout=120, cwd=CLIENT)
     got.errors = errors
+    got.scene = subprocess.run(['node', str(CLIENT / 'client.mjs'), str(port),
+                                '/gw/live/constellation', '5', '60000'], capture_output=True,
+                               text=True, timeout=120, cwd=CLIENT)
     # mid-run (paced: 20 s of wall time): the plant's progress file says how far it is
     mid = json.loads((out / '.run' / 'progress' / 'sc_a__plant.json').read_text())
     r = finish(proc, out, t0, timeout=600)
@@ -154,6 +157,33 @@ def test_the_viewer_gets_the_attitude_errors_against_the_truth(live_run):
     for err in c['errors']:
         assert len(err) == 3 and all(abs(x) < 5e-5 for x in err), err
     assert r.summary['foxglove']['derived']['/gw/live/sc_a/attitude_errors']['sent'] >= 10
+
+
+def test_the_viewer_gets_the_constellation_as_a_3d_scene(live_run):
+    """/gw/live/constellation: a foxglove.SceneUpdate (JSON) per step the viewer takes: the
+    three spacecraft about their centroid in 1e6 km (their true positions of that step), the
+    arms with their state, the Sun's direction."""
+    import numpy as np
+    r, got = live_run
+    e = got.scene
+    assert e.returncode == 0, (e.stdout[-2000:], e.stderr[-2000:])
+    c = json.loads(e.stdout.strip().splitlines()[-1])
+    assert c['schemaName'] == 'foxglove.SceneUpdate' and c['encoding'] == 'json'
+    steps = c['steps']
+    assert len(steps) == 5 and all(b > a for a, b in zip(steps, steps[1:]))
+    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
+    ents = {x['id']: x for x in c['scene']['entities']}
+    assert sorted(ents) == ['link_A-B', 'link_B-C', 'link_C-A', 'sc_a', 'sc_b', 'sc_c', 'sun']
+    k = steps[-1]
+    truth = {s: np.array(r.history(f'/sc_{s}/plant/truth').at_step(k)['r_i_m']) for s in 'abc'}
+    centroid = sum(truth.values()) / 3
+    for s in 'abc':
+        p = ents[f'sc_{s}']['spheres'][0]['pose']['position']
+        assert np.allclose([p['x'], p['y'], p['z']], (truth[s] - centroid) / 1e9, rtol=0, atol=1e-9)
+    for arm in ('A-B', 'B-C', 'C-A'):
+        meta = {m['key']: m['value'] for m in ents[f'link_{arm}']['metadata']}
+        assert meta['state'] in ('tracking', 'acquiring', 'idle', 'failed') and meta['step'] == str(k)
+    assert r.summary['foxglove']['derived']['/gw/live/constellation']['sent'] >= 5
 
 
 def test_the_run_with_its_viewers_is_the_run_without(live_run, tmp_path):

@@ -1,6 +1,7 @@
 """What a live viewer gets (gw_dynamics.bag.live): topics selected by pattern, at most the
 rate asked per topic in wall time (event topics whole), each with its simulated time stamp,
 and counts of what was held back."""
+import json
 import struct
 
 from gw_dynamics.bag import live
@@ -73,3 +74,63 @@ def test_the_errors_against_the_truth_are_the_reports():
     assert 'measurement_error_rad' not in pairs.estimate_at(10, q_true)
     assert live.ErrorPairs.encode({'step': 1}) == b'{"step":1}'
     assert live.errors_topic('b') == '/gw/live/sc_b/attitude_errors'
+
+
+def _pos(e):
+    p = e['spheres'][0]['pose']['position']
+    return [p['x'], p['y'], p['z']]
+
+
+def test_the_constellation_scene_is_the_spacecraft_about_their_centroid_in_1e6_km():
+    import numpy as np
+    c = live.Constellation(['a', 'b', 'c'])
+    au = 1.496e11
+    r = {'a': [au, 0.0, 0.0], 'b': [au + 3e9, 0.0, 0.0], 'c': [au + 1.5e9, 2.598e9, 0.0]}
+    assert c.truth_at('a', 7, r['a'], [True, True]) is None     # not complete yet
+    assert c.truth_at('b', 7, r['b'], [True, True]) is None
+    scene = c.scene(7, 700_000_000, c.truth_at('c', 7, r['c'], [True, False]))
+    ents = {e['id']: e for e in scene['entities']}
+    assert sorted(ents) == ['link_A-B', 'link_B-C', 'link_C-A', 'sc_a', 'sc_b', 'sc_c', 'sun']
+    assert scene['deletions'][0]['type'] == 1               # each scene replaces the last
+    e = ents['sc_a']
+    assert e['frame_id'] == 'constellation' and e['timestamp'] == {'sec': 0, 'nsec': 700_000_000}
+    assert {'key': 'step', 'value': '7'} in e['metadata']
+    centroid = np.mean([r[s] for s in 'abc'], axis=0)
+    for s in 'abc':
+        assert np.allclose(_pos(ents[f'sc_{s}']), (np.array(r[s]) - centroid) / 1e9, atol=1e-12)
+    ab = np.array(_pos(ents['sc_b'])) - np.array(_pos(ents['sc_a']))
+    assert abs(np.linalg.norm(ab) - 3.0) < 1e-9                # an arm: 3e6 km = 3 units
+    line = ents['link_A-B']['lines'][0]
+    assert [list(p.values()) for p in line['points']] == [_pos(ents['sc_a']), _pos(ents['sc_b'])]
+    # no acquisition reports: an arm is up while both its ends' lasers are on. C's bench 1
+    # points at A ((c + 1) % 3), bench 2 at B: C's bench 2 is off, so B-C is down
+    state = {k[5:]: {m['key']: m['value'] for m in e['metadata']}['state']
+             for k, e in ents.items() if k.startswith('link_')}
+    assert state == {'A-B': 'tracking', 'B-C': 'idle', 'C-A': 'tracking'}
+    # the arrow (along its pose's x axis) points from the centroid to the Sun
+    from gw_dynamics.framework import quaternion as Q
+    q = ents['sun']['arrows'][0]['pose']['orientation']
+    x_rot = Q.rotate(np.array([q['w'], q['x'], q['y'], q['z']]), np.array([1.0, 0.0, 0.0]))
+    assert np.allclose(x_rot, -centroid / np.linalg.norm(centroid), atol=1e-12)
+    assert json.loads(live.Constellation.encode(scene)) == scene
+
+
+def test_an_arm_takes_the_worse_acquisition_state_of_its_two_ends():
+    c = live.Constellation(['a', 'b'])
+    r = {'a': [1.5e11, 0.0, 0.0], 'b': [1.5e11, 3e9, 0.0]}
+
+    def arm():
+        c.truth_at('a', 1, r['a'], [False, False])
+        scene = c.scene(1, 100_000_000, c.truth_at('b', 1, r['b'], [False, False]))
+        e = {x['id']: x for x in scene['entities']}
+        assert sorted(e) == ['link_A-B', 'sc_a', 'sc_b', 'sun']   # only the arms of the run
+        return ({m['key']: m['value'] for m in e['link_A-B']['metadata']}['state'],
+                e['link_A-B']['texts'][0]['text'])
+    assert arm() == ('idle', 'A-B: lasers off')
+    c.acquisition('a', 'A-B', 2, 'SCANNING')
+    assert arm() == ('acquiring', 'A-B: scanning / -')
+    c.acquisition('b', 'A-B', 7, 'TRACKING')
+    c.acquisition('a', 'A-B', 7, 'TRACKING')
+    assert arm() == ('tracking', 'A-B: tracking / tracking')
+    c.acquisition('b', 'A-B', 8, 'FAILED')
+    assert arm() == ('failed', 'A-B: tracking / failed')

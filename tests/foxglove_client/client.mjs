@@ -36,7 +36,10 @@ client.on("time", (t) => { out.server_time_ns = t.timestamp.toString(); });
 client.on("message", ({ subscriptionId, timestamp, data }) => {
   if (subscriptionId !== subId) return;
   const msg = reader.readMessage(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
-  out.steps.push(Number(msg.step));
+  // a foxglove.SceneUpdate (JSON) has its step in its entities' metadata
+  const step = msg.entities ? msg.entities[0].metadata.find((m) => m.key === "step").value : msg.step;
+  out.steps.push(Number(step));
+  if (msg.entities) out.scene = msg;
   out.log_time_ns.push(timestamp.toString());
   if (out.steps.length === 1 && msg.header) out.first = { header_stamp_sec: msg.header.stamp.sec, valid: msg.valid };
   if (msg.estimation_error_rad) (out.errors ??= []).push(msg.estimation_error_rad);

@@ -6,7 +6,8 @@ publish, so that a layout and the messages cannot drift apart (a test regenerate
 Open local file) or a live run (``scripts/run.sh --foxglove``: Open connection). They plot
 what the flight software and the truth publish, and ``errors`` the live view's ground-side
 errors against the truth (``/gw/live/sc_X/attitude_errors``, the bridge's: not in a bag; for a
-bag the report's figures, ``scripts/report.sh``).
+bag the report's figures, ``scripts/report.sh``), and ``constellation`` the live view's 3D
+scene of the spacecraft and their arms (``/gw/live/constellation``, also the bridge's).
 """
 from __future__ import annotations
 
@@ -93,6 +94,22 @@ def layouts() -> dict[str, object]:
                                                config=fl.RawMessagesConfig(
                                                    topic_path=f'/sc_{sc}/fdir/events'))
                            for sc in SPACECRAFT])]))
+    # the constellation in 3D (the bridge's ground-side scene, gw_dynamics.bag.live.Constellation:
+    # live views only) beside the acquisition states
+    from gw_dynamics.bag.live import CONSTELLATION_TOPIC, SCENE_FRAME
+    out['constellation'] = fl.Layout(content=_split(fl, 'row', [
+        fl.ThreeDeePanel(title='the constellation (1 unit = 1e6 km, frame i axes about the '
+                               'centroid): arms by acquisition state, the Sun\'s direction',
+                         config=fl.ThreeDeeConfig(
+                             follow_tf=SCENE_FRAME, fixed_frame=SCENE_FRAME,
+                             follow_mode='follow-position',
+                             camera_state=fl.ThreeDeeCameraState(distance=9.0, perspective=True,
+                                                                 phi=50.0),
+                             topics={CONSTELLATION_TOPIC: fl.BaseRendererSceneUpdateTopicSettings(
+                                 visible=True)})),
+        fl.StateTransitionsPanel(title='laser link acquisition: state of each link end',
+                                 config=fl.StateTransitionsConfig(paths=ends, is_synced=True,
+                                                                  show_legend=True))]))
     return out
 
 

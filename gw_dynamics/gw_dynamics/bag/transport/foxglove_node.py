@@ -94,6 +94,15 @@ def main(argv: list[str] | None = None) -> int:
         if live.selected(topic, patterns):
             derived[sc] = (Channel(topic, schema=err_schema, message_encoding='json'),
                            live.ErrorPairs(), live.Stream(topic, args.max_rate_hz, stamped=False))
+    # the constellation as a 3D scene (computed only while watched)
+    scene = None
+    if live.selected(live.CONSTELLATION_TOPIC, patterns):
+        scene = (Channel(live.CONSTELLATION_TOPIC,
+                         schema=Schema(name='foxglove.SceneUpdate', encoding='jsonschema',
+                                       data=_json.dumps(live.SCENE_SCHEMA).encode()),
+                         message_encoding='json'),
+                 live.Constellation(), live.Stream(live.CONSTELLATION_TOPIC, args.max_rate_hz,
+                                                   stamped=False))
     decoders = {}
     streams: dict[str, live.Stream] = {}
     channels: dict = {}
@@ -102,6 +111,12 @@ def main(argv: list[str] | None = None) -> int:
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                      reliability=ReliabilityPolicy.BEST_EFFORT,
                      durability=DurabilityPolicy.VOLATILE)
+    # an event topic (its publisher transient local) is read with its history: a viewer that
+    # comes late, and the scene's acquisition states, still get the events before
+    qos_events = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    events: set[str] = set()
 
     def on_signal(signum, frame):
         state['stop'] = True
@@ -111,8 +126,25 @@ def main(argv: list[str] | None = None) -> int:
     node = Node('foxglove_bridge')
     subs = {}
 
+    def derive_scene(data: bytes, topic: str, now: float) -> None:
+        chan, const, stream = scene
+        if not chan.has_sinks():
+            return
+        sc = topic.split('/')[1][3:]
+        t_ns, _, rec = decoders[topic].decode(data)
+        if topic.endswith('/navigation/acquisition'):
+            def text(v):
+                return bytes(v).rstrip(b'\0').decode(errors='replace')
+            const.acquisition(sc, text(rec['link']), int(rec['state']), text(rec['state_name']))
+            return
+        at = const.truth_at(sc, int(rec['step']), rec['r_i_m'], rec['laser_on'])
+        if at is not None and stream.offer(b'', now, t_ns) is not None:
+            chan.log(const.encode(const.scene(int(rec['step']), t_ns, at)), log_time=t_ns)
+
     def derive(data: bytes, topic: str, now: float) -> None:
         parts = topic.split('/')
+        if scene is not None and topic.endswith(('/plant/truth', '/navigation/acquisition')):
+            derive_scene(data, topic, now)
         if len(parts) < 4 or not parts[1].startswith('sc_') or parts[1][3:] not in derived:
             return
         chan, pairs, stream = derived[parts[1][3:]]
@@ -135,11 +167,11 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_message(data: bytes, topic: str) -> None:
         now = time.monotonic()
-        if derived and topic in decoders:
+        if (derived or scene) and topic in decoders:
             try:
                 derive(data, topic, now)
             except Exception as exc:  # noqa: BLE001 - a viewer's extra, never the run's
-                node.get_logger().warning(f'attitude errors from {topic}: {exc}')
+                node.get_logger().warning(f'a derived view from {topic}: {exc}')
         if topic == live.CLOCK_TOPIC:
             t = live.stamp_ns(data)
             if t is not None:
@@ -169,14 +201,18 @@ def main(argv: list[str] | None = None) -> int:
             pubs = node.get_publishers_info_by_topic(topic)
             if not pubs:
                 continue                         # look again once it has a publisher
-            if topic.endswith(('/plant/truth', '/sensors/frame', '/navigation/solution')):
+            if topic.endswith(('/plant/truth', '/sensors/frame', '/navigation/solution',
+                               '/navigation/acquisition')):
                 decoders[topic] = codec_for(typ)
+            if scene is not None and topic.endswith('/plant/truth'):
+                scene[1].set_spacecraft([*scene[1].sc, topic.split('/')[1][3:]])
+            if any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs):
+                events.add(topic)
             if live.selected(topic, patterns):
                 channels[topic] = Channel(topic, schema=Schema(name=full_type(typ), encoding='ros2msg',
                                                                data=schema),
                                           message_encoding='cdr')
-                whole = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
-                streams[topic] = live.Stream(topic, args.max_rate_hz, stamped, whole)
+                streams[topic] = live.Stream(topic, args.max_rate_hz, stamped, topic in events)
             elif topic != live.CLOCK_TOPIC and topic not in decoders:
                 subs[topic] = None
                 continue
@@ -193,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         if ch is not None and ch.has_sinks():
             return True
         parts = topic.split('/')
+        if scene is not None and scene[0].has_sinks() and \
+                topic.endswith(('/plant/truth', '/navigation/acquisition')):
+            return True
         d = derived.get(parts[1][3:]) if topic in decoders and len(parts) > 1 else None
         return d is not None and d[0].has_sinks()
 
@@ -203,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
             want = wanted(topic)
             if want and sub is False:
                 subs[topic] = node.create_subscription(
-                    classes[topic], topic, lambda d, t=topic: on_message(d, t), qos, raw=True)
+                    classes[topic], topic, lambda d, t=topic: on_message(d, t),
+                    qos_events if topic in events else qos, raw=True)
             elif not want and sub is not False:
                 node.destroy_subscription(sub)
                 subs[topic] = False
@@ -226,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
                  'subscriptions': clients['subscriptions'],
                  'client_queue_full': queue_full.count,
                  'streams': {t: s.report() for t, s in sorted(streams.items())},
-                 'derived': {d[2].topic: d[2].report() for d in derived.values()}}
+                 'derived': {d[2].topic: d[2].report()
+                             for d in [*derived.values(), *([scene] if scene else [])]}}
         if args.stats is not None:
             args.stats.parent.mkdir(parents=True, exist_ok=True)
             args.stats.write_text(json.dumps(stats, indent=1) + '\n')
