@@ -186,36 +186,40 @@ class GrsReadout:
         return out
 
 
-# ---------------------------------------------------------------------------- MOSA angle
-class MosaAngleSensor:
-    def __init__(self, asd_rad: float, fs_hz: float):
+# ---------------------------------------------------------------------------- angle sensors
+class WhiteAngleSensor:
+    """An angle (or ``size`` angles) plus white noise of ASD ``asd_rad`` sampled at ``fs_hz``,
+    on the random stream ``name`` of its spacecraft (``sensors.NAME.asd_rad``)."""
+
+    def __init__(self, asd_rad: float, fs_hz: float, name: str, size: int | None = None):
         if not asd_rad >= 0:
-            raise ConfigError('sensors.mosa_angle.asd_rad must be >= 0')
+            raise ConfigError(f'sensors.{name}.asd_rad must be >= 0')
+        self.name, self.size = name, size
         self.sigma = white_sigma(asd_rad, fs_hz)
 
     def reset(self, seed: int, sc: int) -> None:
-        self.rng = stream(seed, sc, 'mosa_angle')
+        self.rng = stream(seed, sc, self.name)
 
-    def measure(self, alpha_rad: float) -> float:
-        return float(alpha_rad + self.rng.normal(0.0, self.sigma))
+    def measure(self, angle_rad):
+        if self.size is None:
+            return float(angle_rad + self.rng.normal(0.0, self.sigma))
+        return np.asarray(angle_rad, dtype=float) + self.rng.normal(0.0, self.sigma, self.size)
 
 
-# ---------------------------------------------------------------------------- PAAM readback
-class PaamSensor:
+class MosaAngleSensor(WhiteAngleSensor):
+    """The MOSA2 angle readout (eq 7)."""
+
+    def __init__(self, asd_rad: float, fs_hz: float):
+        super().__init__(asd_rad, fs_hz, 'mosa_angle')
+
+
+class PaamSensor(WhiteAngleSensor):
     """The PAAM's own position sensor (both benches, in-plane and out-of-plane): the angles
     the mechanisms sit at plus white noise of ASD ``asd_rad`` (not in the paper: the on-board
     command/response check of the mechanism reads it)."""
 
     def __init__(self, asd_rad: float, fs_hz: float):
-        if not asd_rad >= 0:
-            raise ConfigError('sensors.paam.asd_rad must be >= 0')
-        self.sigma = white_sigma(asd_rad, fs_hz)
-
-    def reset(self, seed: int, sc: int) -> None:
-        self.rng = stream(seed, sc, 'paam')
-
-    def measure(self, paam_rad) -> np.ndarray:
-        return np.asarray(paam_rad, dtype=float) + self.rng.normal(0.0, self.sigma, 4)
+        super().__init__(asd_rad, fs_hz, 'paam', 4)
 
 
 # ---------------------------------------------------------------------------- angle of arrival
