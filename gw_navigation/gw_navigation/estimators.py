@@ -133,6 +133,24 @@ class Tracker:
         self.v = self.v + self.b * r / self.dt
 
 
+class Streak:
+    """Consecutive refusals of one measurement: :meth:`count` says True at the ``n``-th in a
+    row (and starts counting again); an accepted sample ends the streak."""
+
+    def __init__(self, n: int):
+        self.n, self.k = int(n), 0
+
+    def count(self, refused: bool) -> bool:
+        self.k = self.k + 1 if refused else 0
+        if self.k >= self.n:
+            self.k = 0
+            return True
+        return False
+
+    def clear(self) -> None:
+        self.k = 0
+
+
 class _Base:
     code = 0
 
@@ -146,7 +164,7 @@ class _Base:
         self.absent: dict[str, int] = {}        # samples the sensor itself flagged invalid
         self._st_invalid_from = None            # step the star tracker's outage began
         self.reinit_after = get_int(params, 'navigation.mekf.reinit_after_rejections', min=1)
-        self._st_gated = 0                      # consecutive star tracker gate rejections
+        self._st_gated = Streak(self.reinit_after)   # star tracker gate rejections in a row
         self.reinits = 0
         self.tm_reinits = 0
         self._k_last = None
@@ -215,9 +233,7 @@ class _Base:
         """Count consecutive star tracker gate rejections; True when there were
         ``reinit_after`` in a row: the attitude estimate has lost the star tracker (a false
         first identification, a divergence) and must be re-initialised from it."""
-        self._st_gated = self._st_gated + 1 if rejected else 0
-        if self._st_gated >= self.reinit_after:
-            self._st_gated = 0
+        if self._st_gated.count(rejected):
             self.reinits += 1
             log.append(f'star_tracker rejected {self.reinit_after} times in a row: attitude '
                        're-initialised from the star tracker')
@@ -243,7 +259,7 @@ class MekfEstimator(_Base):
         self._cfg = MekfConfig.from_params(params, dt)
         self.f = self._make_filter(None)
         self._tm_was_out = [False, False]     # a test mass channel out at the last step
-        self._tm_gated = [0, 0]               # consecutive gate rejections per channel
+        self._tm_gated = [Streak(self.reinit_after) for _ in (0, 1)]   # per channel
         self._grs_range_m = get_float(params, 'onboard.sensors.grs.range_m', positive=True)
 
     def _restart_channel(self, i: int, pose, log, why: str) -> None:
@@ -278,10 +294,8 @@ class MekfEstimator(_Base):
         for i in (0, 1):
             pose = tm[6 * i:6 * i + 6]
             refused = 'grs' in gated or f'grs_tm{i + 1}' in gated
-            self._tm_gated[i] = self._tm_gated[i] + 1 if refused and not np.isnan(pose[0]) else 0
-            if self._tm_gated[i] < self.reinit_after:
+            if not self._tm_gated[i].count(refused and not np.isnan(pose[0])):
                 continue
-            self._tm_gated[i] = 0
             if at_full_scale(pose, self._grs_range_m) >= 1.0:
                 log.append(f'TM{i + 1} readout refused {self.reinit_after} times in a row at '
                            'its full scale: not adopted')
@@ -316,7 +330,7 @@ class MekfEstimator(_Base):
             gated = f.update(tm, q_m, alpha)
             self._reject(gated, log)
             if q_m is None:
-                self._st_gated = 0             # an outage ends a run of rejections
+                self._st_gated.clear()         # an outage ends a run of rejections
             elif self._gated('star_tracker' in gated, log):
                 f.reset_attitude(q_m)
             if tm is not None:
@@ -417,7 +431,7 @@ class StKf(_Base):
                                                 self.j, t + t_srp_nm, self.s_acc_k, self.q_direct,
                                                 self.dt)
             if q_m is None:
-                self._st_gated = 0
+                self._st_gated.clear()
             else:
                 dq = Q.mul(Q.conj(self.q), q_m)
                 e = np.ascontiguousarray((dq if dq[0] >= 0 else -dq)[1:])
