@@ -78,8 +78,9 @@ def test_the_split_run_is_the_single_host_runs_bag(split_run, tmp_path):
     assert not r.dir.with_name('run.netns.json').exists()
 
 
-@pytest.mark.parametrize('link', [[], ['--latency-ms', '5'], ['--ssh', 'b'], ['--join', 'b']],
-                         ids=['bridge', 'wire', 'ssh', 'join'])
+# (the wire's side of a link that goes down, its packets dropped and counted, is
+# gw_dynamics/test/test_netwire.py's)
+@pytest.mark.parametrize('link', [[], ['--ssh', 'b'], ['--join', 'b']], ids=['bridge', 'ssh', 'join'])
 def test_a_host_whose_link_goes_down_stops_the_run_named_and_the_bag_reads(tmp_path, link):
     if '--ssh' in link and _no_sshd():
         pytest.skip(f'the ssh launcher test: {_no_sshd()}')
@@ -110,8 +111,6 @@ def test_a_host_whose_link_goes_down_stops_the_run_named_and_the_bag_reads(tmp_p
     assert max(bag.history('/sc_a/plant/truth').steps) >= 300
     assert s['bag']['truncated_shards'] == []
     assert _left_of(s) == []
-    if '--latency-ms' in link:     # the wire dropped what the others sent to B, and counted it
-        assert json.loads((r.dir / '.run' / 'wire.json').read_text())['dropped_link_down'] > 0
 
 
 def test_hosts_joined_by_a_wire_with_5_ms_latency_give_the_same_bag(split_run, tmp_path):

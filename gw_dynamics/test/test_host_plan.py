@@ -142,3 +142,20 @@ def test_a_plan_with_joining_hosts_names_its_coordinator(tmp_path):
                          ({'address': '10.231.7.1'}, 'a mapping {address, port, key_file')):
         with pytest.raises(ConfigError, match=re.escape(message)):
             H.parse_plan({**doc, 'coordinator': bad}, ['a', 'b', 'c'])
+
+
+def test_files_a_plan_names_are_relative_to_the_plan_and_checked(tmp_path):
+    from gw_dynamics.runner.join import make_key
+    (tmp_path / 'keys').mkdir()
+    make_key(tmp_path / 'keys' / 'join.key')
+    (tmp_path / 'ssh_config').write_text('Host *\n')
+    doc = plan(sc_a={'address': '10.231.7.2', 'runs': ['a'],
+                     'launcher': {'config': 'ssh_config', 'ssh': 'gw@bench-a'}},   # any key order
+               sc_bc={'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': 'join'})
+    doc['coordinator'] = {'address': '10.231.7.1', 'port': 7447, 'key_file': 'keys/join.key'}
+    p = H.parse_plan(doc, ['a', 'b', 'c'], str(tmp_path / 'hosts.yaml'))
+    assert p.coordinator.key_file == str(tmp_path / 'keys' / 'join.key')
+    assert p.hosts[1].ssh_config == str(tmp_path / 'ssh_config')
+    doc['coordinator']['key_file'] = 5
+    with pytest.raises(ConfigError, match=re.escape('coordinator.key_file: the join key file (a file name), got 5')):
+        H.parse_plan(doc, ['a', 'b', 'c'], str(tmp_path / 'hosts.yaml'))

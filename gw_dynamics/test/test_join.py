@@ -71,10 +71,11 @@ CHILD = textwrap.dedent('''
     run = spec_path.parents[1]
     spec = json.loads(spec_path.read_text())
     print('running in', run, 'logs to', os.environ['ROS_LOG_DIR'], flush=True)
+    print('params file', sys.argv[3], flush=True)
     (run / '.run' / 'progress').mkdir(parents=True, exist_ok=True)
     (run / '.run' / 'progress' / 'sc_b_plant.json').write_text(json.dumps(
         {'node': '/sc_b/plant', 'next_step': 5, 'params': spec['params'],
-         'user': pathlib.Path(sys.argv[2]).read_text()}))
+         'user': pathlib.Path(sys.argv[3]).read_text()}))
     (run / '.shards').mkdir(exist_ok=True)
     (run / '.shards' / 'sc_b_plant.mcap').write_bytes(bytes(range(256)) * (36 * 1024 + 3))
     sys.exit(3)
@@ -88,7 +89,8 @@ def test_a_joined_host_runs_its_part_in_its_own_directory_and_sends_its_files_ba
         {'params': str(run / '.run' / 'overrides.yaml')}))
     outside = tmp_path / 'user params.yaml'
     outside.write_text('y: 2\n')
-    argv = [sys.executable, '-c', CHILD, str(run / '.run' / 'launch_sc_b.json'), str(outside)]
+    argv = [sys.executable, '-c', CHILD, str(run / '.run' / 'launch_sc_b.json'), '--params-file',
+            str(outside)]
     server.announce('sc_b', [argv])
     proc = server.start('sc_b', 'sc[b]', argv, {'ROS_LOG_DIR': str(run / 'logs' / 'ros')},
                         run / 'logs' / 'sc_b.log')
@@ -98,6 +100,8 @@ def test_a_joined_host_runs_its_part_in_its_own_directory_and_sends_its_files_ba
     # it ran in the agent's directory, with the run's paths mapped there
     log = (run / 'logs' / 'sc_b.log').read_text()
     assert f'running in {here} logs to {here / "logs" / "ros"}' in log, log
+    # the params file outside the run and the repository travelled with the inputs
+    assert f'params file {here / ".run" / "join" / "0_user params.yaml"}\n' in log, log
     # progress came back while it ran, with the agent's paths mapped back to the coordinator's
     prog = json.loads((run / '.run' / 'progress' / 'sc_b_plant.json').read_text())
     assert prog['params'] == str(run / '.run' / 'overrides.yaml')
@@ -171,7 +175,6 @@ def test_an_agent_that_goes_silent_is_lost(tmp_path):
                 'pid': 1, 'workdir': '/w', 'repo': str(REPO)})
         assert c.recv()['op'] == 'welcome'
         server.wait(10)
-        assert server.lost('sc_b') is None
         until(lambda: server.lost('sc_b') is not None, 'lost')   # it never syncs
         assert server.lost('sc_b').startswith('its agent was not heard for')
         assert server.collect(5) == [f'host sc_b: its files could not be collected '
@@ -235,3 +238,52 @@ def test_an_agent_whose_coordinator_goes_silent_stops_its_processes_and_keeps_it
     assert (tmp_path / 'a' / 'logs' / 'p.log').exists() and not agent.collected_ok
     conn.close()
     listener.close()
+
+
+def test_a_peer_that_stalls_or_breaks_off_does_not_keep_a_host_out(tmp_path):
+    key = tmp_path / 'k'
+    J.make_key(key)
+    port = free_port()
+    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path / 'run', REPO, ['sc_b'])
+    try:
+        stalled = socket.create_connection(('127.0.0.1', port))          # never says a word
+        probe = socket.create_connection(('127.0.0.1', port))            # reads, then goes
+        probe.recv(100)
+        probe.close()
+        agent = J.Agent('127.0.0.1', port, J.read_key(key), 'sc_b', tmp_path / 'a', REPO,
+                        timeout_s=30, quiet=True)
+        assert agent.connect()['op'] == 'welcome'
+        server.wait(30)
+        until(lambda: any('broke off' in r for r in server.refused), 'the probe noted')
+        stalled.close()
+        agent.conn.close()
+    finally:
+        server.close()
+    # closed: nobody listens there any more
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection(('127.0.0.1', port), timeout=5)
+
+
+def test_an_agent_gives_up_on_a_coordinator_that_never_answers(tmp_path, monkeypatch):
+    monkeypatch.setattr(J, 'HANDSHAKE_S', 0.5)
+    key = tmp_path / 'k'
+    J.make_key(key)
+    mute = socket.socket()
+    mute.bind(('127.0.0.1', 0))
+    mute.listen(4)                     # connections are taken (backlog), never answered
+    try:
+        agent = J.Agent('127.0.0.1', mute.getsockname()[1], J.read_key(key), 'sc_b',
+                        tmp_path / 'a', REPO, timeout_s=2, quiet=True)
+        with pytest.raises(J.JoinError, match='no coordinator answered on 127.0.0.1:\\d+ within 2 s'):
+            agent.connect()
+    finally:
+        mute.close()
+
+
+def test_a_forced_openblas_kernel_the_cpu_cannot_run_is_named():
+    avx2 = 'processor : 0\nflags : fpu sse2 avx avx2 fma\n'
+    old = 'processor : 0\nflags : fpu sse2 avx\n'
+    assert J.cpu_cannot('Haswell', avx2) is None and J.cpu_cannot(None, old) is None
+    assert J.cpu_cannot('Prescott', old) is None                  # not known: not judged
+    why = J.cpu_cannot('Haswell', old)
+    assert why.startswith("the run uses OpenBLAS's Haswell kernels") and 'lacks avx2, fma' in why

@@ -134,3 +134,7 @@ def test_an_arm_takes_the_worse_acquisition_state_of_its_two_ends():
     assert arm() == ('tracking', 'A-B: tracking / tracking')
     c.acquisition('b', 'A-B', 8, 'FAILED')
     assert arm() == ('failed', 'A-B: tracking / failed')
+    c.acquisition('b', 'B-A', 7, 'TRACKING')       # the sequence may name it the other way round
+    assert arm() == ('tracking', 'A-B: tracking / tracking')
+    c.acquisition('c', 'C-A', 2, 'SCANNING')       # a spacecraft the scene does not show yet
+    assert arm() == ('tracking', 'A-B: tracking / tracking')

@@ -20,6 +20,14 @@ def ipv4(src: str, dst: str, payload: bytes) -> bytes:
                        socket.inet_aton(src), socket.inet_aton(dst)) + payload
 
 
+def until(cond, timeout_s: float = 30.0):
+    """Wait for cond() (a guard against a hang, not a speed requirement)."""
+    t_end = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < t_end, 'not within the guard time'
+        time.sleep(0.01)
+
+
 @pytest.fixture
 def wire():
     made = []
@@ -59,6 +67,7 @@ def test_packets_reach_the_owner_of_their_address_in_order_never_early(wire):
     assert got == sent
     assert host['u'].recv(70000) == back
     assert t_first >= 0.02
+    until(lambda: w.stats()['delivered'] == 31)      # counted just after the hand-over
     s = w.stats()
     assert s['packets_sent'] == {'u': 0, 'a': 30, 'b': 1}
     assert s['delivered'] == 31 and s['bytes'] == sum(map(len, sent)) + len(back)
@@ -72,7 +81,8 @@ def test_a_wire_without_latency_forwards_at_once(wire):
     p = ipv4(ADDR['u'], ADDR['a'], b'x' * 1400)
     host['u'].send(p)
     assert host['a'].recv(70000) == p
-    assert w.stats()['delivered'] == 1 and w.stats()['hold_min_ms'] >= 0.0
+    until(lambda: w.stats()['delivered'] == 1)
+    assert w.stats()['hold_min_ms'] >= 0.0
 
 
 def test_what_cannot_be_delivered_is_counted(wire):
@@ -84,9 +94,10 @@ def test_what_cannot_be_delivered_is_counted(wire):
     host['a'].send(ipv4(ADDR['a'], ADDR['b'], b'lost'))
     host['a'].send(ipv4(ADDR['a'], ADDR['u'], b'marker'))
     assert host['u'].recv(100).endswith(b'marker')                  # everything before it is handled
+    until(lambda: w.stats()['delivered'] == 1)
     s = w.stats()
     assert (s['dropped_unknown_address'], s['not_ipv4'], s['dropped_link_down']) == (1, 2, 1)
-    assert s['delivered'] == 1 and s['error'] is None
+    assert s['error'] is None
 
 
 def test_stop_reports_what_was_still_queued():

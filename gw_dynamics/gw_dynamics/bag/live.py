@@ -238,7 +238,11 @@ class Constellation:
         self.acq: dict[tuple[str, int], tuple[int, str]] = {}   # (link, sc index) -> state
 
     def acquisition(self, sc: str, link: str, state: int, state_name: str) -> None:
-        self.acq[(link, self.idx[sc])] = (int(state), state_name)
+        """A spacecraft's report on one arm (named either way round, 'A-C' or 'C-A': the
+        acquisition sequence names an arm by its transmitter first)."""
+        ends = frozenset(link.upper().split('-'))
+        if len(ends) == 2 and ends <= set('ABC') and sc in 'abc':
+            self.acq[(ends, 'abc'.index(sc))] = (int(state), state_name)
 
     def set_spacecraft(self, spacecraft) -> None:
         """The run's spacecraft (the bridge learns them from the topics it discovers)."""
@@ -263,8 +267,9 @@ class Constellation:
 
     def link_state(self, a: int, b: int, name: str, at: dict) -> tuple[str, str]:
         """(colour key, label) of an arm."""
-        from gw_dynamics.models.geometry import bench_towards
-        ends = [self.acq.get((name, s)) for s in (a, b)]
+        from gw_dynamics.framework.constants import bench_towards
+        arm = frozenset(('ABC'[a], 'ABC'[b]))
+        ends = [self.acq.get((arm, s)) for s in (a, b)]
         if all(e is None for e in ends):
             on = at[a][1][bench_towards(a, b) - 1] and at[b][1][bench_towards(b, a) - 1]
             return ('tracking', f'{name}: lasers on') if on else ('idle', f'{name}: lasers off')

@@ -17,6 +17,19 @@ ARMS = ((0, 1), (1, 2), (2, 0))
 ARM_NAMES = ('A-B', 'B-C', 'C-A')
 
 
+def remote_of(sc: int, bench: int) -> int:
+    """Index of the spacecraft bench ``bench`` (1 or 2) of spacecraft ``sc`` points to."""
+    return (sc + bench) % 3
+
+
+def bench_towards(sc: int, remote: int) -> int:
+    """The bench of ``sc`` that points at ``remote``."""
+    for b in (1, 2):
+        if remote_of(sc, b) == remote:
+            return b
+    raise ValueError(f'spacecraft {sc} has no bench towards {remote}')
+
+
 def sc_index(sc) -> int:
     """0, 1, 2 or 'a', 'b', 'c' (any case) -> 0, 1, 2; ValueError for anything else."""
     if type(sc) is int and 0 <= sc <= 2:          # the per-step callers' case, first

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.constants import bench_towards, remote_of  # noqa: F401 (the geometry's too)
 
 MOSA1_ANGLE_RAD = math.pi / 6.0
 MOSA2_NOMINAL_RAD = -math.pi / 6.0
@@ -44,19 +45,6 @@ def r_b_t(bench: int, alpha_mosa2_rad: float = 0.0) -> np.ndarray:
     if bench == 2:
         return rz(MOSA2_NOMINAL_RAD + alpha_mosa2_rad)
     raise ValueError(f'bench must be 1 or 2, got {bench}')
-
-
-def remote_of(sc: int, bench: int) -> int:
-    """Index of the spacecraft bench ``bench`` of spacecraft ``sc`` points to."""
-    return (sc + bench) % 3
-
-
-def bench_towards(sc: int, remote: int) -> int:
-    """The bench of ``sc`` that points at ``remote``."""
-    for b in (1, 2):
-        if remote_of(sc, b) == remote:
-            return b
-    raise ValueError(f'spacecraft {sc} has no bench towards {remote}')
 
 
 def bench_name(sc: int, bench: int) -> str:

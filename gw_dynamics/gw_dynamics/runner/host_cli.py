@@ -4,6 +4,7 @@ has ``launcher: join``) listens on ADDRESS:PORT. See :mod:`gw_dynamics.runner.jo
 from __future__ import annotations
 
 import shutil
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -41,9 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     from gw_dynamics.runner import join as J
     if args.make_key is not None:
-        if args.make_key.exists():
+        try:
+            J.make_key(args.make_key)
+        except FileExistsError:
             return cli.usage_error(ap.prog, f'{args.make_key} exists (not overwritten)')
-        J.make_key(args.make_key)
+        except OSError as exc:
+            return cli.usage_error(ap.prog, f'cannot write {args.make_key}: {exc.strerror}')
         print(args.make_key)
         return cli.EXIT_OK
     missing = [o for o, v in (('--join', args.join), ('--host', args.host),
@@ -66,13 +70,18 @@ def main(argv: list[str] | None = None) -> int:
         return cli.usage_error(ap.prog, f'--workdir {workdir} is not empty')
     agent = J.Agent(addr, int(port), key, args.host, workdir.resolve(), J.repo_root(),
                     timeout_s=args.timeout, quiet=args.quiet)
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+    # a hang-up (the operator's ssh session closed) or a kill stops the processes in order
+    # (Agent.run ends them whatever ends it)
+    signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGHUP, interrupt)
     try:
         rc = agent.run()
     except J.JoinError as exc:
         print(f'{ap.prog}: {exc}', file=sys.stderr)
         rc = cli.EXIT_USAGE if 'refused' in str(exc) else cli.EXIT_FAILED
     except KeyboardInterrupt:
-        agent._stop_all()
         rc = cli.EXIT_INTERRUPTED
     collected = agent.collected_ok
     if made and collected and not args.keep:

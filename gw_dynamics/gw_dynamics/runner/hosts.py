@@ -193,24 +193,33 @@ def _address(v: Any, where: str) -> str:
     return str(a)
 
 
-def _launcher(v: Any, where: str) -> tuple[str, str, str]:
+def _file(v: Any, base: Path, where: str, what: str) -> str:
+    """A file the plan names (relative: to the plan's own directory), resolved; ConfigError
+    if it is not a name of an existing file."""
+    if not isinstance(v, str) or not v.strip():
+        raise ConfigError(f'{where}: {what} (a file name), got {v!r}')
+    p = (base / Path(v).expanduser()).resolve()
+    if not p.is_file():
+        raise ConfigError(f'{where}: {what}, got {v!r} (no such file: {p})')
+    return str(p)
+
+
+def _launcher(v: Any, where: str, base: Path) -> tuple[str, str, str]:
     """(kind, target, ssh client config file)."""
     if v in (None, 'local'):
         return 'local', '', ''
     if v == 'join':
         return 'join', '', ''
     if isinstance(v, Mapping) and v:
-        kind = next(iter(v))
-        target = v[kind]
+        kinds = [k for k in v if k in ('netns', 'ssh')]
+        kind = kinds[0] if len(kinds) == 1 else None
+        target = v.get(kind)
         extra = set(v) - {kind} - ({'config'} if kind == 'ssh' else set())
-        if kind in ('netns', 'ssh') and not extra and isinstance(target, str) and \
+        if kind and not extra and isinstance(target, str) and \
                 target.strip() and not any(c.isspace() for c in target):
-            cfg = v.get('config', '')
-            if kind == 'ssh' and cfg:
-                if not isinstance(cfg, str) or not Path(cfg).is_file():
-                    raise ConfigError(f'{where}.config: an ssh client configuration file, '
-                                      f'got {cfg!r} (no such file)')
-                cfg = str(Path(cfg).resolve())
+            cfg = v.get('config')
+            if kind == 'ssh' and cfg is not None:
+                cfg = _file(cfg, base, f'{where}.config', 'an ssh client configuration file')
             return kind, target, cfg or ''
     raise ConfigError(f'{where}: local, join, {{netns: NAME}} or {{ssh: [USER@]HOST[, config: FILE]}}, '
                       f'got {v!r}')
@@ -220,6 +229,7 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
     """The plan of a YAML document, checked against the run's spacecraft (ConfigError
     names what is wrong)."""
     where = source or 'the host plan'
+    base = Path(source).resolve().parent if source else Path.cwd()     # relative file names
     if not isinstance(doc, Mapping) or not isinstance(doc.get('hosts'), Mapping) or not doc['hosts']:
         raise ConfigError(f'{where}: a mapping with hosts: {{NAME: {{address, runs, launcher}}}}')
     unknown = set(doc) - {'hosts', 'domain_id', 'coordinator'}
@@ -244,7 +254,7 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
                 any(r not in (*SPACECRAFT, UNIVERSE) for r in runs):
             raise ConfigError(f'{w}.runs: a list of spacecraft (a, b, c) and/or universe, '
                               f'got {runs!r}')
-        kind, target, cfg = _launcher(h.get('launcher'), f'{w}.launcher')
+        kind, target, cfg = _launcher(h.get('launcher'), f'{w}.launcher', base)
         hosts.append(Host(name, _address(h.get('address'), f'{w}.address'), tuple(runs),
                           kind, target, cfg))
     addrs = [h.address for h in hosts]
@@ -259,7 +269,7 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
     extra = sorted({r for h in hosts for r in h.runs} - {*spacecraft, UNIVERSE})
     if extra:
         raise ConfigError(f'{where}: spacecraft {extra} are not in this run ({spacecraft})')
-    coord = _coordinator(doc.get('coordinator'), f'{where}: coordinator')
+    coord = _coordinator(doc.get('coordinator'), f'{where}: coordinator', base)
     joining = [h.name for h in hosts if h.launcher == 'join']
     if joining and coord is None:
         raise ConfigError(f'{where}: hosts {joining} join the run (launcher: join): the plan '
@@ -267,7 +277,7 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
     return HostPlan(hosts, dom, source, coordinator=coord)
 
 
-def _coordinator(v: Any, where: str) -> Coordinator | None:
+def _coordinator(v: Any, where: str, base: Path) -> Coordinator | None:
     if v is None:
         return None
     if not isinstance(v, Mapping) or not {'address', 'port', 'key_file'} <= set(v) <= \
@@ -276,14 +286,14 @@ def _coordinator(v: Any, where: str) -> Coordinator | None:
     t = v.get('timeout_s', 120.0)
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t <= 86400:
         raise ConfigError(f'{where}.timeout_s: seconds the start waits for joining hosts '
-                          f'(0-86400), got {t!r}')
+                          f'(> 0, at most 86400), got {t!r}')
     port = v['port']
     if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
         raise ConfigError(f'{where}.port: a TCP port 1-65535, got {port!r}')
     from gw_dynamics.runner.join import read_key
-    read_key(v['key_file'])              # readable and long enough, or a ConfigError
-    return Coordinator(_address(v['address'], f'{where}.address'), port,
-                       str(Path(v['key_file']).resolve()), float(t))
+    key_file = _file(v['key_file'], base, f'{where}.key_file', 'the join key file')
+    read_key(key_file)                   # readable and long enough, or a ConfigError
+    return Coordinator(_address(v['address'], f'{where}.address'), port, key_file, float(t))
 
 
 def load_plan(path: Path, spacecraft: list[str]) -> HostPlan:

@@ -34,8 +34,8 @@ gate waits for every joining host. Nothing is shared but the network::
 from __future__ import annotations
 
 import hashlib
+import json
 import os
-import re
 import signal
 import socket
 import struct
@@ -43,7 +43,8 @@ import subprocess
 import sys
 import threading
 import time
-from multiprocessing.connection import AuthenticationError, Client, Connection, Listener
+from multiprocessing.connection import (AuthenticationError, Connection, answer_challenge,
+                                        deliver_challenge)
 from pathlib import Path
 
 PROTOCOL = 1
@@ -54,6 +55,7 @@ NOT_INPUTS = ('progress', 'faults', 'checkpoints', 'restarts', 'launcher.lock', 
 MIN_KEY = 16
 HEARTBEAT_S = 1.0                   # the coordinator's word to every agent while nothing else goes
 SEND_TIMEOUT_S = 20.0               # a send that cannot go out (the peer's network is down)
+HANDSHAKE_S = 10.0                  # connect + the key's challenge, both ways
 
 
 class JoinError(RuntimeError):
@@ -97,9 +99,36 @@ def read_key(path: Path | str) -> bytes:
 def make_key(path: Path) -> None:
     """A new random key file (mode 600)."""
     import base64
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)     # FileExistsError
     with os.fdopen(fd, 'wb') as f:
         f.write(base64.b64encode(os.urandom(32)) + b'\n')
+
+
+# what a forced OpenBLAS kernel needs of the CPU (OPENBLAS_CORETYPE, lower case): a kernel the
+# CPU cannot run would die of SIGILL
+CORETYPE_NEEDS = {'haswell': ('avx2', 'fma'), 'zen': ('avx2', 'fma'),
+                  'skylakex': ('avx512f',), 'cooperlake': ('avx512_bf16',),
+                  'sapphirerapids': ('amx_tile',)}
+
+
+def cpu_cannot(coretype: str | None, cpuinfo: str | None = None) -> str | None:
+    """Why this CPU cannot run the OpenBLAS kernels ``coretype`` (None: it can, or unknown)."""
+    need = CORETYPE_NEEDS.get((coretype or '').lower())
+    if not need:
+        return None
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path('/proc/cpuinfo').read_text()
+        except OSError:
+            return None
+    flags = set()
+    for line in cpuinfo.splitlines():
+        if line.startswith(('flags', 'Features')):
+            flags.update(line.split(':', 1)[-1].split())
+    missing = [f for f in need if f not in flags]
+    return None if not missing else (
+        f'the run uses OpenBLAS\'s {coretype} kernels (OPENBLAS_CORETYPE, the coordinator\'s) '
+        f'and this CPU lacks {", ".join(missing)}: they would not run here')
 
 
 class PathMap:
@@ -142,15 +171,62 @@ class PathMap:
         return (self.back(text) if back else self(text)).encode()
 
 
+def _timeval(seconds: float) -> bytes:
+    return struct.pack('ll', int(seconds), int(seconds % 1 * 1e6))
+
+
 def limit_send(conn: Connection, seconds: float) -> None:
     """A send on ``conn`` that cannot go out within ``seconds`` (a full socket buffer: the
     peer's network is down) fails with an OSError instead of blocking for ever."""
     s = socket.socket(fileno=os.dup(conn.fileno()))
     try:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO,
-                     struct.pack('ll', int(seconds), int(seconds % 1 * 1e6)))
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _timeval(seconds))
     finally:
         s.close()
+
+
+def limit_recv(sock: socket.socket, seconds: float) -> None:
+    """A read that gets nothing for ``seconds`` (0: no limit) fails with an OSError."""
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _timeval(seconds))
+
+
+def handshake(sock: socket.socket, key: bytes, server: bool) -> Connection:
+    """The key's HMAC challenge both ways on a connected socket (multiprocessing.connection's
+    own), each read limited to HANDSHAKE_S: a peer that says nothing, or goes away, is an
+    OSError/EOFError, a wrong key an AuthenticationError. The socket is the Connection's."""
+    sock.settimeout(None)
+    limit_recv(sock, HANDSHAKE_S)
+    conn = Connection(sock.detach())
+    try:
+        if server:
+            deliver_challenge(conn, key)
+            answer_challenge(conn, key)
+        else:
+            answer_challenge(conn, key)
+            deliver_challenge(conn, key)
+    except BaseException:
+        conn.close()
+        raise
+    return conn
+
+
+def shut(conn_or_sock) -> None:
+    """Shut a connection's socket down (wakes a thread blocked reading it) and close it."""
+    if conn_or_sock is None:
+        return
+    try:
+        fd = conn_or_sock.fileno()
+        s = socket.socket(fileno=os.dup(fd))
+        try:
+            s.shutdown(socket.SHUT_RDWR)
+        finally:
+            s.close()
+    except (OSError, ValueError):
+        pass
+    try:
+        conn_or_sock.close()
+    except OSError:
+        pass
 
 
 def _safe_rel(rel: str) -> str:
@@ -160,8 +236,16 @@ def _safe_rel(rel: str) -> str:
     return str(p)
 
 
+def _inside(root: Path, rel: str) -> Path:
+    """``root/rel``, refused if it is not inside ``root`` once links are followed."""
+    path = Path(root) / _safe_rel(rel)
+    if not path.parent.resolve().is_relative_to(Path(root).resolve()):
+        raise JoinError(f'refused a file path that leads out of the run directory: {rel!r}')
+    return path
+
+
 def _write(root: Path, rel: str, data: bytes, append: bool = False) -> None:
-    path = root / _safe_rel(rel)
+    path = _inside(root, rel)
     path.parent.mkdir(parents=True, exist_ok=True)
     if append:
         with open(path, 'ab') as f:
@@ -212,6 +296,11 @@ class AgentLink:
         self.closing = False                     # bye sent: its end of the connection is no loss
         self._open: dict[str, object] = {}
         limit_send(conn, SEND_TIMEOUT_S)
+        s_ = socket.socket(fileno=os.dup(conn.fileno()))
+        try:                       # a read that stalls mid-message ends as a loss, not a hang
+            limit_recv(s_, max(server.lost_after_s, 5.0))
+        finally:
+            s_.close()
         self._thread = threading.Thread(target=self._read, name=f'join-{host}', daemon=True)
         self._thread.start()
 
@@ -240,6 +329,8 @@ class AgentLink:
                     self.procs[msg['id']].pid = msg['pid']
                 elif op == 'sync':
                     for rel, data in msg.get('files', {}).items():
+                        if not str(Path(_safe_rel(rel))).startswith(tuple(d + '/' for d in SYNCED)):
+                            raise JoinError(f'a synced file outside {", ".join(SYNCED)}: {rel!r}')
                         _write(run_dir, rel, self.paths.data(rel, data, back=True))
                     for label, data in msg.get('logs', {}).items():
                         p = self.procs.get(label)
@@ -260,7 +351,7 @@ class AgentLink:
                     rel = _safe_rel(msg['path'])
                     f = self._open.get(rel)
                     if f is None:
-                        path = run_dir / rel
+                        path = _inside(run_dir, rel)
                         path.parent.mkdir(parents=True, exist_ok=True)
                         f = self._open[rel] = open(path.with_name(f'.{path.name}.join-tmp'), 'wb')
                     data = msg['data']
@@ -300,9 +391,14 @@ class JoinServer:
         self.code = code_identity()
         self._extra: dict[str, str] = {}         # outside file -> its name under .run/join/
         self._argvs: dict[str, list[list[str]]] = {}   # host -> every command it will start
+        self.key = key
+        self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         try:
-            self.listener = Listener((address, port), family='AF_INET', authkey=key, backlog=16)
+            self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.listener.bind((address, port))
+            self.listener.listen(16)
         except OSError as exc:
+            self.listener.close()
             raise JoinError(f'cannot listen for joining hosts on {address}:{port}: '
                             f'{exc.strerror}') from None
         self._closed = False
@@ -318,46 +414,64 @@ class JoinServer:
                     link.send({'op': 'heartbeat'})
 
     def _accept(self) -> None:
+        """Each connection's handshake in a thread of its own: a peer that stalls or goes
+        away costs the others nothing."""
         while not self._closed:
             try:
-                conn = self.listener.accept()
-            except AuthenticationError:
-                self.refused.append('a host that does not hold the join key was refused')
-                continue
+                sock, peer = self.listener.accept()
             except OSError:
                 if self._closed:
                     return
+                time.sleep(0.05)
                 continue
+            if self._closed:
+                sock.close()
+                return
+            threading.Thread(target=self._admit, args=(sock, peer), daemon=True,
+                             name=f'join-admit-{peer[0]}').start()
+
+    def _admit(self, sock: socket.socket, peer) -> None:
+        try:
+            conn = handshake(sock, self.key, server=True)
+        except AuthenticationError:
+            self.refused.append(f'{peer[0]} does not hold the join key: refused')
+            return
+        except BaseException as exc:           # noqa: BLE001 - one peer's trouble, not the run's
+            self.refused.append(f'{peer[0]} broke off its handshake ({exc.__class__.__name__})')
             try:
-                if not conn.poll(10):
-                    conn.close()
-                    continue
-                hello = conn.recv()
-                host = hello.get('host')
-                why = None
-                if hello.get('op') != 'hello' or hello.get('protocol') != PROTOCOL:
-                    why = f'speaks another protocol ({hello.get("protocol")!r}, not {PROTOCOL})'
-                elif host not in self.expected:
-                    why = (f'is not a joining host of this run\'s plan (those are '
-                           f'{", ".join(self.expected)})')
-                elif host in self.links:
-                    why = 'has joined already (a second agent for it?)'
-                elif hello.get('code') != self.code:
-                    why = (f'runs other code ({hello.get("code")}) than the coordinator '
-                           f'({self.code}): check out the same commit there')
-                if why:
-                    self.refused.append(f'host {host}: {why}')
-                    conn.send({'op': 'refused', 'why': f'host {host} {why}'})
-                    conn.close()
-                    continue
-                conn.send({'op': 'welcome', 'run_dir': str(self.run_dir), 'repo': str(self.repo),
-                           'lost_after_s': max(3 * self.lost_after_s, 30.0)})
-                self.links[host] = AgentLink(self, host, conn, hello)
-            except (OSError, EOFError, ValueError, AttributeError):
-                try:
-                    conn.close()
-                except OSError:
-                    pass
+                sock.close()
+            except OSError:
+                pass
+            return
+        try:
+            if not conn.poll(HANDSHAKE_S):
+                raise TimeoutError('no hello')
+            hello = conn.recv()
+            host = hello.get('host')
+            why = None
+            if hello.get('op') != 'hello' or hello.get('protocol') != PROTOCOL:
+                why = f'speaks another protocol ({hello.get("protocol")!r}, not {PROTOCOL})'
+            elif host not in self.expected:
+                why = (f'is not a joining host of this run\'s plan (those are '
+                       f'{", ".join(self.expected)})')
+            elif host in self.links:
+                why = 'has joined already (a second agent for it?)'
+            elif hello.get('code') != self.code:
+                why = (f'runs other code ({hello.get("code")}) than the coordinator '
+                       f'({self.code}): check out the same commit there')
+            elif self._closed:
+                why = 'came after the run had ended'
+            if why:
+                self.refused.append(f'host {host}: {why}')
+                conn.send({'op': 'refused', 'why': f'host {host} {why}'})
+                shut(conn)
+                return
+            conn.send({'op': 'welcome', 'run_dir': str(self.run_dir), 'repo': str(self.repo),
+                       'lost_after_s': max(3 * self.lost_after_s, 30.0)})
+            self.links[host] = AgentLink(self, host, conn, hello)
+        except BaseException as exc:           # noqa: BLE001
+            self.refused.append(f'{peer[0]}: its hello failed ({exc.__class__.__name__}: {exc})')
+            shut(conn)
 
     def missing(self) -> list[str]:
         return [h for h in self.expected if h not in self.links]
@@ -394,20 +508,27 @@ class JoinServer:
         return files
 
     def _outside_files(self, argv: list[str]) -> None:
-        """Params files a command names outside the run directory and the repository: they
-        travel with the inputs (``.run/join/N_NAME``)."""
-        texts = list(argv)
-        for a in argv:
-            if a.endswith('.json') and Path(a).is_file() and self.run_dir in Path(a).parents:
-                texts.append(Path(a).read_text())
-        for t in texts:
-            for m in re.finditer(r'(?:^|["\s])(/[^"\s,]+\.ya?ml)', t):
-                p = m.group(1)
-                if p in self._extra or Path(p).is_relative_to(self.run_dir) or \
-                        Path(p).is_relative_to(self.repo):
-                    continue
-                if Path(p).is_file():
-                    self._extra[p] = f'{len(self._extra)}_{Path(p).name}'
+        """Params files a command names outside the run directory and the repository (its
+        ``--params-file`` arguments, and those of the launch spec it is given with
+        ``--spec``): they travel with the inputs (``.run/join/N_NAME``)."""
+        args = list(argv)
+        for flag, value in zip(argv, argv[1:]):
+            if flag == '--spec':
+                try:
+                    spec = json.loads(Path(value).read_text())
+                except (OSError, ValueError) as exc:
+                    raise JoinError(f'cannot read the launch spec {value}: {exc}') from None
+                for node in spec if isinstance(spec, list) else []:
+                    args += [str(a) for a in node.get('ros_args', [])]
+        for flag, value in zip(args, args[1:]):
+            if flag != '--params-file' or value in self._extra:
+                continue
+            p = Path(value)
+            if p.is_relative_to(self.run_dir) or p.is_relative_to(self.repo):
+                continue
+            if not p.is_file():
+                raise JoinError(f'a params file of the run is not there: {value}')
+            self._extra[value] = f'{len(self._extra)}_{p.name}'
 
     def mapping_for(self, link: AgentLink) -> list[tuple[str, str]]:
         agent = link.hello
@@ -416,7 +537,9 @@ class JoinServer:
         return pairs
 
     def start(self, host: str, label: str, argv: list[str], env: dict[str, str],
-              log: Path) -> RemoteProcess:
+              log: Path, unset: list[str] = ()) -> RemoteProcess:
+        """Starts ``argv`` on the host with its own environment plus ``env`` and without the
+        variables ``unset`` (the coordinator's numeric settings it does not have)."""
         link = self.links[host]
         proc = link.procs[label] = RemoteProcess(link, label, log)
         if not link.inputs_sent:
@@ -426,7 +549,7 @@ class JoinServer:
             link.paths = PathMap(pairs)
             link.send({'op': 'inputs', 'files': self._inputs(), 'paths': pairs})
             link.inputs_sent = True
-        link.send({'op': 'start', 'id': label, 'argv': argv, 'env': env,
+        link.send({'op': 'start', 'id': label, 'argv': argv, 'env': env, 'unset': list(unset),
                    'log': str(log.relative_to(self.run_dir)) if log.is_relative_to(self.run_dir)
                    else f'logs/{log.name}'})
         return proc
@@ -477,21 +600,18 @@ class JoinServer:
                 for h, l in self.links.items()}
 
     def close(self) -> None:
-        for link in self.links.values():
+        """Says bye to every agent and stops listening (a later agent finds no one)."""
+        self._closed = True
+        shut(self.listener)
+        for link in list(self.links.values()):
             was_lost = link.lost is not None
             link.closing = True          # its end of the connection after this is no loss
             if not was_lost:
                 link.send({'op': 'bye'})
-        self._closed = True
-        try:
-            self.listener.close()
-        except OSError:
-            pass
-        for link in self.links.values():
-            try:
-                link.conn.close()
-            except OSError:
-                pass
+        for link in list(self.links.values()):
+            if link.lost is None:
+                link._thread.join(5)     # the agent closes on bye
+            shut(link.conn)
 
 
 # ------------------------------------------------------------------------------ agent
@@ -522,13 +642,15 @@ class Agent:
         why = ''
         while True:
             try:
-                self.conn = Client((self.address, self.port), family='AF_INET', authkey=self.key)
+                left = max(0.5, min(HANDSHAKE_S, t_end - time.monotonic()))
+                sock = socket.create_connection((self.address, self.port), timeout=left)
+                self.conn = handshake(sock, self.key, server=False)
                 break
             except AuthenticationError:
                 raise JoinError(f'the coordinator {self.address}:{self.port} refused the key '
                                 '(not the plan\'s key file)') from None
-            except OSError as exc:
-                why = exc.strerror or str(exc)
+            except (OSError, EOFError) as exc:    # not there yet, or it broke off
+                why = getattr(exc, 'strerror', None) or str(exc) or exc.__class__.__name__
             if time.monotonic() > t_end:
                 raise JoinError(f'no coordinator answered on {self.address}:{self.port} within '
                                 f'{self.timeout_s:g} s ({why})')
@@ -543,6 +665,11 @@ class Agent:
             raise JoinError(f'the coordinator refused: {msg["why"]}')
         self.lost_after_s = float(msg.get('lost_after_s', 30.0))
         limit_send(self.conn, SEND_TIMEOUT_S)
+        s_ = socket.socket(fileno=os.dup(self.conn.fileno()))
+        try:                  # a message that stops half way is a lost coordinator, not a hang
+            limit_recv(s_, self.lost_after_s)
+        finally:
+            s_.close()
         self.say(f'joined the run of {self.address}:{self.port} (its run directory '
                  f'{msg["run_dir"]}; here {self.workdir})')
         return msg
@@ -588,14 +715,12 @@ class Agent:
         except (EOFError, OSError) as exc:
             self.say(f'lost the coordinator ({exc.__class__.__name__}: {exc}): stopping this '
                      'host\'s processes')
-            self._stop_all()
             return 1
         finally:
-            try:
-                self.conn.close()
-            except OSError:
-                pass
-        self._stop_all()
+            # whatever ends the agent (bye, a lost coordinator, SIGTERM/SIGHUP/SIGINT as
+            # KeyboardInterrupt, a bad message) ends its processes first
+            self._stop_all()
+            shut(self.conn)
         bad = [k for k, e in self.ended.items() if e['signal'] is not None or e['exit_code'] != 0]
         return 1 if bad else 0
 
@@ -606,18 +731,24 @@ class Agent:
         for k in ('ROS_STATIC_PEERS', 'ROS_LOCALHOST_ONLY'):    # discovery is the profile's
             env.pop(k, None)
         env.update({k: self.paths(v) for k, v in msg['env'].items()})
+        for k in msg.get('unset', ()):           # the coordinator has none of these: neither here
+            env.pop(k, None)
+        why = cpu_cannot(env.get('OPENBLAS_CORETYPE'))
+        if why:
+            self.conn.send({'op': 'start_failed', 'id': label, 'why': why})
+            return
         log = self.workdir / _safe_rel(msg['log'])
         log.parent.mkdir(parents=True, exist_ok=True)
         try:
-            fh = open(log, 'ab')
-            self.procs[label] = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT,
-                                                 stdin=subprocess.DEVNULL, env=env,
-                                                 start_new_session=True, cwd=self.workdir)
-            fh.close()
+            with open(log, 'ab') as fh:
+                start = fh.tell()
+                self.procs[label] = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT,
+                                                     stdin=subprocess.DEVNULL, env=env,
+                                                     start_new_session=True, cwd=self.workdir)
         except OSError as exc:
             self.conn.send({'op': 'start_failed', 'id': label, 'why': str(exc)})
             return
-        self.logs[label] = (log, log.stat().st_size)
+        self.logs[label] = (log, start)
         self.conn.send({'op': 'started', 'id': label, 'pid': self.procs[label].pid})
         self.say(f'started {label} (pid {self.procs[label].pid})')
 
@@ -650,10 +781,11 @@ class Agent:
                 rel = str(p.relative_to(self.workdir))
                 try:
                     st = p.stat()
-                    if self.sent.get(rel) == (st.st_mtime_ns, st.st_size):
+                    stamp = (st.st_ino, st.st_mtime_ns, st.st_size)   # a replace: a new inode
+                    if self.sent.get(rel) == stamp:
                         continue
                     out[rel] = p.read_bytes()
-                    self.sent[rel] = (st.st_mtime_ns, st.st_size)
+                    self.sent[rel] = stamp
                 except OSError:
                     continue
         return out

@@ -254,13 +254,22 @@ class Network:
         for sshd in self.ssh.values():
             sshd.stop()
         self.ssh = {}
-        for h, agent in self.join.items():         # they end with the run; not after 60 s
-            try:
-                agent.wait(60)
-            except subprocess.TimeoutExpired:
-                agent.kill()
-                agent.wait()
-            self.agent_exits[h] = agent.returncode
+        # the agents end with the run (bye); one that is still there (the run never reached
+        # it, or was interrupted) is told to stop, then killed
+        for sig, grace in ((None, 15.0), (signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
+            alive = [a for a in self.join.values() if a.poll() is None]
+            if not alive:
+                break
+            for a in alive if sig is not None else ():
+                try:
+                    os.killpg(a.pid, sig)
+                except (ProcessLookupError, PermissionError):
+                    pass
+            deadline = time.monotonic() + grace
+            while time.monotonic() < deadline and any(a.poll() is None for a in alive):
+                time.sleep(0.05)
+        for h, agent in self.join.items():
+            self.agent_exits[h] = agent.wait()
         self.join = {}
         if self.wire is not None and self.wire_stats is None:
             self.wire_stats = self.wire.stop()

@@ -75,8 +75,11 @@ class SshHost:
         d = self.dir
         d.mkdir(mode=0o700, parents=True)
         for key in ('host_key', 'client_key'):
-            subprocess.run(['ssh-keygen', '-q', '-t', 'ed25519', '-N', '', '-C', f'gw-{key}',
-                            '-f', str(d / key)], check=True, capture_output=True)
+            r = subprocess.run(['ssh-keygen', '-q', '-t', 'ed25519', '-N', '', '-C', f'gw-{key}',
+                                '-f', str(d / key)], capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(f'ssh-keygen could not make the {key.replace("_", " ")}: '
+                                   f'{r.stderr.strip()[-300:]}')
         (d / 'authorized_keys').write_text((d / 'client_key.pub').read_text())
         host_pub = (d / 'host_key.pub').read_text().split()
         (d / 'known_hosts').write_text(f'{self.address} {host_pub[0]} {host_pub[1]}\n')
@@ -112,9 +115,14 @@ class SshHost:
             if self.proc.poll() is not None:
                 raise RuntimeError(f'sshd in {self.ns} ended at once (exit {self.proc.returncode}): '
                                    f'{(d / "sshd.log").read_text(errors="replace").strip()[-500:]}')
-            r = subprocess.run(['ssh', '-F', str(self.client_config), '-o', 'BatchMode=yes',
-                                '-o', 'ConnectTimeout=2', self.destination, 'true'],
-                               capture_output=True, text=True, timeout=20)
+            left = max(1.0, deadline - time.monotonic())
+            try:
+                r = subprocess.run(['ssh', '-F', str(self.client_config), '-o', 'BatchMode=yes',
+                                    '-o', 'ConnectTimeout=2', self.destination, 'true'],
+                                   capture_output=True, text=True, timeout=min(10.0, left))
+            except subprocess.TimeoutExpired:
+                why = 'the server took the connection but did not answer'
+                continue
             if r.returncode == 0:
                 return
             why = r.stderr.strip()

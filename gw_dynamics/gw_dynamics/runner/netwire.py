@@ -77,6 +77,7 @@ class Wire:
         self.dropped_unknown = 0                      # no host has the destination address
         self.not_ipv4 = 0
         self.max_queued = 0
+        self.gone: list = []                          # hosts whose descriptor hung up
         self.hold_min_s = float('inf')
         self.hold_max_s = 0.0
         self._late = [0] * N_BINS                     # hold - latency, in BIN_S bins
@@ -122,10 +123,14 @@ class Wire:
             if q:
                 timeout_ms = max(0.0, (q[0][0] - clock()) * 1e3)
                 timeout_ms = int(timeout_ms) + (timeout_ms > int(timeout_ms))   # never early
-            for fd, _ev in poll.poll(timeout_ms):
+            for fd, ev in poll.poll(timeout_ms):
                 if fd == self._stop_r:
                     return
-                self._read_all(fd)
+                if ev & select.POLLIN:
+                    self._read_all(fd)
+                elif ev & (select.POLLHUP | select.POLLERR | select.POLLNVAL):
+                    poll.unregister(fd)          # its device is gone: no more to read there
+                    self.gone.append(self._host_of_fd.get(fd, fd))
             now = clock()
             while q and q[0][0] <= now:
                 _due, _n, dst, pkt, t_in = heapq.heappop(q)
@@ -182,7 +187,7 @@ class Wire:
                 'bytes': self.bytes, 'delivered': self.delivered,
                 'dropped_link_down': self.dropped_down, 'dropped_unknown_address': self.dropped_unknown,
                 'not_ipv4': self.not_ipv4, 'queued_at_stop': len(self._queue),
-                'max_queued': self.max_queued,
+                'max_queued': self.max_queued, 'hung_up': list(self.gone),
                 'hold_min_ms': None if n == 0 else round(self.hold_min_s * 1e3, 4),
                 'hold_max_ms': None if n == 0 else round(self.hold_max_s * 1e3, 4),
                 'late_p50_ms': late_pct(50), 'late_p99_ms': late_pct(99),

@@ -323,7 +323,8 @@ class Supervisor:
         for c, fh in zip(self.children, handles):
             if c.remote:
                 fh.close()
-                c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c), c.log)
+                c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c), c.log,
+                                         unset=[k for k in NUMERIC_ENVS if k not in c.env])
                 continue
             c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh, stderr=subprocess.STDOUT,
                                       env=c.env or env, stdin=subprocess.DEVNULL,

@@ -232,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
         if scene is not None and scene[0].has_sinks() and \
                 topic.endswith(('/plant/truth', '/navigation/acquisition')):
             return True
-        d = derived.get(parts[1][3:]) if topic in decoders and len(parts) > 1 else None
+        d = derived.get(parts[1][3:]) if topic in decoders and len(parts) > 1 and \
+            topic.endswith(('/plant/truth', '/sensors/frame', '/navigation/solution')) else None
         return d is not None and d[0].has_sinks()
 
     def watch() -> None:
