@@ -30,6 +30,7 @@ rc=0
 python -m pytest -n "$(nproc)" gw_dynamics/test gw_navigation/test gw_dfacs/test || rc=$?
 case $rc in 0|1) ;; *) exit $rc ;; esac        # interrupted or broken: stop here
 rc2=0
-python -m pytest tests || rc2=$?
+# the slowest integration tests are listed at the end: the suite has a budget (README)
+python -m pytest --durations=12 tests || rc2=$?
 [ $rc != 0 ] && exit $rc
 exit $rc2

@@ -195,6 +195,11 @@ def test_paths_map_whole_names_only_and_back():
     assert m('ROS=/tmp/run/logs') == 'ROS=/w/agent/logs'
     assert m.back(m('/tmp/run/.run/p.json /repo/x')) == '/tmp/run/.run/p.json /repo/x'
     assert m.data('shard.mcap', b'/tmp/run') == b'/tmp/run'    # binary files are not touched
+    # a JSON document's strings, escaped characters and all
+    spec = json.dumps([{'ros_args': ['--params-file', '/tmp/run/.run/p.yaml', '/repo/ü.yaml']}])
+    assert '\\u00fc' in spec
+    assert json.loads(m.data('.run/launch_x.json', spec.encode())) == [
+        {'ros_args': ['--params-file', '/w/agent/.run/p.yaml', '/home/gw/repo/ü.yaml']}]
 
 
 def test_files_stay_inside_the_directory():

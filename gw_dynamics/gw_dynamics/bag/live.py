@@ -22,6 +22,7 @@ import struct
 from dataclasses import dataclass, field
 
 from gw_dynamics.framework import quaternion as Q
+from gw_dynamics.framework.constants import bench_towards
 
 DEFAULT_RATE_HZ = 20.0        # per topic, in wall time: a person reads plots at that rate
 CLOCK_TOPIC = '/clock'
@@ -267,7 +268,6 @@ class Constellation:
 
     def link_state(self, a: int, b: int, name: str, at: dict) -> tuple[str, str]:
         """(colour key, label) of an arm."""
-        from gw_dynamics.framework.constants import bench_towards
         arm = frozenset(('ABC'[a], 'ABC'[b]))
         ends = [self.acq.get((arm, s)) for s in (a, b)]
         if all(e is None for e in ends):

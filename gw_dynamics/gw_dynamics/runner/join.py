@@ -162,13 +162,23 @@ class PathMap:
         return ''.join(out)
 
     def data(self, rel: str, data: bytes, back: bool = False) -> bytes:
+        """A file's bytes with the paths mapped: every string of a JSON document (escaped
+        characters included), the text of a YAML, XML or text file; others as they are."""
         if not rel.endswith(('.json', '.yaml', '.yml', '.xml', '.txt')):
             return data
         try:
             text = data.decode()
         except UnicodeDecodeError:
             return data
-        return (self.back(text) if back else self(text)).encode()
+        f = self.back if back else self
+        if rel.endswith('.json'):
+            try:
+                doc = json.loads(text)
+            except ValueError:
+                pass                        # not (yet) whole: mapped as text below
+            else:
+                return json.dumps(_map_strings(doc, f), indent=1).encode()
+        return f(text).encode()
 
 
 def _timeval(seconds: float) -> bytes:
@@ -227,6 +237,16 @@ def shut(conn_or_sock) -> None:
         conn_or_sock.close()
     except OSError:
         pass
+
+
+def _map_strings(obj, f):
+    if isinstance(obj, str):
+        return f(obj)
+    if isinstance(obj, list):
+        return [_map_strings(x, f) for x in obj]
+    if isinstance(obj, dict):
+        return {k: _map_strings(v, f) for k, v in obj.items()}
+    return obj
 
 
 def _safe_rel(rel: str) -> str:
