@@ -94,6 +94,17 @@ def _stalled_client(port: int, n_topics: int = 20) -> socket.socket:
     return s
 
 
+def _client_result(got, n: int) -> dict:
+    """The foreign client's report of one topic: it ended well and got ``n`` messages of
+    rising steps, each sent with its step's simulated time (0.1 s a step)."""
+    assert got.returncode == 0, (got.stdout[-2000:], got.stderr[-2000:])
+    c = json.loads(got.stdout.strip().splitlines()[-1])
+    steps = c['steps']
+    assert len(steps) == n and all(b > a for a, b in zip(steps, steps[1:])), steps
+    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
+    return c
+
+
 @pytest.fixture(scope='module')
 def live_run(tmp_path_factory):
     if shutil.which('node') is None or not (CLIENT / 'node_modules').is_dir():
@@ -125,16 +136,13 @@ def live_run(tmp_path_factory):
 
 def test_a_foreign_client_decodes_the_navigation_solution_live(live_run):
     r, got = live_run
-    assert got.returncode == 0, (got.stdout, got.stderr)
-    c = json.loads(got.stdout.strip().splitlines()[-1])
+    # each message carries its simulated time: step k at k * 0.1 s, as published
+    c = _client_result(got, 30)
     assert c['schemaName'] == 'gw_msgs/msg/NavSolution' and c['encoding'] == 'cdr'
     assert c['schemaEncoding'] == 'ros2msg' and c['server']['capabilities'] == ['time']
     assert {'/sc_a/plant/truth', '/sc_b/sensors/frame', '/clock', '/gw/status'} <= set(c['advertised'])
     assert '/rosout' not in c['advertised']
     steps = c['steps']
-    assert len(steps) == 30 and all(b > a for a, b in zip(steps, steps[1:])), steps
-    # each message carries its simulated time: step k at k * 0.1 s, as published
-    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
     assert c['first']['valid'] is True and c['server_time_ns'] is not None
     # a paced run reports its progress while it runs (its nodes' periodic work is not held
     # off by the pacing)
@@ -147,13 +155,8 @@ def test_the_viewer_gets_the_attitude_errors_against_the_truth(live_run):
     JSON, as the report defines them (q_true* (x) q): finite, the estimate's far below the
     star tracker's ~6 urad noise and both within a few tens of urad after the start."""
     r, got = live_run
-    e = got.errors
-    assert e.returncode == 0, (e.stdout[-2000:], e.stderr[-2000:])
-    c = json.loads(e.stdout.strip().splitlines()[-1])
+    c = _client_result(got.errors, 10)
     assert c['encoding'] == 'json' and c['schemaEncoding'] == 'jsonschema'
-    steps = c['steps']
-    assert len(steps) == 10 and all(b > a for a, b in zip(steps, steps[1:]))
-    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
     for err in c['errors']:
         assert len(err) == 3 and all(abs(x) < 5e-5 for x in err), err
     assert r.summary['foxglove']['derived']['/gw/live/sc_a/attitude_errors']['sent'] >= 10
@@ -165,13 +168,9 @@ def test_the_viewer_gets_the_constellation_as_a_3d_scene(live_run):
     arms with their state, the Sun's direction."""
     import numpy as np
     r, got = live_run
-    e = got.scene
-    assert e.returncode == 0, (e.stdout[-2000:], e.stderr[-2000:])
-    c = json.loads(e.stdout.strip().splitlines()[-1])
+    c = _client_result(got.scene, 5)
     assert c['schemaName'] == 'foxglove.SceneUpdate' and c['encoding'] == 'json'
     steps = c['steps']
-    assert len(steps) == 5 and all(b > a for a, b in zip(steps, steps[1:]))
-    assert [int(t) for t in c['log_time_ns']] == [k * 100_000_000 for k in steps]
     ents = {x['id']: x for x in c['scene']['entities']}
     assert sorted(ents) == ['link_A-B', 'link_B-C', 'link_C-A', 'sc_a', 'sc_b', 'sc_c', 'sun']
     k = steps[-1]

@@ -11,11 +11,12 @@ import socket
 import sys
 import textwrap
 import threading
-import time
 from multiprocessing.connection import Client
 from pathlib import Path
 
 import pytest
+
+from gwtest.guard import until
 
 from gw_dynamics.runner import join as J
 
@@ -26,15 +27,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(('127.0.0.1', 0))
         return s.getsockname()[1]
-
-
-def until(cond, what: str, timeout_s: float = 60.0):
-    """Wait for cond() (a guard against a hang, not a speed requirement)."""
-    t_end = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > t_end:
-            raise AssertionError(f'{what}: not within {timeout_s} s')
-        time.sleep(0.02)
 
 
 @pytest.fixture

@@ -9,6 +9,8 @@ import time
 
 import pytest
 
+from gwtest.guard import until
+
 from gw_dynamics.runner import netwire as W
 
 ADDR = {'u': '10.231.9.1', 'a': '10.231.9.2', 'b': '10.231.9.3'}
@@ -18,14 +20,6 @@ def ipv4(src: str, dst: str, payload: bytes) -> bytes:
     """An IPv4 header (no options, checksum left 0: the wire reads only the addresses)."""
     return struct.pack('!BBHHHBBH4s4s', 0x45, 0, 20 + len(payload), 0, 0, 64, 17, 0,
                        socket.inet_aton(src), socket.inet_aton(dst)) + payload
-
-
-def until(cond, timeout_s: float = 30.0):
-    """Wait for cond() (a guard against a hang, not a speed requirement)."""
-    t_end = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < t_end, 'not within the guard time'
-        time.sleep(0.01)
 
 
 @pytest.fixture

@@ -1,6 +1,7 @@
 """Process-level helpers every long-running gw-pointing process shares."""
 from __future__ import annotations
 
+import os
 import signal
 
 
@@ -60,3 +61,21 @@ def interrupt_and_wait(proc, timeout_s: float) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def reap(proc) -> dict | None:
+    """A child process's end, if it has ended (None: still running), without waiting:
+    {'exit_code' (None when a signal ended it), 'signal', 'cpu_s', 'maxrss_kb'} from wait4.
+    ``proc`` is a Popen; its returncode is set so that Popen never waits for it again."""
+    try:
+        pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+    except ChildProcessError:               # already reaped elsewhere: nothing known
+        pid, status, ru = proc.pid, 0, None
+    if pid == 0:
+        return None
+    proc.returncode = 0
+    signalled = os.WIFSIGNALED(status)
+    return {'exit_code': None if signalled else os.WEXITSTATUS(status),
+            'signal': os.WTERMSIG(status) if signalled else None,
+            'cpu_s': (ru.ru_utime + ru.ru_stime) if ru else 0.0,
+            'maxrss_kb': ru.ru_maxrss if ru else 0}

@@ -43,6 +43,7 @@ import subprocess
 import sys
 import threading
 import time
+from gw_dynamics.framework.process import reap
 from multiprocessing.connection import (AuthenticationError, Connection, answer_challenge,
                                         deliver_challenge)
 from pathlib import Path
@@ -185,19 +186,28 @@ def _timeval(seconds: float) -> bytes:
     return struct.pack('ll', int(seconds), int(seconds % 1 * 1e6))
 
 
-def limit_send(conn: Connection, seconds: float) -> None:
-    """A send on ``conn`` that cannot go out within ``seconds`` (a full socket buffer: the
-    peer's network is down) fails with an OSError instead of blocking for ever."""
-    s = socket.socket(fileno=os.dup(conn.fileno()))
+def _limit(conn_or_sock, option: int, seconds: float) -> None:
+    """A socket time limit (SO_SNDTIMEO / SO_RCVTIMEO) on a socket or a Connection's."""
+    if isinstance(conn_or_sock, socket.socket):
+        conn_or_sock.setsockopt(socket.SOL_SOCKET, option, _timeval(seconds))
+        return
+    s = socket.socket(fileno=os.dup(conn_or_sock.fileno()))
     try:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _timeval(seconds))
+        s.setsockopt(socket.SOL_SOCKET, option, _timeval(seconds))
     finally:
         s.close()
 
 
-def limit_recv(sock: socket.socket, seconds: float) -> None:
-    """A read that gets nothing for ``seconds`` (0: no limit) fails with an OSError."""
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _timeval(seconds))
+def limit_send(conn, seconds: float) -> None:
+    """A send that cannot go out within ``seconds`` (a full socket buffer: the peer's
+    network is down) fails with an OSError instead of blocking for ever."""
+    _limit(conn, socket.SO_SNDTIMEO, seconds)
+
+
+def limit_recv(conn, seconds: float) -> None:
+    """A read that gets nothing for ``seconds`` (0: no limit) fails with an OSError: a
+    message that stops half way is a loss, not a hang."""
+    _limit(conn, socket.SO_RCVTIMEO, seconds)
 
 
 def handshake(sock: socket.socket, key: bytes, server: bool) -> Connection:
@@ -316,11 +326,7 @@ class AgentLink:
         self.closing = False                     # bye sent: its end of the connection is no loss
         self._open: dict[str, object] = {}
         limit_send(conn, SEND_TIMEOUT_S)
-        s_ = socket.socket(fileno=os.dup(conn.fileno()))
-        try:                       # a read that stalls mid-message ends as a loss, not a hang
-            limit_recv(s_, max(server.lost_after_s, 5.0))
-        finally:
-            s_.close()
+        limit_recv(conn, max(server.lost_after_s, 5.0))
         self._thread = threading.Thread(target=self._read, name=f'join-{host}', daemon=True)
         self._thread.start()
 
@@ -685,11 +691,7 @@ class Agent:
             raise JoinError(f'the coordinator refused: {msg["why"]}')
         self.lost_after_s = float(msg.get('lost_after_s', 30.0))
         limit_send(self.conn, SEND_TIMEOUT_S)
-        s_ = socket.socket(fileno=os.dup(self.conn.fileno()))
-        try:                  # a message that stops half way is a lost coordinator, not a hang
-            limit_recv(s_, self.lost_after_s)
-        finally:
-            s_.close()
+        limit_recv(self.conn, self.lost_after_s)
         self.say(f'joined the run of {self.address}:{self.port} (its run directory '
                  f'{msg["run_dir"]}; here {self.workdir})')
         return msg
@@ -777,18 +779,9 @@ class Agent:
         for label, p in self.procs.items():
             if label in self.ended:
                 continue
-            try:
-                pid, status, ru = os.wait4(p.pid, os.WNOHANG)
-            except ChildProcessError:
-                pid, status, ru = p.pid, 0, None
-            if pid == 0:
-                continue
-            p.returncode = 0
-            end = {'exit_code': None if os.WIFSIGNALED(status) else os.WEXITSTATUS(status),
-                   'signal': os.WTERMSIG(status) if os.WIFSIGNALED(status) else None,
-                   'cpu_s': (ru.ru_utime + ru.ru_stime) if ru else 0.0,
-                   'maxrss_kb': ru.ru_maxrss if ru else 0}
-            self.ended[label] = ended[label] = end
+            end = reap(p)
+            if end is not None:
+                self.ended[label] = ended[label] = end
         return ended
 
     def _changed(self, dirs) -> dict[str, bytes]:

@@ -25,6 +25,7 @@ from gw_dynamics.bag.shards import PARAMS_META, merge_shards, params_metadata
 from gw_dynamics.framework import checkpoint as CK
 from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.params import ConfigError
+from gw_dynamics.framework.process import reap
 from gw_dynamics.framework.simtime import s_to_ns
 from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.runner.hosts import NUMERIC_ENVS, PROFILE_ENVS
@@ -441,32 +442,18 @@ class Supervisor:
         for c in self.children:
             if not c.alive:
                 continue
-            if c.remote:
-                end = c.proc.ended
-                if end is None and c.proc.lost:
-                    c.lost = True
-                    c.exit_code = -1                 # not known: its host is cut off
-                    c.t_end = time.monotonic()
-                elif end is not None:
-                    c.exit_code, c.signal = end['exit_code'], end['signal']
-                    c.cpu_s = c.cpu_prev + end['cpu_s']
-                    c.maxrss_kb = max(c.maxrss_kb, end['maxrss_kb'])
-                    c.t_end = time.monotonic()
+            # the end of a process: from wait4 here, or from its host's agent
+            end = c.proc.ended if c.remote else reap(c.proc)
+            if end is None and c.remote and c.proc.lost:
+                c.lost = True
+                c.exit_code = -1                     # not known: its host is cut off
+                c.t_end = time.monotonic()
                 continue
-            try:
-                pid, status, ru = os.wait4(c.proc.pid, os.WNOHANG)
-            except ChildProcessError:
-                pid, status, ru = c.proc.pid, 0, None
-            if pid == 0:
+            if end is None:
                 continue
-            c.proc.returncode = 0
-            if os.WIFSIGNALED(status):
-                c.signal = os.WTERMSIG(status)
-            else:
-                c.exit_code = os.WEXITSTATUS(status)
-            if ru is not None:
-                c.cpu_s = c.cpu_prev + ru.ru_utime + ru.ru_stime
-                c.maxrss_kb = max(c.maxrss_kb, ru.ru_maxrss)
+            c.exit_code, c.signal = end['exit_code'], end['signal']
+            c.cpu_s = c.cpu_prev + end['cpu_s']
+            c.maxrss_kb = max(c.maxrss_kb, end['maxrss_kb'])
             c.t_end = time.monotonic()
 
     def _node_files(self, kind: str) -> dict[str, dict]:
