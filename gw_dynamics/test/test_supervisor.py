@@ -1,12 +1,15 @@
 """The launcher's process supervision without ROS: a process whose nodes finished (done and
 shard closed) but that does not exit is killed after the grace period and reported as a
-warning, not a failure; one that has not closed its shard is left alone."""
+warning, not a failure; one that has not closed its shard is left alone; the last process
+alive that stops moving once all others ended is named, not waited for forever; the
+recorder's end when a node's DONE status never reaches it."""
 import json
 import subprocess
 import sys
 
 from gw_dynamics.runner.spec import NodeSpec
-from gw_dynamics.runner.supervisor import Child, EXIT_GRACE_S, Supervisor
+from gw_dynamics.bag.transport.recorder_node import gone_for_good
+from gw_dynamics.runner.supervisor import Child, EXIT_GRACE_S, LINGER_WATCHDOGS, Supervisor
 
 
 def progress(run_dir, node, **kw):
@@ -64,3 +67,59 @@ def test_the_start_up_line_says_what_the_run_waits_for(tmp_path, capsys):
     assert '/sc_a/sensors waits for /sc_a/sensors/frame (no subscriber)' in line
     sup._print_progress()                        # no plant has started: the start-up line
     assert 'starting: 3 of 3 nodes built' in capsys.readouterr().err
+
+
+def sleeper():
+    return subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+
+
+def test_the_last_process_that_stops_moving_after_all_others_ended_is_named(tmp_path):
+    """Every node of the run ended but the recorder, which waits for a DONE status that
+    never came: nothing else is left to notice, so the supervisor names it after
+    LINGER_WATCHDOGS watchdog times + EXIT_GRACE_S without progress (a move restarts the
+    wait; a failed process elsewhere is the failure path's, not this one's)."""
+    specs = [NodeSpec('plant', 'a', 'plant', '/sc_a', 'x', 'y'),
+             NodeSpec('recorder', None, 'recorder', '/', 'x', 'y')]
+    sup = Supervisor(tmp_path, specs, layout='distributed', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=2.0, quiet=True)
+    limit = LINGER_WATCHDOGS * 2.0 + EXIT_GRACE_S
+    plant = Child('plant[a]', ['/sc_a/plant'], [], tmp_path / 'a.log', proc=sleeper())
+    rec = Child('recorder', ['/recorder'], [], tmp_path / 'r.log', proc=sleeper())
+    sup.children = [plant, rec]
+    progress(tmp_path, '/sc_a/plant', done=True, closed=True, phase='done')
+    progress(tmp_path, '/recorder', next_step=0, phase='running',
+             waiting=['the DONE status of /sc_b/plant'])
+    try:
+        assert sup._lingering(0.0) is None               # both alive: not this case
+        plant.exit_code = 0                               # ended well
+        assert sup._lingering(100.0) is None              # the wait starts
+        assert sup._lingering(100.0 + limit) is None
+        progress(tmp_path, '/recorder', next_step=1, phase='running')
+        assert sup._lingering(100.0 + limit + 1) is None  # it moved: the wait starts again
+        progress(tmp_path, '/recorder', next_step=1, phase='running',
+                 waiting=['the DONE status of /sc_b/plant'])
+        assert sup._lingering(100.0 + limit + 2) is None  # what it waits for is not a move
+        err = sup._lingering(100.0 + 2 * limit + 1.5)
+        assert err is not None and err.startswith('/recorder (phase running, next step 1, '
+                                                  'waiting for the DONE status of /sc_b/plant)')
+        assert f'made no progress for {limit:.0f} s' in err
+        plant.exit_code = 3                               # a failure: the fault path reports
+        assert sup._lingering(100.0 + 3 * limit) is None
+    finally:
+        for c in (plant, rec):
+            c.proc.kill()
+            c.proc.wait()
+
+
+def test_the_recorder_takes_a_node_gone_from_the_graph_as_ended_after_the_wait():
+    gone = {}
+    missing = {'/sc_a/plant', '/sc_b/plant'}
+    assert not gone_for_good(set(), set(), gone, 0.0, 10.0)              # nothing missing
+    assert not gone_for_good(missing, {'/sc_a/plant'}, gone, 0.0, 10.0)
+    assert gone == {'/sc_b/plant': 0.0}
+    assert not gone_for_good(missing, set(), gone, 5.0, 10.0)            # a left at 5 s
+    assert not gone_for_good(missing, set(), gone, 14.0, 10.0)           # a: 9 s only
+    assert not gone_for_good(missing, {'/sc_a/plant'}, gone, 16.0, 10.0)  # a is back
+    assert '/sc_a/plant' not in gone
+    assert not gone_for_good(missing, set(), gone, 17.0, 10.0)
+    assert gone_for_good(missing, set(), gone, 27.0, 10.0)

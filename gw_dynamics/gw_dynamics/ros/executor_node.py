@@ -97,8 +97,10 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
             if prof is not None:
                 prof.disable()
                 prof.dump_stats(os.environ['GW_PROFILE_DIR'] + f'/{os.getpid()}.prof')
-        for n in nodes:                     # deliver the last messages before leaving
-            for p in getattr(n, 'outputs', []):
+        # deliver the last messages before leaving: the steps', and the DONE status (a reader
+        # that never gets it, the recorder, would wait for it to the end of time)
+        for n in nodes:
+            for p in getattr(n, 'outputs', []) + getattr(n, 'event_outputs', []):
                 p.pub.wait_for_all_acked(Duration(seconds=10.0))
     except NodeFault as exc:
         code, reason = EXIT_FAULT, str(exc)

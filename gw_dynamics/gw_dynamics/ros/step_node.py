@@ -100,6 +100,7 @@ class StepNode(Node):
                                      self.fqn, base_counts=base_counts)
         self.inputs: list[Input] = []
         self.outputs: list[Output] = []
+        self.event_outputs: list[EventOutput] = []   # the status topic's and the events'
         self.next_step = 0
         self.started = not self.TIME_MASTER
         self.ready_sent = False
@@ -118,6 +119,7 @@ class StepNode(Node):
         self._gate_seen: dict[str, int] = {}
         self._status = EventOutput(self, STATUS_TOPIC, 'gw_msgs/NodeStatus', QOS_STATUS,
                                    QOS_STATUS_REC)
+        self.event_outputs.append(self._status)
         # every node listens to the run's status topic: time masters for the start gate, all
         # of them for a node of another run on the same domain
         self._status_sub = self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status,
@@ -255,7 +257,9 @@ class StepNode(Node):
         return o
 
     def add_event_output(self, topic, typename) -> EventOutput:
-        return EventOutput(self, topic, typename)
+        o = EventOutput(self, topic, typename)
+        self.event_outputs.append(o)
+        return o
 
     def add_input(self, topic, typename, **kw) -> Input:
         i = Input(self, topic, typename, **kw)

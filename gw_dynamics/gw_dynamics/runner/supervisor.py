@@ -34,6 +34,10 @@ from gw_dynamics.runner.spec import NodeSpec, executable_in, write_spec
 GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
 GRACE_TERM_S = 5.0        # SIGTERM -> SIGKILL
 EXIT_GRACE_S = 15.0       # a process whose nodes all finished must exit within this
+# every other process ended: the last ones must progress (or end) within this many watchdog
+# times plus EXIT_GRACE_S, or the run stops with them named (the recorder waits one watchdog
+# time for a DONE that may have been lost)
+LINGER_WATCHDOGS = 2.0
 # the locks of the ROS domains in use by runs on this machine (GW_DOMAIN_LOCK_DIR: another
 # place, e.g. for a test that plays a second host)
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'gw_pointing_domains'
@@ -61,6 +65,7 @@ class Child:
     host: object = None               # its host (runner.hosts.Host) in a run over hosts
     env: dict | None = None           # its environment (the supervisor's, or its host's)
     lost: bool = False                # on a joined host that was lost: its end is unknown
+    sent: set = field(default_factory=set)   # the signals the supervisor sent its life to end it
 
     @property
     def remote(self) -> bool:
@@ -258,7 +263,6 @@ class Supervisor:
         self.lock_fd: int | None = lock_fd
         self._stop_requested: str | None = None
         self._alive_at_failure: dict[str, bool] = {}
-        self._our_signals: set[int] = set()
         self.t0 = 0.0
         self.restartable = set(restartable or ())
         self.restart_window_steps = int(restart_window_steps)
@@ -269,6 +273,7 @@ class Supervisor:
         self.hosts = hosts
         self.join = None                 # runner.join.JoinServer when hosts join the run
         self.join_problems: list[str] = []
+        self._linger: tuple[float, object] | None = None   # (since, the last ones' progress)
 
     # --------------------------------------------------------------------- start
     def _env(self) -> dict[str, str]:
@@ -386,8 +391,12 @@ class Supervisor:
             err.interrupted = True
             raise err from None
 
-    def _signal(self, c: Child, sig: int) -> None:
-        """Send ``sig`` to the child's process (through its host's agent if it joined)."""
+    def _signal(self, c: Child, sig: int, ours: bool = True) -> None:
+        """Send ``sig`` to the child's process (through its host's agent if it joined).
+        ``ours``: to end it (its death by that signal is then no fault of its own; not so
+        for a kill of the fault schedule, which stands for a crash)."""
+        if ours:
+            c.sent.add(sig)
         if c.remote:
             c.proc.send_signal(sig)
             return
@@ -570,6 +579,11 @@ class Supervisor:
                 last_print = now
             if first_failure is None:
                 self._kill_hung_at_exit(now)
+                lingering = self._lingering(now)
+                if lingering:
+                    status = 'failed'
+                    errors.append(lingering)
+                    break
             time.sleep(0.05)
         self._stop_all()
         if self.join is not None:
@@ -640,7 +654,7 @@ class Supervisor:
                 kill['skipped'] = 'the node had finished'
                 continue
             try:
-                self._signal(c, signal.SIGKILL)
+                self._signal(c, signal.SIGKILL, ours=False)
             except ProcessLookupError:
                 pass
             kill['done'] = True
@@ -655,7 +669,7 @@ class Supervisor:
         again within the window: then the run stops as for any other death."""
         for c in self.children:
             if c.alive or c.proc is None or c.hung_at_exit or c.signal is None or \
-                    c.signal in self._our_signals or c.restart_refused:
+                    c.signal in c.sent or c.restart_refused:
                 continue
             if len(c.fqns) != 1 or c.fqns[0] not in self.restartable:
                 continue
@@ -733,6 +747,7 @@ class Supervisor:
         c.cpu_prev = c.cpu_s
         c.t_done = None
         c.signal = c.exit_code = None
+        c.sent = set()
         c.lives += 1
         c.restart_step = step
         event['restarted'] = True
@@ -786,6 +801,39 @@ class Supervisor:
                 c.hung_at_exit = True
                 self._signal(c, signal.SIGKILL)
 
+    def _lingering(self, now: float) -> str | None:
+        """Every other process ended well and the last ones, alive, have not moved for
+        LINGER_WATCHDOGS watchdog times + EXIT_GRACE_S: no node is left to notice (their
+        watchdogs wait on inputs, and nothing is sent any more). The error names them and
+        what they say they wait for."""
+        alive = [c for c in self.children if c.alive]
+        ended = [c for c in self.children if not c.alive]
+        if not alive or not ended or any(c.exit_code != 0 and not c.hung_at_exit for c in ended):
+            self._linger = None
+            return None
+        prog = self.progress()
+        fqns = [f for c in alive for f in c.fqns]
+        seen = tuple((f, prog.get(f, {}).get('next_step'), prog.get(f, {}).get('phase'),
+                      bool(prog.get(f, {}).get('done'))) for f in fqns)
+        if self._linger is None or self._linger[1] != seen:
+            self._linger = (now, seen)
+            return None
+        limit = LINGER_WATCHDOGS * self.watchdog_s + EXIT_GRACE_S
+        if now - self._linger[0] <= limit:
+            return None
+        parts = []
+        for c in alive:
+            for f in c.fqns:
+                p = prog.get(f, {})
+                if p.get('done'):
+                    continue
+                w = p.get('waiting') or []
+                parts.append(f'{f}{self.where(f)} (phase {p.get("phase", "unknown")}, next step '
+                             f'{p.get("next_step", "?")}'
+                             + (f', waiting for {", ".join(w[:3])}' if w else '') + ')')
+        return (f'{"; ".join(parts) or _names([c.label for c in alive])} did not end: every '
+                f'other process of the run had ended and it made no progress for {limit:.0f} s')
+
     def publisher_of(self, topic: str) -> str | None:
         return publisher_of(topic)
 
@@ -801,7 +849,6 @@ class Supervisor:
                            (signal.SIGKILL, 5.0)):
             if not any(c.alive for c in self.children):
                 break
-            self._our_signals.add(sig)
             send(sig)
             t_end = time.monotonic() + grace
             while time.monotonic() < t_end and any(c.alive for c in self.children):
@@ -859,7 +906,7 @@ class Supervisor:
                 why = None                       # finished, killed by us at exit
             elif c.lost:
                 why = 'is cut off (its host is lost)'
-            elif c.signal is not None and c.signal not in self._our_signals:
+            elif c.signal is not None and c.signal not in c.sent:
                 why = f'was killed by {signal.Signals(c.signal).name}'
             elif c.signal is not None:
                 why = None

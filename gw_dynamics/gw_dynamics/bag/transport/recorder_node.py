@@ -6,11 +6,15 @@ the graph: any topic published by a process outside the run (a user's monitor, a
 hardware-in-the-loop bridge, ...) is subscribed to as raw CDR when discovered and written
 with the simulated time of the latest ``/clock`` as log time. ``run.record_exclude`` lists
 topics never recorded (``/rosout``, ``/parameter_events`` by default). The node ends when
-every node of the start gate has reported DONE on ``/gw/status``.
+every node of the start gate has reported DONE on ``/gw/status``, or, once the run's end
+began (a node reported DONE), has left the ROS graph for ``watchdog_timeout_s`` without its
+DONE reaching this node: it waits for no status that can no longer come (the launcher judges
+from the processes' ends and the shards how each node ended).
 """
 from __future__ import annotations
 
 import struct
+import time
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
 
@@ -26,6 +30,20 @@ from gw_dynamics.ros.step_node import STATUS_TOPIC, StepNode
 DEFAULT_EXCLUDE = ['/rosout', '/parameter_events']
 
 
+def gone_for_good(missing: set[str], present: set[str], gone_since: dict[str, float],
+                  now: float, wait_s: float) -> bool:
+    """Whether every node of ``missing`` has been absent from the graph (``present``: the
+    nodes seen now) for ``wait_s``; ``gone_since`` (node -> when it was first seen absent,
+    forgotten when it is back) is updated in place."""
+    for f in missing:
+        if f in present:
+            gone_since.pop(f, None)
+        else:
+            gone_since.setdefault(f, now)
+    return bool(missing) and all(f in gone_since and now - gone_since[f] >= wait_s
+                                 for f in missing)
+
+
 class RecorderNode(StepNode):
     ROLE = 'recorder'
 
@@ -34,6 +52,7 @@ class RecorderNode(StepNode):
         self.exclude = set(get_str_list(self.params, 'run.record_exclude', DEFAULT_EXCLUDE))
         self.run_nodes = set(self.ctx.start_gate)
         self.done_nodes: set[str] = set()
+        self._gone_since: dict[str, float] = {}   # the end began: when a node left the graph
         self.subs = {}
         self.sim_ns = 0
         self.foreign_count = 0
@@ -46,7 +65,23 @@ class RecorderNode(StepNode):
             if self.run_nodes - {self.fqn} <= self.done_nodes and not self.done:
                 self._set_done()
 
+    def _end_without_done(self) -> None:
+        """The nodes the end waits for that left the graph (their process ended) and stayed
+        away for the watchdog time: their DONE was lost on the way, not late."""
+        if self.done or not self.done_nodes:
+            return
+        missing = self.run_nodes - {self.fqn} - self.done_nodes
+        self._waiting = [f'the DONE status of {f}' for f in sorted(missing)]  # progress file
+        present = {ns.rstrip('/') + '/' + n for n, ns in self.get_node_names_and_namespaces()}
+        if gone_for_good(missing, present, self._gone_since, time.monotonic(),
+                         self.ctx.watchdog_s):
+            self.get_logger().warning(
+                f'no DONE status from {", ".join(sorted(missing))}, gone from the graph for '
+                f'{self.ctx.watchdog_s:.0f} s: taken as ended')
+            self._set_done()
+
     def _discover(self) -> None:
+        self._end_without_done()
         if self.done or self.shard is None:
             return
         for topic, types in self.get_topic_names_and_types():
