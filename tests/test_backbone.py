@@ -3,7 +3,7 @@
 Asserts on the recorded bags: every per-step topic holds every step in order with simulated
 stamps; the three layouts give identical payloads; the same seed repeats and
 another seed differs; a killed navigation process ends the run non-zero with the node and
-the topic named and a readable bag; SIGINT ends every process and finalises the bag; two
+the topic named and a readable bag; a process frozen at the end is named, not waited for; SIGINT ends every process and finalises the bag; two
 runs at once do not cross-talk.
 """
 import json
@@ -194,6 +194,48 @@ def test_killed_navigation_twice_stops_the_run_and_names_it(tmp_path):
                                             '.shards/sc_a__navigation.r1.mcap']
     sol = bag.history('/sc_a/navigation/solution')
     assert 0 < len(sol) <= len(h) and sol.steps == list(range(len(sol)))
+
+
+def test_a_process_that_stops_answering_at_the_end_is_named_not_waited_for(tmp_path):
+    """The recorder frozen (SIGSTOP) once the run goes: nothing waits on its outputs, so no
+    node's watchdog can name it; every other process still ends (their last messages'
+    acknowledgements are waited for 10 s at most) and the supervisor names the recorder once
+    it has not moved for 2 watchdog times + 15 s: exit 1, the bag readable, nothing hangs."""
+    out = tmp_path / 'frozen'
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '20', '--no-report', '--timeout', '5')
+    prog = out / '.run' / 'progress'
+    deadline = time.monotonic() + 180
+    pid = None
+    while time.monotonic() < deadline and proc.poll() is None and pid is None:
+        try:                          # the start gate open (a plant stepped): stop it there
+            if json.loads((prog / 'sc_a__plant.json').read_text())['next_step'] > 0:
+                pid = json.loads((prog / 'recorder.json').read_text())['pid']
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.05)
+    assert pid, 'the recorder never started'
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        r = finish(proc, out, t0, timeout=300)
+    finally:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert r.returncode == 1, r.stderr[-3000:]
+    s = r.summary
+    assert s['status'] == 'failed'
+    # (phase running, waiting for DONE statuses; or, stopped a moment later, done with its
+    # shard not closed)
+    assert any(e.startswith('/recorder (') and 'did not end' in e
+               for e in s['errors']), s['errors']
+    ends = {p['process']: (p['exit_code'], p['signal']) for p in s['processes']}
+    assert ends.pop('recorder') == (None, signal.SIGKILL)     # stopped: only SIGKILL ends it
+    assert all(e == (0, None) for e in ends.values()), ends
+    bag = Bag(r.bag_dir)
+    h = bag.history('/sc_a/plant/truth')
+    assert h.steps == list(range(200))
 
 
 @pytest.mark.parametrize('layout', ['distributed', 'composed'])

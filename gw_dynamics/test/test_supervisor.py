@@ -4,6 +4,7 @@ warning, not a failure; one that has not closed its shard is left alone; the las
 alive that stops moving once all others ended is named, not waited for forever; the
 recorder's end when a node's DONE status never reaches it."""
 import json
+import signal
 import subprocess
 import sys
 
@@ -123,3 +124,160 @@ def test_the_recorder_takes_a_node_gone_from_the_graph_as_ended_after_the_wait()
     assert '/sc_a/plant' not in gone
     assert not gone_for_good(missing, set(), gone, 17.0, 10.0)
     assert gone_for_good(missing, set(), gone, 27.0, 10.0)
+
+
+def test_a_run_whose_every_process_is_frozen_is_named(tmp_path):
+    """One process for all (composed) stuck in a step: no node's periodic work runs, so no
+    watchdog fires; the supervisor names the nodes once no progress file has been rewritten
+    for the start-up timeout plus LINGER_WATCHDOGS watchdog times, counted from the newest
+    file or from the start of the process's life (a process still loading has none)."""
+    import os
+    specs = [NodeSpec(r, 'a', r, '/sc_a', 'x', 'y') for r in ('plant', 'navigation')]
+    sup = Supervisor(tmp_path, specs, layout='composed', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=2.0, startup_s=30.0, quiet=True)
+    limit = 30.0 + LINGER_WATCHDOGS * 2.0
+    c = Child('composed', ['/sc_a/plant', '/sc_a/navigation'], [], tmp_path / 'c.log',
+              proc=sleeper(), wall_started=1000.0)
+    sup.children = [c]
+    try:
+        assert sup._frozen(1000.0 + limit) is None            # loading: counted from its start
+        err = sup._frozen(1000.0 + limit + 1)
+        assert err.startswith('/sc_a/plant (process composed), /sc_a/navigation (process '
+                              'composed) did not answer') and f'for {limit + 1:.0f} s' in err
+        progress(tmp_path, '/sc_a/plant', next_step=3, phase='running')
+        progress(tmp_path, '/sc_a/navigation', next_step=3, phase='running')
+        d = tmp_path / '.run' / 'progress'
+        os.utime(d / 'sc_a__plant.json', (2000.0, 2000.0))
+        os.utime(d / 'sc_a__navigation.json', (2010.0, 2010.0))
+        assert sup._frozen(2010.0 + limit) is None             # the newest file counts
+        assert 'did not answer' in sup._frozen(2010.0 + limit + 1)
+        progress(tmp_path, '/sc_a/navigation', next_step=10, phase='done', done=True)
+        os.utime(d / 'sc_a__navigation.json', (2010.0, 2010.0))
+        err = sup._frozen(2010.0 + limit + 1)                   # a done node writes no more
+        assert err.startswith('/sc_a/plant (process composed) did not answer') \
+            and f'for {limit + 11:.0f} s' in err
+        c.wall_started = 5000.0                                 # restarted: a new wait
+        assert sup._frozen(5000.0 + limit) is None
+    finally:
+        c.proc.kill()
+        c.proc.wait()
+
+
+def _two_children(tmp_path, **kw):
+    specs = [NodeSpec('plant', 'a', 'plant', '/sc_a', 'x', 'y'),
+             NodeSpec('navigation', 'a', 'navigation', '/sc_a', 'x', 'y')]
+    sup = Supervisor(tmp_path, specs, layout='distributed', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=2.0, quiet=True, **kw)
+    a = Child('plant[a]', ['/sc_a/plant'], [], tmp_path / 'a.log', proc=sleeper())
+    b = Child('navigation[a]', ['/sc_a/navigation'], [], tmp_path / 'b.log', proc=sleeper())
+    sup.children = [a, b]
+    return sup, a, b
+
+
+def _end(c, sig):
+    c.proc.kill()
+    c.proc.wait()
+    c.signal, c.exit_code = sig, None
+
+
+def test_a_kill_is_the_supervisors_own_per_process_and_the_fault_schedules_never(tmp_path):
+    """The stop's SIGKILL of one hung process does not make another's SIGKILL (the user's, a
+    crash) 'ours': that one is named; a fault-schedule kill is restarted, also when the
+    stop's signals followed it, and a process the supervisor killed is not."""
+    sup, a, b = _two_children(tmp_path, restartable={'/sc_a/plant', '/sc_a/navigation'})
+    restarted = []
+    sup._restart = lambda c, fqn, step, event: restarted.append(fqn)
+    progress(tmp_path, '/sc_a/plant', next_step=5)
+    progress(tmp_path, '/sc_a/navigation', next_step=5)
+    try:
+        sup._signal(a, signal.SIGKILL)                    # the stop's kill: ours
+        a.proc.wait()
+        _end(b, signal.SIGKILL)                           # someone else's
+        sup._alive_at_failure = {'/sc_a/plant': True, '/sc_a/navigation': True}
+        lines = sup.diagnose()
+        assert '/sc_a/navigation was killed by SIGKILL' in lines
+        assert not any(line.startswith('/sc_a/plant was killed') for line in lines), lines
+        a.signal = signal.SIGKILL
+        sup._restart_killed()
+        assert restarted == ['/sc_a/navigation']          # not the one the supervisor killed
+    finally:
+        for c in (a, b):
+            if c.proc.poll() is None:
+                c.proc.kill()
+
+
+def test_a_fault_schedule_kill_stays_a_crash_when_the_stop_signals_it_too(tmp_path):
+    import os
+    sup, a, b = _two_children(tmp_path, restartable={'/sc_a/plant'},
+                              kills=[{'name': 'k', 'node': '/sc_a/plant', 'step': 3}])
+    sup.env = dict(os.environ)
+    a.cmd = [sys.executable, '-c', 'import time; time.sleep(60)']
+    progress(tmp_path, '/sc_a/plant', next_step=4, pid=a.proc.pid)
+    try:
+        sup._inject_kills(100.0)
+        assert a.fault_killed and signal.SIGKILL not in a.sent
+        for sig in (signal.SIGINT, signal.SIGKILL):      # the stop's signals (a joined host's
+            sup._signal(a, sig)                           # end not reported yet)
+        a.proc.wait()
+        a.signal = signal.SIGKILL
+        sup._alive_at_failure = {'/sc_a/plant': True}
+        assert '/sc_a/plant was killed by SIGKILL' in sup.diagnose()
+        sup._restart_killed()
+        assert a.lives == 2 and a.alive and [e['restarted'] for e in sup.restarts] == [True]
+        assert a.sent == set() and not a.fault_killed     # the new life starts clean
+    finally:
+        for c in (a, b):
+            if c.proc.poll() is None:
+                c.proc.kill()
+
+
+def test_lingering_counts_a_hung_at_exit_kill_as_ended_well_and_names_a_shard_left_open(tmp_path):
+    sup, a, b = _two_children(tmp_path)
+    limit = LINGER_WATCHDOGS * 2.0 + EXIT_GRACE_S
+    try:
+        _end(a, signal.SIGKILL)
+        a.hung_at_exit = True                 # finished, killed by us at exit: ended well
+        progress(tmp_path, '/sc_a/navigation', next_step=10, phase='done', done=True,
+                 closed=False)
+        assert sup._lingering(0.0) is None
+        err = sup._lingering(limit + 1)
+        assert err.startswith('/sc_a/navigation (done, its shard not closed) did not end'), err
+        progress(tmp_path, '/sc_a/navigation', next_step=10, phase='done', done=True,
+                 closed=True)                 # closed: a move; then _kill_hung_at_exit's
+        assert sup._lingering(limit + 2) is None
+        assert sup._lingering(2 * limit + 3) is None      # finished: not this check's
+    finally:
+        for c in (a, b):
+            if c.proc.poll() is None:
+                c.proc.kill()
+
+
+def test_wait_ends_with_the_lingering_process_named(tmp_path, monkeypatch):
+    """The watch loop itself: one process ended well, the other alive and still: the loop
+    ends failed with it named (small constants), and stops it."""
+    import threading
+    import gw_dynamics.runner.supervisor as SUP
+    monkeypatch.setattr(SUP, 'EXIT_GRACE_S', 0.2)
+    monkeypatch.setattr(SUP, 'GRACE_INT_S', 0.5)
+    sup, a, b = _two_children(tmp_path)
+    sup.watchdog_s = 0.1
+    a.proc.kill()
+    a.proc.wait()
+    a.proc = subprocess.Popen([sys.executable, '-c', 'pass'])
+    progress(tmp_path, '/sc_a/plant', phase='done', done=True, closed=True)
+    progress(tmp_path, '/sc_a/navigation', next_step=4, phase='running', waiting=['x'])
+    out = {}
+    t = threading.Thread(target=lambda: out.update(o=sup.wait()), daemon=True)
+    t.start()
+    t.join(60)
+    try:
+        assert not t.is_alive(), 'the watch loop did not end'
+        o = out['o']
+        assert o.status == 'failed'
+        assert any(e.startswith('/sc_a/navigation (phase running, next step 4, waiting for x) '
+                                'did not end') for e in o.errors), o.errors
+        assert a.exit_code == 0 and not b.alive
+    finally:
+        for c in (a, b):
+            if c.proc.poll() is None:
+                c.proc.kill()

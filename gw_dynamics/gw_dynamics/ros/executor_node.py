@@ -23,6 +23,7 @@ from gw_dynamics.ros.step_node import _PROCESS_NODES, NodeFault, StepNode, write
 
 EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
+ACK_WAIT_S = 10.0        # at the end, for the readers to acknowledge the last messages
 
 
 def _run_dir_from_args(argv: list[str], fqn: str) -> Path | None:
@@ -98,10 +99,20 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
                 prof.disable()
                 prof.dump_stats(os.environ['GW_PROFILE_DIR'] + f'/{os.getpid()}.prof')
         # deliver the last messages before leaving: the steps', and the DONE status (a reader
-        # that never gets it, the recorder, would wait for it to the end of time)
-        for n in nodes:
-            for p in getattr(n, 'outputs', []) + getattr(n, 'event_outputs', []):
-                p.pub.wait_for_all_acked(Duration(seconds=10.0))
+        # that never gets it, the recorder, would wait for it to the end of time); 10 s in
+        # all, however many publishers wait on a reader that no longer answers
+        # (the status first)
+        deadline = time.monotonic() + ACK_WAIT_S
+        pubs = [p for n in nodes for p in getattr(n, 'event_outputs', [])] + \
+            [p for n in nodes for p in getattr(n, 'outputs', [])]
+        for i, p in enumerate(pubs):
+            left = deadline - time.monotonic()
+            if left <= 0 or not p.pub.wait_for_all_acked(Duration(seconds=left)):
+                print(f'not every reader acknowledged the last messages within {ACK_WAIT_S:.0f} s '
+                      f'(still waiting on {", ".join(q.topic for q in pubs[i:][:4])}'
+                      f'{" ..." if len(pubs) - i > 4 else ""}); exiting', file=sys.stderr,
+                      flush=True)
+                break
     except NodeFault as exc:
         code, reason = EXIT_FAULT, str(exc)
         print(f'FAULT {exc.node}: {exc}', file=sys.stderr, flush=True)

@@ -368,8 +368,9 @@ def main(argv=None) -> int:
         S.set_ros_args(specs, list(files) + [overrides_file], overrides_file.parent / 'params')
         clock = StepClock.from_duration(step_ns, get_float(load_node_params(
             files + [overrides_file], '/player', {}), 'sim.duration_s'))
-        watchdog = get_float(load_node_params(files + [overrides_file], '/player', {}),
-                             'run.watchdog_timeout_s', 10.0, positive=True)
+        player_params = load_node_params(files + [overrides_file], '/player', {})
+        watchdog = get_float(player_params, 'run.watchdog_timeout_s', 10.0, positive=True)
+        startup = get_float(player_params, 'run.startup_timeout_s', 120.0, positive=True)
     except (ConfigError, ValueError) as exc:
         print(f'gw_replay: configuration error: {exc}', file=sys.stderr)
         return 2
@@ -383,7 +384,8 @@ def main(argv=None) -> int:
         print(f'gw_replay: {exc}', file=sys.stderr)
         return 2
     sup = ReplaySupervisor(out, specs, layout='distributed', domain_id=domain_id, n_steps=n,
-                           step_ns=step_ns, watchdog_s=watchdog, quiet=args.quiet, played=played)
+                           step_ns=step_ns, watchdog_s=watchdog, startup_s=startup,
+                           quiet=args.quiet, played=played)
 
     print(f'gw_replay: {bag} -> {out}: {", ".join(s.fqn for s in specs[:-1])} live, '
           f'{len(played)} topics played, {n} steps of {step_ns / 1e9} s, ROS domain {domain_id}',

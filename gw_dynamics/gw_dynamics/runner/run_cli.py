@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         clock = StepClock.from_duration(get_int(base, 'sim.step_ns', min=1),
                                         get_float(base, 'sim.duration_s', positive=True))
         watchdog = get_float(base, 'run.watchdog_timeout_s', 10.0, positive=True)
+        startup = get_float(base, 'run.startup_timeout_s', 120.0, positive=True)
         recorded = get_bool(base, 'run.record', True)
         # the truth's dispersed values (what the plants and sensors will draw), for the summary
         # and the bag; a malformed table stops here
@@ -197,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             indent=1))
         sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
                          n_steps=clock.n_steps, step_ns=clock.step_ns, watchdog_s=watchdog,
-                         quiet=args.quiet,
+                         startup_s=startup, quiet=args.quiet,
                          restartable={s.fqn for s in specs
                                       if s.role in registry.flight_roles()} if restart else set(),
                          restart_window_steps=window_steps,

@@ -66,6 +66,8 @@ class Child:
     env: dict | None = None           # its environment (the supervisor's, or its host's)
     lost: bool = False                # on a joined host that was lost: its end is unknown
     sent: set = field(default_factory=set)   # the signals the supervisor sent its life to end it
+    wall_started: float = 0.0         # time.time() its current life was started
+    fault_killed: bool = False        # its current life was killed by the fault schedule
 
     @property
     def remote(self) -> bool:
@@ -238,7 +240,8 @@ class Supervisor:
     LABEL = 'gw_run'            # progress lines start with it
 
     def __init__(self, run_dir: Path, specs: list[NodeSpec], *, layout: str, domain_id: int,
-                 n_steps: int, step_ns: int, watchdog_s: float, quiet: bool = False,
+                 n_steps: int, step_ns: int, watchdog_s: float, startup_s: float = 120.0,
+                 quiet: bool = False,
                  lock_fd: int | None = None, restartable: set[str] | None = None,
                  restart_window_steps: int = 0, kills: list[dict] | None = None,
                  hosts=None):
@@ -256,6 +259,7 @@ class Supervisor:
         self.n_steps = n_steps
         self.step_ns = step_ns
         self.watchdog_s = watchdog_s
+        self.startup_s = startup_s
         self.quiet = quiet
         self.children: list[Child] = []
         # RUN/.run/launcher.lock, held from start() (or from the caller's hold_run_lock) to
@@ -332,6 +336,7 @@ class Supervisor:
                 c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c), c.log,
                                          unset=[k for k in NUMERIC_ENVS if k not in c.env])
                 continue
+            c.wall_started = time.time()
             c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh, stderr=subprocess.STDOUT,
                                       env=c.env or env, stdin=subprocess.DEVNULL,
                                       start_new_session=True)
@@ -390,6 +395,12 @@ class Supervisor:
                               'to join')
             err.interrupted = True
             raise err from None
+
+    @staticmethod
+    def _ended_by_us(c: Child) -> bool:
+        """Its life ended by a signal the supervisor sent to end it (not the fault schedule's
+        kill, which stands for a crash, even if the stop's signals followed it)."""
+        return c.signal is not None and c.signal in c.sent and not c.fault_killed
 
     def _signal(self, c: Child, sig: int, ours: bool = True) -> None:
         """Send ``sig`` to the child's process (through its host's agent if it joined).
@@ -579,10 +590,10 @@ class Supervisor:
                 last_print = now
             if first_failure is None:
                 self._kill_hung_at_exit(now)
-                lingering = self._lingering(now)
-                if lingering:
+                stuck = self._lingering(now) or self._frozen(time.time())
+                if stuck:
                     status = 'failed'
-                    errors.append(lingering)
+                    errors.append(stuck)
                     break
             time.sleep(0.05)
         self._stop_all()
@@ -657,6 +668,7 @@ class Supervisor:
                 self._signal(c, signal.SIGKILL, ours=False)
             except ProcessLookupError:
                 pass
+            c.fault_killed = True
             kill['done'] = True
             kill['killed_at_step'] = p['next_step']
             if not self.quiet:
@@ -669,7 +681,7 @@ class Supervisor:
         again within the window: then the run stops as for any other death."""
         for c in self.children:
             if c.alive or c.proc is None or c.hung_at_exit or c.signal is None or \
-                    c.signal in c.sent or c.restart_refused:
+                    self._ended_by_us(c) or c.restart_refused:
                 continue
             if len(c.fqns) != 1 or c.fqns[0] not in self.restartable:
                 continue
@@ -744,10 +756,12 @@ class Supervisor:
             self._stop_restart_record(fqn)
             return
         c.proc = proc
+        c.wall_started = time.time()
         c.cpu_prev = c.cpu_s
         c.t_done = None
         c.signal = c.exit_code = None
         c.sent = set()
+        c.fault_killed = False
         c.lives += 1
         c.restart_step = step
         event['restarted'] = True
@@ -812,9 +826,16 @@ class Supervisor:
             self._linger = None
             return None
         prog = self.progress()
+        # a process whose nodes all finished and closed their shards is _kill_hung_at_exit's
+        alive = [c for c in alive if not all(prog.get(f, {}).get('done') and
+                                             prog.get(f, {}).get('closed') for f in c.fqns)]
+        if not alive:
+            self._linger = None
+            return None
         fqns = [f for c in alive for f in c.fqns]
         seen = tuple((f, prog.get(f, {}).get('next_step'), prog.get(f, {}).get('phase'),
-                      bool(prog.get(f, {}).get('done'))) for f in fqns)
+                      bool(prog.get(f, {}).get('done')), bool(prog.get(f, {}).get('closed')))
+                     for f in fqns)
         if self._linger is None or self._linger[1] != seen:
             self._linger = (now, seen)
             return None
@@ -825,14 +846,47 @@ class Supervisor:
         for c in alive:
             for f in c.fqns:
                 p = prog.get(f, {})
+                if p.get('done') and p.get('closed'):
+                    continue
                 if p.get('done'):
+                    parts.append(f'{f}{self.where(f)} (done, its shard not closed)')
                     continue
                 w = p.get('waiting') or []
                 parts.append(f'{f}{self.where(f)} (phase {p.get("phase", "unknown")}, next step '
                              f'{p.get("next_step", "?")}'
                              + (f', waiting for {", ".join(w[:3])}' if w else '') + ')')
-        return (f'{"; ".join(parts) or _names([c.label for c in alive])} did not end: every '
+        return (f'{"; ".join(parts)} did not end: every '
                 f'other process of the run had ended and it made no progress for {limit:.0f} s')
+
+    def _frozen(self, wall_now: float) -> str | None:
+        """No node of the run has rewritten its progress file (every node's periodic work
+        does, twice a second, whatever it waits for) for the start-up timeout plus
+        LINGER_WATCHDOGS watchdog times: every process alive is frozen (one process for all,
+        the composed layout, stuck in a step: nobody else is left to notice). The error
+        names them. Not for hosts that joined the run (their files arrive by the agent)."""
+        alive = [c for c in self.children if c.alive]
+        if not alive or any(c.remote for c in alive):
+            return None
+        prog = self.progress()
+        latest, silent = None, []
+        d = self.run_dir / '.run' / 'progress'
+        for c in alive:
+            for f in c.fqns:
+                if prog.get(f, {}).get('done'):
+                    continue
+                try:
+                    t = (d / f'{CK.file_name(f)}.json').stat().st_mtime
+                except OSError:
+                    t = 0.0
+                t = max(t, c.wall_started)       # a new life starts its wait anew
+                latest = t if latest is None else max(latest, t)
+                silent.append(f'{f} (process {c.label})')
+        limit = self.startup_s + LINGER_WATCHDOGS * self.watchdog_s
+        if latest is None or wall_now - latest <= limit:
+            return None
+        return (f'{_names(silent, 6)} did not answer: their processes are alive but no node '
+                f'of the run reported anything for {wall_now - latest:.0f} s (a process stuck '
+                'in a step or in the middleware; see their logs)')
 
     def publisher_of(self, topic: str) -> str | None:
         return publisher_of(topic)
@@ -906,7 +960,7 @@ class Supervisor:
                 why = None                       # finished, killed by us at exit
             elif c.lost:
                 why = 'is cut off (its host is lost)'
-            elif c.signal is not None and c.signal not in c.sent:
+            elif c.signal is not None and not self._ended_by_us(c):
                 why = f'was killed by {signal.Signals(c.signal).name}'
             elif c.signal is not None:
                 why = None

@@ -8,7 +8,7 @@ with the simulated time of the latest ``/clock`` as log time. ``run.record_exclu
 topics never recorded (``/rosout``, ``/parameter_events`` by default). The node ends when
 every node of the start gate has reported DONE on ``/gw/status``, or, once the run's end
 began (a node reported DONE), has left the ROS graph for ``watchdog_timeout_s`` without its
-DONE reaching this node: it waits for no status that can no longer come (the launcher judges
+DONE reaching this node (no node being restarted meanwhile): it waits for no status that can no longer come (the launcher judges
 from the processes' ends and the shards how each node ended).
 """
 from __future__ import annotations
@@ -69,6 +69,9 @@ class RecorderNode(StepNode):
         """The nodes the end waits for that left the graph (their process ended) and stayed
         away for the watchdog time: their DONE was lost on the way, not late."""
         if self.done or not self.done_nodes:
+            return
+        if self._restarting_somewhere():   # a restarted node is away while it loads
+            self._gone_since.clear()
             return
         missing = self.run_nodes - {self.fqn} - self.done_nodes
         self._waiting = [f'the DONE status of {f}' for f in sorted(missing)]  # progress file
