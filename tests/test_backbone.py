@@ -203,7 +203,7 @@ def test_a_process_that_stops_answering_at_the_end_is_named_not_waited_for(tmp_p
     it has not moved for 2 watchdog times + 15 s: exit 1, the bag readable, nothing hangs."""
     out = tmp_path / 'frozen'
     t0 = time.monotonic()
-    proc = start(out, '--scenario', 'smoke', '--duration', '20', '--no-report', '--timeout', '5')
+    proc = start(out, '--scenario', 'smoke', '--duration', '300', '--no-report', '--timeout', '5')
     prog = out / '.run' / 'progress'
     deadline = time.monotonic() + 180
     pid = None
@@ -235,7 +235,7 @@ def test_a_process_that_stops_answering_at_the_end_is_named_not_waited_for(tmp_p
     assert all(e == (0, None) for e in ends.values()), ends
     bag = Bag(r.bag_dir)
     h = bag.history('/sc_a/plant/truth')
-    assert h.steps == list(range(200))
+    assert h.steps == list(range(3000))
 
 
 @pytest.mark.parametrize('layout', ['distributed', 'composed'])

@@ -108,9 +108,10 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
         for i, p in enumerate(pubs):
             left = deadline - time.monotonic()
             if left <= 0 or not p.pub.wait_for_all_acked(Duration(seconds=left)):
+                left_topics = list(dict.fromkeys(q.topic for q in pubs[i:]))
                 print(f'not every reader acknowledged the last messages within {ACK_WAIT_S:.0f} s '
-                      f'(still waiting on {", ".join(q.topic for q in pubs[i:][:4])}'
-                      f'{" ..." if len(pubs) - i > 4 else ""}); exiting', file=sys.stderr,
+                      f'(still waiting on {", ".join(left_topics[:4])}'
+                      f'{" ..." if len(left_topics) > 4 else ""}); exiting', file=sys.stderr,
                       flush=True)
                 break
     except NodeFault as exc:

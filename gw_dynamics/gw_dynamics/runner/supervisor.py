@@ -994,6 +994,7 @@ class Supervisor:
                 if c.signal is not None or c.exit_code not in (0, None):
                     lines.append(f'{c.label} ended with '
                                  f'{"signal " + signal.Signals(c.signal).name if c.signal else "code " + str(c.exit_code)}'
+                                 f'{" (sent by the supervisor to stop it)" if self._ended_by_us(c) else ""}'
                                  f' (log: {c.log})')
         return lines
 
