@@ -278,6 +278,7 @@ class Supervisor:
         self.join = None                 # runner.join.JoinServer when hosts join the run
         self.join_problems: list[str] = []
         self._linger: tuple[float, object] | None = None   # (since, the last ones' progress)
+        self._t_stuck_check = 0.0
 
     # --------------------------------------------------------------------- start
     def _env(self) -> dict[str, str]:
@@ -590,7 +591,10 @@ class Supervisor:
                 last_print = now
             if first_failure is None:
                 self._kill_hung_at_exit(now)
-                stuck = self._lingering(now) or self._frozen(time.time())
+                stuck = None
+                if now - self._t_stuck_check >= 1.0:    # coarse checks: once a second
+                    self._t_stuck_check = now
+                    stuck = self._lingering(now) or self._frozen(time.time())
                 if stuck:
                     status = 'failed'
                     errors.append(stuck)
