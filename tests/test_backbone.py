@@ -203,7 +203,8 @@ def test_a_process_that_stops_answering_at_the_end_is_named_not_waited_for(tmp_p
     it has not moved for 2 watchdog times + 15 s: exit 1, the bag readable, nothing hangs."""
     out = tmp_path / 'frozen'
     t0 = time.monotonic()
-    proc = start(out, '--scenario', 'smoke', '--duration', '300', '--no-report', '--timeout', '5')
+    # the default watchdog (10 s): a shorter one can stop a live run on a loaded host
+    proc = start(out, '--scenario', 'smoke', '--duration', '300', '--no-report')
     prog = out / '.run' / 'progress'
     deadline = time.monotonic() + 180
     pid = None
