@@ -87,11 +87,14 @@ def test_the_last_process_that_stops_moving_after_all_others_ended_is_named(tmp_
     plant = Child('plant[a]', ['/sc_a/plant'], [], tmp_path / 'a.log', proc=sleeper())
     rec = Child('recorder', ['/recorder'], [], tmp_path / 'r.log', proc=sleeper())
     sup.children = [plant, rec]
-    progress(tmp_path, '/sc_a/plant', done=True, closed=True, phase='done')
-    progress(tmp_path, '/recorder', next_step=0, phase='running',
-             waiting=['the DONE status of /sc_b/plant'])
+    progress(tmp_path, '/sc_a/plant', next_step=5, phase='running')
+    progress(tmp_path, '/recorder', next_step=0, phase='running')
     try:
-        assert sup._lingering(0.0) is None               # both alive: not this case
+        assert sup._lingering(0.0) is None               # the end has not begun
+        assert sup._lingering(100.0) is None and sup._linger is None
+        progress(tmp_path, '/sc_a/plant', done=True, closed=True, phase='done')
+        progress(tmp_path, '/recorder', next_step=0, phase='running',
+                 waiting=['the DONE status of /sc_b/plant'])
         plant.exit_code = 0                               # ended well
         assert sup._lingering(100.0) is None              # the wait starts
         assert sup._lingering(100.0 + limit) is None
@@ -128,36 +131,67 @@ def test_the_recorder_takes_a_node_gone_from_the_graph_as_ended_after_the_wait()
 
 def test_a_run_whose_every_process_is_frozen_is_named(tmp_path):
     """One process for all (composed) stuck in a step: no node's periodic work runs, so no
-    watchdog fires; the supervisor names the nodes once no progress file has been rewritten
-    for the start-up timeout plus LINGER_WATCHDOGS watchdog times, counted from the newest
-    file or from the start of the process's life (a process still loading has none)."""
-    import os
+    watchdog fires; the supervisor names the nodes once no progress file has changed for
+    the start-up timeout plus LINGER_WATCHDOGS watchdog times (the process's nodes' start-up
+    timeouts while one is at its first steps), a change timed on the supervisor's clock
+    when it sees it, or from the start of the process's life."""
     specs = [NodeSpec(r, 'a', r, '/sc_a', 'x', 'y') for r in ('plant', 'navigation')]
     sup = Supervisor(tmp_path, specs, layout='composed', domain_id=99, n_steps=10,
                      step_ns=1, watchdog_s=2.0, startup_s=30.0, quiet=True)
     limit = 30.0 + LINGER_WATCHDOGS * 2.0
+    first = 2 * 30.0 + LINGER_WATCHDOGS * 2.0        # two nodes at their first steps
     c = Child('composed', ['/sc_a/plant', '/sc_a/navigation'], [], tmp_path / 'c.log',
-              proc=sleeper(), wall_started=1000.0)
+              proc=sleeper(), t_started=1000.0)
     sup.children = [c]
     try:
-        assert sup._frozen(1000.0 + limit) is None            # loading: counted from its start
-        err = sup._frozen(1000.0 + limit + 1)
+        assert sup._frozen(1000.0 + first) is None          # loading: from its start
+        err = sup._frozen(1000.0 + first + 1)
         assert err.startswith('/sc_a/plant (process composed), /sc_a/navigation (process '
-                              'composed) did not answer') and f'for {limit + 1:.0f} s' in err
+                              'composed) did not answer') and f'for {first + 1:.0f} s' in err
         progress(tmp_path, '/sc_a/plant', next_step=3, phase='running')
         progress(tmp_path, '/sc_a/navigation', next_step=3, phase='running')
-        d = tmp_path / '.run' / 'progress'
-        os.utime(d / 'sc_a__plant.json', (2000.0, 2000.0))
-        os.utime(d / 'sc_a__navigation.json', (2010.0, 2010.0))
-        assert sup._frozen(2010.0 + limit) is None             # the newest file counts
-        assert 'did not answer' in sup._frozen(2010.0 + limit + 1)
+        assert sup._frozen(2000.0) is None                   # seen changed now
+        assert sup._frozen(2000.0 + limit) is None           # past the first steps
+        assert 'did not answer' in sup._frozen(2000.0 + limit + 1)
         progress(tmp_path, '/sc_a/navigation', next_step=10, phase='done', done=True)
-        os.utime(d / 'sc_a__navigation.json', (2010.0, 2010.0))
-        err = sup._frozen(2010.0 + limit + 1)                   # a done node writes no more
-        assert err.startswith('/sc_a/plant (process composed) did not answer') \
-            and f'for {limit + 11:.0f} s' in err
-        c.wall_started = 5000.0                                 # restarted: a new wait
+        assert sup._frozen(2010.0) is None                   # any change counts
+        err = sup._frozen(2010.0 + limit + 1)                # a done node is not named
+        assert err.startswith('/sc_a/plant (process composed) did not answer'), err
+        c.t_started = 5000.0                                 # restarted: a new wait
         assert sup._frozen(5000.0 + limit) is None
+        other = Child('recorder', ['/recorder'], [], tmp_path / 'r.log', proc=sleeper())
+        sup.children.append(other)
+        other.proc.kill()
+        other.proc.wait()
+        other.exit_code = 0                                  # a process ended: _lingering's
+        assert sup._frozen(9000.0) is None
+    finally:
+        c.proc.kill()
+        c.proc.wait()
+
+
+def test_lingering_in_one_process_names_the_node_still_at_work(tmp_path):
+    """The composed process: every node done but the recorder, which waits for a DONE
+    status that never came: named alone (the others' shards close at the process's end)."""
+    specs = [NodeSpec('plant', 'a', 'plant', '/sc_a', 'x', 'y'),
+             NodeSpec('recorder', None, 'recorder', '/', 'x', 'y')]
+    sup = Supervisor(tmp_path, specs, layout='composed', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=2.0, quiet=True)
+    limit = LINGER_WATCHDOGS * 2.0 + EXIT_GRACE_S
+    c = Child('composed', ['/sc_a/plant', '/recorder'], [], tmp_path / 'c.log', proc=sleeper())
+    sup.children = [c]
+    progress(tmp_path, '/sc_a/plant', phase='done', done=True, closed=False)
+    progress(tmp_path, '/recorder', next_step=0, phase='running', waiting=['x'])
+    try:
+        assert sup._lingering(10.0) is None
+        err = sup._lingering(10.0 + limit + 1)
+        assert err.startswith('/recorder (phase running, next step 0, waiting for x) did not '
+                              'end: the others had finished'), err
+        c.lives, c.t_started = 2, 10.0 + limit               # a restarted life loading
+        assert sup._lingering(10.0 + limit + 2) is None
+        assert sup._lingering(10.0 + limit + 119) is None    # within the start-up timeout
+        assert sup._lingering(10.0 + limit + 121) is None    # the wait starts again
+        assert 'did not end' in sup._lingering(10.0 + 2 * limit + 122)
     finally:
         c.proc.kill()
         c.proc.wait()
@@ -192,12 +226,12 @@ def test_a_kill_is_the_supervisors_own_per_process_and_the_fault_schedules_never
     try:
         sup._signal(a, signal.SIGKILL)                    # the stop's kill: ours
         a.proc.wait()
+        a.signal = signal.SIGKILL
         _end(b, signal.SIGKILL)                           # someone else's
         sup._alive_at_failure = {'/sc_a/plant': True, '/sc_a/navigation': True}
         lines = sup.diagnose()
         assert '/sc_a/navigation was killed by SIGKILL' in lines
         assert not any(line.startswith('/sc_a/plant was killed') for line in lines), lines
-        a.signal = signal.SIGKILL
         sup._restart_killed()
         assert restarted == ['/sc_a/navigation']          # not the one the supervisor killed
     finally:
@@ -281,3 +315,40 @@ def test_wait_ends_with_the_lingering_process_named(tmp_path, monkeypatch):
         for c in (a, b):
             if c.proc.poll() is None:
                 c.proc.kill()
+
+
+def test_the_last_messages_wait_for_their_acknowledgements_within_one_deadline():
+    """A process's end (executor_node.deliver_last): the status and event publishers first,
+    then the steps'; one deadline for all of them, so a reader that never answers costs it
+    once, not once a publisher; the topics still waiting are returned."""
+    from types import SimpleNamespace as NS
+    from gw_dynamics.ros.executor_node import deliver_last
+    t = [0.0]
+    calls = []
+
+    class Pub:
+        def __init__(self, topic, acked_after):
+            self.topic_name, self.after = topic, acked_after
+
+        def wait_for_all_acked(self, timeout):
+            wait = timeout.nanoseconds / 1e9
+            calls.append((self.topic_name, round(wait, 3)))
+            if self.after <= wait:
+                t[0] += self.after
+                return True
+            t[0] += wait
+            return False
+
+    def node(events, outputs):
+        return NS(event_outputs=[NS(pub=p) for p in events], outputs=[NS(pub=p) for p in outputs])
+    n1 = node([Pub('/gw/status', 0.5)], [Pub('/sc_a/plant/truth', 1.0)])
+    n2 = node([Pub('/gw/status', 0.5), Pub('/sc_a/fdir/events', 0.0)], [Pub('/x', 0.0)])
+    assert deliver_last([n1, n2], 10.0, clock=lambda: t[0]) == []
+    assert [c[0] for c in calls] == ['/gw/status', '/gw/status', '/sc_a/fdir/events',
+                                     '/sc_a/plant/truth', '/x']          # events first
+    calls.clear()
+    t[0] = 0.0
+    n3 = node([Pub('/gw/status', 99.0)], [Pub('/y', 0.0), Pub('/y', 0.0), Pub('/z', 0.0)])
+    assert deliver_last([n3, n1], 10.0, clock=lambda: t[0]) == [
+        '/gw/status', '/y', '/z', '/sc_a/plant/truth']                   # each topic once
+    assert calls == [('/gw/status', 10.0)] and t[0] == 10.0              # one deadline

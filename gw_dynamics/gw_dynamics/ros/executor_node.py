@@ -48,6 +48,20 @@ def _profiler():
 
 
 
+def deliver_last(nodes, limit_s: float, clock=time.monotonic) -> list[str]:
+    """Wait for every reader to acknowledge the nodes' last messages: the status and event
+    publishers first, then the steps', ``limit_s`` in all however many publishers wait on a
+    reader that no longer answers. Returns the topics still unacknowledged (none: all)."""
+    deadline = clock() + limit_s
+    pubs = [p.pub for n in nodes for p in getattr(n, 'event_outputs', [])] + \
+        [p.pub for n in nodes for p in getattr(n, 'outputs', [])]
+    for i, pub in enumerate(pubs):
+        left = deadline - clock()
+        if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+            return list(dict.fromkeys(q.topic_name for q in pubs[i:]))
+    return []
+
+
 def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = None,
               intra_process: bool = False) -> int:
     """Create the nodes, spin them on one EventsExecutor until every StepNode is done, a fault
@@ -99,21 +113,12 @@ def run_nodes(factories: list[Callable[[], Node]], *, args: list[str] | None = N
                 prof.disable()
                 prof.dump_stats(os.environ['GW_PROFILE_DIR'] + f'/{os.getpid()}.prof')
         # deliver the last messages before leaving: the steps', and the DONE status (a reader
-        # that never gets it, the recorder, would wait for it to the end of time); 10 s in
-        # all, however many publishers wait on a reader that no longer answers
-        # (the status first)
-        deadline = time.monotonic() + ACK_WAIT_S
-        pubs = [p for n in nodes for p in getattr(n, 'event_outputs', [])] + \
-            [p for n in nodes for p in getattr(n, 'outputs', [])]
-        for i, p in enumerate(pubs):
-            left = deadline - time.monotonic()
-            if left <= 0 or not p.pub.wait_for_all_acked(Duration(seconds=left)):
-                left_topics = list(dict.fromkeys(q.topic for q in pubs[i:]))
-                print(f'not every reader acknowledged the last messages within {ACK_WAIT_S:.0f} s '
-                      f'(still waiting on {", ".join(left_topics[:4])}'
-                      f'{" ..." if len(left_topics) > 4 else ""}); exiting', file=sys.stderr,
-                      flush=True)
-                break
+        # that never gets it, the recorder, would wait for it to the end of time)
+        left = deliver_last(nodes, ACK_WAIT_S)
+        if left:
+            print(f'not every reader acknowledged the last messages within {ACK_WAIT_S:.0f} s '
+                  f'(still waiting on {", ".join(left[:4])}{" ..." if len(left) > 4 else ""}); '
+                  'exiting', file=sys.stderr, flush=True)
     except NodeFault as exc:
         code, reason = EXIT_FAULT, str(exc)
         print(f'FAULT {exc.node}: {exc}', file=sys.stderr, flush=True)

@@ -66,7 +66,7 @@ class Child:
     env: dict | None = None           # its environment (the supervisor's, or its host's)
     lost: bool = False                # on a joined host that was lost: its end is unknown
     sent: set = field(default_factory=set)   # the signals the supervisor sent its life to end it
-    wall_started: float = 0.0         # time.time() its current life was started
+    t_started: float = 0.0            # time.monotonic() its current life was started
     fault_killed: bool = False        # its current life was killed by the fault schedule
 
     @property
@@ -279,6 +279,7 @@ class Supervisor:
         self.join_problems: list[str] = []
         self._linger: tuple[float, object] | None = None   # (since, the last ones' progress)
         self._t_stuck_check = 0.0
+        self._progress_seen: dict[str, tuple] = {}   # node -> (its file's stat, when it changed)
 
     # --------------------------------------------------------------------- start
     def _env(self) -> dict[str, str]:
@@ -337,7 +338,7 @@ class Supervisor:
                 c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c), c.log,
                                          unset=[k for k in NUMERIC_ENVS if k not in c.env])
                 continue
-            c.wall_started = time.time()
+            c.t_started = time.monotonic()
             c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh, stderr=subprocess.STDOUT,
                                       env=c.env or env, stdin=subprocess.DEVNULL,
                                       start_new_session=True)
@@ -594,7 +595,7 @@ class Supervisor:
                 stuck = None
                 if now - self._t_stuck_check >= 1.0:    # coarse checks: once a second
                     self._t_stuck_check = now
-                    stuck = self._lingering(now) or self._frozen(time.time())
+                    stuck = self._lingering(now) or self._frozen(now)
                 if stuck:
                     status = 'failed'
                     errors.append(stuck)
@@ -760,7 +761,7 @@ class Supervisor:
             self._stop_restart_record(fqn)
             return
         c.proc = proc
-        c.wall_started = time.time()
+        c.t_started = time.monotonic()
         c.cpu_prev = c.cpu_s
         c.t_done = None
         c.signal = c.exit_code = None
@@ -820,20 +821,26 @@ class Supervisor:
                 self._signal(c, signal.SIGKILL)
 
     def _lingering(self, now: float) -> str | None:
-        """Every other process ended well and the last ones, alive, have not moved for
-        LINGER_WATCHDOGS watchdog times + EXIT_GRACE_S: no node is left to notice (their
-        watchdogs wait on inputs, and nothing is sent any more). The error names them and
-        what they say they wait for."""
-        alive = [c for c in self.children if c.alive]
+        """The run's end began (a process ended well, or a node reported done) and the nodes
+        still at work, alive, have not moved for LINGER_WATCHDOGS watchdog times +
+        EXIT_GRACE_S: no node is left to notice (the others' watchdogs wait on inputs, and
+        nothing is sent any more), in any layout (the recorder of the composed process too).
+        The error names them and what they say they wait for."""
         ended = [c for c in self.children if not c.alive]
-        if not alive or not ended or any(c.exit_code != 0 and not c.hung_at_exit for c in ended):
-            self._linger = None
+        if any(c.exit_code != 0 and not c.hung_at_exit for c in ended) or \
+                any(c.lives > 1 and now - c.t_started < self.startup_s for c in self.children):
+            self._linger = None     # a death (the failure path's), or a restart loading
             return None
         prog = self.progress()
+
+        def finished(f):
+            p = prog.get(f, {})
+            return bool(p.get('done') and p.get('closed'))
         # a process whose nodes all finished and closed their shards is _kill_hung_at_exit's
-        alive = [c for c in alive if not all(prog.get(f, {}).get('done') and
-                                             prog.get(f, {}).get('closed') for f in c.fqns)]
-        if not alive:
+        alive = [c for c in self.children if c.alive and not all(finished(f) for f in c.fqns)]
+        began = bool(ended) or any(prog.get(f, {}).get('done') for c in self.children
+                                   for f in c.fqns)
+        if not alive or not began:
             self._linger = None
             return None
         fqns = [f for c in alive for f in c.fqns]
@@ -846,50 +853,61 @@ class Supervisor:
         limit = LINGER_WATCHDOGS * self.watchdog_s + EXIT_GRACE_S
         if now - self._linger[0] <= limit:
             return None
+        working = [f for f in fqns if not prog.get(f, {}).get('done')]
         parts = []
-        for c in alive:
-            for f in c.fqns:
-                p = prog.get(f, {})
-                if p.get('done') and p.get('closed'):
-                    continue
-                if p.get('done'):
-                    parts.append(f'{f}{self.where(f)} (done, its shard not closed)')
-                    continue
-                w = p.get('waiting') or []
-                parts.append(f'{f}{self.where(f)} (phase {p.get("phase", "unknown")}, next step '
-                             f'{p.get("next_step", "?")}'
-                             + (f', waiting for {", ".join(w[:3])}' if w else '') + ')')
-        return (f'{"; ".join(parts)} did not end: every '
-                f'other process of the run had ended and it made no progress for {limit:.0f} s')
+        for f in working:
+            p = prog.get(f, {})
+            w = p.get('waiting') or []
+            parts.append(f'{f}{self.where(f)} (phase {p.get("phase", "unknown")}, next step '
+                         f'{p.get("next_step", "?")}'
+                         + (f', waiting for {", ".join(w[:3])}' if w else '') + ')')
+        if not working:                         # all done, a shard never closed
+            parts = [f'{f}{self.where(f)} (done, its shard not closed)' for f in fqns
+                     if not finished(f)]
+        return (f'{"; ".join(parts)} did not end: the others had finished and '
+                f'{"it" if len(parts) == 1 else "they"} made no progress for {limit:.0f} s')
 
-    def _frozen(self, wall_now: float) -> str | None:
-        """No node of the run has rewritten its progress file (every node's periodic work
-        does, twice a second, whatever it waits for) for the start-up timeout plus
-        LINGER_WATCHDOGS watchdog times: every process alive is frozen (one process for all,
-        the composed layout, stuck in a step: nobody else is left to notice). The error
-        names them. Not for hosts that joined the run (their files arrive by the agent)."""
-        alive = [c for c in self.children if c.alive]
-        if not alive or any(c.remote for c in alive):
+    def _frozen(self, now: float) -> str | None:
+        """Every process alive and no node of the run has rewritten its progress file (the
+        nodes' periodic work does, twice a second, once connected; the time masters from
+        their start) for the start-up timeout plus LINGER_WATCHDOGS watchdog times (each
+        process's nodes' start-up timeouts while a node of it is at its first steps, which
+        load what is not compiled yet): every process is frozen (one process for all, the
+        composed layout, stuck in a step: nobody else is left to notice). A file's change
+        is timed here, on this clock, from its stat (no clock of another host or of the
+        file system compared). Not once a process ended (``_lingering``'s), nor with hosts
+        that joined the run (their files come through their agent). The error names the
+        nodes.""" 
+        if not self.children or any(not c.alive for c in self.children) or \
+                any(c.remote for c in self.children):
             return None
         prog = self.progress()
-        latest, silent = None, []
         d = self.run_dir / '.run' / 'progress'
-        for c in alive:
+        latest, silent, first = 0.0, [], 1
+        for c in self.children:
+            latest = max(latest, c.t_started)    # a new life starts its wait anew
             for f in c.fqns:
-                if prog.get(f, {}).get('done'):
-                    continue
+                p = prog.get(f, {})
                 try:
-                    t = (d / f'{CK.file_name(f)}.json').stat().st_mtime
+                    st = (d / f'{CK.file_name(f)}.json').stat()
+                    sig = (st.st_ino, st.st_mtime_ns, st.st_size)
                 except OSError:
-                    t = 0.0
-                t = max(t, c.wall_started)       # a new life starts its wait anew
-                latest = t if latest is None else max(latest, t)
+                    sig = None
+                last = self._progress_seen.get(f)
+                if last is None or last[0] != sig:
+                    self._progress_seen[f] = last = (sig, now)
+                if sig is not None:
+                    latest = max(latest, last[1])
+                if p.get('done'):
+                    continue
+                if p.get('next_step', 0) <= 1:
+                    first = max(first, len(c.fqns))
                 silent.append(f'{f} (process {c.label})')
-        limit = self.startup_s + LINGER_WATCHDOGS * self.watchdog_s
-        if latest is None or wall_now - latest <= limit:
+        limit = self.startup_s * first + LINGER_WATCHDOGS * self.watchdog_s
+        if not silent or now - latest <= limit:
             return None
         return (f'{_names(silent, 6)} did not answer: their processes are alive but no node '
-                f'of the run reported anything for {wall_now - latest:.0f} s (a process stuck '
+                f'of the run reported anything for {now - latest:.0f} s (a process stuck '
                 'in a step or in the middleware; see their logs)')
 
     def publisher_of(self, topic: str) -> str | None:
