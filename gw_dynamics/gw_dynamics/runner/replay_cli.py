@@ -366,9 +366,8 @@ def main(argv=None) -> int:
     try:
         read_params_file(overrides_file)
         S.set_ros_args(specs, list(files) + [overrides_file], overrides_file.parent / 'params')
-        clock = StepClock.from_duration(step_ns, get_float(load_node_params(
-            files + [overrides_file], '/player', {}), 'sim.duration_s'))
         player_params = load_node_params(files + [overrides_file], '/player', {})
+        clock = StepClock.from_duration(step_ns, get_float(player_params, 'sim.duration_s'))
         watchdog = get_float(player_params, 'run.watchdog_timeout_s', 10.0, positive=True)
         startup = get_float(player_params, 'run.startup_timeout_s', 120.0, positive=True)
     except (ConfigError, ValueError) as exc:

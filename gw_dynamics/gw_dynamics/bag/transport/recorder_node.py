@@ -8,8 +8,9 @@ with the simulated time of the latest ``/clock`` as log time. ``run.record_exclu
 topics never recorded (``/rosout``, ``/parameter_events`` by default). The node ends when
 every node of the start gate has reported DONE on ``/gw/status``, or, once the run's end
 began (a node reported DONE), has left the ROS graph for ``watchdog_timeout_s`` without its
-DONE reaching this node (no node being restarted meanwhile): it waits for no status that can no longer come (the launcher judges
-from the processes' ends and the shards how each node ended).
+DONE reaching this node (no node being restarted meanwhile): it waits for no status that
+can no longer come (the launcher judges from the processes' ends and the shards how each
+node ended).
 """
 from __future__ import annotations
 
