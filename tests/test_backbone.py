@@ -3,8 +3,8 @@
 Asserts on the recorded bags: every per-step topic holds every step in order with simulated
 stamps; the three layouts give identical payloads; the same seed repeats and
 another seed differs; a killed navigation process ends the run non-zero with the node and
-the topic named and a readable bag; a process frozen at the end is named, not waited for; SIGINT ends every process and finalises the bag; two
-runs at once do not cross-talk.
+the topic named and a readable bag; a process frozen at the end is named, not waited for;
+SIGINT ends every process and finalises the bag; two runs at once do not cross-talk.
 """
 import json
 import os
