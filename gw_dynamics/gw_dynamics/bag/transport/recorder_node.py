@@ -57,7 +57,11 @@ class RecorderNode(StepNode):
         self.subs = {}
         self.sim_ns = 0
         self.foreign_count = 0
-        self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status_msg, QOS_STATUS)
+        # every status kept until taken (the writers keep their last 20 each for a late
+        # reader): a burst of the run's DONEs while this process is busy loses none
+        self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status_msg, QoSProfile(
+            history=HistoryPolicy.KEEP_ALL, reliability=QOS_STATUS.reliability,
+            durability=QOS_STATUS.durability))
         self._scan = self.create_timer(1.0, self._discover)
 
     def _on_status_msg(self, msg: NodeStatus) -> None:
