@@ -159,3 +159,25 @@ def test_files_a_plan_names_are_relative_to_the_plan_and_checked(tmp_path):
     doc['coordinator']['key_file'] = 5
     with pytest.raises(ConfigError, match=re.escape('coordinator.key_file: the join key file (a file name), got 5')):
         H.parse_plan(doc, ['a', 'b', 'c'], str(tmp_path / 'hosts.yaml'))
+
+
+def test_an_ssh_host_whose_cpu_cannot_run_the_forced_kernels_says_so(tmp_path, monkeypatch):
+    """OPENBLAS_CORETYPE forced on the coordinator (env.sh pins Haswell's kernels): an ssh
+    host checks its CPU before its process starts; lacking a feature, it ends with
+    EXIT_CPU and the reason in its log instead of dying of SIGILL in a step. The remote
+    words run here through sh on a stand-in cpuinfo."""
+    import subprocess
+    p = H.parse_plan(PLAN, ['a', 'b', 'c'])
+    env = {'PATH': '/usr/bin:/bin', 'OPENBLAS_CORETYPE': 'Haswell'}
+    assert H.cpu_check(None) == '' and H.cpu_check('Prescott') == ''
+    info = tmp_path / 'cpuinfo'
+    monkeypatch.setattr(H, 'CPUINFO', str(info))
+    remote = p.hosts[2].command(['echo', 'started'], env, env)[-1]
+    assert remote.startswith('for f in avx2 fma; do ') and 'exec env ' in remote
+    info.write_text('processor\t: 0\nflags\t\t: fpu sse2 avx avx2\n')
+    r = subprocess.run(['sh', '-c', remote], capture_output=True, text=True, timeout=30)
+    assert r.returncode == H.EXIT_CPU and r.stdout == ''
+    assert "OpenBLAS's Haswell kernels" in r.stderr and 'lacks fma' in r.stderr
+    info.write_text('processor\t: 0\nflags\t\t: fpu sse2 avx avx2 fma\n')
+    r = subprocess.run(['sh', '-c', remote], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0 and r.stdout == 'started\n', r.stderr

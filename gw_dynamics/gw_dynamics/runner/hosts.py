@@ -55,6 +55,13 @@ UNIVERSE = 'universe'
 META = 'gw_pointing.hosts'          # the bag's metadata record: the plan and every profile
 # what selects the numeric kernels (numpy's OpenBLAS picks them by CPU unless told; they
 # round differently): every host of a run gets the coordinator's
+# what a forced OpenBLAS kernel needs of the CPU (OPENBLAS_CORETYPE, lower case): a kernel the
+# CPU cannot run would die of SIGILL
+CORETYPE_NEEDS = {'haswell': ('avx2', 'fma'), 'zen': ('avx2', 'fma'),
+                  'skylakex': ('avx512f',), 'cooperlake': ('avx512_bf16',),
+                  'sapphirerapids': ('amx_tile',)}
+CPUINFO = '/proc/cpuinfo'           # read by an ssh host's check of its CPU
+EXIT_CPU = 2                        # an ssh host whose CPU cannot run the forced kernels
 NUMERIC_ENVS = ('OPENBLAS_CORETYPE', 'OPENBLAS_L2_SIZE', 'OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS')
 # where Fast DDS reads its default profile: 2.x (Jazzy's 2.14) reads the first, 3.x the second
 PROFILE_ENVS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
@@ -92,7 +99,7 @@ class Host:
                 'RMW_IMPLEMENTATION', 'PYTHONUNBUFFERED', 'RCUTILS_COLORIZED_OUTPUT')
         sets = [f'{k}={env[k]}' for k in keep if k in env]
         remote = 'exec env ' + ' '.join(shlex.quote(s) for s in sets + list(cmd))
-        return [*self.ssh(), '-tt', self.target, remote]
+        return [*self.ssh(), '-tt', self.target, cpu_check(env.get('OPENBLAS_CORETYPE')) + remote]
 
     def ssh(self) -> list[str]:
         """The ssh client's command and options for this host (never asks for a password)."""
@@ -136,6 +143,21 @@ class Coordinator:
     port: int
     key_file: str
     timeout_s: float = 120.0        # how long the start waits for the joining hosts
+
+
+def cpu_check(coretype: str | None) -> str:
+    """The shell words an ssh host runs before its process when the run forces OpenBLAS
+    kernels (``coretype``, the coordinator's OPENBLAS_CORETYPE) that need CPU features: one
+    the host's CPU lacks ends it with EXIT_CPU and says so in its log, instead of a SIGILL
+    in the middle of a step ('' where nothing is forced or the kernels are unknown)."""
+    need = CORETYPE_NEEDS.get((coretype or '').lower())
+    if not need:
+        return ''
+    why = (f"the run uses OpenBLAS's {coretype} kernels (OPENBLAS_CORETYPE, the coordinator's) "
+           "and this CPU ($(hostname)) lacks")
+    return (f'for f in {" ".join(need)}; do grep -qw "$f" {shlex.quote(CPUINFO)} || '
+            f'{{ echo "gw-pointing: {why} $f: they would not run here" >&2; exit {EXIT_CPU}; }}; '
+            'done; ')
 
 
 @dataclass

@@ -44,6 +44,7 @@ import sys
 import threading
 import time
 from gw_dynamics.framework.process import reap
+from gw_dynamics.runner.hosts import CORETYPE_NEEDS
 from multiprocessing.connection import (AuthenticationError, Connection, answer_challenge,
                                         deliver_challenge)
 from pathlib import Path
@@ -103,13 +104,6 @@ def make_key(path: Path) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)     # FileExistsError
     with os.fdopen(fd, 'wb') as f:
         f.write(base64.b64encode(os.urandom(32)) + b'\n')
-
-
-# what a forced OpenBLAS kernel needs of the CPU (OPENBLAS_CORETYPE, lower case): a kernel the
-# CPU cannot run would die of SIGILL
-CORETYPE_NEEDS = {'haswell': ('avx2', 'fma'), 'zen': ('avx2', 'fma'),
-                  'skylakex': ('avx512f',), 'cooperlake': ('avx512_bf16',),
-                  'sapphirerapids': ('amx_tile',)}
 
 
 def cpu_cannot(coretype: str | None, cpuinfo: str | None = None) -> str | None:
