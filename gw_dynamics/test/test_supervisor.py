@@ -139,24 +139,28 @@ def test_a_run_whose_every_process_is_frozen_is_named(tmp_path):
     sup = Supervisor(tmp_path, specs, layout='composed', domain_id=99, n_steps=10,
                      step_ns=1, watchdog_s=2.0, startup_s=30.0, quiet=True)
     limit = 30.0 + LINGER_WATCHDOGS * 2.0
-    first = 2 * 30.0 + LINGER_WATCHDOGS * 2.0        # two nodes at their first steps
-    c = Child('composed', ['/sc_a/plant', '/sc_a/navigation'], [], tmp_path / 'c.log',
-              proc=sleeper(), t_started=1000.0)
+    first = 3 * 30.0 + LINGER_WATCHDOGS * 2.0        # three nodes at their first steps
+    c = Child('composed', ['/sc_a/plant', '/sc_a/navigation', '/recorder'], [],
+              tmp_path / 'c.log', proc=sleeper(), t_started=1000.0)
     sup.children = [c]
     try:
         assert sup._frozen(1000.0 + first) is None          # loading: from its start
         err = sup._frozen(1000.0 + first + 1)
         assert err.startswith('/sc_a/plant (process composed), /sc_a/navigation (process '
-                              'composed) did not answer') and f'for {first + 1:.0f} s' in err
+                              'composed), /recorder (process composed) did not answer') \
+            and f'for {first + 1:.0f} s' in err
         progress(tmp_path, '/sc_a/plant', next_step=3, phase='running')
         progress(tmp_path, '/sc_a/navigation', next_step=3, phase='running')
+        # the recorder never counts steps: it does not keep the process at its first ones
+        progress(tmp_path, '/recorder', next_step=0, phase='running')
         assert sup._frozen(2000.0) is None                   # seen changed now
         assert sup._frozen(2000.0 + limit) is None           # past the first steps
         assert 'did not answer' in sup._frozen(2000.0 + limit + 1)
         progress(tmp_path, '/sc_a/navigation', next_step=10, phase='done', done=True)
         assert sup._frozen(2010.0) is None                   # any change counts
         err = sup._frozen(2010.0 + limit + 1)                # a done node is not named
-        assert err.startswith('/sc_a/plant (process composed) did not answer'), err
+        assert err.startswith('/sc_a/plant (process composed), /recorder (process composed) '
+                              'did not answer'), err
         c.t_started = 5000.0                                 # restarted: a new wait
         assert sup._frozen(5000.0 + limit) is None
         other = Child('recorder', ['/recorder'], [], tmp_path / 'r.log', proc=sleeper())
@@ -186,7 +190,8 @@ def test_lingering_in_one_process_names_the_node_still_at_work(tmp_path):
         assert sup._lingering(10.0) is None
         err = sup._lingering(10.0 + limit + 1)
         assert err.startswith('/recorder (phase running, next step 0, waiting for x) did not '
-                              'end: the others had finished'), err
+                              "end: the run's end had begun (the other nodes finished) and it "
+                              'made no progress'), err
         c.lives, c.t_started = 2, 10.0 + limit               # a restarted life loading
         assert sup._lingering(10.0 + limit + 2) is None
         assert sup._lingering(10.0 + limit + 119) is None    # within the start-up timeout
@@ -349,6 +354,12 @@ def test_the_last_messages_wait_for_their_acknowledgements_within_one_deadline()
     calls.clear()
     t[0] = 0.0
     n3 = node([Pub('/gw/status', 99.0)], [Pub('/y', 0.0), Pub('/y', 0.0), Pub('/z', 0.0)])
-    assert deliver_last([n3, n1], 10.0, clock=lambda: t[0]) == [
-        '/gw/status', '/y', '/z', '/sc_a/plant/truth']                   # each topic once
-    assert calls == [('/gw/status', 10.0)] and t[0] == 10.0              # one deadline
+    # after the deadline the rest is only looked at: the ones not acknowledged yet are
+    # named, each topic once
+    assert deliver_last([n3, n1], 10.0, clock=lambda: t[0]) == ['/gw/status', '/sc_a/plant/truth']
+    assert calls[0] == ('/gw/status', 10.0) and t[0] == 10.0            # one deadline
+    assert all(c[1] == 0.0 for c in calls[1:]) and len(calls) == 6       # the rest looked at
+    calls.clear()
+    t[0] = 0.0
+    n4 = node([Pub('/gw/status', 99.0)], [Pub('/late', 99.0), Pub('/fine', 0.0)])
+    assert deliver_last([n4], 10.0, clock=lambda: t[0]) == ['/gw/status', '/late']

@@ -58,7 +58,9 @@ def deliver_last(nodes, limit_s: float, clock=time.monotonic) -> list[str]:
     for i, pub in enumerate(pubs):
         left = deadline - clock()
         if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
-            return list(dict.fromkeys(q.topic_name for q in pubs[i:]))
+            # the time is up: the rest only looked at (acknowledged meanwhile, or not)
+            rest = [q for q in pubs[i + 1:] if not q.wait_for_all_acked(Duration(seconds=0))]
+            return list(dict.fromkeys(q.topic_name for q in [pub] + rest))
     return []
 
 

@@ -34,9 +34,9 @@ from gw_dynamics.runner.spec import NodeSpec, executable_in, write_spec
 GRACE_INT_S = 10.0        # SIGINT -> SIGTERM
 GRACE_TERM_S = 5.0        # SIGTERM -> SIGKILL
 EXIT_GRACE_S = 15.0       # a process whose nodes all finished must exit within this
-# every other process ended: the last ones must progress (or end) within this many watchdog
-# times plus EXIT_GRACE_S, or the run stops with them named (the recorder waits one watchdog
-# time for a DONE that may have been lost)
+# the run's end began (a process ended well, a node is done): the nodes still at work must
+# progress (or end) within this many watchdog times plus EXIT_GRACE_S, or the run stops with
+# them named (the recorder waits one watchdog time for a DONE that may have been lost)
 LINGER_WATCHDOGS = 2.0
 # the locks of the ROS domains in use by runs on this machine (GW_DOMAIN_LOCK_DIR: another
 # place, e.g. for a test that plays a second host)
@@ -864,8 +864,9 @@ class Supervisor:
         if not working:                         # all done, a shard never closed
             parts = [f'{f}{self.where(f)} (done, its shard not closed)' for f in fqns
                      if not finished(f)]
-        return (f'{"; ".join(parts)} did not end: the others had finished and '
-                f'{"it" if len(parts) == 1 else "they"} made no progress for {limit:.0f} s')
+        return (f'{"; ".join(parts)} did not end: the run\'s end had begun (the other nodes '
+                f'finished) and {"it" if len(parts) == 1 else "they"} made no progress for '
+                f'{limit:.0f} s')
 
     def _frozen(self, now: float) -> str | None:
         """Every process alive and no node of the run has rewritten its progress file (the
@@ -886,6 +887,12 @@ class Supervisor:
         latest, silent, first = 0.0, [], 1
         for c in self.children:
             latest = max(latest, c.t_started)    # a new life starts its wait anew
+            # at its first steps: no node of it that is still at work past step 1 (the
+            # recorder and the link delay never count steps, the others do)
+            steps = [prog.get(f, {}).get('next_step', 0) for f in c.fqns
+                     if not prog.get(f, {}).get('done')]
+            if steps and max(steps) <= 1:
+                first = max(first, len(c.fqns))
             for f in c.fqns:
                 p = prog.get(f, {})
                 try:
@@ -900,8 +907,6 @@ class Supervisor:
                     latest = max(latest, last[1])
                 if p.get('done'):
                     continue
-                if p.get('next_step', 0) <= 1:
-                    first = max(first, len(c.fqns))
                 silent.append(f'{f} (process {c.label})')
         limit = self.startup_s * first + LINGER_WATCHDOGS * self.watchdog_s
         if not silent or now - latest <= limit:
