@@ -125,10 +125,19 @@ def test_written_params_read_back_as_written(tmp_path):
     run."""
     from gw_dynamics.framework.params import dump_params
     vals = {'run': {'id': '272e80107489', 'other': '1e5', 'hex': 'ab12', 'n': 3, 'x': 1e-5,
-                    'flag': True, 'word': 'yes_no'}}
+                    'flag': True, 'word': 'yes_no', 'zeros': '040619260858', 'x0': '0x1f',
+                    'digits': '123456789012', 'neg': '-0012'}}
     f = tmp_path / 'p.yaml'
-    f.write_text(dump_params({'/**': {'ros__parameters': vals}}))
+    text = dump_params({'/**': {'ros__parameters': vals}})
+    f.write_text(text)
+    # quoted in the text: rcl's parser reads an unquoted 040619260858 as 40619260858.0 (a
+    # run id once did, and every node of a replay refused its parameters)
+    for v in ('272e80107489', '1e5', '040619260858', '0x1f', '123456789012', '-0012'):
+        assert f"'{v}'" in text, (v, text)
+    assert "'ab12'" not in text and 'ab12' in text
     got = read_params_file(f)['/**']
+    assert got['run.zeros'] == '040619260858' and got['run.x0'] == '0x1f'
+    assert got['run.digits'] == '123456789012' and got['run.neg'] == '-0012'
     assert got['run.id'] == '272e80107489' and got['run.other'] == '1e5'
     assert got['run.hex'] == 'ab12' and got['run.n'] == 3 and got['run.x'] == 1e-5
     assert got['run.flag'] is True and got['run.word'] == 'yes_no'

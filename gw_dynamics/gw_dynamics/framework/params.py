@@ -49,6 +49,12 @@ for _first, _res in _Loader.yaml_implicit_resolvers.items():
     for _tag, _regexp in _res:
         if _tag == 'tag:yaml.org,2002:float' and (_tag, _regexp) not in _Dumper.yaml_implicit_resolvers.get(_first, []):
             _Dumper.yaml_implicit_resolvers.setdefault(_first, []).insert(0, (_tag, _regexp))
+# and every string YAML 1.2 or rcl reads as an integer: digits with leading zeros (a hex run id
+# such as 040619260858, which YAML 1.1 leaves a string and rcl read as 40619260858.0), hex, octal
+_INT_LIKE = re.compile(r'^(?:[-+]?[0-9][0-9_]*|0x[0-9a-fA-F_]+|0o[0-7_]+)$')
+for _first in '-+0123456789':
+    _Dumper.yaml_implicit_resolvers.setdefault(_first, []).insert(0, ('tag:yaml.org,2002:int',
+                                                                      _INT_LIKE))
 
 
 def dump_params(doc, sort_keys: bool = False) -> str:
