@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 
+from gw_dynamics.framework.checkpoint import file_name
 from gw_dynamics.runner.spec import NodeSpec
 from gw_dynamics.bag.transport.recorder_node import gone_for_good
 from gw_dynamics.runner.supervisor import Child, EXIT_GRACE_S, LINGER_WATCHDOGS, Supervisor
@@ -16,18 +17,20 @@ from gw_dynamics.runner.supervisor import Child, EXIT_GRACE_S, LINGER_WATCHDOGS,
 def progress(run_dir, node, **kw):
     d = run_dir / '.run' / 'progress'
     d.mkdir(parents=True, exist_ok=True)
-    (d / f'{node.strip("/").replace("/", "__")}.json').write_text(json.dumps(
+    (d / f'{file_name(node)}.json').write_text(json.dumps(
         {'node': node, 'next_step': 10, 'n_steps': 10, 'started': True, **kw}))
+
+
+def sleeper():
+    return subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
 
 
 def test_a_finished_process_that_hangs_at_exit_is_killed_and_reported(tmp_path):
     sup = Supervisor(tmp_path, [NodeSpec('plant', 'a', 'plant', '/sc_a', 'x', 'y')],
                      layout='distributed', domain_id=99, n_steps=10, step_ns=1, watchdog_s=1.0,
                      quiet=True)
-    hung = Child('plant[a]', ['/sc_a/plant'], [], tmp_path / 'a.log',
-                 proc=subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']))
-    busy = Child('plant[b]', ['/sc_b/plant'], [], tmp_path / 'b.log',
-                 proc=subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']))
+    hung = Child('plant[a]', ['/sc_a/plant'], [], tmp_path / 'a.log', proc=sleeper())
+    busy = Child('plant[b]', ['/sc_b/plant'], [], tmp_path / 'b.log', proc=sleeper())
     sup.children = [hung, busy]
     progress(tmp_path, '/sc_a/plant', done=True, closed=True)
     progress(tmp_path, '/sc_b/plant', done=True, closed=False)      # still writing its shard
@@ -68,10 +71,6 @@ def test_the_start_up_line_says_what_the_run_waits_for(tmp_path, capsys):
     assert '/sc_a/sensors waits for /sc_a/sensors/frame (no subscriber)' in line
     sup._print_progress()                        # no plant has started: the start-up line
     assert 'starting: 3 of 3 nodes built' in capsys.readouterr().err
-
-
-def sleeper():
-    return subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
 
 
 def test_the_last_process_that_stops_moving_after_all_others_ended_is_named(tmp_path):

@@ -53,15 +53,15 @@ from gw_dynamics.framework.params import ConfigError
 
 UNIVERSE = 'universe'
 META = 'gw_pointing.hosts'          # the bag's metadata record: the plan and every profile
-# what selects the numeric kernels (numpy's OpenBLAS picks them by CPU unless told; they
-# round differently): every host of a run gets the coordinator's
 # what a forced OpenBLAS kernel needs of the CPU (OPENBLAS_CORETYPE, lower case): a kernel the
 # CPU cannot run would die of SIGILL
 CORETYPE_NEEDS = {'haswell': ('avx2', 'fma'), 'zen': ('avx2', 'fma'),
                   'skylakex': ('avx512f',), 'cooperlake': ('avx512_bf16',),
                   'sapphirerapids': ('amx_tile',)}
-CPUINFO = '/proc/cpuinfo'           # read by an ssh host's check of its CPU
+CPUINFO = '/proc/cpuinfo'           # where a host's CPU features are read (both checks)
 EXIT_CPU = 2                        # an ssh host whose CPU cannot run the forced kernels
+# what selects the numeric kernels (numpy's OpenBLAS picks them by CPU unless told; they
+# round differently): every host of a run gets the coordinator's
 NUMERIC_ENVS = ('OPENBLAS_CORETYPE', 'OPENBLAS_L2_SIZE', 'OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS')
 # where Fast DDS reads its default profile: 2.x (Jazzy's 2.14) reads the first, 3.x the second
 PROFILE_ENVS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
@@ -145,19 +145,41 @@ class Coordinator:
     timeout_s: float = 120.0        # how long the start waits for the joining hosts
 
 
+def _cannot(coretype: str, cpu: str, missing: str) -> str:
+    return (f"the run uses OpenBLAS's {coretype} kernels (OPENBLAS_CORETYPE, the coordinator's) "
+            f'and {cpu} lacks {missing}: they would not run here')
+
+
+def cpu_cannot(coretype: str | None, cpuinfo: str | None = None) -> str | None:
+    """Why this CPU (``cpuinfo``: the text of CPUINFO, read if not given) cannot run the
+    OpenBLAS kernels ``coretype`` (None: it can, or unknown). A joined host's agent asks."""
+    need = CORETYPE_NEEDS.get((coretype or '').lower())
+    if not need:
+        return None
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path(CPUINFO).read_text()
+        except OSError:
+            return None
+    flags = set()
+    for line in cpuinfo.splitlines():
+        if line.startswith(('flags', 'Features')):
+            flags.update(line.split(':', 1)[-1].split())
+    missing = [f for f in need if f not in flags]
+    return _cannot(coretype, 'this CPU', ', '.join(missing)) if missing else None
+
+
 def cpu_check(coretype: str | None) -> str:
-    """The shell words an ssh host runs before its process when the run forces OpenBLAS
-    kernels (``coretype``, the coordinator's OPENBLAS_CORETYPE) that need CPU features: one
-    the host's CPU lacks ends it with EXIT_CPU and says so in its log, instead of a SIGILL
-    in the middle of a step ('' where nothing is forced or the kernels are unknown)."""
+    """The same question as :func:`cpu_cannot`, as the shell words an ssh host runs before
+    its process: a feature its CPU lacks ends it with EXIT_CPU and the reason in its log,
+    instead of a SIGILL in the middle of a step ('' where nothing is forced or the kernels
+    are unknown)."""
     need = CORETYPE_NEEDS.get((coretype or '').lower())
     if not need:
         return ''
-    why = (f"the run uses OpenBLAS's {coretype} kernels (OPENBLAS_CORETYPE, the coordinator's) "
-           "and this CPU ($(hostname)) lacks")
+    why = _cannot(coretype, 'this CPU ($(hostname))', '$f')
     return (f'for f in {" ".join(need)}; do grep -qw "$f" {shlex.quote(CPUINFO)} || '
-            f'{{ echo "gw-pointing: {why} $f: they would not run here" >&2; exit {EXIT_CPU}; }}; '
-            'done; ')
+            f'{{ echo "gw-pointing: {why}" >&2; exit {EXIT_CPU}; }}; done; ')
 
 
 @dataclass

@@ -43,11 +43,12 @@ import subprocess
 import sys
 import threading
 import time
-from gw_dynamics.framework.process import reap
-from gw_dynamics.runner.hosts import CORETYPE_NEEDS
 from multiprocessing.connection import (AuthenticationError, Connection, answer_challenge,
                                         deliver_challenge)
 from pathlib import Path
+
+from gw_dynamics.framework.process import reap
+from gw_dynamics.runner.hosts import cpu_cannot
 
 PROTOCOL = 1
 SYNC_S = 0.25
@@ -104,26 +105,6 @@ def make_key(path: Path) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)     # FileExistsError
     with os.fdopen(fd, 'wb') as f:
         f.write(base64.b64encode(os.urandom(32)) + b'\n')
-
-
-def cpu_cannot(coretype: str | None, cpuinfo: str | None = None) -> str | None:
-    """Why this CPU cannot run the OpenBLAS kernels ``coretype`` (None: it can, or unknown)."""
-    need = CORETYPE_NEEDS.get((coretype or '').lower())
-    if not need:
-        return None
-    if cpuinfo is None:
-        try:
-            cpuinfo = Path('/proc/cpuinfo').read_text()
-        except OSError:
-            return None
-    flags = set()
-    for line in cpuinfo.splitlines():
-        if line.startswith(('flags', 'Features')):
-            flags.update(line.split(':', 1)[-1].split())
-    missing = [f for f in need if f not in flags]
-    return None if not missing else (
-        f'the run uses OpenBLAS\'s {coretype} kernels (OPENBLAS_CORETYPE, the coordinator\'s) '
-        f'and this CPU lacks {", ".join(missing)}: they would not run here')
 
 
 class PathMap:

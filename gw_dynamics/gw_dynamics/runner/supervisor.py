@@ -595,7 +595,8 @@ class Supervisor:
                 stuck = None
                 if now - self._t_stuck_check >= 1.0:    # coarse checks: once a second
                     self._t_stuck_check = now
-                    stuck = self._lingering(now) or self._frozen(now)
+                    prog = self.progress()
+                    stuck = self._lingering(now, prog) or self._frozen(now, prog)
                 if stuck:
                     status = 'failed'
                     errors.append(stuck)
@@ -813,14 +814,13 @@ class Supervisor:
             if c.t_done is None:
                 if prog is None:
                     prog = self.progress()
-                if all(prog.get(f, {}).get('done') and prog.get(f, {}).get('closed')
-                       for f in c.fqns):
+                if all(_finished(prog, f) for f in c.fqns):
                     c.t_done = now
             elif now - c.t_done > EXIT_GRACE_S:
                 c.hung_at_exit = True
                 self._signal(c, signal.SIGKILL)
 
-    def _lingering(self, now: float) -> str | None:
+    def _lingering(self, now: float, prog: dict | None = None) -> str | None:
         """The run's end began (a process ended well, or a node reported done) and the nodes
         still at work, alive, have not moved for LINGER_WATCHDOGS watchdog times +
         EXIT_GRACE_S: no node is left to notice (the others' watchdogs wait on inputs, and
@@ -831,13 +831,10 @@ class Supervisor:
                 any(c.lives > 1 and now - c.t_started < self.startup_s for c in self.children):
             self._linger = None     # a death (the failure path's), or a restart loading
             return None
-        prog = self.progress()
-
-        def finished(f):
-            p = prog.get(f, {})
-            return bool(p.get('done') and p.get('closed'))
+        prog = self.progress() if prog is None else prog
         # a process whose nodes all finished and closed their shards is _kill_hung_at_exit's
-        alive = [c for c in self.children if c.alive and not all(finished(f) for f in c.fqns)]
+        alive = [c for c in self.children
+                 if c.alive and not all(_finished(prog, f) for f in c.fqns)]
         began = bool(ended) or any(prog.get(f, {}).get('done') for c in self.children
                                    for f in c.fqns)
         if not alive or not began:
@@ -863,12 +860,12 @@ class Supervisor:
                          + (f', waiting for {", ".join(w[:3])}' if w else '') + ')')
         if not working:                         # all done, a shard never closed
             parts = [f'{f}{self.where(f)} (done, its shard not closed)' for f in fqns
-                     if not finished(f)]
+                     if not _finished(prog, f)]
         return (f'{"; ".join(parts)} did not end: the run\'s end had begun (the other nodes '
                 f'finished) and {"it" if len(parts) == 1 else "they"} made no progress for '
                 f'{limit:.0f} s')
 
-    def _frozen(self, now: float) -> str | None:
+    def _frozen(self, now: float, prog: dict | None = None) -> str | None:
         """Every process alive and no node of the run has rewritten its progress file (the
         nodes' periodic work does, twice a second, once connected; the time masters from
         their start) for the start-up timeout plus LINGER_WATCHDOGS watchdog times (each
@@ -882,7 +879,7 @@ class Supervisor:
         if not self.children or any(not c.alive for c in self.children) or \
                 any(c.remote for c in self.children):
             return None
-        prog = self.progress()
+        prog = self.progress() if prog is None else prog
         d = self.run_dir / '.run' / 'progress'
         latest, silent, first = 0.0, [], 1
         for c in self.children:
@@ -1100,6 +1097,12 @@ def own_usage() -> tuple[float, int]:
 __all__ = ['Supervisor', 'DomainInUse', 'RunDirInUse', 'hold_run_lock', 'run_lock_holder',
            'live_processes', 'process_alive', 'RUN_LOCK', 'PROCESSES_FILE', 'acquire_domain_id', 'run_identity', 'finalize_bag', 'close_run_bag', 'cleanup_shards', 'publisher_of',
            'ConfigError', 's_to_ns']
+
+
+def _finished(prog: dict, fqn: str) -> bool:
+    """The node's progress file says it did its last step and closed its shard."""
+    p = prog.get(fqn, {})
+    return bool(p.get('done') and p.get('closed'))
 
 
 def _names(fqns: list[str], most: int = 4) -> str:
