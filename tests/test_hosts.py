@@ -177,6 +177,33 @@ def test_a_host_that_joins_by_its_agent_shares_nothing_but_the_network(split_run
     assert _left_of(r.summary) == []
 
 
+@pytest.mark.skipif(_no_sshd() is not None, reason=f'the ssh launcher test: {_no_sshd()}')
+def test_a_host_whose_agent_ssh_starts_shares_nothing_but_the_network(split_run, tmp_path):
+    """--ssh-join b (launcher {ssh: DEST, join: true}): the coordinator starts B's agent
+    through the real OpenSSH server in B's namespace, whose sessions see the run directory
+    as an empty private tmpfs: B's inputs, progress and shards travel over the network; the
+    key goes on the agent's input; the bag is the bridge run's; nothing is left."""
+    r = run(tmp_path / 'sshjoin', '--scenario', 'smoke', '--duration', '30', '--no-report',
+            '--ssh-join', 'b', script='netns_run.sh', timeout=600).check_ok()
+    hosts = {h['name']: h for h in r.summary['hosts']['hosts']}
+    assert (hosts['sc_b']['launcher'], hosts['sc_b']['started_by']) == ('join', 'ssh')
+    assert hosts['sc_b']['target'].startswith('root@10.231.')
+    joined = r.summary['hosts']['joined']['sc_b']
+    assert joined['lost'] is None and joined['files_collected'] >= 1
+    assert joined['agent_exit_over_ssh'] == 0
+    assert joined['workdir'] == str(r.dir / 'agent_sc_b') and not (r.dir / 'agent_sc_b').exists()
+    agent_log = (r.dir / 'logs' / 'agent_sc_b.log').read_text()
+    assert 'joined the run of 10.231.' in agent_log
+    assert '[sc_b.plant]: start gate open' in (r.dir / 'logs' / 'sc_b.log').read_text()
+    a, b = r.bag().payloads(), split_run[0].bag().payloads()
+    assert sorted(a) == sorted(b)
+    assert [t for t in a if t != '/gw/status' and a[t] != b[t]] == []
+    assert _left_of(r.summary) == []
+    subnet = hosts['sc_b']['address'].rsplit('.', 1)[0] + '.'     # no agent of this run is left
+    ps = subprocess.run(['ps', '-eo', 'args'], capture_output=True, text=True).stdout
+    assert [p for p in ps.splitlines() if f'host.sh --join {subnet}' in p] == []
+
+
 def test_a_joining_host_that_never_comes_is_named_and_nothing_starts(tmp_path):
     from gw_dynamics.runner.join import make_key
     make_key(tmp_path / 'join.key')

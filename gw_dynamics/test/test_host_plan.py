@@ -35,9 +35,9 @@ def test_a_plan_places_every_spacecraft_and_the_universe_once():
     (dict(PLAN, extra=1), "unknown keys ['extra']"),
     (dict(PLAN, domain_id=300), 'domain_id must be an integer 0-232'),
     (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'], 'launcher': 'telnet'}),
-     'hosts.sc_a.launcher: local, join, {netns: NAME} or {ssh: [USER@]HOST[, config: FILE]}'),
+     'hosts.sc_a.launcher: local, join, {netns: NAME}, {ssh: [USER@]HOST[, config: FILE]}'),
     (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'], 'launcher': {'netns': 'x', 'config': 'y'}}),
-     'hosts.sc_a.launcher: local, join, {netns: NAME} or {ssh'),
+     'hosts.sc_a.launcher: local, join, {netns: NAME}, {ssh'),
     (plan(sc_a={'address': '10.231.7.9', 'runs': ['a'],
                 'launcher': {'ssh': 'gw@x', 'config': '/nonexistent/ssh_config'}}),
      "hosts.sc_a.launcher.config: an ssh client configuration file, got '/nonexistent/ssh_config'"),
@@ -126,7 +126,7 @@ def test_a_plan_with_joining_hosts_names_its_coordinator(tmp_path):
     key = tmp_path / 'join.key'
     make_key(key)
     doc = plan(sc_bc={'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': 'join'})
-    with pytest.raises(ConfigError, match=re.escape("hosts ['sc_bc'] join the run (launcher: join): "
+    with pytest.raises(ConfigError, match=re.escape("hosts ['sc_bc'] join the run (launcher: join, or ssh with join: true): "
                                                     'the plan needs coordinator')):
         H.parse_plan(doc, ['a', 'b', 'c'])
     coord = {'address': '10.231.7.1', 'port': 7447, 'key_file': str(key)}
@@ -181,3 +181,49 @@ def test_an_ssh_host_whose_cpu_cannot_run_the_forced_kernels_says_so(tmp_path, m
     info.write_text('processor\t: 0\nflags\t\t: fpu sse2 avx avx2 fma\n')
     r = subprocess.run(['sh', '-c', remote], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0 and r.stdout == 'started\n', r.stderr
+
+
+def test_a_joining_host_may_have_its_agent_started_over_ssh(tmp_path):
+    """{ssh: DEST, join: true}: the coordinator starts the host's agent there over ssh; the
+    key goes on its standard input (never its command line), nothing else is shared."""
+    from gw_dynamics.runner.join import make_key
+    make_key(tmp_path / 'join.key')
+    coord = {'address': '10.231.7.1', 'port': 7447, 'key_file': str(tmp_path / 'join.key'),
+             'timeout_s': 30}
+    launcher = {'ssh': 'gw@bench-b', 'join': True, 'repo': '/opt/gw pointing',
+                'workdir': '/var/tmp/gw_b'}
+    doc = {**plan(sc_bc={'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': launcher}),
+           'coordinator': coord}
+    p = H.parse_plan(doc, ['a', 'b', 'c'])
+    h = p.hosts[2]
+    assert (h.launcher, h.target, h.started_by_ssh) == ('join', 'gw@bench-b', True)
+    assert [x.name for x in p.joining()] == ['sc_bc'] and not p.hosts[1].started_by_ssh
+    cmd = h.agent_command(p.coordinator, '/work/gw')
+    assert cmd[:4] == ['ssh', '-o', 'BatchMode=yes', 'gw@bench-b'] and '-tt' not in cmd
+    assert cmd[4] == ("cd '/opt/gw pointing' && exec scripts/host.sh --join 10.231.7.1:7447 "
+                      "--host sc_bc --key-file - --timeout 30 --workdir /var/tmp/gw_b")
+    assert 'join.key' not in ' '.join(cmd)
+    # the repository defaults to the coordinator's path, the work directory to the agent's own
+    h2 = H.parse_plan({**doc, 'hosts': {**doc['hosts'], 'sc_bc': {
+        'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': {'ssh': 'gw@bench-b', 'join': True}}}},
+        ['a', 'b', 'c']).hosts[2]
+    assert h2.agent_command(p.coordinator, '/work/gw', quiet=True)[-1] == (
+        'cd /work/gw && exec scripts/host.sh --join 10.231.7.1:7447 --host sc_bc --key-file - '
+        '--timeout 30 --quiet')
+    assert p.describe()['hosts'][2] == {'name': 'sc_bc', 'address': '10.231.7.3', 'runs': ['b', 'c'],
+                                        'launcher': 'join', 'target': 'gw@bench-b',
+                                        'started_by': 'ssh', 'repo': '/opt/gw pointing',
+                                        'workdir': '/var/tmp/gw_b'}
+    with pytest.raises(ValueError, match='starts its processes itself'):
+        h.command(['true'], {}, {})
+    with pytest.raises(ValueError, match='not started over ssh'):
+        p.hosts[1].agent_command(p.coordinator, '/work/gw')
+    # it joins: the plan needs the coordinator
+    with pytest.raises(ConfigError, match=re.escape('join the run (launcher: join, or ssh with join: true)')):
+        H.parse_plan({'hosts': doc['hosts']}, ['a', 'b', 'c'])
+    for bad in ({'ssh': 'gw@b', 'join': 'yes'}, {'ssh': 'gw@b', 'join': True, 'repo': 'gw'},
+                {'ssh': 'gw@b', 'repo': '/gw'}, {'netns': 'gw_b', 'join': True},
+                {'ssh': 'gw@b', 'join': True, 'workdir': 5}):
+        with pytest.raises(ConfigError, match=re.escape('{ssh: [USER@]HOST, join: true')):
+            H.parse_plan({**doc, 'hosts': {**doc['hosts'], 'sc_bc': {
+                'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': bad}}}, ['a', 'b', 'c'])

@@ -284,3 +284,86 @@ def test_a_forced_openblas_kernel_the_cpu_cannot_run_is_named():
     assert J.cpu_cannot('Prescott', old) is None                  # not known: not judged
     why = J.cpu_cannot('Haswell', old)
     assert why.startswith("the run uses OpenBLAS's Haswell kernels") and 'lacks avx2, fma' in why
+
+
+def _fake_ssh(tmp_path, monkeypatch):
+    """An `ssh` on PATH that runs the remote command here with sh (its options and
+    destination read and dropped), as a real ssh without a terminal would there."""
+    bin_dir = tmp_path / 'bin'
+    bin_dir.mkdir()
+    (bin_dir / 'ssh').write_text('#!/bin/sh\nfor a; do last="$a"; done\nexec sh -c "$last"\n')
+    (bin_dir / 'ssh').chmod(0o755)
+    monkeypatch.setenv('PATH', f'{bin_dir}:{os.environ["PATH"]}')
+
+
+def test_an_agent_started_over_ssh_joins_with_the_key_on_its_input_and_ends_with_the_run(
+        tmp_path, monkeypatch):
+    """launcher {ssh: DEST, join: true}: the coordinator starts scripts/host.sh --join over
+    ssh, the key on its standard input; it joins, and ends after the bye with exit 0."""
+    from gw_dynamics.runner.hosts import Coordinator, Host
+    _fake_ssh(tmp_path, monkeypatch)
+    key = tmp_path / 'join.key'
+    J.make_key(key)
+    run = tmp_path / 'run'
+    (run / 'logs').mkdir(parents=True)
+    port = free_port()
+    co = Coordinator('127.0.0.1', port, str(key), 60.0)
+    server = J.JoinServer('127.0.0.1', port, J.read_key(key), run, REPO, ['sc_b'])
+    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b',
+                workdir=str(tmp_path / 'agent_b'))
+    agents = J.AgentsOverSsh([host], co, J.read_key(key), run / 'logs', REPO)
+    try:
+        server.wait(120, check=agents.ended_before_joining)
+        assert server.describe()['sc_b']['workdir'] == str(tmp_path / 'agent_b')
+    finally:
+        server.close()
+        exits = agents.end(server.lost)
+    log = (run / 'logs' / 'agent_sc_b.log').read_text()
+    assert exits == {'sc_b': 0}, log
+    assert 'joined the run of 127.0.0.1:' in log and 'the coordinator ended the run' in log
+    assert J.read_key(key).decode() not in log
+
+
+def test_an_agent_over_ssh_that_cannot_start_is_named_with_its_output(tmp_path, monkeypatch):
+    from gw_dynamics.runner.hosts import Coordinator, Host
+    _fake_ssh(tmp_path, monkeypatch)
+    key = tmp_path / 'join.key'
+    J.make_key(key)
+    (tmp_path / 'logs').mkdir()
+    port = free_port()
+    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path, REPO, ['sc_b'])
+    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', repo='/nonexistent/gw')
+    agents = J.AgentsOverSsh([host], Coordinator('127.0.0.1', port, str(key)), J.read_key(key),
+                             tmp_path / 'logs', REPO)
+    try:
+        with pytest.raises(J.JoinError, match=r'host sc_b: its agent, started by ssh gw@bench-b, '
+                           r'ended with exit 2 before it joined: .*/nonexistent/gw'):
+            server.wait(120, check=agents.ended_before_joining)
+    finally:
+        server.close()
+        assert agents.end(server.lost) == {'sc_b': 2}
+
+
+def test_an_agent_whose_key_comes_on_its_input_stops_when_that_input_ends(tmp_path):
+    """host.sh --key-file -: the key is the first line of standard input; the end of that
+    input (the coordinator's ssh gone) stops the agent as a hang-up does, even while it is
+    still looking for its coordinator; a short key is refused (exit 2)."""
+    import subprocess
+    key = tmp_path / 'join.key'
+    J.make_key(key)
+    cmd = [sys.executable, '-m', 'gw_dynamics.runner.host_cli', '--join',
+           f'127.0.0.1:{free_port()}', '--host', 'sc_b', '--key-file', '-', '--timeout', '600',
+           '--workdir', str(tmp_path / 'w')]
+    p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdin.write(key.read_bytes())
+    p.stdin.flush()
+    p.stdin.close()                    # nobody listens on the port: only the end of input ends it
+    try:
+        rc = p.wait(timeout=120)         # (a hang guard: it ends within a second or two)
+    finally:
+        p.kill()
+    err = p.stderr.read()
+    assert rc == 130, err.decode()[-2000:]
+    assert b'Fatal Python error' not in err
+    r = subprocess.run(cmd, input=b'short\n', capture_output=True, timeout=120)
+    assert r.returncode == 2 and b'the join key on standard input: at least 16 bytes' in r.stderr

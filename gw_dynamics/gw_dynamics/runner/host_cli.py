@@ -3,10 +3,12 @@ host NAME of a run over hosts whose coordinator (``scripts/run.sh --hosts PLAN``
 has ``launcher: join``) listens on ADDRESS:PORT. See :mod:`gw_dynamics.runner.join`."""
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 from gw_dynamics.framework import cli
@@ -24,7 +26,10 @@ def _parser():
         'be the coordinator\'s code (the same commit): another one is refused, named.')
     ap.add_argument('--join', metavar='ADDRESS:PORT', help='the coordinator to join')
     ap.add_argument('--host', metavar='NAME', help='which host of the plan this machine is')
-    ap.add_argument('--key-file', type=Path, metavar='FILE', help='the shared key')
+    ap.add_argument('--key-file', type=Path, metavar='FILE',
+                    help='the shared key; - : the first line of standard input, and the end of '
+                    'standard input then stops this host as a hang-up does (how the coordinator '
+                    'starts an agent over ssh: launcher {ssh: DEST, join: true})')
     ap.add_argument('--workdir', type=Path, metavar='DIR', default=None,
                     help='where the processes\' files go here (default: a new temporary '
                     'directory, removed once its files are collected)')
@@ -35,6 +40,33 @@ def _parser():
     ap.add_argument('--make-key', type=Path, metavar='FILE', default=None,
                     help='write a new random key file (mode 600) and exit')
     return ap
+
+
+def _line(fd: int) -> bytes:
+    """One line of ``fd``, read a byte at a time (nothing after it is taken from the input)."""
+    out = bytearray()
+    while len(out) < 4096:
+        b = os.read(fd, 1)
+        if not b or b == b'\n':
+            break
+        out += b
+    return bytes(out)
+
+
+def watch_input(fd: int) -> threading.Thread:
+    """The end of the input ``fd`` (the coordinator's ssh session gone: no hang-up reaches
+    a command without a terminal) is a SIGHUP to this process. Read unbuffered: a thread
+    blocked in a buffered reader would hold its lock at the interpreter's exit."""
+    def watch():
+        try:
+            while os.read(fd, 4096):
+                pass
+        except OSError:
+            pass
+        os.kill(os.getpid(), signal.SIGHUP)
+    t = threading.Thread(target=watch, name='stdin-lifeline', daemon=True)
+    t.start()
+    return t
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,8 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.timeout > 0:
         return cli.usage_error(ap.prog, f'--timeout must be > 0, got {args.timeout}')
     from gw_dynamics.framework.params import ConfigError
+    from_stdin = str(args.key_file) == '-'
     try:
-        key = J.read_key(args.key_file)
+        key = (J.check_key(_line(sys.stdin.fileno()), 'the join key on standard input')
+               if from_stdin else J.read_key(args.key_file))
     except ConfigError as exc:
         return cli.usage_error(ap.prog, str(exc))
     made = args.workdir is None
@@ -77,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGHUP, interrupt)
     try:
+        if from_stdin:               # (its SIGHUP may come at once: inside the try)
+            watch_input(sys.stdin.fileno())
         rc = agent.run()
     except J.JoinError as exc:
         print(f'{ap.prog}: {exc}', file=sys.stderr)

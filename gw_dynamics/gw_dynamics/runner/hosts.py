@@ -26,6 +26,15 @@ coordinator's address, its port and the shared key::
 
     coordinator: {address: 10.231.7.1, port: 7447, key_file: /etc/gw/join.key}
 
+Such a host's agent may also be started by the coordinator over ssh, still with nothing
+shared but the network (no shared file system: the agent gets the run's inputs and sends
+its files back, as when its operator starts it): ``launcher: {ssh: gw@bench-b, join: true}``
+(optional: ``config: FILE``, the ssh client's; ``repo: PATH``, the checkout there, default
+this one's path; ``workdir: DIR``, the agent's work directory there, default a new
+temporary one). The key goes to the agent on its standard input, never on its command
+line or its disk; the end of that input (the coordinator's ssh gone) stops the host as a
+hang-up does.
+
 Every spacecraft of the run is on exactly one host, the universe on one. The unit a host
 carries is the spacecraft process (``--layout spacecraft``: its four nodes hand messages
 over inside it), so no per-step round trip crosses the network: a spacecraft hears the
@@ -75,6 +84,26 @@ class Host:
     launcher: str                   # 'local', 'netns', 'ssh' or 'join'
     target: str = ''                # the namespace or the ssh destination
     ssh_config: str = ''            # ssh: the client configuration file (ssh -F), '' = ssh's own
+    repo: str = ''                  # join over ssh: the checkout there ('' = this one's path)
+    workdir: str = ''               # join over ssh: the agent's work directory ('' = its own)
+
+    @property
+    def started_by_ssh(self) -> bool:
+        """A joining host whose agent the coordinator starts over ssh (``{ssh: DEST, join: true}``)."""
+        return self.launcher == 'join' and bool(self.target)
+
+    def agent_command(self, coordinator: 'Coordinator', repo: str, quiet: bool = False) -> list[str]:
+        """The ssh command that starts this joining host's agent there (``repo``: the
+        coordinator's checkout, the one used there unless the plan names another). The key
+        is the first line of the agent's standard input (``--key-file -``)."""
+        if not self.started_by_ssh:
+            raise ValueError(f'host {self.name}: its agent is not started over ssh')
+        words = ['exec', 'scripts/host.sh', '--join', f'{coordinator.address}:{coordinator.port}',
+                 '--host', self.name, '--key-file', '-', '--timeout', f'{coordinator.timeout_s:g}',
+                 *(['--workdir', self.workdir] if self.workdir else []),
+                 *(['--quiet'] if quiet else [])]
+        remote = f'cd {shlex.quote(self.repo or repo)} && ' + ' '.join(shlex.quote(w) for w in words)
+        return [*self.ssh(), self.target, remote]
 
     def prefix(self) -> list[str]:
         """What a process of this host is started with, before its own command (netns:
@@ -205,7 +234,10 @@ class HostPlan:
                     'timeout_s': self.coordinator.timeout_s},
                 'hosts': [{'name': h.name, 'address': h.address, 'runs': list(h.runs),
                            'launcher': h.launcher, 'target': h.target,
-                           **({'ssh_config': h.ssh_config} if h.ssh_config else {})}
+                           **({'ssh_config': h.ssh_config} if h.ssh_config else {}),
+                           **({'started_by': 'ssh'} if h.started_by_ssh else {}),
+                           **({'repo': h.repo} if h.repo else {}),
+                           **({'workdir': h.workdir} if h.workdir else {})}
                           for h in self.hosts]}
 
     def metadata(self) -> dict[str, str]:
@@ -248,25 +280,33 @@ def _file(v: Any, base: Path, where: str, what: str) -> str:
     return str(p)
 
 
-def _launcher(v: Any, where: str, base: Path) -> tuple[str, str, str]:
-    """(kind, target, ssh client config file)."""
+def _launcher(v: Any, where: str, base: Path) -> dict[str, str]:
+    """The Host fields of a launcher: launcher (kind), target, ssh_config, repo, workdir."""
     if v in (None, 'local'):
-        return 'local', '', ''
+        return {'launcher': 'local'}
     if v == 'join':
-        return 'join', '', ''
+        return {'launcher': 'join'}
     if isinstance(v, Mapping) and v:
         kinds = [k for k in v if k in ('netns', 'ssh')]
         kind = kinds[0] if len(kinds) == 1 else None
         target = v.get(kind)
-        extra = set(v) - {kind} - ({'config'} if kind == 'ssh' else set())
-        if kind and not extra and isinstance(target, str) and \
-                target.strip() and not any(c.isspace() for c in target):
+        joins = kind == 'ssh' and v.get('join') is True
+        allowed = {kind} | ({'config', 'join'} if kind == 'ssh' else set()) | \
+            ({'repo', 'workdir'} if joins else set())
+        if kind and not set(v) - allowed and isinstance(target, str) and \
+                target.strip() and not any(c.isspace() for c in target) and \
+                v.get('join', False) in (True, False) and \
+                all(isinstance(v.get(k, '/'), str) and v.get(k, '/').startswith('/')
+                    for k in ('repo', 'workdir')):
             cfg = v.get('config')
             if kind == 'ssh' and cfg is not None:
                 cfg = _file(cfg, base, f'{where}.config', 'an ssh client configuration file')
-            return kind, target, cfg or ''
-    raise ConfigError(f'{where}: local, join, {{netns: NAME}} or {{ssh: [USER@]HOST[, config: FILE]}}, '
-                      f'got {v!r}')
+            return {'launcher': 'join' if joins else kind, 'target': target,
+                    'ssh_config': cfg or '', 'repo': v.get('repo', ''),
+                    'workdir': v.get('workdir', '')}
+    raise ConfigError(f'{where}: local, join, {{netns: NAME}}, {{ssh: [USER@]HOST[, config: FILE]}} '
+                      'or {ssh: [USER@]HOST, join: true[, config: FILE][, repo: /PATH]'
+                      f'[, workdir: /PATH]}} (its agent started over ssh), got {v!r}')
 
 
 def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
@@ -298,9 +338,8 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
                 any(r not in (*SPACECRAFT, UNIVERSE) for r in runs):
             raise ConfigError(f'{w}.runs: a list of spacecraft (a, b, c) and/or universe, '
                               f'got {runs!r}')
-        kind, target, cfg = _launcher(h.get('launcher'), f'{w}.launcher', base)
         hosts.append(Host(name, _address(h.get('address'), f'{w}.address'), tuple(runs),
-                          kind, target, cfg))
+                          **_launcher(h.get('launcher'), f'{w}.launcher', base)))
     addrs = [h.address for h in hosts]
     if len(set(addrs)) != len(addrs):
         raise ConfigError(f'{where}: two hosts share an address ({addrs})')
@@ -316,8 +355,8 @@ def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:
     coord = _coordinator(doc.get('coordinator'), f'{where}: coordinator', base)
     joining = [h.name for h in hosts if h.launcher == 'join']
     if joining and coord is None:
-        raise ConfigError(f'{where}: hosts {joining} join the run (launcher: join): the plan '
-                          'needs coordinator: {address, port, key_file}')
+        raise ConfigError(f'{where}: hosts {joining} join the run (launcher: join, or ssh with '
+                          'join: true): the plan needs coordinator: {address, port, key_file}')
     return HostPlan(hosts, dom, source, coordinator=coord)
 
 

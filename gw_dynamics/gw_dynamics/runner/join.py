@@ -90,11 +90,18 @@ def read_key(path: Path | str) -> bytes:
     """The shared secret of a key file (ConfigError if it is missing or too short)."""
     from gw_dynamics.framework.params import ConfigError
     try:
-        key = Path(path).read_bytes().strip()
+        data = Path(path).read_bytes()
     except OSError as exc:
         raise ConfigError(f'the join key file {path}: {exc.strerror}') from None
+    return check_key(data, f'the join key file {path}')
+
+
+def check_key(data: bytes, where: str) -> bytes:
+    """The secret of a key's bytes (``where``: whence, for the ConfigError if it is too short)."""
+    from gw_dynamics.framework.params import ConfigError
+    key = data.strip()
     if len(key) < MIN_KEY:
-        raise ConfigError(f'the join key file {path}: at least {MIN_KEY} bytes of secret, '
+        raise ConfigError(f'{where}: at least {MIN_KEY} bytes of secret, '
                           f'got {len(key)} (e.g. `head -c 32 /dev/urandom | base64 > FILE`)')
     return key
 
@@ -477,12 +484,16 @@ class JoinServer:
     def missing(self) -> list[str]:
         return [h for h in self.expected if h not in self.links]
 
-    def wait(self, timeout_s: float, on_wait=None) -> None:
-        """Until every joining host joined (JoinError naming the others after timeout_s)."""
+    def wait(self, timeout_s: float, on_wait=None, check=None) -> None:
+        """Until every joining host joined (JoinError naming the others after timeout_s;
+        ``check(missing)``, asked as it waits: why one of them never will, or None)."""
         t_end = time.monotonic() + timeout_s
         last = 0.0
         while self.missing():
             now = time.monotonic()
+            why = check(self.missing()) if check else None
+            if why:
+                raise JoinError(why + (f'; refused: {"; ".join(self.refused)}' if self.refused else ''))
             if now > t_end:
                 how = (f'scripts/host.sh --join {self.address}:{self.port} --host NAME '
                        '--key-file FILE')
@@ -613,6 +624,79 @@ class JoinServer:
             if link.lost is None:
                 link._thread.join(5)     # the agent closes on bye
             shut(link.conn)
+
+
+class AgentsOverSsh:
+    """The agents of the joining hosts that the coordinator starts itself, over ssh
+    (``launcher: {ssh: DEST, join: true}``): each ``ssh DEST 'cd REPO && exec scripts/host.sh
+    --join ... --key-file -'``, its output in ``logs/agent_HOST.log``. The key goes on the
+    agent's standard input, which stays open: its end (this process gone) stops the agent."""
+
+    def __init__(self, hosts: list, coordinator, key: bytes, logs: Path, repo: Path):
+        self.hosts = {h.name: h for h in hosts}
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+        for h in hosts:
+            log = self.logs[h.name] = Path(logs) / f'agent_{h.name}.log'
+            try:
+                with open(log, 'wb') as fh:
+                    p = subprocess.Popen(h.agent_command(coordinator, str(repo)),
+                                         stdin=subprocess.PIPE, stdout=fh,
+                                         stderr=subprocess.STDOUT, start_new_session=True)
+            except OSError as exc:       # no ssh client, or no room for its log
+                self.end()
+                raise JoinError(f'host {h.name}: cannot start its agent over ssh: '
+                                f'{exc.strerror}') from None
+            self.procs[h.name] = p
+            try:
+                p.stdin.write(key + b'\n')
+                p.stdin.flush()
+            except OSError:
+                pass                     # it ended at once: ended_before_joining says so
+
+    def __bool__(self) -> bool:
+        return bool(self.procs)
+
+    def ended_before_joining(self, missing: list[str]) -> str | None:
+        """Why one of the ``missing`` hosts never will join: its ssh ended (None: none did)."""
+        for name in missing:
+            p = self.procs.get(name)
+            if p is not None and p.poll() is not None:
+                try:
+                    tail = self.logs[name].read_text(errors='replace').strip()[-800:]
+                except OSError:
+                    tail = ''
+                return (f'host {name}: its agent, started by ssh {self.hosts[name].target}, '
+                        f'ended with exit {p.returncode} before it joined: {tail or "(no output)"}')
+        return None
+
+    def end(self, lost=lambda name: None, grace_s: float = 15.0) -> dict[str, int]:
+        """After the bye (or a start that failed): each agent ends by itself; one that does
+        not gets the end of its input (it stops its processes), then its ssh a SIGTERM, then
+        a SIGKILL; a ``lost(name)`` host's ssh is ended at once. Exit statuses by host."""
+        for name, p in self.procs.items():
+            if p.poll() is None and lost(name):
+                p.terminate()            # a lost host: its session cannot end by itself
+        steps = ((lambda p: None, grace_s), (lambda p: p.stdin.close(), grace_s),
+                 (lambda p: p.terminate(), 5.0), (lambda p: p.kill(), 5.0))
+        for act, wait_s in steps:
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                try:
+                    act(p)
+                except OSError:
+                    pass
+            deadline = time.monotonic() + wait_s
+            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+                time.sleep(0.05)
+        for p in self.procs.values():
+            try:
+                p.stdin.close()
+            except OSError:
+                pass
+        return {n: p.wait() for n, p in self.procs.items()}
 
 
 # ------------------------------------------------------------------------------ agent

@@ -56,9 +56,10 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     run_cli.parse(['--out', str(args.out or 'x'), *rest])
     if args.out is None:
         own.error('the following arguments are required: --out')
-    both = sorted(set(args.ssh or []) & set(args.join or []))
+    ways = [set(args.ssh or []), set(args.join or []), set(args.ssh_join or [])]
+    both = sorted({h for i, w in enumerate(ways) for h in w if any(h in o for o in ways[i + 1:])})
     if both:
-        own.error(f'host {", ".join(both)}: --ssh or --join, not both')
+        own.error(f'host {", ".join(both)}: one of --ssh, --join, --ssh-join')
     if (args.cut_host is None) != (args.cut_at_s is None):
         own.error('--cut-host and --cut-at-s go together')
     if args.latency_ms is not None and not 0 <= args.latency_ms <= 1000:
@@ -86,6 +87,11 @@ def _parser() -> argparse.ArgumentParser:
                     help='this host starts its part itself: its agent (scripts/host.sh --join) '
                     'runs in its namespace, where the run directory is hidden (a private tmpfs '
                     'over it), and sends its files back over the network; repeatable')
+    ap.add_argument('--ssh-join', action='append', choices=HOSTS, metavar='HOST', default=None,
+                    help='the coordinator starts this host\'s agent over ssh (launcher {ssh: '
+                    'DEST, join: true}), through an OpenSSH server in its namespace, where the '
+                    'run directory is hidden as with --join: ssh without a shared file system; '
+                    'repeatable')
     ap.add_argument('--cut-host', choices=HOSTS, metavar='HOST',
                     help='take this host\'s link down during the run (universe, a, b or c)')
     ap.add_argument('--cut-at-s', type=float, default=None, metavar='T',
@@ -122,10 +128,12 @@ class Network:
         self.root_addr = f'10.231.{self.subnet}.254'  # the coordinator's, with ssh hosts only
         self.reach_from_root = False
         self.ssh: dict = {}                           # host -> netns_ssh.SshHost
+        self.ssh_join: set[str] = set()               # of those, the hosts whose agent ssh starts
         self.join: dict = {}                          # host -> its agent's Popen
         self.join_port: int | None = None
         self.agent_exits: dict[str, int] = {}
         self.join_key: Path | None = None
+        self.hidden_run_dir: Path | None = None
 
     def describe(self) -> dict:
         return {'tag': self.tag, 'link': 'bridge' if self.wire is None else 'wire',
@@ -134,8 +142,8 @@ class Network:
                 'hosts': {h: {'namespace': self.ns[h], 'address': self.addr[h],
                               'link_in_namespace': 'eth0',
                               'link_in_root': self.veth[h] if self.wire is None else None,
-                              'launcher': 'ssh' if h in self.ssh else 'join' if h in self.join
-                              else 'netns'}
+                              'launcher': 'ssh+join' if h in self.ssh_join else 'ssh'
+                              if h in self.ssh else 'join' if h in self.join else 'netns'}
                           for h in self.hosts},
                 'coordinator_address': self.root_addr if self.reach_from_root else None}
 
@@ -199,24 +207,39 @@ class Network:
         if self.wire is not None:
             self.wire.start()
 
-    def start_ssh(self, hosts: list[str], work: Path) -> None:
-        """An OpenSSH server in each of these hosts' namespaces (RuntimeError if one fails)."""
+    def start_ssh(self, hosts: list[str], work: Path, hide: Path | None = None) -> None:
+        """An OpenSSH server in each of these hosts' namespaces (RuntimeError if one fails);
+        with ``hide``, that directory is an empty private tmpfs for the server's sessions
+        (the coordinator's run directory, for hosts whose agent ssh starts)."""
         from gw_dynamics.runner.netns_ssh import SshHost
+        if hide is not None:
+            self._join_endpoint(work)
+            hide.mkdir(parents=True, exist_ok=True)
         for h in hosts:
             self.ssh[h] = SshHost(work, h, self.ns[h], self.addr[h])
-            self.ssh[h].start()
+            self.ssh[h].start(hide=hide)
+            if hide is not None:
+                self.ssh_join.add(h)
+                self.hidden_run_dir = hide
+
+    def _join_endpoint(self, work: Path) -> None:
+        """A free port on the coordinator's address and a key, for the joining hosts."""
+        if self.join_port is not None:
+            return
+        from gw_dynamics.runner.join import make_key
+        import socket
+        with socket.socket() as sock:
+            sock.bind((self.root_addr, 0))
+            self.join_port = sock.getsockname()[1]
+        self.join_key = work / 'join.key'
+        make_key(self.join_key)
 
     def start_agents(self, hosts: list[str], work: Path, run_dir: Path, quiet: bool) -> None:
         """The agent (scripts/host.sh --join) of each of these hosts, in its namespace and a
         mount namespace of its own where ``run_dir`` is an empty private tmpfs: it sees none
         of the coordinator's files, its own go to ``run_dir/agent_HOST`` there."""
-        from gw_dynamics.runner.join import make_key, repo_root
-        import socket
-        with socket.socket() as sock:                 # a free port on the coordinator's address
-            sock.bind((self.root_addr, 0))
-            self.join_port = sock.getsockname()[1]
-        self.join_key = work / 'join.key'
-        make_key(self.join_key)
+        from gw_dynamics.runner.join import repo_root
+        self._join_endpoint(work)
         run_dir.mkdir(parents=True, exist_ok=True)
         host_sh = repo_root() / 'scripts' / 'host.sh'
         for h in hosts:
@@ -236,13 +259,16 @@ class Network:
         _sh('ip', 'netns', 'exec', self.ns[host], 'ip', 'link', 'set', 'eth0', 'down')
 
     def plan(self) -> dict:
-        coord = {} if not self.join else {'coordinator': {
+        coord = {} if not (self.join or self.ssh_join) else {'coordinator': {
             'address': self.root_addr, 'port': self.join_port, 'key_file': str(self.join_key),
             'timeout_s': 300}}
         return {**coord, 'hosts': {_host_name(h):
                           {'address': self.addr[h], 'runs': [h],
                            'launcher': ({'ssh': self.ssh[h].destination,
-                                         'config': str(self.ssh[h].client_config)}
+                                         'config': str(self.ssh[h].client_config),
+                                         **({'join': True, 'workdir': str(
+                                             self.hidden_run_dir / f'agent_{_host_name(h)}')}
+                                            if h in self.ssh_join else {})}
                                         if h in self.ssh else 'join' if h in self.join
                                         else {'netns': self.ns[h]})}
                           for h in self.hosts}}
@@ -357,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     if '--hosts' in rest:
         print('netns_run: --hosts is this script\'s to write (it makes the hosts)', file=sys.stderr)
         return cli.EXIT_USAGE
-    why = _preflight(args.latency_ms, bool(args.ssh))
+    why = _preflight(args.latency_ms, bool(args.ssh or args.ssh_join))
     if why:
         print(f'netns_run: {why}', file=sys.stderr)
         return cli.EXIT_USAGE
@@ -375,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'netns_run: configuration error: {exc}', file=sys.stderr)
         return cli.EXIT_USAGE
     net = Network(list(sc))
-    absent = sorted({*(args.ssh or []), *(args.join or []),
+    absent = sorted({*(args.ssh or []), *(args.join or []), *(args.ssh_join or []),
                      *([args.cut_host] if args.cut_host else [])} - set(net.hosts))
     if absent:
         print(f'netns_run: host {", ".join(absent)} is not in this run (its hosts: '
@@ -399,9 +425,12 @@ def main(argv: list[str] | None = None) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         try:
-            net.create(args.latency_ms, reach_from_root=bool(args.ssh or args.join))
+            net.create(args.latency_ms, reach_from_root=bool(args.ssh or args.join or args.ssh_join))
             if args.ssh:
                 net.start_ssh(sorted(set(args.ssh), key=HOSTS.index), tmp)
+            if args.ssh_join:
+                net.start_ssh(sorted(set(args.ssh_join), key=HOSTS.index), tmp,
+                              hide=args.out.resolve())
             if args.join:
                 net.start_agents(sorted(set(args.join), key=HOSTS.index), tmp, args.out.resolve(),
                                  args.quiet)
@@ -419,6 +448,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{", ".join(net.ns[h] for h in net.hosts)} on 10.231.{net.subnet}.0/24'
                   f'{"" if args.latency_ms is None else f", joined by a wire with {args.latency_ms:g} ms latency"}'
                   f'{"" if not net.ssh else "; reached by ssh: " + ", ".join(net.ssh)}'
+                  f'{"" if not net.ssh_join else " (their agents: " + ", ".join(sorted(net.ssh_join)) + ")"}'
                   f'{"" if not net.join else "; joining by their agents: " + ", ".join(net.join)}',
                   file=sys.stderr, flush=True)
         cmd = [sys.executable, '-m', 'gw_dynamics.runner.run_cli', '--hosts', str(plan_file),

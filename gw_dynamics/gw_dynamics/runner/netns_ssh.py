@@ -66,8 +66,10 @@ class SshHost:
     def client_config(self) -> Path:
         return self.dir / 'ssh_config'
 
-    def start(self, timeout_s: float = 30.0) -> None:
-        """Starts the server and waits until the client logs in (RuntimeError otherwise)."""
+    def start(self, timeout_s: float = 30.0, hide: Path | None = None) -> None:
+        """Starts the server and waits until the client logs in (RuntimeError otherwise).
+        ``hide``: a directory (existing) that the server and its sessions see as an empty
+        private tmpfs (the coordinator's run directory, for an agent that must not share it)."""
         found = find_sshd()
         if found is None:
             raise RuntimeError(missing())
@@ -102,6 +104,8 @@ class SshHost:
             passwd.write_text(Path('/etc/passwd').read_text().rstrip('\n') +
                               '\nsshd:x:65533:65534:gw-pointing test sshd:/run/sshd:/usr/sbin/nologin\n')
             mounts += f' && mount --bind {shlex.quote(str(passwd))} /etc/passwd'
+        if hide is not None:
+            mounts += f' && mount -t tmpfs -o mode=700 gw-hidden {shlex.quote(str(hide))}'
         script = f'{mounts} && exec {shlex.quote(sshd)} -D -e -f {shlex.quote(str(d / "sshd_config"))}'
         log = open(d / 'sshd.log', 'wb')
         self.proc = subprocess.Popen(

@@ -288,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
         summary['hosts'] = plan.describe()
         if sup.join is not None:
             summary['hosts']['joined'] = sup.join.describe()
+            for name, code in sup.agent_ssh_exits.items():       # agents started over ssh
+                summary['hosts']['joined'].setdefault(name, {})['agent_exit_over_ssh'] = code
         for n in summary['nodes']:
             n['host'] = plan.host_of(n['spacecraft']).name
     summary_path = run_dir / 'summary.json'

@@ -277,6 +277,8 @@ class Supervisor:
         self.hosts = hosts
         self.join = None                 # runner.join.JoinServer when hosts join the run
         self.join_problems: list[str] = []
+        self.agent_ssh = None            # runner.join.AgentsOverSsh: agents started over ssh
+        self.agent_ssh_exits: dict[str, int] = {}
         self._linger: tuple[float, object] | None = None   # (since, the last ones' progress)
         self._t_stuck_check = 0.0
         self._progress_seen: dict[str, tuple] = {}   # node -> (its file's stat, when it changed)
@@ -383,16 +385,24 @@ class Supervisor:
 
         def on_wait(missing):
             if not self.quiet:
-                print(f'[{self.LABEL}] waiting for host {", ".join(missing)} to join '
-                      f'(scripts/host.sh --join {co.address}:{co.port} --host NAME --key-file '
-                      f'FILE there)', file=sys.stderr, flush=True)
+                by_ssh = [m for m in missing if self.agent_ssh and m in self.agent_ssh.procs]
+                print(f'[{self.LABEL}] waiting for host {", ".join(missing)} to join ' +
+                      (f'(their agents started over ssh: {", ".join(by_ssh)})' if by_ssh else
+                       f'(scripts/host.sh --join {co.address}:{co.port} --host NAME --key-file '
+                       f'FILE there)'), file=sys.stderr, flush=True)
         try:
-            self.join.wait(co.timeout_s, on_wait)
+            self.agent_ssh = J.AgentsOverSsh([h for h in self.hosts.joining() if h.started_by_ssh],
+                                             co, self.join.key, self.run_dir / 'logs', J.repo_root())
+            self.join.wait(co.timeout_s, on_wait, check=self.agent_ssh.ended_before_joining)
         except J.JoinError:
             self.join.close()
+            if self.agent_ssh:
+                self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
             raise
         except KeyboardInterrupt:
             self.join.close()
+            if self.agent_ssh:
+                self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
             err = J.JoinError(f'interrupted while waiting for host {", ".join(self.join.missing())} '
                               'to join')
             err.interrupted = True
@@ -611,6 +621,11 @@ class Supervisor:
                       f'{", ".join(self.join.links)}', file=sys.stderr, flush=True)
             self.join_problems = self.join.collect()
             self.join.close()
+            self.agent_ssh_exits = self.agent_ssh.end(self.join.lost) if self.agent_ssh else {}
+            for name, code in self.agent_ssh_exits.items():
+                if code != 0 and not self.quiet:
+                    print(f'[{self.LABEL}] the agent of host {name} (started over ssh) ended '
+                          f'with exit {code}: RUN/logs/agent_{name}.log', file=sys.stderr, flush=True)
         self._print_progress()
         if self.join_problems:
             status = 'failed' if status == 'ok' else status
