@@ -191,7 +191,9 @@ def test_a_host_whose_agent_ssh_starts_shares_nothing_but_the_network(split_run,
     joined = r.summary['hosts']['joined']['sc_b']
     assert joined['lost'] is None and joined['files_collected'] >= 1
     assert joined['agent_exit_over_ssh'] == 0
-    assert joined['workdir'] == str(r.dir / 'agent_sc_b') and not (r.dir / 'agent_sc_b').exists()
+    # its work directory was made inside the hidden run directory: not here
+    assert joined['workdir'].startswith(str(r.dir / 'gw_join_sc_b_'))
+    assert not list(r.dir.glob('gw_join_*'))
     agent_log = (r.dir / 'logs' / 'agent_sc_b.log').read_text()
     assert 'joined the run of 10.231.' in agent_log
     assert '[sc_b.plant]: start gate open' in (r.dir / 'logs' / 'sc_b.log').read_text()
@@ -201,7 +203,7 @@ def test_a_host_whose_agent_ssh_starts_shares_nothing_but_the_network(split_run,
     assert _left_of(r.summary) == []
     subnet = hosts['sc_b']['address'].rsplit('.', 1)[0] + '.'     # no agent of this run is left
     ps = subprocess.run(['ps', '-eo', 'args'], capture_output=True, text=True).stdout
-    assert [p for p in ps.splitlines() if f'host.sh --join {subnet}' in p] == []
+    assert [p for p in ps.splitlines() if f'--join {subnet}' in p] == []   # ssh and agent
 
 
 def test_a_joining_host_that_never_comes_is_named_and_nothing_starts(tmp_path):

@@ -191,7 +191,7 @@ def test_a_joining_host_may_have_its_agent_started_over_ssh(tmp_path):
     coord = {'address': '10.231.7.1', 'port': 7447, 'key_file': str(tmp_path / 'join.key'),
              'timeout_s': 30}
     launcher = {'ssh': 'gw@bench-b', 'join': True, 'repo': '/opt/gw pointing',
-                'workdir': '/var/tmp/gw_b'}
+                'tmpdir': '/var/tmp/gw_b'}
     doc = {**plan(sc_bc={'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': launcher}),
            'coordinator': coord}
     p = H.parse_plan(doc, ['a', 'b', 'c'])
@@ -199,9 +199,11 @@ def test_a_joining_host_may_have_its_agent_started_over_ssh(tmp_path):
     assert (h.launcher, h.target, h.started_by_ssh) == ('join', 'gw@bench-b', True)
     assert [x.name for x in p.joining()] == ['sc_bc'] and not p.hosts[1].started_by_ssh
     cmd = h.agent_command(p.coordinator, '/work/gw')
-    assert cmd[:4] == ['ssh', '-o', 'BatchMode=yes', 'gw@bench-b'] and '-tt' not in cmd
-    assert cmd[4] == ("cd '/opt/gw pointing' && exec scripts/host.sh --join 10.231.7.1:7447 "
-                      "--host sc_bc --key-file - --timeout 30 --workdir /var/tmp/gw_b")
+    # no terminal, whatever the user's ssh configuration asks (-T wins): it would echo the key
+    assert cmd[:7] == ['ssh', '-o', 'BatchMode=yes', '-T', '-o', 'ConnectTimeout=30', 'gw@bench-b']
+    assert '-tt' not in cmd
+    assert cmd[7] == ("cd '/opt/gw pointing' && exec scripts/host.sh --join 10.231.7.1:7447 "
+                      "--host sc_bc --key-file - --timeout 30 --tmpdir /var/tmp/gw_b")
     assert 'join.key' not in ' '.join(cmd)
     # the repository defaults to the coordinator's path, the work directory to the agent's own
     h2 = H.parse_plan({**doc, 'hosts': {**doc['hosts'], 'sc_bc': {
@@ -213,7 +215,7 @@ def test_a_joining_host_may_have_its_agent_started_over_ssh(tmp_path):
     assert p.describe()['hosts'][2] == {'name': 'sc_bc', 'address': '10.231.7.3', 'runs': ['b', 'c'],
                                         'launcher': 'join', 'target': 'gw@bench-b',
                                         'started_by': 'ssh', 'repo': '/opt/gw pointing',
-                                        'workdir': '/var/tmp/gw_b'}
+                                        'tmpdir': '/var/tmp/gw_b'}
     with pytest.raises(ValueError, match='starts its processes itself'):
         h.command(['true'], {}, {})
     with pytest.raises(ValueError, match='not started over ssh'):
@@ -223,7 +225,8 @@ def test_a_joining_host_may_have_its_agent_started_over_ssh(tmp_path):
         H.parse_plan({'hosts': doc['hosts']}, ['a', 'b', 'c'])
     for bad in ({'ssh': 'gw@b', 'join': 'yes'}, {'ssh': 'gw@b', 'join': True, 'repo': 'gw'},
                 {'ssh': 'gw@b', 'repo': '/gw'}, {'netns': 'gw_b', 'join': True},
-                {'ssh': 'gw@b', 'join': True, 'workdir': 5}):
+                {'ssh': 'gw@b', 'join': True, 'tmpdir': 5}, {'ssh': 'gw@b', 'join': 1},
+                {'ssh': 'gw@b', 'join': True, 'workdir': '/w'}):
         with pytest.raises(ConfigError, match=re.escape('{ssh: [USER@]HOST, join: true')):
             H.parse_plan({**doc, 'hosts': {**doc['hosts'], 'sc_bc': {
                 'address': '10.231.7.3', 'runs': ['b', 'c'], 'launcher': bad}}}, ['a', 'b', 'c'])

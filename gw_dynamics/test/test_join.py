@@ -210,6 +210,10 @@ def test_a_key_file_is_checked(tmp_path):
     J.make_key(tmp_path / 'k')
     assert os.stat(tmp_path / 'k').st_mode & 0o777 == 0o600
     assert len(J.read_key(tmp_path / 'k')) >= 32
+    # one line: an agent started over ssh gets the key as one line of its input
+    (tmp_path / 'wrapped').write_text('A' * 76 + '\n' + 'B' * 12 + '\n')
+    with pytest.raises(ConfigError, match='one line without spaces'):
+        J.read_key(tmp_path / 'wrapped')
 
 
 def test_an_agent_whose_coordinator_goes_silent_stops_its_processes_and_keeps_its_files(tmp_path):
@@ -309,12 +313,13 @@ def test_an_agent_started_over_ssh_joins_with_the_key_on_its_input_and_ends_with
     port = free_port()
     co = Coordinator('127.0.0.1', port, str(key), 60.0)
     server = J.JoinServer('127.0.0.1', port, J.read_key(key), run, REPO, ['sc_b'])
-    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b',
-                workdir=str(tmp_path / 'agent_b'))
+    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', tmpdir=str(tmp_path / 'b'))
     agents = J.AgentsOverSsh([host], co, J.read_key(key), run / 'logs', REPO)
     try:
         server.wait(120, check=agents.ended_before_joining)
-        assert server.describe()['sc_b']['workdir'] == str(tmp_path / 'agent_b')
+        # a new work directory in tmpdir for each run
+        assert server.describe()['sc_b']['workdir'].startswith(str(tmp_path / 'b' / 'gw_join_sc_b_'))
+        assert server.collect(60) == []
     finally:
         server.close()
         exits = agents.end(server.lost)
@@ -322,6 +327,7 @@ def test_an_agent_started_over_ssh_joins_with_the_key_on_its_input_and_ends_with
     assert exits == {'sc_b': 0}, log
     assert 'joined the run of 127.0.0.1:' in log and 'the coordinator ended the run' in log
     assert J.read_key(key).decode() not in log
+    assert list((tmp_path / 'b').iterdir()) == []        # removed once its files went back
 
 
 def test_an_agent_over_ssh_that_cannot_start_is_named_with_its_output(tmp_path, monkeypatch):
@@ -367,3 +373,83 @@ def test_an_agent_whose_key_comes_on_its_input_stops_when_that_input_ends(tmp_pa
     assert b'Fatal Python error' not in err
     r = subprocess.run(cmd, input=b'short\n', capture_output=True, timeout=120)
     assert r.returncode == 2 and b'the join key on standard input: at least 16 bytes' in r.stderr
+
+
+def test_an_agent_that_loses_its_coordinator_and_then_its_input_still_kills_what_it_started(tmp_path):
+    """The coordinator dies: the connection ends first, the agent stops its processes
+    (SIGINT, then SIGKILL after a grace); the end of its input (ssh gone) comes meanwhile
+    and must not cut that stop short, or a process that ignores SIGINT would stay."""
+    import subprocess
+    from multiprocessing.connection import Listener
+    key = tmp_path / 'k'
+    J.make_key(key)
+    listener = Listener(('127.0.0.1', 0), authkey=J.read_key(key))
+    pid_file = tmp_path / 'child.pid'
+    err = open(tmp_path / 'agent.err', 'wb')
+    agent = subprocess.Popen(
+        [sys.executable, '-m', 'gw_dynamics.runner.host_cli', '--join',
+         f'127.0.0.1:{listener.address[1]}', '--host', 'sc_b', '--key-file', '-',
+         '--workdir', str(tmp_path / 'a'), '--timeout', '60'],
+        stdin=subprocess.PIPE, stderr=err)
+    child = None
+    try:
+        agent.stdin.write(key.read_bytes())
+        agent.stdin.flush()
+        conn = listener.accept()
+        assert conn.recv()['op'] == 'hello'
+        conn.send({'op': 'welcome', 'run_dir': '/c/run', 'repo': str(REPO), 'lost_after_s': 60})
+        conn.send({'op': 'inputs', 'files': {}, 'paths': [['/c/run', str(tmp_path / 'a')]]})
+        stubborn = ('import os, signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); '
+                    f'open({str(pid_file)!r}, "w").write(str(os.getpid())); time.sleep(300)')
+        conn.send({'op': 'start', 'id': 'p', 'argv': [sys.executable, '-c', stubborn], 'env': {},
+                   'log': 'logs/p.log'})
+        until(lambda: pid_file.exists() and pid_file.read_text(), 'the process started')
+        child = int(pid_file.read_text())
+        conn.close()                      # the coordinator is gone ...
+        listener.close()
+        # ... the agent is in its stop's grace (SIGINT sent, SIGKILL 10 s later) ...
+        until(lambda: b'lost the coordinator' in (tmp_path / 'agent.err').read_bytes(),
+              'the agent stopping its processes')
+        agent.stdin.close()               # ... when its ssh's end reaches it
+        assert agent.wait(timeout=120) == 1, (tmp_path / 'agent.err').read_text()[-2000:]
+        try:
+            os.kill(child, 0)
+            alive = True
+        except ProcessLookupError:
+            alive = False
+        assert not alive, 'the process that ignores SIGINT was left running'
+    finally:
+        agent.kill()
+        err.close()
+        if child is not None:
+            try:
+                os.kill(child, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def test_a_join_timeout_of_an_agent_over_ssh_quotes_its_output(tmp_path, monkeypatch):
+    """An agent started over ssh that does not join in time (a checkout still setting itself
+    up, a hung connection): the error says where it was started and what it printed."""
+    from gw_dynamics.runner.hosts import Coordinator, Host
+    _fake_ssh(tmp_path, monkeypatch)
+    key = tmp_path / 'join.key'
+    J.make_key(key)
+    (tmp_path / 'logs').mkdir()
+    port = free_port()
+    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path, REPO, ['sc_b'])
+    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', repo=str(tmp_path))
+    (tmp_path / 'scripts').mkdir()
+    (tmp_path / 'scripts' / 'host.sh').write_text('#!/bin/sh\necho "[bootstrap] building"\nexec sleep 600\n')
+    (tmp_path / 'scripts' / 'host.sh').chmod(0o755)
+    agents = J.AgentsOverSsh([host], Coordinator('127.0.0.1', port, str(key)), J.read_key(key),
+                             tmp_path / 'logs', REPO)
+    try:
+        until(lambda: b'building' in (tmp_path / 'logs' / 'agent_sc_b.log').read_bytes(), 'its output')
+        with pytest.raises(J.JoinError, match=r'host sc_b did not join within 1 s \(started over '
+                           r'ssh: sc_b; .*bootstrap.*sc_b: \[bootstrap\] building\)'):
+            server.wait(1, check=agents.ended_before_joining, hint=agents.hint)
+    finally:
+        server.close()
+        exits = agents.end(server.lost)        # a host that never joined: ended at once
+    assert exits['sc_b'] != 0

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.params import get_float, get_int
 
 from gw_navigation.mekf import star_tracker_sigma_rad
@@ -592,7 +593,7 @@ class ThrusterMonitor:
         # the housing's acceleration the command predicts: the SC's, plus the angular
         # acceleration's at the housing's offset
         alpha = self.j_inv @ np.asarray(t_cmd_b_nm, float)
-        a = np.asarray(f_cmd_b_n, float) / self.m + np.cross(alpha, self.h1)
+        a = np.asarray(f_cmd_b_n, float) / self.m + Q.cross3(alpha, self.h1)   # np.cross's arithmetic
         h = self.dt
         self._p += self._v * h + 0.5 * h * h * a
         self._v += a * h

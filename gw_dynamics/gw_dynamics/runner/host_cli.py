@@ -33,6 +33,9 @@ def _parser():
     ap.add_argument('--workdir', type=Path, metavar='DIR', default=None,
                     help='where the processes\' files go here (default: a new temporary '
                     'directory, removed once its files are collected)')
+    ap.add_argument('--tmpdir', type=Path, metavar='DIR', default=None,
+                    help='make the default temporary work directory in DIR (a new one for '
+                    'each run, removed once its files are collected)')
     ap.add_argument('--keep', action='store_true',
                     help='keep the work directory after the run')
     ap.add_argument('--timeout', type=float, default=600.0, metavar='S',
@@ -99,12 +102,20 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         return cli.usage_error(ap.prog, str(exc))
     made = args.workdir is None
-    workdir = Path(tempfile.mkdtemp(prefix=f'gw_join_{args.host}_')) if made else args.workdir
+    if made and args.tmpdir is not None:
+        try:
+            args.tmpdir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            return cli.usage_error(ap.prog, f'--tmpdir {args.tmpdir}: {exc.strerror}')
+    workdir = Path(tempfile.mkdtemp(prefix=f'gw_join_{args.host}_', dir=args.tmpdir)) if made \
+        else args.workdir
     if not made and workdir.exists() and any(workdir.iterdir()):
         return cli.usage_error(ap.prog, f'--workdir {workdir} is not empty')
     agent = J.Agent(addr, int(port), key, args.host, workdir.resolve(), J.repo_root(),
                     timeout_s=args.timeout, quiet=args.quiet)
     def interrupt(signum, frame):
+        if agent.stopping:               # stopping its processes already: let it finish
+            return
         raise KeyboardInterrupt(signal.Signals(signum).name)
     # a hang-up (the operator's ssh session closed) or a kill stops the processes in order
     # (Agent.run ends them whatever ends it)

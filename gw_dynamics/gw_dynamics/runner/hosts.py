@@ -30,8 +30,8 @@ Such a host's agent may also be started by the coordinator over ssh, still with 
 shared but the network (no shared file system: the agent gets the run's inputs and sends
 its files back, as when its operator starts it): ``launcher: {ssh: gw@bench-b, join: true}``
 (optional: ``config: FILE``, the ssh client's; ``repo: PATH``, the checkout there, default
-this one's path; ``workdir: DIR``, the agent's work directory there, default a new
-temporary one). The key goes to the agent on its standard input, never on its command
+this one's path; ``tmpdir: DIR``, where the agent makes its work directory there, a new one
+for each run, default the system's temporary directory). The key goes to the agent on its standard input, never on its command
 line or its disk; the end of that input (the coordinator's ssh gone) stops the host as a
 hang-up does.
 
@@ -85,7 +85,7 @@ class Host:
     target: str = ''                # the namespace or the ssh destination
     ssh_config: str = ''            # ssh: the client configuration file (ssh -F), '' = ssh's own
     repo: str = ''                  # join over ssh: the checkout there ('' = this one's path)
-    workdir: str = ''               # join over ssh: the agent's work directory ('' = its own)
+    tmpdir: str = ''                # join over ssh: where the agent makes its work directories
 
     @property
     def started_by_ssh(self) -> bool:
@@ -100,10 +100,12 @@ class Host:
             raise ValueError(f'host {self.name}: its agent is not started over ssh')
         words = ['exec', 'scripts/host.sh', '--join', f'{coordinator.address}:{coordinator.port}',
                  '--host', self.name, '--key-file', '-', '--timeout', f'{coordinator.timeout_s:g}',
-                 *(['--workdir', self.workdir] if self.workdir else []),
+                 *(['--tmpdir', self.tmpdir] if self.tmpdir else []),
                  *(['--quiet'] if quiet else [])]
         remote = f'cd {shlex.quote(self.repo or repo)} && ' + ' '.join(shlex.quote(w) for w in words)
-        return [*self.ssh(), self.target, remote]
+        # -T: no terminal whatever the user's ssh configuration says (it would echo the key
+        # and no end of input would reach the agent)
+        return [*self.ssh(), '-T', '-o', 'ConnectTimeout=30', self.target, remote]
 
     def prefix(self) -> list[str]:
         """What a process of this host is started with, before its own command (netns:
@@ -237,7 +239,7 @@ class HostPlan:
                            **({'ssh_config': h.ssh_config} if h.ssh_config else {}),
                            **({'started_by': 'ssh'} if h.started_by_ssh else {}),
                            **({'repo': h.repo} if h.repo else {}),
-                           **({'workdir': h.workdir} if h.workdir else {})}
+                           **({'tmpdir': h.tmpdir} if h.tmpdir else {})}
                           for h in self.hosts]}
 
     def metadata(self) -> dict[str, str]:
@@ -281,7 +283,7 @@ def _file(v: Any, base: Path, where: str, what: str) -> str:
 
 
 def _launcher(v: Any, where: str, base: Path) -> dict[str, str]:
-    """The Host fields of a launcher: launcher (kind), target, ssh_config, repo, workdir."""
+    """The Host fields of a launcher: launcher (kind), target, ssh_config, repo, tmpdir."""
     if v in (None, 'local'):
         return {'launcher': 'local'}
     if v == 'join':
@@ -292,21 +294,21 @@ def _launcher(v: Any, where: str, base: Path) -> dict[str, str]:
         target = v.get(kind)
         joins = kind == 'ssh' and v.get('join') is True
         allowed = {kind} | ({'config', 'join'} if kind == 'ssh' else set()) | \
-            ({'repo', 'workdir'} if joins else set())
+            ({'repo', 'tmpdir'} if joins else set())
         if kind and not set(v) - allowed and isinstance(target, str) and \
                 target.strip() and not any(c.isspace() for c in target) and \
-                v.get('join', False) in (True, False) and \
+                isinstance(v.get('join', False), bool) and \
                 all(isinstance(v.get(k, '/'), str) and v.get(k, '/').startswith('/')
-                    for k in ('repo', 'workdir')):
+                    for k in ('repo', 'tmpdir')):
             cfg = v.get('config')
             if kind == 'ssh' and cfg is not None:
                 cfg = _file(cfg, base, f'{where}.config', 'an ssh client configuration file')
             return {'launcher': 'join' if joins else kind, 'target': target,
                     'ssh_config': cfg or '', 'repo': v.get('repo', ''),
-                    'workdir': v.get('workdir', '')}
+                    'tmpdir': v.get('tmpdir', '')}
     raise ConfigError(f'{where}: local, join, {{netns: NAME}}, {{ssh: [USER@]HOST[, config: FILE]}} '
                       'or {ssh: [USER@]HOST, join: true[, config: FILE][, repo: /PATH]'
-                      f'[, workdir: /PATH]}} (its agent started over ssh), got {v!r}')
+                      f'[, tmpdir: /PATH]}} (its agent started over ssh), got {v!r}')
 
 
 def parse_plan(doc: Any, spacecraft: list[str], source: str = '') -> HostPlan:

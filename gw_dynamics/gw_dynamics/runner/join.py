@@ -100,6 +100,10 @@ def check_key(data: bytes, where: str) -> bytes:
     """The secret of a key's bytes (``where``: whence, for the ConfigError if it is too short)."""
     from gw_dynamics.framework.params import ConfigError
     key = data.strip()
+    if any(c in key for c in b' \t\r\n'):
+        raise ConfigError(f'{where}: the secret must be one line without spaces (the key goes '
+                          'to an agent started over ssh as one line), e.g. '
+                          '`head -c 32 /dev/urandom | base64 -w0 > FILE`')
     if len(key) < MIN_KEY:
         raise ConfigError(f'{where}: at least {MIN_KEY} bytes of secret, '
                           f'got {len(key)} (e.g. `head -c 32 /dev/urandom | base64 > FILE`)')
@@ -484,9 +488,10 @@ class JoinServer:
     def missing(self) -> list[str]:
         return [h for h in self.expected if h not in self.links]
 
-    def wait(self, timeout_s: float, on_wait=None, check=None) -> None:
+    def wait(self, timeout_s: float, on_wait=None, check=None, hint=None) -> None:
         """Until every joining host joined (JoinError naming the others after timeout_s;
-        ``check(missing)``, asked as it waits: why one of them never will, or None)."""
+        ``check(missing)``, asked as it waits: why one of them never will, or None;
+        ``hint(missing)``: what the timeout's error says to do, instead of starting the agent)."""
         t_end = time.monotonic() + timeout_s
         last = 0.0
         while self.missing():
@@ -499,7 +504,7 @@ class JoinServer:
                        '--key-file FILE')
                 raise JoinError(
                     f'host {", ".join(self.missing())} did not join within {timeout_s:g} s '
-                    f'(start `{how}` there)' +
+                    f'({hint(self.missing()) if hint else f"start `{how}` there"})' +
                     (f'; refused: {"; ".join(self.refused)}' if self.refused else ''))
             if on_wait and now - last > 2.0:
                 on_wait(self.missing())
@@ -636,26 +641,48 @@ class AgentsOverSsh:
         self.hosts = {h.name: h for h in hosts}
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
-        for h in hosts:
-            log = self.logs[h.name] = Path(logs) / f'agent_{h.name}.log'
-            try:
-                with open(log, 'wb') as fh:
-                    p = subprocess.Popen(h.agent_command(coordinator, str(repo)),
-                                         stdin=subprocess.PIPE, stdout=fh,
-                                         stderr=subprocess.STDOUT, start_new_session=True)
-            except OSError as exc:       # no ssh client, or no room for its log
-                self.end()
-                raise JoinError(f'host {h.name}: cannot start its agent over ssh: '
-                                f'{exc.strerror}') from None
-            self.procs[h.name] = p
-            try:
-                p.stdin.write(key + b'\n')
-                p.stdin.flush()
-            except OSError:
-                pass                     # it ended at once: ended_before_joining says so
+        try:
+            for h in hosts:
+                self._start(h, coordinator, key, Path(logs), repo)
+        except BaseException:            # a Ctrl-C among the starts: end those started
+            self.end(grace_s=0.0)
+            raise
+
+    def _start(self, h, coordinator, key: bytes, logs: Path, repo: Path) -> None:
+        log = self.logs[h.name] = logs / f'agent_{h.name}.log'
+        try:
+            with open(log, 'wb') as fh:
+                p = subprocess.Popen(h.agent_command(coordinator, str(repo)),
+                                     stdin=subprocess.PIPE, stdout=fh,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+        except OSError as exc:           # no ssh client, or no room for its log
+            raise JoinError(f'host {h.name}: cannot start its agent over ssh: '
+                            f'{exc.strerror}') from None
+        self.procs[h.name] = p
+        try:
+            p.stdin.write(key + b'\n')
+            p.stdin.flush()
+        except OSError:
+            pass                         # it ended at once: ended_before_joining says so
 
     def __bool__(self) -> bool:
         return bool(self.procs)
+
+    def hint(self, missing: list[str]) -> str:
+        """For a join timeout: where the agents started over ssh say what they did."""
+        by_ssh = [m for m in missing if m in self.procs]
+        if not by_ssh:
+            return 'start `scripts/host.sh --join ...` there'
+        tails = []
+        for m in by_ssh:
+            try:
+                t = self.logs[m].read_text(errors='replace').strip()[-300:]
+            except OSError:
+                t = ''
+            tails.append(f'{m}: {t or "(no output yet)"}')
+        return (f'started over ssh: {", ".join(by_ssh)}; a checkout that is not set up yet runs '
+                f'scripts/bootstrap.sh first (set it up there, or raise coordinator.timeout_s); '
+                f'their output (RUN/logs/agent_HOST.log) ends: {" | ".join(tails)}')
 
     def ended_before_joining(self, missing: list[str]) -> str | None:
         """Why one of the ``missing`` hosts never will join: its ssh ended (None: none did)."""
@@ -673,7 +700,18 @@ class AgentsOverSsh:
     def end(self, lost=lambda name: None, grace_s: float = 15.0) -> dict[str, int]:
         """After the bye (or a start that failed): each agent ends by itself; one that does
         not gets the end of its input (it stops its processes), then its ssh a SIGTERM, then
-        a SIGKILL; a ``lost(name)`` host's ssh is ended at once. Exit statuses by host."""
+        a SIGKILL; a ``lost(name)`` host's ssh is ended at once. Exit statuses by host.
+        A Ctrl-C meanwhile does not cut it short (it is ignored here, in the main thread)."""
+        import threading as _t
+        shield = _t.current_thread() is _t.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if shield else None
+        try:
+            return self._end(lost, grace_s)
+        finally:
+            if shield:
+                signal.signal(signal.SIGINT, old)
+
+    def _end(self, lost, grace_s: float) -> dict[str, int]:
         for name, p in self.procs.items():
             if p.poll() is None and lost(name):
                 p.terminate()            # a lost host: its session cannot end by itself
@@ -717,6 +755,7 @@ class Agent:
         self.inputs: set[str] = set()
         self.ended: dict[str, dict] = {}
         self.collected_ok = False                       # its files went back whole
+        self.stopping = False                           # its processes are being stopped
 
     def say(self, text: str) -> None:
         if not self.quiet:
@@ -918,6 +957,7 @@ class Agent:
         self.say(f'sent {n} files back')
 
     def _stop_all(self) -> None:
+        self.stopping = True            # (host_cli's signal handlers let it finish)
         for sig, grace in ((signal.SIGINT, 10.0), (signal.SIGKILL, 5.0)):
             alive = [p for k, p in self.procs.items() if k not in self.ended]
             if not alive:

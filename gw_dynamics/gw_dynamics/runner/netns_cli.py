@@ -266,8 +266,7 @@ class Network:
                           {'address': self.addr[h], 'runs': [h],
                            'launcher': ({'ssh': self.ssh[h].destination,
                                          'config': str(self.ssh[h].client_config),
-                                         **({'join': True, 'workdir': str(
-                                             self.hidden_run_dir / f'agent_{_host_name(h)}')}
+                                         **({'join': True, 'tmpdir': str(self.hidden_run_dir)}
                                             if h in self.ssh_join else {})}
                                         if h in self.ssh else 'join' if h in self.join
                                         else {'netns': self.ns[h]})}

@@ -186,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     overrides['run.dir'] = str(run_dir)
     overrides['run.id'] = run_identity()
     overrides['scenario.spacecraft'] = list(sc)
+    sup = None
     try:
         # the run directory's own files, then the processes' logs: a disk that fills here (the
         # out-dir probe is small) is a clear error with nothing started
@@ -209,7 +210,9 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, RunDirInUse, JoinError) as exc:
         if lock_fd is not None:
             os.close(lock_fd)
-        print(f'gw_run: cannot start the run in {run_dir}: {exc}; nothing was started',
+        started = sup is not None and any(c.proc is not None for c in sup.children)
+        print(f'gw_run: cannot start the run in {run_dir}: {exc}; '
+              f'{"the processes started were stopped" if started else "nothing was started"}',
               file=sys.stderr)
         if getattr(exc, 'interrupted', False):
             return cli.EXIT_INTERRUPTED

@@ -323,6 +323,18 @@ class Supervisor:
         env = self.env = self._env()
         self._place(env)
         self._wait_for_joining_hosts()
+        try:
+            self._start_children(env)
+        except BaseException:
+            # what did start is stopped (here and on joined hosts), the agents ended
+            self._stop_all()
+            if self.join is not None:
+                self.join.close()
+                if self.agent_ssh:
+                    self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
+            raise
+
+    def _start_children(self, env: dict[str, str]) -> None:
         # every log opened before any process is started: a full or read-only disk is an
         # OSError here, with nothing running yet
         handles = []
@@ -334,17 +346,19 @@ class Supervisor:
                 fh.close()
             raise
         self.t0 = time.monotonic()
-        for c, fh in zip(self.children, handles):
-            if c.remote:
+        try:
+            for c, fh in zip(self.children, handles):
+                if c.remote:
+                    c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c),
+                                             c.log, unset=[k for k in NUMERIC_ENVS if k not in c.env])
+                    continue
+                c.t_started = time.monotonic()
+                c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh,
+                                          stderr=subprocess.STDOUT, env=c.env or env,
+                                          stdin=subprocess.DEVNULL, start_new_session=True)
+        finally:
+            for fh in handles:
                 fh.close()
-                c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c), c.log,
-                                         unset=[k for k in NUMERIC_ENVS if k not in c.env])
-                continue
-            c.t_started = time.monotonic()
-            c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh, stderr=subprocess.STDOUT,
-                                      env=c.env or env, stdin=subprocess.DEVNULL,
-                                      start_new_session=True)
-            fh.close()
         self._write_processes()
 
     def _place(self, env: dict[str, str]) -> None:
@@ -393,7 +407,8 @@ class Supervisor:
         try:
             self.agent_ssh = J.AgentsOverSsh([h for h in self.hosts.joining() if h.started_by_ssh],
                                              co, self.join.key, self.run_dir / 'logs', J.repo_root())
-            self.join.wait(co.timeout_s, on_wait, check=self.agent_ssh.ended_before_joining)
+            self.join.wait(co.timeout_s, on_wait, check=self.agent_ssh.ended_before_joining,
+                           hint=self.agent_ssh.hint if self.agent_ssh else None)
         except J.JoinError:
             self.join.close()
             if self.agent_ssh:
