@@ -362,3 +362,38 @@ def test_the_last_messages_wait_for_their_acknowledgements_within_one_deadline()
     t[0] = 0.0
     n4 = node([Pub('/gw/status', 99.0)], [Pub('/late', 99.0), Pub('/fine', 0.0)])
     assert deliver_last([n4], 10.0, clock=lambda: t[0]) == ['/gw/status', '/late']
+
+
+def test_frozen_counts_a_joined_hosts_nodes_by_the_files_its_agent_syncs(tmp_path):
+    """A host that joined the run: its nodes' progress files are written here by its agent
+    when they change there; a run whose every process (there too) has stopped moving is
+    named, the joined host's nodes with the others."""
+    from gw_dynamics.runner.hosts import Host
+
+    class Remote:                        # a joined host's process (runner.join.RemoteProcess)
+        pid = 4242
+
+        def poll(self):
+            return None
+    specs = [NodeSpec(r, 'a', r, '/sc_a', 'x', 'y') for r in ('plant',)] + \
+        [NodeSpec(r, 'b', r, '/sc_b', 'x', 'y') for r in ('plant',)]
+    sup = Supervisor(tmp_path, specs, layout='spacecraft', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=2.0, startup_s=30.0, quiet=True)
+    limit = 30.0 + LINGER_WATCHDOGS * 2.0
+    here = Child('sc[a]', ['/sc_a/plant'], [], tmp_path / 'a.log', proc=sleeper(), t_started=100.0)
+    there = Child('sc[b]', ['/sc_b/plant'], [], tmp_path / 'b.log', proc=Remote(), t_started=100.0,
+                  host=Host('sc_b', '10.0.0.3', ('b',), 'join'))
+    sup.children = [here, there]
+    try:
+        assert there.remote and there.alive
+        progress(tmp_path, '/sc_a/plant', next_step=5, phase='running')
+        progress(tmp_path, '/sc_b/plant', next_step=5, phase='running')
+        assert sup._frozen(1000.0) is None
+        progress(tmp_path, '/sc_b/plant', next_step=6, phase='running')     # the agent synced
+        assert sup._frozen(1000.0 + limit) is None
+        err = sup._frozen(1000.0 + 2 * limit + 1)        # seen changed at 1000 + limit
+        assert err.startswith('/sc_a/plant (process sc[a]), /sc_b/plant (process sc[b]) did not '
+                              'answer'), err
+    finally:
+        here.proc.kill()
+        here.proc.wait()

@@ -348,11 +348,11 @@ class Supervisor:
         self.t0 = time.monotonic()
         try:
             for c, fh in zip(self.children, handles):
+                c.t_started = time.monotonic()
                 if c.remote:
                     c.proc = self.join.start(c.host.name, c.label, c.cmd, self._join_env(c),
                                              c.log, unset=[k for k in NUMERIC_ENVS if k not in c.env])
                     continue
-                c.t_started = time.monotonic()
                 c.proc = subprocess.Popen(self._command(c, c.cmd), stdout=fh,
                                           stderr=subprocess.STDOUT, env=c.env or env,
                                           stdin=subprocess.DEVNULL, start_new_session=True)
@@ -903,11 +903,10 @@ class Supervisor:
         load what is not compiled yet): every process is frozen (one process for all, the
         composed layout, stuck in a step: nobody else is left to notice). A file's change
         is timed here, on this clock, from its stat (no clock of another host or of the
-        file system compared). Not once a process ended (``_lingering``'s), nor with hosts
-        that joined the run (their files come through their agent). The error names the
-        nodes.""" 
-        if not self.children or any(not c.alive for c in self.children) or \
-                any(c.remote for c in self.children):
+        file system compared; a joined host's are written here by its agent's sync, when
+        they change there). Not once a process ended (``_lingering``'s). The error names the
+        nodes."""
+        if not self.children or any(not c.alive for c in self.children):
             return None
         prog = self.progress() if prog is None else prog
         d = self.run_dir / '.run' / 'progress'
