@@ -108,6 +108,7 @@ def test_apply_replaces_the_values_and_leaves_the_input_alone():
 @pytest.mark.parametrize('entry,match', [
     ({'param': 'onboard.spacecraft.mass_kg', 'group': 'm', 'sigma': 1.0}, 'only truth parameters'),
     ({'param': 'orbit.arm_m', 'group': 'm', 'sigma': 1.0}, 'shared by the constellation'),
+    ({'param': 'orbit.planets', 'group': 'm', 'sigma': 1.0}, "and the orbit's orbit.od_position_m"),
     ({'param': 'link.laser_power_w', 'group': 'm', 'sigma': 1.0}, 'shared by the constellation'),
     ({'param': 'navigaton.x', 'group': 'm', 'sigma': 1.0}, "unknown group 'navigaton'"),
     ({'param': 'spacecraft.mass_kg', 'group': 'm', 'sigma': -1.0}, 'sigma must be a number >= 0'),
@@ -156,3 +157,53 @@ def test_the_truth_modules_are_built_from_their_draws_and_the_flight_software_is
         assert nav.est.f.cfg.sigma_st_rad == pytest.approx(5e-6 * math.sqrt(math.pi / 2))
         np.testing.assert_allclose(dfacs.loops.inertia, 450.0)
     assert len(masses) == 3
+
+
+ACQ = config_files() + [scenario_file('acquisition')]
+
+
+def test_the_orbit_determination_error_is_the_truths_orbit_the_same_in_every_module():
+    """orbit.od_* (acquisition): each spacecraft's initial-state offset drawn on its own
+    stream; every module that propagates the truth orbit (the plants, the link delay) builds
+    the same ephemeris from all three draws; the ground's ephemeris (navigation's) is the
+    design; the drawn offsets are in the report; a plant's own parameters keep the nominal
+    offsets (the ephemeris applies the draws, never twice)."""
+    from gw_dynamics.models.orbits.core import OrbitConfig, initial_state, kepler_state, design_elements
+    over = {'sim.seed': 3}
+    cfgs = {fqn: OrbitConfig.from_params(load_node_params(ACQ, fqn, over))
+            for fqn in ('/sc_a/plant', '/sc_b/plant', '/sc_c/plant', '/link_delay')}
+    assert len(set(cfgs.values())) == 1
+    cfg = cfgs['/link_delay']
+    rep = D.report(ACQ, over, ['a', 'b', 'c'], 3)
+    want_r = [x for sc in 'abc' for x in rep[sc]['od_position']['value']]
+    want_v = [x for sc in 'abc' for x in rep[sc]['od_velocity']['value']]
+    assert list(cfg.offset_r_m) == want_r and list(cfg.offset_v_mps) == want_v
+    assert rep['a']['od_position']['group'] == 'orbit_determination'
+    assert 1e2 < np.abs(want_r).max() < 2e4 and np.abs(want_v).max() < 1e-2    # 3.4 km, 1 mm/s
+    r, v = initial_state(cfg)
+    r0, v0 = kepler_state(design_elements(cfg), 0.0)
+    np.testing.assert_array_equal(r, r0 + np.reshape(want_r, (3, 3)))
+    np.testing.assert_array_equal(v, v0 + np.reshape(want_v, (3, 3)))
+    # another seed, other offsets; the ground's ephemeris has none
+    assert OrbitConfig.from_params(load_node_params(ACQ, '/link_delay', {'sim.seed': 4})) != cfg
+    nav = load_node_params(ACQ, '/sc_a/navigation', over)
+    assert OrbitConfig.from_params(nav, 'onboard.orbit').offset_r_m == ()
+    assert 'orbit' not in nav and 'dispersions' not in nav
+    # the plant's own parameters: nominal offsets, the draws of its other entries (none here)
+    q, drawn = D.apply(load_node_params(ACQ, '/sc_a/plant', over), 3, 0)
+    assert drawn == {} and q['orbit']['od_position_m'] == [0.0, 0.0, 0.0]
+
+
+def test_a_nominal_orbit_keeps_its_configuration_and_its_cache_key():
+    """No offsets drawn (every scenario but acquisition): the configuration is the one it
+    always was (cache key, and so every nominal run's bytes)."""
+    from gw_dynamics.models.orbits.core import OrbitConfig, cache_key
+    cfg = OrbitConfig.from_params(truth())
+    assert cfg.offset_r_m == () and cfg.offset_v_mps == ()
+    assert 'offset_r_m' not in cfg.to_dict() and 'offset_v_mps' not in cfg.to_dict()
+    same = OrbitConfig(**{**cfg.to_dict(), 'offset_r_m': [0.0] * 9})
+    assert same == cfg and cache_key(same, 0, 1) == cache_key(cfg, 0, 1)
+    with pytest.raises(ConfigError, match='offset_r_m .* must be 9 finite numbers'):
+        OrbitConfig(**{**cfg.to_dict(), 'offset_r_m': [1.0] * 8})
+    with pytest.raises(ConfigError, match=r'orbit.od_position_m must be 3 finite numbers'):
+        D.orbit_offsets({'orbit': {'od_position_m': [1.0, float('nan'), 0.0]}})

@@ -121,7 +121,11 @@ def test_module_does_not_import_rclpy():
 def test_config_file_values_and_types(cfg):
     raw = node_params()['orbit']
     for key, value in raw.items():
+        if key.startswith('od_'):         # each SC's offset from the design: 3 floats, zero
+            assert value == [0.0, 0.0, 0.0] and all(isinstance(x, float) for x in value), key
+            continue
         assert isinstance(value, bool if key == 'planets' else float), key
+    assert cfg.offset_r_m == () and cfg.offset_v_mps == ()
     assert cfg.arm_m == 3.0e9 and cfg.lead_angle_deg == 20.0 and cfg.inclination_deg == 60.0
     assert cfg.planets is True and cfg.sample_s == 600.0
     assert cfg.epoch_tdb_jd == 2400000.5 + 64042.0        # 2034-03-21 0h TDB

@@ -4,6 +4,7 @@ warning, not a failure; one that has not closed its shard is left alone; the las
 alive that stops moving once all others ended is named, not waited for forever; the
 recorder's end when a node's DONE status never reaches it."""
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -301,7 +302,11 @@ def test_wait_ends_with_the_lingering_process_named(tmp_path, monkeypatch):
     sup.watchdog_s = 0.1
     a.proc.kill()
     a.proc.wait()
-    a.proc = subprocess.Popen([sys.executable, '-c', 'pass'])
+    # a process that has ended (not yet reaped: the loop's first look reaps it), so that its
+    # end never depends on how fast an interpreter starts on a loaded machine (a process
+    # still starting after EXIT_GRACE_S with its nodes done would be killed as hung)
+    a.proc = subprocess.Popen(['true'])
+    os.waitid(os.P_PID, a.proc.pid, os.WEXITED | os.WNOWAIT)
     progress(tmp_path, '/sc_a/plant', phase='done', done=True, closed=True)
     progress(tmp_path, '/sc_a/navigation', next_step=4, phase='running', waiting=['x'])
     out = {}

@@ -45,7 +45,7 @@ def test_each_node_sees_its_own_world_only(scenario):
         assert groups(p) <= RUN_GROUPS | TRUTH_GROUPS, (fqn, groups(p))
         assert 'spacecraft' in p and 'orbit' in p
         # the dispersion table is truth: the truth's nodes have it, the flight's never
-        assert ('dispersions' in p) == (scenario == 'paper_dispersed'), fqn
+        assert ('dispersions' in p) == (scenario in ('paper_dispersed', 'acquisition')), fqn
         # so is the fault schedule
         assert ('faults' in p) == (scenario == 'faults'), fqn
     for fqn in FLIGHT:

@@ -71,8 +71,9 @@
                                    # be 0.2 rad/s at 1 µrad): the SC follows it within its pointing
                                    # loops' bandwidth and the other bench's link holds; 0.02 = the
                                    # outer turn's rate, a constant-rate spiral over the 10 µrad cone
-        ground_nav_position_m: 3000.0     # 1-sigma orbit determination error of the remote (ground)
         ground_nav_attitude_rad: 1.0e-6   # 1-sigma pointing knowledge error at pre-pointing
+                                          # (the orbit-determination error is the truth's:
+                                          # orbit.od_* drawn by the scenario's dispersions)
         settle_rad: 2.0e-6         # pre-pointing done when the attitude error stays below this ...
         settle_s: 20.0             # ... for this long
         answer_rad: 1.0e-6         # the receiver turns its laser on when it points this close to the beam it saw

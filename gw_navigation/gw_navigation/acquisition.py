@@ -52,7 +52,6 @@ class AcqParams:
     cone_rad: float                # uncertainty cone half-angle the spiral covers
     pitch_rad: float               # spiral pitch (from the beam divergence)
     speed_radps: float             # speed along the spiral
-    ground_nav_position_m: float   # 1-sigma ground-navigation position error of the remote
     ground_nav_attitude_rad: float  # 1-sigma of the pointing knowledge at pre-pointing
     settle_rad: float              # pre-pointing: attitude error below this ...
     settle_s: float                # ... for this long
@@ -82,7 +81,6 @@ class AcqParams:
         return cls(
             sequence=seq, cone_rad=g('cone_rad', positive=True), pitch_rad=pitch,
             speed_radps=g('dwell_divergences', positive=True) * div / g('dwell_s', positive=True),
-            ground_nav_position_m=g('ground_nav_position_m', min=0.0),
             ground_nav_attitude_rad=g('ground_nav_attitude_rad', min=0.0),
             settle_rad=g('settle_rad', positive=True), settle_s=g('settle_s', min=0.0),
             answer_rad=g('answer_rad', positive=True),
@@ -174,10 +172,10 @@ class LinkEnd:
         self.reason = 'start'
         self.history: list[tuple[float, int, str]] = []
         rng = stream(seed, sc, 'ground_navigation')
-        # ground navigation error of this bench's direction (fixed for the run): the remote's
-        # position error across the line of sight, plus the pointing knowledge error
-        self.ground_err = rng.normal(0.0, 1.0, 2) * math.hypot(
-            p.ground_nav_attitude_rad, p.ground_nav_position_m / 3e9)
+        # pointing knowledge error of this bench's direction at pre-pointing (fixed for the
+        # run); the orbit-determination error is not here but in the truth's orbit (the
+        # ground's ephemeris is off by it: orbit.od_* of the scenario's dispersions)
+        self.ground_err = rng.normal(0.0, 1.0, 2) * p.ground_nav_attitude_rad
         self.laser = False
         self.seen = None               # incoming beam seen by the CCD: its offset from the
         self.t_seen = None             # ephemeris direction (in-plane, out-of-plane) [rad]

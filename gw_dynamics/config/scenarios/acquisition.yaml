@@ -18,3 +18,19 @@
         use_aoa: true
       acquisition:
         enabled: true
+    # the truth's orbits depart from the ground's ephemeris by the orbit-determination error,
+    # drawn per spacecraft from the run seed (the flight software is not told): the spiral
+    # scan exists to cover it (gw_dynamics.framework.dispersions, orbit.od_*)
+    dispersions:
+      enabled: true
+      groups: [all]
+      od_position:
+        param: orbit.od_position_m
+        group: orbit_determination
+        sigma: 3400.0
+        source: "LISA Pre-Phase A Report (1998), Table 6.2: 5.94 km rms position after 16 days of radio tracking only, i.e. 3.4 km per axis"
+      od_velocity:
+        param: orbit.od_velocity_mps
+        group: orbit_determination
+        sigma: 1.0e-3
+        source: "assumed: 1 mm/s per axis (3 m of drift over the 3000 s run: negligible beside the position error)"

@@ -15,6 +15,13 @@ sees it, nor the values drawn)::
         relative: true            # sigma relative to the nominal value (else absolute, additive)
         source: "..."             # where the 1-sigma comes from (README, models table)
 
+The truth orbit's departure from the design, the ground's ephemeris (an orbit-determination
+error: ``orbit.od_position_m`` and ``orbit.od_velocity_mps``, each spacecraft's initial state
+offset, J2000 equatorial), is drawn per spacecraft the same way, but applied by the
+ephemeris itself (:func:`orbit_offsets`, called by ``OrbitConfig.from_params``): every
+module that propagates the truth orbit (plant, sensors, link delay) gets all three
+spacecraft's offsets from the same draws.
+
 Every element is drawn independently. Each entry has a stream of its own, keyed by (run
 seed, spacecraft, 'dispersions', CRC-32 of the entry's name) (gw_dynamics.framework.seeds): adding,
 removing or switching off one entry never changes another's draw, a spacecraft's draws do
@@ -41,6 +48,8 @@ from gw_dynamics.framework.seeds import stream
 DISTRIBUTIONS = ('normal', 'uniform')
 # what a spacecraft's plant and sensors are built from, the two modules that apply the draws
 DISPERSED_GROUPS = frozenset({'spacecraft', 'plant', 'sensors'})
+# the truth orbit's per-spacecraft initial-state offsets (the ephemeris applies them)
+ORBIT_PARAMS = ('orbit.od_position_m', 'orbit.od_velocity_mps')
 _SETTINGS = ('enabled', 'groups')
 
 
@@ -69,10 +78,11 @@ def _entry(name: str, d: Any) -> Entry:
     if g not in TRUTH_GROUPS or g == 'dispersions':
         raise ConfigError(f'{where}.param = {param}: only truth parameters are dispersed '
                           f'(groups {sorted(DISPERSED_GROUPS)})')
-    if g not in DISPERSED_GROUPS:
+    if g not in DISPERSED_GROUPS and param not in ORBIT_PARAMS:
         raise ConfigError(f'{where}.param = {param}: {g}.* is shared by the constellation '
                           f'(orbits, link, payload), not drawn per spacecraft; dispersed '
-                          f'groups: {sorted(DISPERSED_GROUPS)}')
+                          f'groups: {sorted(DISPERSED_GROUPS)}, and the orbit\'s '
+                          f'{", ".join(ORBIT_PARAMS)}')
     dist = d.get('dist', 'normal')
     if dist not in DISTRIBUTIONS:
         raise ConfigError(f'{where}.dist must be one of {DISTRIBUTIONS}, got {dist!r}')
@@ -125,11 +135,14 @@ def _draw(e: Entry, nominal, seed: int, sc: int):
     return out if vec else out[0]
 
 
-def draw(params: Mapping, seed: int, sc: int) -> dict[str, dict]:
+def draw(params: Mapping, seed: int, sc: int, orbit: bool | None = None) -> dict[str, dict]:
     """The values drawn for spacecraft ``sc``: entry name -> {param, group, nominal, value,
-    dist, sigma, relative, source}."""
+    dist, sigma, relative, source} (``orbit``: True, only the orbit's entries; False, all
+    but those; None, every entry)."""
     out = {}
     for e in selected(params):
+        if orbit is not None and (e.param in ORBIT_PARAMS) != orbit:
+            continue
         nominal = get(params, e.param, None)
         if nominal is None:
             raise ConfigError(f'dispersions.{e.name}: parameter {e.param} does not exist')
@@ -147,7 +160,7 @@ def draw(params: Mapping, seed: int, sc: int) -> dict[str, dict]:
 def apply(params: Mapping, seed: int, sc: int) -> tuple[dict, dict[str, dict]]:
     """(params with the drawn values in place of the nominal ones, the draws): what a truth
     module of spacecraft ``sc`` is built from. The input is not changed."""
-    drawn = draw(params, seed, sc)
+    drawn = draw(params, seed, sc, orbit=False)     # the orbit's: the ephemeris applies them
     if not drawn:
         return params, {}
     out = copy.deepcopy(dict(params))
@@ -177,7 +190,27 @@ def report(files, overrides: Mapping | None, spacecraft, seed: int) -> dict:
     return out
 
 
+def orbit_offsets(params: Mapping) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The truth orbit's initial-state offsets of A, B, C (9 position values [m], 9 velocity
+    values [m/s], J2000 equatorial): each spacecraft's ``orbit.od_*`` as drawn for it from the
+    run seed (``sim.seed``), else as configured; ((), ()) where all are zero."""
+    from gw_dynamics.framework.params import get_int
+    seed = get_int(params, 'sim.seed', 0, min=0)
+    parts = ([], [])
+    for sc in range(3):
+        drawn = {d['param']: d['value'] for d in draw(params, seed, sc, orbit=True).values()}
+        for out, name in zip(parts, ORBIT_PARAMS):
+            v = drawn.get(name, get(params, name, [0.0, 0.0, 0.0]))
+            if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                    for x in v)):
+                raise ConfigError(f'{name} must be 3 finite numbers (x, y, z), got {v!r}')
+            out.extend(float(x) for x in v)
+    return tuple(tuple(p) if any(p) else () for p in parts)
+
+
 META = 'gw_pointing.dispersions'      # the bag's metadata record of the draws (JSON)
 
 
-__all__ = ['Entry', 'table', 'selected', 'draw', 'apply', 'report', 'DISTRIBUTIONS', 'META']
+__all__ = ['Entry', 'table', 'selected', 'draw', 'apply', 'report', 'orbit_offsets',
+           'DISTRIBUTIONS', 'ORBIT_PARAMS', 'META']

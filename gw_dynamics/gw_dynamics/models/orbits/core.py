@@ -181,6 +181,10 @@ class OrbitConfig:
     phase_deg: float         # mean anomaly of A at t = 0 (rotation phase of the triangle), deg
     planets: bool            # Sun + eight planets (True) or Sun only (False)
     sample_s: float          # ephemeris sample spacing, s
+    # the truth's departure of A, B, C's initial state from the design (the ground's
+    # ephemeris): 9 values each (A x y z, B ..., C ...), J2000 equatorial; () = none
+    offset_r_m: tuple = ()
+    offset_v_mps: tuple = ()
 
     def __post_init__(self):
         def bad(name, value, why):
@@ -210,6 +214,11 @@ class OrbitConfig:
             bad('phase_deg', self.phase_deg, 'must be within -360..360 deg')
         if not 1.0 <= self.sample_s <= _MAX_SAMPLE_S:
             bad('sample_s', self.sample_s, f'must be within 1..{_MAX_SAMPLE_S:g} s')
+        for name in ('offset_r_m', 'offset_v_mps'):
+            v = tuple(float(x) for x in getattr(self, name))
+            if v and (len(v) != 9 or not all(math.isfinite(x) for x in v)):
+                bad(name, v, 'must be 9 finite numbers (A, B, C: x, y, z) or empty')
+            object.__setattr__(self, name, v if any(v) else ())
 
     @classmethod
     def from_params(cls, params: dict, root: str = 'orbit') -> 'OrbitConfig':
@@ -219,7 +228,12 @@ class OrbitConfig:
         Raises :class:`gw_dynamics.framework.params.ConfigError` naming the parameter when a value is
         missing, of the wrong type or non-physical.
         """
+        offsets = ((), ())
+        if root == 'orbit':                # the truth's: each spacecraft's drawn departure
+            from gw_dynamics.framework.dispersions import orbit_offsets
+            offsets = orbit_offsets(params)
         return cls(
+            offset_r_m=offsets[0], offset_v_mps=offsets[1],
             epoch_tdb_jd=get_float(params, f'{root}.epoch_tdb_jd'),
             arm_m=get_float(params, f'{root}.arm_m', positive=True),
             lead_angle_deg=get_float(params, f'{root}.lead_angle_deg'),
@@ -230,7 +244,13 @@ class OrbitConfig:
         )
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """Its fields (the offsets only where there are some: a nominal orbit's cache key
+        is the one it always had)."""
+        d = asdict(self)
+        for name in ('offset_r_m', 'offset_v_mps'):
+            if not d[name]:
+                del d[name]
+        return d
 
 
 def default_cache_dir() -> Path:
@@ -379,8 +399,14 @@ def kepler_state(elements: KeplerElements, t_s, gm_m3ps2: float = GM_SUN_M3PS2,
 
 
 def initial_state(config: OrbitConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Equatorial heliocentric (r_m, v_mps) of A, B, C at t = 0, shape (3, 3) each."""
-    return kepler_state(design_elements(config), 0.0)
+    """Equatorial heliocentric (r_m, v_mps) of A, B, C at t = 0, shape (3, 3) each: the
+    design's, plus the configuration's offsets (the truth's orbit-determination error)."""
+    r, v = kepler_state(design_elements(config), 0.0)
+    if config.offset_r_m:
+        r = r + np.reshape(config.offset_r_m, (3, 3))
+    if config.offset_v_mps:
+        v = v + np.reshape(config.offset_v_mps, (3, 3))
+    return r, v
 
 
 # ----------------------------------------------------------------------------- propagation
