@@ -19,6 +19,7 @@
       sample_s: 600.0           # ephemeris sample spacing; quintic Hermite error stays at round-off (~1e-4 m) (gw_dynamics.models.orbits.core docstring)
       # Each spacecraft's initial state offset from the design above, J2000 equatorial: the
       # orbit-determination error (the ground's ephemeris, onboard.orbit, is the design). Zero
-      # here; a scenario's dispersions draw it per spacecraft (the acquisition scenario's).
+      # here; a scenario's dispersions draw it per spacecraft (the acquisition scenario's): a
+      # value set here is every spacecraft's, a shift of the whole constellation.
       od_position_m: [0.0, 0.0, 0.0]     # each SC's initial position offset from the design (the orbit-determination error), J2000
       od_velocity_mps: [0.0, 0.0, 0.0]   # each SC's initial velocity offset from the design, J2000

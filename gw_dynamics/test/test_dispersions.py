@@ -179,6 +179,13 @@ def test_the_orbit_determination_error_is_the_truths_orbit_the_same_in_every_mod
     want_v = [x for sc in 'abc' for x in rep[sc]['od_velocity']['value']]
     assert list(cfg.offset_r_m) == want_r and list(cfg.offset_v_mps) == want_v
     assert rep['a']['od_position']['group'] == 'orbit_determination'
+    # the kernel reports the same draws (the plant's own spacecraft's offsets among them)
+    from gw_dynamics.runner.kernel import Kernel
+    k = Kernel(ACQ, {**over, 'sim.duration_s': 1.0, 'run.dir': '', 'run.record': False})
+    assert k.dispersions() == rep
+    with pytest.raises(ConfigError, match='its sigma is absolute'):
+        D.draw({'dispersions': {'enabled': True, 'od': {
+            'param': 'orbit.od_position_m', 'group': 'o', 'sigma': 1.0, 'relative': True}}}, 1, 0)
     assert 1e2 < np.abs(want_r).max() < 2e4 and np.abs(want_v).max() < 1e-2    # 3.4 km, 1 mm/s
     r, v = initial_state(cfg)
     r0, v0 = kepler_state(design_elements(cfg), 0.0)

@@ -17,10 +17,11 @@ sees it, nor the values drawn)::
 
 The truth orbit's departure from the design, the ground's ephemeris (an orbit-determination
 error: ``orbit.od_position_m`` and ``orbit.od_velocity_mps``, each spacecraft's initial state
-offset, J2000 equatorial), is drawn per spacecraft the same way, but applied by the
-ephemeris itself (:func:`orbit_offsets`, called by ``OrbitConfig.from_params``): every
-module that propagates the truth orbit (plant, sensors, link delay) gets all three
-spacecraft's offsets from the same draws.
+offset, J2000 equatorial; as a plain value the same for every spacecraft), is drawn per
+spacecraft the same way (absolute: its nominal is zero), but applied by the ephemeris itself
+(:func:`orbit_offsets`, called by ``OrbitConfig.from_params``): every module that
+propagates the truth orbit (the plants, the link delay) gets all three spacecraft's offsets
+from the same draws; the plant reports its own spacecraft's.
 
 Every element is drawn independently. Each entry has a stream of its own, keyed by (run
 seed, spacecraft, 'dispersions', CRC-32 of the entry's name) (gw_dynamics.framework.seeds): adding,
@@ -94,6 +95,9 @@ def _entry(name: str, d: Any) -> Entry:
     rel = d.get('relative', False)
     if not isinstance(rel, bool):
         raise ConfigError(f'{where}.relative must be true or false')
+    if rel and param in ORBIT_PARAMS:
+        raise ConfigError(f'{where}: {param} is an offset from the design (nominal zero): '
+                          'its sigma is absolute (relative: false)')
     group = d.get('group', '')
     if not isinstance(group, str) or not group or group == 'all':
         raise ConfigError(f'{where}.group must name a group (not "all")')
@@ -175,8 +179,9 @@ def apply(params: Mapping, seed: int, sc: int) -> tuple[dict, dict[str, dict]]:
 
 def report(files, overrides: Mapping | None, spacecraft, seed: int) -> dict:
     """The draws of a run for its summary and its bag: spacecraft name -> entry -> draw, as
-    the spacecraft's plant and sensors draw them from these parameter files (ConfigError on
-    a malformed table, before anything starts)."""
+    the spacecraft's plant and sensors draw them from these parameter files, its orbit's
+    offset included (ConfigError on a malformed table, before anything starts). Only the
+    run's spacecraft are listed; the truth orbit has all three's offsets."""
     from gw_dynamics.framework.params import load_node_params
     from gw_dynamics.framework.constants import sc_index
     out = {}

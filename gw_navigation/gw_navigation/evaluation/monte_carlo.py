@@ -337,13 +337,16 @@ def aggregate(per_seed: list[dict]) -> dict:
 # ------------------------------------------------------------------------------ driver
 def warm_ephemeris(files, duration_s: float, overrides: dict | None = None) -> None:
     """Compute (or load) the run's ephemeris once before the workers start, so they load it
-    from the cache instead of each computing it."""
+    from the cache instead of each computing it (the truth's only where it does not depend
+    on the seed: a scenario that draws the orbit-determination error has one per run)."""
     from gw_dynamics.framework.module import RunInfo
     from gw_dynamics.models.orbits.core import ephemeris_for
     from gw_dynamics.framework.params import load_node_params
     ov = kernel_overrides(0, duration_s, overrides)
+    from gw_dynamics.framework.dispersions import ORBIT_PARAMS, selected
     p = load_node_params(files, '/link_delay', ov)
-    ephemeris_for(p, RunInfo(p).clock)                                  # the truth's
+    if not any(e.param in ORBIT_PARAMS for e in selected(p)):
+        ephemeris_for(p, RunInfo(p).clock)                              # the truth's
     p = load_node_params(files, '/sc_a/navigation', ov)
     ephemeris_for(p, RunInfo(p).clock, 'onboard.orbit')                 # the ground's
 

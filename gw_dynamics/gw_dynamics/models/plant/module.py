@@ -47,6 +47,9 @@ class PlantModule(Module):
         super().reset(run)
         # the truth of this spacecraft: its parameters with the run's dispersions drawn
         self.params, self.dispersed = dispersions.apply(self.nominal, run.seed, self.sc)
+        # and its orbit's departure from the design (drawn, as the ephemeris applies it)
+        self.dispersed = {**self.dispersed,
+                          **dispersions.draw(self.nominal, run.seed, self.sc, orbit=True)}
         self.pp = PlantParams.from_params(self.params)
         self.plant = Plant(self.pp, self.sc, self.eph, run.seed, self.dt)
         bias = 0.5 * (self.pp.thr_min_n + self.pp.thr_max_n)
