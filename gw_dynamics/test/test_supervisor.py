@@ -402,3 +402,27 @@ def test_frozen_counts_a_joined_hosts_nodes_by_the_files_its_agent_syncs(tmp_pat
     finally:
         here.proc.kill()
         here.proc.wait()
+
+
+def test_a_signal_after_the_run_is_kept_for_the_phase_after_the_bag_not_lost(tmp_path):
+    """Between the watch loop's end and the metrics phase (the bag is being finished, which
+    must not be cut short) a SIGINT is held back, not ignored: run_cli acts on it once the
+    bag and summary.json are written (a Ctrl-C there used to vanish: the report then ran to
+    its end, or a test's signal was lost)."""
+    sup, a, b = _two_children(tmp_path)
+    for c in (a, b):
+        c.proc.kill()
+        c.proc.wait()
+        c.proc = subprocess.Popen(['true'])
+        os.waitid(os.P_PID, c.proc.pid, os.WEXITED | os.WNOWAIT)
+    progress(tmp_path, '/sc_a/plant', phase='done', done=True, closed=True)
+    progress(tmp_path, '/sc_a/navigation', phase='done', done=True, closed=True)
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        out = sup.run()
+        assert out.status == 'ok' and sup.deferred_signal is None
+        os.kill(os.getpid(), signal.SIGINT)          # no KeyboardInterrupt: held back
+        assert sup.deferred_signal == 'SIGINT'
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -319,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _interrupt)
         saved = False
         try:
+            if sup.deferred_signal:      # it came while the bag was being finished: now
+                raise KeyboardInterrupt(sup.deferred_signal)
             # tests only (a hook for the signal tests, no effect unless set): hold the
             # process in this phase, so that a signal surely lands in it
             hold_s = float(os.environ.get('GW_TEST_HOLD_BEFORE_METRICS_S') or 0)

@@ -279,6 +279,7 @@ class Supervisor:
         self.join_problems: list[str] = []
         self.agent_ssh = None            # runner.join.AgentsOverSsh: agents started over ssh
         self.agent_ssh_exits: dict[str, int] = {}
+        self.deferred_signal: str | None = None   # a SIGINT/SIGTERM while the bag is finished
         self._linger: tuple[float, object] | None = None   # (since, the last ones' progress)
         self._t_stuck_check = 0.0
         self._progress_seen: dict[str, tuple] = {}   # node -> (its file's stat, when it changed)
@@ -667,8 +668,9 @@ class Supervisor:
         return out
 
     def run(self) -> Outcome:
-        """Start, watch until the end (SIGINT/SIGTERM stop the run in order), then ignore
-        those signals so that finalising the bag is not cut short."""
+        """Start, watch until the end (SIGINT/SIGTERM stop the run in order), then hold
+        those signals back so that finalising the bag is not cut short: one that comes is
+        kept in ``deferred_signal`` (its name) for the phase after it, never lost."""
         def on_signal(signum, frame):
             self.request_stop(signal.Signals(signum).name)
         signal.signal(signal.SIGINT, on_signal)
@@ -676,8 +678,11 @@ class Supervisor:
         if not self.children or self.children[0].proc is None:
             self.start()
         outcome = self.wait()
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+        def defer(signum, frame):
+            self.deferred_signal = signal.Signals(signum).name
+        signal.signal(signal.SIGINT, defer)
+        signal.signal(signal.SIGTERM, defer)
         return outcome
 
     # --------------------------------------------------------------------- restarts
