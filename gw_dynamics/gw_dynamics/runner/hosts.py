@@ -31,9 +31,9 @@ shared but the network (no shared file system: the agent gets the run's inputs a
 its files back, as when its operator starts it): ``launcher: {ssh: gw@bench-b, join: true}``
 (optional: ``config: FILE``, the ssh client's; ``repo: PATH``, the checkout there, default
 this one's path; ``tmpdir: DIR``, where the agent makes its work directory there, a new one
-for each run, default the system's temporary directory). The key goes to the agent on its standard input, never on its command
-line or its disk; the end of that input (the coordinator's ssh gone) stops the host as a
-hang-up does.
+for each run, default the system's temporary directory). The key goes to the agent on its
+standard input, never on its command line or its disk; the end of that input (the
+coordinator's ssh gone) stops the host as a hang-up does.
 
 Every spacecraft of the run is on exactly one host, the universe on one. The unit a host
 carries is the spacecraft process (``--layout spacecraft``: its four nodes hand messages
