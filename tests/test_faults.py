@@ -328,13 +328,14 @@ def test_a_cut_link_goes_back_through_acquisition_to_tracking_the_other_arms_hel
     """The acquisition scenario (section 3.1), A's bench-1 beam to B cut at the source for
     60 s once the A-B arm tracks (~1110 s), while B-C and C-A are still being acquired: B2
     loses it one light time later and its state machine takes it TRACKING -> FINE -> ROUGH
-    -> FINE -> TRACKING, recovered; A1 keeps tracking B2's beam and the other arms' ends go
+    -> FINE -> TRACKING, recovered (~1490 s: its fine pointing settles while B1's acquisition
+    of B-C turns the spacecraft); A1 keeps tracking B2's beam and the other arms' ends go
     on with their acquisition, none restarted. (The middleware-free kernel: the same
     records as a ROS run, test_the_kernel_gives_the_same_bytes.)"""
     from gw_dynamics.runner.kernel import Kernel
     from gw_dynamics.runner.spec import config_files, scenario_file
     cut_s = 1200.0
-    ov = {'sim.duration_s': 1450.0, 'faults.enabled': True, 'faults.cut.spacecraft': 'a',
+    ov = {'sim.duration_s': 1700.0, 'faults.enabled': True, 'faults.cut.spacecraft': 'a',
           'faults.cut.unit': 'laser_link', 'faults.cut.bench': 1,
           'faults.cut.kind': 'interrupted', 'faults.cut.start_s': cut_s,
           'faults.cut.duration_s': 60.0}
