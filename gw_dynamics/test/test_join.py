@@ -300,21 +300,28 @@ def _fake_ssh(tmp_path, monkeypatch):
     monkeypatch.setenv('PATH', f'{bin_dir}:{os.environ["PATH"]}')
 
 
-def test_an_agent_started_over_ssh_joins_with_the_key_on_its_input_and_ends_with_the_run(
-        tmp_path, monkeypatch):
-    """launcher {ssh: DEST, join: true}: the coordinator starts scripts/host.sh --join over
-    ssh, the key on its standard input; it joins, and ends after the bye with exit 0."""
+def _agents_over_ssh(tmp_path, monkeypatch, run, **host_kw):
+    """A coordinator's JoinServer for host sc_b (run directory ``run``, logs in run/logs) and
+    sc_b's agent started through the `ssh` stand-in: (server, agents, key file)."""
     from gw_dynamics.runner.hosts import Coordinator, Host
     _fake_ssh(tmp_path, monkeypatch)
     key = tmp_path / 'join.key'
     J.make_key(key)
-    run = tmp_path / 'run'
-    (run / 'logs').mkdir(parents=True)
+    (run / 'logs').mkdir(parents=True, exist_ok=True)
     port = free_port()
-    co = Coordinator('127.0.0.1', port, str(key), 60.0)
     server = J.JoinServer('127.0.0.1', port, J.read_key(key), run, REPO, ['sc_b'])
-    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', tmpdir=str(tmp_path / 'b'))
-    agents = J.AgentsOverSsh([host], co, J.read_key(key), run / 'logs', REPO)
+    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', **host_kw)
+    agents = J.AgentsOverSsh([host], Coordinator('127.0.0.1', port, str(key), 60.0),
+                             J.read_key(key), run / 'logs', REPO)
+    return server, agents, key
+
+
+def test_an_agent_started_over_ssh_joins_with_the_key_on_its_input_and_ends_with_the_run(
+        tmp_path, monkeypatch):
+    """launcher {ssh: DEST, join: true}: the coordinator starts scripts/host.sh --join over
+    ssh, the key on its standard input; it joins, and ends after the bye with exit 0."""
+    run = tmp_path / 'run'
+    server, agents, key = _agents_over_ssh(tmp_path, monkeypatch, run, tmpdir=str(tmp_path / 'b'))
     try:
         server.wait(120, check=agents.ended_before_joining)
         # a new work directory in tmpdir for each run
@@ -331,16 +338,7 @@ def test_an_agent_started_over_ssh_joins_with_the_key_on_its_input_and_ends_with
 
 
 def test_an_agent_over_ssh_that_cannot_start_is_named_with_its_output(tmp_path, monkeypatch):
-    from gw_dynamics.runner.hosts import Coordinator, Host
-    _fake_ssh(tmp_path, monkeypatch)
-    key = tmp_path / 'join.key'
-    J.make_key(key)
-    (tmp_path / 'logs').mkdir()
-    port = free_port()
-    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path, REPO, ['sc_b'])
-    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', repo='/nonexistent/gw')
-    agents = J.AgentsOverSsh([host], Coordinator('127.0.0.1', port, str(key)), J.read_key(key),
-                             tmp_path / 'logs', REPO)
+    server, agents, _ = _agents_over_ssh(tmp_path, monkeypatch, tmp_path, repo='/nonexistent/gw')
     try:
         with pytest.raises(J.JoinError, match=r'host sc_b: its agent, started by ssh gw@bench-b, '
                            r'ended with exit 2 before it joined: .*/nonexistent/gw'):
@@ -431,19 +429,10 @@ def test_an_agent_that_loses_its_coordinator_and_then_its_input_still_kills_what
 def test_a_join_timeout_of_an_agent_over_ssh_quotes_its_output(tmp_path, monkeypatch):
     """An agent started over ssh that does not join in time (a checkout still setting itself
     up, a hung connection): the error says where it was started and what it printed."""
-    from gw_dynamics.runner.hosts import Coordinator, Host
-    _fake_ssh(tmp_path, monkeypatch)
-    key = tmp_path / 'join.key'
-    J.make_key(key)
-    (tmp_path / 'logs').mkdir()
-    port = free_port()
-    server = J.JoinServer('127.0.0.1', port, J.read_key(key), tmp_path, REPO, ['sc_b'])
-    host = Host('sc_b', '127.0.0.2', ('b',), 'join', 'gw@bench-b', repo=str(tmp_path))
     (tmp_path / 'scripts').mkdir()
     (tmp_path / 'scripts' / 'host.sh').write_text('#!/bin/sh\necho "[bootstrap] building"\nexec sleep 600\n')
     (tmp_path / 'scripts' / 'host.sh').chmod(0o755)
-    agents = J.AgentsOverSsh([host], Coordinator('127.0.0.1', port, str(key)), J.read_key(key),
-                             tmp_path / 'logs', REPO)
+    server, agents, _ = _agents_over_ssh(tmp_path, monkeypatch, tmp_path, repo=str(tmp_path))
     try:
         until(lambda: b'building' in (tmp_path / 'logs' / 'agent_sc_b.log').read_bytes(), 'its output')
         with pytest.raises(J.JoinError, match=r'host sc_b did not join within 1 s \(started over '

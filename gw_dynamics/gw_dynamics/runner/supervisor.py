@@ -331,8 +331,7 @@ class Supervisor:
             self._stop_all()
             if self.join is not None:
                 self.join.close()
-                if self.agent_ssh:
-                    self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
+                self._end_agents_over_ssh()
             raise
 
     def _start_children(self, env: dict[str, str]) -> None:
@@ -412,17 +411,21 @@ class Supervisor:
                            hint=self.agent_ssh.hint if self.agent_ssh else None)
         except J.JoinError:
             self.join.close()
-            if self.agent_ssh:
-                self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
+            self._end_agents_over_ssh()
             raise
         except KeyboardInterrupt:
             self.join.close()
-            if self.agent_ssh:
-                self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
+            self._end_agents_over_ssh()
             err = J.JoinError(f'interrupted while waiting for host {", ".join(self.join.missing())} '
                               'to join')
             err.interrupted = True
             raise err from None
+
+    def _end_agents_over_ssh(self) -> None:
+        """The agents this process started over ssh end (after the bye, or a failed start):
+        their exit statuses into agent_ssh_exits."""
+        if self.agent_ssh:
+            self.agent_ssh_exits = self.agent_ssh.end(self.join.lost)
 
     @staticmethod
     def _ended_by_us(c: Child) -> bool:
@@ -637,7 +640,7 @@ class Supervisor:
                       f'{", ".join(self.join.links)}', file=sys.stderr, flush=True)
             self.join_problems = self.join.collect()
             self.join.close()
-            self.agent_ssh_exits = self.agent_ssh.end(self.join.lost) if self.agent_ssh else {}
+            self._end_agents_over_ssh()
             for name, code in self.agent_ssh_exits.items():
                 if code != 0 and not self.quiet:
                     print(f'[{self.LABEL}] the agent of host {name} (started over ssh) ended '
