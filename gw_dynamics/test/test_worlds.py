@@ -156,14 +156,15 @@ def test_knowledge_is_the_nominal_truth_where_both_describe_the_same_thing():
 
 
 # mission evaluation beside the flight code (ground tools: they read the truth to judge it)
-EVALUATION = {'analysis.py', 'report.py', 'monte_carlo.py', 'error_budget.py', 'paa_year.py'}
+EVALUATION = {'analysis.py', 'report.py', 'monte_carlo.py', 'error_budget.py', 'paa_year.py',
+              'nees_coverage.py'}
 
 
 def test_flight_code_names_no_truth_parameter():
     """The navigation and DFACS flight sources read on-board parameters only: no string in
     them names a truth group's parameter (``spacecraft.``, ``sensors.``, ``orbit.`` ... outside
     ``onboard.``). The evaluation tools beside them (metrics, reports, Monte Carlo, error
-    budget, one-year PAA) judge the truth and are left out."""
+    budget, one-year PAA, NEES coverage) judge the truth and are left out."""
     pat = re.compile(r"""['"](%s)\.[a-z_]""" % '|'.join(sorted(TRUTH_GROUPS)))
     hits = []
     for pkg in ('gw_navigation', 'gw_dfacs'):

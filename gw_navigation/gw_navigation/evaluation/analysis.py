@@ -114,27 +114,45 @@ def mean_abs(err: np.ndarray, mask: np.ndarray) -> list[float]:
     return [float(x) for x in np.abs(err[mask]).mean(axis=0)]
 
 
+def effective_samples(x: np.ndarray, fft: bool = False) -> float:
+    """The effective number of independent samples of an autocorrelated series:
+    N_eff = N / (2 tau_int), tau_int = 1/2 + the sum of its autocorrelation up to the first lag
+    where it falls below 0.05 (at least 1). ``fft``: the autocorrelation by FFT, equal to
+    rounding, O(N log N) where the direct sum (a run's metrics) is O(N^2)."""
+    x = x - x.mean()
+    if fft:
+        f = np.fft.rfft(x, 2 * len(x))
+        ac = np.fft.irfft(f * np.conj(f))[:len(x)]
+    else:
+        ac = np.correlate(x, x, mode='full')[len(x) - 1:]
+    ac = ac / ac[0] if ac[0] > 0 else ac
+    cut = np.argmax(ac < 0.05) if np.any(ac < 0.05) else len(ac)
+    tau = 0.5 + float(ac[1:cut].sum())
+    return max(1.0, len(x) / (2.0 * tau))
+
+
+def nees_band(n_eff: float, dof: int = 3) -> tuple[float, float]:
+    """The 95 % band of a time-averaged NEES of ``dof`` degrees of freedom over ``n_eff``
+    independent samples: chi-square(dof n_eff) / n_eff."""
+    from scipy import stats         # here, not at import: scripts' --help stays instant
+    return (float(stats.chi2.ppf(0.025, dof * n_eff) / n_eff),
+            float(stats.chi2.ppf(0.975, dof * n_eff) / n_eff))
+
+
 def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray) -> dict:
     """Time-averaged attitude NEES and its 95 % band for the effective sample count (the
-    series is autocorrelated: N_eff = N / (2 tau_int), tau_int from its autocorrelation)."""
+    series is autocorrelated: :func:`effective_samples`)."""
     e, pp = err[mask], p[mask]
     ok = np.array([np.all(np.isfinite(x)) and np.linalg.det(x) > 0 for x in pp], dtype=bool)
     e, pp = e[ok], pp[ok]
     if len(e) < 10:
         return {}
     nees = np.einsum('ij,ij->i', e, np.linalg.solve(pp, e[:, :, None])[:, :, 0])
-    x = nees - nees.mean()
-    ac = np.correlate(x, x, mode='full')[len(x) - 1:]
-    ac = ac / ac[0] if ac[0] > 0 else ac
-    cut = np.argmax(ac < 0.05) if np.any(ac < 0.05) else len(ac)
-    tau = 0.5 + float(ac[1:cut].sum())
-    n_eff = max(1.0, len(nees) / (2.0 * tau))
-    from scipy import stats         # here, not at import: scripts' --help stays instant
-    lo = stats.chi2.ppf(0.025, 3 * n_eff) / n_eff
-    hi = stats.chi2.ppf(0.975, 3 * n_eff) / n_eff
+    n_eff = effective_samples(nees)
+    lo, hi = nees_band(n_eff)
     m = float(nees.mean())
     return {'mean': m, 'dof': 3, 'n_samples': int(len(nees)), 'n_effective': round(n_eff, 1),
-            'band_95': [float(lo), float(hi)], 'within_band': bool(lo <= m <= hi)}
+            'band_95': [lo, hi], 'within_band': bool(lo <= m <= hi)}
 
 
 BANDS_HZ = ((0.001, 0.01), (0.01, 0.1), (0.1, 1.0))
