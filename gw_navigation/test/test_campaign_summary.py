@@ -147,3 +147,22 @@ def test_the_default_duration_is_the_scenarios():
     assert C.scenario_duration(MC.param_files('paper_dispersed'), {}) == 4000.0
     assert C.scenario_duration(MC.param_files('smoke'), {}) == 30.0
     assert C.scenario_duration(MC.param_files('paper'), {'sim.duration_s': 12.5}) == 12.5
+
+
+def test_the_report_reads_the_runs_nees_together_and_names_the_coverage_tool(specs):
+    """Runs with an attitude NEES: the report's consistency section has the pooled test and
+    points to the tool that says what a consistent filter would score on per-run bands."""
+    rng = np.random.default_rng(4)
+    recs = {s['id']: fake_record(s, rng) for s in specs}
+    for r, (m, ne) in zip(recs.values(), ((2.5, 10.0), (3.4, 20.0), (2.9, 5.0))):
+        r['result']['spacecraft']['a']['nees_attitude'] = {
+            'mean': m, 'n_effective': ne, 'n_samples': 1000, 'within_band': True}
+    doc = C.summarise(specs, recs)
+    assert doc['checks']['a']['nees_ensemble']['runs'] == 3
+    md = C.to_markdown(doc, [])
+    assert 'pooled 95 % band' in md
+    assert 'python -m gw_navigation.evaluation.nees_coverage DIR/campaign.json' in md
+    # without NEES (e.g. an estimator that gives no covariance) neither is said
+    for r in recs.values():
+        del r['result']['spacecraft']['a']['nees_attitude']
+    assert 'nees_coverage' not in C.to_markdown(C.summarise(specs, recs), [])

@@ -650,6 +650,12 @@ def to_markdown(doc: dict, figs: list[str]) -> str:
                           f'{e["median_of_means"]:.2f} | {e["pooled_mean"]:.2f} '
                           f'({"inside" if e["pooled_within_band"] else "outside"}) | '
                           f'{lo:.2f}-{hi:.2f} | {spread} |')
+            md += ['', 'With a few to a few tens of effective samples per run, a filter '
+                   'consistent by construction has fewer than 95 % of its runs inside their '
+                   'per-run bands; the share it would have with these runs\' effective sample '
+                   'counts (and with the scenario\'s star tracker noise spread, unknown to the '
+                   'filter): `python -m gw_navigation.evaluation.nees_coverage '
+                   'DIR/campaign.json`.']
     md += ['', f'## The {N_WORST} worst runs (lowest ERR on any axis)', '',
            'Each command reruns it as a full ROS run; its per-step records are the ones this '
            'campaign computed, byte for byte.', '']
