@@ -96,3 +96,33 @@ def test_an_existing_output_is_not_overwritten(out):
     r = _run('--out', str(out), '--days', '1', timeout=120)
     assert r.returncode == 2 and 'exists and is not an empty directory' in r.stderr
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_the_truth_orbits_od_offsets_follow_the_seed(tmp_path):
+    """A params file whose dispersions draw the orbit-determination offsets (the acquisition
+    scenario's): --seed picks the run seed they are drawn from, the offsets recorded in
+    paa_stats.json are that seed's draws (gw_dynamics.framework.dispersions.orbit_offsets);
+    the package configuration alone has none, whatever the seed."""
+    from gw_dynamics.framework.dispersions import orbit_offsets
+    from gw_dynamics.framework.params import load_node_params
+    from gw_dynamics.runner.spec import config_files
+    scen = REPO / 'gw_dynamics' / 'config' / 'scenarios' / 'acquisition.yaml'
+    got = {}
+    for seed in (1, 2):
+        d = tmp_path / f's{seed}'
+        r = _run('--out', str(d), '--days', '1', '--params-file', str(scen), '--seed', str(seed),
+                 '-q', timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+        oc = json.loads((d / 'paa_stats.json').read_text())['orbit_config']
+        want = orbit_offsets(load_node_params(config_files() + [scen], '/link_delay',
+                                              {'sim.seed': seed}))
+        assert (tuple(oc['offset_r_m']), tuple(oc['offset_v_mps'])) == want
+        assert max(abs(x) for x in oc['offset_r_m']) > 100.0        # km-scale draws
+        got[seed] = oc['offset_r_m']
+    assert got[1] != got[2]
+    r = _run('--out', str(tmp_path / 'nominal'), '--days', '1', '--seed', '3', '-q', timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    oc = json.loads((tmp_path / 'nominal' / 'paa_stats.json').read_text())['orbit_config']
+    assert 'offset_r_m' not in oc and 'offset_v_mps' not in oc
+    r = _run('--out', str(tmp_path / 'bad'), '--days', '1', '--seed', '-1', timeout=120)
+    assert r.returncode == 2 and '--seed must be >= 0' in r.stderr

@@ -62,8 +62,9 @@ EPILOG = """\
 Output (DIR): paa.csv, paa.png, paa_stats.json, paa_stats.md (see the module docstring of
 gw_navigation.evaluation.paa_year). Parameters: the installed package config files
 (gw_dynamics.runner.spec.config_files()), then each --params-file in order (later files win),
-as node /sc_a/navigation sees them; only orbit.* is used. An existing, non-empty DIR is
-never overwritten (exit 2).
+as the link delay (the universe's orbits) sees them; only orbit.* (and, where the files'
+dispersions draw the truth's orbit-determination offsets orbit.od_*, the run seed: --seed) is
+used. An existing, non-empty DIR is never overwritten (exit 2).
 """
 
 
@@ -82,6 +83,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('--frame', choices=PAA.FRAMES, default='sc',
                     help='sc: spacecraft rest frame, with aberration (default, what the PAAM '
                     'corrects); inertial: heliocentric directions')
+    ap.add_argument('--seed', type=int, default=None, metavar='N',
+                    help='run seed of the truth orbit\'s orbit-determination offsets, where the '
+                    'params files\' dispersions draw them (orbit.od_*, e.g. the acquisition '
+                    'scenario\'s); default: the files\' sim.seed')
     ap.add_argument('--no-cache', action='store_true',
                     help='compute the ephemeris without reading or writing the orbit cache')
     return ap.parse_args(argv)
@@ -431,7 +436,10 @@ def run(args: argparse.Namespace) -> dict:
     wall_a = time.perf_counter()
     timings['imports'] = wall_a - _T_START
     files = param_files(args.params_file)
-    config = orb.OrbitConfig.from_params(load_node_params(files, NODE_FQN))
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f'--seed must be >= 0, got {args.seed}')
+    overrides = {} if args.seed is None else {'sim.seed': int(args.seed)}
+    config = orb.OrbitConfig.from_params(load_node_params(files, NODE_FQN, overrides))
     span_s = float(args.days) * orb.DAY_S
     t_s = sample_times(span_s, float(args.step_s))
     t0, t1 = -MARGIN_S, float(t_s[-1]) + MARGIN_S
