@@ -212,5 +212,7 @@ def test_a_nominal_orbit_keeps_its_configuration_and_its_cache_key():
     assert same == cfg and cache_key(same, 0, 1) == cache_key(cfg, 0, 1)
     with pytest.raises(ConfigError, match='offset_r_m .* must be 9 finite numbers'):
         OrbitConfig(**{**cfg.to_dict(), 'offset_r_m': [1.0] * 8})
-    with pytest.raises(ConfigError, match=r'orbit.od_position_m must be 3 finite numbers'):
+    with pytest.raises(ConfigError, match=r'orbit.od_position_m must be finite'):
         D.orbit_offsets({'orbit': {'od_position_m': [1.0, float('nan'), 0.0]}})
+    with pytest.raises(ConfigError, match=r'orbit.od_velocity_mps must have 3 elements'):
+        D.orbit_offsets({'orbit': {'od_velocity_mps': [1.0, 0.0]}})

@@ -199,13 +199,15 @@ def orbit_offsets(params: Mapping) -> tuple[tuple[float, ...], tuple[float, ...]
     """The truth orbit's initial-state offsets of A, B, C (9 position values [m], 9 velocity
     values [m/s], J2000 equatorial): each spacecraft's ``orbit.od_*`` as drawn for it from the
     run seed (``sim.seed``), else as configured; ((), ()) where all are zero."""
-    from gw_dynamics.framework.params import get_int
+    from gw_dynamics.framework.params import get_int, get_vector
     seed = get_int(params, 'sim.seed', 0, min=0)
     parts = ([], [])
     for sc in range(3):
         drawn = {d['param']: d['value'] for d in draw(params, seed, sc, orbit=True).values()}
         for out, name in zip(parts, ORBIT_PARAMS):
-            v = drawn.get(name, get(params, name, [0.0, 0.0, 0.0]))
+            # the configured value checked as 3 finite numbers (run.sh --list-params says so)
+            configured = get_vector(params, name, 3, [0.0, 0.0, 0.0])
+            v = drawn.get(name, configured)
             if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(
                     isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
                     for x in v)):
