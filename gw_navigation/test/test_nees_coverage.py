@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from gw_navigation.evaluation import analysis as A, nees_coverage as C
+from gw_navigation.evaluation import analysis as A, monte_carlo as MC, nees_coverage as C
 
 
 def test_the_fft_autocorrelation_gives_a_runs_effective_sample_count():
@@ -27,26 +27,47 @@ def test_the_ar1_coefficient_gives_the_asked_integrated_autocorrelation(n_eff):
     assert C.ar1_coefficient(n, 1e9) == 0.0          # fewer than one sample of correlation: white
 
 
-def test_a_synthetic_run_has_unit_variance_errors_and_the_asked_effective_samples():
-    """Its NEES averages 3 (three unit-variance components) and its N_eff, estimated as a
-    run's, is near the asked one (the median of 40 runs within 20 %)."""
+def test_a_synthetic_run_has_unit_variance_errors_and_its_true_effective_samples():
+    """Many effective samples, where the estimator is unbiased: the NEES averages 3 (three
+    unit-variance components) and the estimated N_eff is the true one (median of 40 within
+    15 %)."""
     rng = np.random.default_rng(8)
     got, means = [], []
     for _ in range(40):
-        nees = C.synthetic_nees(20000, 100.0, rng)
+        nees = C.synthetic_nees(20000, 400.0, rng)
         got.append(A.effective_samples(nees, fft=True))
         means.append(nees.mean())
-    assert float(np.median(got)) == pytest.approx(100.0, rel=0.2)
+    assert float(np.median(got)) == pytest.approx(400.0, rel=0.15)
     assert float(np.mean(means)) == pytest.approx(3.0, rel=0.03)
+
+
+def test_few_effective_samples_are_estimated_too_many_and_the_calibration_inverts_that():
+    """A run of 8000 samples with a true N_eff of 4: the estimate is well above 4 (the bias
+    the calibration exists for); the true N_eff the calibration gives for the estimates'
+    median is 4 again, and fresh series at that N_eff have estimates of that median."""
+    n, true = 8000, 4.0
+    rng = np.random.default_rng(21)
+    est = [A.effective_samples(C.synthetic_nees(n, true, rng), fft=True) for _ in range(60)]
+    med = float(np.median(est))
+    assert med > 1.3 * true
+    back, clamped = C.true_n_eff(n, med, seed=5)
+    assert not clamped and back == pytest.approx(true, rel=0.2)
+    again = [A.effective_samples(C.synthetic_nees(n, back, rng), fft=True) for _ in range(60)]
+    assert float(np.median(again)) == pytest.approx(med, rel=0.15)
+    grid, meds = C.calibration(n, 5)
+    assert list(meds) == sorted(meds) and len(grid) == len(meds)
+    assert C.true_n_eff(n, 1e-3, seed=5) == (grid[0], True)        # below the grid: its end
 
 
 def test_white_consistent_runs_are_inside_95_percent_of_the_time():
     """Many effective samples: the chi-square band is exact, 95 % of the runs inside
-    (binomial 1-sigma of 400 runs: 1.1 %)."""
-    res = C.expected_within([(2000, 2000.0)] * 100, trials=4, seed=1)
-    assert res['runs'] == 400
-    assert res['within_fraction'] == pytest.approx(0.95, abs=0.04)
-    assert res['below'] + res['above'] == 400 - round(400 * res['within_fraction'])
+    (binomial 1-sigma of 400 runs: 1.1 %), with or without the calibration."""
+    for cal in (True, False):
+        res = C.expected_within([(2000, 2000.0)] * 100, trials=4, seed=1, calibrate=cal)
+        assert res['runs'] == 400
+        assert res['within_fraction'] == pytest.approx(0.95, abs=0.04)
+        assert res['below'] + res['above'] == 400 - round(400 * res['within_fraction'])
+        assert res['with_factor'] == res['within_fraction']      # no spread given
 
 
 def test_an_unknown_noise_spread_takes_runs_out_of_a_narrow_band_as_predicted():
@@ -58,64 +79,136 @@ def test_an_unknown_noise_spread_takes_runs_out_of_a_narrow_band_as_predicted():
     s_band = math.sqrt(2.0 / (3 * n))
     p = math.erf(1.96 * s_band / math.sqrt(2.0 * (0.2 ** 2 + s_band ** 2)))
     assert p == pytest.approx(0.045, abs=0.005)
-    assert res['within_fraction'] == pytest.approx(p, abs=0.035)
+    assert res['with_factor'] == pytest.approx(p, abs=0.03)
+    assert res['within_fraction'] == pytest.approx(0.95, abs=0.04)
 
 
-def test_a_biased_filter_falls_below_its_bands():
-    res = C.expected_within([(2000, 2000.0)] * 50, trials=2, scale=0.8, seed=3)
-    assert res['within_fraction'] < 0.02 and res['below'] >= 98
+def test_a_runs_own_factor_scales_its_nees():
+    """Each run's factor f scales its NEES by f^2: f = 1 changes nothing, f = 2 (NEES x4,
+    far above a band of 2000 samples) takes every run out."""
+    runs = [(2000, 2000.0)] * 50
+    ones = C.expected_within([r + (1.0,) for r in runs], trials=2, seed=3)
+    assert ones['with_factor'] == ones['within_fraction'] > 0.85
+    twos = C.expected_within([r + (2.0,) for r in runs], trials=2, seed=3)
+    assert twos['with_factor'] == 0.0 and twos['within_fraction'] == ones['within_fraction']
 
 
 def test_the_simulation_is_deterministic_in_its_seed():
-    runs = [(3000, 20.0), (3000, 8.0)]
-    assert C.expected_within(runs, 3, 0.1, 0.9, seed=4) == C.expected_within(runs, 3, 0.1, 0.9, seed=4)
+    runs = [(3000, 20.0, 1.1), (3000, 8.0, 0.9)]
+    assert C.expected_within(runs, 3, seed=4) == C.expected_within(runs, 3, seed=4)
+    assert C.expected_within(runs, 3, seed=4) != C.expected_within(runs, 3, seed=6)
 
 
-def _campaign(tmp_path, runs):
-    doc = {'settings': {'scenario': 'paper_dispersed'}, 'runs': runs}
+def _campaign(tmp_path, runs, settings=None):
+    doc = {'settings': settings if settings is not None else {'scenario': 'paper_dispersed'},
+           'runs': runs}
     p = tmp_path / 'campaign.json'
     p.write_text(json.dumps(doc))
     return p
 
 
-def test_the_cli_reads_a_campaign_and_draws_each_runs_star_tracker_factor_again(tmp_path, capsys):
-    """Two spacecraft, eight seeds: each run's NEES mean made 3 times its drawn star tracker
-    factor squared, so the slope of log NEES on log factor is exactly 2."""
-    from gw_dynamics.framework.params import load_node_params
+def _applied_factor(seed, sc):
+    """The star tracker noise the sensors of (seed, sc) are built with, over the nominal:
+    what dispersions.apply gives the truth modules (the sensors' own path)."""
+    from gw_dynamics.framework import dispersions as D
+    from gw_dynamics.framework.params import get, load_node_params
+    p = load_node_params(MC.param_files('paper_dispersed'), f'/sc_{sc}/sensors', {})
+    applied, _ = D.apply(p, seed, 'abc'.index(sc))
+    return get(applied, C.ST_NOISE_PARAM) / get(p, C.ST_NOISE_PARAM)
 
-    from gw_navigation.evaluation import monte_carlo as MC
-    params = load_node_params(MC.param_files('paper_dispersed'), '/sc_a/sensors', {})
+
+def _runs_without_dispersions(within=lambda seed: seed % 2 == 0):
     runs = []
     for seed in range(1, 9):
         sc = {}
-        for i, name in enumerate('ab'):
-            f = C._star_tracker_factor(params, seed, i)
-            assert f is not None and 0.5 < f < 1.5 and f != 1.0
+        for name in 'ab':
+            f = _applied_factor(seed, name)
+            assert 0.5 < f < 1.5 and f != 1.0
             sc[name] = {'nees_attitude': {'mean': 3.0 * f * f, 'n_samples': 1500,
-                                          'n_effective': 30.0, 'within_band': seed % 2 == 0}}
-        runs.append({'seed': seed, 'spacecraft': sc})
-    runs.append({'seed': 9, 'status': 'failed', 'spacecraft': {}})     # a failed run: left out
+                                          'n_effective': 30.0, 'within_band': within(seed)}}
+        runs.append({'seed': seed, 'status': 'ok', 'spacecraft': sc})
+    return runs
+
+
+def test_the_cli_draws_each_runs_star_tracker_factor_again_as_the_sensors_apply_it(tmp_path, capsys):
+    """No dispersions recorded: each run's factor drawn again from its seed; each run's NEES
+    mean made 3 f^2 with f as the sensors applied it, so the slope is exactly 2 (R^2 1); the
+    measured share is the campaign's own check's; a failed run is left out."""
+    runs = _runs_without_dispersions()
+    runs.append({'seed': 9, 'status': 'failed', 'spacecraft': None})
     assert C.main([str(_campaign(tmp_path, runs)), '--trials', '2', '--json']) == 0
     res = json.loads(capsys.readouterr().out)
-    assert res['star_tracker_rel_sigma'] == 0.1
+    checks = MC.checks([r for r in runs if r['status'] == 'ok'])
     for name in 'ab':
         s = res['spacecraft'][name]
-        assert s['runs'] == 8 and s['measured_within_fraction'] == 0.5
-        assert s['log_nees_vs_log_star_tracker_factor_slope'] == pytest.approx(2.0, abs=1e-9)
-        assert 0.0 <= s['expected_spread_and_bias'] <= 1.0
+        assert s['runs'] == 8 and s['runs_without_nees'] == 0
+        assert s['measured_within_fraction'] == checks[name]['nees_within_band_fraction'] == 0.5
+        reg = s['log_nees_on_log_star_tracker_factor']
+        assert reg['slope'] == pytest.approx(2.0, abs=1e-9) and reg['r2'] == pytest.approx(1.0)
+        assert s['expected_consistent'] > 0.5 and s['expected_with_star_tracker_factor'] is not None
     assert res['all']['runs'] == 16
-    assert res['all']['log_nees_vs_log_star_tracker_factor_slope'] == pytest.approx(2.0, abs=1e-9)
-    assert res['all']['others'] and all(o['parameter'] != 'star_tracker_noise'
+    assert res['all']['log_nees_on_log_star_tracker_factor']['slope'] == pytest.approx(2.0, abs=1e-9)
+    assert res['all']['others'] and all(o['parameter'] != 'star_tracker_noise[0]' and
+                                        not o['parameter'].startswith('star_tracker_noise')
                                         for o in res['all']['others'])
     assert C.main([str(_campaign(tmp_path, runs)), '--trials', '1']) == 0
     assert '| A | 8 | 30-30 | 50 % |' in capsys.readouterr().out
 
 
-def test_the_cli_refuses_what_is_not_a_campaign(tmp_path, capsys):
+def test_recorded_dispersions_are_used_and_a_run_without_nees_counts_outside(tmp_path, capsys):
+    """A campaign whose runs record their dispersions: those factors are used (here made
+    up, 1.2 for every run: the slope cannot be fitted, the shares are still given); a run
+    without NEES counts as outside, as the campaign's check counts it, and is not simulated."""
+    runs = []
+    for seed in range(1, 5):
+        d = {'star_tracker_noise': {'param': C.ST_NOISE_PARAM, 'value': 1.2e-6, 'nominal': 1e-6}}
+        nees = {'mean': 3.0, 'n_samples': 1000, 'n_effective': 200.0, 'within_band': True}
+        runs.append({'seed': seed, 'status': 'ok', 'dispersions': {'a': d},
+                     'spacecraft': {'a': {'nees_attitude': nees if seed < 4 else {}}}})
+    path = _campaign(tmp_path, runs, settings={'scenario': 'no_such_scenario'})  # never redrawn
+    assert C.main([str(path), '--trials', '4', '--json']) == 0
+    s = json.loads(capsys.readouterr().out)['spacecraft']['a']
+    assert s['runs'] == 4 and s['runs_without_nees'] == 1 and s['measured_within_fraction'] == 0.75
+    assert s['log_nees_on_log_star_tracker_factor'] is None
+    # NEES x 1.44 against a band of ~+-13 %: every synthetic run out with the factor
+    assert s['expected_with_star_tracker_factor'] == 0.0 and s['expected_consistent'] > 0.8
+
+
+def test_the_cli_refuses_what_it_cannot_read(tmp_path, capsys):
     bad = tmp_path / 'x.json'
     bad.write_text('[1, 2]')
     assert C.main([str(bad)]) == 2
     assert 'not a campaign document' in capsys.readouterr().err
     assert C.main([str(tmp_path / 'missing.json')]) == 2
+    assert 'cannot read' in capsys.readouterr().err
     assert C.main([str(_campaign(tmp_path, []))]) == 1
     assert 'no run of' in capsys.readouterr().err
+    # no recorded dispersions, and a scenario this checkout does not have: said, exit 2
+    runs = _runs_without_dispersions()
+    assert C.main([str(_campaign(tmp_path, runs, {'scenario': 'mine'}))]) == 2
+    assert "scenario 'mine' is not one of" in capsys.readouterr().err
+    assert C.main([str(_campaign(tmp_path, runs, {'scenario': 'paper_dispersed',
+                                                   'params_files': ['/nonexistent.yaml']}))]) == 2
+    assert 'params files not found: /nonexistent.yaml' in capsys.readouterr().err
+    assert C.main([str(_campaign(tmp_path, runs, {}))]) == 2
+    assert 'name no scenario' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        C.main([str(bad), '--trials', '0'])
+
+
+def test_the_campaigns_overrides_change_the_redrawn_factors(tmp_path, capsys):
+    """A campaign run with another star tracker spread (-p on the dispersion's sigma): the
+    factors drawn again follow it (twice the sigma: twice the log factor's deviation)."""
+    runs = _runs_without_dispersions()
+    outs = []
+    for sigma in (0.1, 0.2):
+        ov = {'dispersions.star_tracker_noise.sigma': sigma}
+        assert C.main([str(_campaign(tmp_path, runs, {'scenario': 'paper_dispersed',
+                                                      'overrides': ov})), '--trials', '1',
+                       '--json']) == 0
+        outs.append(json.loads(capsys.readouterr().out))
+    r1 = outs[0]['all']['log_nees_on_log_star_tracker_factor']
+    r2 = outs[1]['all']['log_nees_on_log_star_tracker_factor']
+    # the NEES were made with the sigma-0.1 factors: against the sigma-0.2 ones the slope halves
+    assert r1['slope'] == pytest.approx(2.0, abs=1e-9)
+    assert r2['slope'] == pytest.approx(1.0, rel=0.05)

@@ -2,29 +2,34 @@
 
 A campaign checks each run's time-averaged attitude NEES against the 95 % band
 chi-square(3 N_eff) / N_eff, N_eff estimated from the run's own NEES series
-(:func:`gw_navigation.evaluation.analysis.nees_stats`). With N_eff of a few to a few tens,
-as in a 4000 s run whose attitude error wanders over hundreds of seconds, that band is an
-approximation, and the fraction of runs inside it is not 95 % even for a filter that is
-consistent by construction. This module measures that fraction by simulation, so a campaign's
-measured fraction can be read against what it can be:
+(:func:`gw_navigation.evaluation.analysis.nees_stats`, :func:`~gw_navigation.evaluation.
+analysis.effective_samples`). In a 4000 s run whose attitude error wanders over hundreds of
+seconds there are only a few to a few tens of effective samples, and there that estimate is
+biased high (the autocorrelation of a short series, cut where it first falls below 0.05,
+misses its tail): the band is too narrow, and even a filter consistent by construction has
+fewer than 95 % of its runs inside. This module measures by simulation what fraction such a
+filter would have, so a campaign's measured fraction can be read against what it can be:
 
 - *consistent*: each run's whitened attitude error is three independent stationary
-  Gauss-Markov (AR(1)) series of unit variance, the time constant chosen so the NEES series
-  has the run's own sample count and N_eff (for AR(1) errors of coefficient a the NEES has
-  the autocorrelation a^(2j), so tau_int = (1 + a^2) / (2 (1 - a^2)));
-  N_eff is then estimated from the synthetic series exactly as a run's is;
-- *with the star tracker's unit-to-unit spread*: the truth's star tracker noise a relative
-  ``rel_sigma`` (1-sigma) away from the datasheet value the filter assumes, drawn per run: the
-  estimation error scales with that noise (the error budget: 95-99 % of it is star tracker
-  noise), the filter's covariance does not, so the run's NEES scales by (1 + rel_sigma z)^2;
-- *and biased*: the NEES further scaled by the campaign's own pooled mean over 3 (a filter
-  that is conservative, or optimistic, on average by that factor).
+  Gauss-Markov (AR(1)) series of unit variance (for AR(1) errors of coefficient a the NEES
+  has the autocorrelation a^(2j), so tau_int = (1 + a^2) / (2 (1 - a^2)) and
+  N_eff = n / (2 tau_int)); the true N_eff of each synthetic run is the one for which the
+  estimator's median gives the run's own *estimated* N_eff (:func:`calibration`), and the
+  band is then built from the synthetic series exactly as a run's is. One error shape
+  (exponentially correlated): the real error's axes mix contributors of other time constants;
+- *with the star tracker's drawn noise*: each run's NEES further scaled by f^2, f the run's
+  own drawn star tracker noise factor (truth over the datasheet value the filter assumes): the
+  estimation error scales with that noise while the filter's covariance does not. An upper
+  bound of its effect: the star tracker is 95-99 % of the mean error (error budget, A, seeds
+  1-3), less of its variance on the y axis, where the GRS readout takes ~18 %.
 
-``python -m gw_navigation.evaluation.nees_coverage CAMPAIGN_JSON`` prints the three beside
-the measured fraction for every spacecraft of a campaign (``campaign.json``, or
-``docs/results/monte_carlo_paper_dispersed.json``), and the slope of log NEES against the
-log of the star tracker noise factor each run drew (its seed's dispersions, drawn again):
-2 if the NEES follows the star tracker's noise squared, as above.
+``python -m gw_navigation.evaluation.nees_coverage CAMPAIGN_JSON`` prints both beside the
+measured fraction for every spacecraft of a campaign (``campaign.json``, or
+``docs/results/monte_carlo_paper_dispersed.json``), and the regression of log NEES on the log
+of each run's star tracker factor (slope 2 if the NEES follows that noise squared) with its
+standard error and R^2, and the other dispersed values most correlated with the NEES. The
+factors are the runs' recorded dispersions, or (a campaign file without them) drawn again
+from each run's seed with the campaign's scenario, params files and overrides.
 """
 from __future__ import annotations
 
@@ -32,6 +37,7 @@ import argparse
 import json
 import math
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +45,15 @@ import numpy as np
 from gw_navigation.evaluation.analysis import effective_samples, nees_band
 
 ST_NOISE_PARAM = 'sensors.star_tracker.mean_abs_error_rad'
+# true N_eff of the calibration grid (per run length): below 1 a run is one correlated
+# stretch; above 400 the estimator is unbiased to a few per cent
+CAL_GRID = (0.25, 0.35, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0,
+            48.0, 64.0, 100.0, 160.0, 250.0, 400.0)
+CAL_SERIES = 40            # synthetic series per grid point
+
+
+class CoverageError(ValueError):
+    """A campaign document this tool cannot read (said, exit 2)."""
 
 
 def ar1_coefficient(n_samples: int, n_eff: float) -> float:
@@ -59,165 +74,242 @@ def synthetic_nees(n_samples: int, n_eff: float, rng: np.random.Generator) -> np
     return (e * e).sum(axis=1)
 
 
-def expected_within(runs, trials: int = 10, rel_sigma: float = 0.0, scale: float = 1.0,
-                    seed: int = 0) -> dict:
-    """The fraction of synthetic runs inside their per-run band: ``runs`` (n_samples, n_eff)
-    of the runs a campaign made, each simulated ``trials`` times; the NEES mean scaled by
-    ``scale`` (1 + ``rel_sigma`` z)^2, z drawn per synthetic run. Deterministic in ``seed``."""
-    rng = np.random.default_rng(seed)
-    inside = below = above = 0
+@lru_cache(maxsize=16)
+def calibration(n_samples: int, seed: int = 0) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(true N_eff grid, the estimator's median N_eff at each) for runs of ``n_samples``
+    samples: :data:`CAL_SERIES` synthetic series per point of :data:`CAL_GRID` (made
+    non-decreasing). Deterministic in (n_samples, seed)."""
+    rng = np.random.default_rng([seed, int(n_samples), 1])
+    grid = [g for g in CAL_GRID if g <= n_samples]
+    med = [float(np.median([effective_samples(synthetic_nees(n_samples, g, rng), fft=True)
+                            for _ in range(CAL_SERIES)])) for g in grid]
+    return tuple(grid), tuple(np.maximum.accumulate(med).tolist())
+
+
+def true_n_eff(n_samples: int, n_hat: float, seed: int = 0) -> tuple[float, bool]:
+    """(the true N_eff whose estimates have the median ``n_hat``, clamped): log-log
+    interpolation in :func:`calibration`; clamped to the grid's ends where ``n_hat`` lies
+    outside the medians it spans (True then)."""
+    grid, med = calibration(int(n_samples), seed)
+    lg, lm = np.log(grid), np.log(med)
+    x = math.log(max(n_hat, 1e-9))
+    clamped = not (lm[0] <= x <= lm[-1])
+    if x >= lm[-1] and grid[-1] < n_samples:
+        return float(min(n_hat, n_samples)), False      # the estimator is unbiased up there
+    # medians may repeat at the ends (made non-decreasing): interpolate on the distinct ones
+    keep = np.concatenate([[True], np.diff(lm) > 0])
+    return float(math.exp(np.interp(x, lm[keep], lg[keep]))), clamped
+
+
+def expected_within(runs, trials: int = 10, rel_sigma: float = 0.0, seed: int = 0,
+                    calibrate: bool = True) -> dict:
+    """The fraction of synthetic consistent runs inside their per-run band. ``runs``: one
+    (n_samples, estimated N_eff[, star tracker factor f]) per run of a campaign, each simulated
+    ``trials`` times with the true N_eff that gives that estimate (``calibrate``; else the
+    estimate itself); ``within_fraction`` for the NEES as simulated, ``with_factor`` for it
+    scaled by f^2 (f as given, else (1 + ``rel_sigma`` z) with z drawn per synthetic run).
+    Deterministic in ``seed``."""
+    rng = np.random.default_rng([seed, 2])
+    inside = inside_f = below = above = clamped = 0
     for _ in range(trials):
-        for n, n_eff in runs:
-            nees = synthetic_nees(int(n), float(n_eff), rng)
-            s = scale * (1.0 + rel_sigma * rng.standard_normal()) ** 2
-            m = float(nees.mean()) * s
+        for run in runs:
+            n, n_hat = int(run[0]), float(run[1])
+            f = float(run[2]) if len(run) > 2 and run[2] is not None else None
+            if calibrate:
+                n_eff, c = true_n_eff(n, n_hat, seed)
+                clamped += c
+            else:
+                n_eff = n_hat
+            nees = synthetic_nees(n, n_eff, rng)
+            z = rng.standard_normal()               # drawn always: one stream whatever f is
+            s = (f if f is not None else 1.0 + rel_sigma * z) ** 2
+            m = float(nees.mean())
             lo, hi = nees_band(effective_samples(nees, fft=True))
             inside += lo <= m <= hi
+            inside_f += lo <= m * s <= hi
             below += m < lo
             above += m > hi
     total = trials * len(runs)
-    return {'runs': total, 'within_fraction': inside / total if total else float('nan'),
-            'below': below, 'above': above}
+    frac = (lambda k: k / total) if total else (lambda k: float('nan'))
+    return {'runs': total, 'within_fraction': frac(inside), 'with_factor': frac(inside_f),
+            'below': below, 'above': above, 'clamped': clamped}
 
 
-def _star_tracker_factor(params: dict, seed: int, sc: int) -> float | None:
-    """The star tracker noise factor (truth over datasheet) the run of ``seed`` drew for
-    spacecraft ``sc``, None where the scenario does not disperse it."""
-    from gw_dynamics.framework import dispersions as D
-    for d in D.draw(params, seed, sc).values():
-        if d['param'] == ST_NOISE_PARAM:
-            return float(d['value']) / float(d['nominal'])
+def _factor(d: dict | None) -> float | None:
+    """The star tracker noise factor (drawn over nominal) of one spacecraft's dispersions
+    (entry -> {param, value, nominal, ...}); None if not dispersed or its nominal is 0."""
+    for e in (d or {}).values():
+        if isinstance(e, dict) and e.get('param') == ST_NOISE_PARAM:
+            nom = float(e.get('nominal') or 0.0)
+            return float(e['value']) / nom if nom else None
     return None
 
 
-def _rel_sigma(params: dict) -> float:
+def _redraw(doc: dict):
+    """A function (seed, spacecraft) -> that run's dispersions, drawn again with the
+    campaign's scenario, params files and overrides (CoverageError if they cannot be found)."""
     from gw_dynamics.framework import dispersions as D
-    for e in D.selected(params):
-        if e.param == ST_NOISE_PARAM:
-            if not e.relative or e.dist != 'normal':
-                raise ValueError(f'dispersions.{e.name}: only a relative normal spread is modelled')
-            return float(e.sigma[0])
-    return 0.0
+    from gw_dynamics.framework.params import ConfigError, load_node_params
+    from gw_dynamics.runner.spec import scenarios as scenario_names
+
+    from gw_navigation.evaluation import monte_carlo as MC
+    s = doc.get('settings') or {}
+    scenario = s.get('scenario')
+    if not scenario:
+        raise CoverageError('its settings name no scenario (and its runs record no dispersions)')
+    files = [Path(f) for f in s.get('params_files') or []]
+    missing = [str(f) for f in files if not f.is_file()]
+    if scenario not in scenario_names() or missing:
+        raise CoverageError('its runs record no dispersions, and they cannot be drawn again here: '
+                            + (f'scenario {scenario!r} is not one of {", ".join(scenario_names())}'
+                               if scenario not in scenario_names() else
+                               f'params files not found: {", ".join(missing)}'))
+    try:
+        params = {sc: load_node_params(MC.param_files(scenario, files), f'/sc_{sc}/sensors',
+                                       dict(s.get('overrides') or {})) for sc in 'abc'}
+    except ConfigError as exc:
+        raise CoverageError(f'cannot load its parameters: {exc}') from None
+    return lambda seed, sc: D.draw(params[sc], int(seed), 'abc'.index(sc))
+
+
+def _regression(x: np.ndarray, y: np.ndarray) -> dict | None:
+    """Least squares y = a x + b: slope, its standard error, R^2 (None if x does not vary)."""
+    if len(x) < 3 or float(np.ptp(x)) == 0.0:
+        return None
+    xm, ym = x - x.mean(), y - y.mean()
+    slope = float((xm * ym).sum() / (xm * xm).sum())
+    res = ym - slope * xm
+    se = math.sqrt(float((res * res).sum()) / (len(x) - 2) / float((xm * xm).sum()))
+    r2 = 1.0 - float((res * res).sum()) / float((ym * ym).sum()) if (ym * ym).sum() > 0 else 0.0
+    return {'slope': slope, 'slope_se': se, 'r2': r2, 'n': int(len(x))}
 
 
 def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
-    """Per spacecraft of a campaign document: the measured fraction of runs inside their
-    NEES band, the three expected fractions (module docstring), and the slope of log NEES
-    against the log of each run's drawn star tracker noise factor."""
-    from gw_dynamics.framework.params import load_node_params
-
-    from gw_navigation.evaluation import monte_carlo as MC
-    settings = doc.get('settings', {})
-    scenario = settings.get('scenario') or 'paper_dispersed'
-    params = load_node_params(MC.param_files(scenario), '/sc_a/sensors', {})
-    rel = _rel_sigma(params)
-    per_sc: dict[str, list] = {}
-    for r in doc.get('runs', []):
-        for sc, m in ((r.get('spacecraft') or {}).items()):
-            n = (m or {}).get('nees_attitude') or {}
-            if n.get('n_effective') and n.get('n_samples'):
-                per_sc.setdefault(sc, []).append((int(r['seed']), n))
-    out = {'scenario': scenario, 'star_tracker_rel_sigma': rel, 'trials': trials, 'seed': seed,
-           'spacecraft': {}}
-    for sc, got in sorted(per_sc.items()):
-        runs = [(n['n_samples'], n['n_effective']) for _, n in got]
-        means = np.array([n['mean'] for _, n in got], dtype=float)
-        pooled_w = np.array([n['n_effective'] for _, n in got], dtype=float)
-        bias = float((means * pooled_w).sum() / pooled_w.sum()) / 3.0
-        k = 'abc'.index(sc)
-        fac = [_star_tracker_factor(params, s, k) for s, _ in got]
-        slope = None
-        if all(f is not None for f in fac) and len(fac) > 2 and (means > 0).all():
-            x = np.log(np.array(fac))
-            if x.std() > 0:
-                slope = float(np.polyfit(x, np.log(means), 1)[0])
-        out['spacecraft'][sc] = {
-            'runs': len(got),
-            'measured_within_fraction': sum(bool(n.get('within_band')) for _, n in got) / len(got),
-            'n_effective_range': [float(min(r[1] for r in runs)), float(max(r[1] for r in runs))],
-            'expected_consistent': expected_within(runs, trials, 0.0, 1.0, seed)['within_fraction'],
-            'expected_star_tracker_spread': expected_within(runs, trials, rel, 1.0, seed)['within_fraction'],
-            'pooled_bias': bias,
-            'expected_spread_and_bias': expected_within(runs, trials, rel, bias, seed)['within_fraction'],
-            'log_nees_vs_log_star_tracker_factor_slope': slope}
-    out['all'] = _pooled(params, per_sc)
-    return out
-
-
-def _pooled(params: dict, per_sc: dict) -> dict:
-    """Over every run of every spacecraft: the slope of log NEES on log star tracker factor,
-    and the other dispersed parameters ranked by |Spearman rho| of their drawn value with the
-    run's NEES mean (the three strongest)."""
+    """Per spacecraft of a campaign document: the measured fraction of its runs inside their
+    NEES band (as the campaign's checks count it: a run without NEES is outside), the
+    expected fractions of the module docstring, the regression of log NEES on log star
+    tracker factor; over all runs, that regression and the other dispersed values ranked by
+    |Spearman rho| with the NEES mean."""
     from scipy.stats import spearmanr
 
-    from gw_dynamics.framework import dispersions as D
-
     from gw_navigation.evaluation.campaign import flatten_dispersions
-    rows = []
-    for sc, got in per_sc.items():
-        for seed, n in got:
-            d = D.draw(params, seed, 'abc'.index(sc))
-            st = next((v for v in d.values() if v['param'] == ST_NOISE_PARAM), None)
-            rows.append((float(n['mean']), None if st is None else
-                         float(st['value']) / float(st['nominal']),
+    runs = [r for r in doc.get('runs', []) if r.get('status', 'ok') == 'ok' and r.get('spacecraft')]
+    redraw = None
+    per_sc: dict[str, dict] = {}
+    rows = []                                       # (sc, NEES mean, factor, other draws)
+    for r in runs:
+        for sc, m in sorted(r['spacecraft'].items()):
+            if sc not in ('a', 'b', 'c'):
+                raise CoverageError(f'run {r.get("id", r.get("seed"))} has a spacecraft {sc!r}')
+            c = per_sc.setdefault(sc, {'runs': 0, 'within': 0, 'sim': [], 'no_nees': 0})
+            c['runs'] += 1
+            n = (m or {}).get('nees_attitude') or {}
+            c['within'] += bool(n.get('within_band'))
+            if not (n.get('n_effective') and n.get('n_samples') and n.get('mean')):
+                c['no_nees'] += 1
+                continue
+            d = (r.get('dispersions') or {}).get(sc)
+            if d is None:
+                redraw = redraw or _redraw(doc)
+                d = redraw(r['seed'], sc)
+            f = _factor(d)
+            c['sim'].append((int(n['n_samples']), float(n['n_effective']), f))
+            rows.append((sc, float(n['mean']), f,
                          flatten_dispersions({k: v for k, v in d.items()
-                                              if v['param'] != ST_NOISE_PARAM})))
-    out = {'runs': len(rows), 'log_nees_vs_log_star_tracker_factor_slope': None, 'others': []}
-    if len(rows) < 3:
-        return out
-    y = np.array([m for m, _, _ in rows])
-    if all(f is not None for _, f, _ in rows) and (y > 0).all():
-        x = np.log(np.array([f for _, f, _ in rows]))
-        if x.std() > 0:
-            out['log_nees_vs_log_star_tracker_factor_slope'] = float(np.polyfit(x, np.log(y), 1)[0])
-    ranked = []
-    for name in sorted(set().union(*(set(d) for _, _, d in rows))):
-        x = np.array([d.get(name, np.nan) for _, _, d in rows])
-        good = np.isfinite(x)
-        if good.sum() >= 3 and np.ptp(x[good]) > 0:
-            rho = float(spearmanr(x[good], y[good])[0])
-            if math.isfinite(rho):
-                ranked.append({'parameter': name, 'spearman_rho': rho, 'n': int(good.sum())})
-    ranked.sort(key=lambda e: (-abs(e['spearman_rho']), e['parameter']))
-    out['others'] = ranked[:3]
-    out['others_tested'] = len(ranked)
+                                              if not (isinstance(v, dict)
+                                                      and v.get('param') == ST_NOISE_PARAM)})))
+    out = {'trials': trials, 'seed': seed, 'spacecraft': {}}
+    for sc, c in sorted(per_sc.items()):
+        sim = c['sim']
+        mine = [(m, f) for s, m, f, _ in rows if s == sc]
+        reg = None
+        if mine and all(f is not None for _, f in mine):
+            reg = _regression(np.log([f for _, f in mine]), np.log([m for m, _ in mine]))
+        res = expected_within(sim, trials, seed=seed + 'abc'.index(sc)) if sim else {}
+        out['spacecraft'][sc] = {
+            'runs': c['runs'], 'runs_without_nees': c['no_nees'],
+            'measured_within_fraction': c['within'] / c['runs'],
+            'n_effective_range': [min(x[1] for x in sim), max(x[1] for x in sim)] if sim else None,
+            'expected_consistent': res.get('within_fraction'),
+            'expected_with_star_tracker_factor': res.get('with_factor')
+            if sim and all(x[2] is not None for x in sim) else None,
+            'calibration_clamped': res.get('clamped', 0),
+            'log_nees_on_log_star_tracker_factor': reg}
+    allr = {'runs': len(rows), 'log_nees_on_log_star_tracker_factor': None, 'others': [],
+            'others_tested': 0}
+    if rows and all(f is not None for _, _, f, _ in rows):
+        allr['log_nees_on_log_star_tracker_factor'] = _regression(
+            np.log([f for _, _, f, _ in rows]), np.log([m for _, m, _, _ in rows]))
+    if len(rows) >= 3:
+        y = np.array([m for _, m, _, _ in rows])
+        ranked = []
+        for name in sorted(set().union(*(set(d) for _, _, _, d in rows))):
+            x = np.array([d.get(name, np.nan) for _, _, _, d in rows])
+            good = np.isfinite(x)
+            if good.sum() >= 3 and np.ptp(x[good]) > 0:
+                rho = float(spearmanr(x[good], y[good])[0])
+                if math.isfinite(rho):
+                    ranked.append({'parameter': name, 'spearman_rho': rho, 'n': int(good.sum())})
+        ranked.sort(key=lambda e: (-abs(e['spearman_rho']), e['parameter']))
+        allr['others'], allr['others_tested'] = ranked[:3], len(ranked)
+    out['all'] = allr
+    # the estimator's bias the simulation corrects for, at each run length of the campaign
+    lengths = sorted({x[0] for c in per_sc.values() for x in c['sim']})
+    out['calibration'] = {str(n): dict(zip(*calibration(n, seed))) for n in lengths}
     return out
 
 
-def to_markdown(res: dict) -> str:
-    lines = [f'Per-run NEES bands of `{res["scenario"]}`: the fraction of runs inside, measured and '
-             f'as a consistent filter would have it ({res["trials"]} synthetic runs per run, '
-             f'seed {res["seed"]}; star tracker unit-to-unit spread {100 * res["star_tracker_rel_sigma"]:g} %)',
-             '',
-             '| SC | runs | N_eff | measured | consistent | + star tracker spread | + pooled bias '
-             '| slope of log NEES on log star tracker factor |',
-             '|---|---|---|---|---|---|---|---|']
+def _pct(x) -> str:
+    return '—' if x is None else f'{100 * x:.0f} %'
+
+
+def _reg_text(r) -> str:
+    return '—' if not r else f'{r["slope"]:.2f} ± {r["slope_se"]:.2f} (R² {r["r2"]:.2f})'
+
+
+def to_markdown(res: dict, source: str = '') -> str:
+    lines = [f'Per-run attitude NEES bands{f" of `{source}`" if source else ""}: the share of '
+             'runs inside, measured and as a filter consistent by construction would have it '
+             f'with the same estimated effective sample counts ({res["trials"]} synthetic runs '
+             f'per run, seed {res["seed"]}; gw_navigation.evaluation.nees_coverage)', '',
+             '| SC | runs | N_eff (estimated) | measured | consistent | consistent, with each run\'s '
+             'star tracker noise factor | log NEES on log star tracker factor: slope |',
+             '|---|---|---|---|---|---|---|']
     for sc, s in res['spacecraft'].items():
-        sl = s['log_nees_vs_log_star_tracker_factor_slope']
+        ne = s['n_effective_range']
         lines.append(
-            f'| {sc.upper()} | {s["runs"]} | {s["n_effective_range"][0]:g}-{s["n_effective_range"][1]:g} '
-            f'| {100 * s["measured_within_fraction"]:.0f} % | {100 * s["expected_consistent"]:.0f} % '
-            f'| {100 * s["expected_star_tracker_spread"]:.0f} % '
-            f'| {100 * s["expected_spread_and_bias"]:.0f} % (x{s["pooled_bias"]:.3f}) '
-            f'| {"—" if sl is None else f"{sl:.2f}"} |')
+            f'| {sc.upper()} | {s["runs"]} | {"—" if ne is None else f"{ne[0]:g}-{ne[1]:g}"} '
+            f'| {_pct(s["measured_within_fraction"])} | {_pct(s["expected_consistent"])} '
+            f'| {_pct(s["expected_with_star_tracker_factor"])} '
+            f'| {_reg_text(s["log_nees_on_log_star_tracker_factor"])} |')
     a = res.get('all') or {}
     if a.get('runs'):
-        sl = a.get('log_nees_vs_log_star_tracker_factor_slope')
-        lines += ['', f'Over all {a["runs"]} runs: slope of log NEES on log star tracker factor '
-                  f'{"—" if sl is None else f"{sl:.2f}"}; the other dispersed parameters most '
-                  f'correlated with the NEES mean (|Spearman rho|, of {a.get("others_tested", 0)} '
-                  'tested): ' + (', '.join(f'{o["parameter"]} {o["spearman_rho"]:+.2f}'
-                                          for o in a.get('others', [])) or 'none')]
+        lines += ['', f'Over all {a["runs"]} runs: log NEES on log star tracker factor, slope '
+                  f'{_reg_text(a.get("log_nees_on_log_star_tracker_factor"))}; the other '
+                  f'dispersed values most correlated with the NEES mean (Spearman rho, of '
+                  f'{a.get("others_tested", 0)} tested): '
+                  + (', '.join(f'{o["parameter"]} {o["spearman_rho"]:+.2f}'
+                               for o in a.get('others', [])) or 'none')]
+    for n, cal in (res.get('calibration') or {}).items():
+        shown = [(g, m) for g, m in cal.items() if float(g) in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)]
+        if shown:
+            lines += ['', f'The estimator on consistent runs of {n} samples (median of '
+                      f'{CAL_SERIES} each): true N_eff ' + ', '.join(
+                          f'{float(g):g} -> {m:.1f}' for g, m in shown)]
+    clamped = sum(s.get('calibration_clamped', 0) for s in res['spacecraft'].values())
+    if clamped:
+        lines += ['', f'{clamped} synthetic runs had an estimated N_eff outside the calibration '
+                  'and were simulated at its end.']
     return '\n'.join(lines) + '\n'
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog='python -m gw_navigation.evaluation.nees_coverage',
-        description='The fraction of a campaign\'s runs inside their per-run NEES band, beside '
-        'the fraction a consistent filter would have with the same effective sample counts '
-        '(with and without the star tracker\'s unit-to-unit noise spread the filter does not '
-        'know, and the campaign\'s pooled bias).')
+        description='The share of a campaign\'s runs inside their per-run NEES band, beside '
+        'the share a filter consistent by construction would have with the same estimated '
+        'effective sample counts (and with each run\'s star tracker noise factor, which the '
+        'filter does not know).')
     ap.add_argument('campaign', type=Path, help='campaign.json (or the Monte Carlo\'s json in docs/results)')
     ap.add_argument('--trials', type=int, default=10, metavar='N',
                     help='synthetic runs per run of the campaign (default 10)')
@@ -226,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.trials < 1:
         ap.error('--trials must be at least 1')
+    if a.seed < 0:
+        ap.error('--seed must be >= 0')
     try:
         doc = json.loads(a.campaign.read_text())
     except (OSError, ValueError) as exc:
@@ -235,11 +329,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f'nees_coverage: {a.campaign} is not a campaign document (no "runs" list)',
               file=sys.stderr)
         return 2
-    res = analyse(doc, a.trials, a.seed)
-    if not res['spacecraft']:
+    try:
+        res = analyse(doc, a.trials, a.seed)
+    except CoverageError as exc:
+        print(f'nees_coverage: {a.campaign}: {exc}', file=sys.stderr)
+        return 2
+    if not any(s['n_effective_range'] for s in res['spacecraft'].values()):
         print(f'nees_coverage: no run of {a.campaign} has an attitude NEES', file=sys.stderr)
         return 1
-    print(json.dumps(res, indent=1) if a.json else to_markdown(res), end='' if not a.json else '\n')
+    if a.json:
+        print(json.dumps(res, indent=1))
+    else:
+        print(to_markdown(res, str(a.campaign)), end='')
     return 0
 
 
