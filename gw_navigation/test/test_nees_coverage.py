@@ -59,6 +59,25 @@ def test_few_effective_samples_are_estimated_too_many_and_the_calibration_invert
     assert C.true_n_eff(n, 1e-3, seed=5) == (grid[0], True)        # below the grid: its end
 
 
+def test_a_calibrated_band_holds_its_95_percent_where_the_chi_square_band_does_not():
+    """Consistent runs of 4000 samples with 6 true effective samples: the chi-square band
+    of the estimated N_eff holds well under 95 % of them; the band calibrated for the
+    estimator's bias holds ~95 % (150 runs: binomial 1-sigma 1.8 %)."""
+    rng = np.random.default_rng(31)
+    n, chi2_in, cal_in = 4000, 0, 0
+    for _ in range(150):
+        nees = C.synthetic_nees(n, 6.0, rng)
+        n_hat = A.effective_samples(nees, fft=True)
+        m = float(nees.mean())
+        lo, hi = A.nees_band(n_hat)
+        chi2_in += lo <= m <= hi
+        lo, hi = C.calibrated_band(n, round(n_hat, 1), 60, seed=2)
+        cal_in += lo <= m <= hi
+    assert chi2_in / 150 < 0.9
+    assert cal_in / 150 == pytest.approx(0.95, abs=0.06)
+    assert cal_in > chi2_in
+
+
 def test_white_consistent_runs_are_inside_95_percent_of_the_time():
     """Many effective samples: the chi-square band is exact, 95 % of the runs inside
     (binomial 1-sigma of 400 runs: 1.1 %), with or without the calibration."""
@@ -170,6 +189,8 @@ def test_recorded_dispersions_are_used_and_a_run_without_nees_counts_outside(tmp
     s = json.loads(capsys.readouterr().out)['spacecraft']['a']
     assert s['runs'] == 4 and s['runs_without_nees'] == 1 and s['measured_within_fraction'] == 0.75
     assert s['log_nees_on_log_star_tracker_factor'] is None
+    # a NEES of exactly 3 is inside any consistent band; the run without NEES is outside
+    assert s['within_calibrated_band_fraction'] == 0.75
     # NEES x 1.44 against a band of ~+-13 %: every synthetic run out with the factor
     assert s['expected_with_star_tracker_factor'] == 0.0 and s['expected_consistent'] > 0.8
 
@@ -194,6 +215,8 @@ def test_the_cli_refuses_what_it_cannot_read(tmp_path, capsys):
     assert 'name no scenario' in capsys.readouterr().err
     with pytest.raises(SystemExit):
         C.main([str(bad), '--trials', '0'])
+    with pytest.raises(SystemExit):
+        C.main([str(bad), '--band-series', '10'])
 
 
 def test_the_campaigns_overrides_change_the_redrawn_factors(tmp_path, capsys):

@@ -23,7 +23,11 @@ filter would have, so a campaign's measured fraction can be read against what it
   bound of its effect: the star tracker is 95-99 % of the mean error (error budget, A, seeds
   1-3), less of its variance on the y axis, where the GRS readout takes ~18 %.
 
-``python -m gw_navigation.evaluation.nees_coverage CAMPAIGN_JSON`` prints both beside the
+It also gives each run a band built for that bias (:func:`calibrated_band`: the quantiles of
+consistent synthetic runs' means at the calibrated N_eff) and counts the runs inside those:
+what is left outside them is the filter's (and the truth's), not the band's.
+
+``python -m gw_navigation.evaluation.nees_coverage CAMPAIGN_JSON`` prints all of it beside the
 measured fraction for every spacecraft of a campaign (``campaign.json``, or
 ``docs/results/monte_carlo_paper_dispersed.json``), and the regression of log NEES on the log
 of each run's star tracker factor (slope 2 if the NEES follows that noise squared) with its
@@ -99,6 +103,21 @@ def true_n_eff(n_samples: int, n_hat: float, seed: int = 0) -> tuple[float, bool
     # medians may repeat at the ends (made non-decreasing): interpolate on the distinct ones
     keep = np.concatenate([[True], np.diff(lm) > 0])
     return float(math.exp(np.interp(x, lm[keep], lg[keep]))), clamped
+
+
+@lru_cache(maxsize=4096)
+def calibrated_band(n_samples: int, n_hat: float, series: int = 200,
+                    seed: int = 0) -> tuple[float, float]:
+    """A 95 % band of the time-averaged NEES that holds at few effective samples: the 2.5 and
+    97.5 % quantiles of the means of ``series`` consistent synthetic runs of ``n_samples``
+    samples at the true N_eff whose estimates have the median ``n_hat`` (:func:`true_n_eff`).
+    What a run's band would be if it were built for its estimator's bias (not the campaign's
+    check; compare with it). Deterministic in its arguments."""
+    n_eff, _ = true_n_eff(int(n_samples), float(n_hat), seed)
+    rng = np.random.default_rng([seed, int(n_samples), int(round(float(n_hat) * 1000)), 3])
+    means = [float(synthetic_nees(int(n_samples), n_eff, rng).mean()) for _ in range(series)]
+    lo, hi = np.quantile(means, [0.025, 0.975])
+    return float(lo), float(hi)
 
 
 def expected_within(runs, trials: int = 10, rel_sigma: float = 0.0, seed: int = 0,
@@ -184,7 +203,7 @@ def _regression(x: np.ndarray, y: np.ndarray) -> dict | None:
     return {'slope': slope, 'slope_se': se, 'r2': r2, 'n': int(len(x))}
 
 
-def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
+def analyse(doc: dict, trials: int = 10, seed: int = 0, band_series: int = 200) -> dict:
     """Per spacecraft of a campaign document: the measured fraction of its runs inside their
     NEES band (as the campaign's checks count it: a run without NEES is outside), the
     expected fractions of the module docstring, the regression of log NEES on log star
@@ -201,7 +220,8 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
         for sc, m in sorted(r['spacecraft'].items()):
             if sc not in ('a', 'b', 'c'):
                 raise CoverageError(f'run {r.get("id", r.get("seed"))} has a spacecraft {sc!r}')
-            c = per_sc.setdefault(sc, {'runs': 0, 'within': 0, 'sim': [], 'no_nees': 0})
+            c = per_sc.setdefault(sc, {'runs': 0, 'within': 0, 'sim': [], 'no_nees': 0,
+                                       'calibrated': 0})
             c['runs'] += 1
             n = (m or {}).get('nees_attitude') or {}
             c['within'] += bool(n.get('within_band'))
@@ -214,11 +234,15 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
                 d = redraw(r['seed'], sc)
             f = _factor(d)
             c['sim'].append((int(n['n_samples']), float(n['n_effective']), f))
+            if band_series:
+                lo, hi = calibrated_band(int(n['n_samples']), float(n['n_effective']),
+                                         band_series, seed)
+                c['calibrated'] += lo <= float(n['mean']) <= hi
             rows.append((sc, float(n['mean']), f,
                          flatten_dispersions({k: v for k, v in d.items()
                                               if not (isinstance(v, dict)
                                                       and v.get('param') == ST_NOISE_PARAM)})))
-    out = {'trials': trials, 'seed': seed, 'spacecraft': {}}
+    out = {'trials': trials, 'seed': seed, 'band_series': band_series, 'spacecraft': {}}
     for sc, c in sorted(per_sc.items()):
         sim = c['sim']
         mine = [(m, f) for s, m, f, _ in rows if s == sc]
@@ -229,6 +253,7 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
         out['spacecraft'][sc] = {
             'runs': c['runs'], 'runs_without_nees': c['no_nees'],
             'measured_within_fraction': c['within'] / c['runs'],
+            'within_calibrated_band_fraction': c['calibrated'] / c['runs'] if band_series else None,
             'n_effective_range': [min(x[1] for x in sim), max(x[1] for x in sim)] if sim else None,
             'expected_consistent': res.get('within_fraction'),
             'expected_with_star_tracker_factor': res.get('with_factor')
@@ -273,15 +298,22 @@ def to_markdown(res: dict, source: str = '') -> str:
              f'with the same estimated effective sample counts ({res["trials"]} synthetic runs '
              f'per run, seed {res["seed"]}; gw_navigation.evaluation.nees_coverage)', '',
              '| SC | runs | N_eff (estimated) | measured | consistent | consistent, with each run\'s '
-             'star tracker noise factor | log NEES on log star tracker factor: slope |',
-             '|---|---|---|---|---|---|---|']
+             'star tracker noise factor | measured, in bands calibrated for the estimator '
+             '| log NEES on log star tracker factor: slope |',
+             '|---|---|---|---|---|---|---|---|']
     for sc, s in res['spacecraft'].items():
         ne = s['n_effective_range']
         lines.append(
             f'| {sc.upper()} | {s["runs"]} | {"—" if ne is None else f"{ne[0]:g}-{ne[1]:g}"} '
             f'| {_pct(s["measured_within_fraction"])} | {_pct(s["expected_consistent"])} '
             f'| {_pct(s["expected_with_star_tracker_factor"])} '
+            f'| {_pct(s.get("within_calibrated_band_fraction"))} '
             f'| {_reg_text(s["log_nees_on_log_star_tracker_factor"])} |')
+    if res.get('band_series'):
+        lines += ['', 'Calibrated band: the 2.5-97.5 % quantiles of the means of '
+                  f'{res["band_series"]} consistent synthetic runs at the true N_eff whose '
+                  'estimates have the run\'s estimated N_eff as their median (what the run\'s '
+                  'band would be if it were built for its estimator\'s bias).']
     a = res.get('all') or {}
     if a.get('runs'):
         lines += ['', f'Over all {a["runs"]} runs: log NEES on log star tracker factor, slope '
@@ -314,12 +346,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--trials', type=int, default=10, metavar='N',
                     help='synthetic runs per run of the campaign (default 10)')
     ap.add_argument('--seed', type=int, default=0, metavar='N', help='simulation seed (default 0)')
+    ap.add_argument('--band-series', type=int, default=200, metavar='K',
+                    help='synthetic runs per calibrated band (default 200; 0: no calibrated bands)')
     ap.add_argument('--json', action='store_true', help='print JSON instead of a table')
     a = ap.parse_args(argv)
     if a.trials < 1:
         ap.error('--trials must be at least 1')
     if a.seed < 0:
         ap.error('--seed must be >= 0')
+    if a.band_series < 0 or 0 < a.band_series < 40:
+        ap.error('--band-series must be 0 or at least 40 (its 2.5 % quantile)')
     try:
         doc = json.loads(a.campaign.read_text())
     except (OSError, ValueError) as exc:
@@ -330,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     try:
-        res = analyse(doc, a.trials, a.seed)
+        res = analyse(doc, a.trials, a.seed, a.band_series)
     except CoverageError as exc:
         print(f'nees_coverage: {a.campaign}: {exc}', file=sys.stderr)
         return 2
