@@ -57,32 +57,41 @@ def test_few_effective_samples_are_estimated_too_many_and_the_calibration_invert
     grid, meds = C.calibration(n, 5)
     assert list(meds) == sorted(meds) and len(grid) == len(meds)
     assert C.true_n_eff(n, 1e-3, seed=5) == (grid[0], True)        # below the grid: its end
+    assert C.true_n_eff(n, 5000.0, seed=5) == (5000.0, False)      # above: unbiased there
 
 
-def test_a_calibrated_band_holds_its_95_percent_where_the_chi_square_band_does_not():
-    """Consistent runs of 4000 samples with 6 true effective samples: the chi-square band
-    of the estimated N_eff holds well under 95 % of them; the band calibrated for the
-    estimator's bias holds ~95 % (150 runs: binomial 1-sigma 1.8 %)."""
-    rng = np.random.default_rng(31)
-    n, chi2_in, cal_in = 4000, 0, 0
-    for _ in range(150):
-        nees = C.synthetic_nees(n, 6.0, rng)
-        n_hat = A.effective_samples(nees, fft=True)
-        m = float(nees.mean())
-        lo, hi = A.nees_band(n_hat)
-        chi2_in += lo <= m <= hi
-        lo, hi = C.calibrated_band(n, round(n_hat, 1), 60, seed=2)
-        cal_in += lo <= m <= hi
-    assert chi2_in / 150 < 0.9
-    assert cal_in / 150 == pytest.approx(0.95, abs=0.06)
-    assert cal_in > chi2_in
+def test_the_batched_estimate_is_a_runs_estimate():
+    rng = np.random.default_rng(13)
+    x = C.synthetic_nees(6000, 9.0, rng, 7)
+    assert x.shape == (7, 6000)
+    want = [A.effective_samples(r, fft=True) for r in x]
+    assert C.estimated_n_eff(x) == pytest.approx(want, rel=1e-12)
+
+
+def test_the_isotonic_fit_pools_adjacent_violators():
+    assert C._isotonic(np.array([1.0, 3.0, 2.0, 4.0])).tolist() == [1.0, 2.5, 2.5, 4.0]
+    assert C._isotonic(np.array([5.0, 4.0, 3.0])).tolist() == [4.0, 4.0, 4.0]
+    y = np.random.default_rng(2).normal(size=50)
+    f = C._isotonic(y)
+    assert (np.diff(f) >= 0).all() and f.sum() == pytest.approx(y.sum())
+
+
+def test_the_pooled_test_of_consistent_campaigns():
+    """Many effective samples: a consistent campaign's pooled mean is inside its pooled band
+    about 95 % of the time; with few (runs of 8000 samples estimated at ~8), the estimated
+    weights and the too-narrow summed band fail it far more often."""
+    white = C.expected_within([(2000, 300.0)] * 20, trials=40, seed=7)
+    assert white['pooled_within_fraction'] >= 0.85
+    few = C.expected_within([(8000, 8.0)] * 30, trials=40, seed=7, cal_seed=5)
+    assert few['pooled_within_fraction'] <= 0.8
+    assert few['within_fraction'] < white['within_fraction']
 
 
 def test_white_consistent_runs_are_inside_95_percent_of_the_time():
     """Many effective samples: the chi-square band is exact, 95 % of the runs inside
     (binomial 1-sigma of 400 runs: 1.1 %), with or without the calibration."""
     for cal in (True, False):
-        res = C.expected_within([(2000, 2000.0)] * 100, trials=4, seed=1, calibrate=cal)
+        res = C.expected_within([(2000, 300.0)] * 100, trials=4, seed=1, calibrate=cal)
         assert res['runs'] == 400
         assert res['within_fraction'] == pytest.approx(0.95, abs=0.04)
         assert res['below'] + res['above'] == 400 - round(400 * res['within_fraction'])
@@ -94,7 +103,8 @@ def test_an_unknown_noise_spread_takes_runs_out_of_a_narrow_band_as_predicted():
     a 10 % spread of the noise moves log NEES by 2 * 0.1 z: inside is then
     P(|N(0, sqrt(0.2^2 + (2 / (3 n))))| < 0.0113) = 4.5 % (binomial 1-sigma of 400: 1 %)."""
     n = 20000
-    res = C.expected_within([(n, float(n))] * 100, trials=4, rel_sigma=0.1, seed=2)
+    res = C.expected_within([(n, float(n))] * 100, trials=4, rel_sigma=0.1, seed=2,
+                            calibrate=False)
     s_band = math.sqrt(2.0 / (3 * n))
     p = math.erf(1.96 * s_band / math.sqrt(2.0 * (0.2 ** 2 + s_band ** 2)))
     assert p == pytest.approx(0.045, abs=0.005)
@@ -189,8 +199,6 @@ def test_recorded_dispersions_are_used_and_a_run_without_nees_counts_outside(tmp
     s = json.loads(capsys.readouterr().out)['spacecraft']['a']
     assert s['runs'] == 4 and s['runs_without_nees'] == 1 and s['measured_within_fraction'] == 0.75
     assert s['log_nees_on_log_star_tracker_factor'] is None
-    # a NEES of exactly 3 is inside any consistent band; the run without NEES is outside
-    assert s['within_calibrated_band_fraction'] == 0.75
     # NEES x 1.44 against a band of ~+-13 %: every synthetic run out with the factor
     assert s['expected_with_star_tracker_factor'] == 0.0 and s['expected_consistent'] > 0.8
 
@@ -215,8 +223,7 @@ def test_the_cli_refuses_what_it_cannot_read(tmp_path, capsys):
     assert 'name no scenario' in capsys.readouterr().err
     with pytest.raises(SystemExit):
         C.main([str(bad), '--trials', '0'])
-    with pytest.raises(SystemExit):
-        C.main([str(bad), '--band-series', '10'])
+
 
 
 def test_the_campaigns_overrides_change_the_redrawn_factors(tmp_path, capsys):

@@ -635,10 +635,10 @@ def to_markdown(doc: dict, figs: list[str]) -> str:
                                    for b in ('st_kf', 'small_angle')) + ' |')
         ens = {sc: c.get('nees_ensemble') for sc, c in doc['checks'].items() if c.get('nees_ensemble')}
         if ens:
-            md += ['', 'The runs\' attitude NEES taken together: a consistent filter\'s pooled mean '
-                   '(weighted by each run\'s effective sample count) lies inside the pooled band; '
-                   'the spread of the runs\' means (std of their logarithm) is the one the per-run '
-                   'bands assume when those bands are right.', '',
+            md += ['', 'The runs\' attitude NEES taken together: the pooled mean (weighted by '
+                   'each run\'s estimated effective sample count) against the pooled band '
+                   '(Bar-Shalom\'s Monte Carlo test); the spread of the runs\' means (std of '
+                   'their logarithm) beside the one the per-run bands assume.', '',
                    '| SC | runs | mean / median of the runs\' means | pooled mean | pooled 95 % band '
                    '| spread of the means: measured / assumed by the bands |',
                    '|---|---|---|---|---|---|']
@@ -650,12 +650,12 @@ def to_markdown(doc: dict, figs: list[str]) -> str:
                           f'{e["median_of_means"]:.2f} | {e["pooled_mean"]:.2f} '
                           f'({"inside" if e["pooled_within_band"] else "outside"}) | '
                           f'{lo:.2f}-{hi:.2f} | {spread} |')
-            md += ['', 'With a few to a few tens of effective samples per run, a filter '
-                   'consistent by construction has fewer than 95 % of its runs inside their '
-                   'per-run bands; the share it would have with these runs\' effective sample '
-                   'counts (and with the scenario\'s star tracker noise spread, unknown to the '
-                   'filter): `python -m gw_navigation.evaluation.nees_coverage '
-                   'DIR/campaign.json`.']
+            md += ['', 'With a few to a few tens of effective samples per run, the estimated '
+                   'counts are too high, so a filter consistent by construction has fewer than '
+                   '95 % of its runs inside their per-run bands and fails the pooled test more '
+                   'often than 1 in 20. How often, with these runs\' counts (and with each '
+                   'run\'s star tracker noise factor, unknown to the filter): `python -m '
+                   'gw_navigation.evaluation.nees_coverage DIR/campaign.json`.']
     md += ['', f'## The {N_WORST} worst runs (lowest ERR on any axis)', '',
            'Each command reruns it as a full ROS run; its per-step records are the ones this '
            'campaign computed, byte for byte.', '']

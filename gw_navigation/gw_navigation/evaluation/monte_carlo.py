@@ -284,8 +284,10 @@ def checks(per_seed: list[dict]) -> dict:
 def nees_ensemble(stats: list[dict]) -> dict:
     """The runs' time-averaged attitude NEES taken together (analysis.nees_stats of each):
     the mean and median of their means; the pooled mean (weighted by each run's effective
-    sample count) with its 95 % chi-square band over all the runs' effective samples (a
-    consistent filter's pooled mean is inside it: Bar-Shalom's Monte Carlo NEES test); and
+    sample count) with its 95 % chi-square band over all the runs' effective samples
+    (Bar-Shalom's Monte Carlo NEES test: a consistent filter's pooled mean is inside it 95 %
+    of the time where the counts are right; with estimated counts of a few to a few tens per
+    run, less: gw_navigation.evaluation.nees_coverage); and
     the spread of the runs' means, std of their logarithm, beside the spread the per-run
     bands assume (sqrt(2 / (3 n_eff)), averaged). A measured spread well above the assumed
     one means the per-run bands are too narrow for these runs (an effective sample count

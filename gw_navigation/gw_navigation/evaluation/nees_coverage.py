@@ -23,9 +23,9 @@ filter would have, so a campaign's measured fraction can be read against what it
   bound of its effect: the star tracker is 95-99 % of the mean error (error budget, A, seeds
   1-3), less of its variance on the y axis, where the GRS readout takes ~18 %.
 
-It also gives each run a band built for that bias (:func:`calibrated_band`: the quantiles of
-consistent synthetic runs' means at the calibrated N_eff) and counts the runs inside those:
-what is left outside them is the filter's (and the truth's), not the band's.
+It also simulates the campaign's pooled test (the runs' NEES means weighted by their
+estimated N_eff against the chi-square band of the summed N_eff): a share of consistent
+synthetic campaigns fail it too.
 
 ``python -m gw_navigation.evaluation.nees_coverage CAMPAIGN_JSON`` prints all of it beside the
 measured fraction for every spacecraft of a campaign (``campaign.json``, or
@@ -53,7 +53,8 @@ ST_NOISE_PARAM = 'sensors.star_tracker.mean_abs_error_rad'
 # stretch; above 400 the estimator is unbiased to a few per cent
 CAL_GRID = (0.25, 0.35, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0,
             48.0, 64.0, 100.0, 160.0, 250.0, 400.0)
-CAL_SERIES = 40            # synthetic series per grid point
+CAL_SERIES = 200           # synthetic series per grid point
+CHUNK = 25                 # series generated at once (memory: CHUNK x n x 3 doubles)
 
 
 class CoverageError(ValueError):
@@ -67,75 +68,110 @@ def ar1_coefficient(n_samples: int, n_eff: float) -> float:
     return math.sqrt((2.0 * tau - 1.0) / (2.0 * tau + 1.0))
 
 
-def synthetic_nees(n_samples: int, n_eff: float, rng: np.random.Generator) -> np.ndarray:
+def synthetic_nees(n_samples: int, n_eff: float, rng: np.random.Generator,
+                   k: int | None = None) -> np.ndarray:
     """The NEES series (3 dof) of a consistent filter whose whitened errors are stationary
-    AR(1) series with the coefficient of :func:`ar1_coefficient`."""
+    AR(1) series with the coefficient of :func:`ar1_coefficient`: (n,), or (k, n) for ``k``
+    independent series."""
     from scipy import signal
     a = ar1_coefficient(n_samples, n_eff)
-    w = rng.standard_normal((n_samples, 3))
+    w = rng.standard_normal((n_samples, 3 * (k or 1)))
     w[1:] *= math.sqrt(1.0 - a * a)             # e_0 = w_0: stationary from the start
     e = signal.lfilter([1.0], [1.0, -a], w, axis=0)
-    return (e * e).sum(axis=1)
+    nees = (e * e).reshape(n_samples, k or 1, 3).sum(axis=2).T
+    return nees if k else nees[0]
+
+
+def estimated_n_eff(nees: np.ndarray) -> np.ndarray:
+    """:func:`~gw_navigation.evaluation.analysis.effective_samples` (FFT form) of each row
+    of ``nees`` (k, n) at once."""
+    x = nees - nees.mean(axis=1, keepdims=True)
+    n = x.shape[1]
+    f = np.fft.rfft(x, 2 * n, axis=1)
+    ac = np.fft.irfft(f * np.conj(f), axis=1)[:, :n]
+    ac0 = ac[:, :1]
+    ac = np.divide(ac, ac0, out=ac.copy(), where=ac0 > 0)
+    low = ac < 0.05
+    cut = np.where(low.any(axis=1), low.argmax(axis=1), n)
+    cum = np.concatenate([np.zeros((len(x), 1)), np.cumsum(ac[:, 1:], axis=1)], axis=1)
+    tau = 0.5 + np.where(cut > 1, cum[np.arange(len(x)), np.maximum(cut - 1, 0)], 0.0)
+    return np.maximum(1.0, n / (2.0 * tau))
+
+
+def _runs(n_samples: int, n_eff: float, k: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """(NEES means, estimated N_eff) of ``k`` synthetic consistent runs, made CHUNK at once."""
+    means, n_hat = [], []
+    for start in range(0, k, CHUNK):
+        nees = synthetic_nees(n_samples, n_eff, rng, min(CHUNK, k - start))
+        means.append(nees.mean(axis=1))
+        n_hat.append(estimated_n_eff(nees))
+    return np.concatenate(means), np.concatenate(n_hat)
+
+
+def _isotonic(y: np.ndarray) -> np.ndarray:
+    """The non-decreasing least-squares fit of ``y`` (pool adjacent violators)."""
+    blocks = []                                   # [sum, count]
+    for v in map(float, y):
+        blocks.append([v, 1])
+        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
+            s, c = blocks.pop()
+            blocks[-1][0] += s
+            blocks[-1][1] += c
+    return np.concatenate([[s / c] * c for s, c in blocks])
 
 
 @lru_cache(maxsize=16)
 def calibration(n_samples: int, seed: int = 0) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """(true N_eff grid, the estimator's median N_eff at each) for runs of ``n_samples``
-    samples: :data:`CAL_SERIES` synthetic series per point of :data:`CAL_GRID` (made
-    non-decreasing). Deterministic in (n_samples, seed)."""
+    samples: :data:`CAL_SERIES` synthetic series per point of :data:`CAL_GRID`, the medians
+    made non-decreasing by an isotonic fit. Deterministic in (n_samples, seed)."""
     rng = np.random.default_rng([seed, int(n_samples), 1])
     grid = [g for g in CAL_GRID if g <= n_samples]
-    med = [float(np.median([effective_samples(synthetic_nees(n_samples, g, rng), fft=True)
-                            for _ in range(CAL_SERIES)])) for g in grid]
-    return tuple(grid), tuple(np.maximum.accumulate(med).tolist())
+    med = [float(np.median(_runs(n_samples, g, CAL_SERIES, rng)[1])) for g in grid]
+    return tuple(grid), tuple(_isotonic(np.array(med)).tolist())
 
 
 def true_n_eff(n_samples: int, n_hat: float, seed: int = 0) -> tuple[float, bool]:
     """(the true N_eff whose estimates have the median ``n_hat``, clamped): log-log
-    interpolation in :func:`calibration`; clamped to the grid's ends where ``n_hat`` lies
-    outside the medians it spans (True then)."""
+    interpolation in :func:`calibration` (a flat stretch of it, where estimates do not tell
+    true values apart, read at its middle); clamped to the grid's ends where ``n_hat`` lies
+    outside the medians it spans (True then; above the grid, where the estimator is unbiased,
+    ``n_hat`` itself)."""
     grid, med = calibration(int(n_samples), seed)
     lg, lm = np.log(grid), np.log(med)
     x = math.log(max(n_hat, 1e-9))
-    clamped = not (lm[0] <= x <= lm[-1])
-    if x >= lm[-1] and grid[-1] < n_samples:
-        return float(min(n_hat, n_samples)), False      # the estimator is unbiased up there
-    # medians may repeat at the ends (made non-decreasing): interpolate on the distinct ones
-    keep = np.concatenate([[True], np.diff(lm) > 0])
-    return float(math.exp(np.interp(x, lm[keep], lg[keep]))), clamped
-
-
-@lru_cache(maxsize=4096)
-def calibrated_band(n_samples: int, n_hat: float, series: int = 200,
-                    seed: int = 0) -> tuple[float, float]:
-    """A 95 % band of the time-averaged NEES that holds at few effective samples: the 2.5 and
-    97.5 % quantiles of the means of ``series`` consistent synthetic runs of ``n_samples``
-    samples at the true N_eff whose estimates have the median ``n_hat`` (:func:`true_n_eff`).
-    What a run's band would be if it were built for its estimator's bias (not the campaign's
-    check; compare with it). Deterministic in its arguments."""
-    n_eff, _ = true_n_eff(int(n_samples), float(n_hat), seed)
-    rng = np.random.default_rng([seed, int(n_samples), int(round(float(n_hat) * 1000)), 3])
-    means = [float(synthetic_nees(int(n_samples), n_eff, rng).mean()) for _ in range(series)]
-    lo, hi = np.quantile(means, [0.025, 0.975])
-    return float(lo), float(hi)
+    if x > lm[-1] and grid[-1] < n_samples:
+        return float(min(n_hat, n_samples)), False
+    if x < lm[0] or x > lm[-1]:
+        return float(grid[0] if x < lm[0] else grid[-1]), True
+    # one point per distinct median: a plateau at the mean log of its grid points
+    xs, ys = [], []
+    for v in np.unique(lm):
+        xs.append(float(v))
+        ys.append(float(lg[lm == v].mean()))
+    return float(math.exp(np.interp(x, xs, ys))), False
 
 
 def expected_within(runs, trials: int = 10, rel_sigma: float = 0.0, seed: int = 0,
-                    calibrate: bool = True) -> dict:
-    """The fraction of synthetic consistent runs inside their per-run band. ``runs``: one
-    (n_samples, estimated N_eff[, star tracker factor f]) per run of a campaign, each simulated
-    ``trials`` times with the true N_eff that gives that estimate (``calibrate``; else the
-    estimate itself); ``within_fraction`` for the NEES as simulated, ``with_factor`` for it
-    scaled by f^2 (f as given, else (1 + ``rel_sigma`` z) with z drawn per synthetic run).
-    Deterministic in ``seed``."""
+                    calibrate: bool = True, cal_seed: int = 0) -> dict:
+    """Consistent synthetic campaigns like one made. ``runs``: one (n_samples, estimated
+    N_eff[, star tracker factor f]) per run of it, each simulated ``trials`` times at the true
+    N_eff whose estimates have that median (``calibrate``, with :func:`calibration` of
+    ``cal_seed``; else the estimate itself). Returns the share of synthetic runs inside their
+    per-run band (``within_fraction``), the same with each run's NEES scaled by f^2
+    (``with_factor``: f as given, else 1 + ``rel_sigma`` z, z drawn per synthetic run), and
+    the share of the ``trials`` synthetic campaigns whose pooled mean NEES (weighted by the
+    estimated N_eff, as the campaign's check pools) lies inside its pooled band
+    (``pooled_within_fraction``). Deterministic in ``seed``."""
     rng = np.random.default_rng([seed, 2])
-    inside = inside_f = below = above = clamped = 0
+    inside = inside_f = below = above = clamped = pooled_in = 0
     for _ in range(trials):
+        means, weights = [], []
         for run in runs:
             n, n_hat = int(run[0]), float(run[1])
             f = float(run[2]) if len(run) > 2 and run[2] is not None else None
             if calibrate:
-                n_eff, c = true_n_eff(n, n_hat, seed)
+                n_eff, c = true_n_eff(n, n_hat, cal_seed)
                 clamped += c
             else:
                 n_eff = n_hat
@@ -143,15 +179,24 @@ def expected_within(runs, trials: int = 10, rel_sigma: float = 0.0, seed: int = 
             z = rng.standard_normal()               # drawn always: one stream whatever f is
             s = (f if f is not None else 1.0 + rel_sigma * z) ** 2
             m = float(nees.mean())
-            lo, hi = nees_band(effective_samples(nees, fft=True))
+            ne = effective_samples(nees, fft=True)
+            lo, hi = nees_band(ne)
             inside += lo <= m <= hi
             inside_f += lo <= m * s <= hi
             below += m < lo
             above += m > hi
+            means.append(m)
+            weights.append(ne)
+        if runs:
+            w = np.array(weights)
+            pooled = float((np.array(means) * w).sum() / w.sum())
+            lo, hi = nees_band(float(w.sum()))
+            pooled_in += lo <= pooled <= hi
     total = trials * len(runs)
     frac = (lambda k: k / total) if total else (lambda k: float('nan'))
     return {'runs': total, 'within_fraction': frac(inside), 'with_factor': frac(inside_f),
-            'below': below, 'above': above, 'clamped': clamped}
+            'below': below, 'above': above, 'clamped': clamped,
+            'pooled_within_fraction': pooled_in / trials if runs and trials else float('nan')}
 
 
 def _factor(d: dict | None) -> float | None:
@@ -203,7 +248,7 @@ def _regression(x: np.ndarray, y: np.ndarray) -> dict | None:
     return {'slope': slope, 'slope_se': se, 'r2': r2, 'n': int(len(x))}
 
 
-def analyse(doc: dict, trials: int = 10, seed: int = 0, band_series: int = 200) -> dict:
+def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
     """Per spacecraft of a campaign document: the measured fraction of its runs inside their
     NEES band (as the campaign's checks count it: a run without NEES is outside), the
     expected fractions of the module docstring, the regression of log NEES on log star
@@ -220,8 +265,7 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0, band_series: int = 200) 
         for sc, m in sorted(r['spacecraft'].items()):
             if sc not in ('a', 'b', 'c'):
                 raise CoverageError(f'run {r.get("id", r.get("seed"))} has a spacecraft {sc!r}')
-            c = per_sc.setdefault(sc, {'runs': 0, 'within': 0, 'sim': [], 'no_nees': 0,
-                                       'calibrated': 0})
+            c = per_sc.setdefault(sc, {'runs': 0, 'within': 0, 'sim': [], 'no_nees': 0})
             c['runs'] += 1
             n = (m or {}).get('nees_attitude') or {}
             c['within'] += bool(n.get('within_band'))
@@ -234,31 +278,27 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0, band_series: int = 200) 
                 d = redraw(r['seed'], sc)
             f = _factor(d)
             c['sim'].append((int(n['n_samples']), float(n['n_effective']), f))
-            if band_series:
-                lo, hi = calibrated_band(int(n['n_samples']), float(n['n_effective']),
-                                         band_series, seed)
-                c['calibrated'] += lo <= float(n['mean']) <= hi
             rows.append((sc, float(n['mean']), f,
                          flatten_dispersions({k: v for k, v in d.items()
                                               if not (isinstance(v, dict)
                                                       and v.get('param') == ST_NOISE_PARAM)})))
-    out = {'trials': trials, 'seed': seed, 'band_series': band_series, 'spacecraft': {}}
+    out = {'trials': trials, 'seed': seed, 'spacecraft': {}}
     for sc, c in sorted(per_sc.items()):
         sim = c['sim']
         mine = [(m, f) for s, m, f, _ in rows if s == sc]
         reg = None
         if mine and all(f is not None for _, f in mine):
             reg = _regression(np.log([f for _, f in mine]), np.log([m for m, _ in mine]))
-        res = expected_within(sim, trials, seed=seed + 'abc'.index(sc)) if sim else {}
+        res = expected_within(sim, trials, seed=seed + 'abc'.index(sc), cal_seed=seed) if sim else {}
         out['spacecraft'][sc] = {
             'runs': c['runs'], 'runs_without_nees': c['no_nees'],
             'measured_within_fraction': c['within'] / c['runs'],
-            'within_calibrated_band_fraction': c['calibrated'] / c['runs'] if band_series else None,
             'n_effective_range': [min(x[1] for x in sim), max(x[1] for x in sim)] if sim else None,
             'expected_consistent': res.get('within_fraction'),
             'expected_with_star_tracker_factor': res.get('with_factor')
             if sim and all(x[2] is not None for x in sim) else None,
-            'calibration_clamped': res.get('clamped', 0),
+            'expected_pooled_within': res.get('pooled_within_fraction'),
+            'runs_outside_calibration': res.get('clamped', 0) // max(1, trials),
             'log_nees_on_log_star_tracker_factor': reg}
     allr = {'runs': len(rows), 'log_nees_on_log_star_tracker_factor': None, 'others': [],
             'others_tested': 0}
@@ -298,7 +338,7 @@ def to_markdown(res: dict, source: str = '') -> str:
              f'with the same estimated effective sample counts ({res["trials"]} synthetic runs '
              f'per run, seed {res["seed"]}; gw_navigation.evaluation.nees_coverage)', '',
              '| SC | runs | N_eff (estimated) | measured | consistent | consistent, with each run\'s '
-             'star tracker noise factor | measured, in bands calibrated for the estimator '
+             'star tracker noise factor | consistent campaigns passing the pooled test '
              '| log NEES on log star tracker factor: slope |',
              '|---|---|---|---|---|---|---|---|']
     for sc, s in res['spacecraft'].items():
@@ -307,13 +347,8 @@ def to_markdown(res: dict, source: str = '') -> str:
             f'| {sc.upper()} | {s["runs"]} | {"—" if ne is None else f"{ne[0]:g}-{ne[1]:g}"} '
             f'| {_pct(s["measured_within_fraction"])} | {_pct(s["expected_consistent"])} '
             f'| {_pct(s["expected_with_star_tracker_factor"])} '
-            f'| {_pct(s.get("within_calibrated_band_fraction"))} '
+            f'| {_pct(s.get("expected_pooled_within"))} '
             f'| {_reg_text(s["log_nees_on_log_star_tracker_factor"])} |')
-    if res.get('band_series'):
-        lines += ['', 'Calibrated band: the 2.5-97.5 % quantiles of the means of '
-                  f'{res["band_series"]} consistent synthetic runs at the true N_eff whose '
-                  'estimates have the run\'s estimated N_eff as their median (what the run\'s '
-                  'band would be if it were built for its estimator\'s bias).']
     a = res.get('all') or {}
     if a.get('runs'):
         lines += ['', f'Over all {a["runs"]} runs: log NEES on log star tracker factor, slope '
@@ -325,13 +360,14 @@ def to_markdown(res: dict, source: str = '') -> str:
     for n, cal in (res.get('calibration') or {}).items():
         shown = [(g, m) for g, m in cal.items() if float(g) in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)]
         if shown:
-            lines += ['', f'The estimator on consistent runs of {n} samples (median of '
-                      f'{CAL_SERIES} each): true N_eff ' + ', '.join(
+            lines += ['', f'The estimator on consistent runs of {n} samples (medians of '
+                      f'{CAL_SERIES} each, isotonic fit): true N_eff ' + ', '.join(
                           f'{float(g):g} -> {m:.1f}' for g, m in shown)]
-    clamped = sum(s.get('calibration_clamped', 0) for s in res['spacecraft'].values())
+    clamped = sum(s.get('runs_outside_calibration', 0) for s in res['spacecraft'].values())
     if clamped:
-        lines += ['', f'{clamped} synthetic runs had an estimated N_eff outside the calibration '
-                  'and were simulated at its end.']
+        lines += ['', f'{clamped} runs have an estimated N_eff outside what the calibration '
+                  'spans (no true N_eff gives such estimates as its median): simulated at its '
+                  'end.']
     return '\n'.join(lines) + '\n'
 
 
@@ -346,16 +382,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--trials', type=int, default=10, metavar='N',
                     help='synthetic runs per run of the campaign (default 10)')
     ap.add_argument('--seed', type=int, default=0, metavar='N', help='simulation seed (default 0)')
-    ap.add_argument('--band-series', type=int, default=200, metavar='K',
-                    help='synthetic runs per calibrated band (default 200; 0: no calibrated bands)')
     ap.add_argument('--json', action='store_true', help='print JSON instead of a table')
     a = ap.parse_args(argv)
     if a.trials < 1:
         ap.error('--trials must be at least 1')
     if a.seed < 0:
         ap.error('--seed must be >= 0')
-    if a.band_series < 0 or 0 < a.band_series < 40:
-        ap.error('--band-series must be 0 or at least 40 (its 2.5 % quantile)')
     try:
         doc = json.loads(a.campaign.read_text())
     except (OSError, ValueError) as exc:
@@ -366,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     try:
-        res = analyse(doc, a.trials, a.seed, a.band_series)
+        res = analyse(doc, a.trials, a.seed)
     except CoverageError as exc:
         print(f'nees_coverage: {a.campaign}: {exc}', file=sys.stderr)
         return 2
