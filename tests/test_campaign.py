@@ -178,10 +178,14 @@ def test_scheduler_and_workers_by_hand_with_a_worker_killed_mid_run(local, tmp_p
 
 
 def test_interrupted_and_resumed(local, tmp_path):
+    """Started with SIGINT ignored, as a background job of a shell without job control
+    inherits it (a CI job): a SIGINT still interrupts it (seen once: such a campaign ran to
+    its end), and the same command resumes it to the same results."""
     out = tmp_path / 'resumed'
     p = subprocess.Popen([str(SCRIPT), *COMMON, '--out', str(out), '--workers', '2',
                           '--dashboard', ':0'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=_env())
+                         text=True, env=_env(),
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     _wait_for_run_files(out, 1, p)
     p.send_signal(signal.SIGINT)
     so, se = p.communicate(timeout=120)

@@ -875,6 +875,10 @@ def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '
         raise KeyboardInterrupt
     import signal
     signal.signal(signal.SIGTERM, _term)
+    # SIGINT too, whatever this process inherited: started in the background of a shell
+    # without job control (a CI job, `campaign.sh ... &`), SIGINT comes ignored, and Python
+    # then leaves it so: a `kill -INT` would be lost and the campaign run to its end
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         doc = run_campaign(out, a.seed_values, duration, a.scenario, a.spacecraft, a.engine,
                            dict(a.param), a.params_file, not a.no_baselines, a.scheduler,
