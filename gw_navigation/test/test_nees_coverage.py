@@ -221,6 +221,9 @@ def test_the_cli_refuses_what_it_cannot_read(tmp_path, capsys):
     assert 'params files not found: /nonexistent.yaml' in capsys.readouterr().err
     assert C.main([str(_campaign(tmp_path, runs, {}))]) == 2
     assert 'name no scenario' in capsys.readouterr().err
+    del runs[0]['seed']
+    assert C.main([str(_campaign(tmp_path, runs))]) == 2
+    assert 'records neither its dispersions nor its seed' in capsys.readouterr().err
     with pytest.raises(SystemExit):
         C.main([str(bad), '--trials', '0'])
 

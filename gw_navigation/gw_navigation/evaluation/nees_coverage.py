@@ -204,8 +204,8 @@ def _factor(d: dict | None) -> float | None:
     (entry -> {param, value, nominal, ...}); None if not dispersed or its nominal is 0."""
     for e in (d or {}).values():
         if isinstance(e, dict) and e.get('param') == ST_NOISE_PARAM:
-            nom = float(e.get('nominal') or 0.0)
-            return float(e['value']) / nom if nom else None
+            nom, val = float(e.get('nominal') or 0.0), float(e.get('value') or 0.0)
+            return val / nom if nom > 0 and val > 0 else None
     return None
 
 
@@ -274,6 +274,9 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
                 continue
             d = (r.get('dispersions') or {}).get(sc)
             if d is None:
+                if not isinstance(r.get('seed'), int):
+                    raise CoverageError(f'run {r.get("id", "?")} records neither its dispersions '
+                                        'nor its seed')
                 redraw = redraw or _redraw(doc)
                 d = redraw(r['seed'], sc)
             f = _factor(d)
