@@ -117,18 +117,32 @@ def mean_abs(err: np.ndarray, mask: np.ndarray) -> list[float]:
 def effective_samples(x: np.ndarray, fft: bool = False) -> float:
     """The effective number of independent samples of an autocorrelated series:
     N_eff = N / (2 tau_int), tau_int = 1/2 + the sum of its autocorrelation up to the first lag
-    where it falls below 0.05 (at least 1). ``fft``: the autocorrelation by FFT, equal to
-    rounding, O(N log N) where the direct sum (a run's metrics) is O(N^2)."""
-    x = x - x.mean()
+    where it falls below 0.05 (at least 1). ``fft``: :func:`effective_samples_rows` of it,
+    equal to rounding, O(N log N) where the direct sum (a run's metrics) is O(N^2)."""
     if fft:
-        f = np.fft.rfft(x, 2 * len(x))
-        ac = np.fft.irfft(f * np.conj(f))[:len(x)]
-    else:
-        ac = np.correlate(x, x, mode='full')[len(x) - 1:]
+        return float(effective_samples_rows(np.asarray(x, dtype=float)[None, :])[0])
+    x = x - x.mean()
+    ac = np.correlate(x, x, mode='full')[len(x) - 1:]
     ac = ac / ac[0] if ac[0] > 0 else ac
     cut = np.argmax(ac < 0.05) if np.any(ac < 0.05) else len(ac)
     tau = 0.5 + float(ac[1:cut].sum())
     return max(1.0, len(x) / (2.0 * tau))
+
+
+def effective_samples_rows(x: np.ndarray) -> np.ndarray:
+    """:func:`effective_samples` of each row of ``x`` (k, n) at once, the autocorrelation by
+    FFT (the simulations of gw_navigation.evaluation.nees_coverage)."""
+    x = x - x.mean(axis=1, keepdims=True)
+    k, n = x.shape
+    f = np.fft.rfft(x, 2 * n, axis=1)
+    ac = np.fft.irfft(f * np.conj(f), axis=1)[:, :n]
+    ac0 = ac[:, :1]
+    ac = np.divide(ac, ac0, out=ac.copy(), where=ac0 > 0)
+    low = ac < 0.05
+    cut = np.where(low.any(axis=1), low.argmax(axis=1), n)
+    cum = np.concatenate([np.zeros((k, 1)), np.cumsum(ac[:, 1:], axis=1)], axis=1)
+    tau = 0.5 + np.where(cut > 1, cum[np.arange(k), np.maximum(cut - 1, 0)], 0.0)
+    return np.maximum(1.0, n / (2.0 * tau))
 
 
 def nees_band(n_eff: float, dof: int = 3) -> tuple[float, float]:

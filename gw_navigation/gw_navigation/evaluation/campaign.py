@@ -423,7 +423,6 @@ def drivers(ok: list[dict]) -> dict:
     """Per spacecraft, the dispersed parameters ranked by |Spearman rank correlation| of their
     drawn value with the run's worst-axis ERR (over the runs that succeeded; parameters that
     do not vary left out)."""
-    from scipy.stats import spearmanr
     out = {}
     scs = sorted({sc for r in ok for sc in r['result']['spacecraft']})
     for sc in scs:
@@ -434,22 +433,30 @@ def drivers(ok: list[dict]) -> dict:
             if w is None:
                 continue
             rows.append((w, flatten_dispersions(r['result'].get('dispersions', {}).get(sc, {}))))
-        ranked = []
-        if len(rows) >= 3:
-            names = sorted(set().union(*(set(d) for _, d in rows)))
-            y = np.array([w for w, _ in rows])
-            for n in names:
-                x = np.array([d.get(n, np.nan) for _, d in rows])
-                good = np.isfinite(x)
-                if good.sum() < 3 or np.ptp(x[good]) == 0 or np.ptp(y[good]) == 0:
-                    continue
-                rho, pval = spearmanr(x[good], y[good])
-                if math.isfinite(rho):
-                    ranked.append({'parameter': n, 'spearman_rho': float(rho),
-                                   'p_value': float(pval), 'n': int(good.sum())})
-        ranked.sort(key=lambda e: (-abs(e['spearman_rho']), e['parameter']))
-        out[sc] = ranked
+        out[sc] = rank_by_spearman(rows)
     return out
+
+
+def rank_by_spearman(rows: list[tuple[float, dict]]) -> list[dict]:
+    """The dispersed parameters of ``rows`` (value, {parameter: drawn value}) ranked by the
+    |Spearman rank correlation| of their drawn value with the value (parameters or values
+    that do not vary left out; fewer than 3 rows: none)."""
+    from scipy.stats import spearmanr
+    ranked = []
+    if len(rows) >= 3:
+        names = sorted(set().union(*(set(d) for _, d in rows)))
+        y = np.array([w for w, _ in rows])
+        for n in names:
+            x = np.array([d.get(n, np.nan) for _, d in rows])
+            good = np.isfinite(x)
+            if good.sum() < 3 or np.ptp(x[good]) == 0 or np.ptp(y[good]) == 0:
+                continue
+            rho, pval = spearmanr(x[good], y[good])
+            if math.isfinite(rho):
+                ranked.append({'parameter': n, 'spearman_rho': float(rho),
+                               'p_value': float(pval), 'n': int(good.sum())})
+    ranked.sort(key=lambda e: (-abs(e['spearman_rho']), e['parameter']))
+    return ranked
 
 
 def summarise(specs: list[dict], records: dict[str, dict], info: dict | None = None,

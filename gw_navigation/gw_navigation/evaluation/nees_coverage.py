@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gw_navigation.evaluation.analysis import effective_samples, nees_band
+from gw_navigation.evaluation.analysis import (effective_samples, effective_samples_rows,
+                                               nees_band)
 
 ST_NOISE_PARAM = 'sensors.star_tracker.mean_abs_error_rad'
 # true N_eff of the calibration grid (per run length): below 1 a run is one correlated
@@ -83,19 +84,8 @@ def synthetic_nees(n_samples: int, n_eff: float, rng: np.random.Generator,
 
 
 def estimated_n_eff(nees: np.ndarray) -> np.ndarray:
-    """:func:`~gw_navigation.evaluation.analysis.effective_samples` (FFT form) of each row
-    of ``nees`` (k, n) at once."""
-    x = nees - nees.mean(axis=1, keepdims=True)
-    n = x.shape[1]
-    f = np.fft.rfft(x, 2 * n, axis=1)
-    ac = np.fft.irfft(f * np.conj(f), axis=1)[:, :n]
-    ac0 = ac[:, :1]
-    ac = np.divide(ac, ac0, out=ac.copy(), where=ac0 > 0)
-    low = ac < 0.05
-    cut = np.where(low.any(axis=1), low.argmax(axis=1), n)
-    cum = np.concatenate([np.zeros((len(x), 1)), np.cumsum(ac[:, 1:], axis=1)], axis=1)
-    tau = 0.5 + np.where(cut > 1, cum[np.arange(len(x)), np.maximum(cut - 1, 0)], 0.0)
-    return np.maximum(1.0, n / (2.0 * tau))
+    """The estimated N_eff of each row of ``nees`` (k, n), as a run's is estimated."""
+    return effective_samples_rows(nees)
 
 
 def _runs(n_samples: int, n_eff: float, k: int, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -109,15 +99,9 @@ def _runs(n_samples: int, n_eff: float, k: int, rng) -> tuple[np.ndarray, np.nda
 
 
 def _isotonic(y: np.ndarray) -> np.ndarray:
-    """The non-decreasing least-squares fit of ``y`` (pool adjacent violators)."""
-    blocks = []                                   # [sum, count]
-    for v in map(float, y):
-        blocks.append([v, 1])
-        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
-            s, c = blocks.pop()
-            blocks[-1][0] += s
-            blocks[-1][1] += c
-    return np.concatenate([[s / c] * c for s, c in blocks])
+    """The non-decreasing least-squares fit of ``y`` (scipy's pool adjacent violators)."""
+    from scipy.optimize import isotonic_regression
+    return np.asarray(isotonic_regression(np.asarray(y, dtype=float)).x)
 
 
 @lru_cache(maxsize=16)
@@ -254,9 +238,7 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
     expected fractions of the module docstring, the regression of log NEES on log star
     tracker factor; over all runs, that regression and the other dispersed values ranked by
     |Spearman rho| with the NEES mean."""
-    from scipy.stats import spearmanr
-
-    from gw_navigation.evaluation.campaign import flatten_dispersions
+    from gw_navigation.evaluation.campaign import flatten_dispersions, rank_by_spearman
     runs = [r for r in doc.get('runs', []) if r.get('status', 'ok') == 'ok' and r.get('spacecraft')]
     redraw = None
     per_sc: dict[str, dict] = {}
@@ -308,18 +290,8 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
     if rows and all(f is not None for _, _, f, _ in rows):
         allr['log_nees_on_log_star_tracker_factor'] = _regression(
             np.log([f for _, _, f, _ in rows]), np.log([m for _, m, _, _ in rows]))
-    if len(rows) >= 3:
-        y = np.array([m for _, m, _, _ in rows])
-        ranked = []
-        for name in sorted(set().union(*(set(d) for _, _, _, d in rows))):
-            x = np.array([d.get(name, np.nan) for _, _, _, d in rows])
-            good = np.isfinite(x)
-            if good.sum() >= 3 and np.ptp(x[good]) > 0:
-                rho = float(spearmanr(x[good], y[good])[0])
-                if math.isfinite(rho):
-                    ranked.append({'parameter': name, 'spearman_rho': rho, 'n': int(good.sum())})
-        ranked.sort(key=lambda e: (-abs(e['spearman_rho']), e['parameter']))
-        allr['others'], allr['others_tested'] = ranked[:3], len(ranked)
+    ranked = rank_by_spearman([(m, d) for _, m, _, d in rows])
+    allr['others'], allr['others_tested'] = ranked[:3], len(ranked)
     out['all'] = allr
     # the estimator's bias the simulation corrects for, at each run length of the campaign
     lengths = sorted({x[0] for c in per_sc.values() for x in c['sim']})
