@@ -309,6 +309,55 @@ def test_killed_flight_processes_restart_and_the_bag_is_the_unkilled_runs(tmp_pa
     assert restarted == [('/sc_a/navigation', 1), ('/sc_b/dfacs', 1)]
 
 
+LATE_READER = r"""
+import sys, time
+import rclpy
+from gw_msgs.msg import NodeStatus
+from gw_dynamics.ros.ports_node import QOS_STATUS, QOS_STATUS_SUB
+from gw_dynamics.ros.step_node import STATUS_TOPIC
+rclpy.init()
+writers = [rclpy.create_node(f'writer_{i}') for i in range(3)]
+pubs = [w.create_publisher(NodeStatus, STATUS_TOPIC, QOS_STATUS) for w in writers]
+for i, p in enumerate(pubs):
+    for j in range(10):
+        m = NodeStatus(node=f'/writer_{i}', step=j, state=NodeStatus.STATE_FLUSHED)
+        p.publish(m)
+reader = rclpy.create_node('late_reader')
+got = []
+reader.create_subscription(NodeStatus, STATUS_TOPIC, lambda m: got.append((m.node, m.step)),
+                           QOS_STATUS_SUB)
+deadline = time.monotonic() + 60
+while reader.count_publishers(STATUS_TOPIC) < 3 and time.monotonic() < deadline:
+    time.sleep(0.1)
+time.sleep(2.0)                      # busy elsewhere while the writers' histories arrive
+while len(got) < 30 and time.monotonic() < deadline:
+    rclpy.spin_once(reader, timeout_sec=0.2)
+print(sorted(got))
+"""
+
+
+def test_a_late_status_reader_loses_none_of_the_writers_histories():
+    """A restarted node joins late: every node's status writer hands it its history (up to
+    20 each) at once, the answers it waits for among them. Its reader keeps them all (a
+    reader of depth 20 kept the last 20 of these 30: the restart waited for a lost answer
+    until the neighbours' watchdogs stopped the run)."""
+    import os
+    import sys
+
+    from gw_dynamics.runner.supervisor import acquire_domain_id
+    domain, lock = acquire_domain_id(None)       # held: no run of ours shares it meanwhile
+    try:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        r = subprocess.run([sys.executable, '-c', LATE_READER], env=env, capture_output=True,
+                           text=True, timeout=120)
+    finally:
+        os.close(lock)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = eval(r.stdout.strip().splitlines()[-1])      # noqa: S307 - our own list literal
+    assert got == sorted((f'/writer_{i}', j) for i in range(3) for j in range(10))
+
+
 def test_a_process_kill_needs_one_process_per_node(tmp_path):
     kills = tmp_path / 'kills.yaml'
     kills.write_text(KILLS)

@@ -26,6 +26,13 @@ QOS_EVENT = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPo
 QOS_STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# the status topic's readers keep every sample: a node that joins late (a restarted one)
+# receives each writer's last 20 at once, 14 writers' worth; a reader of depth 20 would
+# overwrite the oldest of them before its executor took them, the answers it waits for
+# among them
+QOS_STATUS_SUB = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                            reliability=QOS_STATUS.reliability,
+                            durability=QOS_STATUS.durability)
 QOS_STEP_REC = [qos_profile('reliable', 'keep_all', 0, 'volatile')]
 QOS_EVENT_REC = [qos_profile('reliable', 'keep_all', 0, 'transient_local')]
 QOS_STATUS_REC = [qos_profile('reliable', 'keep_last', 20, 'transient_local')]

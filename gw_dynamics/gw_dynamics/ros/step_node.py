@@ -33,7 +33,8 @@ from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.simtime import ns_to_s
-from gw_dynamics.ros.ports_node import (QOS_STATUS, QOS_STATUS_REC, EventOutput, Input, Output)
+from gw_dynamics.ros.ports_node import (QOS_STATUS, QOS_STATUS_REC, QOS_STATUS_SUB, EventOutput,
+                                        Input, Output)
 
 STATUS_TOPIC = '/gw/status'
 # the step nodes of this process (service_timers)
@@ -123,7 +124,7 @@ class StepNode(Node):
         # every node listens to the run's status topic: time masters for the start gate, all
         # of them for a node of another run on the same domain
         self._status_sub = self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status,
-                                                    QOS_STATUS)
+                                                    QOS_STATUS_SUB)
         self._timer = self.create_timer(0.05, self._on_timer)
         self._t_timer = 0.0
         _PROCESS_NODES.add(self)

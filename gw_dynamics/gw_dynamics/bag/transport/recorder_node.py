@@ -25,7 +25,7 @@ from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.bag.msgdefs import full_type
 from gw_dynamics.framework.params import get_str_list
 from gw_dynamics.ros.executor_node import main_for
-from gw_dynamics.ros.ports_node import QOS_STATUS, msg_class
+from gw_dynamics.ros.ports_node import QOS_STATUS_SUB, msg_class
 from gw_dynamics.ros.step_node import STATUS_TOPIC, StepNode
 
 DEFAULT_EXCLUDE = ['/rosout', '/parameter_events']
@@ -59,9 +59,8 @@ class RecorderNode(StepNode):
         self.foreign_count = 0
         # every status kept until taken (the writers keep their last 20 each for a late
         # reader): a burst of the run's DONEs while this process is busy loses none
-        self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status_msg, QoSProfile(
-            history=HistoryPolicy.KEEP_ALL, reliability=QOS_STATUS.reliability,
-            durability=QOS_STATUS.durability))
+        self.create_subscription(NodeStatus, STATUS_TOPIC, self._on_status_msg,
+                                 QOS_STATUS_SUB)
         self._scan = self.create_timer(1.0, self._discover)
 
     def _on_status_msg(self, msg: NodeStatus) -> None:
