@@ -87,3 +87,44 @@ def test_every_run_ends_with_its_key_results(tmp_path):
     r = run(tmp_path / 'k', '--scenario', 'smoke', '--duration', '2', '--no-report').check_ok()
     assert 'metrics: none in the summary' in r.stdout
     assert 'messages: ' in r.stdout and 'lost: none' in r.stdout, r.stdout
+
+
+def test_an_interrupted_error_budget_stops_its_workers_and_says_so(tmp_path):
+    """Started with SIGINT ignored, as a background job of a shell without job control
+    inherits it: a SIGINT still ends the budget at once, exit 130 and a line that says what
+    is kept (nothing), its worker processes gone, no traceback."""
+    import os
+    import signal
+    import time
+    out = tmp_path / 'budget'
+    p = subprocess.Popen([str(REPO / 'scripts' / 'error_budget.sh'), '--seeds', '1',
+                          '--duration', '300', '--jobs', '2', '--out', str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        err = []
+        for line in p.stderr:                    # its first finished task
+            err.append(line)
+            if '[1/' in line:
+                break
+        assert any('[1/' in x for x in err), ''.join(err)[-3000:]
+        p.send_signal(signal.SIGINT)
+        so, se = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    se = ''.join(err) + se
+    assert p.returncode == 130, se[-3000:]
+    assert 'error_budget: interrupted: nothing written' in se
+    assert 'Traceback' not in se, se[-3000:]
+    assert not (out / 'error_budget.json').exists()
+    # the workers (its process group) end with it
+    for _ in range(100):
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError('worker processes of the interrupted budget still run')

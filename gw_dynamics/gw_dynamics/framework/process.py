@@ -49,6 +49,21 @@ def on_sigint(signum, frame) -> None:
         raise KeyboardInterrupt
 
 
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def interruptible(*, term: bool = True) -> None:
+    """A command-line tool's main: SIGINT raises KeyboardInterrupt whatever the process
+    inherited, and (``term``) SIGTERM does the same, so that the tool ends the way Ctrl-C
+    ends it (its workers stopped, what it keeps said). A background job of a shell without
+    job control (a CI job, ``tool.sh ... &``) inherits SIGINT ignored and Python leaves it
+    so: a ``kill -INT`` would otherwise be lost and the tool run to its end."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    if term:
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
 def interrupt_and_wait(proc, timeout_s: float) -> None:
     """A child still running gets SIGINT (it closes what it writes), then SIGKILL if it has
     not ended within ``timeout_s``; returns once it has ended."""

@@ -121,6 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     # (Agent.run ends them whatever ends it)
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGHUP, interrupt)
+    # and SIGINT, whatever it inherited (started in the background of a shell without job
+    # control, it comes ignored): Ctrl-C or kill -INT as the usage says
+    signal.signal(signal.SIGINT, interrupt)
     try:
         if from_stdin:               # (its SIGHUP may come at once: inside the try)
             watch_input(sys.stdin.fileno())

@@ -22,6 +22,7 @@ from pathlib import Path
 from gw_dynamics.bag.shards import partial_bag_dirs, read_bag
 from gw_dynamics.framework import cli
 from gw_dynamics.framework.outdir import atomic_write_text
+from gw_dynamics.framework.process import interruptible
 from gw_dynamics.runner.supervisor import (RUN_LOCK, RunDirInUse, finalize_bag, hold_run_lock,
                                            live_processes, process_alive, run_lock_holder)
 
@@ -143,6 +144,7 @@ def live_run(run_dir: Path, force: bool) -> str | None:
 # ------------------------------------------------------------------------- main
 def main(argv=None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
+    interruptible()
     try:
         return _recover(args)
     except KeyboardInterrupt:

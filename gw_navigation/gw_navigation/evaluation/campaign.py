@@ -878,14 +878,9 @@ def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '
     say(f'{a.scenario}, {len(a.seed_values)} runs x {duration:g} s, engine {a.engine}, '
         f'output {out}')
 
-    def _term(signum, frame):                 # SIGTERM ends the cluster as Ctrl-C does
-        raise KeyboardInterrupt
-    import signal
-    signal.signal(signal.SIGTERM, _term)
-    # SIGINT too, whatever this process inherited: started in the background of a shell
-    # without job control (a CI job, `campaign.sh ... &`), SIGINT comes ignored, and Python
-    # then leaves it so: a `kill -INT` would be lost and the campaign run to its end
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # SIGINT (whatever this process inherited) and SIGTERM end the cluster as Ctrl-C does
+    from gw_dynamics.framework.process import interruptible
+    interruptible()
     try:
         doc = run_campaign(out, a.seed_values, duration, a.scenario, a.spacecraft, a.engine,
                            dict(a.param), a.params_file, not a.no_baselines, a.scheduler,

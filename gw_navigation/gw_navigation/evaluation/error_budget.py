@@ -135,14 +135,25 @@ def run_budget(scenario: str, seeds, duration_s: float, spacecraft, jobs: int = 
                 progress(i, len(tasks), t['row'], results[t['row']][-1])
     else:
         from gw_navigation.evaluation import error_budget as mod  # noqa: PLW0406 - workers import it by name
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context('spawn'),
-                                 initializer=_die_with_parent) as ex:
+        ex = ProcessPoolExecutor(jobs, mp_context=mp.get_context('spawn'),
+                                 initializer=_die_with_parent)
+        try:
             futs = {ex.submit(mod._task, t): t for t in tasks}
             for i, f in enumerate(as_completed(futs), 1):
                 t = futs[f]
                 results[t['row']].append(f.result())
                 if progress:
                     progress(i, len(tasks), t['row'], results[t['row']][-1])
+        except BaseException:
+            # interrupted (or a task failed): the runs under way are not waited for
+            procs = list((getattr(ex, '_processes', None) or {}).values())
+            ex.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.join(10)
+            raise
+        ex.shutdown()
     table = []
     for key, label, o in rows:
         runs = sorted(results[key], key=lambda r: r['seed'])
@@ -216,6 +227,7 @@ def parse(argv):
 
 def main(argv=None) -> int:
     from gw_dynamics.framework.params import ConfigError
+    from gw_dynamics.framework.process import interruptible
     a = parse(sys.argv[1:] if argv is None else argv)
     out = (a.out or Path(os.environ.get('GW_REPO', '.')) / 'runs' /
            f'error_budget_{time.strftime("%Y%m%d-%H%M%S")}').resolve()
@@ -237,8 +249,14 @@ def main(argv=None) -> int:
             print(f'error_budget: [{i}/{n}] {row} seed {r["seed"]}: e_e '
                   + ' / '.join(f'{x:.2e}' for x in e) + f' ({r["wall_s"]:.0f} s)',
                   file=sys.stderr, flush=True)
-    res = run_budget(a.scenario, list(range(1, a.seeds + 1)), a.duration, a.spacecraft, a.jobs,
-                     progress)
+    interruptible()        # SIGINT (whatever was inherited) and SIGTERM: as Ctrl-C
+    try:
+        res = run_budget(a.scenario, list(range(1, a.seeds + 1)), a.duration, a.spacecraft,
+                         a.jobs, progress)
+    except KeyboardInterrupt:
+        print('error_budget: interrupted: nothing written (the budget is written whole, at '
+              'its end)', file=sys.stderr)
+        return 130
     out.mkdir(parents=True, exist_ok=True)
     (out / 'error_budget.json').write_text(json.dumps(res, indent=1) + '\n')
     (out / 'error_budget.md').write_text(to_markdown(res))
