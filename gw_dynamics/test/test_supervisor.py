@@ -426,3 +426,36 @@ def test_a_signal_after_the_run_is_kept_for_the_phase_after_the_bag_not_lost(tmp
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def test_a_silent_node_is_named_with_where_it_stood(tmp_path):
+    """A node that faults waiting on another that is alive but silent: the diagnosis names
+    the silent one first, with its phase, next step and what it waited for when the failure
+    showed (its progress file), e.g. a restarted life that never got an answer."""
+    sup, a, b = _two_children(tmp_path)
+    progress(tmp_path, '/sc_a/plant', next_step=422, phase='running',
+             waiting=['/sc_a/navigation/solution (step 421)'])
+    progress(tmp_path, '/sc_a/navigation', next_step=400, phase='running',
+             waiting=[f'the FLUSHED answer of /n{i} to its restart' for i in range(5)])
+    d = tmp_path / '.run' / 'faults'
+    d.mkdir(parents=True)
+    (d / f'{file_name("/sc_a/plant")}.json').write_text(json.dumps(
+        {'node': '/sc_a/plant', 'message': 'waited 120.0 s (wall) for '
+         '/sc_a/navigation/solution at step 421', 'topic': '/sc_a/navigation/solution',
+         'step': 421, 'wall_time': 1.0}))
+    try:
+        sup._alive_at_failure = {'/sc_a/plant': True, '/sc_a/navigation': True}
+        sup._progress_at_failure = sup.progress()
+        lines = sup.diagnose()
+        assert lines[0] == ('/sc_a/navigation was still running but not answering (phase '
+                            'running, next step 400, waiting for the FLUSHED answer of /n0 to '
+                            'its restart, the FLUSHED answer of /n1 to its restart, the '
+                            'FLUSHED answer of /n2 to its restart ...)'), lines
+        assert lines[1].startswith('/sc_a/plant: waited 120.0 s'), lines
+        # without a progress file: named, nothing more said
+        sup._progress_at_failure = {}
+        assert sup.diagnose()[0] == '/sc_a/navigation was still running but not answering'
+    finally:
+        for c in (a, b):
+            c.proc.kill()
+            c.proc.wait()

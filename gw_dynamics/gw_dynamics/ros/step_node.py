@@ -207,6 +207,11 @@ class StepNode(Node):
                                 'rejoined_at_step': self.next_step, 'identical': rb.matched,
                                 'wall_rejoined': time.time()})
 
+    def _rebuild_waiting(self) -> list[str]:
+        """What a restarted life still waits for before it rebuilds (the progress file's
+        'waiting': the launcher's diagnosis quotes it)."""
+        return [f'the FLUSHED answer of {n} to its restart' for n in sorted(self._rebuild_wait or ())]
+
     def _note_restart(self, info: dict) -> None:
         """The restart's record (RUN/.run/restarts/<node>.json, the supervisor's), updated."""
         p = CK.restart_record_path(self.ctx.run_dir, self.fqn)
@@ -372,6 +377,7 @@ class StepNode(Node):
         elif msg.state == NodeStatus.STATE_FLUSHED and msg.topic == self.fqn and \
                 self._rebuild_wait is not None and msg.step == self.generation:
             self._rebuild_wait.discard(msg.node)
+            self._waiting = self._rebuild_waiting()
             if not self._rebuild_wait:
                 self._load_inputs()
 
@@ -407,6 +413,7 @@ class StepNode(Node):
                                   f'restarted (life {self.generation}): rebuilding from the '
                                   f'checkpoint of step {self._rebuild_from}',
                                   step=self.generation)
+                self._waiting = self._rebuild_waiting()    # in the progress file meanwhile
                 if not self._rebuild_wait:
                     self._load_inputs()
             else:
@@ -434,6 +441,9 @@ class StepNode(Node):
                 self._raise_fault('not connected after %.0f s: %s' % (
                     self.ctx.startup_s, '; '.join(self._unmatched())))
             return
+        if not self._rebuild_wait and now - self._t_progress_file >= 0.5:
+            # the inputs the next step misses (the launcher's diagnosis of a silent node)
+            self._waiting = [f'{t} (step {k})' for t, k in self.waiting_for()]
         self._write_progress()
         if self._rebuild_wait and now - self._t_created > self.ctx.startup_s:
             self._raise_fault(

@@ -267,6 +267,7 @@ class Supervisor:
         self.lock_fd: int | None = lock_fd
         self._stop_requested: str | None = None
         self._alive_at_failure: dict[str, bool] = {}
+        self._progress_at_failure: dict[str, dict] = {}
         self.t0 = 0.0
         self.restartable = set(restartable or ())
         self.restart_window_steps = int(restart_window_steps)
@@ -602,8 +603,10 @@ class Supervisor:
                 first_failure = now
                 died_by_signal = any(c.signal is not None for c in failed)
             if first_failure is not None and not self._alive_at_failure:
-                # who was alive when the failure showed (the others report faults or die)
+                # who was alive when the failure showed (the others report faults or die),
+                # and where each stood (a silent node's diagnosis says it)
                 self._alive_at_failure = {f: c.alive for c in self.children for f in c.fqns}
+                self._progress_at_failure = self.progress()
             if first_failure is not None:
                 # Let the other nodes' watchdogs name what they wait on, then stop everyone.
                 # (their timers run late on a loaded host: a margin that grows with the wait)
@@ -1010,6 +1013,17 @@ class Supervisor:
                 f'{who}{free}; the shards written so far are kept in '
                 f'{self.run_dir / ".shards"}')
 
+    @staticmethod
+    def _stood(p: dict | None) -> str:
+        """Where a node stood by its progress file: ' (phase running, next step 421,
+        waiting for ...)', or '' without one."""
+        if not p:
+            return ''
+        w = p.get('waiting') or []
+        return (f' (phase {p.get("phase", "unknown")}, next step {p.get("next_step", "?")}'
+                + (f', waiting for {", ".join(w[:3])}' + (' ...' if len(w) > 3 else '')
+                   if w else '') + ')')
+
     def diagnose(self) -> list[str]:
         """Human-readable causes, root causes first: for every node that reported a fault,
         the chain of nodes it waited on is followed to one that did not report (it died, or
@@ -1033,7 +1047,8 @@ class Supervisor:
                 if why:
                     state[f] = why
                 elif self._alive_at_failure.get(f):
-                    state[f] = 'was still running but not answering'
+                    state[f] = 'was still running but not answering' + \
+                        self._stood(self._progress_at_failure.get(f))
         roots: list[str] = []
         for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
             seen = {node}
