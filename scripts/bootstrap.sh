@@ -7,8 +7,8 @@
 #   scripts/bootstrap.sh --help     this text
 #
 # Every other script runs it first (through scripts/env.sh), so a fresh clone needs no
-# separate set-up step. On 2 cores a first set-up takes ~3.5 min on a quiet machine (wheels
-# ~1 min with uv, colcon build ~1.5 min, numeric kernels ~1 min), up to ~10 min under load;
+# separate set-up step. On 2 cores a first set-up takes ~2-5 min on a quiet machine (wheels
+# under 1 min with uv, colcon build ~2 min, numeric kernels 1-1.5 min), up to ~10 min under load;
 # later calls check the stamps in ~1 s.
 #
 # Steps, each skipped when its inputs have not changed since the last success:

@@ -128,3 +128,17 @@ def test_an_interrupted_error_budget_stops_its_workers_and_says_so(tmp_path):
         time.sleep(0.1)
     else:
         raise AssertionError('worker processes of the interrupted budget still run')
+
+
+def test_the_monte_carlo_help_shows_its_own_defaults():
+    """monte_carlo.sh is the campaign with other defaults: its help says them, not the
+    campaign's."""
+    import re
+    mc = re.sub(r'\s+', ' ', _sh('monte_carlo', '--help').stdout)
+    camp = re.sub(r'\s+', ' ', _sh('campaign', '--help').stdout)
+    for text in ('(default: paper)', 'number of runs (default 20; --seeds N is the same)',
+                 'per run (default: 1000)', '(default: 2; --jobs J is the same)',
+                 'default runs/monte_carlo_SCENARIO_TIME'):
+        assert text in mc, text
+    assert '(default: paper_dispersed)' in camp and "per run (default: the scenario's)" in camp
+    assert '(default: the usable cores)' in camp and 'monte_carlo_SCENARIO_TIME' not in camp

@@ -1,4 +1,5 @@
-"""Shards, merge into a rosbag2 bag, truncation recovery; readable by rosbags and mcap."""
+"""Shards, merge into a rosbag2 bag, truncation recovery; readable by rosbags, mcap and
+mcap-ros2-support."""
 
 import pytest
 import yaml
@@ -63,6 +64,15 @@ def test_merge_is_ordered_complete_and_readable(tmp_path):
         vals = [rd.deserialize(raw, c.msgtype).alpha_mosa2_rad
                 for c, _, raw in rd.messages() if c.topic == '/sc_b/link/x']
     assert vals == [2.0 * k for k in range(200)]
+    # mcap-ros2-support: the mcap library's own ROS 2 decoder, from the schemas in the file
+    from mcap_ros2.decoder import DecoderFactory
+    with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        got = [(ch.topic, m.log_time, d.step, d.alpha_mosa2_rad, d.header.stamp.sec,
+                d.header.stamp.nanosec)
+               for _, ch, m, d in r.iter_decoded_messages(topics=['/sc_a/link/x'])]
+    assert got == [('/sc_a/link/x', k * 100_000_000, k, -(k - 5.0), (k * 100_000_000) // 10**9,
+                    (k * 100_000_000) % 10**9) for k in range(5, 205)]
 
 
 def test_same_input_gives_identical_bag_bytes(tmp_path):

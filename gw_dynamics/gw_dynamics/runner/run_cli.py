@@ -78,7 +78,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     add_arguments(ap)
     ap.add_argument('--hosts', type=Path, metavar='FILE',
                     help='split the run over hosts (YAML: hosts: {NAME: {address, runs: [a | b '
-                    '| c | universe], launcher: local | {netns: NAME} | {ssh: HOST}}}; README, '
+                    '| c | universe], launcher: local | {netns: NAME} | {ssh: HOST} | {ssh: HOST, join: true} | join}}; README, '
                     '"Over several hosts"): each spacecraft process on its host, discovery by '
                     'unicast peers (a Fast DDS profile per host, in the run directory and the bag)')
     return ap.parse_args(argv)

@@ -761,7 +761,16 @@ def _override(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def parse(argv: list[str], script: str = 'campaign', intro: str = '') -> argparse.Namespace:
+# what the help says of the defaults that a wrapping script (monte_carlo.sh) sets otherwise
+HELP_DEFAULTS = {'scenario': 'paper_dispersed', 'runs': '20', 'duration': "the scenario's",
+                 'workers': 'the usable cores', 'out': None}
+
+
+def parse(argv: list[str], script: str = 'campaign', intro: str = '',
+          help_defaults: dict | None = None) -> argparse.Namespace:
+    """The campaign's options; ``help_defaults`` (HELP_DEFAULTS' keys) is what the help
+    says of the defaults when a wrapping script gives its own (``out``: None = required)."""
+    hd = {**HELP_DEFAULTS, **(help_defaults or {})}
     ap = cli.parser(script, intro + 'A dispersion campaign: N runs of a scenario with consecutive '
                     'run seeds, each run one task on Dask distributed (a LocalCluster of one '
                     'worker per core, or an existing cluster with --scheduler), resumable, the '
@@ -775,13 +784,13 @@ def parse(argv: list[str], script: str = 'campaign', intro: str = '') -> argpars
                     'scripts/dask.sh worker tcp://HOST:8786 --nworkers 2 --nthreads 1 on each host '
                     '(a checkout of the same revision), then --scheduler tcp://HOST:8786.',
                     quiet_help='no progress lines')
-    ap.add_argument('--scenario', default='paper_dispersed', help=cli.scenario_help('paper_dispersed'))
+    ap.add_argument('--scenario', default='paper_dispersed', help=cli.scenario_help(hd['scenario']))
     g = ap.add_mutually_exclusive_group()
-    g.add_argument('--runs', type=int, metavar='N', help='number of runs (default 20)')
+    g.add_argument('--runs', type=int, metavar='N', help=f'number of runs (default {hd["runs"]})')
     g.add_argument('--seed-list', metavar='S1,S2,...', help='explicit seeds instead of --runs')
     ap.add_argument('--seed0', type=int, default=1, metavar='S', help='first seed (default 1)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
-                    help="simulated seconds per run (default: the scenario's)")
+                    help=f'simulated seconds per run (default: {hd["duration"]})')
     ap.add_argument('--spacecraft', default=None, help="subset, e.g. a (default: the scenario's)")
     ap.add_argument('--engine', choices=ENGINES, default='kernel',
                     help='kernel: the numeric kernel (default); ros: a real ROS run per task '
@@ -789,13 +798,14 @@ def parse(argv: list[str], script: str = 'campaign', intro: str = '') -> argpars
     ap.add_argument('--scheduler', metavar='ADDRESS', help='an existing Dask scheduler, e.g. '
                     'tcp://HOST:8786 (default: a LocalCluster on this machine)')
     ap.add_argument('--workers', type=int, metavar='K',
-                    help='LocalCluster worker processes (default: the usable cores)')
+                    help=f'LocalCluster worker processes (default: {hd["workers"]})')
     ap.add_argument('--dashboard', default=':8787', metavar='[HOST]:PORT',
                     help="the LocalCluster's dashboard address (default :8787; :0 any free port)")
     ap.add_argument('--no-baselines', action='store_true',
                     help='skip the baselines beside the loop (faster)')
-    ap.add_argument('--out', type=Path, metavar='DIR', required=True,
-                    help='output directory (a rerun into it resumes)')
+    ap.add_argument('--out', type=Path, metavar='DIR', required=hd['out'] is None,
+                    help='output directory (a rerun into it resumes)' +
+                    (f'; default {hd["out"]}' if hd['out'] else ''))
     ap.add_argument('--params-file', action='append', default=[], type=Path, metavar='FILE',
                     help='extra params file(s), loaded after the scenario (may repeat)')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
@@ -858,9 +868,10 @@ def scenario_duration(files, overrides: dict) -> float:
                      positive=True)
 
 
-def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '') -> int:
+def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '',
+         help_defaults: dict | None = None) -> int:
     from gw_dynamics.runner.spec import check_parameters
-    a = parse(sys.argv[1:] if argv is None else argv, script, intro)
+    a = parse(sys.argv[1:] if argv is None else argv, script, intro, help_defaults)
     prog = script
     say = (lambda line: None) if a.quiet else (lambda line: cli.progress(False, prog, line))
     try:

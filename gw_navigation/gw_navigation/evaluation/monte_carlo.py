@@ -451,7 +451,10 @@ def main(argv: list[str] | None = None) -> int:
              '(--scenario paper, --runs 20, --duration 1000, --workers 2, --out '
              'runs/monte_carlo_SCENARIO_TIME); --seeds N is --runs N and --jobs J is --workers '
              'J. The rest is the campaign\'s:\n')
-    return campaign.main(campaign_argv(argv), 'monte_carlo', intro)
+    return campaign.main(campaign_argv(argv), 'monte_carlo', intro, {
+        'scenario': 'paper', 'runs': f'{DEFAULT_SEEDS}; --seeds N is the same',
+        'duration': f'{DEFAULT_DURATION_S:g}',
+        'workers': '2; --jobs J is the same', 'out': 'runs/monte_carlo_SCENARIO_TIME'})
 
 if __name__ == '__main__':
     sys.exit(main())
