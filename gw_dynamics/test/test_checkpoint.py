@@ -123,3 +123,29 @@ def test_a_restarted_lifes_shard_continues_the_killed_one_in_the_merge(tmp_path)
     got = [(topic, ts) for topic, ts, _ in read_bag(tmp_path / 'bag')]
     # at equal times a shard holds its topics in name order (events before the solution)
     assert got == [(t, 0), (t, 100), (t, 200), (e, 300), (t, 300), (t, 400), (e, 500), (t, 500)]
+
+
+def test_a_restart_is_under_way_until_a_watchdog_time_after_it_rejoined(tmp_path):
+    """The neighbours' watchdogs hold off while a node restarts, and for one watchdog time
+    after it rejoined: they have been stalled since the kill, and a restart that took about
+    a watchdog time (a loaded host) once had them stop the run in the moment the loop
+    needed to flow again. A stopped restart (the node is not restarted) holds nothing."""
+    import json
+    from gw_dynamics.framework.checkpoint import restart_record_path, restart_under_way
+    now, startup, watchdog = 1000.0, 120.0, 10.0
+    assert not restart_under_way(tmp_path, now, startup, watchdog)       # no record at all
+    assert not restart_under_way(None, now, startup, watchdog)
+    rec = restart_record_path(tmp_path, '/sc_a/navigation')
+    rec.parent.mkdir(parents=True)
+
+    def record(life, **kw):
+        rec.write_text(json.dumps({'node': '/sc_a/navigation', 'lives': [life], **kw}))
+        return restart_under_way(tmp_path, now, startup, watchdog)
+    assert record({'life': 1, 'wall_restarted': now - 119.0})            # still loading
+    assert not record({'life': 1, 'wall_restarted': now - 121.0})        # beyond start-up
+    rejoined = {'life': 1, 'wall_restarted': now - 30.0, 'rejoined_at_step': 260}
+    assert record({**rejoined, 'wall_rejoined': now - 9.0})              # just rejoined
+    assert not record({**rejoined, 'wall_rejoined': now - 11.0})         # a watchdog later
+    assert not record({'life': 1, 'wall_restarted': now - 1.0}, stopped=True)
+    rec.write_text('{"lives": [')                                        # half written
+    assert not restart_under_way(tmp_path, now, startup, watchdog)

@@ -74,6 +74,36 @@ def restart_record_path(run_dir: Path, fqn: str) -> Path:
     return Path(run_dir) / '.run' / 'restarts' / f'{file_name(fqn)}.json'
 
 
+def restart_under_way(run_dir: Path | None, now_wall: float, startup_s: float,
+                      watchdog_s: float) -> bool:
+    """A node of the run is being restarted: a supervisor's restart record of a life that
+    has not rejoined yet, restarted less than the start-up timeout ago, or one that rejoined
+    less than a watchdog time ago (the loop flows again only once the rejoined node has
+    caught up and its subscribers have stepped: a neighbour stalled since the kill, for
+    about a watchdog time when the restart took that long on a loaded host, must not take
+    that moment for a stall). Waits then are the restart's, not a stall. ``now_wall``:
+    ``time.time()`` (the records' clock)."""
+    import json
+    d = Path(run_dir) / '.run' / 'restarts' if run_dir is not None else None
+    if d is None or not d.is_dir():
+        return False
+    for p in d.glob('*.json'):
+        try:
+            info = json.loads(p.read_text())
+            last = info['lives'][-1]
+            if info.get('stopped'):
+                continue
+            if 'rejoined_at_step' in last:
+                if now_wall - float(last.get('wall_rejoined', 0.0)) < watchdog_s:
+                    return True
+                continue
+            if now_wall - float(last.get('wall_restarted', 0.0)) < startup_s:
+                return True
+        except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError):
+            continue
+    return False
+
+
 def shard_path(run_dir: Path, fqn: str, generation: int = 0) -> Path:
     """The shard of a node's life ``generation`` (0: ``<node>.mcap``; then
     ``<node>.r<g>.mcap``)."""

@@ -237,24 +237,10 @@ class StepNode(Node):
         self._pump()
 
     def _restarting_somewhere(self) -> bool:
-        """A node of the run is being restarted (a supervisor's restart record, younger than
-        the start-up timeout, of a life that has not rejoined yet): waits then are the
+        """A node of the run is being restarted (CK.restart_under_way): waits then are the
         restart's, not a stall."""
-        d = self.ctx.run_dir / '.run' / 'restarts' if self.ctx.run_dir else None
-        if d is None or not d.is_dir():
-            return False
-        now = time.time()
-        for p in d.glob('*.json'):
-            try:
-                info = json.loads(p.read_text())
-                last = info['lives'][-1]
-            except (OSError, ValueError, KeyError, IndexError, TypeError):
-                continue
-            if info.get('stopped') or 'rejoined_at_step' in last:
-                continue
-            if now - last.get('wall_restarted', 0.0) < self.ctx.startup_s:
-                return True
-        return False
+        return CK.restart_under_way(self.ctx.run_dir, time.time(), self.ctx.startup_s,
+                                    self.ctx.watchdog_s)
 
     # ------------------------------------------------------------------ declarations
     def add_output(self, topic, typename, **kw) -> Output:
