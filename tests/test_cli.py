@@ -142,3 +142,42 @@ def test_the_monte_carlo_help_shows_its_own_defaults():
         assert text in mc, text
     assert '(default: paper_dispersed)' in camp and "per run (default: the scenario's)" in camp
     assert '(default: the usable cores)' in camp and 'monte_carlo_SCENARIO_TIME' not in camp
+
+
+BAD_VALUE_SCENARIO = """/**:
+  ros__parameters:
+    plant:
+      initial:
+        attitude_error_rad: 5
+"""
+
+
+@pytest.mark.parametrize('script,args,said', [
+    ('error_budget', ['--out', '{file}'], 'is a file, not a directory'),
+    ('error_budget', ['--scenario', '{bad}'], 'plant.initial.attitude_error_rad must be a list'),
+    ('error_budget', ['--duration', 'nan'], '--duration finite'),
+    ('campaign', ['--scheduler', 'notanaddress'], 'a Dask scheduler address'),
+    ('campaign', ['--dashboard', 'nonsense'], '[HOST]:PORT expected'),
+    ('campaign', ['--duration', 'nan'], 'a finite number > 0'),
+    ('campaign', ['-p', 'spacecraft.mass_kg:=-1'], 'spacecraft.mass_kg must be > 0'),
+    ('run', ['-p', 'plant.initial.attitude_error_rad:=[1,2'], 'the value is not YAML'),
+    ('run', ['-p', "plant.noise:='false'"], 'plant.noise must be true or false'),
+])
+def test_a_bad_value_is_exit_2_before_anything_runs(tmp_path, script, args, said):
+    """Values are checked as the modules check them, and the output place, before any run
+    (an error budget with --out at a file once computed everything, then lost it)."""
+    f = tmp_path / 'afile'
+    f.write_text('')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(BAD_VALUE_SCENARIO)
+    args = [a.format(file=f, bad=bad) for a in args]
+    common = {'error_budget': ['--seeds', '1', '--duration', '5'],
+              'campaign': ['--scenario', 'smoke', '--runs', '1', '--duration', '5',
+                           '--out', str(tmp_path / 'c')],
+              'run': ['--scenario', 'smoke', '--out', str(tmp_path / 'r')]}[script]
+    if script == 'error_budget' and '--out' not in args:
+        common += ['--out', str(tmp_path / 'e')]
+    r = _sh(script, *common, *args)
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    assert said in r.stderr and 'Traceback' not in r.stderr, r.stderr[-2000:]
+    assert not any(p.name in ('c', 'r', 'e') for p in tmp_path.iterdir())   # nothing made

@@ -175,7 +175,11 @@ def parse_override(text: str) -> tuple[str, Any]:
     if ':=' not in text:
         raise ConfigError(f'-p expects NAME:=VALUE, got {text!r}')
     k, v = text.split(':=', 1)
-    return k.strip(), yaml.safe_load(v)
+    try:
+        return k.strip(), yaml.safe_load(v)
+    except yaml.YAMLError as exc:
+        why = str(getattr(exc, 'problem', None) or exc).strip()
+        raise ConfigError(f'-p {text!r}: the value is not YAML ({why})') from None
 
 
 def validate_params_file(path: str | Path) -> None:

@@ -827,10 +827,18 @@ def parse(argv: list[str], script: str = 'campaign', intro: str = '',
         seeds = list(range(a.seed0, a.seed0 + n))
     if any(s < 0 for s in seeds):
         ap.error('seeds must be >= 0')
-    if a.duration is not None and a.duration <= 0:
-        ap.error('--duration must be > 0')
+    if a.duration is not None and not 0 < a.duration < float('inf'):
+        ap.error('--duration must be a finite number > 0')
     if a.workers is not None and a.workers < 1:
         ap.error('--workers must be >= 1')
+    import re
+    if a.scheduler and not re.fullmatch(r'((tcp|tls|ws|wss|ucx)://)?(\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):\d{1,5}',
+                                        a.scheduler):
+        ap.error(f'--scheduler: a Dask scheduler address such as tcp://HOST:8786 expected, '
+                 f'got {a.scheduler!r}')
+    if not re.fullmatch(r'[^\s:/]*:\d{1,5}', a.dashboard or ''):
+        ap.error(f'--dashboard: [HOST]:PORT expected (e.g. :8787, or :0 for any free port), '
+                 f'got {a.dashboard!r}')
     if a.workers is not None and a.scheduler:
         ap.error('--workers sizes the LocalCluster; with --scheduler the cluster has its own workers')
     a.seed_values = seeds
@@ -878,6 +886,8 @@ def main(argv: list[str] | None = None, script: str = 'campaign', intro: str = '
         files = MC.param_files(a.scenario, a.params_file)
         check_parameters(files, dict(a.param))
         duration = a.duration if a.duration is not None else scenario_duration(files, dict(a.param))
+        # every value too, as the first run's modules check it (run.sh does the same)
+        MC.check_config(files, dict(a.param), duration, a.spacecraft, a.seed_values[0])
     except (ConfigError, OSError) as exc:
         print(f'{prog}: configuration error: {exc}', file=sys.stderr)
         return 2

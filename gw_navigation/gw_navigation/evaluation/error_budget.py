@@ -31,7 +31,8 @@ import numpy as np
 from gw_dynamics.framework import cli
 from gw_dynamics.framework.constants import spacecraft_list
 
-from gw_navigation.evaluation.monte_carlo import (_die_with_parent, jsonable, param_files,
+from gw_navigation.evaluation.monte_carlo import (_die_with_parent, check_config, jsonable,
+                                                  param_files,
                                                   run_seed, warm_ephemeris)
 
 # the truth's noise sources: name -> (what it is, its parameters and their "off" values)
@@ -214,8 +215,8 @@ def parse(argv):
     ap.add_argument('--jobs', type=int, default=2, metavar='J', help='worker processes (default 2)')
     ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/error_budget_TIME)')
     a = ap.parse_args(argv)
-    if a.seeds < 1 or a.duration <= 0 or a.jobs < 1:
-        ap.error('--seeds, --duration and --jobs must be positive')
+    if a.seeds < 1 or not a.duration > 0 or a.duration == float('inf') or a.jobs < 1:
+        ap.error('--seeds, --duration and --jobs must be positive (and --duration finite)')
     try:
         a.spacecraft = spacecraft_list(a.spacecraft)
     except ValueError as exc:
@@ -228,16 +229,20 @@ def parse(argv):
 def main(argv=None) -> int:
     from gw_dynamics.framework.params import ConfigError
     from gw_dynamics.framework.process import interruptible
+    from gw_dynamics.framework.outdir import OutDirError, prepare_out_dir
     a = parse(sys.argv[1:] if argv is None else argv)
-    out = (a.out or Path(os.environ.get('GW_REPO', '.')) / 'runs' /
-           f'error_budget_{time.strftime("%Y%m%d-%H%M%S")}').resolve()
-    if (out / 'error_budget.json').exists():
-        print(f'error_budget: {out / "error_budget.json"} exists; choose another --out', file=sys.stderr)
-        return 2
     try:
         groups = dispersion_groups(a.scenario)
-    except ConfigError as exc:
+        # names and values as run.sh checks them, before hours of runs
+        check_config(param_files(a.scenario), {}, a.duration, a.spacecraft)
+    except (ConfigError, OSError) as exc:
         print(f'error_budget: configuration error: {exc}', file=sys.stderr)
+        return 2
+    try:        # a new or empty, writable directory, before anything runs
+        out = prepare_out_dir(a.out or Path(os.environ.get('GW_REPO', '.')) / 'runs' /
+                              f'error_budget_{time.strftime("%Y%m%d-%H%M%S")}', 'error_budget')
+    except OutDirError as exc:
+        print(f'error_budget: {exc}', file=sys.stderr)
         return 2
     n_rows = len(configurations(groups))
     print(f'error_budget: {a.scenario}, {n_rows} configurations x {a.seeds} seeds x '
@@ -254,10 +259,13 @@ def main(argv=None) -> int:
         res = run_budget(a.scenario, list(range(1, a.seeds + 1)), a.duration, a.spacecraft,
                          a.jobs, progress)
     except KeyboardInterrupt:
+        try:
+            out.rmdir()                      # made empty above: nothing of it is left
+        except OSError:
+            pass
         print('error_budget: interrupted: nothing written (the budget is written whole, at '
               'its end)', file=sys.stderr)
         return 130
-    out.mkdir(parents=True, exist_ok=True)
     (out / 'error_budget.json').write_text(json.dumps(res, indent=1) + '\n')
     (out / 'error_budget.md').write_text(to_markdown(res))
     print(to_markdown(res))

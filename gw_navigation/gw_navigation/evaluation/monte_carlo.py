@@ -176,6 +176,19 @@ def settle_times(files, sim_s: float, overrides: dict | None = None) -> tuple[fl
     return rule(load_node_params(files, '/launcher', dict(overrides or {})), sim_s)
 
 
+def check_config(files, overrides: dict | None, duration_s: float, spacecraft, seed: int = 1,
+                 where_overrides: str = '-p') -> None:
+    """What ``scripts/run.sh`` checks before anything starts, for a kernel run of these
+    files: every name declared (runner.spec.check_parameters) and every value, as the
+    modules check it when they are built (for ``seed``'s dispersions; not prepared, ~0.1 s).
+    ConfigError otherwise."""
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import check_parameters
+    check_parameters(files, dict(overrides or {}), where_overrides)
+    Kernel(files, kernel_overrides(seed, duration_s, overrides),
+           list(spacecraft) if spacecraft else None, prepare=False)
+
+
 def kernel_overrides(seed: int, duration_s: float, overrides: dict | None = None) -> dict:
     o = dict(overrides or {})
     o.update({'sim.duration_s': float(duration_s), 'sim.seed': int(seed),

@@ -55,7 +55,7 @@ import numpy as np
 
 from gw_dynamics.framework import quaternion as Q
 from gw_dynamics.framework.constants import AU_M, C_MPS
-from gw_dynamics.framework.params import ConfigError, get_float, get_vector
+from gw_dynamics.framework.params import ConfigError, get_bool, get_float, get_vector
 from gw_dynamics.framework.seeds import stream
 from gw_dynamics.models import geometry as G
 from gw_dynamics.models.plant import jit as plant_jit
@@ -198,7 +198,7 @@ class PlantParams:
                 init_tm_offset_m=np.array(get_vector(p, 'plant.initial.tm_offset_m', 6)).reshape(2, 3),
                 init_tm_angle_rad=np.array(get_vector(p, 'plant.initial.tm_angle_rad', 6)).reshape(2, 3),
                 init_laser_on=_bools(p, 'plant.initial.laser_on', 2),
-                noise=bool(p.get('plant', {}).get('noise', True)))
+                noise=get_bool(p, 'plant.noise', True))
         return cls(
             m_platform_kg=pos('spacecraft.mass_kg'),
             j_platform_b=jp,
