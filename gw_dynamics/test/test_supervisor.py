@@ -459,3 +459,53 @@ def test_a_silent_node_is_named_with_where_it_stood(tmp_path):
         for c in (a, b):
             c.proc.kill()
             c.proc.wait()
+
+
+def test_a_stopped_process_is_named_through_what_the_others_wait_for(tmp_path):
+    """One process per spacecraft, B's stopped (SIGSTOP): A's navigation reports the wait
+    for its sensors' frame; A's sensors answer, waiting for their beams; the link delay
+    answers, waiting for B's truth; B's nodes have not rewritten their progress files since.
+    The diagnosis follows the waits to B and names B's nodes as stopped or stuck, first."""
+    from gw_dynamics.framework.constants import publisher_of
+    assert publisher_of('/sc_a/link/beams_in') == '/link_delay'
+    nodes = {'sc[a]': [f'/sc_a/{r}' for r in ('plant', 'sensors', 'navigation', 'dfacs')],
+             'sc[b]': [f'/sc_b/{r}' for r in ('plant', 'sensors', 'navigation', 'dfacs')],
+             'universe': ['/link_delay', '/recorder']}
+    specs = [NodeSpec('plant', 'a', 'plant', '/sc_a', 'x', 'y')]
+    sup = Supervisor(tmp_path, specs, layout='spacecraft', domain_id=99, n_steps=10,
+                     step_ns=1, watchdog_s=10.0, quiet=True)
+    sup.children = [Child(label, fqns, [], tmp_path / f'{label}.log') for label, fqns in
+                    nodes.items()]
+    waits = {'/sc_a/sensors': [['/sc_a/link/beams_in', 301]],
+             '/link_delay': [['/sc_b/plant/truth', 291]],
+             '/sc_b/plant': [['/sc_b/dfacs/cmd', 290]]}
+    for fqns in nodes.values():
+        for f in fqns:
+            w = waits.get(f, [])
+            progress(tmp_path, f, next_step=300, phase='running', waits=w,
+                     waiting=[f'{t} (step {k})' for t, k in w])
+    d = tmp_path / '.run' / 'faults'
+    d.mkdir(parents=True)
+    (d / f'{file_name("/sc_a/navigation")}.json').write_text(json.dumps(
+        {'node': '/sc_a/navigation', 'message': 'waited 10.0 s (wall) for /sc_a/sensors/frame '
+         'at step 301', 'topic': '/sc_a/sensors/frame', 'step': 301, 'wall_time': 1.0}))
+    sup._alive_at_failure = {f: True for fqns in nodes.values() for f in fqns}
+    sup._progress_at_failure = sup.progress()
+    sup._ages_at_failure = {f: (12.0 if f.startswith('/sc_b/') else 0.4)
+                            for fqns in nodes.values() for f in fqns}
+    lines = sup.diagnose()
+    assert lines[0].startswith(
+        '/sc_b/plant was still running but not answering: no sign of life for 12 s (its '
+        'process sc[b] stopped, or stuck in a step) (phase running'), lines
+    assert lines[0].endswith('(what /sc_a/sensors waited for)'), lines
+    named = [line.split(' ')[0] for line in lines]
+    assert len(set(named)) == len(named), lines                    # each node once
+    assert set(named[:4]) == set(nodes['sc[b]']), lines           # all of B, and only B
+    assert named[4:] == ['/sc_a/navigation:'], lines
+    # the same without B's silence: the waits are followed to where they end (B's plant
+    # waits for its DFACS, which waits for nothing), a node that is named, not A's sensors
+    sup._ages_at_failure = {f: 0.4 for f in sup._ages_at_failure}
+    assert sup.diagnose() == [
+        '/sc_b/dfacs was still running but not answering (phase running, next step 300) '
+        '(what /sc_a/sensors waited for)',
+        '/sc_a/navigation: waited 10.0 s (wall) for /sc_a/sensors/frame at step 301']

@@ -114,6 +114,7 @@ class StepNode(Node):
         self._t_progress_file = 0.0
         self._progress_dir_made = False
         self.wall_started: float | None = None      # time.time() at the start gate / first step
+        self._waits: list[tuple[str, int]] = []     # running: (topic, step) it waits for
         self._waiting: list[str] = []               # start-up: the gate's missing nodes or
                                                     # the topics not yet connected
         self.wall_done: float | None = None
@@ -363,7 +364,7 @@ class StepNode(Node):
         elif msg.state == NodeStatus.STATE_FLUSHED and msg.topic == self.fqn and \
                 self._rebuild_wait is not None and msg.step == self.generation:
             self._rebuild_wait.discard(msg.node)
-            self._waiting = self._rebuild_waiting()
+            self._waiting, self._waits = self._rebuild_waiting(), []
             if not self._rebuild_wait:
                 self._load_inputs()
 
@@ -399,7 +400,7 @@ class StepNode(Node):
                                   f'restarted (life {self.generation}): rebuilding from the '
                                   f'checkpoint of step {self._rebuild_from}',
                                   step=self.generation)
-                self._waiting = self._rebuild_waiting()    # in the progress file meanwhile
+                self._waiting, self._waits = self._rebuild_waiting(), []   # progress file
                 if not self._rebuild_wait:
                     self._load_inputs()
             else:
@@ -429,7 +430,8 @@ class StepNode(Node):
             return
         if not self._rebuild_wait and now - self._t_progress_file >= 0.5:
             # the inputs the next step misses (the launcher's diagnosis of a silent node)
-            self._waiting = [f'{t} (step {k})' for t, k in self.waiting_for()]
+            self._waits = self.waiting_for()
+            self._waiting = [f'{t} (step {k})' for t, k in self._waits]
         self._write_progress()
         if self._rebuild_wait and now - self._t_created > self.ctx.startup_s:
             self._raise_fault(
@@ -483,6 +485,7 @@ class StepNode(Node):
                 self._progress_dir_made = True
             tmp.write_text(json.dumps({'node': self.fqn, 'next_step': self.next_step,
                                        'phase': phase, 'waiting': self._waiting,
+                                       'waits': [[t, int(k)] for t, k in self._waits],
                                        'n_steps': self.ctx.clock.n_steps, 'done': self.done,
                                        'started': self.started, 'pid': os.getpid(),
                                        'wall_started': self.wall_started,

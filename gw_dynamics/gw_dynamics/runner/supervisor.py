@@ -268,6 +268,7 @@ class Supervisor:
         self._stop_requested: str | None = None
         self._alive_at_failure: dict[str, bool] = {}
         self._progress_at_failure: dict[str, dict] = {}
+        self._ages_at_failure: dict[str, float] = {}   # s since its progress file changed
         self.t0 = 0.0
         self.restartable = set(restartable or ())
         self.restart_window_steps = int(restart_window_steps)
@@ -607,6 +608,8 @@ class Supervisor:
                 # and where each stood (a silent node's diagnosis says it)
                 self._alive_at_failure = {f: c.alive for c in self.children for f in c.fqns}
                 self._progress_at_failure = self.progress()
+                self._ages_at_failure = {f: now - self._seen_change(f, now)
+                                         for c in self.children for f in c.fqns}
             if first_failure is not None:
                 # Let the other nodes' watchdogs name what they wait on, then stop everyone.
                 # (their timers run late on a loaded host: a margin that grows with the wait)
@@ -932,16 +935,9 @@ class Supervisor:
                 first = max(first, len(c.fqns))
             for f in c.fqns:
                 p = prog.get(f, {})
-                try:
-                    st = (d / f'{CK.file_name(f)}.json').stat()
-                    sig = (st.st_ino, st.st_mtime_ns, st.st_size)
-                except OSError:
-                    sig = None
-                last = self._progress_seen.get(f)
-                if last is None or last[0] != sig:
-                    self._progress_seen[f] = last = (sig, now)
-                if sig is not None:
-                    latest = max(latest, last[1])
+                seen = self._seen_change(f, now, d)
+                if self._progress_seen[f][0] is not None:
+                    latest = max(latest, seen)
                 if p.get('done'):
                     continue
                 silent.append(f'{f} (process {c.label})')
@@ -951,6 +947,20 @@ class Supervisor:
         return (f'{_names(silent, 6)} did not answer: their processes are alive but no node '
                 f'of the run reported anything for {now - latest:.0f} s (a process stuck '
                 'in a step or in the middleware; see their logs)')
+
+    def _seen_change(self, fqn: str, now: float, d: Path | None = None) -> float:
+        """When (this clock) the node's progress file was last seen to change: its stat
+        compared with the one seen before (now, the first time or at a change)."""
+        d = self.run_dir / '.run' / 'progress' if d is None else d
+        try:
+            st = (d / f'{CK.file_name(fqn)}.json').stat()
+            sig = (st.st_ino, st.st_mtime_ns, st.st_size)
+        except OSError:
+            sig = None
+        last = self._progress_seen.get(fqn)
+        if last is None or last[0] != sig:
+            self._progress_seen[fqn] = last = (sig, now)
+        return last[1]
 
     def publisher_of(self, topic: str) -> str | None:
         return publisher_of(topic)
@@ -1013,6 +1023,26 @@ class Supervisor:
                 f'{who}{free}; the shards written so far are kept in '
                 f'{self.run_dir / ".shards"}')
 
+    def _silent(self, fqn: str) -> bool:
+        """Alive at the failure, but its progress file (rewritten twice a second by a
+        node whose process runs) had not changed for half a watchdog time (3 s at least)."""
+        return bool(self._alive_at_failure.get(fqn)) and \
+            self._ages_at_failure.get(fqn, 0.0) > max(3.0, 0.5 * self.watchdog_s)
+
+    def _holdup(self, node: str, faults: dict, seen: set) -> str:
+        """From a node that did not report a fault, along the inputs its progress file says
+        it waited for (their publishers), to the first that is silent, waits for nothing,
+        reported a fault or closes a circle: the node holding the loop up."""
+        seen = set(seen) | {node}
+        while not self._silent(node):
+            waits = (self._progress_at_failure.get(node) or {}).get('waits') or []
+            nxt = next((p for p in (self.publisher_of(w[0]) for w in waits if w) if p), None)
+            if nxt is None or nxt in seen or nxt in faults:
+                break
+            seen.add(nxt)
+            node = nxt
+        return node
+
     @staticmethod
     def _stood(p: dict | None) -> str:
         """Where a node stood by its progress file: ' (phase running, next step 421,
@@ -1047,7 +1077,10 @@ class Supervisor:
                 if why:
                     state[f] = why
                 elif self._alive_at_failure.get(f):
-                    state[f] = 'was still running but not answering' + \
+                    age = self._ages_at_failure.get(f, 0.0)
+                    state[f] = 'was still running but not answering' + (
+                        f': no sign of life for {age:.0f} s (its process {c.label} stopped, '
+                        'or stuck in a step)' if self._silent(f) else '') + \
                         self._stood(self._progress_at_failure.get(f))
         roots: list[str] = []
         for node, f in sorted(faults.items(), key=lambda kv: kv[1].get('wall_time', 0)):
@@ -1057,9 +1090,18 @@ class Supervisor:
                 seen.add(pub)
                 pub = self.publisher_of(faults[pub].get('topic', ''))
             if pub and pub not in faults:
-                roots.append(f'{pub}{self.where(pub)} {state.get(pub, "did not answer")}')
+                # an answering node that waits in turn: on along what it waits for, to
+                # the node that holds the loop up (its process stopped, say)
+                via = []
+                hold = self._holdup(pub, faults, seen)
+                if hold != pub:
+                    via, pub = [pub], hold
+                if not any(r.startswith(pub + ' ') for r in roots):   # once a node
+                    roots.append(f'{pub}{self.where(pub)} {state.get(pub, "did not answer")}'
+                                 + (f' (what {via[0]} waited for)' if via else ''))
         for node, why in state.items():
-            if node not in faults and not why.startswith('was still running') and \
+            if node not in faults and (not why.startswith('was still running') or
+                                       self._silent(node)) and \
                     not any(r.startswith(node + ' ') for r in roots):
                 roots.append(f'{node}{self.where(node)} {why}')
         lines = self._lost_hosts() + list(dict.fromkeys(roots))
