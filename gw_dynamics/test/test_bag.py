@@ -189,3 +189,26 @@ def test_bag_health_says_what_a_damaged_bag_holds(tmp_path):
     assert 'not an MCAP file' in h['problems'][0]
     (tmp_path / 'bag' / 'metadata.yaml').unlink()
     assert 'metadata.yaml is missing' in '; '.join(bag_health(tmp_path / 'bag', 1, [])['problems'])
+
+
+def test_a_bag_cut_at_its_end_is_damaged_though_every_message_reads(tmp_path):
+    """Cut by a few bytes, a bag keeps every message (its Data End record is there) but
+    loses its footer and closing magic, and the mcap library refuses it: reported as cut,
+    with every message read, never as intact."""
+    from gw_dynamics.bag.shards import ShardContents
+    a, b = make_shards(tmp_path)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag')
+    data = (tmp_path / 'bag' / 'bag_0.mcap').read_bytes()
+    whole = ShardContents(tmp_path / 'bag' / 'bag_0.mcap')
+    assert sum(1 for _ in read_bag(tmp_path / 'bag' / 'bag_0.mcap', report=whole)) == 600
+    assert not whole.truncated
+    for cut in (1, 10, 100):
+        p = tmp_path / f'cut{cut}.mcap'
+        p.write_bytes(data[:-cut])
+        rep = ShardContents(p)
+        assert sum(1 for _ in read_bag(p, report=rep)) == 600
+        assert rep.truncated and 'footer and closing magic are missing' in rep.error, cut
+        with open(p, 'rb') as f, pytest.raises(Exception):
+            make_reader(f).get_summary()

@@ -337,6 +337,12 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
             if not ended:
                 rep.truncated = True
                 rep.error = 'the file ends without its Data End record (the writer did not finish)'
+            elif not _ends_with_footer(mv, size):
+                # every message was read, but the summary's end is gone: other MCAP readers
+                # (the mcap library's) refuse the file
+                rep.truncated = True
+                rep.error = ('the file is cut at its end: its footer and closing magic are '
+                             'missing (every message before them was read)')
 
         except (EOFError, ValueError, struct.error, zlib.error) as exc:
             rep.truncated = True
@@ -346,6 +352,15 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
             rep.error = f'{type(exc).__name__}: {exc}'
         finally:
             _close_map(mv, mm)
+
+
+def _ends_with_footer(mv, size: int) -> bool:
+    """The file ends with a Footer record (opcode 0x02, 20 bytes) and the closing magic."""
+    tail = size - len(MAGIC) - 9 - 20
+    if tail < len(MAGIC) or bytes(mv[size - len(MAGIC):size]) != MAGIC:
+        return False
+    op, ln = _REC.unpack_from(mv, tail)
+    return op == Opcode.FOOTER and ln == 20
 
 
 def _close_map(mv, mm) -> None:
