@@ -99,8 +99,10 @@ def test_truncated_bag_replays_its_readable_prefix(recorded, tmp_path):
     (src / 'bag_0.mcap').write_bytes(data[:int(len(data) * 0.6)])
     (src / 'metadata.yaml').write_text((recorded.bag_dir / 'metadata.yaml').read_text())
     r = replay(tmp_path / 'rp', src, '--nodes', 'navigation', '--spacecraft', 'a',
-               '--no-metrics').check_ok()
+               '--no-metrics')
+    assert r.returncode == 3, r.stderr[-3000:]           # a partial result, said
     s = r.summary
+    assert s['status'] == 'ok' and s['partial_input'] is True and 'partial input' in r.stderr
     assert s['source_truncated'] is True and s['source_error']
     assert 'truncated' in r.stderr and 'readable prefix' in r.stderr
     assert 50 < s['n_steps'] < N_STEPS and s['steps_done'] == s['n_steps']
@@ -191,7 +193,8 @@ def test_killed_run_is_recovered_and_replayable(tmp_path):
     assert len(h) > 30 and h.steps == list(range(len(h)))
     # the recovered bag replays: the nodes reproduce what was recorded before the kill
     r = replay(tmp_path / 'rp', out, '--nodes', 'navigation', '--spacecraft', 'a',
-               '--no-metrics').check_ok()
+               '--no-metrics')
+    assert r.returncode == 3, r.stderr[-3000:]   # its inputs stop before the run's end
     assert r.summary['identical'] is True and r.summary['n_steps'] >= s['steps_done']
 
 

@@ -243,3 +243,20 @@ def test_a_cut_summary_json_is_replaced_by_the_recovered_one(tmp_path):
     assert r.returncode == 0 and 'is not valid JSON' in r.stderr
     assert json.loads((run / 'summary.json').read_text())['status'] == 'recovered'
     assert [p.read_text() for p in run.glob('summary.json.broken-*')] == ['{"status": "fa']
+
+
+@pytest.mark.parametrize('keep', [0, 200])
+def test_a_topic_whose_shard_holds_no_message_is_said_missing(tmp_path, keep):
+    """A node's shard cut before its first message (or empty): its topic is not in the bag
+    at all. The recovery says so, counts no step as complete and exits 3 (before: 'every
+    spacecraft topic is complete for steps 0..299', the topic left out of the count)."""
+    run = make_run(tmp_path / 'run')
+    shard = run / '.shards' / 'sc_a__sensors.mcap'
+    shard.write_bytes(shard.read_bytes()[:keep])
+    r = recover(run)
+    assert r.returncode == 3, r.stderr
+    assert ('no step is complete: /sc_a/sensors/frame has no readable message' in r.stderr
+            and '/sc_a/sensors/frame: 0 recorded' in r.stderr), r.stderr
+    s = json.loads((run / 'summary.json').read_text())
+    assert s['steps_done'] == 0 and s['bag']['missing_topics'] == ['/sc_a/sensors/frame']
+    assert s['bag']['topics']['/sc_a/plant/truth']['recorded'] == 300

@@ -20,7 +20,8 @@ import time
 from pathlib import Path
 
 from gw_dynamics.bag.shards import partial_bag_dirs, read_bag
-from gw_dynamics.framework import cli
+from gw_dynamics.framework import checkpoint as CK, cli
+from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.process import interruptible
 from gw_dynamics.runner.supervisor import (RUN_LOCK, RunDirInUse, finalize_bag, hold_run_lock,
@@ -252,8 +253,15 @@ def _merge(run_dir: Path, args) -> int:
     sc = info.get('spacecraft', [])
     per_step = [f'/sc_{s}/{t}' for s in sc for t in ('plant/truth', 'sensors/frame',
                                                      'navigation/solution', 'dfacs/cmd')]
-    k = complete_steps(bag_dir, step_ns, [t for t in per_step if t in res['topics']]) if step_ns else 0
+    # a per-step topic is expected when its node has a shard (it was part of the run); one
+    # with no readable message at all (its shard cut before the first, or empty) is missing
+    stems = {CK.shard_key(p)[0] for p in (run_dir / '.shards').glob('*.mcap')}
+    expected = [t for t in per_step if t in res['topics'] or
+                CK.file_name(publisher_of(t) or '') in stems]
+    missing = [t for t in expected if t not in res['topics']]
+    k = complete_steps(bag_dir, step_ns, expected) if step_ns and not missing else 0
     res['complete_steps'] = k
+    res['missing_topics'] = missing
     # the files first, the report after: a reader that went away (| head -1) changes nothing
     rc = 0
     summary_note = ''
@@ -285,12 +293,19 @@ def _merge(run_dir: Path, args) -> int:
     cut = res['truncated_shards']
     lines = [f'{TOOL}: {res["message_count"]} messages in {bag_dir} from {res["shards"]} '
              f'shards ({len(cut)} cut short: {", ".join(Path(c).stem for c in cut) or "none"})']
-    if step_ns:
+    if missing:
+        lines.append(f'{TOOL}: no step is complete: {", ".join(missing)} '
+                     f'{"has" if len(missing) == 1 else "have"} no readable message (the '
+                     'shard of its node is cut before its first, or empty)')
+        rc = rc or cli.EXIT_PARTIAL
+    elif step_ns:
         lines.append(f'{TOOL}: every spacecraft topic is complete for steps 0..{k - 1} '
                      f'({k * step_ns / 1e9:.1f} s of {info.get("n_steps", 0) * step_ns / 1e9:.1f} s)')
     for t, i in res['topics'].items():
         lines.append(f'  {t}: {i["recorded"]} recorded' + ('' if i['published'] is None else
                                                            f' of {i["published"]} published'))
+    for t in missing:
+        lines.append(f'  {t}: 0 recorded')
     lines.append(f'{TOOL}: replay it with scripts/replay.sh {run_dir} --nodes ... --out DIR; '
                  f'report: scripts/report.sh {run_dir} --recompute')
     if not args.quiet:

@@ -42,7 +42,9 @@ Output (DIR):
                  recording's over the same span) and metric_changes; steps replayed;
                  truncation of the source bag; timing
   logs/          one log per process
-A replay that ran is exit 0 whether its outputs are identical or not (summary.json says).
+A replay that ran is exit 0 whether its outputs are identical or not (summary.json says),
+3 when its input was partial: a cut bag, a broken input sequence, recorded inputs that
+stop before the run's end (what was replayed is said; summary.json partial_input).
 Examples:
   scripts/replay.sh runs/paper/bag --nodes navigation --spacecraft a --out /tmp/rp
   scripts/replay.sh runs/paper --nodes navigation,dfacs -p navigation.mekf.gate_chi2:=25.0 --out /tmp/rp2
@@ -413,6 +415,7 @@ def main(argv=None) -> int:
         'seed': base.get('sim', {}).get('seed'), 'layout': 'replay',
         'source_bag': str(bag), 'source_run': str(src_run) if src_run else None,
         'source_truncated': rep.truncated, 'source_error': rep.error, 'notes': notes,
+        'partial_input': bool(notes),
         'nodes': [s.fqn for s in specs[:-1]], 'played_topics': played,
         'passthrough_topics': passthrough, 'overrides': {k: v for k, v in user.items()},
         'param_files': [str(f) for f in files] + [str(overrides_file)],
@@ -466,9 +469,10 @@ def main(argv=None) -> int:
         print(f'gw_replay: warning: {w}', file=sys.stderr)
     if outcome.status == 'ok':
         print(f'gw_replay: done: {summary["sim_s"]:.1f} s replayed in {outcome.wall_s:.1f} s; '
-              f'outputs {"identical" if summary["identical"] else "DIFFERENT"}; {out / "summary.json"}',
-              file=sys.stderr)
-        return 0
+              f'outputs {"identical" if summary["identical"] else "DIFFERENT"}; {out / "summary.json"}'
+              + ('; from partial input (above)' if notes else ''), file=sys.stderr)
+        # a replay of a cut, broken or short recording is a partial result (exit 3)
+        return cli.EXIT_PARTIAL if notes else 0
     print(f'gw_replay: replay {outcome.status}:', file=sys.stderr)
     for e in outcome.errors:
         print(f'  - {e}', file=sys.stderr)
