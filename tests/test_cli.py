@@ -162,6 +162,10 @@ BAD_VALUE_SCENARIO = """/**:
     ('campaign', ['-p', 'spacecraft.mass_kg:=-1'], 'spacecraft.mass_kg must be > 0'),
     ('run', ['-p', 'plant.initial.attitude_error_rad:=[1,2'], 'the value is not YAML'),
     ('run', ['-p', "plant.noise:='false'"], 'plant.noise must be true or false'),
+    ('run', ['--domain-id', '300'], 'a ROS domain id must be 0-232'),
+    ('run', ['--domain-id', '-1'], 'a ROS domain id must be 0-232'),
+    ('run', ['--seed', '99999999999999999999999'], 'a run seed must be 0-'),
+    ('run', ['--params-file', '{dir}'], 'is a directory, not a file'),
 ])
 def test_a_bad_value_is_exit_2_before_anything_runs(tmp_path, script, args, said):
     """Values are checked as the modules check them, and the output place, before any run
@@ -170,7 +174,8 @@ def test_a_bad_value_is_exit_2_before_anything_runs(tmp_path, script, args, said
     f.write_text('')
     bad = tmp_path / 'bad.yaml'
     bad.write_text(BAD_VALUE_SCENARIO)
-    args = [a.format(file=f, bad=bad) for a in args]
+    args = [a.format(file=f, bad=bad, dir=tmp_path / 'adir') for a in args]
+    (tmp_path / 'adir').mkdir()
     common = {'error_budget': ['--seeds', '1', '--duration', '5'],
               'campaign': ['--scenario', 'smoke', '--runs', '1', '--duration', '5',
                            '--out', str(tmp_path / 'c')],

@@ -212,3 +212,16 @@ def test_a_bag_cut_at_its_end_is_damaged_though_every_message_reads(tmp_path):
         assert rep.truncated and 'footer and closing magic are missing' in rep.error, cut
         with open(p, 'rb') as f, pytest.raises(Exception):
             make_reader(f).get_summary()
+
+
+@pytest.mark.parametrize('text', ['foo: [', 'foo: 1', 'rosbag2_bagfile_information: 3'])
+def test_a_metadata_yaml_that_is_not_rosbag2_metadata_is_named(tmp_path, text):
+    from gw_dynamics.bag.shards import BagMetadataError, bag_topics, bag_types
+    a, b = make_shards(tmp_path)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag')
+    (tmp_path / 'bag' / 'metadata.yaml').write_text(text)
+    for fn in (bag_types, bag_topics):
+        with pytest.raises(BagMetadataError, match='metadata.yaml is not a rosbag2 metadata'):
+            fn(tmp_path / 'bag')

@@ -504,16 +504,35 @@ def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
     return None
 
 
+class BagMetadataError(ValueError):
+    """A bag's metadata.yaml that is not rosbag2 metadata."""
+
+
+def _bag_info(meta: Path) -> list[dict]:
+    """The topics_with_message_count of a bag's metadata.yaml; ValueError naming the file
+    when it is not rosbag2 metadata (bad YAML, another shape)."""
+    try:
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        topics = info['topics_with_message_count']
+        for t in topics:
+            t['topic_metadata']['name'], t['topic_metadata']['type']
+        return topics
+    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        why = str(getattr(exc, 'problem', None) or exc).strip() or type(exc).__name__
+        raise BagMetadataError(f'{meta} is not a rosbag2 metadata file ({type(exc).__name__}: '
+                         f'{why}); without it the bag\'s own channels are read: move it '
+                         'aside, or rebuild it with scripts/bag_recover.sh --force') from None
+
+
 def bag_topics(path: str | Path) -> dict[str, tuple[str, list]]:
     """topic -> ('pkg/msg/Type', offered QoS profiles) of a bag: from its metadata.yaml,
     or (a bare ``.mcap`` file) from its MCAP channels."""
     path = Path(path)
     meta = path / 'metadata.yaml' if path.is_dir() else None
     if meta and meta.exists():
-        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
         return {t['topic_metadata']['name']: (t['topic_metadata']['type'],
                                               t['topic_metadata'].get('offered_qos_profiles') or None)
-                for t in info['topics_with_message_count']}
+                for t in _bag_info(meta)}
     out = {}
     for rec in iter_records(path / BAG_FILE if path.is_dir() else path, ReadReport()):
         if isinstance(rec, Channel) and rec.topic not in out:
@@ -530,14 +549,13 @@ def bag_types(path: str | Path) -> dict[str, str]:
     path = Path(path)
     meta = path / 'metadata.yaml' if path.is_dir() else None
     if meta and meta.exists():
-        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
         return {t['topic_metadata']['name']: t['topic_metadata']['type']
-                for t in info['topics_with_message_count']}
+                for t in _bag_info(meta)}
     out = {}
     for schema, ch, _ in iter_mcap_tolerant(path / BAG_FILE if path.is_dir() else path):
         out.setdefault(ch.topic, schema.name if schema else '')
     return out
 
 
-__all__ = ['bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
+__all__ = ['BagMetadataError', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
            'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents', 'partial_bag_dirs']

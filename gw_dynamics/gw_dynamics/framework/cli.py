@@ -35,6 +35,27 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in _scenario_dir().glob('*.yaml'))
 
 
+def _int_in(text: str, lo: int, hi: int, what: str) -> int:
+    import argparse
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{what}: an integer expected, got {text!r}') from None
+    if not lo <= v <= hi:
+        raise argparse.ArgumentTypeError(f'{what} must be {lo}-{hi}, got {v}')
+    return v
+
+
+def domain_id(text: str) -> int:
+    """argparse type of --domain-id: a ROS domain id, 0-232 (what DDS accepts)."""
+    return _int_in(text, 0, 232, 'a ROS domain id')
+
+
+def seed(text: str) -> int:
+    """argparse type of --seed: 0 to 2^63-1 (a run seed the parameter files carry)."""
+    return _int_in(text, 0, 2**63 - 1, 'a run seed')
+
+
 def scenario_help(default: str) -> str:
     names = ', '.join(scenario_names()) or 'see gw_dynamics/config/scenarios/'
     return f'scenario name ({names}) or a params file (default: {default})'

@@ -78,7 +78,8 @@ def parse(argv):
     ap.add_argument('--no-metrics', action='store_true', help='compare the outputs only')
     ap.add_argument('--timeout', type=float, metavar='S',
                     help='wall-clock seconds a node may wait before the replay stops')
-    ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
+    ap.add_argument('--domain-id', type=cli.domain_id, metavar='ID',
+                    help='ROS domain id, 0-232 (default: a free one)')
     ap.add_argument('--keep-shards', action='store_true', help='keep the per-node MCAP shards')
     from gw_dynamics.runner.foxglove import add_arguments
     add_arguments(ap)

@@ -46,7 +46,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     'params files and -p give, unit, allowed values, file, note) and exit; '
                     '"md": a Markdown table (docs/parameters.md)')
     ap.add_argument('--duration', type=float, metavar='S', help='simulated seconds (default: the scenario\'s)')
-    ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
+    ap.add_argument('--seed', type=cli.seed, default=1, metavar='N',
+                    help='run seed, 0 to 2^63-1 (default 1)')
     ap.add_argument('--out', type=Path, metavar='DIR', help='output directory (default runs/SCENARIO_TIME_sSEED)')
     ap.add_argument('--layout', choices=('distributed', 'composed', 'spacecraft'),
                     default='spacecraft',
@@ -57,7 +58,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     'executor')
     ap.add_argument('--realtime', action='store_true',
                     help='pace simulated time to wall time (hardware-in-the-loop style)')
-    ap.add_argument('--domain-id', type=int, metavar='ID', help='ROS domain id (default: a free one)')
+    ap.add_argument('--domain-id', type=cli.domain_id, metavar='ID',
+                    help='ROS domain id, 0-232 (default: a free one)')
     ap.add_argument('--timeout', type=float, metavar='S',
                     help='wall-clock seconds a node may wait for an input before the run stops '
                     '(default: run.watchdog_timeout_s of sim.yaml)')
@@ -91,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         files = S.config_files() + [scen] + [p.resolve() for p in args.params_file]
         for f in files:
             if not Path(f).is_file():
-                raise ConfigError(f'params file {f} does not exist')
+                raise ConfigError(f'params file {f} ' + ('is a directory, not a file'
+                                  if Path(f).is_dir() else 'does not exist'))
             world_view(f, 'all')                  # every parameter in a known group
         overrides: dict[str, object] = dict(parse_override(s) for s in args.param)
         in_world(overrides, 'all', '-p')

@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from gw_dynamics.bag.shards import bag_health
+from gw_dynamics.bag.shards import BagMetadataError, bag_health
 from gw_dynamics.framework import cli
 from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.constants import spacecraft_list
 
 from gw_navigation.evaluation import analysis as A
-from gw_navigation.evaluation.analysis import Progress
+from gw_navigation.evaluation.analysis import Progress, TaskError
 
 STATE_COLOURS = {
     'IDLE': '#dddddd', 'PRE_POINTING': '#9ecae1', 'SCANNING': '#fdae6b', 'STARING': '#c7e9c0',
@@ -1182,11 +1182,10 @@ def main(argv: list[str] | None = None) -> int:
                 if not run_dir.is_dir() else 'has no summary.json')
         return cli.usage_error('scripts/report.sh', f'{run_dir} is not a run directory (it '
                                f'{what}); give the directory scripts/run.sh or replay.sh wrote')
-    import signal
-
-    def _term(signum, frame):
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-    signal.signal(signal.SIGTERM, _term)          # the workers are ended as on Ctrl-C
+    # SIGINT (whatever this process inherited: a background job's comes ignored) and
+    # SIGTERM end it as Ctrl-C does, the workers with it
+    from gw_dynamics.framework.process import interruptible
+    interruptible()
     try:
         rep = make_report(run_dir, args.recompute, sc, quiet=args.quiet)
     except KeyboardInterrupt:
@@ -1194,8 +1193,15 @@ def main(argv: list[str] | None = None) -> int:
         return cli.EXIT_INTERRUPTED
     except ReportInputError as exc:
         return cli.usage_error('scripts/report.sh', str(exc))
+    except BagMetadataError as exc:
+        return cli.usage_error('scripts/report.sh', str(exc))
     except OSError as exc:                        # a full disk, a read-only run directory
         print(f'report: {exc}; summary.json is as it was', file=sys.stderr)
+        return cli.EXIT_FAILED
+    except TaskError as exc:                      # a worker's (its last line says what)
+        last = (str(exc).strip().splitlines() or ['?'])[-1]
+        print(f'report: a report task failed: {last}; summary.json is as it was',
+              file=sys.stderr)
         return cli.EXIT_FAILED
     inp = json.loads((run_dir / 'summary.json').read_text())['report_input']
     print(f'report: {rep}')
