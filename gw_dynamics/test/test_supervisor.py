@@ -493,6 +493,8 @@ def test_a_stopped_process_is_named_through_what_the_others_wait_for(tmp_path):
     sup._progress_at_failure = sup.progress()
     sup._ages_at_failure = {f: (12.0 if f.startswith('/sc_b/') else 0.4)
                             for fqns in nodes.values() for f in fqns}
+    for f in sup._ages_at_failure:      # seen (a file, its stat) since 100 s
+        sup._progress_seen[f] = (('ino', 1, 1), 100.0)
     lines = sup.diagnose()
     assert lines[0].startswith(
         '/sc_b/plant was still running but not answering: no sign of life for 12 s (its '
@@ -502,10 +504,24 @@ def test_a_stopped_process_is_named_through_what_the_others_wait_for(tmp_path):
     assert len(set(named)) == len(named), lines                    # each node once
     assert set(named[:4]) == set(nodes['sc[b]']), lines           # all of B, and only B
     assert named[4:] == ['/sc_a/navigation:'], lines
-    # the same without B's silence: the waits are followed to where they end (B's plant
-    # waits for its DFACS, which waits for nothing), a node that is named, not A's sensors
+    # the same without B's silence: the waits prove nothing (a healthy node's snapshot
+    # may show none), so the node the fault names is named, as it stood
     sup._ages_at_failure = {f: 0.4 for f in sup._ages_at_failure}
     assert sup.diagnose() == [
-        '/sc_b/dfacs was still running but not answering (phase running, next step 300) '
-        '(what /sc_a/sensors waited for)',
+        '/sc_a/sensors was still running but not answering (phase running, next step 300, '
+        'waiting for /sc_a/link/beams_in (step 301))',
         '/sc_a/navigation: waited 10.0 s (wall) for /sc_a/sensors/frame at step 301']
+    # a finished node, a node without a progress file and a life still loading are not
+    # silent, however old their files; a dead node ends the chain (it is named as dead)
+    sup._ages_at_failure = {f: (12.0 if f.startswith('/sc_b/') else 0.4)
+                            for f in sup._ages_at_failure}
+    progress(tmp_path, '/sc_b/sensors', next_step=300, phase='done', done=True)
+    sup._progress_at_failure = sup.progress()
+    assert not sup._silent('/sc_b/sensors') and sup._silent('/sc_b/navigation')
+    sup._progress_seen['/sc_b/navigation'] = (None, 0.0)
+    assert not sup._silent('/sc_b/navigation')
+    b = next(c for c in sup.children if c.label == 'sc[b]')
+    b.t_started = sup._progress_seen['/sc_b/plant'][1] + 1.0
+    assert not sup._silent('/sc_b/plant')
+    sup._alive_at_failure['/link_delay'] = False
+    assert sup._holdup('/sc_a/sensors', {}, set()) is None

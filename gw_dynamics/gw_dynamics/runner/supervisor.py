@@ -1024,21 +1024,38 @@ class Supervisor:
                 f'{self.run_dir / ".shards"}')
 
     def _silent(self, fqn: str) -> bool:
-        """Alive at the failure, but its progress file (rewritten twice a second by a
-        node whose process runs) had not changed for half a watchdog time (3 s at least)."""
-        return bool(self._alive_at_failure.get(fqn)) and \
-            self._ages_at_failure.get(fqn, 0.0) > max(3.0, 0.5 * self.watchdog_s)
+        """Alive at the failure and at work, but its progress file (rewritten twice a second
+        by a node whose process runs) had not changed for half a watchdog time (3 s at
+        least). Not a node that had finished (it stops rewriting; its process may take a
+        while to exit), one with no progress file yet, or a new life still loading (its
+        process started after the file's last change)."""
+        if not self._alive_at_failure.get(fqn):
+            return False
+        p = self._progress_at_failure.get(fqn)
+        seen = self._progress_seen.get(fqn)
+        if not p or p.get('done') or p.get('phase') == 'done' or seen is None or \
+                seen[0] is None:
+            return False
+        c = next((c for c in self.children if fqn in c.fqns), None)
+        if c is not None and c.t_started >= seen[1]:
+            return False
+        return self._ages_at_failure.get(fqn, 0.0) > max(3.0, 0.5 * self.watchdog_s)
 
-    def _holdup(self, node: str, faults: dict, seen: set) -> str:
+    def _holdup(self, node: str, faults: dict, seen: set) -> str | None:
         """From a node that did not report a fault, along the inputs its progress file says
-        it waited for (their publishers), to the first that is silent, waits for nothing,
-        reported a fault or closes a circle: the node holding the loop up."""
+        it waited for (their publishers), to the first that is silent: the node holding the
+        loop up. None when the chain ends before one (a node that waits for nothing, died,
+        reported a fault, or closes a circle): the waits then prove nothing."""
         seen = set(seen) | {node}
         while not self._silent(node):
+            if not self._alive_at_failure.get(node):
+                return None
             waits = (self._progress_at_failure.get(node) or {}).get('waits') or []
-            nxt = next((p for p in (self.publisher_of(w[0]) for w in waits if w) if p), None)
+            nxt = next((p for p in (self.publisher_of(w[0]) for w in waits
+                                    if isinstance(w, (list, tuple)) and w and
+                                    isinstance(w[0], str)) if p), None)
             if nxt is None or nxt in seen or nxt in faults:
-                break
+                return None
             seen.add(nxt)
             node = nxt
         return node
@@ -1094,7 +1111,7 @@ class Supervisor:
                 # the node that holds the loop up (its process stopped, say)
                 via = []
                 hold = self._holdup(pub, faults, seen)
-                if hold != pub:
+                if hold is not None and hold != pub:
                     via, pub = [pub], hold
                 if not any(r.startswith(pub + ' ') for r in roots):   # once a node
                     roots.append(f'{pub}{self.where(pub)} {state.get(pub, "did not answer")}'
