@@ -118,7 +118,7 @@ def test_an_interrupted_error_budget_stops_its_workers_and_says_so(tmp_path):
     assert p.returncode == 130, se[-3000:]
     assert 'error_budget: interrupted: nothing written' in se
     assert 'Traceback' not in se, se[-3000:]
-    assert not (out / 'error_budget.json').exists()
+    assert not out.exists()                   # the directory it made for it is gone
     # the workers (its process group) end with it
     for _ in range(100):
         try:

@@ -75,7 +75,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('--spacecraft', default=None,
                     help="subset of spacecraft, e.g. a,b (default: the scenario's)")
     ap.add_argument('--scenario', default='paper', help=cli.scenario_help('paper'))
-    ap.add_argument('--seed', type=int, default=1, metavar='N', help='run seed (default 1)')
+    ap.add_argument('--seed', type=cli.seed, default=1, metavar='N', help='run seed (default 1)')
     ap.add_argument('--keep', type=Path, metavar='DIR',
                     help='keep the ROS runs in DIR/LAYOUT (default: a temporary directory, removed)')
     ap.add_argument('--no-split', action='store_true',

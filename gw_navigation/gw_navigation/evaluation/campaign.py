@@ -788,7 +788,7 @@ def parse(argv: list[str], script: str = 'campaign', intro: str = '',
     g = ap.add_mutually_exclusive_group()
     g.add_argument('--runs', type=int, metavar='N', help=f'number of runs (default {hd["runs"]})')
     g.add_argument('--seed-list', metavar='S1,S2,...', help='explicit seeds instead of --runs')
-    ap.add_argument('--seed0', type=int, default=1, metavar='S', help='first seed (default 1)')
+    ap.add_argument('--seed0', type=cli.seed, default=1, metavar='S', help='first seed (default 1)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
                     help=f'simulated seconds per run (default: {hd["duration"]})')
     ap.add_argument('--spacecraft', default=None, help="subset, e.g. a (default: the scenario's)")
@@ -825,8 +825,8 @@ def parse(argv: list[str], script: str = 'campaign', intro: str = '',
         if n < 1:
             ap.error('--runs must be >= 1')
         seeds = list(range(a.seed0, a.seed0 + n))
-    if any(s < 0 for s in seeds):
-        ap.error('seeds must be >= 0')
+    if any(not 0 <= s < 2**63 for s in seeds):
+        ap.error('seeds must be 0 to 2^63-1')
     if a.duration is not None and not 0 < a.duration < float('inf'):
         ap.error('--duration must be a finite number > 0')
     if a.workers is not None and a.workers < 1:

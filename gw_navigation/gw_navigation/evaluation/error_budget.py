@@ -238,9 +238,11 @@ def main(argv=None) -> int:
     except (ConfigError, OSError) as exc:
         print(f'error_budget: configuration error: {exc}', file=sys.stderr)
         return 2
+    want = a.out or Path(os.environ.get('GW_REPO', '.')) / 'runs' / \
+        f'error_budget_{time.strftime("%Y%m%d-%H%M%S")}'
+    made = not Path(want).exists()
     try:        # a new or empty, writable directory, before anything runs
-        out = prepare_out_dir(a.out or Path(os.environ.get('GW_REPO', '.')) / 'runs' /
-                              f'error_budget_{time.strftime("%Y%m%d-%H%M%S")}', 'error_budget')
+        out = prepare_out_dir(want, 'error_budget')
     except OutDirError as exc:
         print(f'error_budget: {exc}', file=sys.stderr)
         return 2
@@ -259,10 +261,11 @@ def main(argv=None) -> int:
         res = run_budget(a.scenario, list(range(1, a.seeds + 1)), a.duration, a.spacecraft,
                          a.jobs, progress)
     except KeyboardInterrupt:
-        try:
-            out.rmdir()                      # made empty above: nothing of it is left
-        except OSError:
-            pass
+        if made:
+            try:
+                out.rmdir()                  # made empty above: nothing of it is left
+            except OSError:
+                pass
         print('error_budget: interrupted: nothing written (the budget is written whole, at '
               'its end)', file=sys.stderr)
         return 130
