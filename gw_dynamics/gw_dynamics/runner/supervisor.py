@@ -897,11 +897,7 @@ class Supervisor:
         working = [f for f in fqns if not prog.get(f, {}).get('done')]
         parts = []
         for f in working:
-            p = prog.get(f, {})
-            w = p.get('waiting') or []
-            parts.append(f'{f}{self.where(f)} (phase {p.get("phase", "unknown")}, next step '
-                         f'{p.get("next_step", "?")}'
-                         + (f', waiting for {", ".join(w[:3])}' if w else '') + ')')
+            parts.append(f'{f}{self.where(f)}{self._stood(prog.get(f, {}))}')
         if not working:                         # all done, a shard never closed
             parts = [f'{f}{self.where(f)} (done, its shard not closed)' for f in fqns
                      if not _finished(prog, f)]
@@ -1063,8 +1059,8 @@ class Supervisor:
     @staticmethod
     def _stood(p: dict | None) -> str:
         """Where a node stood by its progress file: ' (phase running, next step 421,
-        waiting for ...)', or '' without one."""
-        if not p:
+        waiting for ...)', or '' without one (None)."""
+        if p is None:
             return ''
         w = p.get('waiting') or []
         return (f' (phase {p.get("phase", "unknown")}, next step {p.get("next_step", "?")}'
