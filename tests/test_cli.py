@@ -166,6 +166,8 @@ BAD_VALUE_SCENARIO = """/**:
     ('run', ['--domain-id', '-1'], 'a ROS domain id must be 0-232'),
     ('run', ['--seed', '99999999999999999999999'], 'a run seed must be 0-'),
     ('run', ['--params-file', '{dir}'], 'is a directory, not a file'),
+    ('run', ['-p', 'scenario.spacecraft:=[a,d]'], "unknown spacecraft 'd'"),
+    ('campaign', ['-p', 'scenario.spacecraft:=[b,b]'], 'named twice'),
 ])
 def test_a_bad_value_is_exit_2_before_anything_runs(tmp_path, script, args, said):
     """Values are checked as the modules check them, and the output place, before any run

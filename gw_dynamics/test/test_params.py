@@ -119,6 +119,25 @@ def test_a_spacecraft_list_names_each_spacecraft_once():
         spacecraft_list('a,d')
 
 
+def test_the_scenarios_spacecraft_follow_the_command_lines_p():
+    """-p scenario.spacecraft:=[...] chooses the spacecraft as the scenario file does (it
+    was once read from the files only, and a -p of an unknown spacecraft passed silently)."""
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file, scenario_settings
+    files = config_files() + [scenario_file('paper')]
+    assert scenario_settings(files)['spacecraft'] == ['a', 'b', 'c']
+    assert scenario_settings(files, {'scenario.spacecraft': ['c', 'a']})['spacecraft'] == ['c', 'a']
+    assert Kernel(files, {'scenario.spacecraft': ['b']}, prepare=False).spacecraft == ['b']
+    for bad, said in ((['d'], "unknown spacecraft 'd'"), (['a', 'a'], 'named twice'),
+                      ([], 'no spacecraft')):
+        with pytest.raises(ConfigError, match=said):
+            scenario_settings(files, {'scenario.spacecraft': bad})
+        with pytest.raises(ConfigError, match=said):
+            Kernel(files, {'scenario.spacecraft': bad}, prepare=False)
+    with pytest.raises(ValueError, match="unknown spacecraft 'd'"):
+        Kernel(files, {}, ['a', 'd'], prepare=False)
+
+
 def test_written_params_read_back_as_written(tmp_path):
     """A string that YAML 1.2 (our loader, and rcl) would read as a number is quoted when
     written: a random hex run id such as 272e80107489 once came back as inf and stopped a

@@ -48,15 +48,14 @@ class Kernel:
         launchers build a kernel unprepared to check a run's values before starting it)."""
         overrides = dict(overrides or {})
         self.files = [Path(f) for f in param_files]
-        if spacecraft is None:             # the scenario's own list, as scripts/run.sh runs it
-            spacecraft = overrides.get('scenario.spacecraft')
-            if spacecraft is None:
-                spacecraft = S.scenario_settings(self.files)['spacecraft']
+        if spacecraft is None:             # the scenario's own list (or -p's), as run.sh runs it
+            spacecraft = S.scenario_settings(self.files, overrides)['spacecraft']
         if isinstance(spacecraft, str):
             spacecraft = spacecraft_list(spacecraft)
         self.spacecraft = list(spacecraft)
         if not self.spacecraft:
             raise ValueError('Kernel: no spacecraft to run')
+        spacecraft_list(','.join(self.spacecraft))         # a, b or c, each once (ValueError)
         overrides['scenario.spacecraft'] = list(self.spacecraft)
         # one ephemeris per distinct orbit configuration, shared by the modules that
         # propagate it (Module.EPHEMERIS: the truth's orbits, or the ground's ephemeris the

@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides['run.watchdog_timeout_s'] = float(args.timeout)
         if args.realtime:
             overrides['run.realtime'] = True
-        settings = S.scenario_settings(files)
+        settings = S.scenario_settings(files, overrides)
         sc = spacecraft_list(args.spacecraft) if args.spacecraft else settings['spacecraft']
         for s in sc:
             if s not in SPACECRAFT:

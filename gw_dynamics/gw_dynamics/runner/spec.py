@@ -209,11 +209,20 @@ def _ros_value(v) -> str:
     return str(v)
 
 
-def scenario_settings(param_files: list[Path]) -> dict:
-    """The launcher's own section of the scenario (``scenario.*`` of the ``/**`` section)."""
-    p = load_node_params(param_files, '/launcher')
-    return {'name': get_str(p, 'scenario.name', 'custom'),
-            'spacecraft': get_str_list(p, 'scenario.spacecraft', list(SPACECRAFT)),
+def scenario_settings(param_files: list[Path], overrides: dict | None = None) -> dict:
+    """The launcher's own section of the scenario (``scenario.*`` of the ``/**`` section), with
+    the command line's ``-p`` overrides; a spacecraft that is not a, b or c, or one named twice,
+    is a ConfigError."""
+    p = load_node_params(param_files, '/launcher', overrides)
+    sc = get_str_list(p, 'scenario.spacecraft', list(SPACECRAFT))
+    for s in sc:
+        if s not in SPACECRAFT:
+            raise ConfigError(f'scenario.spacecraft: unknown spacecraft {s!r}; expected a, b or c')
+    if len(set(sc)) != len(sc):
+        raise ConfigError(f'scenario.spacecraft: a spacecraft is named twice in {list(sc)}')
+    if not sc:
+        raise ConfigError('scenario.spacecraft: no spacecraft to run')
+    return {'name': get_str(p, 'scenario.name', 'custom'), 'spacecraft': list(sc),
             'description': get_str(p, 'scenario.description', '')}
 
 

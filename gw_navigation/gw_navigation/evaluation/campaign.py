@@ -731,7 +731,7 @@ def run_campaign(out: Path, seeds, duration_s: float, scenario: str = 'paper',
     out = Path(out)
     overrides = dict(overrides or {})
     files = MC.param_files(scenario, params_files)
-    sc = list(spacecraft) if spacecraft else scenario_settings(files)['spacecraft']
+    sc = list(spacecraft) if spacecraft else scenario_settings(files, overrides)['spacecraft']
     specs = make_specs(seeds, duration_s, scenario, sc, engine, overrides, params_files, baselines)
     (out / 'runs').mkdir(parents=True, exist_ok=True)
     if engine == 'kernel' and any(load_kept(out, s) is None for s in specs):

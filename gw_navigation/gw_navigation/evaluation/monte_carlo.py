@@ -205,7 +205,7 @@ def run_seed(seed: int, duration_s: float, scenario: str = 'paper',
     from gw_dynamics.runner.spec import scenario_settings
     t0, c0 = time.perf_counter(), time.process_time()
     files = param_files(scenario, params_files)
-    sc = list(spacecraft) if spacecraft else scenario_settings(files)['spacecraft']
+    sc = list(spacecraft) if spacecraft else scenario_settings(files, overrides)['spacecraft']
     ov = kernel_overrides(seed, duration_s, overrides)
     k = Kernel(files, ov, sc)
     rec = SeriesRecorder(sc)
