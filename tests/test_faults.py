@@ -170,12 +170,19 @@ def test_navigation_replayed_on_the_faulty_frames_finds_the_same_faults(faults_r
 def test_a_faults_file_adds_a_schedule_and_a_bad_one_is_refused(tmp_path):
     good = tmp_path / 'faults.yaml'
     good.write_text('faults:\n  b_out:\n    spacecraft: b\n    unit: star_tracker\n'
-                    '    kind: outage\n    start_s: 10.0\n    duration_s: 5.0\n')
+                    '    kind: outage\n    start_s: 10.0\n    duration_s: 5.0\n'
+                    '  too_late:\n    spacecraft: a\n    unit: star_tracker\n'
+                    '    kind: outage\n    start_s: 1.0e+6\n')
     r = run(tmp_path / 'good', '--scenario', 'smoke', '--faults', str(good), '--no-report',
             timeout=300).check_ok()
     assert r.summary['faults']['injected'] == [
         {'name': 'b_out', 'spacecraft': 'b', 'unit': 'star_tracker', 'kind': 'outage',
          'start_s': 10.0, 'end_s': 15.0, 'value': []}]
+    # a fault that would never act is said at the start, and in the summary beside the
+    # faults injected (not among them)
+    late = "fault too_late never acts: it starts at 1e+06 s, at or after the run's end"
+    assert f'gw_run: warning: {late}' in r.stderr
+    assert [w.startswith(late) for w in r.summary['faults']['never_acting']] == [True]
     ev = r.bag().history('/sc_b/fdir/events')
     assert [(k, text(x['kind'])) for k, x in zip(ev.steps, ev.records)] == [(100, 'detected'), (150, 'recovered')]
     # the tracker really reported nothing valid in between (the truth side applied it)

@@ -227,3 +227,23 @@ def test_a_process_kill_names_a_flight_node():
                             'start_s': 1.0, 'node': 'navigation'}}}
     with pytest.raises(ConfigError, match='a star_tracker fault has no node key'):
         F.table(bad)
+
+
+def test_a_fault_that_never_acts_is_named(tmp_path):
+    """A fault on a spacecraft the run leaves out, or one that starts at or after the run's
+    end, is named (run.sh warns: it would pass without a trace); one inside the run is not,
+    nor a disabled schedule."""
+    f = tmp_path / 'faults.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    faults:\n      enabled: true\n'
+                 '      c_out: {spacecraft: c, unit: star_tracker, kind: outage, start_s: 1.0}\n'
+                 '      late: {spacecraft: a, unit: star_tracker, kind: outage, start_s: 100.0}\n'
+                 '      edge: {spacecraft: a, unit: star_tracker, kind: outage, start_s: 99.9}\n')
+    said = F.idle([f], {}, ['a', 'b'], 100.0)
+    assert said == ['fault c_out never acts: it is on spacecraft c, which this run leaves out '
+                    '(it runs a, b)',
+                    "fault late never acts: it starts at 100 s, at or after the run's end (100 s)"]
+    assert F.idle([f], {}, ['a', 'b', 'c'], 200.0) == []
+    assert F.idle([f], {'faults.enabled': False}, ['a'], 10.0) == []
+    # the run's report (summary.json, the bag) holds the faults that act, only
+    assert [x['name'] for x in F.report([f], {}, ['a', 'b'], 100.0)] == ['edge']
+    assert [x['name'] for x in F.report([f], {}, ['a', 'c'])] == ['c_out', 'edge', 'late']

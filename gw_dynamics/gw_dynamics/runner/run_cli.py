@@ -130,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
         # the truth's dispersed values (what the plants and sensors will draw), for the summary
         # and the bag; a malformed table stops here
         drawn = dispersions.report(files, overrides, sc, args.seed)
-        injected = faults.report(files, overrides, sc)      # the fault schedule (truth)
+        # the fault schedule (truth), without the faults that would never act (said)
+        injected = faults.report(files, overrides, sc, clock.n_steps * clock.dt_s)
+        idle_faults = faults.idle(files, overrides, sc, clock.n_steps * clock.dt_s)
         # every value, as each node will check it: the modules built (not prepared) here
         from gw_dynamics.runner.kernel import Kernel
         Kernel(files, overrides, list(sc), prepare=False)
@@ -224,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
           f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
           file=sys.stderr, flush=True)
+    for w in idle_faults:
+        print(f'gw_run: warning: {w}', file=sys.stderr, flush=True)
     viewer = None
     if args.foxglove is not None:
         from gw_dynamics.runner.foxglove import Viewer
@@ -285,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
                        'log': str(c.log.relative_to(run_dir))} for c in sup.children],
         'bag': bag,
         'dispersions': drawn,
-        'faults': {'injected': injected, 'restarts': sup.restart_report()},
+        'faults': {'injected': injected, 'restarts': sup.restart_report(),
+                   **({'never_acting': idle_faults} if idle_faults else {})},
         'metrics': {},
     }
     if viewer is not None:
