@@ -89,6 +89,29 @@ def test_every_run_ends_with_its_key_results(tmp_path):
     assert 'messages: ' in r.stdout and 'lost: none' in r.stdout, r.stdout
 
 
+def test_a_report_of_one_runs_summary_with_another_runs_bag_is_refused(tmp_path):
+    """summary.json and the bag carry the run's identity; report.sh refuses a pair of two
+    runs (a bag copied over another run's), exit 2, naming both."""
+    import json
+    import shutil
+
+    from gw_dynamics.bag.shards import bag_custom_data
+    from gwtest.runner import run
+    runs = [run(tmp_path / f'r{i}', '--scenario', 'smoke', '--duration', '1', '--no-report').check_ok()
+            for i in (1, 2)]
+    ids = [r.summary['run_id'] for r in runs]
+    assert ids[0] != ids[1] and all(len(i) == 12 for i in ids)
+    for r, i in zip(runs, ids):
+        assert bag_custom_data(r.dir / 'bag')['gw_pointing.run_id'] == i
+    shutil.rmtree(runs[0].dir / 'bag')
+    shutil.copytree(runs[1].dir / 'bag', runs[0].dir / 'bag')
+    r = _sh('report', str(runs[0].dir))
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    assert f'is of run {ids[0]}, but the bag in {runs[0].dir / "bag"} of run {ids[1]}' in r.stderr
+    assert json.loads((runs[0].dir / 'summary.json').read_text())['run_id'] == ids[0]
+    assert not (runs[0].dir / 'report').exists()
+
+
 def test_an_interrupted_error_budget_stops_its_workers_and_says_so(tmp_path):
     """Started with SIGINT ignored, as a background job of a shell without job control
     inherits it: a SIGINT still ends the budget at once, exit 130 and a line that says what

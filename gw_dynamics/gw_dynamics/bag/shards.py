@@ -524,6 +524,18 @@ def _bag_info(meta: Path) -> list[dict]:
                          'aside, or rebuild it with scripts/bag_recover.sh --force') from None
 
 
+def bag_custom_data(bag_dir: str | Path) -> dict[str, str]:
+    """The ``custom_data`` of a bag directory's metadata.yaml (gw_pointing.scenario, .seed,
+    .run_id...): empty without one; BagMetadataError when it is not rosbag2 metadata."""
+    meta = Path(bag_dir) / 'metadata.yaml'
+    if not meta.is_file():
+        return {}
+    _bag_info(meta)                                 # rosbag2 metadata, or named
+    info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+    custom = info.get('custom_data') or {}
+    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
+
+
 def bag_topics(path: str | Path) -> dict[str, tuple[str, list]]:
     """topic -> ('pkg/msg/Type', offered QoS profiles) of a bag: from its metadata.yaml,
     or (a bare ``.mcap`` file) from its MCAP channels."""
@@ -557,5 +569,5 @@ def bag_types(path: str | Path) -> dict[str, str]:
     return out
 
 
-__all__ = ['BagMetadataError', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
+__all__ = ['BagMetadataError', 'bag_custom_data', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
            'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents', 'partial_bag_dirs']

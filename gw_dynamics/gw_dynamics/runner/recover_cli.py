@@ -230,7 +230,7 @@ def _merge(run_dir: Path, args) -> int:
             return 1
         say(f'{TOOL}: moved the {kind} {bag_dir} to {aside}')
     custom = {'gw_pointing.recovered': 'true'}
-    for k in ('scenario', 'seed', 'layout', 'step_ns'):
+    for k in ('scenario', 'seed', 'layout', 'step_ns', 'run_id'):
         if k in info:
             custom[f'gw_pointing.{k}'] = info[k]
     try:
@@ -281,6 +281,7 @@ def _merge(run_dir: Path, args) -> int:
                                                       'its shards by gw_bag_recover'],
                    'scenario': info.get('scenario'), 'seed': info.get('seed'),
                    'layout': info.get('layout'), 'step_ns': step_ns,
+                   **({'run_id': info['run_id']} if 'run_id' in info else {}),
                    'n_steps': info.get('n_steps'), 'steps_done': k,
                    'sim_s': k * step_ns / 1e9, 'spacecraft': sc,
                    'param_files': info.get('param_files', []), 'bag': res, 'metrics': {}}

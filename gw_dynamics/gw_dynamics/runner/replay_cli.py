@@ -404,14 +404,15 @@ def main(argv=None) -> int:
     if viewer_report and viewer_report.get('error'):
         outcome.warnings.append(f'the Foxglove server: {viewer_report["error"]}')
 
-    custom = {'gw_pointing.replay_of': str(bag), 'gw_pointing.step_ns': step_ns}
+    custom = {'gw_pointing.replay_of': str(bag), 'gw_pointing.step_ns': step_ns,
+              'gw_pointing.run_id': flat['run.id']}
     bag_info = close_run_bag(out, custom, files + [overrides_file], outcome, args.keep_shards)
 
     k_done, t_first, t_last = sup.loop_times()
     cpu_self, rss_self = own_usage()
     summary = {
-        'status': outcome.status, 'errors': outcome.errors, 'warnings': outcome.warnings,
-        'kind': 'replay',
+        'status': outcome.status, 'run_id': flat['run.id'], 'errors': outcome.errors,
+        'warnings': outcome.warnings, 'kind': 'replay',
         'scenario': f'replay of {lp.get("scenario", {}).get("name", "a run")} ({",".join(roles)})',
         'seed': base.get('sim', {}).get('seed'), 'layout': 'replay',
         'source_bag': str(bag), 'source_run': str(src_run) if src_run else None,

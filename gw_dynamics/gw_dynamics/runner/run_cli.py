@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         # what scripts/bag_recover.sh needs if this process is killed before the end
         atomic_write_text(run_dir / '.run' / 'run.json', json.dumps({
             'scenario': name, 'seed': args.seed, 'layout': args.layout, 'step_ns': clock.step_ns,
-            'n_steps': clock.n_steps, 'spacecraft': list(sc),
+            'run_id': overrides['run.id'], 'n_steps': clock.n_steps, 'spacecraft': list(sc),
             'param_files': [str(f) for f in files] + [str(run_dir / '.run' / 'overrides.yaml')]},
             indent=1))
         sup = Supervisor(run_dir, specs, layout=args.layout, domain_id=domain_id,
@@ -241,7 +241,8 @@ def main(argv: list[str] | None = None) -> int:
             outcome.warnings.append(f'the Foxglove server: {viewer_report["error"]}')
 
     custom = {'gw_pointing.scenario': name, 'gw_pointing.seed': args.seed,
-              'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns}
+              'gw_pointing.layout': args.layout, 'gw_pointing.step_ns': clock.step_ns,
+              'gw_pointing.run_id': overrides['run.id']}
     meta = {dispersions.META: {'json': json.dumps(drawn, sort_keys=True)}} if any(drawn.values()) else {}
     if injected:
         meta[faults.META] = {'json': json.dumps(injected, sort_keys=True)}
@@ -259,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     cpu_self, rss_self = own_usage()
     summary = {
         'status': outcome.status,
+        'run_id': overrides['run.id'],       # the bag's too (report.sh checks they match)
         'errors': outcome.errors,
         'warnings': outcome.warnings,
         'scenario': name,

@@ -967,6 +967,14 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
     if not (bag / 'metadata.yaml').is_file():
         raise ReportInputError(f'no bag in {bag} (metadata.yaml missing; scripts/bag_recover.sh '
                                f'{run_dir} rebuilds it from the shards)')
+    # a summary.json and a bag of two different runs (one copied over the other's) would
+    # give a report of neither: each carries its run's identity
+    from gw_dynamics.bag.shards import bag_custom_data
+    bag_id = bag_custom_data(bag).get('gw_pointing.run_id')      # BagMetadataError: named
+    if bag_id and summary.get('run_id') and bag_id != summary['run_id']:
+        raise ReportInputError(f'{summary_path} is of run {summary["run_id"]}, but the bag in '
+                               f'{bag} of run {bag_id} (its metadata.yaml): a report needs '
+                               'the two of one run')
     step_s = summary['step_ns'] / 1e9
     replay = is_replay(summary)
     # what the report is computed from: a damaged bag is said in the report, in summary.json
