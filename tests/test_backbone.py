@@ -273,7 +273,12 @@ def test_sigint_ends_every_process_and_finalizes_the_bag(tmp_path, layout):
     bag = Bag(r.bag_dir)
     h = bag.history('/sc_a/plant/truth')
     assert 200 < len(h) < 30000 and h.steps == list(range(len(h)))
-    assert s['steps_done'] >= 200
+    # the summary counts the steps the bag holds whole (the progress files lag the loop)
+    whole = []
+    for topic in [t for t in per_step_topics('abc') if t != '/clock']:
+        steps = bag.history(topic).steps
+        whole.append(next((i for i, k in enumerate(steps) if k != i), len(steps)))
+    assert s['steps_done'] == min(whole) >= 200 and s['sim_s'] == pytest.approx(min(whole) * 0.1)
 
 
 OBSERVER = r"""

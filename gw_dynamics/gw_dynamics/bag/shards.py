@@ -524,6 +524,16 @@ def _bag_info(meta: Path) -> list[dict]:
                          'aside, or rebuild it with scripts/bag_recover.sh --force') from None
 
 
+def complete_steps(bag: Path, step_ns: int, topics: list[str]) -> int:
+    """How many steps from step 0 on the bag holds every one of ``topics`` for, in order (a
+    topic with no message: 0)."""
+    nxt = {t: 0 for t in topics}
+    for topic, log_ns, _ in read_bag(bag, set(topics)):
+        if log_ns == nxt[topic] * step_ns:
+            nxt[topic] += 1
+    return min(nxt.values()) if nxt else 0
+
+
 def bag_custom_data(bag_dir: str | Path) -> dict[str, str]:
     """The ``custom_data`` of a bag directory's metadata.yaml (gw_pointing.scenario, .seed,
     .run_id...): empty without one; BagMetadataError when it is not rosbag2 metadata."""
@@ -569,5 +579,5 @@ def bag_types(path: str | Path) -> dict[str, str]:
     return out
 
 
-__all__ = ['BagMetadataError', 'bag_custom_data', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
+__all__ = ['BagMetadataError', 'bag_custom_data', 'complete_steps', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
            'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents', 'partial_bag_dirs']

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from gw_dynamics.bag.shards import partial_bag_dirs, read_bag
+from gw_dynamics.bag.shards import complete_steps, partial_bag_dirs
 from gw_dynamics.framework import checkpoint as CK, cli
 from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.outdir import atomic_write_text
@@ -100,14 +100,6 @@ def _readable_json(path: Path) -> bool:
         return True
     except (OSError, ValueError):
         return False
-
-
-def complete_steps(bag: Path, step_ns: int, topics: list[str]) -> int:
-    nxt = {t: 0 for t in topics}
-    for topic, log_ns, _ in read_bag(bag, set(topics)):
-        if log_ns == nxt[topic] * step_ns:
-            nxt[topic] += 1
-    return min(nxt.values()) if nxt else 0
 
 
 # ------------------------------------------------------------------------- live runs

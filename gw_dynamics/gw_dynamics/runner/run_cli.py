@@ -16,6 +16,8 @@ from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.simtime import StepClock, s_to_ns
 from gw_dynamics.runner import spec as S
+
+PER_STEP = ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')
 from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
 from gw_dynamics.runner.join import JoinError
 from gw_dynamics.runner.supervisor import (DomainInUse, RunDirInUse, Supervisor, acquire_domain_id,
@@ -255,6 +257,12 @@ def main(argv: list[str] | None = None) -> int:
                         args.keep_shards or bool(sup.join_problems), meta)
 
     k_done, wall_first, wall_last = sup.loop_times()
+    if outcome.status != 'ok' and recorded and 'error' not in bag:
+        # the plants' progress files lag the loop: a run that stopped early says the steps
+        # its bag holds whole (every spacecraft's per-step topics), what a report can use
+        from gw_dynamics.bag.shards import complete_steps
+        k_done = complete_steps(run_dir / 'bag', clock.step_ns,
+                                [f'/sc_{s}/{t}' for s in sc for t in PER_STEP])
     sim_s = k_done * clock.step_ns / 1e9
     wall_loop = (wall_last - wall_first) if (wall_first and wall_last) else outcome.wall_s
     cpu_self, rss_self = own_usage()
