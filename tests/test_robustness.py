@@ -47,3 +47,27 @@ def test_a_run_that_fills_the_disk_fails_cleanly(tmp_path):
         kept = [p for p in (out / '.shards').glob('*.mcap') if p.stat().st_size > 0]
         assert kept, 'the shards written so far are gone'
         assert 'scripts/bag_recover.sh' in r.stderr
+
+
+def test_a_report_of_a_run_on_a_read_only_file_system_says_so_first(tmp_path):
+    """report.sh writes into the run directory: on a read-only one it says so before it
+    computes anything (it once computed the metrics, then printed the workers' tracebacks),
+    exit 1, the run untouched."""
+    import shutil
+    import subprocess
+
+    from gwtest.runner import REPO
+    src = run(tmp_path / 'src', '--scenario', 'smoke', '--duration', '2', '--no-report',
+              timeout=120).check_ok()
+    with tmpfs(tmp_path / 'ro', '20m') as ro:
+        shutil.copytree(src.dir, ro / 'run')
+        before = sorted(p.relative_to(ro) for p in ro.rglob('*'))
+        m = subprocess.run(['mount', '-o', 'remount,ro', str(ro)], capture_output=True, text=True)
+        assert m.returncode == 0, m.stderr
+        r = subprocess.run([str(REPO / 'scripts' / 'report.sh'), str(ro / 'run')],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 1, r.stderr[-2000:]
+        assert r.stderr.strip() == (f'report: cannot write into {ro / "run"}: read-only file '
+                                    'system (EROFS); the report and the metrics go there (copy '
+                                    'the run directory somewhere writable); nothing done')
+        assert sorted(p.relative_to(ro) for p in ro.rglob('*')) == before

@@ -250,7 +250,18 @@ def prepare_out_dir(path: str | Path, tool: str) -> Path:
             raise OutDirError(out, f'cannot create output directory {out}{where}: '
                               f'{_place_reason(exc, d.parent)}', tool) from None
 
-    probe = out / f'.{tool or "gw"}-write-probe-{os.getpid()}'
+    why = unwritable(out, tool)
+    if why is not None:
+        undo()
+        raise OutDirError(out, f'output directory {out} is not writable: {why}', tool)
+    return out
+
+
+def unwritable(directory: str | Path, tool: str = '') -> str | None:
+    """Why a file cannot be written in ``directory`` (permissions, a read-only file system, a
+    full disk: a small probe file written and removed, named after ``tool``), or None."""
+    d = Path(directory)
+    probe = d / f'.{tool or "gw"}-write-probe-{os.getpid()}'
     try:
         fd = os.open(probe, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
         try:
@@ -263,10 +274,8 @@ def prepare_out_dir(path: str | Path, tool: str) -> Path:
             os.unlink(probe)
         except OSError:
             pass
-        undo()
-        raise OutDirError(out, f'output directory {out} is not writable: '
-                          f'{_place_reason(exc, out)}', tool) from None
-    return out
+        return _place_reason(exc, d)
+    return None
 
 
 def _place_reason(exc: OSError, where: Path) -> str:
@@ -275,5 +284,5 @@ def _place_reason(exc: OSError, where: Path) -> str:
     return reason(exc)
 
 
-__all__ = ['OutDirError', 'OutputWriteError', 'prepare_out_dir', 'atomic_write_text',
+__all__ = ['OutDirError', 'OutputWriteError', 'prepare_out_dir', 'unwritable', 'atomic_write_text',
            'atomic_write_bytes', 'as_write_error', 'fsync_dir', 'reason']

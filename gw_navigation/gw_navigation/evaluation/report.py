@@ -1190,6 +1190,14 @@ def main(argv: list[str] | None = None) -> int:
                 if not run_dir.is_dir() else 'has no summary.json')
         return cli.usage_error('scripts/report.sh', f'{run_dir} is not a run directory (it '
                                f'{what}); give the directory scripts/run.sh or replay.sh wrote')
+    # the report, the figures and summary.json are written into the run directory: a
+    # read-only one is said before anything is computed
+    from gw_dynamics.framework.outdir import unwritable
+    why = unwritable(run_dir, 'report')
+    if why is not None:
+        print(f'report: cannot write into {run_dir}: {why}; the report and the metrics go '
+              'there (copy the run directory somewhere writable); nothing done', file=sys.stderr)
+        return cli.EXIT_FAILED
     # SIGINT (whatever this process inherited: a background job's comes ignored) and
     # SIGTERM end it as Ctrl-C does, the workers with it
     from gw_dynamics.framework.process import interruptible
