@@ -191,6 +191,60 @@ def test_bag_health_says_what_a_damaged_bag_holds(tmp_path):
     assert 'metadata.yaml is missing' in '; '.join(bag_health(tmp_path / 'bag', 1, [])['problems'])
 
 
+def _chunks(data: bytes) -> list[tuple[int, int]]:
+    """(offset, content length) of the top-level Chunk records (opcode 0x06) of an MCAP file."""
+    import struct
+    out, o = [], 8
+    while o + 9 <= len(data):
+        op, ln = struct.unpack_from('<BQ', data, o)
+        if op == 0x06:
+            out.append((o, ln))
+        if op == 0x0F:                           # Data End
+            break
+        o += 9 + ln
+    return out
+
+
+def test_a_damaged_chunk_is_skipped_and_the_chunks_after_it_read(tmp_path):
+    """A flipped byte inside one chunk (its CRC fails) costs that chunk's messages only: the
+    reading goes on with the next chunk, the damage is said (its byte offset, the reason),
+    and the bag's health counts the steps complete before it."""
+    from gw_dynamics.bag.mcapio import Msg, ReadReport, iter_records
+    from gw_dynamics.bag.shards import bag_health
+    a, b = make_shards(tmp_path, n=300)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
+    f = tmp_path / 'bag' / 'bag_0.mcap'
+    whole = f.read_bytes()
+    chunks = _chunks(whole)
+    assert len(chunks) > 4
+    o, ln = chunks[2]
+    bad = bytearray(whole)
+    bad[o + 9 + ln - 5] ^= 0x40                  # inside its compressed records
+    f.write_bytes(bytes(bad))
+    rep = ReadReport()
+    got = [(m.channel_id, m.log_time) for m in iter_records(f, rep) if isinstance(m, Msg)]
+    good = ReadReport()
+    intact = tmp_path / 'intact.mcap'
+    intact.write_bytes(whole)
+    every = [(m.channel_id, m.log_time) for m in iter_records(intact, good) if isinstance(m, Msg)]
+    assert len(every) == 900 and not good.truncated
+    lost = [m for m in every if m not in got]
+    assert got == [m for m in every if m not in lost]            # the others, in order
+    assert 0 < len(lost) < 900 // 4 and got[-1] == every[-1]     # the chunks after it read
+    assert rep.truncated and [d[0] for d in rep.damaged] == [o]
+    why = rep.damaged[0][1]                      # zstd's own check, or the chunk's CRC
+    assert why in ('decompression error: Data corruption detected', 'chunk CRC mismatch')
+    assert rep.error == (f'the chunk at byte {o} is damaged ({why}): its messages are skipped, '
+                         'the reading went on after it')
+    h = bag_health(tmp_path / 'bag', 100_000_000, ['/sc_a/sensors/mosa_angle', '/sc_b/link/x'])
+    first_lost = min(t for _, t in lost) // 100_000_000
+    assert not h['complete'] and h['messages_readable'] == 900 - len(lost)
+    assert h['complete_steps'] <= first_lost + 1 and h['complete_steps'] >= first_lost - 5
+    assert h['problems'][0] == rep.error
+
+
 def test_a_bag_cut_at_its_end_is_damaged_though_every_message_reads(tmp_path):
     """Cut by a few bytes, a bag keeps every message (its Data End record is there) but
     loses its footer and closing magic, and the mcap library refuses it: reported as cut,

@@ -290,9 +290,10 @@ class McapWriter:
 # ------------------------------------------------------------------------------ reading
 @dataclass
 class ReadReport:
-    truncated: bool = False
+    truncated: bool = False        # not every message was read (cut short, or a chunk damaged)
     error: str = ''
     metadata: dict = field(default_factory=dict)
+    damaged: list = field(default_factory=list)   # (byte offset, reason) of each chunk skipped
 
 
 @dataclass
@@ -305,7 +306,7 @@ class Msg:
 
 
 def _parse_records(mv: memoryview, start: int, end: int, rep: ReadReport, *, top: bool):
-    """Yield (opcode, content memoryview) of the records in mv[start:end]."""
+    """Yield (opcode, content memoryview, byte offset) of the records in mv[start:end]."""
     o = start
     while o < end:
         if o + 9 > end:
@@ -313,7 +314,7 @@ def _parse_records(mv: memoryview, start: int, end: int, rep: ReadReport, *, top
         op, ln = _REC.unpack_from(mv, o)
         if o + 9 + ln > end:
             raise EOFError(f'record (opcode 0x{op:02x}, {ln} bytes) cut at byte {o}')
-        yield op, mv[o + 9:o + 9 + ln]
+        yield op, mv[o + 9:o + 9 + ln], o
         o += 9 + ln
         if top and op == Opcode.FOOTER:
             return
@@ -334,6 +335,11 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
                 rep.truncated, rep.error = True, 'not an MCAP file (bad magic)'
                 return
             ended = yield from _iter(mv, 8, size, rep, top=True)
+            if rep.damaged:
+                rep.truncated = True
+                rep.error = '; '.join(
+                    f'the chunk at byte {o} is damaged ({why}): its messages are skipped, the '
+                    'reading went on after it' for o, why in rep.damaged)
             if not ended:
                 rep.truncated = True
                 rep.error = 'the file ends without its Data End record (the writer did not finish)'
@@ -382,30 +388,20 @@ def _close_map(mv, mm) -> None:
 def _iter(mv, start, end, rep, top):
     from mcap.data_stream import ReadDataStream
     import io
-    for op, c in _parse_records(mv, start, end, rep, top=top):
+    for op, c, offset in _parse_records(mv, start, end, rep, top=top):
         if op == Opcode.MESSAGE:
             ch, seq, lt, pt = struct.unpack_from('<HIQQ', c, 0)
             yield Msg(ch, seq, lt, pt, bytes(c[22:]))
         elif op == Opcode.CHUNK:
-            t0, t1, usize, crc = _CHUNK_HEAD.unpack_from(c, 0)
-            (nlen,) = _U32.unpack_from(c, 28)
-            comp = bytes(c[32:32 + nlen]).decode()
-            (clen,) = _U64.unpack_from(c, 32 + nlen)
-            data = c[40 + nlen:40 + nlen + clen]
-            if len(data) != clen:
-                raise EOFError('chunk data cut')
-            if comp == 'zstd':
-                import zstandard
-                raw = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=usize)
-            elif comp == 'lz4':
-                import lz4.frame
-                raw = lz4.frame.decompress(bytes(data))
-            elif comp == '':
-                raw = bytes(data)
-            else:
-                raise ValueError(f'unsupported chunk compression {comp!r}')
-            if crc and zlib.crc32(raw) != crc:
-                raise ValueError('chunk CRC mismatch')
+            try:
+                raw = _chunk_records(c)
+            except Exception as exc:  # noqa: BLE001 - also the decompressors' own errors
+                if not top:
+                    raise
+                # a chunk whose record framing holds but whose content does not (a flipped
+                # byte: its CRC or its decompression fails): skipped, the next record read
+                rep.damaged.append((offset, str(exc) or type(exc).__name__))
+                continue
             yield from _iter(memoryview(raw), 0, len(raw), rep, top=False)
         elif op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
             stream = ReadDataStream(io.BytesIO(bytes(c)))
@@ -414,3 +410,30 @@ def _iter(mv, start, end, rep, top):
         elif op == Opcode.DATA_END and top:
             return True
     return False
+
+
+def _chunk_records(c) -> bytes:
+    """The records of a Chunk record's content, decompressed and checked against its CRC
+    (ValueError, EOFError or the decompressor's error when they are damaged)."""
+    t0, t1, usize, crc = _CHUNK_HEAD.unpack_from(c, 0)
+    (nlen,) = _U32.unpack_from(c, 28)
+    comp = bytes(c[32:32 + nlen]).decode()
+    (clen,) = _U64.unpack_from(c, 32 + nlen)
+    data = c[40 + nlen:40 + nlen + clen]
+    if len(data) != clen:
+        raise EOFError('chunk data cut')
+    if comp == 'zstd':
+        import zstandard
+        raw = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=usize)
+    elif comp == 'lz4':
+        import lz4.frame
+        raw = lz4.frame.decompress(bytes(data))
+    elif comp == '':
+        raw = bytes(data)
+    else:
+        raise ValueError(f'unsupported chunk compression {comp!r}')
+    if len(raw) != usize:
+        raise ValueError(f'chunk of {len(raw)} bytes, {usize} declared')
+    if crc and zlib.crc32(raw) != crc:
+        raise ValueError('chunk CRC mismatch')
+    return raw
