@@ -75,6 +75,41 @@ def test_merge_is_ordered_complete_and_readable(tmp_path):
                     (k * 100_000_000) % 10**9) for k in range(5, 205)]
 
 
+def test_every_file_carries_its_data_sections_crc_and_a_changed_byte_is_said(tmp_path):
+    """Shards and the bag carry their data section's CRC-32 in Data End, as MCAP defines it
+    (the mcap library's reader validates it); a byte changed in a closed shard after it was
+    written (its messages unchunked: nothing else would see it) is said, every message still
+    read, and the merge counts that shard as damaged, not as complete."""
+    from mcap.records import DataEnd
+    from mcap.stream_reader import StreamReader
+
+    from gw_dynamics.bag.mcapio import Msg, ReadReport, iter_records
+    a, b = make_shards(tmp_path, n=100)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag')
+    for f in (tmp_path / 'sc_a__sensors.mcap', tmp_path / 'bag' / 'bag_0.mcap'):
+        # the library's stream reader checks the CRC (CRCValidationError when it fails)
+        ends = [r for r in StreamReader(str(f), validate_crcs=True).records
+                if isinstance(r, DataEnd)]
+        assert len(ends) == 1 and ends[0].data_section_crc != 0, f
+        rep = ReadReport()
+        assert sum(isinstance(m, Msg) for m in iter_records(f, rep)) in (100, 300)
+        assert not rep.truncated and not rep.crc_mismatch, rep
+    shard = tmp_path / 'sc_a__sensors.mcap'
+    data = bytearray(shard.read_bytes())
+    i = data.rfind(msg(50, 50.0)[-16:])       # a byte inside message 50's payload
+    assert i > 0
+    data[i] ^= 0x01
+    shard.write_bytes(bytes(data))
+    rep = ReadReport()
+    assert sum(isinstance(m, Msg) for m in iter_records(shard, rep)) == 100
+    assert rep.truncated and rep.crc_mismatch
+    assert rep.error.startswith('its data section does not match its CRC: a byte changed')
+    res = merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag2')
+    assert res.truncated == [str(shard)]
+
+
 def test_same_input_gives_identical_bag_bytes(tmp_path):
     for d in ('x', 'y'):
         (tmp_path / d).mkdir()

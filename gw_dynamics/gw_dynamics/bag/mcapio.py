@@ -16,9 +16,11 @@ them back with ``mcap``'s indexed reader and with ``rosbags``.
   summary offsets, i.e. what ``ros2 bag info``, Foxglove and seeking readers expect. With
   ``chunked=False`` it writes messages straight into the data section (the per-node shards:
   fastest, and a killed writer leaves every flushed message readable).
+  Every file carries its data section's CRC in its Data End record (chunks their own).
 - :func:`iter_records`: every Schema, Channel, Message and Metadata record of a file in file
-  order, decompressing chunks; a file cut short or damaged ends the iteration (the reason is
-  reported) instead of raising.
+  order, decompressing chunks; a file cut short ends the iteration, a damaged chunk is
+  skipped, a data section that fails its CRC is said (the reason is reported) instead of
+  raising.
 """
 from __future__ import annotations
 
@@ -64,6 +66,9 @@ class McapWriter:
             raise as_write_error(exc, self.path) from exc
         self._failed: OutputWriteError | None = None
         self._pos = 0
+        # the data section's CRC-32 (magic to Data End, as MCAP defines it), for Data End:
+        # a byte changed after writing (a disk or a copy) is found by the reader
+        self._data_crc: int | None = 0
         self._buf = bytearray()
         self.chunked = chunked
         self.chunk_size = chunk_size
@@ -105,6 +110,8 @@ class McapWriter:
         if self._failed is not None:
             raise self._failed
         mv = memoryview(self._buf)
+        if self._data_crc is not None:
+            self._data_crc = zlib.crc32(mv, self._data_crc)
         try:
             while mv:
                 n = os.write(self._fd, mv)
@@ -236,7 +243,9 @@ class McapWriter:
     def _close(self, fsync: bool) -> None:
         if self.chunked:
             self._finish_chunk()
-        self._raw(_build(DataEnd(data_section_crc=0)))
+        self._flush()                           # the data section whole, in its CRC
+        crc, self._data_crc = self._data_crc, None
+        self._raw(_build(DataEnd(data_section_crc=crc)))
         summary_start = self._tell
         offsets = []
 
@@ -294,6 +303,7 @@ class ReadReport:
     error: str = ''
     metadata: dict = field(default_factory=dict)
     damaged: list = field(default_factory=list)   # (byte offset, reason) of each chunk skipped
+    crc_mismatch: bool = False     # every record read, but the data section's CRC fails
 
 
 @dataclass
@@ -340,6 +350,11 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
                 rep.error = '; '.join(
                     f'the chunk at byte {o} is damaged ({why}): its messages are skipped, the '
                     'reading went on after it' for o, why in rep.damaged)
+            if rep.crc_mismatch and not rep.damaged:
+                rep.truncated = True
+                rep.error = ('its data section does not match its CRC: a byte changed after '
+                             'it was written (a disk or a copy error); every message was read, '
+                             'but one of them may be wrong')
             if not ended:
                 rep.truncated = True
                 rep.error = 'the file ends without its Data End record (the writer did not finish)'
@@ -408,6 +423,9 @@ def _iter(mv, start, end, rep, top):
             rec = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}[op]
             yield rec.read(stream)
         elif op == Opcode.DATA_END and top:
+            (crc,) = _U32.unpack_from(c, 0) if len(c) >= 4 else (0,)
+            if crc and zlib.crc32(mv[:offset]) != crc:     # 0: the writer computed none
+                rep.crc_mismatch = True
             return True
     return False
 

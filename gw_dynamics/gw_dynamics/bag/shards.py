@@ -242,7 +242,8 @@ class MergeResult:
 
     @property
     def truncated(self) -> list[str]:
-        """Shards cut short, but for a killed node's that its restarted life continues."""
+        """Shards cut short or damaged (a data section that fails its CRC), but for a killed
+        node's that its restarted life continues."""
         return [str(s.path) for s in self.shards if s.truncated and not s.continued]
 
     @property

@@ -285,7 +285,7 @@ def _merge(run_dir: Path, args) -> int:
             rc = 3
     cut = res['truncated_shards']
     lines = [f'{TOOL}: {res["message_count"]} messages in {bag_dir} from {res["shards"]} '
-             f'shards ({len(cut)} cut short: {", ".join(Path(c).stem for c in cut) or "none"})']
+             f'shards ({len(cut)} cut short or damaged: {", ".join(Path(c).stem for c in cut) or "none"})']
     if missing:
         lines.append(f'{TOOL}: no step is complete: {", ".join(missing)} '
                      f'{"has" if len(missing) == 1 else "have"} no readable message (the '
