@@ -16,12 +16,13 @@ from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.simtime import StepClock, s_to_ns
 from gw_dynamics.runner import spec as S
-
-PER_STEP = ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')
 from gw_dynamics.framework.outdir import OutDirError, atomic_write_text, prepare_out_dir
 from gw_dynamics.runner.join import JoinError
 from gw_dynamics.runner.supervisor import (DomainInUse, RunDirInUse, Supervisor, acquire_domain_id,
                                            close_run_bag, own_usage, run_identity)
+
+# each spacecraft's per-step topics: a step is whole in the bag when it holds all of them
+PER_STEP = ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')
 
 EPILOG = """\
 Output (DIR):
