@@ -275,7 +275,8 @@ def test_sigint_ends_every_process_and_finalizes_the_bag(tmp_path, layout):
     assert 200 < len(h) < 30000 and h.steps == list(range(len(h)))
     # the summary counts the steps the bag holds whole (the progress files lag the loop)
     whole = []
-    for topic in [t for t in per_step_topics('abc') if t != '/clock']:
+    for topic in [f'/sc_{s}/{t}' for s in 'abc' for t in ('plant/truth', 'sensors/frame',
+                                                          'navigation/solution', 'dfacs/cmd')]:
         steps = bag.history(topic).steps
         whole.append(next((i for i, k in enumerate(steps) if k != i), len(steps)))
     assert s['steps_done'] == min(whole) >= 200 and s['sim_s'] == pytest.approx(min(whole) * 0.1)

@@ -104,7 +104,7 @@ def test_truncated_bag_replays_its_readable_prefix(recorded, tmp_path):
     s = r.summary
     assert s['status'] == 'ok' and s['partial_input'] is True and 'partial input' in r.stderr
     assert s['source_truncated'] is True and s['source_error']
-    assert 'truncated' in r.stderr and 'readable prefix' in r.stderr
+    assert 'damaged or cut short' in r.stderr and 'replaying its complete steps' in r.stderr
     assert 50 < s['n_steps'] < N_STEPS and s['steps_done'] == s['n_steps']
     assert s['identical'] is True
     h = r.bag().history('/sc_a/navigation/solution')
@@ -115,7 +115,7 @@ def test_truncated_bag_replays_its_readable_prefix(recorded, tmp_path):
     (bad / 'bag_0.mcap').write_bytes(data[:100])
     (bad / 'metadata.yaml').write_text((recorded.bag_dir / 'metadata.yaml').read_text())
     r2 = replay(tmp_path / 'rp2', bad, '--nodes', 'navigation', '--spacecraft', 'a')
-    assert r2.returncode == 2 and 'carries no parameters (the bag is truncated' in r2.stderr
+    assert r2.returncode == 2 and 'carries no parameters (the bag is damaged or cut short' in r2.stderr
     # with the parameters given, it is the missing steps that are reported
     r3 = replay(tmp_path / 'rp3', bad, '--nodes', 'navigation', '--spacecraft', 'a',
                 *[a for f in recorded.summary['param_files'] for a in ('--params-file', f)])

@@ -280,6 +280,53 @@ def test_a_damaged_chunk_is_skipped_and_the_chunks_after_it_read(tmp_path):
     assert h['problems'][0] == rep.error
 
 
+def test_the_first_chunk_damaged_several_damaged_or_damaged_and_cut(tmp_path):
+    """The first chunk holds every channel's definition: damaged, the definitions come from
+    the summary section and the later chunks' messages still decode (read_bag). Several
+    damaged chunks are summarised; a damaged chunk and then a cut are both said."""
+    from gw_dynamics.bag.mcapio import ReadReport, iter_records
+    from gw_dynamics.bag.shards import ShardContents
+    a, b = make_shards(tmp_path, n=300)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
+    f = tmp_path / 'bag' / 'bag_0.mcap'
+    whole = f.read_bytes()
+    chunks = _chunks(whole)
+
+    def damage(*which, cut_at=None):
+        bad = bytearray(whole)
+        for i in which:
+            o, ln = chunks[i]
+            bad[o + 9 + ln - 5] ^= 0x40
+        f.write_bytes(bytes(bad[:cut_at]))
+
+    def read():
+        rep = ShardContents(f)
+        got = [(tp, t) for tp, t, _ in read_bag(f, None, rep)]
+        return got, rep
+
+    full, _ = read()
+    assert len(full) == 900
+    damage(0)
+    got, rep = read()
+    assert 800 < len(got) < 900 and got[-1] == full[-1] and set(got) <= set(full)
+    assert {tp for tp, _ in got} == {tp for tp, _ in full}          # every topic decodes
+    assert rep.truncated and rep.error.startswith(f'the chunk at byte {chunks[0][0]} is damaged')
+    damage(1, 3, 5)
+    got, rep = read()
+    assert rep.error.startswith(f'3 chunks are damaged (at bytes {chunks[1][0]}, {chunks[3][0]}, '
+                                f'{chunks[5][0]}; the first: ')
+    assert rep.error.endswith('their messages are skipped, the reading went on after each')
+    assert got[-1] == full[-1]
+    damage(1, cut_at=chunks[6][0] + 20)
+    r = ReadReport()
+    list(iter_records(f, r))
+    first, _, then = r.error.partition('; ')
+    assert first.startswith(f'the chunk at byte {chunks[1][0]} is damaged') and \
+        then == f'record (opcode 0x06, {chunks[6][1]} bytes) cut at byte {chunks[6][0]}', r.error
+
+
 def test_a_bag_cut_at_its_end_is_damaged_though_every_message_reads(tmp_path):
     """Cut by a few bytes, a bag keeps every message (its Data End record is there) but
     loses its footer and closing magic, and the mcap library refuses it: reported as cut,

@@ -190,3 +190,24 @@ def test_a_run_on_a_really_full_file_system(tmp_path):
         assert r.returncode in (1, 3) and 'no space left on device' in r.stderr, r.stderr
         assert not (run / 'summary.json').exists()
         assert not any(p.stat().st_size == 0 for p in run.rglob('*') if p.is_file())
+
+
+def test_a_shard_that_is_not_whole_is_a_warning_and_kept(tmp_path):
+    """At the end of a run every shard not whole is named with its reason in the outcome's
+    warnings and kept in .shards: the killed sensors' (no Data End) and the plant's, whose
+    bytes changed after it was closed (its CRC fails, though every message reads)."""
+    run = make_run(tmp_path / 'run', n=200)
+    shard = run / '.shards' / 'sc_a__plant.mcap'
+    data = bytearray(shard.read_bytes())
+    i = data.rfind(msg(100, 100.0)[-16:])
+    data[i] ^= 0x01
+    shard.write_bytes(bytes(data))
+    out = Outcome('ok')
+    bag = close_run_bag(run, {}, [], out)
+    assert bag['message_count'] > 200 and out.status == 'ok'
+    assert sorted(bag['shard_problems']) == ['.shards/sc_a__plant.mcap', '.shards/sc_a__sensors.mcap']
+    plant = [w for w in out.warnings if w.startswith('shard .shards/sc_a__plant.mcap is not whole')]
+    assert len(plant) == 1 and 'does not match its CRC' in plant[0], out.warnings
+    assert any(w.startswith('shard .shards/sc_a__sensors.mcap is not whole (the file ends '
+                            'without its Data End record') for w in out.warnings), out.warnings
+    assert shard.exists()

@@ -299,11 +299,13 @@ class McapWriter:
 # ------------------------------------------------------------------------------ reading
 @dataclass
 class ReadReport:
-    truncated: bool = False        # not every message was read (cut short, or a chunk damaged)
+    # the file is not whole: cut short, a chunk damaged (skipped) or its data section failing
+    # its CRC (every message read, one may be wrong); error says which
+    truncated: bool = False
     error: str = ''
     metadata: dict = field(default_factory=dict)
-    damaged: list = field(default_factory=list)   # (byte offset, reason) of each chunk skipped
-    crc_mismatch: bool = False     # every record read, but the data section's CRC fails
+    damaged: list[tuple[int, str]] = field(default_factory=list)   # byte offset, reason
+    crc_mismatch: bool = False
 
 
 @dataclass
@@ -344,35 +346,65 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
             if bytes(mv[:8]) != MAGIC:
                 rep.truncated, rep.error = True, 'not an MCAP file (bad magic)'
                 return
-            ended = yield from _iter(mv, 8, size, rep, top=True)
-            if rep.damaged:
-                rep.truncated = True
-                rep.error = '; '.join(
-                    f'the chunk at byte {o} is damaged ({why}): its messages are skipped, the '
-                    'reading went on after it' for o, why in rep.damaged)
-            if rep.crc_mismatch and not rep.damaged:
-                rep.truncated = True
-                rep.error = ('its data section does not match its CRC: a byte changed after '
-                             'it was written (a disk or a copy error); every message was read, '
-                             'but one of them may be wrong')
-            if not ended:
-                rep.truncated = True
-                rep.error = 'the file ends without its Data End record (the writer did not finish)'
+            ended, cut = False, ''
+            try:
+                ended = yield from _iter(mv, 8, size, rep, top=True)
+            except (EOFError, ValueError, struct.error, zlib.error) as exc:
+                cut = str(exc)
+            except Exception as exc:  # noqa: BLE001 - e.g. a decompressor's own error
+                cut = f'{type(exc).__name__}: {exc}'
+            # every cause, the damaged chunks first, then where the reading stopped
+            causes = [_damage_text(rep.damaged)] if rep.damaged else []
+            if cut:
+                causes.append(cut)
+            elif not ended:
+                causes.append('the file ends without its Data End record (the writer did not '
+                              'finish)')
             elif not _ends_with_footer(mv, size):
                 # every message was read, but the summary's end is gone: other MCAP readers
                 # (the mcap library's) refuse the file
+                causes.append('the file is cut at its end: its footer and closing magic are '
+                              'missing (every message before them was read)')
+            if rep.crc_mismatch and not rep.damaged:
+                causes.append('its data section does not match its CRC: a byte changed after '
+                              'it was written (a disk or a copy error); every message was read, '
+                              'but one of them may be wrong')
+            if causes:
                 rep.truncated = True
-                rep.error = ('the file is cut at its end: its footer and closing magic are '
-                             'missing (every message before them was read)')
-
-        except (EOFError, ValueError, struct.error, zlib.error) as exc:
-            rep.truncated = True
-            rep.error = str(exc)
-        except Exception as exc:  # noqa: BLE001 - e.g. zstd errors on a damaged chunk
-            rep.truncated = True
-            rep.error = f'{type(exc).__name__}: {exc}'
+                rep.error = '; '.join(causes)
         finally:
             _close_map(mv, mm)
+
+
+def _damage_text(damaged: list[tuple[int, str]]) -> str:
+    if len(damaged) == 1:
+        o, why = damaged[0]
+        return (f'the chunk at byte {o} is damaged ({why}): its messages are skipped, the '
+                'reading went on after it')
+    at = ', '.join(str(o) for o, _ in damaged[:5]) + (', ...' if len(damaged) > 5 else '')
+    return (f'{len(damaged)} chunks are damaged (at bytes {at}; the first: {damaged[0][1]}): '
+            'their messages are skipped, the reading went on after each')
+
+
+def _summary_definitions(mv, size: int) -> Iterator:
+    """The Schema and Channel records of a complete file's summary section (none if its
+    footer is gone): a reader that skipped the chunk that first defined them still decodes
+    the later chunks' messages."""
+    if not _ends_with_footer(mv, size):
+        return
+    from mcap.data_stream import ReadDataStream
+    import io
+    (start,) = _U64.unpack_from(mv, size - len(MAGIC) - 20)
+    tail = size - len(MAGIC) - 9 - 20
+    if not len(MAGIC) <= start < tail:
+        return                  # no summary section
+    try:
+        for op, c, _ in _parse_records(mv, start, tail, ReadReport(), top=False):
+            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                rec = Schema if op == Opcode.SCHEMA else Channel
+                yield rec.read(ReadDataStream(io.BytesIO(bytes(c))))
+    except (EOFError, ValueError, struct.error):
+        return                  # a damaged summary: what it gave so far
 
 
 def _ends_with_footer(mv, size: int) -> bool:
@@ -414,7 +446,10 @@ def _iter(mv, start, end, rep, top):
                 if not top:
                     raise
                 # a chunk whose record framing holds but whose content does not (a flipped
-                # byte: its CRC or its decompression fails): skipped, the next record read
+                # byte: its CRC or its decompression fails): skipped, the next record read;
+                # the schemas and channels it may have defined come from the summary
+                if not rep.damaged:
+                    yield from _summary_definitions(mv, end)
                 rep.damaged.append((offset, str(exc) or type(exc).__name__))
                 continue
             yield from _iter(memoryview(raw), 0, len(raw), rep, top=False)

@@ -125,7 +125,7 @@ def recorded_param_files(bag: Path, run_dir: Path | None, into: Path,
     rep = ShardContents(bag)
     for _ in read_bag(bag, set(), report=rep):
         pass
-    why = f' (the bag is truncated: {rep.error})' if rep.truncated else ' (not written by gw_run?)'
+    why = f' (the bag is damaged or cut short: {rep.error})' if rep.truncated else ' (not written by gw_run?)'
     raise ReplayError(f'{bag} carries no parameters{why} and has no run summary next to it; '
                       'give the run\'s files with --params-file')
 
@@ -331,7 +331,7 @@ def main(argv=None) -> int:
     n = min(n_avail, clock0.n_steps)
     notes = []
     if rep.truncated:
-        notes.append(f'the bag is truncated ({rep.error}); replaying its readable prefix: '
+        notes.append(f'the bag is damaged or cut short ({rep.error}); replaying its complete steps: '
                      f'{n} complete steps ({n * step_ns / 1e9:.1f} s) of {clock0.n_steps}')
     elif n < clock0.n_steps:
         notes.append(f'the recorded inputs stop after {n} complete steps of {clock0.n_steps}')
@@ -340,7 +340,7 @@ def main(argv=None) -> int:
     if args.duration is not None:
         n = min(n, StepClock.from_duration(step_ns, args.duration).n_steps)
     if n <= 1:
-        why = f' (the bag is truncated: {rep.error})' if rep.truncated else ''
+        why = f' (the bag is damaged or cut short: {rep.error})' if rep.truncated else ''
         print(f'gw_replay: {bag} holds no complete step of the inputs {played}{why}', file=sys.stderr)
         return 2
     for line in notes:

@@ -1155,6 +1155,9 @@ def finalize_bag(run_dir: Path, custom: dict[str, str],
                        'recorded': i['recorded']} for t, i in sorted(res.topics.items())},
         'lost': lost,
         'truncated_shards': [str(Path(p).relative_to(run_dir)) for p in res.truncated],
+        # why each of them is (a killed writer's end, a cut, a damaged chunk, a failed CRC)
+        'shard_problems': {str(s.path.relative_to(run_dir)): s.error or 'cut short'
+                           for s in res.shards if str(s.path) in set(res.truncated)},
         # the shards of killed flight processes that their restarted lives continued
         'restarted_shards': [str(Path(p).relative_to(run_dir)) for p in res.restarted],
         'shards': len(shards),
@@ -1180,6 +1183,9 @@ def close_run_bag(run_dir: Path, custom: dict, param_files: list[Path], outcome:
         outcome.errors.append(f'bag not finalised: {exc}{hint}')
         if outcome.status == 'ok':
             outcome.status = 'failed'
+    for shard, why in (bag.get('shard_problems') or {}).items():
+        outcome.warnings.append(f'shard {shard} is not whole ({why}): the bag holds its readable '
+                                'messages; the shard is kept')
     if bag.get('lost'):
         outcome.errors.append(f'messages missing from the bag: {bag["lost"]}')
         if outcome.status == 'ok':
