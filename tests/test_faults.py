@@ -180,9 +180,10 @@ def test_a_faults_file_adds_a_schedule_and_a_bad_one_is_refused(tmp_path):
          'start_s': 10.0, 'end_s': 15.0, 'value': []}]
     # a fault that would never act is said at the start, and in the summary beside the
     # faults injected (not among them)
-    late = "fault too_late never acts: it starts at 1e+06 s, at or after the run's end"
+    late = "fault too_late never acts: it starts at 1e+06 s, after the run's last step (at "
     assert f'gw_run: warning: {late}' in r.stderr
-    assert [w.startswith(late) for w in r.summary['faults']['never_acting']] == [True]
+    assert [(f['name'], f['start_s']) for f in r.summary['faults']['never_acting']] == \
+        [('too_late', 1e6)]
     ev = r.bag().history('/sc_b/fdir/events')
     assert [(k, text(x['kind'])) for k, x in zip(ev.steps, ev.records)] == [(100, 'detected'), (150, 'recovered')]
     # the tracker really reported nothing valid in between (the truth side applied it)

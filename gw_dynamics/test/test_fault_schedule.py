@@ -230,20 +230,23 @@ def test_a_process_kill_names_a_flight_node():
 
 
 def test_a_fault_that_never_acts_is_named(tmp_path):
-    """A fault on a spacecraft the run leaves out, or one that starts at or after the run's
-    end, is named (run.sh warns: it would pass without a trace); one inside the run is not,
-    nor a disabled schedule."""
+    """A fault on a spacecraft the run leaves out, or one that starts after the run's last
+    step (a 100 s run of 0.1 s steps: 99.9 s), is named (run.sh warns: it would pass without a
+    trace); one at the last step is not, nor a disabled schedule."""
     f = tmp_path / 'faults.yaml'
     f.write_text('/**:\n  ros__parameters:\n    faults:\n      enabled: true\n'
                  '      c_out: {spacecraft: c, unit: star_tracker, kind: outage, start_s: 1.0}\n'
-                 '      late: {spacecraft: a, unit: star_tracker, kind: outage, start_s: 100.0}\n'
+                 '      late: {spacecraft: a, unit: star_tracker, kind: outage, start_s: 99.95}\n'
                  '      edge: {spacecraft: a, unit: star_tracker, kind: outage, start_s: 99.9}\n')
-    said = F.idle([f], {}, ['a', 'b'], 100.0)
-    assert said == ['fault c_out never acts: it is on spacecraft c, which this run leaves out '
-                    '(it runs a, b)',
-                    "fault late never acts: it starts at 100 s, at or after the run's end (100 s)"]
-    assert F.idle([f], {}, ['a', 'b', 'c'], 200.0) == []
-    assert F.idle([f], {'faults.enabled': False}, ['a'], 10.0) == []
+    last = 999 * 100_000_000
+    said = F.idle([f], {}, ['a', 'b'], last)
+    assert said == [
+        {'name': 'c_out', 'spacecraft': 'c', 'start_s': 1.0,
+         'reason': 'it is on spacecraft c, which this run leaves out (it runs a, b)'},
+        {'name': 'late', 'spacecraft': 'a', 'start_s': 99.95,
+         'reason': "it starts at 99.95 s, after the run's last step (at 99.9 s)"}]
+    assert F.idle([f], {}, ['a', 'b', 'c'], 2 * last) == []
+    assert F.idle([f], {'faults.enabled': False}, ['a'], 10) == []
     # the run's report (summary.json, the bag) holds the faults that act, only
-    assert [x['name'] for x in F.report([f], {}, ['a', 'b'], 100.0)] == ['edge']
+    assert [x['name'] for x in F.report([f], {}, ['a', 'b'], last)] == ['edge']
     assert [x['name'] for x in F.report([f], {}, ['a', 'c'])] == ['c_out', 'edge', 'late']

@@ -134,8 +134,9 @@ def test_the_scenarios_spacecraft_follow_the_command_lines_p():
             scenario_settings(files, {'scenario.spacecraft': bad})
         with pytest.raises(ConfigError, match=said):
             Kernel(files, {'scenario.spacecraft': bad}, prepare=False)
-    with pytest.raises(ValueError, match="unknown spacecraft 'd'"):
-        Kernel(files, {}, ['a', 'd'], prepare=False)
+    for bad in (['a', 'd'], ['a,b'], [' a']):
+        with pytest.raises(ValueError, match='unknown spacecraft'):
+            Kernel(files, {}, bad, prepare=False)
 
 
 def test_written_params_read_back_as_written(tmp_path):

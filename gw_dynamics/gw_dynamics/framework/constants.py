@@ -47,13 +47,20 @@ def sc_index(sc) -> int:
 def spacecraft_list(text: str) -> list[str]:
     """A command line's spacecraft subset, 'a,b' or 'a, b' -> ['a', 'b']; ValueError for a
     name that is no spacecraft or one named twice (a run would start its nodes twice)."""
-    out = [s.strip() for s in text.split(',') if s.strip()]
+    return check_spacecraft([s.strip() for s in text.split(',') if s.strip()], repr(text))
+
+
+def check_spacecraft(names, where: str = '') -> list[str]:
+    """``names`` as a list, each a, b or c and named once; ValueError otherwise (``where``:
+    what held them, for the message)."""
+    out = list(names)
+    at = f' in {where}' if where else ''
     for s in out:
         if s not in SPACECRAFT:
-            raise ValueError(f'unknown spacecraft {s!r} in {text!r}; expected a, b or c')
+            raise ValueError(f'unknown spacecraft {s!r}{at}; expected a, b or c')
     twice = sorted({s for s in out if out.count(s) > 1})
     if twice:
-        raise ValueError(f'spacecraft {", ".join(twice)} named twice in {text!r}')
+        raise ValueError(f'spacecraft {", ".join(twice)} named twice{at}')
     return out
 
 

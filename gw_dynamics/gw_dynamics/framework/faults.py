@@ -225,26 +225,26 @@ class Injector:
         return [f for f in self.faults if f.active(t_ns)] if self.faults else []
 
 
-def report(files, overrides: Mapping | None, spacecraft, duration_s: float | None = None) -> list[dict]:
+def report(files, overrides: Mapping | None, spacecraft,
+           last_step_ns: int | None = None) -> list[dict]:
     """The faults of a run for its summary and its bag, as the spacecraft's sensors read
     them from these parameter files (ConfigError on a malformed schedule, before anything
-    starts); those that start at or after ``duration_s`` are left out (they never act:
-    :func:`idle` says so)."""
+    starts); those that start after the run's last step (at ``last_step_ns``) are left out
+    (they never act: :func:`idle` says so)."""
     from gw_dynamics.framework.params import load_node_params
-    end_ns = None if duration_s is None else int(round(float(duration_s) * 1e9))
     out = []
     for sc in spacecraft:
         out += [f.describe() for f in schedule(load_node_params(files, f'/sc_{sc}/sensors',
                                                                 overrides), sc)
-                if end_ns is None or f.start_ns < end_ns]
+                if last_step_ns is None or f.start_ns <= last_step_ns]
     return sorted(out, key=lambda f: (f['start_s'], f['spacecraft'], f['name']))
 
 
-def idle(files, overrides: Mapping | None, spacecraft, duration_s: float) -> list[str]:
-    """Why each enabled fault of these parameter files would never act in a run of these
-    spacecraft and this duration: it names a spacecraft the run leaves out, or starts at or
-    after the run's end (a warning for the launcher: such a fault is not in the run's
-    :func:`report`, and nothing else would show it)."""
+def idle(files, overrides: Mapping | None, spacecraft, last_step_ns: int) -> list[dict]:
+    """Each enabled fault of these parameter files that would never act in a run of these
+    spacecraft whose last step is at ``last_step_ns``: on a spacecraft the run leaves out, or
+    starting after that step. ``{name, spacecraft, start_s, reason}`` (a warning for the
+    launcher: such a fault is not in the run's :func:`report`, and nothing else shows it)."""
     from gw_dynamics.framework.constants import SPACECRAFT
     from gw_dynamics.framework.params import load_node_params
     seen: dict[str, Fault] = {}
@@ -252,16 +252,19 @@ def idle(files, overrides: Mapping | None, spacecraft, duration_s: float) -> lis
         for f in schedule(load_node_params(files, f'/sc_{sc}/sensors', overrides)):
             if f.spacecraft == sc:          # as that spacecraft's sensors read it
                 seen.setdefault(f.name, f)
-    end_ns = int(round(float(duration_s) * 1e9))
     out = []
     for name in sorted(seen):
         f = seen[name]
         if f.spacecraft not in spacecraft:
-            out.append(f'fault {name} never acts: it is on spacecraft {f.spacecraft}, which '
-                       f'this run leaves out (it runs {", ".join(spacecraft)})')
-        elif f.start_ns >= end_ns:
-            out.append(f'fault {name} never acts: it starts at {f.start_ns / 1e9:g} s, at or '
-                       f'after the run\'s end ({duration_s:g} s)')
+            why = (f'it is on spacecraft {f.spacecraft}, which this run leaves out (it runs '
+                   f'{", ".join(spacecraft)})')
+        elif f.start_ns > last_step_ns:
+            why = (f'it starts at {f.start_ns / 1e9:g} s, after the run\'s last step (at '
+                   f'{last_step_ns / 1e9:g} s)')
+        else:
+            continue
+        out.append({'name': name, 'spacecraft': f.spacecraft, 'start_s': f.start_ns / 1e9,
+                    'reason': why})
     return out
 
 

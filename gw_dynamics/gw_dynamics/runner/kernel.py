@@ -15,7 +15,7 @@ from typing import Callable
 
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework import registry
-from gw_dynamics.framework.constants import SPACECRAFT, sc_index, spacecraft_list
+from gw_dynamics.framework.constants import SPACECRAFT, check_spacecraft, sc_index, spacecraft_list
 from gw_dynamics.framework.module import RunInfo
 from gw_dynamics.framework.params import ConfigError, load_node_params
 from gw_dynamics.models.orbits.core import OrbitConfig, ephemeris_for
@@ -55,7 +55,7 @@ class Kernel:
         self.spacecraft = list(spacecraft)
         if not self.spacecraft:
             raise ValueError('Kernel: no spacecraft to run')
-        spacecraft_list(','.join(self.spacecraft))         # a, b or c, each once (ValueError)
+        check_spacecraft(self.spacecraft)                   # a, b or c, each once (ValueError)
         overrides['scenario.spacecraft'] = list(self.spacecraft)
         # one ephemeris per distinct orbit configuration, shared by the modules that
         # propagate it (Module.EPHEMERIS: the truth's orbits, or the ground's ephemeris the

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from gw_dynamics.framework import cli, dispersions, faults, registry
-from gw_dynamics.framework.constants import SPACECRAFT, spacecraft_list
+from gw_dynamics.framework.constants import spacecraft_list
 from gw_dynamics.framework.params import (ConfigError, get_bool, get_float, get_int, in_world,
                                           load_node_params, parse_override, world_view)
 from gw_dynamics.framework.module import RunInfo
@@ -113,11 +113,6 @@ def main(argv: list[str] | None = None) -> int:
             overrides['run.realtime'] = True
         settings = S.scenario_settings(files, overrides)
         sc = spacecraft_list(args.spacecraft) if args.spacecraft else settings['spacecraft']
-        for s in sc:
-            if s not in SPACECRAFT:
-                raise ConfigError(f'unknown spacecraft {s!r}; expected a, b or c')
-        if len(set(sc)) != len(sc):
-            raise ConfigError(f'a spacecraft is named twice in {list(sc)}')
         if args.list_params:
             from gw_dynamics.runner import param_list
             entries = param_list.reference(files, overrides, list(sc))
@@ -134,8 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         # and the bag; a malformed table stops here
         drawn = dispersions.report(files, overrides, sc, args.seed)
         # the fault schedule (truth), without the faults that would never act (said)
-        injected = faults.report(files, overrides, sc, clock.n_steps * clock.dt_s)
-        idle_faults = faults.idle(files, overrides, sc, clock.n_steps * clock.dt_s)
+        last_step_ns = (clock.n_steps - 1) * clock.step_ns
+        injected = faults.report(files, overrides, sc, last_step_ns)
+        idle_faults = faults.idle(files, overrides, sc, last_step_ns)
         # every value, as each node will check it: the modules built (not prepared) here
         from gw_dynamics.runner.kernel import Kernel
         Kernel(files, overrides, list(sc), prepare=False)
@@ -229,8 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f'gw_run: scenario {name}, {clock.n_steps} steps of {clock.dt_s} s, seed {args.seed}, '
           f'layout {args.layout}, {len(specs)} nodes, ROS domain {domain_id}, output {run_dir}',
           file=sys.stderr, flush=True)
-    for w in idle_faults:
-        print(f'gw_run: warning: {w}', file=sys.stderr, flush=True)
+    for f in idle_faults:
+        print(f'gw_run: warning: fault {f["name"]} never acts: {f["reason"]}', file=sys.stderr,
+              flush=True)
     viewer = None
     if args.foxglove is not None:
         from gw_dynamics.runner.foxglove import Viewer

@@ -14,7 +14,7 @@ from pathlib import Path
 
 
 from gw_dynamics.framework import params as P, registry
-from gw_dynamics.framework.constants import SPACECRAFT
+from gw_dynamics.framework.constants import SPACECRAFT, check_spacecraft
 from gw_dynamics.framework.outdir import atomic_write_text
 from gw_dynamics.framework.params import (ConfigError, dump_params, get_str, get_str_list, load_node_params,
                                           read_params_file, unflatten, world_view, write_params)
@@ -214,12 +214,10 @@ def scenario_settings(param_files: list[Path], overrides: dict | None = None) ->
     the command line's ``-p`` overrides; a spacecraft that is not a, b or c, or one named twice,
     is a ConfigError."""
     p = load_node_params(param_files, '/launcher', overrides)
-    sc = get_str_list(p, 'scenario.spacecraft', list(SPACECRAFT))
-    for s in sc:
-        if s not in SPACECRAFT:
-            raise ConfigError(f'scenario.spacecraft: unknown spacecraft {s!r}; expected a, b or c')
-    if len(set(sc)) != len(sc):
-        raise ConfigError(f'scenario.spacecraft: a spacecraft is named twice in {list(sc)}')
+    try:
+        sc = check_spacecraft(get_str_list(p, 'scenario.spacecraft', list(SPACECRAFT)))
+    except ValueError as exc:
+        raise ConfigError(f'scenario.spacecraft: {exc}') from None
     if not sc:
         raise ConfigError('scenario.spacecraft: no spacecraft to run')
     return {'name': get_str(p, 'scenario.name', 'custom'), 'spacecraft': list(sc),
