@@ -361,3 +361,28 @@ def test_a_metadata_yaml_that_is_not_rosbag2_metadata_is_named(tmp_path, text):
     for fn in (bag_types, bag_topics):
         with pytest.raises(BagMetadataError, match='metadata.yaml is not a rosbag2 metadata'):
             fn(tmp_path / 'bag')
+
+
+def test_a_damaged_first_chunk_without_a_usable_summary_is_counted_not_silent(tmp_path):
+    """The first chunk damaged and the summary unusable (its CRC fails, or the file is cut
+    before its footer): the later messages of the channels that chunk defined cannot be
+    decoded; they are counted in the error, not dropped silently, and nothing raises."""
+    from gw_dynamics.bag.shards import ShardContents
+    a, b = make_shards(tmp_path, n=300)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
+    f = tmp_path / 'bag' / 'bag_0.mcap'
+    whole = f.read_bytes()
+    o, ln = _chunks(whole)[0]
+    bad = bytearray(whole)
+    bad[o + 9 + ln - 5] ^= 0x40
+    summary = bad.rfind(b'/sc_b/link/x')         # a byte of the summary's Channel record
+    bad[summary] ^= 0x01
+    for data in (bytes(bad), bytes(bad[:-3])):
+        f.write_bytes(data)
+        rep = ShardContents(f)
+        got = list(read_bag(f, None, rep))
+        assert got == [] and rep.truncated
+        assert rep.error.startswith(f'the chunk at byte {o} is damaged')
+        assert rep.error.endswith('messages of channels it no longer defines are left out')

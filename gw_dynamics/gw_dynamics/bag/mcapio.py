@@ -350,7 +350,7 @@ def iter_records(path: str | Path, report: ReadReport | None = None) -> Iterator
             try:
                 ended = yield from _iter(mv, 8, size, rep, top=True)
             except (EOFError, ValueError, struct.error, zlib.error) as exc:
-                cut = str(exc)
+                cut = str(exc) or type(exc).__name__
             except Exception as exc:  # noqa: BLE001 - e.g. a decompressor's own error
                 cut = f'{type(exc).__name__}: {exc}'
             # every cause, the damaged chunks first, then where the reading stopped
@@ -395,16 +395,21 @@ def _summary_definitions(mv, size: int) -> Iterator:
     from mcap.data_stream import ReadDataStream
     import io
     (start,) = _U64.unpack_from(mv, size - len(MAGIC) - 20)
+    (crc,) = _U32.unpack_from(mv, size - len(MAGIC) - 4)
     tail = size - len(MAGIC) - 9 - 20
     if not len(MAGIC) <= start < tail:
         return                  # no summary section
+    if crc and zlib.crc32(mv[start:size - len(MAGIC) - 4]) != crc:
+        return                  # a damaged summary (its CRC: summary start to the footer's)
+    found = []
     try:
         for op, c, _ in _parse_records(mv, start, tail, ReadReport(), top=False):
             if op in (Opcode.SCHEMA, Opcode.CHANNEL):
                 rec = Schema if op == Opcode.SCHEMA else Channel
-                yield rec.read(ReadDataStream(io.BytesIO(bytes(c))))
-    except (EOFError, ValueError, struct.error):
-        return                  # a damaged summary: what it gave so far
+                found.append(rec.read(ReadDataStream(io.BytesIO(bytes(c)))))
+    except Exception:  # noqa: BLE001 - best effort (the mcap library's EndOfFile, ...)
+        return
+    yield from found
 
 
 def _ends_with_footer(mv, size: int) -> bool:
@@ -448,9 +453,9 @@ def _iter(mv, start, end, rep, top):
                 # a chunk whose record framing holds but whose content does not (a flipped
                 # byte: its CRC or its decompression fails): skipped, the next record read;
                 # the schemas and channels it may have defined come from the summary
-                if not rep.damaged:
-                    yield from _summary_definitions(mv, end)
                 rep.damaged.append((offset, str(exc) or type(exc).__name__))
+                if len(rep.damaged) == 1:
+                    yield from _summary_definitions(mv, end)
                 continue
             yield from _iter(memoryview(raw), 0, len(raw), rep, top=False)
         elif op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):

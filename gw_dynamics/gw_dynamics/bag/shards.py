@@ -205,16 +205,21 @@ def iter_mcap_tolerant(path: str | Path, report: ShardContents | None = None,
     """(schema, channel, message) of every readable message in file order.
 
     A file cut short (killed writer, disk full, copy interrupted) yields what precedes the
-    damage and sets ``report.truncated``; it never raises for damaged content.
+    damage and sets ``report.truncated``; it never raises for damaged content. A message of a
+    channel the file no longer defines (a damaged chunk defined it, the summary is gone) is
+    counted in the report's error.
     """
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     rr = ReadReport()
+    orphans = 0
     for rec in iter_records(path, rr):
         if isinstance(rec, Msg):
             ch = channels.get(rec.channel_id)
             if ch is not None:
                 yield schemas.get(ch.schema_id), ch, rec
+            else:
+                orphans += 1
         elif isinstance(rec, Channel):
             channels[rec.id] = rec
             if report is not None:
@@ -226,6 +231,10 @@ def iter_mcap_tolerant(path: str | Path, report: ShardContents | None = None,
             report.node = info.get('node')
             report.published = info.get('published')
             report.continues = list(info.get('continues', []))
+    if orphans:
+        rr.truncated = True
+        rr.error = '; '.join([e for e in (rr.error,) if e] + [
+            f'{orphans} messages of channels it no longer defines are left out'])
     if report is not None and rr.truncated:
         report.truncated = True
         report.error = rr.error

@@ -214,8 +214,9 @@ def scenario_settings(param_files: list[Path], overrides: dict | None = None) ->
     the command line's ``-p`` overrides; a spacecraft that is not a, b or c, or one named twice,
     is a ConfigError."""
     p = load_node_params(param_files, '/launcher', overrides)
+    sc = get_str_list(p, 'scenario.spacecraft', list(SPACECRAFT))
     try:
-        sc = check_spacecraft(get_str_list(p, 'scenario.spacecraft', list(SPACECRAFT)))
+        sc = check_spacecraft(sc)
     except ValueError as exc:
         raise ConfigError(f'scenario.spacecraft: {exc}') from None
     if not sc:

@@ -1148,6 +1148,7 @@ def finalize_bag(run_dir: Path, custom: dict[str, str],
     res = merge_shards(shards, bag_dir, custom_data=custom, metadata=meta)
     lost = {t: i['published'] - i['recorded'] for t, i in res.topics.items()
             if i['published_complete'] and i['published'] != i['recorded']}
+    truncated = set(res.truncated)
     return {
         'bag': str(bag_dir.relative_to(run_dir)),
         'message_count': res.message_count,
@@ -1157,7 +1158,7 @@ def finalize_bag(run_dir: Path, custom: dict[str, str],
         'truncated_shards': [str(Path(p).relative_to(run_dir)) for p in res.truncated],
         # why each of them is (a killed writer's end, a cut, a damaged chunk, a failed CRC)
         'shard_problems': {str(s.path.relative_to(run_dir)): s.error or 'cut short'
-                           for s in res.shards if str(s.path) in set(res.truncated)},
+                           for s in res.shards if str(s.path) in truncated},
         # the shards of killed flight processes that their restarted lives continued
         'restarted_shards': [str(Path(p).relative_to(run_dir)) for p in res.restarted],
         'shards': len(shards),
