@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gw_dynamics.bag.codec import codec_for
 from gw_dynamics.framework import params as P, quaternion as Q
 from gw_dynamics.framework.simtime import StepClock
@@ -127,13 +129,18 @@ class Module:
         packer = self._packers.get(name)
         if packer is None:
             tpl = self.new(name)
-            packer = self._packers[name] = (tpl.dtype.names, tpl[0].item(), frozenset(tpl.dtype.names))
-        names, defaults, known = packer
-        if not known.issuperset(values):
+            # field -> default (in the dtype's order), and the template's dtype and bytes
+            # (what new() copies: zeroed padding, the defaults, the frame id)
+            packer = self._packers[name] = (dict(zip(tpl.dtype.names, tpl[0].item())),
+                                            tpl.dtype, tpl.tobytes())
+        defaults, dtype, raw = packer
+        filled = defaults.copy()
+        filled.update(values)               # existing keys keep their (the dtype's) order
+        if len(filled) != len(defaults):
             raise KeyError(f'{self._codecs[name].type} has no fields '
-                           f'{sorted(set(values) - known)}')
-        arr = self.new(name)
-        arr[0] = tuple([values.get(n, d) for n, d in zip(names, defaults)])
+                           f'{sorted(set(values) - set(defaults))}')
+        arr = np.frombuffer(bytearray(raw), dtype=dtype)
+        arr[0] = tuple(filled.values())
         return arr
 
     def note(self, counter: str, message: str) -> None:

@@ -81,6 +81,13 @@ def _vec(p, name, n=3):
     return np.array(get_vector(p, name, n))
 
 
+def _moved(r, r0, tol: float) -> bool:
+    """np.max(np.abs(r - r0)) > tol on lists of floats (the same IEEE differences; a NaN
+    difference makes np.max NaN, and the comparison false)."""
+    d = [abs(x - y) for x, y in zip(r, r0)]
+    return max(d) > tol and all(v == v for v in d)
+
+
 @dataclass
 class Command:
     """Actuator command applied over one step (names as in gw_msgs/ActuatorCommand)."""
@@ -96,14 +103,20 @@ class Command:
     @classmethod
     def from_record(cls, rec) -> 'Command':
         """From a gw_msgs/ActuatorCommand record (values copied, not validated)."""
-        return cls(f_tm_n=np.array([rec['f_tm1_n'], rec['f_tm2_n']], dtype=float),
-                   t_tm_nm=np.array([rec['t_tm1_nm'], rec['t_tm2_nm']], dtype=float),
-                   thrust_n=np.array(rec['thrust_n'], dtype=float),
-                   f_thr_b_n=np.array(rec['f_thr_b_n'], dtype=float),
-                   t_thr_b_nm=np.array(rec['t_thr_b_nm'], dtype=float),
+        # the record's float64 fields copied (aligned, contiguous) row by row: the same values
+        # as np.array([...], dtype=float), with fewer temporaries
+        f_tm = np.empty((2, 3))
+        f_tm[0], f_tm[1] = rec['f_tm1_n'], rec['f_tm2_n']
+        t_tm = np.empty((2, 3))
+        t_tm[0], t_tm[1] = rec['t_tm1_nm'], rec['t_tm2_nm']
+        on = rec['laser_on'].tolist()
+        return cls(f_tm_n=f_tm, t_tm_nm=t_tm,
+                   thrust_n=rec['thrust_n'].astype(float),
+                   f_thr_b_n=rec['f_thr_b_n'].astype(float),
+                   t_thr_b_nm=rec['t_thr_b_nm'].astype(float),
                    t_mosa2_nm=float(rec['t_mosa2_nm']),
-                   paam_rad=np.array(rec['paam_rad'], dtype=float),
-                   laser_on=(bool(rec['laser_on'][0]), bool(rec['laser_on'][1])))
+                   paam_rad=rec['paam_rad'].astype(float),
+                   laser_on=(bool(on[0]), bool(on[1])))
 
 
 @dataclass
@@ -560,10 +573,10 @@ class Plant:
         than 1e-7 m since it was last computed (it depends on them only, and changes by those
         amounts relative to ~1e-8 and ~3e-7 of its coupling terms)."""
         a = float(x1[ALPHA])
-        r = x1[[0, 1, 2, 6, 7, 8]]
+        r = x1[[0, 1, 2, 6, 7, 8]].tolist()
         c = self._m_cache
-        if c is None or abs(a - c[0]) > 1e-8 or np.max(np.abs(r - c[1])) > 1e-7:
-            self._m_cache = c = (a, r.copy(), plant_jit.inverse(self.mass_matrix(x1)))
+        if c is None or abs(a - c[0]) > 1e-8 or _moved(r, c[1], 1e-7):
+            self._m_cache = c = (a, r, plant_jit.inverse(self.mass_matrix(x1)))
         return c[2]
 
     # ------------------------------------------------------------------ outputs
