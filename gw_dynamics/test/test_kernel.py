@@ -287,3 +287,31 @@ def test_the_warm_up_compiles_every_signature_a_run_uses(scenario, estimator):
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads(out.stdout.strip().splitlines()[-1]) == {}
+
+
+RESTORED = r"""
+import pickle, sys
+from gw_dynamics.bag.codec import codec_for
+dm = pickle.loads(sys.stdin.buffer.read())
+arr = dm.record('cmd', {'step': 4, 't_mosa2_nm': 2.0e-6})
+print(len(codec_for('gw_msgs/ActuatorCommand').encode(0, arr)))
+"""
+
+
+def test_a_module_restored_from_its_checkpoint_in_a_new_process_records_and_encodes():
+    """A restarted life unpickles its module in a new process, whose codecs have made no
+    template yet: what record() makes there still encodes (its cache of templates was once
+    pickled with the module, and the new process's codec did not know their layouts: the
+    restart failed with a StopIteration)."""
+    import subprocess
+    import sys
+
+    from gw_dynamics.framework.checkpoint import snapshot
+    k = Kernel(SMOKE, {'sim.duration_s': 1.0}, ['a'])
+    dm = k.mods[0]['dfacs']
+    arr = dm.record('cmd', {'step': 3, 't_mosa2_nm': 1.5e-6})
+    size = len(codec_for('gw_msgs/ActuatorCommand').encode(0, arr))
+    r = subprocess.run([sys.executable, '-c', RESTORED], input=snapshot(dm),
+                       capture_output=True, timeout=300)
+    assert r.returncode == 0, r.stderr.decode()[-2000:]
+    assert int(r.stdout.decode().strip()) == size

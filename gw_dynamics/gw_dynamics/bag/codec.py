@@ -343,8 +343,12 @@ class Codec:
         raw = body.tobytes()
         size = self._sizes.get(body.dtype)
         if size is None:
-            size = self._sizes[body.dtype] = next(
-                lay.size for lay in self._layouts.values() if lay.dtype == body.dtype)
+            size = next((lay.size for lay in self._layouts.values() if lay.dtype == body.dtype),
+                        None)
+            if size is None:
+                raise ValueError(f'{self.type}: the record to encode is not of a layout this '
+                                 'codec made (an array from another process\'s template?)')
+            self._sizes[body.dtype] = size
         if size != len(raw):
             raw = raw[:size]
         if not self.has_header:

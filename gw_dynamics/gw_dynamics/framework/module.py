@@ -121,6 +121,14 @@ class Module:
         fill ``arr[0][field]``."""
         return self._codecs[name].template(self._frames[name], strings)
 
+    def __getstate__(self):
+        # a checkpoint holds the module's state, not its caches: record()'s packers hold
+        # dtypes the codecs of the process that made them know, and a restarted life's
+        # codecs (new ones, codec_for's) learn their layouts only when it makes templates
+        state = self.__dict__.copy()
+        state['_packers'] = {}
+        return state
+
     def record(self, name: str, values: dict):
         """A fresh record array (1,) for output ``name`` holding ``values`` (top-level field
         -> value; a nested message as a tuple in its definition's field order, e.g. a
