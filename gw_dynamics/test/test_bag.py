@@ -240,23 +240,34 @@ def _chunks(data: bytes) -> list[tuple[int, int]]:
     return out
 
 
+def _chunked_bag(tmp_path):
+    """A merged bag of 900 messages in small (4 kB) chunks: its file and its bytes."""
+    a, b = make_shards(tmp_path, n=300)
+    a.close()
+    b.close()
+    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
+    f = tmp_path / 'bag' / 'bag_0.mcap'
+    return f, f.read_bytes()
+
+
+def _flip_in_chunk(data: bytearray, chunk: tuple[int, int]) -> None:
+    """Flip a bit inside a chunk's compressed records (its framing intact)."""
+    o, ln = chunk
+    data[o + 9 + ln - 5] ^= 0x40
+
+
 def test_a_damaged_chunk_is_skipped_and_the_chunks_after_it_read(tmp_path):
     """A flipped byte inside one chunk (its CRC fails) costs that chunk's messages only: the
     reading goes on with the next chunk, the damage is said (its byte offset, the reason),
     and the bag's health counts the steps complete before it."""
     from gw_dynamics.bag.mcapio import Msg, ReadReport, iter_records
     from gw_dynamics.bag.shards import bag_health
-    a, b = make_shards(tmp_path, n=300)
-    a.close()
-    b.close()
-    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
-    f = tmp_path / 'bag' / 'bag_0.mcap'
-    whole = f.read_bytes()
+    f, whole = _chunked_bag(tmp_path)
     chunks = _chunks(whole)
     assert len(chunks) > 4
-    o, ln = chunks[2]
+    o = chunks[2][0]
     bad = bytearray(whole)
-    bad[o + 9 + ln - 5] ^= 0x40                  # inside its compressed records
+    _flip_in_chunk(bad, chunks[2])
     f.write_bytes(bytes(bad))
     rep = ReadReport()
     got = [(m.channel_id, m.log_time) for m in iter_records(f, rep) if isinstance(m, Msg)]
@@ -286,19 +297,13 @@ def test_the_first_chunk_damaged_several_damaged_or_damaged_and_cut(tmp_path):
     damaged chunks are summarised; a damaged chunk and then a cut are both said."""
     from gw_dynamics.bag.mcapio import ReadReport, iter_records
     from gw_dynamics.bag.shards import ShardContents
-    a, b = make_shards(tmp_path, n=300)
-    a.close()
-    b.close()
-    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
-    f = tmp_path / 'bag' / 'bag_0.mcap'
-    whole = f.read_bytes()
+    f, whole = _chunked_bag(tmp_path)
     chunks = _chunks(whole)
 
     def damage(*which, cut_at=None):
         bad = bytearray(whole)
         for i in which:
-            o, ln = chunks[i]
-            bad[o + 9 + ln - 5] ^= 0x40
+            _flip_in_chunk(bad, chunks[i])
         f.write_bytes(bytes(bad[:cut_at]))
 
     def read():
@@ -368,15 +373,11 @@ def test_a_damaged_first_chunk_without_a_usable_summary_is_counted_not_silent(tm
     before its footer): the later messages of the channels that chunk defined cannot be
     decoded; they are counted in the error, not dropped silently, and nothing raises."""
     from gw_dynamics.bag.shards import ShardContents
-    a, b = make_shards(tmp_path, n=300)
-    a.close()
-    b.close()
-    merge_shards(sorted(tmp_path.glob('*.mcap')), tmp_path / 'bag', chunk_size=4096)
-    f = tmp_path / 'bag' / 'bag_0.mcap'
-    whole = f.read_bytes()
-    o, ln = _chunks(whole)[0]
+    f, whole = _chunked_bag(tmp_path)
+    first = _chunks(whole)[0]
+    o = first[0]
     bad = bytearray(whole)
-    bad[o + 9 + ln - 5] ^= 0x40
+    _flip_in_chunk(bad, first)
     summary = bad.rfind(b'/sc_b/link/x')         # a byte of the summary's Channel record
     bad[summary] ^= 0x01
     for data in (bytes(bad), bytes(bad[:-3])):
