@@ -534,6 +534,15 @@ def _bag_info(meta: Path) -> list[dict]:
                          'aside, or rebuild it with scripts/bag_recover.sh --force') from None
 
 
+# what every spacecraft publishes once a step: a step is whole in a bag when it holds them all
+PER_STEP = ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')
+
+
+def per_step_topics(spacecraft) -> list[str]:
+    """The per-step topics of these spacecraft (:data:`PER_STEP` of each)."""
+    return [f'/sc_{s}/{t}' for s in spacecraft for t in PER_STEP]
+
+
 def complete_steps(bag: Path, step_ns: int, topics: list[str]) -> int:
     """How many steps from step 0 on the bag holds every one of ``topics`` for, in order (a
     topic with no message: 0)."""
@@ -589,5 +598,5 @@ def bag_types(path: str | Path) -> dict[str, str]:
     return out
 
 
-__all__ = ['BagMetadataError', 'bag_custom_data', 'complete_steps', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
+__all__ = ['BagMetadataError', 'bag_custom_data', 'complete_steps', 'per_step_topics', 'PER_STEP', 'bag_topics', 'params_metadata', 'read_metadata', 'PARAMS_META', 'ShardWriter', 'merge_shards', 'read_bag', 'iter_mcap_tolerant', 'bag_types',
            'qos_profile', 'BAG_FILE', 'MergeResult', 'ShardContents', 'partial_bag_dirs']

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from gw_dynamics.bag.shards import complete_steps, partial_bag_dirs
+from gw_dynamics.bag.shards import complete_steps, partial_bag_dirs, per_step_topics
 from gw_dynamics.framework import checkpoint as CK, cli
 from gw_dynamics.framework.constants import publisher_of
 from gw_dynamics.framework.outdir import atomic_write_text
@@ -243,8 +243,7 @@ def _merge(run_dir: Path, args) -> int:
         return 1
     step_ns = int(info.get('step_ns', 0) or 0)
     sc = info.get('spacecraft', [])
-    per_step = [f'/sc_{s}/{t}' for s in sc for t in ('plant/truth', 'sensors/frame',
-                                                     'navigation/solution', 'dfacs/cmd')]
+    per_step = per_step_topics(sc)
     # a per-step topic is expected when its node has a shard (it was part of the run); one
     # with no readable message at all (its shard cut before the first, or empty) is missing
     stems = {CK.shard_key(p)[0] for p in (run_dir / '.shards').glob('*.mcap')}

@@ -21,9 +21,6 @@ from gw_dynamics.runner.join import JoinError
 from gw_dynamics.runner.supervisor import (DomainInUse, RunDirInUse, Supervisor, acquire_domain_id,
                                            close_run_bag, own_usage, run_identity)
 
-# each spacecraft's per-step topics: a step is whole in the bag when it holds all of them
-PER_STEP = ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')
-
 EPILOG = """\
 Output (DIR):
   bag/            rosbag2 directory (metadata.yaml + bag_0.mcap) with every topic of the run
@@ -258,9 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     if outcome.status != 'ok' and recorded and 'error' not in bag:
         # the plants' progress files lag the loop: a run that stopped early says the steps
         # its bag holds whole (every spacecraft's per-step topics), what a report can use
-        from gw_dynamics.bag.shards import complete_steps
-        k_done = complete_steps(run_dir / 'bag', clock.step_ns,
-                                [f'/sc_{s}/{t}' for s in sc for t in PER_STEP])
+        from gw_dynamics.bag.shards import complete_steps, per_step_topics
+        k_done = complete_steps(run_dir / 'bag', clock.step_ns, per_step_topics(sc))
     sim_s = k_done * clock.step_ns / 1e9
     wall_loop = (wall_last - wall_first) if (wall_first and wall_last) else outcome.wall_s
     cpu_self, rss_self = own_usage()

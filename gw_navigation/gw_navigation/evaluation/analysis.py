@@ -636,8 +636,8 @@ def load_series_cache(run_dir: Path, sc: str, bag: Path, min_steps: int = 0):
 
 def spacecraft_topics(sc: str) -> list[str]:
     """The per-step topics of a spacecraft the metrics and the report read."""
-    return [f'/sc_{sc}/{t}' for t in ('plant/truth', 'sensors/frame', 'navigation/solution',
-                                      'dfacs/cmd')]
+    from gw_dynamics.bag.shards import per_step_topics
+    return per_step_topics([sc])
 
 
 def paa_of(records: list) -> tuple:

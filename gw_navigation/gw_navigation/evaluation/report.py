@@ -979,8 +979,8 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
     replay = is_replay(summary)
     # what the report is computed from: a damaged bag is said in the report, in summary.json
     # (report_input) and in the exit status of scripts/report.sh
-    per_step = [f'/sc_{sc}/{t}' for sc in summary.get('spacecraft', [])
-                for t in ('plant/truth', 'sensors/frame', 'navigation/solution', 'dfacs/cmd')]
+    from gw_dynamics.bag.shards import per_step_topics
+    per_step = per_step_topics(summary.get('spacecraft', []))
     run_s = float(summary.get('sim_s') or 0.0)
     source = f'summary.json (computed when the {"replay" if is_replay(summary) else "run"} ended)'
     recomputed_error = ''
