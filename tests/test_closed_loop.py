@@ -43,6 +43,9 @@ def test_paper_loop_metrics_for_every_spacecraft(paper):
         n = x['nees_attitude']
         assert 0.5 < n['mean'] < 10.0, (sc, n)
         assert n['dof'] == 3 and n['n_samples'] > 1000
+        # the band from the MEKF's own error dynamics (nees_model), its series' estimate beside
+        assert n['band_from'] == 'filter', (sc, n)
+        assert n['band_95'][0] < 3.0 < n['band_95'][1] and n['n_effective_series'] > 0
 
 
 def test_estimate_fed_loop_beats_measurement_fed(paper):

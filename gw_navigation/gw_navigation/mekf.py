@@ -440,6 +440,7 @@ class Mekf:
         jac_args = (np.ascontiguousarray(minv[SPEEDS16]), self._kx, x2[WB].copy(),
                     acc[12:15].copy(), float(x2[WA]), float(acc[15]), self._r1,
                     np.ascontiguousarray(self._r2), self._vel_jac)
+        self._jac_args = jac_args
         # nominal state: constant acceleration over the step
         v0 = x2[SPEEDS16].copy()
         v1 = v0 + acc * dt
@@ -453,6 +454,20 @@ class Mekf:
             self._qk = self.model.noise_psd(x1[QUAT], r_i) / (2.0 * dt)   # per-step variance (ZOH)
         self.P = J.predict_cov(self.P, *jac_args, self._qk, dt, self._q_direct,
                                self.ATT_COUPLING)
+
+    def step_matrices(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(F_step, N) of the last prediction, P -> F_step P F_step' + N (eq 38; N the
+        noise terms Gs Qk Gs' + diag(q_direct)), from the same compiled arithmetic; None before
+        the first. For the evaluation's model of the filter's own error dynamics
+        (gw_navigation.evaluation.nees_model), not used in flight."""
+        args = getattr(self, '_jac_args', None)
+        if args is None:
+            return None
+        F, _ = J.jacobians(*args, self.ATT_COUPLING)
+        fs = np.eye(N_ERR) + F * self.dt + (0.5 * self.dt * self.dt) * (F @ F)
+        noise = J.predict_cov(np.zeros((N_ERR, N_ERR)), *args, self._qk, self.dt,
+                              self._q_direct, self.ATT_COUPLING)
+        return fs, noise
 
     def _propagate_attitude(self, w0, w1, wdot, dt) -> None:
         x1 = self.x1

@@ -72,6 +72,26 @@ def test_nees_counts_the_autocorrelation():
     assert st['band_95'][1] == pytest.approx(stats.chi2.ppf(0.975, 3 * ne) / ne, rel=1e-3)
 
 
+def test_nees_band_from_the_filter_when_given():
+    """A band from the filter's error dynamics decides the verdict; the series' own estimate
+    is kept beside it; a model that failed is said, and the series' band used."""
+    rng = np.random.default_rng(6)
+    n = 5000
+    e = rng.normal(size=(n, 3))
+    p = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    ok = np.ones(n, bool)
+    series = A.nees_stats(e, p, ok)
+    assert series['band_from'] == 'series' and series['within_band']
+    narrow = A.nees_stats(e, p, ok, {'n_effective': 5.7, 'band_95': [3.5, 5.5]})
+    assert narrow['band_from'] == 'filter' and narrow['band_95'] == [3.5, 5.5]
+    assert narrow['n_effective'] == 5.7 and not narrow['within_band']
+    assert narrow['n_effective_series'] == series['n_effective_series'] == series['n_effective']
+    assert narrow['mean'] == series['mean']
+    failed = A.nees_stats(e, p, ok, {'error': 'a: no model NEES band (why)'})
+    assert failed['band_from'] == 'series' and failed['within_band'] == series['within_band']
+    assert failed['model_band_error'] == 'a: no model NEES band (why)'
+
+
 def test_nees_needs_samples_and_skips_singular_covariances():
     p = np.broadcast_to(np.eye(3), (20, 3, 3)).copy()
     p[:15] = 0.0                                               # singular: skipped

@@ -195,12 +195,42 @@ def test_recorded_dispersions_are_used_and_a_run_without_nees_counts_outside(tmp
         runs.append({'seed': seed, 'status': 'ok', 'dispersions': {'a': d},
                      'spacecraft': {'a': {'nees_attitude': nees if seed < 4 else {}}}})
     path = _campaign(tmp_path, runs, settings={'scenario': 'no_such_scenario'})  # never redrawn
-    assert C.main([str(path), '--trials', '4', '--json']) == 0
-    s = json.loads(capsys.readouterr().out)['spacecraft']['a']
+    assert C.main([str(path), '--trials', '4', '--json', '--model-runs', '0']) == 0
+    cap = capsys.readouterr()
+    assert 'no model band' not in cap.err
+    s = json.loads(cap.out)['spacecraft']['a']
     assert s['runs'] == 4 and s['runs_without_nees'] == 1 and s['measured_within_fraction'] == 0.75
     assert s['log_nees_on_log_star_tracker_factor'] is None
     # NEES x 1.44 against a band of ~+-13 %: every synthetic run out with the factor
     assert s['expected_with_star_tracker_factor'] == 0.0 and s['expected_consistent'] > 0.8
+    # the model band needs the scenario: said, and the rest given
+    assert C.main([str(path), '--trials', '4', '--json']) == 0
+    cap = capsys.readouterr()
+    assert 'no model band (the model band needs the campaign' in cap.err
+    assert json.loads(cap.out)['spacecraft']['a'] == s and 'model' not in json.loads(cap.out)
+
+
+def test_the_model_band_rescores_the_runs(tmp_path, capsys):
+    """The filter's own band: the runs inside it counted from their means alone (whatever
+    band they were made with), a consistent filter's simulated runs mostly inside, the band
+    the metrics' (nees_model.run_band) for the same scenario and window."""
+    from gw_navigation.evaluation import nees_model as NM
+    means = [3.0, 2.5, 3.6, 0.05, 80.0, 2.9]
+    runs = [{'seed': i + 1, 'status': 'ok', 'sim_s': 60.0, 'settle_s': 6.0,
+             'spacecraft': {'a': {'nees_attitude': {'mean': m, 'n_samples': 540,
+                                                    'n_effective': 50.0, 'within_band': True}}}}
+            for i, m in enumerate(means)]
+    path = _campaign(tmp_path, runs, settings={'scenario': 'paper'})
+    assert C.main([str(path), '--trials', '1', '--model-runs', '200', '--json']) == 0
+    m = json.loads(capsys.readouterr().out)['model']['spacecraft']['a']
+    want = NM.run_band(MC.param_files('paper'), {'sim.duration_s': 60.0}, 'a', 600, 6.0, 0.1)
+    assert m['band_95'] == want['band_95'] and m['n_effective'] == want['n_effective']
+    assert m['runs'] == 6 and m['measured_within'] == 4
+    assert m['measured_below'] == 1 and m['measured_above'] == 1
+    assert 0.88 <= m['consistent_within_fraction'] <= 1.0
+    assert m['consistent_with_star_tracker_factor'] is None      # paper: nothing dispersed
+    assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
+    assert 'All spacecraft: 4 of 6 runs inside' in capsys.readouterr().out
 
 
 def test_the_cli_refuses_what_it_cannot_read(tmp_path, capsys):

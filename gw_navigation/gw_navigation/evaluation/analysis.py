@@ -153,20 +153,33 @@ def nees_band(n_eff: float, dof: int = 3) -> tuple[float, float]:
             float(stats.chi2.ppf(0.975, dof * n_eff) / n_eff))
 
 
-def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray) -> dict:
-    """Time-averaged attitude NEES and its 95 % band for the effective sample count (the
-    series is autocorrelated: :func:`effective_samples`)."""
+def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray,
+               model: dict | None = None) -> dict:
+    """Time-averaged attitude NEES and its 95 % band. The series is autocorrelated, so the
+    band is that of its effective sample count: ``model`` (the filter's own error dynamics,
+    :func:`gw_navigation.evaluation.nees_model.run_band`: ``band_from`` 'filter') when given,
+    else the count estimated from the series itself (:func:`effective_samples`, biased high
+    at a few tens of samples, so that band is too narrow: ``band_from`` 'series').
+    ``n_effective_series`` is that estimate in either case."""
     e, pp = err[mask], p[mask]
     ok = np.array([np.all(np.isfinite(x)) and np.linalg.det(x) > 0 for x in pp], dtype=bool)
     e, pp = e[ok], pp[ok]
     if len(e) < 10:
         return {}
     nees = np.einsum('ij,ij->i', e, np.linalg.solve(pp, e[:, :, None])[:, :, 0])
-    n_eff = effective_samples(nees)
-    lo, hi = nees_band(n_eff)
+    n_series = effective_samples(nees)
+    if model is not None and 'error' not in model:
+        n_eff, (lo, hi), src = model['n_effective'], model['band_95'], 'filter'
+    else:
+        n_eff, src = round(n_series, 1), 'series'
+        lo, hi = nees_band(n_series)
     m = float(nees.mean())
-    return {'mean': m, 'dof': 3, 'n_samples': int(len(nees)), 'n_effective': round(n_eff, 1),
-            'band_95': [lo, hi], 'within_band': bool(lo <= m <= hi)}
+    out = {'mean': m, 'dof': 3, 'n_samples': int(len(nees)), 'n_effective': n_eff,
+           'band_95': [lo, hi], 'within_band': bool(lo <= m <= hi), 'band_from': src,
+           'n_effective_series': round(n_series, 1)}
+    if model is not None and 'error' in model:
+        out['model_band_error'] = model['error']
+    return out
 
 
 BANDS_HZ = ((0.001, 0.01), (0.01, 0.1), (0.1, 1.0))
@@ -210,7 +223,10 @@ def err_table(e_m, e_e) -> list[float]:
     return [float((m - e) / m) if m > 0 else float('nan') for m, e in zip(e_m, e_e)]
 
 
-def spacecraft_metrics(s: Series, settle_s: float, control_settle_s: float | None = None) -> dict:
+def spacecraft_metrics(s: Series, settle_s: float, control_settle_s: float | None = None,
+                       nees_model: dict | None = None) -> dict:
+    """The statistics of one spacecraft's series; ``nees_model``: the band of its NEES from
+    its filter's error dynamics (:func:`model_band`), None: estimated from the series."""
     mask = (s.t_s >= settle_s)
     cmask = s.t_s >= (settle_s if control_settle_s is None else control_settle_s)
     e_meas = rotvec_errors(s.q_true, s.q_meas)
@@ -226,12 +242,28 @@ def spacecraft_metrics(s: Series, settle_s: float, control_settle_s: float | Non
         'e_m_rad': e_m,
         'e_e_rad': e_e,
         'err': err_table(e_m, e_e),
-        'nees_attitude': nees_stats(e_est, s.p_att, m_est),
+        'nees_attitude': nees_stats(e_est, s.p_att, m_est, nees_model),
         'control_settle_s': settle_s if control_settle_s is None else control_settle_s,
         'control_error': control_stats(ctrl, cmask & s.est_valid),
         'mosa2_control_error': control_stats(
             (s.alpha_true - s.alpha_ref)[:, None], cmask & s.est_valid) if len(s.alpha_true) else {},
     }
+
+
+def model_band(files, overrides: dict | None, sc: str, s: Series, settle_s: float,
+               dt_s: float) -> dict | None:
+    """The NEES band of spacecraft ``sc``'s series ``s`` from its filter's own error dynamics
+    (:func:`gw_navigation.evaluation.nees_model.run_band`), for :func:`spacecraft_metrics`;
+    None for an estimator without that model (the star-tracker-only filters: their band is
+    estimated from the series) or a run without its parameter files; ``{'error': why}`` when
+    the filter would not build."""
+    if not files or ESTIMATOR_NAMES.get(s.estimator) not in ('mekf', 'small_angle'):
+        return None
+    from gw_navigation.evaluation.nees_model import run_band
+    try:
+        return run_band(files, overrides, sc, len(s.t_s), settle_s, dt_s)
+    except ValueError as exc:
+        return {'error': str(exc)}
 
 
 ESTIMATOR_NAMES = {v: k for k, v in ESTIMATORS.items()}
@@ -662,12 +694,14 @@ def spacecraft_task(run_dir: str, bag: str, sc: str, step_s: float, settle: floa
     if s is None:
         prog(f'SC {sc.upper()}: not in the bag')
         return None
-    m = spacecraft_metrics(s, settle, c_settle)
+    files = [Path(f) for f in files]
+    if files:
+        prog(f'SC {sc.upper()}: its NEES band from its filter\'s error dynamics')
+    m = spacecraft_metrics(s, settle, c_settle, model_band(files, {}, sc, s, settle, step_s))
     m['estimator_name'] = ESTIMATOR_NAMES.get(s.estimator, str(s.estimator))
     nv = d.get(f'/sc_{sc}/navigation/solution', [])[:len(s.t_s)]
     steps, inp, out = paa_of(nv)
     save_series_cache(run_dir, sc, s, bag, max_steps, (steps * step_s, inp, out))
-    files = [Path(f) for f in files]
     if baselines and files:
         from gw_dynamics.framework.params import load_node_params
         p = load_node_params(files, f'/sc_{sc}/navigation', {})
@@ -797,5 +831,5 @@ def axis_dict(values) -> dict:
     return {a: v for a, v in zip(AXES, values)}
 
 
-__all__ = ['run_metrics', 'replay_estimators', 'baseline_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
+__all__ = ['model_band', 'run_metrics', 'replay_estimators', 'baseline_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
            'load_topics']

@@ -642,8 +642,12 @@ def to_markdown(doc: dict, figs: list[str]) -> str:
                                    for b in ('st_kf', 'small_angle')) + ' |')
         ens = {sc: c.get('nees_ensemble') for sc, c in doc['checks'].items() if c.get('nees_ensemble')}
         if ens:
-            md += ['', 'The runs\' attitude NEES taken together: the pooled mean (weighted by '
-                   'each run\'s estimated effective sample count) against the pooled band '
+            md += ['', 'Each run\'s band is that of its effective sample count: from its '
+                   'filter\'s own error dynamics where the runs say `band_from: filter` (what the '
+                   'gains and covariances of a consistent filter make of its NEES\'s '
+                   'autocorrelation: gw_navigation.evaluation.nees_model), else estimated from '
+                   'its NEES series. The runs\' attitude NEES taken together: the pooled mean '
+                   '(weighted by each run\'s effective sample count) against the pooled band '
                    '(Bar-Shalom\'s Monte Carlo test); the spread of the runs\' means (std of '
                    'their logarithm) beside the one the per-run bands assume.', '',
                    '| SC | runs | mean / median of the runs\' means | pooled mean | pooled 95 % band '
@@ -657,11 +661,12 @@ def to_markdown(doc: dict, figs: list[str]) -> str:
                           f'{e["median_of_means"]:.2f} | {e["pooled_mean"]:.2f} '
                           f'({"inside" if e["pooled_within_band"] else "outside"}) | '
                           f'{lo:.2f}-{hi:.2f} | {spread} |')
-            md += ['', 'With a few to a few tens of effective samples per run, the estimated '
-                   'counts are too high, so a filter consistent by construction has fewer than '
-                   '95 % of its runs inside their per-run bands and fails the pooled test more '
-                   'often than 1 in 20. How often, with these runs\' counts (and with each '
-                   'run\'s star tracker noise factor, unknown to the filter): `python -m '
+            md += ['', 'Where a band is estimated from the series, with a few to a few tens of '
+                   'effective samples per run, the estimated counts are too high, so a filter '
+                   'consistent by construction has fewer than 95 % of its runs inside their '
+                   'per-run bands and fails the pooled test more often than 1 in 20. How often, '
+                   'and how many runs fall inside the filter\'s own band, with a simulated '
+                   'consistent filter\'s share beside it: `python -m '
                    'gw_navigation.evaluation.nees_coverage DIR/campaign.json`.']
     md += ['', f'## The {N_WORST} worst runs (lowest ERR on any axis)', '',
            'Each command reruns it as a full ROS run; its per-step records are the ones this '

@@ -34,7 +34,8 @@ import numpy as np
 from gw_dynamics.framework.module import quat
 
 from gw_navigation.evaluation.analysis import (AXES, BASELINES, ESTIMATOR_NAMES, Series,
-                                               baseline_metrics, spacecraft_metrics)
+                                               baseline_metrics, model_band,
+                                               spacecraft_metrics)
 from gw_navigation.navigation_module import command_of, samples_of
 
 DEFAULT_SEEDS = 20
@@ -222,7 +223,8 @@ def run_seed(seed: int, duration_s: float, scenario: str = 'paper',
         series = rec.series(s, step_s)
         if series is None:
             continue
-        m = spacecraft_metrics(series, settle, c_settle)
+        m = spacecraft_metrics(series, settle, c_settle,
+                               model_band(files, ov, s, series, settle, step_s))
         m['estimator_name'] = ESTIMATOR_NAMES.get(series.estimator, str(series.estimator))
         if shadow is not None:
             m['baselines'] = baseline_metrics(series, shadow.replays(s), settle)
@@ -297,10 +299,11 @@ def checks(per_seed: list[dict]) -> dict:
 def nees_ensemble(stats: list[dict]) -> dict:
     """The runs' time-averaged attitude NEES taken together (analysis.nees_stats of each):
     the mean and median of their means; the pooled mean (weighted by each run's effective
-    sample count) with its 95 % chi-square band over all the runs' effective samples
-    (Bar-Shalom's Monte Carlo NEES test: a consistent filter's pooled mean is inside it 95 %
-    of the time where the counts are right; with estimated counts of a few to a few tens per
-    run, less: gw_navigation.evaluation.nees_coverage); and
+    sample count: its filter's own, nees_model, or the estimate from its series) with its
+    95 % chi-square band over all the runs' effective samples (Bar-Shalom's Monte Carlo NEES
+    test: a consistent filter's pooled mean is inside it 95 % of the time where the counts
+    are right; with counts estimated from series of a few to a few tens of effective
+    samples, less: gw_navigation.evaluation.nees_coverage); and
     the spread of the runs' means, std of their logarithm, beside the spread the per-run
     bands assume (sqrt(2 / (3 n_eff)), averaged). A measured spread well above the assumed
     one means the per-run bands are too narrow for these runs (an effective sample count

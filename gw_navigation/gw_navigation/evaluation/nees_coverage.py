@@ -27,6 +27,12 @@ It also simulates the campaign's pooled test (the runs' NEES means weighted by t
 estimated N_eff against the chi-square band of the summed N_eff): a share of consistent
 synthetic campaigns fail it too.
 
+That is the band of the runs made before the metrics took the band from the filter's own
+error dynamics (:mod:`gw_navigation.evaluation.nees_model`, ``band_from: filter``). The model
+section (:func:`model_coverage`, ``--model-runs``) re-scores a campaign's runs against that
+band and simulates a filter consistent by construction with the filter's own matrices,
+alone and with each run's star tracker factor in its truth.
+
 ``python -m gw_navigation.evaluation.nees_coverage CAMPAIGN_JSON`` prints all of it beside the
 measured fraction for every spacecraft of a campaign (``campaign.json``, or
 ``docs/results/monte_carlo_paper_dispersed.json``), and the regression of log NEES on the log
@@ -299,12 +305,113 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
     return out
 
 
+def model_coverage(doc: dict, runs: int = 400, trials: int = 10, seed: int = 0) -> dict:
+    """Per spacecraft of a campaign: the band of its runs' mean NEES from their filter's own
+    error dynamics (:func:`gw_navigation.evaluation.nees_model.run_band`, the band the
+    metrics now use), the share of the campaign's runs inside it, and the share of runs of a
+    filter consistent by construction inside it (``runs`` simulated runs of the filter's own
+    error dynamics, :func:`~gw_navigation.evaluation.nees_model.simulate_mean_nees`), alone
+    and with each run's drawn star tracker noise factor f in the truth (its star tracker's
+    measurement variance f^2 times the filter's; ``trials`` simulated runs per run).
+    Deterministic in ``seed``. CoverageError if the campaign's scenario cannot be built
+    here."""
+    from gw_dynamics.framework.params import ConfigError
+    from gw_dynamics.runner.spec import scenarios as scenario_names
+
+    from gw_navigation.evaluation import monte_carlo as MC, nees_model as NM
+    s = doc.get('settings') or {}
+    scenario = s.get('scenario')
+    files = [Path(f) for f in s.get('params_files') or []]
+    if scenario not in scenario_names() or any(not f.is_file() for f in files):
+        raise CoverageError(f'the model band needs the campaign\'s scenario and params files '
+                            f'here (scenario {scenario!r}, files {[str(f) for f in files]})')
+    files = MC.param_files(scenario, files)
+    ok = [r for r in doc.get('runs', []) if r.get('status', 'ok') == 'ok' and r.get('spacecraft')]
+    redraw = None
+    out = {'runs_simulated': runs, 'trials': trials, 'seed': seed, 'spacecraft': {}}
+    for sc in sorted({sc for r in ok for sc in r['spacecraft']}):
+        mine = [r for r in ok if (r['spacecraft'].get(sc) or {}).get('nees_attitude')]
+        if not mine:
+            continue
+        if any(not isinstance(r.get('sim_s'), (int, float)) or
+               not isinstance(r.get('settle_s'), (int, float)) for r in mine):
+            raise CoverageError(f'SC {sc}: runs without their sim_s and settle_s')
+        sim_s, settle = float(mine[0]['sim_s']), float(mine[0]['settle_s'])
+        if any(float(r['sim_s']) != sim_s or float(r['settle_s']) != settle for r in mine):
+            raise CoverageError(f'SC {sc}: runs of different lengths or settling times')
+        ov = dict(s.get('overrides') or {})
+        ov.update({'sim.duration_s': sim_s, 'sim.seed': NM.BAND_SEED, 'run.dir': '',
+                   'run.record': False})
+        try:
+            f, dt = NM.onboard_filter(files, ov, sc)
+            n_steps = int(round(sim_s / dt))
+            b = NM.run_band(files, ov, sc, n_steps, settle, dt)
+        except (ConfigError, ValueError) as exc:
+            raise CoverageError(f'SC {sc}: {exc}') from None
+        lo, hi = b['band_95']
+        means = np.array([float(r['spacecraft'][sc]['nees_attitude']['mean']) for r in mine])
+        mats = NM.filter_matrices(f)
+        start = int(math.ceil(settle / dt - 1e-9))
+        rng = np.random.default_rng([seed, 3, 'abc'.index(sc)])
+        cons = NM.simulate_mean_nees(*mats, n_steps, start, runs, rng)
+        factors = []
+        for r in mine:
+            d = (r.get('dispersions') or {}).get(sc)
+            if d is None:
+                redraw = redraw or _redraw(doc)
+                d = redraw(r['seed'], sc)
+            factors.append(_factor(d))
+        with_f = None
+        if all(x is not None for x in factors):
+            st = np.zeros(len(mats[3]), dtype=bool)
+            st[NM.measurement_rows('star_tracker')] = True
+            scale = np.where(st[None, :], np.repeat(np.array(factors) ** 2, trials)[:, None], 1.0)
+            y = NM.simulate_mean_nees(*mats, n_steps, start, len(scale), rng,
+                                      r_true=mats[3][None, :] * scale)
+            with_f = float(np.mean((y >= lo) & (y <= hi)))
+        out['spacecraft'][sc] = {
+            'runs': len(mine), 'band_95': [lo, hi], 'n_effective': b['n_effective'],
+            'skewness': b['skewness'],
+            'measured_within': int(np.sum((means >= lo) & (means <= hi))),
+            'measured_below': int(np.sum(means < lo)), 'measured_above': int(np.sum(means > hi)),
+            'consistent_within_fraction': float(np.mean((cons >= lo) & (cons <= hi))),
+            'consistent_below_fraction': float(np.mean(cons < lo)),
+            'consistent_with_star_tracker_factor': with_f}
+    return out
+
+
 def _pct(x) -> str:
     return '—' if x is None else f'{100 * x:.0f} %'
 
 
 def _reg_text(r) -> str:
     return '—' if not r else f'{r["slope"]:.2f} ± {r["slope_se"]:.2f} (R² {r["r2"]:.2f})'
+
+
+def model_markdown(res: dict) -> list[str]:
+    lines = ['', f'The band from the filter\'s own error dynamics (gw_navigation.evaluation.'
+             f'nees_model: the three cumulants of a consistent filter\'s mean NEES, a shifted '
+             f'chi-square of them), the runs inside it, and a filter consistent by construction '
+             f'({res["runs_simulated"]} simulated runs; with each run\'s star tracker factor, '
+             f'{res["trials"]} per run; seed {res["seed"]}):', '',
+             '| SC | runs | 95 % band | N_eff | measured inside (below / above) | consistent '
+             '(below) | consistent, with each run\'s star tracker noise factor |',
+             '|---|---|---|---|---|---|---|']
+    for sc, m in res['spacecraft'].items():
+        lo, hi = m['band_95']
+        lines.append(
+            f'| {sc.upper()} | {m["runs"]} | {lo:.2f}-{hi:.2f} | {m["n_effective"]:.2f} | '
+            f'{m["measured_within"]} ({_pct(m["measured_within"] / m["runs"])}; '
+            f'{m["measured_below"]} / {m["measured_above"]}) | '
+            f'{100 * m["consistent_within_fraction"]:.1f} % '
+            f'({100 * m["consistent_below_fraction"]:.1f} %) | '
+            + ('—' if m['consistent_with_star_tracker_factor'] is None else
+               f'{100 * m["consistent_with_star_tracker_factor"]:.1f} %') + ' |')
+    tot = sum(m['measured_within'] for m in res['spacecraft'].values())
+    n = sum(m['runs'] for m in res['spacecraft'].values())
+    if n:
+        lines += ['', f'All spacecraft: {tot} of {n} runs inside ({100 * tot / n:.1f} %).']
+    return lines
 
 
 def to_markdown(res: dict, source: str = '') -> str:
@@ -343,6 +450,8 @@ def to_markdown(res: dict, source: str = '') -> str:
         lines += ['', f'{clamped} runs have an estimated N_eff outside what the calibration '
                   'spans (no true N_eff gives such estimates as its median): simulated at its '
                   'end.']
+    if res.get('model'):
+        lines += model_markdown(res['model'])
     return '\n'.join(lines) + '\n'
 
 
@@ -357,6 +466,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--trials', type=int, default=10, metavar='N',
                     help='synthetic runs per run of the campaign (default 10)')
     ap.add_argument('--seed', type=int, default=0, metavar='N', help='simulation seed (default 0)')
+    ap.add_argument('--model-runs', type=int, default=400, metavar='N',
+                    help='simulated runs of the filter\'s own error dynamics for the model '
+                    'band (default 400; 0: no model band, e.g. away from the campaign\'s '
+                    'scenario files)')
     ap.add_argument('--json', action='store_true', help='print JSON instead of a table')
     a = ap.parse_args(argv)
     if a.trials < 1:
@@ -372,11 +485,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f'nees_coverage: {a.campaign} is not a campaign document (no "runs" list)',
               file=sys.stderr)
         return 2
+    if a.model_runs < 0:
+        ap.error('--model-runs must be >= 0')
     try:
         res = analyse(doc, a.trials, a.seed)
     except CoverageError as exc:
         print(f'nees_coverage: {a.campaign}: {exc}', file=sys.stderr)
         return 2
+    if a.model_runs:
+        try:
+            res['model'] = model_coverage(doc, a.model_runs, a.trials, a.seed)
+        except CoverageError as exc:
+            print(f'nees_coverage: {a.campaign}: no model band ({exc}); the estimated bands '
+                  'only', file=sys.stderr)
     if not any(s['n_effective_range'] for s in res['spacecraft'].values()):
         print(f'nees_coverage: no run of {a.campaign} has an attitude NEES', file=sys.stderr)
         return 1

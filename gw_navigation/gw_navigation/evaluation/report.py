@@ -31,6 +31,14 @@ STATE_COLOURS = {
 }
 
 
+def _neff(n) -> str:
+    """An effective sample count as printed: one decimal (the filter's is kept to three)."""
+    try:
+        return f'{float(n):.1f}'
+    except (TypeError, ValueError):
+        return '?'
+
+
 def _plt():
     import matplotlib
     matplotlib.use('Agg')
@@ -772,8 +780,10 @@ def key_results(summary: dict) -> list[str]:
             if isinstance(n, dict) and 'mean' in n:
                 band = n.get('band_95') or [float('nan'), float('nan')]
                 inside = n.get('within_band')
+                src = {'filter': ", the filter's own", 'series': ', estimated'}.get(
+                    n.get('band_from'), '')
                 lines.append(f'  NEES {float(n["mean"]):.2f} (3 dof; 95 % band {float(band[0]):.2f}–'
-                             f'{float(band[1]):.2f} for N_eff {n.get("n_effective", "?")}): '
+                             f'{float(band[1]):.2f} for N_eff {_neff(n.get("n_effective"))}{src}): '
                              + ('inside' if inside else 'OUTSIDE' if inside is not None else '?'))
             c = (m.get('control_error') or {}).get('rms_rad')
             if c:
@@ -1093,12 +1103,20 @@ def make_report(run_dir: Path, recompute: bool = False, spacecraft: list[str] | 
         md += ['Paper (Table 2): ē_m 4.99/5.02/5.01e-6 rad, ē_e 8.96/9.57/9.17e-7 rad, '
                'ERR 82.04/80.94/81.70 %.', '']
         md += ['### Filter consistency (attitude NEES, 3 dof)', '',
-               '| SC | mean NEES | 95 % band | N_eff | within |', '|---|---|---|---|---|']
+               'The 95 % band of a run\'s mean NEES is that of its effective sample count '
+               'N_eff: from the filter\'s own error dynamics (`filter`: what its gains and '
+               'covariances say the autocorrelation of a consistent filter\'s NEES is, '
+               'gw_navigation.evaluation.nees_model), or estimated from the NEES series '
+               '(`series`, biased high at these counts: too narrow a band), with that estimate '
+               'beside it.', '',
+               '| SC | mean NEES | 95 % band | N_eff | band from | N_eff estimated from the series | within |',
+               '|---|---|---|---|---|---|---|']
         for sc, m in metrics['spacecraft'].items():
             n = m.get('nees_attitude') or {}
             if n:
                 md.append(f'| {sc.upper()} | {n["mean"]:.2f} | {n["band_95"][0]:.2f}–{n["band_95"][1]:.2f} '
-                          f'| {n["n_effective"]} | {n["within_band"]} |')
+                          f'| {_neff(n["n_effective"])} | {n.get("band_from", "series")} '
+                          f'| {n.get("n_effective_series", n["n_effective"])} | {n["within_band"]} |')
         md += ['', '## Control error (paper Fig. 11)', '']
         if replay:
             recs = sorted({recorded_estimator(summary, sc) for sc in metrics['spacecraft']})

@@ -1,0 +1,185 @@
+"""The NEES band from a filter's own error dynamics (gw_navigation.evaluation.nees_model):
+its variance against a closed form, against the double sum written out, and against Monte
+Carlo runs of a filter consistent by construction; the recursion against the covariance a
+real run recorded."""
+import numpy as np
+import pytest
+
+from gw_navigation.evaluation import nees_model as NM
+from gw_navigation.evaluation.analysis import nees_band
+
+
+def _random_spd(rng, n):
+    a = rng.standard_normal((n, n))
+    return a @ a.T + n * np.eye(n)
+
+
+def test_independent_samples_count_whole():
+    # no correlation between steps (phi = 0): the variance of the mean is 2 dof / n
+    rng = np.random.default_rng(1)
+    steps = [(None if k == 0 else np.zeros((5, 5)), _random_spd(rng, 5), True) for k in range(40)]
+    mom = NM.mean_nees_moments(steps, att=slice(1, 4))
+    assert mom['n_samples'] == 40
+    assert mom['variance'] == pytest.approx(6.0 / 40, rel=1e-12)
+    assert mom['n_effective'] == pytest.approx(40.0, rel=1e-12)
+
+
+def test_ar1_closed_form():
+    # stationary AR(1) whitened errors, e_k+1 = a e_k + sqrt(1 - a^2) w: Cov(eps_k, eps_k+j)
+    # = 6 a^(2j), so Var(mean) = (6 n + 12 sum_j (n - j) a^(2j)) / n^2
+    n, a = 300, 0.97
+    steps = [(None if k == 0 else a * np.eye(3), np.eye(3), True) for k in range(n)]
+    mom = NM.mean_nees_moments(steps, att=slice(0, 3))
+    j = np.arange(1, n)
+    want = (6.0 * n + 12.0 * np.sum((n - j) * a ** (2 * j))) / n ** 2
+    assert mom['variance'] == pytest.approx(want, rel=1e-12)
+    # long-run limit: n_eff -> n / (2 tau_int), tau_int = (1 + a^2) / (2 (1 - a^2))
+    long = NM.mean_nees_moments([(None if k == 0 else a * np.eye(3), np.eye(3), True)
+                                 for k in range(20000)], att=slice(0, 3))
+    tau = (1 + a * a) / (2 * (1 - a * a))
+    assert long['n_effective'] == pytest.approx(20000 / (2 * tau), rel=0.01)
+
+
+def _list_steps(phis, ps, inside):
+    """steps_from of :func:`NM.mean_nees_cumulants` over given lists (the token: the index)."""
+    def steps_from(k0, _tok):
+        for k in range(k0, len(ps)):
+            yield phis[k], ps[k], inside[k], k
+    return steps_from
+
+
+def test_recursion_equals_the_sums_written_out():
+    # the O(n) recursions against the sums over every pair and triple of the window:
+    # kappa_2 = 2 sum_kl tr(A_k C_kl A_l C_lk), kappa_3 = 8 sum_klm tr(A_k C_kl A_l C_lm A_m C_mk),
+    # C_kl the attitude block of E[e_k e_l'] (P_k Phi_{l<-k}' for k <= l)
+    rng = np.random.default_rng(2)
+    n_x, n, att = 5, 14, slice(1, 4)
+    ps = [_random_spd(rng, n_x) for _ in range(n)]
+    phis = [None] + [0.3 * rng.standard_normal((n_x, n_x)) for _ in range(n - 1)]
+    inside = [k >= 3 and k != 8 for k in range(n)]
+    w = [k for k in range(n) if inside[k]]
+
+    def c(k, l):
+        lo, hi = min(k, l), max(k, l)
+        tr = np.eye(n_x)
+        for i in range(lo + 1, hi + 1):
+            tr = phis[i] @ tr                              # Phi_{hi <- lo}
+        full = ps[lo] @ tr.T                               # E[e_lo e_hi']
+        return (full if k <= l else full.T)[att, att]
+    a = {k: np.linalg.inv(ps[k][att, att]) for k in w}
+    k2 = sum(2.0 * np.trace(a[k] @ c(k, l) @ a[l] @ c(l, k)) for k in w for l in w)
+    k3 = sum(8.0 * np.trace(a[k] @ c(k, l) @ a[l] @ c(l, m) @ a[m] @ c(m, k))
+             for k in w for l in w for m in w)
+    mom = NM.mean_nees_moments(zip(phis, ps, inside), att=att)
+    assert mom['n_samples'] == len(w)
+    assert mom['variance'] == pytest.approx(k2 / len(w) ** 2, rel=1e-10)
+    for segment in (1, 4, 100):                        # the backward pass's checkpoints
+        cum = NM.mean_nees_cumulants(_list_steps(phis, ps, inside), n, att=att, segment=segment)
+        assert cum['variance'] == pytest.approx(k2 / len(w) ** 2, rel=1e-10)
+        assert cum['third'] == pytest.approx(k3 / len(w) ** 3, rel=1e-10)
+
+
+def test_three_moment_band_of_independent_samples_is_the_chi_square():
+    from scipy import stats
+    n = 40
+    lo, hi = NM.band_three_moments(3.0, 6.0 / n, 24.0 / n ** 2)
+    assert lo == pytest.approx(stats.chi2.ppf(0.025, 3 * n) / n, rel=1e-9)
+    assert hi == pytest.approx(stats.chi2.ppf(0.975, 3 * n) / n, rel=1e-9)
+    assert (lo, hi) == pytest.approx(nees_band(n), rel=1e-9)
+    with pytest.raises(ValueError, match='third cumulant'):
+        NM.band_three_moments(3.0, 0.1, 0.0)
+
+
+def _toy_filter(dt=0.1):
+    """Three axes of angle and rate, the rate a random walk, the angle measured (a star
+    tracker): 6 states, attitude rows 0:3."""
+    fs = np.eye(6)
+    fs[0:3, 3:6] = dt * np.eye(3)
+    noise = np.zeros((6, 6))
+    noise[3:6, 3:6] = (1e-7) ** 2 * dt * np.eye(3)
+    h = np.hstack([np.eye(3), np.zeros((3, 3))])
+    r = np.full(3, (6e-6) ** 2)
+    p0 = np.diag([3e-5 ** 2] * 3 + [1e-6 ** 2] * 3)
+    return fs, noise, h, r, p0
+
+
+def test_band_holds_its_level_for_a_consistent_filter():
+    # Monte Carlo runs of a filter consistent by construction, with a strongly correlated
+    # NEES (a few tens of effective samples): the analytic cumulants and the band's coverage
+    from scipy import stats
+    mats = _toy_filter()
+    n, start = 1500, 100
+    cum = NM.mean_nees_cumulants(NM.kalman_steps(*mats, n, start), n, att=slice(0, 3),
+                                 segment=170)
+    mom = NM.mean_nees_moments(NM.kalman_recursion(*mats, n, start), att=slice(0, 3))
+    assert cum['variance'] == pytest.approx(mom['variance'], rel=1e-12)
+    assert 5.0 < cum['n_effective'] < 200.0       # far below the 1400 samples
+    x = NM.simulate_mean_nees(*mats, n, start, 8000, np.random.default_rng(3), att=slice(0, 3))
+    assert x.mean() == pytest.approx(3.0, abs=4.0 * np.sqrt(cum['variance'] / len(x)))
+    assert x.var(ddof=1) == pytest.approx(cum['variance'], rel=0.06)
+    assert stats.skew(x) == pytest.approx(cum['skewness'], abs=0.1)
+    lo, hi = NM.band_three_moments(3.0, cum['variance'], cum['third'])
+    assert 0.015 <= np.mean(x < lo) <= 0.035
+    assert 0.015 <= np.mean(x > hi) <= 0.035
+    # the band of the same runs taken as independent samples misses most of them
+    lo_i, hi_i = nees_band(n - start)
+    assert np.mean((x >= lo_i) & (x <= hi_i)) < 0.6
+
+
+def test_an_overconfident_filter_falls_outside():
+    # the truth's star tracker noise 1.5x what the filter assumes: its NEES ~2x, outside
+    mats = _toy_filter()
+    n, start = 1500, 100
+    cum = NM.mean_nees_cumulants(NM.kalman_steps(*mats, n, start), n, att=slice(0, 3))
+    lo, hi = NM.band_three_moments(3.0, cum['variance'], cum['third'])
+    x = NM.simulate_mean_nees(*mats, n, start, 400, np.random.default_rng(4), att=slice(0, 3),
+                              r_true=mats[3] * 2.25)
+    assert 1.6 * 3 < np.median(x) < 2.25 * 3
+    assert np.mean((x >= lo) & (x <= hi)) < 0.5
+    # one truth per run: half the runs as the filter assumes, half 1.5x
+    r_true = np.vstack([np.tile(mats[3], (200, 1)), np.tile(mats[3] * 2.25, (200, 1))])
+    y = NM.simulate_mean_nees(*mats, n, start, 400, np.random.default_rng(5), att=slice(0, 3),
+                              r_true=r_true)
+    assert np.median(y[:200]) == pytest.approx(3.0, rel=0.1)
+    assert np.median(y[200:]) > 1.6 * 3
+
+
+def test_recursion_reproduces_the_runs_recorded_covariance():
+    # the on-board filter of a real kernel run: its recorded attitude covariance, step by
+    # step, against the recursion on the matrices of its second step
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    files = config_files() + [scenario_file('paper')]
+    ov = {'sim.duration_s': 150.0, 'sim.seed': 1}
+    got = []
+
+    def rec(topic, t_ns, arr, typ):
+        if topic == '/sc_b/navigation/solution':
+            got.append(np.asarray(arr['p_att_rad2'], float).reshape(3, 3).copy())
+    Kernel(files, ov, ['b']).run_loop(None, record=rec)
+    f, dt = NM.onboard_filter(files, ov, 'b')
+    assert dt == pytest.approx(0.1)
+    mine = [4.0 * p[NM.ATT, NM.ATT] for _, p, _ in NM.filter_recursion(f, len(got), 0)]
+    assert len(got) == 1500
+    for k in (0, 1, 10, 200, 1499):
+        np.testing.assert_allclose(mine[k], got[k], rtol=1e-4, atol=1e-4 * got[k][0, 0])
+
+
+def test_run_band_of_a_scenario():
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    files = config_files() + [scenario_file('paper')]
+    b = NM.run_band(files, {'sim.duration_s': 300.0, 'sim.seed': 4}, 'c', 3000, 30.0, 0.1)
+    assert b['n_samples'] == 2700
+    lo, hi = b['band_95']
+    assert lo < 3.0 < hi
+    assert 1.0 < b['n_effective'] < 2700 and b['skewness'] > 0
+    # the seed is not the band's: the same band for another seed (cached or not)
+    NM._cached_band.cache_clear()
+    assert NM.run_band(files, {'sim.duration_s': 300.0, 'sim.seed': 9}, 'c', 3000, 30.0, 0.1) == b
+
+
+def test_an_estimator_without_the_model_is_named():
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    with pytest.raises(ValueError, match='not an initialised MEKF'):
+        NM.onboard_filter(config_files() + [scenario_file('paper')],
+                          {'sim.duration_s': 10.0, 'navigation.estimator': 'star_tracker'}, 'a')
