@@ -27,6 +27,8 @@
           grs_drift_rad: 1.0e-9    # the GRS angle readout's drift at the start
         accommodation:             # after the FDIR removed a thruster fault's wrench (Mekf.accommodate)
           tm_velocity: 1.0e-5      # the test masses' relative rates uncertain by this [m/s, rad/s]
+        star_tracker_noise:        # an on-board estimate of the star tracker's noise from its innovations
+          prior_samples: 0         # the datasheet's variance counts as this many per-axis samples; 0: the datasheet's throughout
       fdir:                        # on-board FDIR of the attitude sensors (gw_navigation.fdir)
         enabled: true
         star_tracker:              # tests on the innovation against the predicted attitude

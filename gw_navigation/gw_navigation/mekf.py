@@ -128,6 +128,9 @@ class MekfConfig:
     init_grs_drift_rad: float = 0.0
     # the test masses' relative rates after an unmodelled wrench (accommodate) [m/s, rad/s]
     accommodate_tm_vel: float = 1.0e-5
+    # the star tracker's noise estimated from its innovations: the datasheet variance's weight
+    # in per-axis samples (0: the datasheet's variance throughout)
+    st_noise_prior_samples: float = 0.0
 
     @classmethod
     def from_params(cls, p, dt_s: float) -> 'MekfConfig':
@@ -168,6 +171,7 @@ class MekfConfig:
             grs_drift_q=drift_q,
             init_grs_drift_rad=get_float(p, m + 'initial_sigma.grs_drift_rad', min=0.0),
             accommodate_tm_vel=get_float(p, m + 'accommodation.tm_velocity', positive=True),
+            st_noise_prior_samples=get_float(p, m + 'star_tracker_noise.prior_samples', min=0.0),
         )
 
     def direct_noise(self, dt: float) -> np.ndarray:
@@ -271,6 +275,9 @@ class Mekf:
                             cfg.sigma_grs_pos_m, cfg.sigma_grs_ang_rad,
                             np.full(3, cfg.sigma_st_rad / 2.0), [cfg.sigma_mosa_rad]])
         self.r_diag = r ** 2
+        self._st_r0 = float(self.r_diag[12])           # the datasheet's (dq_v, per axis)
+        self._st_sum = 0.0                             # sum of (innovation^2 - predicted var)
+        self._st_n = 0                                 # ... over this many axis samples
         self._h_cache: dict[tuple, tuple] = {}
         self.rejected = {'star_tracker': 0, 'grs': 0, 'mosa_angle': 0}
 
@@ -546,6 +553,10 @@ class Mekf:
         h, r = self._rows(tuple(n for n, _ in kept))
         z = np.concatenate([e for _, e in kept])
         self.P, dx = self._guard(J.kalman_update, P, h, z, r)
+        if self.cfg.st_noise_prior_samples > 0:
+            for name, e in kept:
+                if name == 'star_tracker':
+                    self._learn_star_tracker_noise(e, P)
         # reset (eqs 42-43)
         x1[:12] += dx[0:12]
         x1[ALPHA] += dx[15]
@@ -553,6 +564,24 @@ class Mekf:
         self.xd += dx[32:44]
         self._attitude_reset(dx[12:15])
         return rejected
+
+    def _learn_star_tracker_noise(self, e, p_prior) -> None:
+        """The star tracker's noise from its fused innovations (covariance matching):
+        E[e e'] = H P- H' + R on its rows, so each axis sample gives e_i^2 - P-_ii of R; the
+        running mean of those, with the datasheet's variance counted as
+        ``st_noise_prior_samples`` samples, is the variance the next updates and the gate use
+        (the sample is not used for its own update). Kept within 1/4-4x the datasheet's."""
+        self._st_sum += float(e @ e) - float(p_prior[12, 12] + p_prior[13, 13] + p_prior[14, 14])
+        self._st_n += 3
+        n0 = self.cfg.st_noise_prior_samples
+        r = (n0 * self._st_r0 + self._st_sum) / (n0 + self._st_n)
+        self.r_diag[12:15] = min(max(r, 0.25 * self._st_r0), 4.0 * self._st_r0)
+        self._h_cache = {k: v for k, v in self._h_cache.items() if 'star_tracker' not in k}
+
+    def star_tracker_sigma_rad(self) -> float:
+        """The per-axis star tracker sigma [rad of angle] the filter uses now: the datasheet's,
+        or its estimate (``star_tracker_noise.prior_samples``)."""
+        return 2.0 * math.sqrt(float(self.r_diag[12]))
 
     def _guard(self, fn, *args):
         """A compiled solve refuses non-finite input (LinAlgError, where numpy would let the

@@ -514,3 +514,29 @@ def test_the_small_angle_filter_is_the_mekf_linearised_about_q0():
     q0 = f.q0
     z = Q.mul(Q.conj(q0), f.x1[QUAT])
     np.testing.assert_allclose(2.0 * (z if z[0] >= 0 else -z)[1:], f.theta, rtol=1e-6, atol=1e-15)
+
+
+def test_the_star_tracker_noise_is_learnt_from_the_innovations():
+    """The truth's star tracker 1.3x noisier than the datasheet: with the on-board estimate
+    (covariance matching of its innovations) the filter's sigma comes to ~1.3x the
+    datasheet's and its covariance with it; without it (the default) the filter keeps the
+    datasheet's sigma."""
+    sheet = 5.0e-6 * math.sqrt(math.pi / 2.0)
+    noisy = {'sensors.star_tracker.mean_abs_error_rad': 1.3 * 5.0e-6}
+    fixed_out, fixed = simulate(3, 3000, truth_over=noisy)
+    assert fixed.f.star_tracker_sigma_rad() == pytest.approx(sheet, rel=1e-12)
+    p = params(**{'sim.seed': 3, 'navigation.mekf.star_tracker_noise.prior_samples': 300})
+    learnt_out, learnt = simulate(3, 3000, p=p, truth_over=noisy)
+    # 9000 axis samples against a prior of 300: (300 + 9000 * 1.69) / 9300 of the variance
+    assert learnt.f.star_tracker_sigma_rad() == pytest.approx(1.29 * sheet, rel=0.02)
+    # the attitude covariance, set by the star tracker's averaged noise, follows it (1.29^2)
+    ratio = np.trace(learnt_out[-1][1].p_att) / np.trace(fixed_out[-1][1].p_att)
+    assert 1.45 < ratio < 1.75, ratio
+
+
+def test_the_learnt_noise_follows_a_quiet_star_tracker_down():
+    sheet = 5.0e-6 * math.sqrt(math.pi / 2.0)
+    p = params(**{'sim.seed': 4, 'navigation.mekf.star_tracker_noise.prior_samples': 300})
+    _, est = simulate(4, 2000, p=p,
+                      truth_over={'sensors.star_tracker.mean_abs_error_rad': 0.8 * 5.0e-6})
+    assert est.f.star_tracker_sigma_rad() == pytest.approx(0.8 * sheet, rel=0.03)
