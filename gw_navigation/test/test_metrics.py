@@ -1,6 +1,8 @@
 """The evaluation's metrics (gw_navigation.evaluation.analysis) and the report's tables
 against independent or analytic values: rotation-vector errors against scipy's Rotation,
 eq 44's ERR, NEES of white errors of known covariance, band rms of a sinusoid."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -141,6 +143,38 @@ def test_spacecraft_metrics_of_a_synthetic_series():
     np.testing.assert_allclose(m['err'], 0.75, rtol=1e-6)
     assert m['nees_attitude']['mean'] == pytest.approx(3.0, rel=1e-5)
     assert m['control_error']['max_abs_rad'] == [0.0, 0.0, 0.0]
+
+
+def test_model_band_is_given_only_where_it_is_the_runs():
+    """The band from the filter's error dynamics for a series whose recorded covariance is
+    the model's; a reason instead where the covariance departs (an outage, a reset...), the
+    parameters build another estimator or the run's files are missing; none for the
+    star-tracker-only filters or without files."""
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    from gw_navigation.evaluation import nees_model as NM
+    files = config_files() + [scenario_file('paper')]
+    ov = {'sim.duration_s': 30.0}
+    n = 300
+    p_att = NM.run_band(files, ov, 'a', n, 3.0, 0.1)['p_att_rad2']
+    one = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+
+    def series(p, code=A.ESTIMATORS['mekf']):
+        return A.Series(t_s=np.arange(n) * 0.1, q_true=one, q_meas=one, st_valid=np.ones(n, bool),
+                        q_est=one, est_valid=np.ones(n, bool), q_ref=one, p_att=p,
+                        alpha_true=np.zeros(n), alpha_ref=np.zeros(n), estimator=code)
+    b = A.model_band(files, ov, 'a', series(p_att.copy()), 3.0, 0.1)
+    assert set(b) == {'n_effective', 'band_95', 'skewness', 'n_samples'} and b['n_samples'] == 270
+    off = p_att.copy()
+    off[100:] *= 1.2
+    assert 'from step 100 on' in A.model_band(files, ov, 'a', series(off), 3.0, 0.1)['error']
+    assert 'the parameters build estimator mekf, the run ran small_angle' in A.model_band(
+        files, ov, 'a', series(p_att, A.ESTIMATORS['small_angle']), 3.0, 0.1)['error']
+    assert 'parameter files of the run missing: /gone.yaml' in A.model_band(
+        files, ov, 'a', series(p_att), 3.0, 0.1, missing=['/gone.yaml'])['error']
+    assert A.model_band(files, ov, 'a', series(p_att, A.ESTIMATORS['st_kf']), 3.0, 0.1) is None
+    assert A.model_band([], ov, 'a', series(p_att), 3.0, 0.1) is None
+    bad = A.model_band([Path('/no/such/params.yaml')], ov, 'a', series(p_att), 3.0, 0.1)
+    assert 'no model NEES band' in bad['error']
 
 
 def test_table2_lines():

@@ -110,6 +110,10 @@ def test_short_monte_carlo_is_finite_seeded_and_deterministic():
     assert all(a != b for a, b in zip(_metrics(r1), _metrics(r2)))
     assert r1b['spacecraft'] == r1['spacecraft']                  # bit for bit
     assert M.aggregate([r1, r2, r1b])['a']['err']['x']['n'] == 3
+    # the NEES band of the MEKF from its own error dynamics, the same for both seeds
+    n1, n2 = (r['spacecraft']['a']['nees_attitude'] for r in (r1, r2))
+    assert n1['band_from'] == n2['band_from'] == 'filter', (n1, n2)
+    assert n1['band_95'] == n2['band_95'] and n1['n_samples'] == 150
 
 
 def test_monte_carlo_sh_is_a_campaign_with_its_defaults():

@@ -213,24 +213,58 @@ def test_recorded_dispersions_are_used_and_a_run_without_nees_counts_outside(tmp
 def test_the_model_band_rescores_the_runs(tmp_path, capsys):
     """The filter's own band: the runs inside it counted from their means alone (whatever
     band they were made with), a consistent filter's simulated runs mostly inside, the band
-    the metrics' (nees_model.run_band) for the same scenario and window."""
+    the filter's (computed here from its matrices), and each run's star tracker factor in
+    the truth: 1 as consistent, 2 mostly outside."""
     from gw_navigation.evaluation import nees_model as NM
     means = [3.0, 2.5, 3.6, 0.05, 80.0, 2.9]
-    runs = [{'seed': i + 1, 'status': 'ok', 'sim_s': 60.0, 'settle_s': 6.0,
-             'spacecraft': {'a': {'nees_attitude': {'mean': m, 'n_samples': 540,
-                                                    'n_effective': 50.0, 'within_band': True}}}}
-            for i, m in enumerate(means)]
-    path = _campaign(tmp_path, runs, settings={'scenario': 'paper'})
+
+    def runs(factor=None):
+        out = []
+        for i, m in enumerate(means):
+            r = {'seed': i + 1, 'status': 'ok', 'sim_s': 60.0, 'settle_s': 6.0,
+                 'spacecraft': {'a': {'nees_attitude': {'mean': m, 'n_samples': 540,
+                                                        'n_effective': 50.0,
+                                                        'within_band': True}}}}
+            if factor is not None:
+                r['dispersions'] = {'a': {'st': {'param': C.ST_NOISE_PARAM,
+                                                 'value': factor * 5e-6, 'nominal': 5e-6}}}
+            out.append(r)
+        return out
+    path = _campaign(tmp_path, runs(), settings={'scenario': 'paper'})
     assert C.main([str(path), '--trials', '1', '--model-runs', '200', '--json']) == 0
     m = json.loads(capsys.readouterr().out)['model']['spacecraft']['a']
-    want = NM.run_band(MC.param_files('paper'), {'sim.duration_s': 60.0}, 'a', 600, 6.0, 0.1)
-    assert m['band_95'] == want['band_95'] and m['n_effective'] == want['n_effective']
+    f, dt = NM.onboard_filter(MC.param_files('paper'), {'sim.duration_s': 60.0}, 'a')
+    c = NM.mean_nees_cumulants(NM.kalman_steps(*NM.filter_matrices(f), 600, 60), 600)
+    assert m['band_95'] == pytest.approx(NM.band_three_moments(3.0, c['variance'], c['third']),
+                                         abs=2e-5)
     assert m['runs'] == 6 and m['measured_within'] == 4
     assert m['measured_below'] == 1 and m['measured_above'] == 1
     assert 0.88 <= m['consistent_within_fraction'] <= 1.0
     assert m['consistent_with_star_tracker_factor'] is None      # paper: nothing dispersed
     assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
     assert 'All spacecraft: 4 of 6 runs inside' in capsys.readouterr().out
+    for factor, lo, hi in ((1.0, 0.85, 1.0), (2.0, 0.0, 0.3)):
+        path = _campaign(tmp_path, runs(factor), settings={'scenario': 'paper'})
+        assert C.main([str(path), '--trials', '30', '--model-runs', '10', '--json']) == 0
+        got = json.loads(capsys.readouterr().out)['model']['spacecraft']['a']
+        assert lo <= got['consistent_with_star_tracker_factor'] <= hi, (factor, got)
+
+
+def test_runs_with_the_filters_band_are_read_with_their_series_estimate():
+    """A run made with the filter's band: the series analysis takes its n_effective_series
+    and the chi-square band of it, not the filter's count."""
+    from gw_navigation.evaluation.analysis import nees_band
+    n = {'mean': 2.0, 'dof': 3, 'n_samples': 39000, 'n_effective': 5.721,
+         'band_95': [1.56, 5.48], 'within_band': True, 'band_from': 'filter',
+         'n_effective_series': 30.0}
+    v = C.series_view(n)
+    lo, hi = nees_band(30.0)
+    assert v['n_effective'] == 30.0 and v['band_95'] == [lo, hi] and v['band_from'] == 'series'
+    assert v['within_band'] is (lo <= 2.0 <= hi) and v['within_band'] is False
+    old = dict(n, band_from='series')
+    assert C.series_view(old) is old
+    assert 'n_effective' not in C.series_view({k: x for k, x in n.items()
+                                               if k != 'n_effective_series'})
 
 
 def test_the_cli_refuses_what_it_cannot_read(tmp_path, capsys):

@@ -113,6 +113,10 @@ def test_band_holds_its_level_for_a_consistent_filter():
                                  segment=170)
     mom = NM.mean_nees_moments(NM.kalman_recursion(*mats, n, start), att=slice(0, 3))
     assert cum['variance'] == pytest.approx(mom['variance'], rel=1e-12)
+    # the backward pass restarted from checkpoints (kalman_steps' tokens) = one segment
+    whole = NM.mean_nees_cumulants(NM.kalman_steps(*mats, n, start), n, att=slice(0, 3),
+                                   segment=n)
+    assert cum['third'] == pytest.approx(whole['third'], rel=1e-12)
     assert 5.0 < cum['n_effective'] < 200.0       # far below the 1400 samples
     x = NM.simulate_mean_nees(*mats, n, start, 8000, np.random.default_rng(3), att=slice(0, 3))
     assert x.mean() == pytest.approx(3.0, abs=4.0 * np.sqrt(cum['variance'] / len(x)))
@@ -169,13 +173,50 @@ def test_run_band_of_a_scenario():
     from gw_dynamics.runner.spec import config_files, scenario_file
     files = config_files() + [scenario_file('paper')]
     b = NM.run_band(files, {'sim.duration_s': 300.0, 'sim.seed': 4}, 'c', 3000, 30.0, 0.1)
-    assert b['n_samples'] == 2700
-    lo, hi = b['band_95']
-    assert lo < 3.0 < hi
-    assert 1.0 < b['n_effective'] < 2700 and b['skewness'] > 0
-    # the seed is not the band's: the same band for another seed (cached or not)
-    NM._cached_band.cache_clear()
-    assert NM.run_band(files, {'sim.duration_s': 300.0, 'sim.seed': 9}, 'c', 3000, 30.0, 0.1) == b
+    assert b['n_samples'] == 2700 and b['estimator'] == 0          # the MEKF
+    assert b['p_att_rad2'].shape == (3000, 3, 3)
+    # the band of another seed's filter, computed here without the cache: the seed is not
+    # the band's (the knowledge is the same; the linearisation point differs by ~1e-10)
+    f, dt = NM.onboard_filter(files, {'sim.duration_s': 300.0, 'sim.seed': 9}, 'c')
+    c = NM.mean_nees_cumulants(NM.kalman_steps(*NM.filter_matrices(f), 3000, 300), 3000)
+    lo, hi = NM.band_three_moments(3.0, c['variance'], c['third'])
+    assert b['band_95'] == pytest.approx([lo, hi], abs=2e-5)
+    assert b['n_effective'] == pytest.approx(c['n_effective'], abs=2e-3)
+    # a changed parameter file is another band (cached on the contents, not the path)
+    NM._BANDS.clear()
+    assert NM.run_band(files, {'sim.duration_s': 300.0}, 'c', 3000, 30.0, 0.1)['band_95'] == \
+        b['band_95']
+    wide = NM.run_band(files, {'sim.duration_s': 300.0,
+                               'onboard.sensors.star_tracker.mean_abs_error_rad': 2e-5},
+                       'c', 3000, 30.0, 0.1)
+    assert wide['band_95'] != b['band_95']
+
+
+def test_restarts_and_step_counts_are_checked():
+    mats = _toy_filter()
+    with pytest.raises(ValueError, match='needs the covariance of the step before'):
+        next(NM.kalman_steps(*mats, 10, 0)(3, None))
+    with pytest.raises(ValueError, match='9 steps, not the 10'):
+        NM.mean_nees_cumulants(NM.kalman_steps(*mats, 9, 0), 10, att=slice(0, 3))
+    assert NM.measurement_rows('star_tracker') == slice(12, 15)
+    assert NM.measurement_rows('mosa_angle') == slice(15, 16)
+    with pytest.raises(KeyError):
+        NM.measurement_rows('grs_tm1')
+
+
+def test_check_covariance_names_where_a_run_departs():
+    rng = np.random.default_rng(8)
+    model = np.array([_random_spd(rng, 3) for _ in range(50)])
+    assert NM.check_covariance(model.copy(), model) is None
+    assert NM.check_covariance(model * (1 + 1e-5), model) is None
+    off = model.copy()
+    off[20:] *= 1.3                                   # e.g. an estimated noise from step 20
+    why = NM.check_covariance(off, model)
+    assert 'from step 20 on' in why
+    nan = model.copy()
+    nan[7, 0, 0] = np.nan
+    assert 'from step 7 on' in NM.check_covariance(nan, model)
+    assert '49 steps, the model 50' in NM.check_covariance(model[:49], model)
 
 
 def test_an_estimator_without_the_model_is_named():

@@ -251,19 +251,40 @@ def spacecraft_metrics(s: Series, settle_s: float, control_settle_s: float | Non
 
 
 def model_band(files, overrides: dict | None, sc: str, s: Series, settle_s: float,
-               dt_s: float) -> dict | None:
+               dt_s: float, missing: list | None = None) -> dict | None:
     """The NEES band of spacecraft ``sc``'s series ``s`` from its filter's own error dynamics
     (:func:`gw_navigation.evaluation.nees_model.run_band`), for :func:`spacecraft_metrics`;
     None for an estimator without that model (the star-tracker-only filters: their band is
-    estimated from the series) or a run without its parameter files; ``{'error': why}`` when
-    the filter would not build."""
-    if not files or ESTIMATOR_NAMES.get(s.estimator) not in ('mekf', 'small_angle'):
+    estimated from the series) or a run without its parameter files; ``{'error': why}``
+    where it is not this run's: parameter files of the run missing (``missing``), the
+    parameters building another estimator than the recorded one, the recorded attitude
+    covariance not the model's (a sensor outage or rejection, a reset, an estimated noise:
+    :func:`~gw_navigation.evaluation.nees_model.check_covariance`), or the filter not
+    building."""
+    if not files or not has_model_band(s):
         return None
-    from gw_navigation.evaluation.nees_model import run_band
+    if missing:
+        return {'error': f'{sc}: no model NEES band (parameter files of the run missing: '
+                         f'{", ".join(str(f) for f in missing)})'}
+    from gw_navigation.evaluation import nees_model as NM
     try:
-        return run_band(files, overrides, sc, len(s.t_s), settle_s, dt_s)
+        b = NM.run_band(files, overrides, sc, len(s.t_s), settle_s, dt_s)
     except ValueError as exc:
         return {'error': str(exc)}
+    if b['estimator'] != s.estimator:
+        return {'error': f'{sc}: no model NEES band (the parameters build estimator '
+                         f'{ESTIMATOR_NAMES.get(b["estimator"], b["estimator"])}, the run ran '
+                         f'{ESTIMATOR_NAMES.get(s.estimator, s.estimator)})'}
+    why = NM.check_covariance(s.p_att, b['p_att_rad2'])
+    if why is not None:
+        return {'error': f'{sc}: no model NEES band ({why})'}
+    return {k: b[k] for k in ('n_effective', 'band_95', 'skewness', 'n_samples')}
+
+
+def has_model_band(s: Series) -> bool:
+    """Whether the estimator of series ``s`` has the model band (the MEKF and the small-angle
+    filter, which is it)."""
+    return ESTIMATOR_NAMES.get(s.estimator) in ('mekf', 'small_angle')
 
 
 ESTIMATOR_NAMES = {v: k for k, v in ESTIMATORS.items()}
@@ -681,7 +702,8 @@ def paa_of(records: list) -> tuple:
 
 def spacecraft_task(run_dir: str, bag: str, sc: str, step_s: float, settle: float,
                     c_settle: float, files: list[str], baselines: bool,
-                    max_steps: int | None, quiet: bool, t0: float) -> dict | None:
+                    max_steps: int | None, quiet: bool, t0: float,
+                    missing_files: list[str] | None = None) -> dict | None:
     """Everything the metrics compute for one spacecraft, from one read of its topics:
     its series and statistics, the baselines replayed on its recorded inputs (saved to
     RUN/estimators_<sc>.npz for the report) and the series cache for the report. Runs in
@@ -695,9 +717,10 @@ def spacecraft_task(run_dir: str, bag: str, sc: str, step_s: float, settle: floa
         prog(f'SC {sc.upper()}: not in the bag')
         return None
     files = [Path(f) for f in files]
-    if files:
+    if files and has_model_band(s):
         prog(f'SC {sc.upper()}: its NEES band from its filter\'s error dynamics')
-    m = spacecraft_metrics(s, settle, c_settle, model_band(files, {}, sc, s, settle, step_s))
+    m = spacecraft_metrics(s, settle, c_settle,
+                           model_band(files, {}, sc, s, settle, step_s, missing_files))
     m['estimator_name'] = ESTIMATOR_NAMES.get(s.estimator, str(s.estimator))
     nv = d.get(f'/sc_{sc}/navigation/solution', [])[:len(s.t_s)]
     steps, inp, out = paa_of(nv)
@@ -775,6 +798,7 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loo
     bag = Path(bag) if bag is not None else Path(run_dir) / 'bag'
     step_s = summary['step_ns'] / 1e9
     files = [Path(f) for f in summary.get('param_files', []) if Path(f).is_file()]
+    missing = [str(f) for f in summary.get('param_files', []) if not Path(f).is_file()]
     lp = load_node_params(files, '/launcher', {}) if files else {}
     settle, c_settle = settle_times(lp, float(summary['sim_s']))
     if baselines is None:
@@ -793,7 +817,7 @@ def run_metrics(run_dir: Path, summary: dict, baselines: bool | None = None, loo
                quiet, prog.t0), {}) for est in compare]
     tasks += [(f'sc {sc}', spacecraft_task,
                (str(run_dir), str(bag), sc, step_s, settle, c_settle, [str(f) for f in files],
-                bool(baselines), max_steps, quiet, prog.t0), {}) for sc in scs]
+                bool(baselines), max_steps, quiet, prog.t0, missing), {}) for sc in scs]
 
     def done(key, res):
         if key.startswith('loop'):
@@ -831,5 +855,5 @@ def axis_dict(values) -> dict:
     return {a: v for a, v in zip(AXES, values)}
 
 
-__all__ = ['model_band', 'run_metrics', 'replay_estimators', 'baseline_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
+__all__ = ['has_model_band', 'model_band', 'run_metrics', 'replay_estimators', 'baseline_metrics', 'spacecraft_series', 'spacecraft_metrics', 'rotvec_errors', 'psd',
            'load_topics']

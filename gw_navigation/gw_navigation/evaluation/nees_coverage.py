@@ -238,9 +238,25 @@ def _regression(x: np.ndarray, y: np.ndarray) -> dict | None:
     return {'slope': slope, 'slope_se': se, 'r2': r2, 'n': int(len(x))}
 
 
+def series_view(n: dict) -> dict:
+    """A run's NEES statistics as the band estimated from its series judges them (what this
+    module's simulation reproduces): as recorded for a run made so, or, for a run whose band
+    came from its filter (``band_from: filter``), its ``n_effective_series`` and the
+    chi-square band of it."""
+    if n.get('band_from') != 'filter':
+        return n
+    ne = n.get('n_effective_series')
+    if not ne or n.get('mean') is None:
+        return {k: v for k, v in n.items() if k not in ('n_effective', 'within_band')}
+    lo, hi = nees_band(float(ne))
+    return dict(n, n_effective=float(ne), band_95=[lo, hi],
+                within_band=bool(lo <= float(n['mean']) <= hi), band_from='series')
+
+
 def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
     """Per spacecraft of a campaign document: the measured fraction of its runs inside their
-    NEES band (as the campaign's checks count it: a run without NEES is outside), the
+    NEES band estimated from the series (:func:`series_view`; a run without NEES is outside,
+    as the campaign's checks count it), the
     expected fractions of the module docstring, the regression of log NEES on log star
     tracker factor; over all runs, that regression and the other dispersed values ranked by
     |Spearman rho| with the NEES mean."""
@@ -255,7 +271,7 @@ def analyse(doc: dict, trials: int = 10, seed: int = 0) -> dict:
                 raise CoverageError(f'run {r.get("id", r.get("seed"))} has a spacecraft {sc!r}')
             c = per_sc.setdefault(sc, {'runs': 0, 'within': 0, 'sim': [], 'no_nees': 0})
             c['runs'] += 1
-            n = (m or {}).get('nees_attitude') or {}
+            n = series_view((m or {}).get('nees_attitude') or {})
             c['within'] += bool(n.get('within_band'))
             if not (n.get('n_effective') and n.get('n_samples') and n.get('mean')):
                 c['no_nees'] += 1

@@ -36,19 +36,22 @@ as the run does (a kernel of that spacecraft, two steps) and returns the band of
 that run, for the metrics (:func:`gw_navigation.evaluation.analysis.nees_stats`). The
 filter's matrices are those of its second step, held: in science mode they change by parts
 in 1e6 over a run (the recursion reproduces a run's recorded attitude covariance; tested). It
-assumes every sensor fused at every step: a run with sensor outages has a somewhat wider true
-band than this one.
+assumes every sensor fused at every step with fixed noise: the metrics compare each run's
+recorded attitude covariance with the model's (:func:`check_covariance`) and use the band only
+where they agree (not after an outage, a rejection, a reset, or with the star tracker's noise
+estimated on board).
 """
 from __future__ import annotations
 
 import copy
 import json
 import math
-from functools import lru_cache
 from pathlib import Path
 from typing import Iterable, Iterator
 
 import numpy as np
+
+from gw_dynamics.models.plant.core import ALPHA
 
 ATT = slice(12, 15)                     # dq_v in the MEKF's error state (mekf.I_QV)
 # what the MEKF fuses every step of science mode (mekf.SENSOR_ROWS)
@@ -126,6 +129,7 @@ def mean_nees_cumulants(steps_from, n_steps: int, att: slice = ATT, dof: int = 3
     'n_effective', 'skewness'}``."""
     ckpt = []
     m = b_prev = token = None
+    k = -1
     s2 = 0.0
     n = 0
     for k, (phi, p, inside, tok) in enumerate(steps_from(0, None)):
@@ -137,6 +141,8 @@ def mean_nees_cumulants(steps_from, n_steps: int, att: slice = ATT, dof: int = 3
             if m is not None:
                 s2 += float(np.sum(ainv * m[att, att].T))
         token = tok
+    if k + 1 != n_steps:
+        raise ValueError(f'mean_nees_cumulants: {k + 1} steps, not the {n_steps} said')
     if n == 0:
         raise ValueError('mean_nees_cumulants: no step inside the window')
     s3 = 0.0
@@ -193,7 +199,11 @@ def kalman_steps(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.ndarray
             p = np.array(p0, dtype=float)
             yield None, p, window_from <= 0, p
             k0 = 1
-        p = p_prev if p_prev is not None else p
+        elif p_prev is None:
+            raise ValueError(f'kalman_steps: a restart at step {k0} needs the covariance of '
+                             'the step before')
+        else:
+            p = p_prev
         for k in range(k0, n_steps):
             pm = fs @ p @ fs.T + noise
             pm = 0.5 * (pm + pm.T)
@@ -223,7 +233,7 @@ def filter_matrices(f, sensors: tuple = SENSORS) -> tuple:
     if mats is None:
         raise ValueError('filter_matrices: the filter has not predicted yet (no step matrices)')
     g = copy.deepcopy(f)
-    g.initialise(g.q.copy(), g.x1[:12].copy(), float(g.x1[15]))
+    g.initialise(g.q.copy(), g.x1[:12].copy(), float(g.x1[ALPHA]))
     h, r = g._rows(tuple(sensors))
     return mats[0], mats[1], np.array(h), np.array(r), g.P.copy()
 
@@ -284,6 +294,12 @@ def onboard_filter(files: list[Path], overrides: dict, spacecraft: str):
     """The navigation filter of ``spacecraft`` as the run builds it (a kernel of that
     spacecraft alone, two steps: initialised, then one prediction and update), and the
     step [s]."""
+    _, f, dt = _onboard(files, overrides, spacecraft)
+    return f, dt
+
+
+def _onboard(files, overrides, spacecraft):
+    """(the navigation estimator, its MEKF, the step [s]) of :func:`onboard_filter`."""
     from gw_dynamics.framework.constants import sc_index
     from gw_dynamics.runner.kernel import Kernel
     k = Kernel(files, dict(overrides), [spacecraft])
@@ -293,27 +309,23 @@ def onboard_filter(files: list[Path], overrides: dict, spacecraft: str):
     if f is None or not hasattr(f, 'step_matrices') or f.step_matrices() is None:
         raise ValueError(f'{spacecraft}: the navigation estimator {type(est).__name__} is not '
                          'an initialised MEKF (no model band for it)')
-    return f, float(f.dt)
+    return est, f, float(f.dt)
 
 
 # the seed whose second step the band's filter matrices are taken at: the flight software's
-# knowledge is the same for every seed, and its matrices at that point differ between seeds by
-# parts in 1e9 (the linearisation point), so one seed serves a scenario and the band of a run
-# is the same whichever run, worker or order computed it first
+# knowledge does not depend on the run seed (the seed draws the truth), and the filter's
+# matrices at that point differ between seeds by parts in 1e10 (the linearisation point), so
+# one seed serves a scenario and the band of a run is the same whichever run, worker or order
+# computed it first; each run's own recorded covariance is checked against the model's
+# (:func:`check_covariance`)
 BAND_SEED = 1
+_BANDS: dict[tuple, dict] = {}          # per process: (inputs, spacecraft, window) -> band
+_MAX_BANDS = 16
 
 
-@lru_cache(maxsize=64)
-def _cached_band(files: tuple, overrides_json: str, spacecraft: str, n_steps: int,
-                 window_from: int) -> tuple:
-    ov = json.loads(overrides_json)
-    ov.update({'sim.seed': BAND_SEED, 'run.dir': '', 'run.record': False})
-    f, dt = onboard_filter([Path(x) for x in files], ov, spacecraft)
-    c = mean_nees_cumulants(kalman_steps(*filter_matrices(f), n_steps, window_from), n_steps)
-    lo, hi = band_three_moments(3.0, c['variance'], c['third'])
-    # rounded: the band must not depend on the last bits of a process's arithmetic
-    return (round(c['n_effective'], 3), round(lo, 5), round(hi, 5), round(c['skewness'], 4),
-            c['n_samples'])
+def _digest(files) -> tuple:
+    import hashlib
+    return tuple(hashlib.sha256(Path(f).read_bytes()).hexdigest() for f in files)
 
 
 def run_band(files, overrides: dict | None, spacecraft: str, n_steps: int,
@@ -321,17 +333,70 @@ def run_band(files, overrides: dict | None, spacecraft: str, n_steps: int,
     """The 95 % band of a run's time-averaged attitude NEES (steps 0 .. n_steps - 1, those
     from ``settle_s`` on) from its filter's own error dynamics (:func:`mean_nees_cumulants`,
     :func:`band_three_moments`), for the metrics: ``{'n_effective', 'band_95', 'skewness',
-    'n_samples'}``; cached per process (the same scenario, spacecraft and window give the
-    same band). ValueError when the running estimator is no MEKF or the run's parameters do
-    not build (said by the caller, who keeps the series' own estimate)."""
-    from gw_dynamics.framework.params import ConfigError
+    'n_samples', 'estimator', 'p_att_rad2'}`` (``estimator``: the code of the estimator the
+    parameters build; ``p_att_rad2``: the model's attitude covariance of every step, (n, 3,
+    3), for :func:`check_covariance`). Cached per process on the parameter files' contents,
+    the overrides (the seed and the run's output settings left out), the spacecraft and the
+    window. ValueError when the estimator is no MEKF or the parameters do not build (the
+    caller keeps the series' own estimate)."""
     ov = {k: v for k, v in (overrides or {}).items() if k not in ('sim.seed', 'run.dir',
                                                                     'run.record')}
     start = int(math.ceil(settle_s / dt_s - 1e-9))
     try:
-        n_eff, lo, hi, skew, n = _cached_band(tuple(str(f) for f in files),
-                                              json.dumps(ov, sort_keys=True, default=str),
-                                              spacecraft, int(n_steps), start)
-    except (ConfigError, KeyError, RuntimeError, np.linalg.LinAlgError) as exc:
+        key = (_digest(files), json.dumps(ov, sort_keys=True), spacecraft, int(n_steps), start)
+        hit = _BANDS.get(key)
+        if hit is None:
+            hit = _compute_band([Path(f) for f in files], ov, spacecraft, int(n_steps), start)
+            while len(_BANDS) >= _MAX_BANDS:
+                _BANDS.pop(next(iter(_BANDS)))
+            _BANDS[key] = hit
+    except ValueError as exc:
         raise ValueError(f'{spacecraft}: no model NEES band ({exc})') from None
-    return {'n_effective': n_eff, 'band_95': [lo, hi], 'skewness': skew, 'n_samples': n}
+    except Exception as exc:       # the band is auxiliary: any failure is said, not raised
+        raise ValueError(f'{spacecraft}: no model NEES band ({type(exc).__name__}: {exc})') \
+            from None
+    return dict(hit, band_95=list(hit['band_95']))
+
+
+def _compute_band(files: list[Path], ov: dict, spacecraft: str, n_steps: int,
+                  start: int) -> dict:
+    ov = dict(ov, **{'sim.seed': BAND_SEED, 'run.dir': '', 'run.record': False})
+    est, f, dt = _onboard(files, ov, spacecraft)
+    base = kalman_steps(*filter_matrices(f), n_steps, start)
+    p_att = np.empty((n_steps, 3, 3))
+
+    def steps_from(k0, tok):
+        for i, item in enumerate(base(k0, tok)):
+            if k0 == 0:
+                p_att[i] = 4.0 * item[1][ATT, ATT]       # dq_v -> angle, as recorded
+            yield item
+    c = mean_nees_cumulants(steps_from, n_steps)
+    lo, hi = band_three_moments(3.0, c['variance'], c['third'])
+    # rounded: the band must not depend on the last bits of a process's arithmetic
+    return {'n_effective': round(c['n_effective'], 3), 'band_95': (round(lo, 5), round(hi, 5)),
+            'skewness': round(c['skewness'], 4), 'n_samples': c['n_samples'],
+            'estimator': int(est.code),
+            'p_att_rad2': p_att}
+
+
+def check_covariance(recorded: np.ndarray, model: np.ndarray, tol: float = 1e-3) -> str | None:
+    """None if a run's recorded attitude covariance (n, 3, 3) is the model's at every step
+    (relative to each step's largest element, within ``tol``: the held matrices reproduce a
+    science-mode run to ~1e-5), else why not: a sensor outage or rejection, an attitude
+    reset, an estimated star tracker noise or other parameters change the filter's error
+    dynamics, and the band is not this run's."""
+    n = min(len(recorded), len(model))
+    if len(recorded) != len(model):
+        return f'the run has {len(recorded)} steps, the model {len(model)}'
+    rec = np.asarray(recorded[:n], float)
+    mod = np.asarray(model[:n], float)
+    scale = np.abs(mod).reshape(n, -1).max(axis=1)
+    dev = np.abs(rec - mod).reshape(n, -1).max(axis=1) / np.where(scale > 0, scale, 1.0)
+    bad = ~(dev <= tol)                                   # NaN counts as off
+    if bad.any():
+        k = int(np.argmax(bad))
+        return (f'its recorded attitude covariance departs from the model\'s from step {k} on '
+                f'(by {float(dev[k]):.1e}; at most {float(np.nanmax(dev)):.1e}): the filter did '
+                'not fuse every sensor at every step with fixed noise (an outage, a rejection, '
+                'a reset, an estimated noise), so the band is not this run\'s')
+    return None
