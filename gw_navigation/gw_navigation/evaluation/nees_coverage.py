@@ -346,7 +346,11 @@ def model_coverage(doc: dict, runs: int = 400, trials: int = 10, seed: int = 0) 
     redraw = None
     out = {'runs_simulated': runs, 'trials': trials, 'seed': seed, 'spacecraft': {}}
     for sc in sorted({sc for r in ok for sc in r['spacecraft']}):
-        mine = [r for r in ok if (r['spacecraft'].get(sc) or {}).get('nees_attitude')]
+        with_nees = [r for r in ok if (r['spacecraft'].get(sc) or {}).get('nees_attitude')]
+        # a run whose metrics found the model not its own (its recorded covariance departed
+        # from the model's: an outage, a reset, an estimated noise) is not re-scored
+        mine = [r for r in with_nees
+                if 'model_band_error' not in r['spacecraft'][sc]['nees_attitude']]
         if not mine:
             continue
         if any(not isinstance(r.get('sim_s'), (int, float)) or
@@ -386,7 +390,8 @@ def model_coverage(doc: dict, runs: int = 400, trials: int = 10, seed: int = 0) 
                                       r_true=mats[3][None, :] * scale)
             with_f = float(np.mean((y >= lo) & (y <= hi)))
         out['spacecraft'][sc] = {
-            'runs': len(mine), 'band_95': [lo, hi], 'n_effective': b['n_effective'],
+            'runs': len(mine), 'runs_not_modelled': len(with_nees) - len(mine),
+            'band_95': [lo, hi], 'n_effective': b['n_effective'],
             'skewness': b['skewness'],
             'measured_within': int(np.sum((means >= lo) & (means <= hi))),
             'measured_below': int(np.sum(means < lo)), 'measured_above': int(np.sum(means > hi)),
@@ -427,6 +432,10 @@ def model_markdown(res: dict) -> list[str]:
     n = sum(m['runs'] for m in res['spacecraft'].values())
     if n:
         lines += ['', f'All spacecraft: {tot} of {n} runs inside ({100 * tot / n:.1f} %).']
+    left = sum(m.get('runs_not_modelled', 0) for m in res['spacecraft'].values())
+    if left:
+        lines += ['', f'{left} runs left out: their metrics found the model not theirs '
+                  '(`model_band_error`: a sensor outage, a reset, an estimated noise).']
     return lines
 
 
