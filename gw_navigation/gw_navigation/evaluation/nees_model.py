@@ -186,6 +186,17 @@ def band_three_moments(mean: float, variance: float, third: float,
     return (float(a + b * stats.chi2.ppf(q, nu)), float(a + b * stats.chi2.ppf(1.0 - q, nu)))
 
 
+def _kalman_step(fs, noise, h, r, rd, eye, p) -> tuple:
+    """One prediction P -> fs P fs' + noise and Joseph-form update by ``h`` (variances ``r``,
+    ``rd`` = diag(r)) of the covariance ``p``: (its covariance after, the gain K, E - K h)."""
+    pm = fs @ p @ fs.T + noise
+    pm = 0.5 * (pm + pm.T)
+    kg = np.linalg.solve(h @ pm @ h.T + rd, h @ pm).T
+    ikh = eye - kg @ h
+    p = ikh @ pm @ ikh.T + (kg * r) @ kg.T
+    return 0.5 * (p + p.T), kg, ikh
+
+
 def kalman_steps(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.ndarray,
                  p0: np.ndarray, n_steps: int, window_from: int):
     """``steps_from(k0, p_prev)`` for :func:`mean_nees_cumulants`: the steps k0 .. n_steps - 1
@@ -205,12 +216,7 @@ def kalman_steps(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.ndarray
         else:
             p = p_prev
         for k in range(k0, n_steps):
-            pm = fs @ p @ fs.T + noise
-            pm = 0.5 * (pm + pm.T)
-            kg = np.linalg.solve(h @ pm @ h.T + rd, h @ pm).T
-            ikh = eye - kg @ h
-            p = ikh @ pm @ ikh.T + (kg * r) @ kg.T
-            p = 0.5 * (p + p.T)
+            p, _, ikh = _kalman_step(fs, noise, h, r, rd, eye, p)
             yield ikh @ fs, p, k >= window_from, p
     return steps_from
 
@@ -275,12 +281,7 @@ def simulate_mean_nees(fs, noise, h, r, p0, n_steps: int, window_from: int, runs
     rd = np.diag(r)
     for k in range(n_steps):
         if k > 0:
-            pm = fs @ p @ fs.T + noise
-            pm = 0.5 * (pm + pm.T)
-            kg = np.linalg.solve(h @ pm @ h.T + rd, h @ pm).T
-            ikh = eye - kg @ h
-            p = ikh @ pm @ ikh.T + (kg * r) @ kg.T
-            p = 0.5 * (p + p.T)
+            p, kg, ikh = _kalman_step(fs, noise, h, r, rd, eye, p)
             em = e @ fs.T + rng.standard_normal((runs, n)) @ nq.T
             e = em @ ikh.T - (rng.standard_normal((runs, sq_r.shape[-1])) * sq_r) @ kg.T
         if k >= window_from:
