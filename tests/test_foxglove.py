@@ -114,7 +114,7 @@ def live_run(tmp_path_factory):
     port = _free_port()
     t0 = time.monotonic()
     proc = start(out, '--scenario', 'smoke', '--duration', '20', '--realtime', '--no-report',
-                 '--foxglove', str(port))
+                 '--foxglove', str(port), '--foxglove-backlog', '512')
     _wait_listening(port, proc)
     stalled = _stalled_client(port)
     got = subprocess.run(['node', str(CLIENT / 'client.mjs'), str(port), '/sc_a/navigation/solution',
@@ -130,6 +130,7 @@ def live_run(tmp_path_factory):
     mid = json.loads((out / '.run' / 'progress' / 'sc_a__plant.json').read_text())
     r = finish(proc, out, t0, timeout=600)
     got.mid_progress = mid
+    got.stalled_address = '127.0.0.1:%d' % stalled.getsockname()[1]
     stalled.close()
     return r, got
 
@@ -186,13 +187,26 @@ def test_the_viewer_gets_the_constellation_as_a_3d_scene(live_run):
 
 
 def test_the_run_with_its_viewers_is_the_run_without(live_run, tmp_path):
-    r, _ = live_run
+    r, got = live_run
     r.check_ok()
+    seen = _client_result(got, 30)
     f = r.summary['foxglove']
     assert f['subscriptions'] >= 2 and 'error' not in f, f
     nav = f['streams']['/sc_a/navigation/solution']
     assert nav['sent'] >= 30 and nav['received'] == nav['sent'] + nav['decimated']
     assert f['streams']['/gw/status']['whole'] is True
+    # what each viewer lost is counted: the stalled one its oldest messages (its outbox of 512
+    # frames and its socket's buffers far smaller than 20 s of 20 topics), per topic; every
+    # message that came for a viewer was sent, dropped, or unsent when it left
+    v = f['viewers']
+    assert v['backlog_per_client'] == 512 and len(v['clients']) >= 4 and v['errors'] == []
+    for v_ in v['clients']:
+        assert v_['messages'] == v_['sent'] + v_['dropped'] + v_['unsent'], v_
+        assert v_['closed'] is not None and v_['max_queued'] <= 512, v_
+    st = next(v_ for v_ in v['clients'] if v_['address'] == got.stalled_address)
+    assert st['dropped'] > 0 and sum(st['dropped_per_topic'].values()) == st['dropped'], st
+    assert set(st['dropped_per_topic']) <= set(seen['advertised']), st
+    assert f['dropped'] == sum(c['dropped'] for c in v['clients'])
     plain = run(tmp_path / 'plain', '--scenario', 'smoke', '--duration', '20', '--no-report').check_ok()
     a, b = r.bag().payloads(), plain.bag().payloads()
     assert sorted(a) == sorted(b)

@@ -245,6 +245,19 @@ def test_a_host_plan_is_checked_before_anything_starts(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and 'composed layout' in r.stderr, r.stderr
     assert not (tmp_path / 'y').exists()
+    # the live view runs on the universe's host, started from here: not on one that joins
+    from gw_dynamics.runner.join import make_key
+    make_key(tmp_path / 'join.key')
+    joins = tmp_path / 'joins.yaml'
+    joins.write_text(f'coordinator: {{address: 127.0.0.1, port: {_free_port()}, '
+                     f'key_file: {tmp_path / "join.key"}}}\nhosts:\n'
+                     '  u: {address: 127.0.0.1, runs: [universe], launcher: join}\n'
+                     '  a: {address: 127.0.0.2, runs: [a, b, c]}\n')
+    r = subprocess.run([str(REPO / 'scripts' / 'run.sh'), '--scenario', 'smoke', '--hosts',
+                        str(joins), '--foxglove', '--out', str(tmp_path / 'z')],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "runs on the universe's host (u)" in r.stderr, r.stderr
+    assert not (tmp_path / 'z').exists()
 
 
 def test_a_netns_hosts_reachability_is_its_link_state():
@@ -271,3 +284,52 @@ def test_a_netns_hosts_reachability_is_its_link_state():
         subprocess.run(['ip', 'link', 'del', v], capture_output=True)
     assert Host('sc_a', '10.231.251.2', ('a',), 'netns', ns).unreachable().startswith(
         f'its namespace {ns} is gone')
+
+
+def test_a_run_over_hosts_is_served_live_from_the_universes_host(split_run, tmp_path):
+    """--foxglove with --hosts: the bridge runs in the universe's namespace with its DDS
+    profile (unicast peers, no shared memory), so it hears the spacecraft only over the
+    network; a viewer in the root namespace (the protocol's own npm client) decodes A's
+    navigation solution from it; the bag is the split run's without the server."""
+    import shutil
+    import socket
+    import time
+    from gwtest.runner import finish, start
+    client = REPO / 'tests' / 'foxglove_client'
+    if shutil.which('node') is None or not (client / 'node_modules').is_dir():
+        pytest.fail('the Foxglove test client needs node and tests/foxglove_client/node_modules '
+                    '(scripts/bootstrap.sh installs it with npm ci)')
+    r, _ = split_run
+    out = tmp_path / 'live'
+    port = 8765                      # inside the universe's own namespace: free there
+    t0 = time.monotonic()
+    proc = start(out, '--scenario', 'smoke', '--duration', '30', '--realtime', '--no-report',
+                 '--foxglove', str(port), script='netns_run.sh')
+    state = out.with_name('live.netns.json')
+    addr = None
+    while time.monotonic() - t0 < 180 and proc.poll() is None:
+        try:
+            addr = addr or json.loads(state.read_text())['hosts']['universe']['address']
+            socket.create_connection((addr, port), timeout=1.0).close()
+            break
+        except (OSError, ValueError, KeyError):
+            time.sleep(0.3)
+    else:
+        raise AssertionError(f'no live view on {addr}:{port}: {proc.stderr.read()[-3000:]}'
+                             if proc.poll() is not None else f'no live view on {addr}:{port}')
+    got = subprocess.run(['node', str(client / 'client.mjs'), f'{addr}:{port}',
+                          '/sc_a/navigation/solution', '10', '60000'], capture_output=True,
+                         text=True, timeout=120, cwd=client)
+    live = finish(proc, out, t0, timeout=600).check_ok()
+    assert got.returncode == 0, (got.stdout[-2000:], got.stderr[-2000:])
+    c = json.loads(got.stdout.strip().splitlines()[-1])
+    assert c['schemaName'] == 'gw_msgs/msg/NavSolution' and len(c['steps']) == 10
+    assert all(b > a for a, b in zip(c['steps'], c['steps'][1:]))
+    assert {'/sc_b/plant/truth', '/sc_c/navigation/solution'} <= set(c['advertised'])
+    f = live.summary['foxglove']
+    assert 'error' not in f and f['url'] == f'ws://0.0.0.0:{port}', f
+    assert f['viewers']['clients'][0]['sent'] >= 10
+    assert f['streams']['/sc_a/navigation/solution']['sent'] >= 10
+    got_bag, want = live.bag().payloads(), r.bag().payloads()
+    assert sorted(got_bag) == sorted(want)
+    assert [t for t in want if t != '/gw/status' and got_bag[t] != want[t]] == []

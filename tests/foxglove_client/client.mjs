@@ -1,7 +1,7 @@
 // A Foxglove WebSocket client built on the protocol's own npm packages (not gw-pointing's
 // code): connects, subscribes to one topic, decodes each message with the schema the server
 // advertised (ros2msg + CDR, or JSON) and prints one JSON line with what it got.
-//   node client.mjs PORT TOPIC N [TIMEOUT_MS]
+//   node client.mjs [HOST:]PORT TOPIC N [TIMEOUT_MS]   (HOST default 127.0.0.1)
 import ws_protocol from "@foxglove/ws-protocol";      // CommonJS package: default import
 import rosmsg from "@foxglove/rosmsg";
 import serialization from "@foxglove/rosmsg2-serialization";
@@ -12,7 +12,8 @@ const { parse } = rosmsg;
 const { MessageReader } = serialization;
 const [port, topic, nArg, timeoutArg] = process.argv.slice(2);
 const N = Number(nArg ?? 20);
-const ws = new WebSocket(`ws://127.0.0.1:${port}`, ["foxglove.sdk.v1"]);
+const where = port.includes(":") ? port : `127.0.0.1:${port}`;
+const ws = new WebSocket(`ws://${where}`, ["foxglove.sdk.v1"]);
 const client = new FoxgloveClient({ ws });
 const out = { topic, advertised: [], steps: [], log_time_ns: [], server_time_ns: null };
 let subId = null, reader = null;

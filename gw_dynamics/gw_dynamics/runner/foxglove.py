@@ -30,23 +30,33 @@ def add_arguments(ap) -> None:
     ap.add_argument('--foxglove-topics', default='all', metavar='LIST',
                     help='topics streamed: comma-separated shell patterns, e.g. "/sc_a/*,/clock" '
                     '(default all)')
+    ap.add_argument('--foxglove-backlog', type=int, default=4096, metavar='N',
+                    help="frames each viewer's outbox holds (default 4096): a slower viewer "
+                    'loses its oldest messages, counted in summary.json foxglove.viewers')
     ap.add_argument('--foxglove-rate', type=float, default=20.0, metavar='HZ',
                     help='messages a second of wall time per topic at most (default 20; 0: every '
                     'message; event topics are sent whole)')
 
 
-def check_server(host: str, port: int, rate_hz: float) -> None:
-    """ConfigError if the server could not start: no foxglove-sdk, a port in use or out of
-    range, a negative rate."""
+def check_server(host: str, port: int, rate_hz: float, backlog: int = 4096,
+                 probe_port: bool = True) -> None:
+    """ConfigError if the server could not start: no foxglove-sdk or websockets, a port in use
+    (``probe_port``: it listens on this host) or out of range, a negative rate, an outbox of
+    no frames."""
+    if backlog < 1:
+        raise ConfigError(f'--foxglove-backlog must be >= 1, got {backlog}')
     if not 0 < port < 65536:
         raise ConfigError(f'--foxglove PORT must be 1-65535, got {port}')
     if not rate_hz >= 0:
         raise ConfigError(f'--foxglove-rate must be >= 0 (0: every message), got {rate_hz}')
     try:
         import foxglove  # noqa: F401
+        import websockets  # noqa: F401
     except ImportError as exc:
-        raise ConfigError(f'--foxglove needs the foxglove-sdk package ({exc}); '
-                          'scripts/bootstrap.sh installs it') from None
+        raise ConfigError(f'--foxglove needs the foxglove-sdk and websockets packages ({exc}); '
+                          'scripts/bootstrap.sh installs them') from None
+    if not probe_port:
+        return
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     try:
         s.bind((host, port))
@@ -59,25 +69,37 @@ def check_server(host: str, port: int, rate_hz: float) -> None:
 
 class Viewer:
     def __init__(self, run_dir: Path, env: dict, host: str, port: int, topics: str,
-                 rate_hz: float, label: str = 'gw_run'):
+                 rate_hz: float, label: str = 'gw_run', backlog: int = 4096):
         self.run_dir = Path(run_dir)
         self.label = label
         self.env = dict(env)
         self.host, self.port = host, port
         self.cmd = [sys.executable, '-m', 'gw_dynamics.bag.transport.foxglove_node',
                     '--host', host, '--port', str(port), '--topics', topics,
-                    '--max-rate-hz', str(rate_hz), '--stats', str(self.run_dir / STATS)]
+                    '--max-rate-hz', str(rate_hz), '--backlog', str(backlog),
+                    '--stats', str(self.run_dir / STATS)]
         self.proc: subprocess.Popen | None = None
+        self.where = ''
+        self._full_cmd = list(self.cmd)
+
+    def place(self, host, env: dict, base_env: dict) -> None:
+        """In a run over hosts: start it on ``host`` (runner.hosts.Host, the universe's: local,
+        a network namespace or ssh) with that host's environment ``env`` (its DDS profile), as
+        the supervisor starts that host's processes."""
+        self.env = dict(env)
+        self._full_cmd = host.command(self.cmd, self.env, base_env)
+        self.where = f' on host {host.name} ({host.address})'
 
     def start(self) -> None:
         log = self.run_dir / 'logs' / 'foxglove.log'
         log.parent.mkdir(parents=True, exist_ok=True)
         with open(log, 'wb') as fh:
-            self.proc = subprocess.Popen(self.cmd, stdout=fh, stderr=subprocess.STDOUT,
+            self.proc = subprocess.Popen(self._full_cmd, stdout=fh, stderr=subprocess.STDOUT,
                                          env=self.env, stdin=subprocess.DEVNULL,
                                          start_new_session=True)
-        print(f'{self.label}: live view: Foxglove WebSocket server on ws://{self.host}:{self.port} '
-              '(Foxglove: Open connection; layouts in docs/foxglove/)', file=sys.stderr, flush=True)
+        print(f'{self.label}: live view: Foxglove WebSocket server on ws://{self.host}:{self.port}'
+              f'{self.where} (Foxglove: Open connection; layouts in docs/foxglove/)',
+              file=sys.stderr, flush=True)
 
     def stop(self) -> dict:
         """Stop the bridge; its report (the stats it wrote, or what went wrong)."""

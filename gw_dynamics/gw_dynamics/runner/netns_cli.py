@@ -406,6 +406,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f'netns_run: host {", ".join(absent)} is not in this run (its hosts: '
               f'{", ".join(net.hosts)})', file=sys.stderr)
         return cli.EXIT_USAGE
+    # --foxglove: the live view runs in the universe's namespace, on every address there
+    # unless told (--foxglove-host), and the root namespace reaches it over the bridge
+    live = any(a == '--foxglove' or a.startswith('--foxglove=') for a in rest)
+    if live and not any(a.startswith('--foxglove-host') for a in rest):
+        rest = [*rest, '--foxglove-host', '0.0.0.0']
     state = Path(f'{args.out}.netns.json')
     try:
         state.parent.mkdir(parents=True, exist_ok=True)
@@ -424,7 +429,8 @@ def main(argv: list[str] | None = None) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         try:
-            net.create(args.latency_ms, reach_from_root=bool(args.ssh or args.join or args.ssh_join))
+            net.create(args.latency_ms, reach_from_root=bool(args.ssh or args.join or args.ssh_join
+                                                             or live))
             if args.ssh:
                 net.start_ssh(sorted(set(args.ssh), key=HOSTS.index), tmp)
             if args.ssh_join:
@@ -448,7 +454,8 @@ def main(argv: list[str] | None = None) -> int:
                   f'{"" if args.latency_ms is None else f", joined by a wire with {args.latency_ms:g} ms latency"}'
                   f'{"" if not net.ssh else "; reached by ssh: " + ", ".join(net.ssh)}'
                   f'{"" if not net.ssh_join else " (their agents: " + ", ".join(sorted(net.ssh_join)) + ")"}'
-                  f'{"" if not net.join else "; joining by their agents: " + ", ".join(net.join)}',
+                  f'{"" if not net.join else "; joining by their agents: " + ", ".join(net.join)}'
+                  f'{"" if not live else f"; the live view on {net.addr[HOSTS[0]]} (universe)"}',
                   file=sys.stderr, flush=True)
         cmd = [sys.executable, '-m', 'gw_dynamics.runner.run_cli', '--hosts', str(plan_file),
                '--out', str(args.out), *(['--spacecraft', args.spacecraft] if args.spacecraft else []),

@@ -321,7 +321,7 @@ def main(argv=None) -> int:
         n_avail, rep, breaks = scan_steps(bag, played, step_ns)
         if args.foxglove is not None:
             from gw_dynamics.runner.foxglove import check_server
-            check_server(args.foxglove_host, args.foxglove, args.foxglove_rate)
+            check_server(args.foxglove_host, args.foxglove, args.foxglove_rate, args.foxglove_backlog)
     except (ReplayError, ConfigError, ValueError, KeyError, OSError) as exc:
         print(f'gw_replay: {exc}', file=sys.stderr)
         if not existed and out.is_dir():
@@ -397,7 +397,7 @@ def main(argv=None) -> int:
         from gw_dynamics.runner.foxglove import Viewer
         sup.start()
         viewer = Viewer(out, sup.env, args.foxglove_host, args.foxglove, args.foxglove_topics,
-                        args.foxglove_rate, label='gw_replay')
+                        args.foxglove_rate, label='gw_replay', backlog=args.foxglove_backlog)
         viewer.start()
     outcome = sup.run()
     viewer_report = viewer.stop() if viewer is not None else None

@@ -159,11 +159,17 @@ def main(argv: list[str] | None = None) -> int:
                                   'the composed layout has one process for all')
             if plan.domain_id is not None and args.domain_id is None:
                 args.domain_id = plan.domain_id
-            if args.foxglove is not None:
-                raise ConfigError('--foxglove serves from this host: not with --hosts yet')
+            if args.foxglove is not None and plan.host_of(None).launcher == 'join':
+                raise ConfigError(f'--foxglove: the live view runs on the universe\'s host '
+                                  f'({plan.host_of(None).name}), started from here: not on a '
+                                  'host that starts its part itself (launcher: join)')
         if args.foxglove is not None:
             from gw_dynamics.runner.foxglove import check_server
-            check_server(args.foxglove_host, args.foxglove, args.foxglove_rate)
+            # the port is probed where the bridge listens: here, unless the universe's host
+            # is another (its own bridge then says what went wrong)
+            local = plan is None or plan.host_of(None).launcher == 'local'
+            check_server(args.foxglove_host, args.foxglove, args.foxglove_rate,
+                         args.foxglove_backlog, probe_port=local)
     except (ConfigError, ValueError) as exc:
         print(f'gw_run: configuration error: {exc}', file=sys.stderr)
         return 2
@@ -229,7 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.foxglove is not None:
         from gw_dynamics.runner.foxglove import Viewer
         viewer = Viewer(run_dir, sup.env, args.foxglove_host, args.foxglove,
-                        args.foxglove_topics, args.foxglove_rate)
+                        args.foxglove_topics, args.foxglove_rate,
+                        backlog=args.foxglove_backlog)
+        if plan is not None:
+            # on the universe's host, with its DDS profile, the way its processes start there
+            uni = next(c for c in sup.children if c.host is plan.host_of(None))
+            viewer.place(uni.host, uni.env, sup.env)
         viewer.start()
     outcome = sup.run()
     if viewer is not None:

@@ -9,10 +9,15 @@ re-encoding), with their simulated time as log time; ``/clock`` is the server's 
 so the run and its bag are those of a run without it; and it subscribes to a topic only while
 a viewer watches it (an unwatched topic costs the run nothing). What it streams and drops is counted
 (:mod:`gw_dynamics.bag.live`): per topic received, sent, decimated (``--max-rate-hz`` per
-topic in wall time; an event topic, published transient local, is sent whole), written to ``--stats FILE`` at the end. A client too slow for what is
-sent loses the oldest messages of its own queue (the server's ``--backlog`` per client;
-the server says so in the log, ``client_queue_full`` in the stats); other clients and the
-run do not notice.
+topic in wall time; an event topic, published transient local, is sent whole), written to ``--stats FILE`` at the end.
+
+Viewers connect to a relay (:mod:`gw_dynamics.bag.transport.ws_outbox`) on ``--host:--port``
+that passes each one on to the SDK's server on a loopback port of its own: a viewer too slow
+for what is sent loses the oldest messages of its own outbox (``--backlog`` frames), counted
+per viewer and topic (``viewers`` in the stats), never a control frame (one that stops
+reading altogether is disconnected once its outbox is full of them); other viewers and the
+run do not notice. The SDK's own queue towards the relay is made large enough never to fill
+(``client_queue_full``, its notices, stays 0 unless the relay itself falls behind).
 """
 from __future__ import annotations
 
@@ -26,6 +31,11 @@ from pathlib import Path
 
 from gw_dynamics.bag import live
 
+DEFAULT_BACKLOG = 4096
+# the SDK server's queue per connection, the relay's: the relay reads it as it comes, so it
+# fills only if the relay's thread is starved for ~a minute of messages
+UPSTREAM_BACKLOG = 1 << 16
+
 
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog='gw_foxglove')
@@ -33,7 +43,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument('--host', default='127.0.0.1')
     ap.add_argument('--topics', default='all', help='comma-separated shell patterns, or all')
     ap.add_argument('--max-rate-hz', type=float, default=live.DEFAULT_RATE_HZ)
-    ap.add_argument('--backlog', type=int, default=4096)
+    ap.add_argument('--backlog', type=int, default=DEFAULT_BACKLOG,
+                    help="frames a viewer's outbox holds (its oldest messages dropped beyond)")
     ap.add_argument('--stats', type=Path, default=None)
     ap.add_argument('--name', default='gw-pointing')
     return ap.parse_args(argv)
@@ -78,9 +89,20 @@ def main(argv: list[str] | None = None) -> int:
         def on_subscribe(self, client, channel) -> None:
             clients['subscriptions'] += 1
 
-    server = foxglove.start_server(name=args.name, host=args.host, port=args.port,
+    from gw_dynamics.bag.transport.ws_outbox import Outbox
+    if args.backlog < 1:
+        print(f'gw_foxglove: --backlog must be >= 1, got {args.backlog}', file=sys.stderr)
+        return 2
+    server = foxglove.start_server(name=args.name, host='127.0.0.1', port=0,
                                    capabilities=[Capability.Time], server_listener=Listener(),
-                                   message_backlog_size=args.backlog)
+                                   message_backlog_size=UPSTREAM_BACKLOG)
+    relay = Outbox(args.host, args.port, server.port, args.backlog)
+    try:
+        relay.start()
+    except OSError as exc:
+        server.stop()
+        print(f'gw_foxglove: cannot listen on {args.host}:{args.port}: {exc}', file=sys.stderr)
+        return 2
     patterns = [p.strip() for p in args.topics.split(',') if p.strip()]
     reg = MsgRegistry()
     # ground-side errors against the truth, per spacecraft (computed only while watched)
@@ -122,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         state['stop'] = True
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGHUP, on_signal)        # started over ssh: the session's end
     rclpy.init(args=['--ros-args'], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = Node('foxglove_bridge')
     subs = {}
@@ -252,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     node.create_timer(1.0, discover)
     node.create_timer(0.2, watch)
     discover()
-    url = f'ws://{args.host}:{server.port}'
+    url = f'ws://{args.host}:{relay.port}'
     print(f'gw_foxglove: Foxglove WebSocket server on {url}', flush=True)
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor()
@@ -261,10 +284,13 @@ def main(argv: list[str] | None = None) -> int:
         while not state['stop'] and rclpy.ok():
             ex.spin_once(timeout_sec=0.2)
     finally:
+        relay.stop()
         server.stop()
+        viewers = relay.report()
         stats = {'url': url, 'max_rate_hz': args.max_rate_hz,
                  'backlog_per_client': args.backlog, 'topics': patterns or ['all'],
                  'subscriptions': clients['subscriptions'],
+                 'viewers': viewers, 'dropped': viewers['dropped'],
                  'client_queue_full': queue_full.count,
                  'streams': {t: s.report() for t, s in sorted(streams.items())},
                  'derived': {d[2].topic: d[2].report()
