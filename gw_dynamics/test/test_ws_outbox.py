@@ -54,6 +54,7 @@ class StandIn:
 
     def __init__(self, n: int, size: int):
         self.n, self.size = n, size
+        self.first = None                  # the size of the first message, if another
         self.done = 0
         self.loop = asyncio.new_event_loop()
         self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
@@ -75,7 +76,7 @@ class StandIn:
         ids = [s['id'] for s in sub['subscriptions']]
         for k in range(self.n):
             for i in ids:
-                await ws.send(_msg(i, k, self.size))
+                await ws.send(_msg(i, k, self.first if k == 0 and self.first else self.size))
             if k % 10 == 9:
                 await ws.send(bytes([2]) + struct.pack('<Q', k))
         await ws.send(json.dumps({'op': 'status', 'message': 'end'}))
@@ -171,7 +172,8 @@ def test_the_relay_counts_what_a_stalled_viewer_loses():
         here = '127.0.0.1:%d' % stalled.getsockname()[1]
         _until(lambda: up.done == 1, 'the stand-in to send everything')
         stalled_box = next(c for c in box.clients if c.address == here)
-        _until(lambda: stalled_box.messages == 2 * n, 'the relay to take all of it')
+        _until(lambda: stalled_box.messages == 2 * n and stalled_box.control == 3 + n // 10,
+               'the relay to take all of it')
         # the stalled viewer still connected: its counts so far (its writer is stuck)
         rep = box.report()
         s = rep['clients'][0]
@@ -221,6 +223,7 @@ def test_a_viewer_that_stopped_reading_is_disconnected_once_its_control_frames_f
 
 
 def test_a_port_in_use_is_an_oserror_and_an_absent_server_is_said():
+    from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
     held = socket.socket()
     held.bind(('127.0.0.1', 0))
@@ -237,10 +240,62 @@ def test_a_port_in_use_is_an_oserror_and_an_absent_server_is_said():
     box = Outbox('127.0.0.1', 0, dead)
     box.start()
     try:
-        with connect(f'ws://127.0.0.1:{box.port}', subprotocols=['foxglove.sdk.v1']) as ws:
-            with pytest.raises(websockets.exceptions.ConnectionClosed) as ei:
-                ws.recv()
-        assert ei.value.rcvd.code == 1011
+        with pytest.raises(InvalidStatus) as ei:
+            connect(f'ws://127.0.0.1:{box.port}', subprotocols=['foxglove.sdk.v1'])
+        assert ei.value.response.status_code == 503
     finally:
         box.stop()
-    assert 'refused' in box.report()['errors'][0]
+    rep = box.report()
+    assert 'not available' in rep['errors'][0] and rep['clients'] == []
+
+
+def test_the_viewer_gets_the_servers_own_answer_to_its_subprotocols():
+    """The relay asks the server with what the viewer offered: an old name offered first
+    still gets the one the server speaks; a viewer offering only what the server refuses gets
+    the server's refusal (HTTP 400), which is not the server's failure."""
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+    up = StandIn(3, 8)
+    box = Outbox('127.0.0.1', 0, up.port)
+    box.start()
+    try:
+        with connect(f'ws://127.0.0.1:{box.port}',
+                     subprotocols=['foxglove.websocket.v1', 'foxglove.sdk.v1']) as ws:
+            assert ws.subprotocol == 'foxglove.sdk.v1'
+            assert json.loads(ws.recv())['op'] == 'serverInfo'
+        with pytest.raises(InvalidStatus) as ei:
+            connect(f'ws://127.0.0.1:{box.port}', subprotocols=['foxglove.websocket.v1'])
+        assert ei.value.response.status_code == 400
+        _until(lambda: box.clients and box.clients[0].closed is not None, 'the viewer to leave')
+    finally:
+        box.stop()
+        up.close()
+    rep = box.report()
+    assert rep['errors'] == [] and len(rep['clients']) == 1
+    assert rep['clients'][0]['subprotocol'] == 'foxglove.sdk.v1'
+
+
+def test_a_disconnected_viewer_that_reads_again_is_counted_once():
+    """A viewer disconnected for an outbox full of control frames while a message was being
+    written to it, which then reads again: that message is sent or unsent, never both."""
+    import select
+    up = StandIn(300, 8)
+    up.first = 4 * 2**20                   # one 4 MB message first, then small ones
+    box = Outbox('127.0.0.1', 0, up.port, backlog=4)
+    box.start()
+    try:
+        s = _stalled(box.port)
+        _until(lambda: box.clients and box.clients[0].closed is not None,
+               'the stalled viewer to be disconnected')
+        s.settimeout(30.0)
+        while True:                        # now it reads everything, to the end
+            r, _, _ = select.select([s], [], [], 30.0)
+            if not r or not s.recv(1 << 20):
+                break
+        s.close()
+    finally:
+        box.stop()
+        up.close()
+    c = box.report()['clients'][0]
+    assert c['closed'] == 'outbox full of control frames'
+    assert c['messages'] == c['sent'] + c['dropped'] + c['unsent'], c

@@ -80,6 +80,7 @@ class Viewer:
                     '--stats', str(self.run_dir / STATS)]
         self.proc: subprocess.Popen | None = None
         self.where = ''
+        self.remote = False
         self._full_cmd = list(self.cmd)
 
     def place(self, host, env: dict, base_env: dict) -> None:
@@ -89,6 +90,7 @@ class Viewer:
         self.env = dict(env)
         self._full_cmd = host.command(self.cmd, self.env, base_env)
         self.where = f' on host {host.name} ({host.address})'
+        self.remote = host.launcher == 'ssh'
 
     def start(self) -> None:
         log = self.run_dir / 'logs' / 'foxglove.log'
@@ -107,12 +109,22 @@ class Viewer:
         if p is None:
             return {'error': 'not started'}
         from gw_dynamics.framework.process import interrupt_and_wait
-        interrupt_and_wait(p, 15)
+        # the bridge stops its relay (~3 s for a viewer that does not read, at most ~25 s)
+        interrupt_and_wait(p, 40)
+        stats = self.run_dir / STATS
+        if self.remote:
+            # over ssh the local client ends at once (255) and the bridge there stops on the
+            # hang-up, then writes its counts (a shared file system, as the launcher needs)
+            import time
+            t0 = time.monotonic()
+            while not stats.is_file() and time.monotonic() - t0 < 40.0:
+                time.sleep(0.2)
         try:
-            out = json.loads((self.run_dir / STATS).read_text())
+            out = json.loads(stats.read_text())
         except (OSError, ValueError):
             out = {'url': f'ws://{self.host}:{self.port}'}
-        if p.returncode not in (0, -signal.SIGINT):
+        ok = (0, -signal.SIGINT) + ((255,) if self.remote and 'streams' in out else ())
+        if p.returncode not in ok:
             out['error'] = (f'ended with code {p.returncode} (log: '
                             f'{self.run_dir / "logs" / "foxglove.log"})')
         out['log'] = 'logs/foxglove.log'

@@ -377,6 +377,13 @@ def _report_wire(stats: dict, out: Path, quiet: bool) -> None:
               file=sys.stderr, flush=True)
 
 
+def _live_where(host: str, universe_addr: str) -> str:
+    """Where the root namespace finds the live view the universe's namespace serves."""
+    if host in ('0.0.0.0', universe_addr):
+        return f'on {universe_addr} (universe)'
+    return f'on {host} inside the universe\'s namespace (not reachable from here)'
+
+
 def main(argv: list[str] | None = None) -> int:
     args, rest = parse(sys.argv[1:] if argv is None else argv)
     if '--hosts' in rest:
@@ -408,9 +415,14 @@ def main(argv: list[str] | None = None) -> int:
         return cli.EXIT_USAGE
     # --foxglove: the live view runs in the universe's namespace, on every address there
     # unless told (--foxglove-host), and the root namespace reaches it over the bridge
+    # (every spelling argparse takes for --foxglove-host begins --foxglove-h)
     live = any(a == '--foxglove' or a.startswith('--foxglove=') for a in rest)
-    if live and not any(a.startswith('--foxglove-host') for a in rest):
+    if live and not any(a.startswith('--foxglove-h') for a in rest):
         rest = [*rest, '--foxglove-host', '0.0.0.0']
+    fox_host = None
+    if live:
+        from gw_dynamics.runner import run_cli as _run_cli
+        fox_host = _run_cli.parse(['--out', str(args.out), *rest]).foxglove_host
     state = Path(f'{args.out}.netns.json')
     try:
         state.parent.mkdir(parents=True, exist_ok=True)
@@ -455,7 +467,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{"" if not net.ssh else "; reached by ssh: " + ", ".join(net.ssh)}'
                   f'{"" if not net.ssh_join else " (their agents: " + ", ".join(sorted(net.ssh_join)) + ")"}'
                   f'{"" if not net.join else "; joining by their agents: " + ", ".join(net.join)}'
-                  f'{"" if not live else f"; the live view on {net.addr[HOSTS[0]]} (universe)"}',
+                  f'{"" if not live else "; the live view " + _live_where(fox_host, net.addr[HOSTS[0]])}',
                   file=sys.stderr, flush=True)
         cmd = [sys.executable, '-m', 'gw_dynamics.runner.run_cli', '--hosts', str(plan_file),
                '--out', str(args.out), *(['--spacecraft', args.spacecraft] if args.spacecraft else []),

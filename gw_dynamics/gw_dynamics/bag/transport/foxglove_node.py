@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -295,9 +296,11 @@ def main(argv: list[str] | None = None) -> int:
                  'streams': {t: s.report() for t, s in sorted(streams.items())},
                  'derived': {d[2].topic: d[2].report()
                              for d in [*derived.values(), *([scene] if scene else [])]}}
-        if args.stats is not None:
+        if args.stats is not None:            # whole or not at all (read as it appears)
             args.stats.parent.mkdir(parents=True, exist_ok=True)
-            args.stats.write_text(json.dumps(stats, indent=1) + '\n')
+            tmp = args.stats.with_name(args.stats.name + '.tmp')
+            tmp.write_text(json.dumps(stats, indent=1) + '\n')
+            os.replace(tmp, args.stats)
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

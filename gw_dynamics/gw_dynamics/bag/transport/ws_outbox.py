@@ -5,10 +5,11 @@ The SDK's server (``foxglove.start_server``) speaks the protocol and keeps a que
 client that drops a slow client's oldest messages, but it reports no number (its Rust
 ``send_lossy`` keeps the count to itself; the log line "outbox for client ... full" is
 throttled to one every 30 s). So the SDK's server listens on a loopback port of its own and
-this relay is what viewers connect to: one upstream connection to the SDK per viewer, the
-same subprotocol, every frame passed on unchanged both ways (the protocol is the SDK's; the
-relay reads only the frames' kinds and, to name topics, the advertise and subscribe
-messages). It reads the SDK's side as fast as it comes (the SDK's own queue never fills),
+this relay is what viewers connect to: one upstream connection to the SDK per viewer, opened
+before the viewer's handshake is answered with what the viewer offered, so the viewer gets
+the SDK's own answer (its subprotocol, or its refusal with the SDK's HTTP status); then every
+frame passed on unchanged both ways (the protocol is the SDK's; the relay reads only the
+frames' kinds and, to name topics, the advertise and subscribe messages). It reads the SDK's side as fast as it comes (the SDK's own queue never fills),
 and each viewer's frames wait in that viewer's outbox until its socket takes them:
 
 - a message (binary opcode 1, ``MessageData``) is dropped from a full outbox oldest first,
@@ -16,7 +17,8 @@ and each viewer's frames wait in that viewer's outbox until its socket takes the
 - a control frame (the JSON messages, the server's time, service and asset replies) is never
   dropped; a viewer whose outbox is full of them has stopped reading and is disconnected
   (close code 1008), as the SDK does;
-- per viewer, every message that came for it is sent, dropped or still unsent when it left:
+- per viewer, every message that came for it is sent (handed to its socket), dropped, or
+  still unsent when it left (queued, or being written when the connection was cut):
   ``messages == sent + dropped + unsent`` (tested).
 
 No rclpy: the bridge (:mod:`gw_dynamics.bag.transport.foxglove_node`) starts it in a thread
@@ -32,8 +34,8 @@ import struct
 import threading
 from typing import Any
 
-SUBPROTOCOLS = ('foxglove.sdk.v1', 'foxglove.websocket.v1')
 OP_MESSAGE_DATA = 0x01
+QUEUE_FULL = 'outbox full of control frames'
 CLOSE_QUEUE_FULL = 1008           # policy violation: the viewer stopped reading
 CLOSE_GOING_AWAY = 1001
 CLOSE_UPSTREAM = 1011
@@ -161,7 +163,9 @@ class Outbox:
         self._thread: threading.Thread | None = None
         self._server = None
         self._conns: set = set()
+        self._upstream: dict = {}          # a viewer's connection -> its upstream, until handled
         self._stopping = False
+        self._final: dict | None = None
 
     # ---------------------------------------------------------------- lifecycle
     def start(self, timeout_s: float = 30.0) -> None:
@@ -197,33 +201,71 @@ class Outbox:
                 loop.close()
 
     def report(self) -> dict[str, Any]:
-        """Per viewer: its messages, sent, dropped (per topic), unsent; and the totals."""
+        """Per viewer: its messages, sent, dropped (per topic), unsent; and the totals. After
+        :meth:`stop`, the counts as the relay's own thread took them when it stopped."""
+        if self._final is not None:
+            return self._final
+        return self._snapshot()
+
+    def _snapshot(self) -> dict[str, Any]:
         clients = [c.report(self.topics) for c in self.clients]
         return {'backlog_per_client': self.backlog, 'clients': clients,
                 'dropped': sum(c['dropped'] for c in clients),
                 'disconnected_queue_full': sum(1 for c in self.clients
-                                               if c.closed == 'outbox full of control frames'),
+                                               if c.closed == QUEUE_FULL),
                 'errors': list(self.errors)}
 
     # ---------------------------------------------------------------- the relay
     async def _listen(self) -> None:
         from websockets.asyncio.server import serve
-
-        def select(conn, offered):
-            for p in offered:                      # the viewer's preference, as offered
-                if p in SUBPROTOCOLS:
-                    return p
-            return None
-        self._server = await serve(self._handle, self.host, self.port, subprotocols=list(SUBPROTOCOLS),
-                                   select_subprotocol=select, compression=None, ping_interval=None,
-                                   max_size=self.max_client_frame, max_queue=None,
-                                   server_header=None)
+        self._server = await serve(self._handle, self.host, self.port,
+                                   process_request=self._open_upstream,
+                                   process_response=self._handshake_done,
+                                   select_subprotocol=self._select, compression=None,
+                                   ping_interval=None, max_size=self.max_client_frame,
+                                   max_queue=64, server_header=None)
         self.port = self._server.sockets[0].getsockname()[1]
+
+    async def _open_upstream(self, conn, request):
+        """Before the viewer's handshake is answered: its connection to the SDK's server,
+        offering what the viewer offered, so the viewer gets the SDK's answer (its
+        subprotocol, or its refusal: the HTTP status it gave)."""
+        from websockets.asyncio.client import connect
+        from websockets.exceptions import InvalidStatus
+        if self._stopping:
+            return conn.respond(503, 'the run is ending\n')
+        offered = [p.strip() for h in request.headers.get_all('Sec-WebSocket-Protocol')
+                   for p in h.split(',') if p.strip()]
+        try:
+            up = await connect(f'ws://127.0.0.1:{self.upstream_port}', subprotocols=offered or None,
+                               compression=None, ping_interval=None, max_size=None,
+                               max_queue=None, open_timeout=10)
+        except InvalidStatus as exc:            # the viewer's request, refused by the SDK
+            return conn.respond(exc.response.status_code,
+                                f'refused by the server: {exc.response.reason_phrase}\n')
+        except Exception as exc:  # noqa: BLE001 - the server gone: said to the viewer, reported
+            self.errors.append(f'a viewer at {conn.remote_address}: the SDK server is not '
+                               f'available: {type(exc).__name__}: {exc}')
+            return conn.respond(503, 'the server is not available\n')
+        self._upstream[conn] = up
+        return None
+
+    def _select(self, conn, offered):
+        up = self._upstream.get(conn)
+        return None if up is None else up.subprotocol
+
+    async def _handshake_done(self, conn, request, response):
+        if response.status_code != 101:         # the viewer's handshake failed after all
+            up = self._upstream.pop(conn, None)
+            if up is not None:
+                await up.close()
+        return None
 
     async def _close(self) -> None:
         self._stopping = True
         if self._server is not None:
             self._server.close(close_connections=False)
+
         async def close(conn):
             try:
                 await asyncio.wait_for(conn.close(CLOSE_GOING_AWAY, 'the run ended'), 3.0)
@@ -231,39 +273,42 @@ class Outbox:
                 conn.transport.abort()
         await asyncio.gather(*(close(c) for c in list(self._conns)))
         if self._server is not None:
-            await asyncio.wait_for(self._server.wait_closed(), 10.0)
+            try:
+                await asyncio.wait_for(self._server.wait_closed(), 10.0)
+            except asyncio.TimeoutError:
+                self.errors.append('stopping the relay: a viewer\'s handler did not end in 10 s')
+        for up in list(self._upstream.values()):
+            await up.close()
+        self._upstream.clear()
+        self._final = self._snapshot()           # on the loop's thread: consistent
 
     async def _handle(self, ws) -> None:
-        from websockets.asyncio.client import connect
         from websockets.exceptions import ConnectionClosed
+        up = self._upstream.pop(ws, None)
+        if up is None:                           # (process_request answered otherwise)
+            await ws.close(CLOSE_UPSTREAM, 'the server is not available')
+            return
         peer = ws.remote_address
         box = ClientBox(len(self.clients) + 1, f'{peer[0]}:{peer[1]}' if peer else '?',
                         ws.subprotocol or '', self.backlog)
         self.clients.append(box)
+        if self._stopping:                       # came while the relay stops
+            box.left('the run ended')
+            await up.close()
+            await ws.close(CLOSE_GOING_AWAY, 'the run ended')
+            return
         self._conns.add(ws)
         sock = ws.transport.get_extra_info('socket')
         if sock is not None and self.sndbuf_bytes:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, int(self.sndbuf_bytes))
         ready = asyncio.Event()
         try:
-            try:
-                up = await connect(f'ws://127.0.0.1:{self.upstream_port}',
-                                   subprotocols=[ws.subprotocol] if ws.subprotocol else None,
-                                   compression=None, ping_interval=None, max_size=None,
-                                   max_queue=None, open_timeout=10)
-            except Exception as exc:  # noqa: BLE001 - said to the viewer and in the report
-                box.left(f'no upstream: {exc}')
-                self.errors.append(f'client {box.number}: the SDK server refused: {exc}')
-                await ws.close(CLOSE_UPSTREAM, 'the server is not available')
-                return
-
             async def server_to_box():
                 async for frame in up:
                     if isinstance(frame, str):
                         self._note_advertisement(frame)
                     if not box.offer(frame):
-                        box.left('outbox full of control frames')
-                        await ws.close(CLOSE_QUEUE_FULL, 'outbox full: the client does not read')
+                        box.closed = QUEUE_FULL      # closed below, the writer stopped first
                         return
                     ready.set()
 
@@ -275,6 +320,8 @@ class Outbox:
                         msg = is_message(frame)
                         box.in_flight = int(msg)
                         await ws.send(frame)
+                        if ws.close_code == 1006:    # aborted while it drained: not sent
+                            return
                         box.in_flight = 0
                         if msg:
                             box.sent += 1
@@ -301,12 +348,17 @@ class Outbox:
                     self.errors.append(f'client {box.number}: {why}')
             if up.close_code is not None and ws.close_code is None and box.closed is None:
                 why = 'the server closed'
+            full = box.closed == QUEUE_FULL
             box.left(why)
             await up.close()
-            await ws.close(CLOSE_GOING_AWAY if why == 'the server closed' else 1000)
+            if full:
+                await ws.close(CLOSE_QUEUE_FULL, 'outbox full: the client does not read')
+            else:
+                await ws.close(CLOSE_GOING_AWAY if why == 'the server closed' else 1000)
         finally:
             box.left('left')
             self._conns.discard(ws)
+            await up.close()
 
     def _note_advertisement(self, frame: str) -> None:
         try:
