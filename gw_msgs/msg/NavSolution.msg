@@ -23,6 +23,8 @@ float64[44] p_diag                    # diagonal of the error-state covariance (
                                       # gw_navigation.mekf: the paper's 32, then force, torque, GRS drift)
 float64[3] f_dist_b_est_n             # estimated unknown force on the platform, frame b [N] (0: not estimated)
 float64[3] t_dist_b_est_nm            # estimated unknown torque on the platform, frame b [N m] (0: not estimated)
+float64 star_tracker_sigma_rad        # per-axis 1-sigma star tracker noise (angle) the filter weighs its next sample with [rad]:
+                                      # the datasheet's, or its on-board estimate (navigation.mekf.star_tracker_noise); 0: no such filter
 bool valid                            # false until the estimator is initialised
 
 uint8 pointing_source

@@ -53,6 +53,7 @@ class Estimate:
     p_diag: np.ndarray = field(default_factory=lambda: np.zeros(N_ERR))
     f_dist_n: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown force, b [N]
     t_dist_nm: np.ndarray = field(default_factory=lambda: np.zeros(3))   # unknown torque, b [N m]
+    st_sigma_rad: float = 0.0        # star tracker sigma the filter weighs its next sample with
 
 
 @dataclass(frozen=True)
@@ -341,7 +342,8 @@ class MekfEstimator(_Base):
         return Estimate(q=x1[QUAT].copy(), omega=x2[WB].copy(), alpha=float(x1[19]),
                         omega_alpha=float(x2[18]), tm_x=x1[:12].copy(), tm_v=x2[:12].copy(),
                         p_att=f.attitude_cov_rad2(), p_diag=np.diag(f.P).copy(),
-                        f_dist_n=f.force_b_n.copy(), t_dist_nm=f.torque_b_nm.copy())
+                        f_dist_n=f.force_b_n.copy(), t_dist_nm=f.torque_b_nm.copy(),
+                        st_sigma_rad=f.star_tracker_sigma_rad())
 
 
 class SmallAngle(MekfEstimator):
@@ -455,7 +457,7 @@ class StKf(_Base):
         return Estimate(q=self.q.copy(), omega=self.w.copy(), alpha=float(self.mosa.x[0]),
                         omega_alpha=float(self.mosa.v[0]), tm_x=self.tm.x.copy(),
                         tm_v=self.tm.v.copy(), p_att=4.0 * self.P[0:3, 0:3], p_diag=pd,
-                        t_dist_nm=self.t_dist_nm.copy())
+                        t_dist_nm=self.t_dist_nm.copy(), st_sigma_rad=2.0 * self.sig_q)
 
 
 def make_estimator(params, dt, name: str | None = None):

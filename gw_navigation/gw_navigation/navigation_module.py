@@ -171,6 +171,7 @@ class NavigationModule(Module):
                                  (tx[6:9], tx[9:12], tv[6:9], tv[9:12])],
                       'p_att_rad2': e.p_att.ravel(), 'p_diag': e.p_diag, 'valid': True,
                       'f_dist_b_est_n': e.f_dist_n, 't_dist_b_est_nm': e.t_dist_nm,
+                      'star_tracker_sigma_rad': e.st_sigma_rad,
                       'att_err_rad': err, 'alpha_mosa2_err_rad': a_err,
                       'pointing_source': source})
         arr = self.record('nav', m)

@@ -163,7 +163,8 @@ def test_model_band_is_given_only_where_it_is_the_runs():
                         q_est=one, est_valid=np.ones(n, bool), q_ref=one, p_att=p,
                         alpha_true=np.zeros(n), alpha_ref=np.zeros(n), estimator=code)
     b = A.model_band(files, ov, 'a', series(p_att.copy()), 3.0, 0.1)
-    assert set(b) == {'n_effective', 'band_95', 'skewness', 'n_samples'} and b['n_samples'] == 270
+    assert set(b) == {'n_effective', 'band_95', 'skewness', 'n_samples', 'star_tracker_noise'}
+    assert b['n_samples'] == 270 and b['star_tracker_noise'] == 'parameters'
     off = p_att.copy()
     off[100:] *= 1.2
     assert 'from step 100 on' in A.model_band(files, ov, 'a', series(off), 3.0, 0.1)['error']

@@ -210,7 +210,7 @@ def test_check_covariance_names_where_a_run_departs():
     assert NM.check_covariance(model.copy(), model) is None
     assert NM.check_covariance(model * (1 + 1e-5), model) is None
     off = model.copy()
-    off[20:] *= 1.3                                   # e.g. an estimated noise from step 20
+    off[20:] *= 1.3                                   # e.g. an outage from step 20
     why = NM.check_covariance(off, model)
     assert 'from step 20 on' in why
     nan = model.copy()
@@ -224,3 +224,88 @@ def test_an_estimator_without_the_model_is_named():
     with pytest.raises(ValueError, match='not an initialised MEKF'):
         NM.onboard_filter(config_files() + [scenario_file('paper')],
                           {'sim.duration_s': 10.0, 'navigation.estimator': 'star_tracker'}, 'a')
+
+
+def test_a_noise_that_changes_step_by_step_is_followed():
+    # a filter whose star tracker variance changes from step to step (as one it estimates):
+    # the recursion with that sequence against the same filter stepped by hand, and the
+    # band against Monte Carlo runs of that filter consistent by construction
+    fs, noise, h, r, p0 = _toy_filter()
+    n, start = 1500, 100
+    scale = 1.0 + 0.8 * np.sin(np.arange(n) / 150.0)        # 0.2x .. 1.8x the datasheet's
+
+    def r_at(k):
+        return r * scale[k]
+    p = p0.copy()
+    hand = [p0]
+    for k in range(1, n):                                   # predict, Joseph update by hand
+        pm = fs @ p @ fs.T + noise
+        s = h @ pm @ h.T + np.diag(r_at(k))
+        kg = pm @ h.T @ np.linalg.inv(s)
+        ikh = np.eye(6) - kg @ h
+        p = ikh @ pm @ ikh.T + kg @ np.diag(r_at(k)) @ kg.T
+        hand.append(p)
+    rec = [p_ for _, p_, _ in NM.kalman_recursion(fs, noise, h, r, p0, n, start, r_at)]
+    for k in (1, 10, 700, n - 1):
+        np.testing.assert_allclose(rec[k], hand[k], rtol=1e-9, atol=1e-9 * hand[k][0, 0])
+    held = [p_ for _, p_, _ in NM.kalman_recursion(fs, noise, h, r, p0, n, start)]
+    assert not np.allclose(held[700], hand[700], rtol=1e-3, atol=0.0)
+    cum = NM.mean_nees_cumulants(NM.kalman_steps(fs, noise, h, r, p0, n, start, r_at), n,
+                                 att=slice(0, 3), segment=170)
+    x = NM.simulate_mean_nees(fs, noise, h, r, p0, n, start, 6000, np.random.default_rng(7),
+                              att=slice(0, 3), r_at=r_at)
+    assert x.var(ddof=1) == pytest.approx(cum['variance'], rel=0.07)
+    lo, hi = NM.band_three_moments(3.0, cum['variance'], cum['third'])
+    assert 0.93 <= np.mean((x >= lo) & (x <= hi)) <= 0.97
+
+
+def test_the_recorded_star_tracker_sigma_is_the_next_steps_variance():
+    # NavSolution.star_tracker_sigma_rad of step k is what the update of step k + 1 weighs
+    # with: the variance of dq_v (half the angle) per step, None where it never changed
+    sig = np.array([2e-5, 2e-5, 3e-5, 1e-5])
+    var = NM.star_tracker_variances(sig, 4)
+    assert np.isnan(var[0]) and var[1:] == pytest.approx([1e-10, 1e-10, 2.25e-10], rel=1e-12)
+    assert NM.star_tracker_variances(np.full(5, 2e-5), 5) is None
+    assert NM.star_tracker_variances(None, 5) is None
+    # only the last value changed: no update used it
+    assert NM.star_tracker_variances(np.array([2e-5, 2e-5, 7e-5]), 3) is None
+    with pytest.raises(ValueError, match='3 steps, the run 4'):
+        NM.star_tracker_variances(sig[:3], 4)
+    with pytest.raises(ValueError, match='positive and finite'):
+        NM.star_tracker_variances(np.array([2e-5, np.nan, 2e-5, 1e-5]), 4)
+
+
+def test_a_run_that_learns_its_star_tracker_noise_has_the_band_of_what_it_learnt():
+    # a kernel run with the on-board estimate of the star tracker noise: its recorded sigma
+    # moves, the model driven by it reproduces the run's recorded attitude covariance (the
+    # datasheet's held does not), and the band is that of the learnt sequence
+    from gw_dynamics.runner.kernel import Kernel
+    from gw_dynamics.runner.spec import config_files, scenario_file
+    from gw_navigation.evaluation import analysis as A
+    files = config_files() + [scenario_file('paper_dispersed')]
+    ov = {'sim.duration_s': 300.0, 'sim.seed': 5,
+          'navigation.mekf.star_tracker_noise.prior_samples': 30}
+    p_att, sig = [], []
+
+    def rec(topic, t_ns, arr, typ):
+        if topic == '/sc_a/navigation/solution':
+            p_att.append(np.asarray(arr['p_att_rad2'], float).reshape(3, 3).copy())
+            sig.append(float(arr['star_tracker_sigma_rad'][0]))
+    Kernel(files, ov, ['a']).run_loop(None, record=rec)
+    p_att, sig = np.array(p_att), np.array(sig)
+    assert len(sig) == 3000 and np.ptp(sig[1000:]) > 0 and abs(sig[-1] / sig[0] - 1) > 0.02
+    b = NM.run_band(files, ov, 'a', 3000, 30.0, 0.1, sig)
+    assert b['star_tracker_noise'] == 'recorded'
+    assert NM.check_covariance(p_att, b['p_att_rad2']) is None
+    held = NM.run_band(files, ov, 'a', 3000, 30.0, 0.1)
+    assert held['star_tracker_noise'] == 'parameters'
+    assert 'departs' in NM.check_covariance(p_att, held['p_att_rad2'])
+    assert b['band_95'] != held['band_95']
+    # the metrics take it: the band from the filter, with the noise as recorded
+    s = A.Series(t_s=np.arange(3000) * 0.1, q_true=np.tile([1.0, 0, 0, 0], (3000, 1)),
+                 q_meas=np.tile([1.0, 0, 0, 0], (3000, 1)), st_valid=np.ones(3000, bool),
+                 q_est=np.tile([1.0, 0, 0, 0], (3000, 1)), est_valid=np.ones(3000, bool),
+                 q_ref=np.tile([1.0, 0, 0, 0], (3000, 1)), p_att=p_att,
+                 alpha_true=np.zeros(3000), alpha_ref=np.zeros(3000), estimator=0, st_sigma=sig)
+    m = A.model_band(files, ov, 'a', s, 30.0, 0.1)
+    assert m['band_95'] == b['band_95'] and m['star_tracker_noise'] == 'recorded'

@@ -78,6 +78,8 @@ class Series:
     alpha_true: np.ndarray
     alpha_ref: np.ndarray
     estimator: int
+    st_sigma: np.ndarray | None = None   # the star tracker sigma the filter weighs with [rad]
+                                         # (None: not recorded, an older bag)
 
 
 def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None = None,
@@ -105,7 +107,18 @@ def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None =
         alpha_true=np.array([float(r['alpha_mosa2_rad']) for r in tr]),
         alpha_ref=np.array([float(r['alpha_mosa2_ref_rad']) for r in nv]),
         estimator=int(nv[-1]['estimator']),
+        st_sigma=(np.array([float(r['star_tracker_sigma_rad']) for r in nv])
+                  if 'star_tracker_sigma_rad' in _fields(nv) else None),
     )
+
+
+def _fields(records) -> tuple:
+    """The field names of a topic's records (a structured array or dicts)."""
+    for x in (records, records[0] if len(records) else None):
+        names = getattr(getattr(x, 'dtype', None), 'names', None)
+        if names is not None:
+            return names
+    return tuple(records[0].keys()) if len(records) and hasattr(records[0], 'keys') else ()
 
 
 def mean_abs(err: np.ndarray, mask: np.ndarray) -> list[float]:
@@ -170,6 +183,7 @@ def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray,
     n_series = effective_samples(nees)
     if model is not None and 'error' not in model:
         n_eff, (lo, hi), src = model['n_effective'], model['band_95'], 'filter'
+        noise = model.get('star_tracker_noise')
     else:
         n_eff, src = round(n_series, 1), 'series'
         lo, hi = nees_band(n_series)
@@ -177,6 +191,8 @@ def nees_stats(err: np.ndarray, p: np.ndarray, mask: np.ndarray,
     out = {'mean': m, 'dof': 3, 'n_samples': int(len(nees)), 'n_effective': n_eff,
            'band_95': [lo, hi], 'within_band': bool(lo <= m <= hi), 'band_from': src,
            'n_effective_series': round(n_series, 1)}
+    if src == 'filter' and noise is not None:
+        out['band_star_tracker_noise'] = noise
     if model is not None and 'error' in model:
         out['model_band_error'] = model['error']
     return out
@@ -258,9 +274,9 @@ def model_band(files, overrides: dict | None, sc: str, s: Series, settle_s: floa
     estimated from the series) or a run without its parameter files; ``{'error': why}``
     where it is not this run's: parameter files of the run missing (``missing``), the
     parameters building another estimator than the recorded one, the recorded attitude
-    covariance not the model's (a sensor outage or rejection, a reset, an estimated noise:
+    covariance not the model's (a sensor outage or rejection, a reset:
     :func:`~gw_navigation.evaluation.nees_model.check_covariance`), or the filter not
-    building."""
+    building. A star tracker noise estimated on board is taken as recorded (``s.st_sigma``)."""
     if not files or not has_model_band(s):
         return None
     if missing:
@@ -268,7 +284,7 @@ def model_band(files, overrides: dict | None, sc: str, s: Series, settle_s: floa
                          f'{", ".join(str(f) for f in missing)})'}
     from gw_navigation.evaluation import nees_model as NM
     try:
-        b = NM.run_band(files, overrides, sc, len(s.t_s), settle_s, dt_s)
+        b = NM.run_band(files, overrides, sc, len(s.t_s), settle_s, dt_s, s.st_sigma)
     except ValueError as exc:
         return {'error': str(exc)}
     if b['estimator'] != s.estimator:
@@ -278,7 +294,8 @@ def model_band(files, overrides: dict | None, sc: str, s: Series, settle_s: floa
     why = NM.check_covariance(s.p_att, b['p_att_rad2'])
     if why is not None:
         return {'error': f'{sc}: no model NEES band ({why})'}
-    return {k: b[k] for k in ('n_effective', 'band_95', 'skewness', 'n_samples')}
+    return {k: b[k] for k in ('n_effective', 'band_95', 'skewness', 'n_samples',
+                              'star_tracker_noise')}
 
 
 def has_model_band(s: Series) -> bool:
@@ -651,6 +668,8 @@ def save_series_cache(run_dir: Path, sc: str, s: Series, bag: Path, max_steps: i
     path = series_cache_path(run_dir, sc)
     arrays = {k: getattr(s, k) for k in SERIES_FIELDS}
     arrays['estimator'] = np.array(s.estimator)
+    if s.st_sigma is not None:
+        arrays['st_sigma'] = s.st_sigma
     if paa is not None:
         arrays['paa_t_s'], arrays['paa_inplane_rad'], arrays['paa_outplane_rad'] = paa
     arrays['key'] = np.array(json.dumps(dict(bag_key(bag), max_steps=max_steps)))
@@ -679,7 +698,8 @@ def load_series_cache(run_dir: Path, sc: str, bag: Path, min_steps: int = 0):
             n = len(z['t_s'])
             if key.get('max_steps') is not None and n < min_steps:
                 return None
-            s = Series(**{k: z[k] for k in SERIES_FIELDS}, estimator=int(z['estimator']))
+            s = Series(**{k: z[k] for k in SERIES_FIELDS}, estimator=int(z['estimator']),
+                       st_sigma=z['st_sigma'] if 'st_sigma' in z.files else None)
             paa = (z['paa_t_s'], z['paa_inplane_rad'], z['paa_outplane_rad']) \
                 if 'paa_t_s' in z.files else None
         return s, paa

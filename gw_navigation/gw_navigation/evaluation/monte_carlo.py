@@ -78,7 +78,8 @@ class SeriesRecorder:
         elif leaf == 'navigation/solution':
             d['nav'].append((quat(r['q_bi_est']), bool(r['valid']), quat(r['q_bi_ref']),
                              np.asarray(r['p_att_rad2'], dtype=float).reshape(3, 3).copy(),
-                             float(r['alpha_mosa2_ref_rad']), int(r['estimator'])))
+                             float(r['alpha_mosa2_ref_rad']), int(r['estimator']),
+                             float(r['star_tracker_sigma_rad'])))
 
     def series(self, sc: str, step_s: float) -> Series | None:
         d = self.data[sc]
@@ -98,6 +99,7 @@ class SeriesRecorder:
             alpha_true=np.array([x[2] for x in tr]),
             alpha_ref=np.array([x[4] for x in nv]),
             estimator=nv[-1][5],
+            st_sigma=np.array([x[6] for x in nv]),
         )
 
 

@@ -348,7 +348,7 @@ def model_coverage(doc: dict, runs: int = 400, trials: int = 10, seed: int = 0) 
     for sc in sorted({sc for r in ok for sc in r['spacecraft']}):
         with_nees = [r for r in ok if (r['spacecraft'].get(sc) or {}).get('nees_attitude')]
         # a run whose metrics found the model not its own (its recorded covariance departed
-        # from the model's: an outage, a reset, an estimated noise) is not re-scored
+        # from the model's: an outage, a reset) is not re-scored
         mine = [r for r in with_nees
                 if 'model_band_error' not in r['spacecraft'][sc]['nees_attitude']]
         if not mine:
@@ -435,7 +435,7 @@ def model_markdown(res: dict) -> list[str]:
     left = sum(m.get('runs_not_modelled', 0) for m in res['spacecraft'].values())
     if left:
         lines += ['', f'{left} runs left out: their metrics found the model not theirs '
-                  '(`model_band_error`: a sensor outage, a reset, an estimated noise).']
+                  '(`model_band_error`: a sensor outage, a reset).']
     return lines
 
 

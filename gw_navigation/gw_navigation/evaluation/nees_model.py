@@ -38,8 +38,11 @@ filter's matrices are those of its second step, held: in science mode they chang
 in 1e6 over a run (the recursion reproduces a run's recorded attitude covariance; tested). It
 assumes every sensor fused at every step with fixed noise: the metrics compare each run's
 recorded attitude covariance with the model's (:func:`check_covariance`) and use the band only
-where they agree (not after an outage, a rejection, a reset, or with the star tracker's noise
-estimated on board).
+where they agree (not after an outage, a rejection or a reset). Where the filter estimates the
+star tracker's noise on board (``navigation.mekf.star_tracker_noise``), the variance each of
+its updates used is the run's recorded ``star_tracker_sigma_rad`` (NavSolution), and the
+model takes that sequence (:func:`star_tracker_variances`): the band is then the one of a
+filter consistent with the noise it believed at each step.
 """
 from __future__ import annotations
 
@@ -198,10 +201,12 @@ def _kalman_step(fs, noise, h, r, rd, eye, p) -> tuple:
 
 
 def kalman_steps(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.ndarray,
-                 p0: np.ndarray, n_steps: int, window_from: int):
+                 p0: np.ndarray, n_steps: int, window_from: int, r_at=None):
     """``steps_from(k0, p_prev)`` for :func:`mean_nees_cumulants`: the steps k0 .. n_steps - 1
     of :func:`kalman_recursion`, restarted from the covariance of step k0 - 1 (``p_prev``;
-    None: from the start), each with its covariance as the token."""
+    None: from the start), each with its covariance as the token. ``r_at``: k -> the
+    measurement variances of step k's update (a noise the filter estimates as it goes;
+    None: ``r`` at every step)."""
     eye = np.eye(np.shape(p0)[0])
     rd = np.diag(r)
 
@@ -216,18 +221,25 @@ def kalman_steps(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.ndarray
         else:
             p = p_prev
         for k in range(k0, n_steps):
-            p, _, ikh = _kalman_step(fs, noise, h, r, rd, eye, p)
+            if r_at is None:
+                p, _, ikh = _kalman_step(fs, noise, h, r, rd, eye, p)
+            else:
+                rk = np.asarray(r_at(k), float)
+                p, _, ikh = _kalman_step(fs, noise, h, rk, np.diag(rk), eye, p)
             yield ikh @ fs, p, k >= window_from, p
     return steps_from
 
 
 def kalman_recursion(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.ndarray,
-                     p0: np.ndarray, n_steps: int, window_from: int) -> Iterator[tuple]:
+                     p0: np.ndarray, n_steps: int, window_from: int,
+                     r_at=None) -> Iterator[tuple]:
     """``(phi_k, p_k, in_window)`` of a Kalman filter for steps 0 .. n_steps - 1: step 0 its
     initial covariance ``p0``, every later step the prediction P -> fs P fs' + noise and the
     Joseph-form update by ``h`` with measurement variances ``r`` (mekf_jit.kalman_update's
-    arithmetic); phi_k = (E - K_k h) fs; ``in_window``: k >= window_from."""
-    for phi, p, inside, _ in kalman_steps(fs, noise, h, r, p0, n_steps, window_from)(0, None):
+    arithmetic); phi_k = (E - K_k h) fs; ``in_window``: k >= window_from; ``r_at``: as
+    :func:`kalman_steps`."""
+    for phi, p, inside, _ in kalman_steps(fs, noise, h, r, p0, n_steps, window_from,
+                                          r_at)(0, None):
         yield phi, p, inside
 
 
@@ -253,14 +265,16 @@ def filter_recursion(f, n_steps: int, window_from: int,
 
 def simulate_mean_nees(fs, noise, h, r, p0, n_steps: int, window_from: int, runs: int,
                        rng: np.random.Generator, att: slice = ATT, r_true=None,
-                       p0_true=None) -> np.ndarray:
+                       p0_true=None, r_at=None) -> np.ndarray:
     """The time-averaged NEES of ``runs`` independent runs of a filter: its true error starts
     as N(0, p0_true), the truth's process noise is ``noise`` and its measurement noise
     ``r_true`` (both default the filter's own: consistent by construction; ``r_true`` one
     row per run for runs of different truths), and the error
     moves by the filter's prediction and update (e = (E - K h)(fs e + w) - K v, the gains of
-    :func:`kalman_recursion`), its NEES taken against the filter's covariance. The Monte
-    Carlo counterpart of :func:`mean_nees_moments` (tests; ``nees_coverage``)."""
+    :func:`kalman_recursion`), its NEES taken against the filter's covariance. ``r_at``: k ->
+    the filter's variances of step k (:func:`kalman_steps`), and the truth's too unless
+    ``r_true``. The Monte Carlo counterpart of :func:`mean_nees_moments` (tests;
+    ``nees_coverage``)."""
     def root(c):
         # a square root L L' = c of a covariance whose states span tens of decades (metres of
         # test mass offset, radians, newtons): factored on its diagonal's scale, else the
@@ -281,7 +295,13 @@ def simulate_mean_nees(fs, noise, h, r, p0, n_steps: int, window_from: int, runs
     rd = np.diag(r)
     for k in range(n_steps):
         if k > 0:
-            p, kg, ikh = _kalman_step(fs, noise, h, r, rd, eye, p)
+            if r_at is None:
+                p, kg, ikh = _kalman_step(fs, noise, h, r, rd, eye, p)
+            else:
+                rk = np.asarray(r_at(k), float)
+                p, kg, ikh = _kalman_step(fs, noise, h, rk, np.diag(rk), eye, p)
+                if r_true is None:
+                    sq_r = np.sqrt(rk)
             em = e @ fs.T + rng.standard_normal((runs, n)) @ nq.T
             e = em @ ikh.T - (rng.standard_normal((runs, sq_r.shape[-1])) * sq_r) @ kg.T
         if k >= window_from:
@@ -324,13 +344,39 @@ _BANDS: dict[tuple, dict] = {}          # per process: (inputs, spacecraft, wind
 _MAX_BANDS = 16
 
 
-def _digest(files) -> tuple:
+def _hash(data: bytes) -> str:
     import hashlib
-    return tuple(hashlib.sha256(Path(f).read_bytes()).hexdigest() for f in files)
+    return hashlib.sha256(data).hexdigest()
+
+
+def _digest(files) -> tuple:
+    return tuple(_hash(Path(f).read_bytes()) for f in files)
+
+
+def star_tracker_variances(st_sigma_rad, n_steps: int) -> np.ndarray | None:
+    """The star tracker variance (of dq_v, the filter's rows) each step's update used, from
+    a run's recorded ``star_tracker_sigma_rad`` (NavSolution: the sigma the filter weighs its
+    *next* sample with, so step k's update used step k - 1's), or None where the filter kept
+    its datasheet's (the series constant, or not recorded: an older bag). ValueError if the
+    series cannot be the filter's (its length, a value not positive and finite)."""
+    if st_sigma_rad is None:
+        return None
+    sig = np.asarray(st_sigma_rad, float)
+    if len(sig) != n_steps:
+        raise ValueError(f'the recorded star tracker sigma has {len(sig)} steps, the run '
+                         f'{n_steps}')
+    if n_steps < 2 or np.all(sig[:-1] == sig[0]):
+        return None
+    if not np.all(np.isfinite(sig[:-1]) & (sig[:-1] > 0)):
+        raise ValueError('the recorded star tracker sigma is not positive and finite at every '
+                         'step')
+    var = np.full(n_steps, np.nan)
+    var[1:] = (0.5 * sig[:-1]) ** 2
+    return var
 
 
 def run_band(files, overrides: dict | None, spacecraft: str, n_steps: int,
-             settle_s: float, dt_s: float) -> dict:
+             settle_s: float, dt_s: float, st_sigma_rad=None) -> dict:
     """The 95 % band of a run's time-averaged attitude NEES (steps 0 .. n_steps - 1, those
     from ``settle_s`` on) from its filter's own error dynamics (:func:`mean_nees_cumulants`,
     :func:`band_three_moments`), for the metrics: ``{'n_effective', 'band_95', 'skewness',
@@ -338,16 +384,23 @@ def run_band(files, overrides: dict | None, spacecraft: str, n_steps: int,
     parameters build; ``p_att_rad2``: the model's attitude covariance of every step, (n, 3,
     3), for :func:`check_covariance`). Cached per process on the parameter files' contents,
     the overrides (the seed and the run's output settings left out), the spacecraft and the
-    window. ValueError when the estimator is no MEKF or the parameters do not build (the
-    caller keeps the series' own estimate)."""
+    window. ``st_sigma_rad``: the run's recorded star tracker sigma per step; where the
+    filter estimated that noise on board (``navigation.mekf.star_tracker_noise``) the model
+    takes the variance each update used from it (:func:`star_tracker_variances`,
+    ``star_tracker_noise``: 'recorded'), else the parameters' ('parameters'). ValueError when
+    the estimator is no MEKF or the parameters do not build (the caller keeps the series' own
+    estimate)."""
     ov = {k: v for k, v in (overrides or {}).items() if k not in ('sim.seed', 'run.dir',
                                                                     'run.record')}
     start = int(math.ceil(settle_s / dt_s - 1e-9))
     try:
-        key = (_digest(files), json.dumps(ov, sort_keys=True), spacecraft, int(n_steps), start)
+        st_var = star_tracker_variances(st_sigma_rad, int(n_steps))
+        key = (_digest(files), json.dumps(ov, sort_keys=True), spacecraft, int(n_steps), start,
+               None if st_var is None else _hash(st_var.tobytes()))
         hit = _BANDS.get(key)
         if hit is None:
-            hit = _compute_band([Path(f) for f in files], ov, spacecraft, int(n_steps), start)
+            hit = _compute_band([Path(f) for f in files], ov, spacecraft, int(n_steps), start,
+                                st_var)
             while len(_BANDS) >= _MAX_BANDS:
                 _BANDS.pop(next(iter(_BANDS)))
             _BANDS[key] = hit
@@ -359,11 +412,24 @@ def run_band(files, overrides: dict | None, spacecraft: str, n_steps: int,
     return dict(hit, band_95=list(hit['band_95']))
 
 
+def _with_star_tracker(r: np.ndarray, st_var: np.ndarray):
+    """k -> the variances ``r`` with the star tracker's rows those of step k (``st_var``)."""
+    rows = measurement_rows('star_tracker')
+
+    def r_at(k):
+        rk = r.copy()
+        rk[rows] = st_var[k]
+        return rk
+    return r_at
+
+
 def _compute_band(files: list[Path], ov: dict, spacecraft: str, n_steps: int,
-                  start: int) -> dict:
+                  start: int, st_var: np.ndarray | None = None) -> dict:
     ov = dict(ov, **{'sim.seed': BAND_SEED, 'run.dir': '', 'run.record': False})
     est, f, dt = _onboard(files, ov, spacecraft)
-    base = kalman_steps(*filter_matrices(f), n_steps, start)
+    fs, noise, h, r, p0 = filter_matrices(f)
+    base = kalman_steps(fs, noise, h, r, p0, n_steps, start,
+                        None if st_var is None else _with_star_tracker(r, st_var))
     p_att = np.empty((n_steps, 3, 3))
 
     def steps_from(k0, tok):
@@ -377,6 +443,7 @@ def _compute_band(files: list[Path], ov: dict, spacecraft: str, n_steps: int,
     return {'n_effective': round(c['n_effective'], 3), 'band_95': (round(lo, 5), round(hi, 5)),
             'skewness': round(c['skewness'], 4), 'n_samples': c['n_samples'],
             'estimator': int(est.code),
+            'star_tracker_noise': 'parameters' if st_var is None else 'recorded',
             'p_att_rad2': p_att}
 
 
@@ -384,8 +451,8 @@ def check_covariance(recorded: np.ndarray, model: np.ndarray, tol: float = 1e-3)
     """None if a run's recorded attitude covariance (n, 3, 3) is the model's at every step
     (relative to each step's largest element, within ``tol``: the held matrices reproduce a
     science-mode run to ~1e-5), else why not: a sensor outage or rejection, an attitude
-    reset, an estimated star tracker noise or other parameters change the filter's error
-    dynamics, and the band is not this run's."""
+    reset or other parameters change the filter's error dynamics, and the band is not this
+    run's."""
     n = min(len(recorded), len(model))
     if len(recorded) != len(model):
         return f'the run has {len(recorded)} steps, the model {len(model)}'
@@ -399,5 +466,5 @@ def check_covariance(recorded: np.ndarray, model: np.ndarray, tol: float = 1e-3)
         return (f'its recorded attitude covariance departs from the model\'s from step {k} on '
                 f'(by {float(dev[k]):.1e}; at most {float(np.nanmax(dev)):.1e}): the filter did '
                 'not fuse every sensor at every step with fixed noise (an outage, a rejection, '
-                'a reset, an estimated noise), so the band is not this run\'s')
+                'a reset), so the band is not this run\'s')
     return None
