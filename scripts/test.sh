@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Run the whole gw-pointing test suite: unit tests of every package (gw_*/test) and the
 # integration tests (tests/) that start real nodes through scripts/run.sh and the other
-# scripts. .ci/run calls it. ~1010 tests, 25-40 min on 2 cores.
+# scripts. .ci/run calls it. ~1020 tests, 25-40 min on 2 cores.
 #
 #   scripts/test.sh                       the whole suite: the unit tests on every core
 #                                         (pytest-xdist), then the integration tests one

@@ -118,3 +118,17 @@ def test_no_fault_is_detected_in_the_nominal_paper_loop(paper):
     for sc in 'abc':
         t = f'/sc_{sc}/fdir/events'
         assert t not in bag.topics() or len(bag.history(t)) == 0, t
+
+
+def test_a_filter_that_learns_its_star_tracker_noise_is_judged_by_what_it_learnt(gw_run):
+    """navigation.mekf.star_tracker_noise on: the solution carries the sigma the filter
+    weighs with, it moves off the datasheet's, and the metrics' NEES band is the filter's own,
+    driven by that recorded sequence (bag -> series -> model)."""
+    r = gw_run('--scenario', 'paper_dispersed', '--duration', '300', '--spacecraft', 'a',
+               '--seed', '7', '-p', 'navigation.mekf.star_tracker_noise.prior_samples:=30',
+               timeout=900)
+    sig = r.history('/sc_a/navigation/solution').field('star_tracker_sigma_rad')
+    assert len(sig) == 3000 and sig.min() > 0 and np.ptp(sig) > 0.01 * sig[0]
+    n = r.summary['metrics']['spacecraft']['a']['nees_attitude']
+    assert n['band_from'] == 'filter' and n['band_star_tracker_noise'] == 'recorded', n
+    assert 'model_band_error' not in n

@@ -250,6 +250,14 @@ def test_the_model_band_rescores_the_runs(tmp_path, capsys):
     assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
     out = capsys.readouterr().out
     assert 'All spacecraft: 4 of 5 runs inside' in out and '1 runs left out' in out
+    # a run whose filter estimated its star tracker noise has its own band: not re-scored
+    rs = runs()
+    rs[4]['spacecraft']['a']['nees_attitude']['band_star_tracker_noise'] = 'recorded'
+    path = _campaign(tmp_path, rs, settings={'scenario': 'paper'})
+    assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
+    out = capsys.readouterr().out
+    assert 'All spacecraft: 4 of 5 runs inside' in out and '1 runs not re-scored' in out
+    assert 'runs left out' not in out
     for factor, lo, hi in ((1.0, 0.85, 1.0), (2.0, 0.0, 0.3)):
         path = _campaign(tmp_path, runs(factor), settings={'scenario': 'paper'})
         assert C.main([str(path), '--trials', '30', '--model-runs', '10', '--json']) == 0

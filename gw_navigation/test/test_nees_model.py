@@ -271,14 +271,19 @@ def test_the_recorded_star_tracker_sigma_is_the_next_steps_variance():
     assert NM.star_tracker_variances(np.array([2e-5, 2e-5, 7e-5]), 3) is None
     with pytest.raises(ValueError, match='3 steps, the run 4'):
         NM.star_tracker_variances(sig[:3], 4)
-    with pytest.raises(ValueError, match='positive and finite'):
+    with pytest.raises(ValueError, match='not finite at step 1'):
         NM.star_tracker_variances(np.array([2e-5, np.nan, 2e-5, 1e-5]), 4)
+    # a filter that started late (0 before it was initialised) is named as such
+    with pytest.raises(ValueError, match='no star tracker sigma recorded at step 0'):
+        NM.star_tracker_variances(np.array([0.0, 0.0, 2e-5, 2e-5]), 4)
 
 
 def test_a_run_that_learns_its_star_tracker_noise_has_the_band_of_what_it_learnt():
     # a kernel run with the on-board estimate of the star tracker noise: its recorded sigma
     # moves, the model driven by it reproduces the run's recorded attitude covariance (the
-    # datasheet's held does not), and the band is that of the learnt sequence
+    # datasheet's held does not), and the band is that of the learnt sequence; the fixed
+    # noise of the model is the datasheet's, also where the filter it is built from has
+    # begun to learn
     from gw_dynamics.runner.kernel import Kernel
     from gw_dynamics.runner.spec import config_files, scenario_file
     from gw_navigation.evaluation import analysis as A
@@ -299,6 +304,10 @@ def test_a_run_that_learns_its_star_tracker_noise_has_the_band_of_what_it_learnt
     assert NM.check_covariance(p_att, b['p_att_rad2']) is None
     held = NM.run_band(files, ov, 'a', 3000, 30.0, 0.1)
     assert held['star_tracker_noise'] == 'parameters'
+    off = NM.run_band(files, dict(ov, **{'navigation.mekf.star_tracker_noise.prior_samples': 0}),
+                      'a', 3000, 30.0, 0.1)
+    assert held['band_95'] == off['band_95']
+    np.testing.assert_array_equal(held['p_att_rad2'], off['p_att_rad2'])
     assert 'departs' in NM.check_covariance(p_att, held['p_att_rad2'])
     assert b['band_95'] != held['band_95']
     # the metrics take it: the band from the filter, with the noise as recorded

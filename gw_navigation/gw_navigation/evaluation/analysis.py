@@ -79,7 +79,7 @@ class Series:
     alpha_ref: np.ndarray
     estimator: int
     st_sigma: np.ndarray | None = None   # the star tracker sigma the filter weighs with [rad]
-                                         # (None: not recorded, an older bag)
+                                         # (None: not given)
 
 
 def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None = None,

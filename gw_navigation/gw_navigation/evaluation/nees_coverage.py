@@ -348,10 +348,21 @@ def model_coverage(doc: dict, runs: int = 400, trials: int = 10, seed: int = 0) 
     for sc in sorted({sc for r in ok for sc in r['spacecraft']}):
         with_nees = [r for r in ok if (r['spacecraft'].get(sc) or {}).get('nees_attitude')]
         # a run whose metrics found the model not its own (its recorded covariance departed
-        # from the model's: an outage, a reset) is not re-scored
+        # from the model's: an outage, a reset) is not re-scored; nor one whose filter
+        # estimated its star tracker noise (its band is its own, from the noise it recorded:
+        # the campaign's json scores it already, and a consistent filter of fixed noise is
+        # not its hypothesis)
         mine = [r for r in with_nees
-                if 'model_band_error' not in r['spacecraft'][sc]['nees_attitude']]
+                if 'model_band_error' not in r['spacecraft'][sc]['nees_attitude'] and
+                r['spacecraft'][sc]['nees_attitude'].get('band_star_tracker_noise') != 'recorded']
+        own = [r for r in with_nees if r['spacecraft'][sc]['nees_attitude'].get(
+            'band_star_tracker_noise') == 'recorded']
         if not mine:
+            if own:
+                out['spacecraft'][sc] = {'runs': 0, 'runs_own_band': len(own),
+                                         'own_band_within': sum(
+                                             bool(r['spacecraft'][sc]['nees_attitude'][
+                                                 'within_band']) for r in own)}
             continue
         if any(not isinstance(r.get('sim_s'), (int, float)) or
                not isinstance(r.get('settle_s'), (int, float)) for r in mine):
@@ -390,7 +401,8 @@ def model_coverage(doc: dict, runs: int = 400, trials: int = 10, seed: int = 0) 
                                       r_true=mats[3][None, :] * scale)
             with_f = float(np.mean((y >= lo) & (y <= hi)))
         out['spacecraft'][sc] = {
-            'runs': len(mine), 'runs_not_modelled': len(with_nees) - len(mine),
+            'runs': len(mine), 'runs_not_modelled': len(with_nees) - len(mine) - len(own),
+            'runs_own_band': len(own),
             'band_95': [lo, hi], 'n_effective': b['n_effective'],
             'skewness': b['skewness'],
             'measured_within': int(np.sum((means >= lo) & (means <= hi))),
@@ -419,6 +431,8 @@ def model_markdown(res: dict) -> list[str]:
              '(below) | consistent, with each run\'s star tracker noise factor |',
              '|---|---|---|---|---|---|---|']
     for sc, m in res['spacecraft'].items():
+        if not m['runs']:
+            continue
         lo, hi = m['band_95']
         lines.append(
             f'| {sc.upper()} | {m["runs"]} | {lo:.2f}-{hi:.2f} | {m["n_effective"]:.2f} | '
@@ -432,6 +446,11 @@ def model_markdown(res: dict) -> list[str]:
     n = sum(m['runs'] for m in res['spacecraft'].values())
     if n:
         lines += ['', f'All spacecraft: {tot} of {n} runs inside ({100 * tot / n:.1f} %).']
+    own = sum(m.get('runs_own_band', 0) for m in res['spacecraft'].values())
+    if own:
+        lines += ['', f'{own} runs not re-scored: their filter estimated its star tracker noise '
+                  'on board, so each run\'s band is its own (from the noise it recorded; '
+                  '`band_star_tracker_noise: recorded`), as the campaign\'s json scores it.']
     left = sum(m.get('runs_not_modelled', 0) for m in res['spacecraft'].values())
     if left:
         lines += ['', f'{left} runs left out: their metrics found the model not theirs '

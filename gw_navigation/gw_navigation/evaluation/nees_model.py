@@ -246,12 +246,16 @@ def kalman_recursion(fs: np.ndarray, noise: np.ndarray, h: np.ndarray, r: np.nda
 def filter_matrices(f, sensors: tuple = SENSORS) -> tuple:
     """``(fs, noise, h, r, p0)`` of the MEKF ``f`` (after at least one prediction): its last
     step matrices (:meth:`gw_navigation.mekf.Mekf.step_matrices`), the rows and variances of
-    ``sensors`` and its initial covariance (``initialise``'s, on a copy)."""
+    ``sensors`` (the star tracker's the datasheet's, also where the filter has begun to
+    estimate it: :func:`star_tracker_variances` gives a run's own) and its initial covariance
+    (``initialise``'s, on a copy)."""
     mats = f.step_matrices()
     if mats is None:
         raise ValueError('filter_matrices: the filter has not predicted yet (no step matrices)')
     g = copy.deepcopy(f)
     g.initialise(g.q.copy(), g.x1[:12].copy(), float(g.x1[ALPHA]))
+    g.r_diag[12:15] = g._st_r0                  # the datasheet's, not a first estimate of it
+    g._h_cache = {}
     h, r = g._rows(tuple(sensors))
     return mats[0], mats[1], np.array(h), np.array(r), g.P.copy()
 
@@ -357,8 +361,9 @@ def star_tracker_variances(st_sigma_rad, n_steps: int) -> np.ndarray | None:
     """The star tracker variance (of dq_v, the filter's rows) each step's update used, from
     a run's recorded ``star_tracker_sigma_rad`` (NavSolution: the sigma the filter weighs its
     *next* sample with, so step k's update used step k - 1's), or None where the filter kept
-    its datasheet's (the series constant, or not recorded: an older bag). ValueError if the
-    series cannot be the filter's (its length, a value not positive and finite)."""
+    its datasheet's (the series constant, or not given). ValueError if the series cannot be
+    the filter's: its length, a step without it (0: the filter not yet initialised there),
+    a value not finite."""
     if st_sigma_rad is None:
         return None
     sig = np.asarray(st_sigma_rad, float)
@@ -367,9 +372,12 @@ def star_tracker_variances(st_sigma_rad, n_steps: int) -> np.ndarray | None:
                          f'{n_steps}')
     if n_steps < 2 or np.all(sig[:-1] == sig[0]):
         return None
-    if not np.all(np.isfinite(sig[:-1]) & (sig[:-1] > 0)):
-        raise ValueError('the recorded star tracker sigma is not positive and finite at every '
-                         'step')
+    bad = ~(np.isfinite(sig[:-1]) & (sig[:-1] > 0))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f'no star tracker sigma recorded at step {k} (the filter not '
+                         'initialised there)' if sig[k] == 0 else
+                         f'the recorded star tracker sigma is not finite at step {k}')
     var = np.full(n_steps, np.nan)
     var[1:] = (0.5 * sig[:-1]) ** 2
     return var

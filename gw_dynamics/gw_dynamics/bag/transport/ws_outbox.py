@@ -9,8 +9,9 @@ this relay is what viewers connect to: one upstream connection to the SDK per vi
 before the viewer's handshake is answered with what the viewer offered, so the viewer gets
 the SDK's own answer (its subprotocol, or its refusal with the SDK's HTTP status); then every
 frame passed on unchanged both ways (the protocol is the SDK's; the relay reads only the
-frames' kinds and, to name topics, the advertise and subscribe messages). It reads the SDK's side as fast as it comes (the SDK's own queue never fills),
-and each viewer's frames wait in that viewer's outbox until its socket takes them:
+frames' kinds and, to name topics, the advertise and subscribe messages). It reads the SDK's
+side as fast as it comes (the SDK's own queue never fills), and each viewer's frames wait in
+that viewer's outbox until its socket takes them:
 
 - a message (binary opcode 1, ``MessageData``) is dropped from a full outbox oldest first,
   and counted (``dropped``, ``dropped_per_topic``);
