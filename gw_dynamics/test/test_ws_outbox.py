@@ -5,6 +5,7 @@ never reads loses messages, counted per topic, never a control frame, and every 
 came for it is accounted for (sent + dropped + unsent)."""
 import asyncio
 import base64
+import contextlib
 import json
 import os
 import socket
@@ -92,6 +93,20 @@ class StandIn:
         self.thread.join(10)
 
 
+@contextlib.contextmanager
+def _relay(n: int, size: int, backlog: int = 4096, first: int | None = None):
+    """A stand-in server (:class:`StandIn`) and a relay in front of it, both stopped after."""
+    up = StandIn(n, size)
+    up.first = first
+    box = Outbox('127.0.0.1', 0, up.port, backlog=backlog)
+    box.start()
+    try:
+        yield up, box
+    finally:
+        box.stop()
+        up.close()
+
+
 def _stalled(port: int) -> socket.socket:
     """A viewer that subscribes to both channels and then never reads (a tiny receive
     buffer)."""
@@ -111,6 +126,15 @@ def _stalled(port: int) -> socket.socket:
     mask = os.urandom(4)
     s.sendall(bytes([0x81, 0x80 | 126]) + struct.pack('>H', len(body)) + mask +
               bytes(b ^ mask[i % 4] for i, b in enumerate(body)))
+    return s
+
+
+def _stalled_until_cut_off(box: Outbox) -> socket.socket:
+    """The first viewer of ``box``, stalled (:func:`_stalled`), once the relay has
+    disconnected it."""
+    s = _stalled(box.port)
+    _until(lambda: box.clients and box.clients[0].closed is not None,
+           'the stalled viewer to be disconnected')
     return s
 
 
@@ -144,15 +168,9 @@ def _reader(port: int, n: int) -> list:
 def test_a_viewer_that_reads_gets_every_frame_in_order():
     """An outbox that can hold all the stand-in sends: nothing dropped, whatever the pace."""
     n = 200
-    up = StandIn(n, 1024)
-    box = Outbox('127.0.0.1', 0, up.port, backlog=n + n // 10 + 3)
-    box.start()
-    try:
+    with _relay(n, 1024, backlog=n + n // 10 + 3) as (up, box):
         got = _reader(box.port, n)
         _until(lambda: box.clients[0].closed is not None, 'the relay to see the viewer leave')
-    finally:
-        box.stop()
-        up.close()
     msgs = [f for f in got if f[0] == 1]
     assert [struct.unpack_from('<IQ', f, 1) for f in msgs] == [(3, k) for k in range(n)]
     assert [struct.unpack('<Q', f[1:])[0] for f in got if f[0] == 2] == list(range(9, n, 10))
@@ -164,10 +182,7 @@ def test_a_viewer_that_reads_gets_every_frame_in_order():
 
 def test_the_relay_counts_what_a_stalled_viewer_loses():
     n, size = 200, 64 * 1024          # 2 x 12.8 MB: far beyond any socket's buffers
-    up = StandIn(n, size)
-    box = Outbox('127.0.0.1', 0, up.port, backlog=64)
-    box.start()
-    try:
+    with _relay(n, size, backlog=64) as (up, box):
         stalled = _stalled(box.port)
         here = '127.0.0.1:%d' % stalled.getsockname()[1]
         _until(lambda: up.done == 1, 'the stand-in to send everything')
@@ -186,9 +201,6 @@ def test_the_relay_counts_what_a_stalled_viewer_loses():
         # a second viewer meanwhile is served (the stalled one holds up no one)
         assert len([f for f in _reader(box.port, n) if f[0] == 1]) > 0
         stalled.close()
-    finally:
-        box.stop()
-        up.close()
     rep = box.report()
     s = rep['clients'][0]
     assert s['messages'] == s['sent'] + s['dropped'] + s['unsent'] and s['closed'] is not None
@@ -202,20 +214,12 @@ def test_a_viewer_that_stopped_reading_is_disconnected_once_its_control_frames_f
     (1008), counted, and the relay serves the next viewer."""
     from websockets.sync.client import connect
     n = 2000                           # 200 Time frames and 4000 messages of 8 kB
-    up = StandIn(n, 8 * 1024)
-    box = Outbox('127.0.0.1', 0, up.port, backlog=8)
-    box.start()
-    try:
-        stalled = _stalled(box.port)
-        _until(lambda: box.clients and box.clients[0].closed is not None,
-               'the stalled viewer to be disconnected')
+    with _relay(n, 8 * 1024, backlog=8) as (up, box):
+        stalled = _stalled_until_cut_off(box)
         assert box.clients[0].closed == 'outbox full of control frames'
         stalled.close()
         with connect(f'ws://127.0.0.1:{box.port}', subprotocols=['foxglove.sdk.v1']) as ws:
             assert json.loads(ws.recv())['op'] == 'serverInfo'
-    finally:
-        box.stop()
-        up.close()
     rep = box.report()
     assert rep['disconnected_queue_full'] == 1
     s = rep['clients'][0]
@@ -255,10 +259,7 @@ def test_the_viewer_gets_the_servers_own_answer_to_its_subprotocols():
     the server's refusal (HTTP 400), which is not the server's failure."""
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
-    up = StandIn(3, 8)
-    box = Outbox('127.0.0.1', 0, up.port)
-    box.start()
-    try:
+    with _relay(3, 8) as (up, box):
         with connect(f'ws://127.0.0.1:{box.port}',
                      subprotocols=['foxglove.websocket.v1', 'foxglove.sdk.v1']) as ws:
             assert ws.subprotocol == 'foxglove.sdk.v1'
@@ -267,9 +268,6 @@ def test_the_viewer_gets_the_servers_own_answer_to_its_subprotocols():
             connect(f'ws://127.0.0.1:{box.port}', subprotocols=['foxglove.websocket.v1'])
         assert ei.value.response.status_code == 400
         _until(lambda: box.clients and box.clients[0].closed is not None, 'the viewer to leave')
-    finally:
-        box.stop()
-        up.close()
     rep = box.report()
     assert rep['errors'] == [] and len(rep['clients']) == 1
     assert rep['clients'][0]['subprotocol'] == 'foxglove.sdk.v1'
@@ -279,23 +277,15 @@ def test_a_disconnected_viewer_that_reads_again_is_counted_once():
     """A viewer disconnected for an outbox full of control frames while a message was being
     written to it, which then reads again: that message is sent or unsent, never both."""
     import select
-    up = StandIn(300, 8)
-    up.first = 4 * 2**20                   # one 4 MB message first, then small ones
-    box = Outbox('127.0.0.1', 0, up.port, backlog=4)
-    box.start()
-    try:
-        s = _stalled(box.port)
-        _until(lambda: box.clients and box.clients[0].closed is not None,
-               'the stalled viewer to be disconnected')
+    # one 4 MB message first, then small ones
+    with _relay(300, 8, backlog=4, first=4 * 2**20) as (up, box):
+        s = _stalled_until_cut_off(box)
         s.settimeout(30.0)
         while True:                        # now it reads everything, to the end
             r, _, _ = select.select([s], [], [], 30.0)
             if not r or not s.recv(1 << 20):
                 break
         s.close()
-    finally:
-        box.stop()
-        up.close()
     c = box.report()['clients'][0]
     assert c['closed'] == 'outbox full of control frames'
     assert c['messages'] == c['sent'] + c['dropped'] + c['unsent'], c

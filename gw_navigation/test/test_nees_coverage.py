@@ -243,19 +243,18 @@ def test_the_model_band_rescores_the_runs(tmp_path, capsys):
     assert m['consistent_with_star_tracker_factor'] is None      # paper: nothing dispersed
     assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
     assert 'All spacecraft: 4 of 6 runs inside' in capsys.readouterr().out
+    def rescored_with(key, value):
+        """The re-scoring's text with the fifth run's NEES block given ``key: value``."""
+        rs = runs()
+        rs[4]['spacecraft']['a']['nees_attitude'][key] = value
+        path = _campaign(tmp_path, rs, settings={'scenario': 'paper'})
+        assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
+        return capsys.readouterr().out
     # a run whose metrics found the model not its own is left out, and said
-    rs = runs()
-    rs[4]['spacecraft']['a']['nees_attitude']['model_band_error'] = 'a: no model NEES band (x)'
-    path = _campaign(tmp_path, rs, settings={'scenario': 'paper'})
-    assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
-    out = capsys.readouterr().out
+    out = rescored_with('model_band_error', 'a: no model NEES band (x)')
     assert 'All spacecraft: 4 of 5 runs inside' in out and '1 runs left out' in out
     # a run whose filter estimated its star tracker noise has its own band: not re-scored
-    rs = runs()
-    rs[4]['spacecraft']['a']['nees_attitude']['band_star_tracker_noise'] = 'recorded'
-    path = _campaign(tmp_path, rs, settings={'scenario': 'paper'})
-    assert C.main([str(path), '--trials', '1', '--model-runs', '50']) == 0
-    out = capsys.readouterr().out
+    out = rescored_with('band_star_tracker_noise', 'recorded')
     assert 'All spacecraft: 4 of 5 runs inside' in out and '1 runs not re-scored' in out
     assert 'runs left out' not in out
     for factor, lo, hi in ((1.0, 0.85, 1.0), (2.0, 0.0, 0.3)):
