@@ -575,8 +575,16 @@ class Mekf:
         self._st_n += 3
         n0 = self.cfg.st_noise_prior_samples
         r = (n0 * self._st_r0 + self._st_sum) / (n0 + self._st_n)
-        self.r_diag[12:15] = min(max(r, 0.25 * self._st_r0), 4.0 * self._st_r0)
+        self._set_star_tracker_variance(min(max(r, 0.25 * self._st_r0), 4.0 * self._st_r0))
+
+    def _set_star_tracker_variance(self, r: float) -> None:
+        self.r_diag[12:15] = r
         self._h_cache = {k: v for k, v in self._h_cache.items() if 'star_tracker' not in k}
+
+    def use_datasheet_star_tracker_noise(self) -> None:
+        """Weigh the star tracker with its datasheet's noise again (what it learnt, if it
+        estimates it, forgotten; its running sums kept)."""
+        self._set_star_tracker_variance(self._st_r0)
 
     def star_tracker_sigma_rad(self) -> float:
         """The per-axis star tracker sigma [rad of angle] the filter uses now: the datasheet's,

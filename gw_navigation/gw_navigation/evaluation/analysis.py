@@ -107,18 +107,8 @@ def spacecraft_series(bag: Path, sc: str, step_s: float, max_steps: int | None =
         alpha_true=np.array([float(r['alpha_mosa2_rad']) for r in tr]),
         alpha_ref=np.array([float(r['alpha_mosa2_ref_rad']) for r in nv]),
         estimator=int(nv[-1]['estimator']),
-        st_sigma=(np.array([float(r['star_tracker_sigma_rad']) for r in nv])
-                  if 'star_tracker_sigma_rad' in _fields(nv) else None),
+        st_sigma=np.array([float(r['star_tracker_sigma_rad']) for r in nv]),
     )
-
-
-def _fields(records) -> tuple:
-    """The field names of a topic's records (a structured array or dicts)."""
-    for x in (records, records[0] if len(records) else None):
-        names = getattr(getattr(x, 'dtype', None), 'names', None)
-        if names is not None:
-            return names
-    return tuple(records[0].keys()) if len(records) and hasattr(records[0], 'keys') else ()
 
 
 def mean_abs(err: np.ndarray, mask: np.ndarray) -> list[float]:

@@ -254,8 +254,7 @@ def filter_matrices(f, sensors: tuple = SENSORS) -> tuple:
         raise ValueError('filter_matrices: the filter has not predicted yet (no step matrices)')
     g = copy.deepcopy(f)
     g.initialise(g.q.copy(), g.x1[:12].copy(), float(g.x1[ALPHA]))
-    g.r_diag[12:15] = g._st_r0                  # the datasheet's, not a first estimate of it
-    g._h_cache = {}
+    g.use_datasheet_star_tracker_noise()       # not a first estimate of it
     h, r = g._rows(tuple(sensors))
     return mats[0], mats[1], np.array(h), np.array(r), g.P.copy()
 
